@@ -1,0 +1,480 @@
+//! Buffers: named fault sites holding words of one format.
+//!
+//! A [`Buffer`] is the only copy of a piece of policy state (a Q-table, a layer's weights, an
+//! activation map). It stores words and keeps beside them an `f32` view, always equal to the
+//! decoded words except where a one-read fault is armed, so computation reads plain `f32`
+//! slices. Three kinds of fault live here:
+//!
+//! - **memory** (transient-M): the stored word changes and stays changed until that word is
+//!   next written;
+//! - **permanent** (stuck-at-0/1): the bit is recorded sparsely and forced again on every
+//!   write, so it survives any number of writes;
+//! - **one-read** (transient-1): only what reads see changes, not the stored word, until
+//!   [`Buffer::clear_read_faults`] ends the read (the scheduler calls it after the step or
+//!   pass the fault targets) or the word is written.
+
+use crate::error::{Error, Result};
+use crate::fault::FaultModel;
+use crate::format::Format;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+/// Largest number of words a buffer may hold, so that word indices fit a fault record's `u32`.
+pub const MAX_WORDS: usize = u32::MAX as usize;
+
+/// The permanent faults of one word: the bits in `mask` always read as the bits of `value`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct StuckWord {
+    /// Word index in the buffer.
+    pub index: u32,
+    /// Which bits are stuck.
+    pub mask: u32,
+    /// The values they are stuck at (only bits inside `mask` are set).
+    pub value: u32,
+}
+
+impl StuckWord {
+    /// `word` with the stuck bits forced.
+    #[inline]
+    pub const fn apply(&self, word: u32) -> u32 {
+        (word & !self.mask) | self.value
+    }
+}
+
+/// A one-read fault: what reads of word `index` return until the read ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct ReadFault {
+    index: u32,
+    word: u32,
+}
+
+/// A named fault site of `len` words in one format. See the [module docs](self).
+///
+/// Index arguments panic when out of range, as slice indexing does; the checked paths
+/// (replay) return [`Error::WordOutOfRange`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Buffer {
+    name: String,
+    format: Format,
+    words: Vec<u32>,
+    values: Vec<f32>,
+    /// Sorted by index, at most one entry per word.
+    stuck: Vec<StuckWord>,
+    /// Sorted by index, at most one entry per word.
+    read_faults: Vec<ReadFault>,
+}
+
+impl Buffer {
+    /// A buffer of `len` words, all holding the encoding of 0.
+    pub fn new(name: impl Into<String>, format: Format, len: usize) -> Result<Self> {
+        let name = name.into();
+        if len > MAX_WORDS {
+            return Err(Error::BufferTooLarge {
+                site: name,
+                len,
+                max: MAX_WORDS,
+            });
+        }
+        let zero = format.encode(0.0);
+        Ok(Self {
+            name,
+            format,
+            words: vec![zero; len],
+            values: vec![format.decode(zero); len],
+            stuck: Vec::new(),
+            read_faults: Vec::new(),
+        })
+    }
+
+    /// A buffer holding `values`, each rounded to the nearest value of `format`.
+    pub fn from_values(name: impl Into<String>, format: Format, values: &[f32]) -> Result<Self> {
+        let mut buffer = Self::new(name, format, values.len())?;
+        buffer.write(0, values);
+        Ok(buffer)
+    }
+
+    /// The site name that fault selectors match.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The format of every word.
+    pub fn format(&self) -> Format {
+        self.format
+    }
+
+    /// Number of words.
+    pub fn len(&self) -> usize {
+        self.words.len()
+    }
+
+    /// Whether the buffer holds no words.
+    pub fn is_empty(&self) -> bool {
+        self.words.is_empty()
+    }
+
+    /// The values reads see, as `f32`: the decoded words, with any armed one-read fault.
+    #[inline]
+    pub fn values(&self) -> &[f32] {
+        &self.values
+    }
+
+    /// The value a read of word `index` sees.
+    #[inline]
+    pub fn get(&self, index: usize) -> f32 {
+        self.values[index]
+    }
+
+    /// The stored words (low `format.bits()` bits each).
+    pub fn words(&self) -> &[u32] {
+        &self.words
+    }
+
+    /// The stored word at `index`.
+    #[inline]
+    pub fn word(&self, index: usize) -> u32 {
+        self.words[index]
+    }
+
+    /// The word a read of `index` sees: the armed one-read fault's word if any, else the
+    /// stored word.
+    pub fn visible_word(&self, index: usize) -> u32 {
+        match self.read_fault_slot(index) {
+            Ok(slot) => self.read_faults[slot].word,
+            Err(_) => self.words[index],
+        }
+    }
+
+    /// Writes `x` rounded to nearest (ties to even) at `index`; stuck bits are forced.
+    #[inline]
+    pub fn set(&mut self, index: usize, x: f32) {
+        let word = self.format.encode(x);
+        self.set_word(index, word);
+    }
+
+    /// Writes `x` with stochastic rounding from `rng` at `index`; stuck bits are forced.
+    #[inline]
+    pub fn set_stochastic<R: Rng + ?Sized>(&mut self, index: usize, x: f32, rng: &mut R) {
+        let word = self.format.encode_stochastic(x, rng);
+        self.set_word(index, word);
+    }
+
+    /// Writes a raw word (masked to the format's width) at `index`; stuck bits are forced.
+    #[inline]
+    pub fn set_word(&mut self, index: usize, word: u32) {
+        let mut word = word & self.format.word_mask();
+        if !self.stuck.is_empty()
+            && let Ok(slot) = self.stuck_slot(index)
+        {
+            word = self.stuck[slot].apply(word);
+        }
+        self.store(index, word);
+    }
+
+    /// Writes `values` at `start..start + values.len()`, each rounded to nearest; stuck bits
+    /// in the range are forced again. Panics if the range is outside the buffer.
+    pub fn write(&mut self, start: usize, values: &[f32]) {
+        let end = start + values.len();
+        self.format.encode_slice(values, &mut self.words[start..end]);
+        self.after_bulk_write(start, end);
+    }
+
+    /// As [`write`](Self::write), with stochastic rounding: one `f64` drawn per value, in
+    /// index order.
+    pub fn write_stochastic<R: Rng + ?Sized>(&mut self, start: usize, values: &[f32], rng: &mut R) {
+        let end = start + values.len();
+        let format = self.format;
+        for (word, &x) in self.words[start..end].iter_mut().zip(values) {
+            *word = format.encode_stochastic(x, rng);
+        }
+        self.after_bulk_write(start, end);
+    }
+
+    /// Re-applies stuck bits, refreshes the view and ends one-read faults in `start..end`
+    /// after its words were overwritten.
+    fn after_bulk_write(&mut self, start: usize, end: usize) {
+        let first = self.stuck.partition_point(|s| (s.index as usize) < start);
+        let last = self.stuck.partition_point(|s| (s.index as usize) < end);
+        for stuck in &self.stuck[first..last] {
+            let word = &mut self.words[stuck.index as usize];
+            *word = stuck.apply(*word);
+        }
+        self.format
+            .decode_slice(&self.words[start..end], &mut self.values[start..end]);
+        if !self.read_faults.is_empty() {
+            self.read_faults
+                .retain(|r| (r.index as usize) < start || (r.index as usize) >= end);
+        }
+    }
+
+    /// Stores `word` (already masked and stuck-applied) at `index`, refreshes its view and
+    /// ends a one-read fault on it.
+    #[inline]
+    fn store(&mut self, index: usize, word: u32) {
+        self.words[index] = word;
+        self.values[index] = self.format.decode(word);
+        if !self.read_faults.is_empty()
+            && let Ok(slot) = self.read_fault_slot(index)
+        {
+            self.read_faults.remove(slot);
+        }
+    }
+
+    /// A memory (transient-M) fault: applies `model` to `bit` of the stored word at `index`
+    /// and returns the stored word (before, after). A stuck bit wins over a flip of it, so a
+    /// flip of a stuck bit leaves the word as it was. Panics if `bit >= format.bits()`.
+    pub fn fault_memory(&mut self, index: usize, bit: u32, model: FaultModel) -> (u32, u32) {
+        self.check_bit(bit);
+        let before = self.words[index];
+        self.set_word(index, model.apply(before, bit));
+        (before, self.words[index])
+    }
+
+    /// A permanent fault: `bit` of word `index` is stuck at the value `model` forces from now
+    /// on, through every write, until [`clear_stuck`](Self::clear_stuck). Sticking a bit
+    /// again replaces its stuck value. Returns the stored word (before, after). A bit flip
+    /// is not a permanent fault and panics, as does `bit >= format.bits()`.
+    pub fn fault_permanent(&mut self, index: usize, bit: u32, model: FaultModel) -> (u32, u32) {
+        self.check_bit(bit);
+        let value = match model {
+            FaultModel::StuckAt0 => 0,
+            FaultModel::StuckAt1 => 1 << bit,
+            FaultModel::BitFlip => panic!("a bit flip is not a permanent fault"),
+        };
+        let mask = 1u32 << bit;
+        let before = self.words[index];
+        let slot = upsert_sorted(&mut self.stuck, index as u32, |s| s.index, || StuckWord {
+            index: index as u32,
+            mask: 0,
+            value: 0,
+        });
+        let stuck = &mut self.stuck[slot];
+        stuck.mask |= mask;
+        stuck.value = (stuck.value & !mask) | value;
+        let after = stuck.apply(before);
+        self.store(index, after);
+        (before, after)
+    }
+
+    /// A one-read (transient-1) fault: applies `model` to `bit` of the word that reads of
+    /// `index` see, leaving the stored word alone. Returns the visible word (before, after).
+    /// Panics if `bit >= format.bits()`.
+    pub fn fault_read(&mut self, index: usize, bit: u32, model: FaultModel) -> (u32, u32) {
+        self.check_bit(bit);
+        let stored = self.words[index];
+        let slot = upsert_sorted(&mut self.read_faults, index as u32, |r| r.index, || ReadFault {
+            index: index as u32,
+            word: stored,
+        });
+        let before = self.read_faults[slot].word;
+        let after = model.apply(before, bit);
+        self.read_faults[slot].word = after;
+        self.values[index] = self.format.decode(after);
+        (before, after)
+    }
+
+    /// Ends the read that one-read faults target: reads see the stored words again. Returns
+    /// how many words had a one-read fault.
+    pub fn clear_read_faults(&mut self) -> usize {
+        let count = self.read_faults.len();
+        for fault in self.read_faults.drain(..) {
+            let index = fault.index as usize;
+            self.values[index] = self.format.decode(self.words[index]);
+        }
+        count
+    }
+
+    /// Number of words with an armed one-read fault.
+    pub fn read_fault_count(&self) -> usize {
+        self.read_faults.len()
+    }
+
+    /// The permanent faults, sorted by word index, one entry per word.
+    pub fn stuck_words(&self) -> &[StuckWord] {
+        &self.stuck
+    }
+
+    /// Total number of stuck bits.
+    pub fn stuck_bit_count(&self) -> u64 {
+        self.stuck.iter().map(|s| s.mask.count_ones() as u64).sum()
+    }
+
+    /// Removes every permanent fault (a repaired memory); the words keep what they hold now.
+    pub fn clear_stuck(&mut self) {
+        self.stuck.clear();
+    }
+
+    /// Number of 0 bits and of 1 bits over all stored words (within the format's width).
+    pub fn bit_counts(&self) -> (u64, u64) {
+        let bits = self.format.bits() as u64;
+        let ones: u64 = self.words.iter().map(|w| w.count_ones() as u64).sum();
+        (bits * self.words.len() as u64 - ones, ones)
+    }
+
+    /// [`Error::WordOutOfRange`] unless `index < len`.
+    pub fn check_index(&self, index: usize) -> Result<()> {
+        if index < self.words.len() {
+            Ok(())
+        } else {
+            Err(Error::WordOutOfRange {
+                site: self.name.clone(),
+                index,
+                len: self.words.len(),
+            })
+        }
+    }
+
+    fn check_bit(&self, bit: u32) {
+        assert!(
+            bit < self.format.bits(),
+            "bit {bit} outside format {} of buffer `{}`",
+            self.format,
+            self.name
+        );
+    }
+
+    fn stuck_slot(&self, index: usize) -> Result<usize, usize> {
+        self.stuck.binary_search_by_key(&(index as u32), |s| s.index)
+    }
+
+    fn read_fault_slot(&self, index: usize) -> Result<usize, usize> {
+        self.read_faults
+            .binary_search_by_key(&(index as u32), |r| r.index)
+    }
+}
+
+/// The slot of the entry with key `index` in `entries` (sorted by key), inserting `fresh()`
+/// there if there is none. Appending in key order, as an injection does, costs O(1).
+fn upsert_sorted<T>(
+    entries: &mut Vec<T>,
+    index: u32,
+    key: impl Fn(&T) -> u32,
+    fresh: impl FnOnce() -> T,
+) -> usize {
+    match entries.last().map(&key) {
+        Some(last) if last == index => entries.len() - 1,
+        Some(last) if last > index => match entries.binary_search_by_key(&index, key) {
+            Ok(slot) => slot,
+            Err(slot) => {
+                entries.insert(slot, fresh());
+                slot
+            }
+        },
+        _ => {
+            entries.push(fresh());
+            entries.len() - 1
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_xoshiro::Xoshiro256PlusPlus;
+
+    fn q8(values: &[f32]) -> Buffer {
+        Buffer::from_values("q", Format::fixed(1, 0, 7), values).unwrap()
+    }
+
+    #[test]
+    fn writes_round_to_the_grid_and_the_view_follows() {
+        let mut b = q8(&[0.0; 4]);
+        b.set(1, 0.3);
+        assert_eq!(b.word(1), 38); // 0.3 * 128 = 38.4
+        assert_eq!(b.get(1), 38.0 / 128.0);
+        b.write(2, &[-1.0, 2.0]);
+        assert_eq!(&b.words()[2..], &[0x80, 0x7F]);
+        assert_eq!(&b.values()[2..], &[-1.0, 127.0 / 128.0]);
+    }
+
+    #[test]
+    fn a_memory_flip_lasts_until_the_word_is_written() {
+        let mut b = q8(&[0.5, 0.25]);
+        let (before, after) = b.fault_memory(0, 6, FaultModel::BitFlip);
+        assert_eq!((before, after), (0x40, 0x00));
+        assert_eq!(b.get(0), 0.0);
+        assert_eq!(b.get(1), 0.25);
+        b.set(1, 0.125); // another word: the fault stays
+        assert_eq!(b.word(0), 0x00);
+        b.set(0, 0.5);
+        assert_eq!(b.word(0), 0x40);
+    }
+
+    #[test]
+    fn stuck_bits_survive_single_and_bulk_writes_until_cleared() {
+        let mut b = q8(&[0.0; 8]);
+        b.fault_permanent(3, 7, FaultModel::StuckAt1);
+        b.fault_permanent(3, 0, FaultModel::StuckAt0);
+        b.fault_permanent(5, 2, FaultModel::StuckAt0);
+        assert_eq!(b.stuck_bit_count(), 3);
+        b.set(3, 0.5); // 0x40 with bit 7 forced high
+        assert_eq!(b.word(3), 0xC0);
+        b.set_word(3, 0x01);
+        assert_eq!(b.word(3), 0x80);
+        b.write(0, &[1.0; 8]); // 0x7F everywhere
+        assert_eq!(b.word(3), 0xFE);
+        assert_eq!(b.word(5), 0x7B);
+        assert_eq!(b.word(4), 0x7F);
+        assert_eq!(b.get(3), b.format().decode(0xFE));
+        // Sticking a bit again replaces its value.
+        b.fault_permanent(3, 7, FaultModel::StuckAt0);
+        assert_eq!(b.word(3), 0x7E);
+        b.clear_stuck();
+        b.set_word(3, 0xFF);
+        assert_eq!(b.word(3), 0xFF);
+    }
+
+    #[test]
+    fn a_flip_of_a_stuck_bit_changes_nothing() {
+        let mut b = q8(&[0.0; 2]);
+        b.fault_permanent(0, 4, FaultModel::StuckAt0);
+        assert_eq!(b.fault_memory(0, 4, FaultModel::BitFlip), (0, 0));
+    }
+
+    #[test]
+    fn a_one_read_fault_leaves_memory_alone_and_ends_with_the_read() {
+        let mut b = q8(&[0.5, 0.25]);
+        assert_eq!(b.fault_read(1, 7, FaultModel::BitFlip), (0x20, 0xA0));
+        assert_eq!(b.word(1), 0x20);
+        assert_eq!(b.visible_word(1), 0xA0);
+        assert_eq!(b.get(1), b.format().decode(0xA0));
+        // A second fault in the same read builds on the first.
+        assert_eq!(b.fault_read(1, 0, FaultModel::StuckAt1), (0xA0, 0xA1));
+        assert_eq!(b.clear_read_faults(), 1);
+        assert_eq!(b.get(1), 0.25);
+        // A write ends the read fault on that word.
+        b.fault_read(0, 0, FaultModel::BitFlip);
+        b.set(0, 0.5);
+        assert_eq!(b.read_fault_count(), 0);
+        assert_eq!(b.get(0), 0.5);
+    }
+
+    #[test]
+    fn out_of_order_faults_keep_the_sparse_lists_sorted() {
+        let mut b = q8(&[0.0; 16]);
+        for index in [9, 2, 9, 14, 0, 5] {
+            b.fault_permanent(index, 1, FaultModel::StuckAt1);
+            b.fault_read(index, 1, FaultModel::BitFlip);
+        }
+        let indices: Vec<u32> = b.stuck_words().iter().map(|s| s.index).collect();
+        assert_eq!(indices, [0, 2, 5, 9, 14]);
+        assert_eq!(b.read_fault_count(), 5);
+    }
+
+    #[test]
+    fn stochastic_writes_land_on_a_neighbour() {
+        let mut b = q8(&[0.0]);
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
+        for _ in 0..100 {
+            b.set_stochastic(0, 0.3, &mut rng);
+            assert!(b.word(0) == 38 || b.word(0) == 39);
+        }
+    }
+
+    #[test]
+    fn bit_counts_cover_every_bit() {
+        let b = q8(&[-1.0, 0.0, 127.0 / 128.0]); // 0x80, 0x00, 0x7F
+        assert_eq!(b.bit_counts(), (16, 8));
+    }
+}

@@ -1,0 +1,126 @@
+//! The one error type of navfi-core, grouped by topic.
+
+use thiserror::Error;
+
+/// Everything that can go wrong in navfi-core. Every variant names the offending input, so that
+/// a command line or campaign file can point the user at it.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum Error {
+    // --- formats ---
+    /// A format name that is none of the accepted spellings.
+    #[error(
+        "unknown number format `{input}`: {reason} (expected Q(s,i,f) or qS.I.F with s in 0..=1 \
+         and 2 to 32 bits in all, or one of fp32, fp16, bf16)"
+    )]
+    UnknownFormat {
+        /// The text as given.
+        input: String,
+        /// What was wrong with it.
+        reason: String,
+    },
+    /// A bit selector names a field that the format does not have (e.g. `exponent` of a fixed
+    /// point format, or `integer` of Q(1,0,7)).
+    #[error("format {format} has no {field} field")]
+    FieldNotInFormat {
+        /// The format, as displayed.
+        format: String,
+        /// The field asked for.
+        field: &'static str,
+    },
+    /// A listed bit position at or beyond the width of the format.
+    #[error("bit {bit} is outside format {format}, which has bits 0 to {max}")]
+    BitOutOfRange {
+        /// The position asked for.
+        bit: u32,
+        /// The format, as displayed.
+        format: String,
+        /// The highest valid position.
+        max: u32,
+    },
+
+    // --- buffers ---
+    /// A buffer larger than a fault record can address.
+    #[error("buffer `{site}` would hold {len} words; at most {max} are supported")]
+    BufferTooLarge {
+        /// The site name.
+        site: String,
+        /// The length asked for.
+        len: usize,
+        /// The largest supported length.
+        max: usize,
+    },
+    /// A word index past the end of a buffer.
+    #[error("word {index} is outside buffer `{site}` of {len} words")]
+    WordOutOfRange {
+        /// The site name.
+        site: String,
+        /// The index asked for.
+        index: usize,
+        /// The buffer's length.
+        len: usize,
+    },
+
+    // --- fault specifications ---
+    /// A `--fault` specification (or campaign fault entry) that does not parse; `key` names the
+    /// part that is wrong (`model` for the leading word).
+    #[error("bad fault spec `{spec}`: key `{key}`: {reason}")]
+    BadFaultSpec {
+        /// The whole specification as given.
+        spec: String,
+        /// The key (or `model`) at fault.
+        key: String,
+        /// What was wrong with it.
+        reason: String,
+    },
+    /// A bit error rate outside [0, 1] or not a number.
+    #[error("bit error rate {value} is outside [0, 1]")]
+    BadBitErrorRate {
+        /// The rate given.
+        value: f64,
+    },
+    /// A fault model combined with a persistence it cannot have (a bit flip is never permanent).
+    #[error("a {model} fault cannot be {persistence}")]
+    IncompatiblePersistence {
+        /// The fault model.
+        model: String,
+        /// The persistence asked for.
+        persistence: String,
+    },
+
+    // --- injection and replay ---
+    /// An exact fault count larger than the number of selected bits.
+    #[error("cannot place {count} distinct faults in {available} selected bits")]
+    CountExceedsBits {
+        /// The count asked for.
+        count: u64,
+        /// The number of selected bits in all matching sites.
+        available: u64,
+    },
+    /// A fault list names a site that is not among the buffers given for replay.
+    #[error("fault list names site `{site}`, which is not among the buffers given")]
+    UnknownSite {
+        /// The missing site.
+        site: String,
+    },
+    /// A replayed fault found a different word than the one recorded before it.
+    #[error(
+        "replay of site `{site}` word {index} bit {bit}: recorded word before was {expected:#x}, \
+         the buffer holds {found:#x}"
+    )]
+    ReplayMismatch {
+        /// The site.
+        site: String,
+        /// The word index.
+        index: usize,
+        /// The bit.
+        bit: u8,
+        /// The word recorded before the fault.
+        expected: u32,
+        /// The word found in the buffer.
+        found: u32,
+    },
+}
+
+/// Shorthand for results of navfi-core.
+pub type Result<T, E = Error> = std::result::Result<T, E>;

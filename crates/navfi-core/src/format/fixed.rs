@@ -1,0 +1,213 @@
+//! Fixed point Q(s,i,f) in two's complement.
+
+use rand::{Rng, RngExt};
+
+/// A fixed point format Q(s,i,f): `s` sign bits (0 or 1), `i` integer bits and `f` fraction
+/// bits, `s + i + f` between 2 and 32. A word holds the two's complement integer `k` in its low
+/// `s + i + f` bits and means `k * 2^-f`.
+///
+/// Signed range: `[-2^i, 2^i - 2^-f]`; unsigned: `[0, 2^i - 2^-f]`; resolution `2^-f`.
+/// Both encoders saturate at the range ends (`+inf` to the largest value, `-inf` to the
+/// smallest) and encode NaN as 0, since fixed point has no NaN.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct FixedPoint {
+    signed: bool,
+    integer_bits: u8,
+    fraction_bits: u8,
+}
+
+/// Smallest and largest total widths of a fixed point format.
+pub const FIXED_BITS: std::ops::RangeInclusive<u32> = 2..=32;
+
+impl FixedPoint {
+    /// Q(s,i,f), or `None` when `s > 1` or the width `s + i + f` is outside 2..=32.
+    pub const fn new(sign_bits: u8, integer_bits: u8, fraction_bits: u8) -> Option<Self> {
+        let total = sign_bits as u32 + integer_bits as u32 + fraction_bits as u32;
+        if sign_bits > 1 || total < *FIXED_BITS.start() || total > *FIXED_BITS.end() {
+            return None;
+        }
+        Some(Self {
+            signed: sign_bits == 1,
+            integer_bits,
+            fraction_bits,
+        })
+    }
+
+    /// Whether the format has a sign bit (two's complement).
+    pub const fn signed(&self) -> bool {
+        self.signed
+    }
+
+    /// Number of sign bits: 1 or 0.
+    pub const fn sign_bits(&self) -> u8 {
+        self.signed as u8
+    }
+
+    /// Number of integer bits `i`.
+    pub const fn integer_bits(&self) -> u8 {
+        self.integer_bits
+    }
+
+    /// Number of fraction bits `f`.
+    pub const fn fraction_bits(&self) -> u8 {
+        self.fraction_bits
+    }
+
+    /// Total width `s + i + f`, 2 to 32.
+    pub const fn bits(&self) -> u32 {
+        self.signed as u32 + self.integer_bits as u32 + self.fraction_bits as u32
+    }
+
+    /// Mask of the low `bits()` bits of a word.
+    pub const fn word_mask(&self) -> u32 {
+        u32::MAX >> (32 - self.bits())
+    }
+
+    /// The value of one step, `2^-f`.
+    pub fn resolution(&self) -> f64 {
+        exp2(-(self.fraction_bits as i32))
+    }
+
+    /// Smallest integer the word can hold.
+    fn min_int(&self) -> i64 {
+        if self.signed {
+            -(1i64 << (self.bits() - 1))
+        } else {
+            0
+        }
+    }
+
+    /// Largest integer the word can hold.
+    fn max_int(&self) -> i64 {
+        if self.signed {
+            (1i64 << (self.bits() - 1)) - 1
+        } else {
+            (1i64 << self.bits()) - 1
+        }
+    }
+
+    /// Smallest representable value.
+    pub fn min_value(&self) -> f64 {
+        self.min_int() as f64 * self.resolution()
+    }
+
+    /// Largest representable value.
+    pub fn max_value(&self) -> f64 {
+        self.max_int() as f64 * self.resolution()
+    }
+
+    /// The word holding integer `k`, saturating to the range.
+    fn word_of_int(&self, k: f64) -> u32 {
+        let k = k.clamp(self.min_int() as f64, self.max_int() as f64) as i64;
+        (k as u32) & self.word_mask()
+    }
+
+    /// `x * 2^f` exactly (f32 to f64 and a power of two lose nothing), NaN as 0.
+    fn scaled(&self, x: f32) -> f64 {
+        if x.is_nan() {
+            0.0
+        } else {
+            x as f64 * exp2(self.fraction_bits as i32)
+        }
+    }
+
+    /// Encodes `x` to the nearest representable value, ties to even, saturating.
+    pub fn encode(&self, x: f32) -> u32 {
+        self.word_of_int(self.scaled(x).round_ties_even())
+    }
+
+    /// Encodes `x` with stochastic rounding: rounds up from `x`'s lower neighbour with
+    /// probability equal to the distance to it in steps, so the expected decoded value is `x`
+    /// (within the range). Draws exactly one `f64` from `rng`, even when `x` is on the grid, so
+    /// a caller's stream advances the same way whatever the values.
+    pub fn encode_stochastic<R: Rng + ?Sized>(&self, x: f32, rng: &mut R) -> u32 {
+        let scaled = self.scaled(x);
+        let floor = scaled.floor();
+        let up = rng.random::<f64>() < scaled - floor;
+        self.word_of_int(floor + up as u8 as f64)
+    }
+
+    /// The integer a word holds (sign-extended for signed formats); bits above `bits()` are
+    /// ignored.
+    pub const fn int_of_word(&self, word: u32) -> i64 {
+        let spare = 32 - self.bits();
+        if self.signed {
+            ((word << spare) as i32 >> spare) as i64
+        } else {
+            (word & self.word_mask()) as i64
+        }
+    }
+
+    /// Decodes a word exactly.
+    pub fn decode_f64(&self, word: u32) -> f64 {
+        self.int_of_word(word) as f64 * self.resolution()
+    }
+
+    /// Decodes a word to f32: exact for formats of up to 25 bits (signed) or 24 (unsigned),
+    /// otherwise the nearest f32 (ties to even) of the exact value.
+    pub fn decode(&self, word: u32) -> f32 {
+        self.decode_f64(word) as f32
+    }
+}
+
+/// `2^e` for |e| well inside the f64 exponent range, built from its bits.
+fn exp2(e: i32) -> f64 {
+    f64::from_bits(((1023 + e) as u64) << 52)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn widths_outside_two_to_thirty_two_are_refused() {
+        assert!(FixedPoint::new(1, 0, 0).is_none());
+        assert!(FixedPoint::new(1, 0, 1).is_some());
+        assert!(FixedPoint::new(1, 15, 16).is_some());
+        assert!(FixedPoint::new(1, 16, 16).is_none());
+        assert!(FixedPoint::new(2, 3, 3).is_none());
+    }
+
+    #[test]
+    fn q_1_4_11_range_and_words() {
+        let q = FixedPoint::new(1, 4, 11).unwrap();
+        assert_eq!(q.bits(), 16);
+        assert_eq!(q.min_value(), -16.0);
+        assert_eq!(q.max_value(), 16.0 - 1.0 / 2048.0);
+        assert_eq!(q.encode(1.0), 0x0800);
+        assert_eq!(q.encode(-1.0), 0xF800);
+        assert_eq!(q.decode(0xF800), -1.0);
+        assert_eq!(q.encode(100.0), 0x7FFF);
+        assert_eq!(q.encode(-100.0), 0x8000);
+        assert_eq!(q.encode(f32::NAN), 0);
+        assert_eq!(q.encode(f32::INFINITY), 0x7FFF);
+    }
+
+    #[test]
+    fn ties_go_to_even() {
+        let q = FixedPoint::new(1, 0, 7).unwrap();
+        let step = 1.0 / 128.0;
+        assert_eq!(q.encode(0.5 * step), 0);
+        assert_eq!(q.encode(1.5 * step), 2);
+        assert_eq!(q.encode(2.5 * step), 2);
+        assert_eq!(q.encode(-0.5 * step), 0);
+        assert_eq!(q.encode(-1.5 * step), 0xFE);
+    }
+
+    #[test]
+    fn unsigned_formats_clamp_negatives_to_zero() {
+        let q = FixedPoint::new(0, 4, 4).unwrap();
+        assert_eq!(q.encode(-3.0), 0);
+        assert_eq!(q.max_value(), 16.0 - 1.0 / 16.0);
+        assert_eq!(q.decode(0xFF), 15.9375);
+    }
+
+    #[test]
+    fn thirty_two_bit_formats_decode_exactly_in_f64() {
+        let q = FixedPoint::new(1, 15, 16).unwrap();
+        assert_eq!(q.decode_f64(0x8000_0000), -32768.0);
+        assert_eq!(q.decode_f64(0x7FFF_FFFF), 32768.0 - 1.0 / 65536.0);
+        let u = FixedPoint::new(0, 16, 16).unwrap();
+        assert_eq!(u.decode_f64(u32::MAX), 65536.0 - 1.0 / 65536.0);
+    }
+}

@@ -1,0 +1,41 @@
+//! navfi-core: the contracts every other part of navfi runs through. It knows nothing about
+//! reinforcement learning and does no I/O.
+//!
+//! - [`format`]: number formats ([`Format`]: fixed point Q(s,i,f), fp32, fp16, bf16), their
+//!   bit fields and rounding.
+//! - [`buffer`]: [`Buffer`], a named fault site holding words of one format, with an `f32`
+//!   view for computation, permanent (stuck-at) bits re-applied on every write, and one-read
+//!   faults that change only what reads see.
+//! - [`fault`]: [`FaultSpec`] (model, amount, bits, sites, persistence, timing) and the
+//!   injector [`FaultSpec::inject`], which samples in O(faults) and returns a replayable
+//!   [`FaultList`].
+//! - [`seed`]: [`TrialSeed`], the documented hash of (campaign seed, point key, repetition)
+//!   into independent random streams.
+//!
+//! ```
+//! use navfi_core::{Buffer, FaultList, FaultSpec, Format, TrialSeed};
+//!
+//! let mut table = Buffer::from_values("qtable", Format::fixed(1, 0, 7), &[0.5; 400])?;
+//! let fault: FaultSpec = "flip:count=3:bits=sign".parse()?;
+//! let mut rng = TrialSeed::derive(42, "demo", 0).stream("faults");
+//! let mut applied = FaultList::new();
+//! fault.inject([&mut table], &mut rng, &mut applied)?;
+//! assert_eq!(applied.len(), 3);
+//! assert_eq!(table.values().iter().filter(|&&v| v < 0.0).count(), 3);
+//! # Ok::<(), navfi_core::Error>(())
+//! ```
+
+pub mod buffer;
+pub mod error;
+pub mod fault;
+pub mod format;
+pub mod seed;
+
+pub use buffer::{Buffer, StuckWord};
+pub use error::{Error, Result};
+pub use fault::{
+    AppliedFault, BitErrorRate, BitSelector, FaultAmount, FaultList, FaultModel, FaultSpec,
+    Moment, Persistence, SitePattern, Timing,
+};
+pub use format::{BitField, FieldKind, FixedPoint, FloatFormat, Format};
+pub use seed::{TrialRng, TrialSeed};
