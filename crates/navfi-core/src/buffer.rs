@@ -175,7 +175,8 @@ impl Buffer {
     /// in the range are forced again. Panics if the range is outside the buffer.
     pub fn write(&mut self, start: usize, values: &[f32]) {
         let end = start + values.len();
-        self.format.encode_slice(values, &mut self.words[start..end]);
+        self.format
+            .encode_slice(values, &mut self.words[start..end]);
         self.after_bulk_write(start, end);
     }
 
@@ -243,11 +244,16 @@ impl Buffer {
         };
         let mask = 1u32 << bit;
         let before = self.words[index];
-        let slot = upsert_sorted(&mut self.stuck, index as u32, |s| s.index, || StuckWord {
-            index: index as u32,
-            mask: 0,
-            value: 0,
-        });
+        let slot = upsert_sorted(
+            &mut self.stuck,
+            index as u32,
+            |s| s.index,
+            || StuckWord {
+                index: index as u32,
+                mask: 0,
+                value: 0,
+            },
+        );
         let stuck = &mut self.stuck[slot];
         stuck.mask |= mask;
         stuck.value = (stuck.value & !mask) | value;
@@ -262,10 +268,15 @@ impl Buffer {
     pub fn fault_read(&mut self, index: usize, bit: u32, model: FaultModel) -> (u32, u32) {
         self.check_bit(bit);
         let stored = self.words[index];
-        let slot = upsert_sorted(&mut self.read_faults, index as u32, |r| r.index, || ReadFault {
-            index: index as u32,
-            word: stored,
-        });
+        let slot = upsert_sorted(
+            &mut self.read_faults,
+            index as u32,
+            |r| r.index,
+            || ReadFault {
+                index: index as u32,
+                word: stored,
+            },
+        );
         let before = self.read_faults[slot].word;
         let after = model.apply(before, bit);
         self.read_faults[slot].word = after;
@@ -334,7 +345,8 @@ impl Buffer {
     }
 
     fn stuck_slot(&self, index: usize) -> Result<usize, usize> {
-        self.stuck.binary_search_by_key(&(index as u32), |s| s.index)
+        self.stuck
+            .binary_search_by_key(&(index as u32), |s| s.index)
     }
 
     fn read_fault_slot(&self, index: usize) -> Result<usize, usize> {

@@ -34,8 +34,8 @@ pub mod seed;
 pub use buffer::{Buffer, StuckWord};
 pub use error::{Error, Result};
 pub use fault::{
-    AppliedFault, BitErrorRate, BitSelector, FaultAmount, FaultList, FaultModel, FaultSpec,
-    Moment, Persistence, SitePattern, Timing,
+    AppliedFault, BitErrorRate, BitSelector, FaultAmount, FaultList, FaultModel, FaultSpec, Moment,
+    Persistence, SitePattern, Timing,
 };
 pub use format::{BitField, FieldKind, FixedPoint, FloatFormat, Format};
 pub use seed::{TrialRng, TrialSeed};

@@ -78,10 +78,11 @@ impl FaultList {
     /// Appends the faults of `other` after those of `self`.
     pub fn append(&mut self, other: &FaultList) {
         let ids: Vec<u32> = other.sites.iter().map(|s| self.site_id(s)).collect();
-        self.faults.extend(other.faults.iter().map(|f| AppliedFault {
-            site: ids[f.site as usize],
-            ..*f
-        }));
+        self.faults
+            .extend(other.faults.iter().map(|f| AppliedFault {
+                site: ids[f.site as usize],
+                ..*f
+            }));
     }
 
     /// Applies the recorded faults again, in order, to buffers found by name. Each fault
@@ -238,7 +239,8 @@ impl FaultSpec {
                 None => (local / site.bits_per_word, local % site.bits_per_word),
             };
             let bit = site.bit_of[slot as usize];
-            let (before, after) = apply(site.buffer, index as usize, bit as u32, model, persistence)?;
+            let (before, after) =
+                apply(site.buffer, index as usize, bit as u32, model, persistence)?;
             out.faults.push(AppliedFault {
                 site: site.site,
                 index: index as u32,

@@ -409,12 +409,22 @@ mod tests {
         let q = Format::fixed(1, 4, 11);
         assert_eq!(BitSelector::All.mask(q).unwrap(), 0xFFFF);
         assert_eq!(BitSelector::Field(FieldKind::Sign).mask(q).unwrap(), 0x8000);
-        assert_eq!(BitSelector::Field(FieldKind::Integer).mask(q).unwrap(), 0x7800);
-        assert_eq!(BitSelector::Field(FieldKind::Fraction).mask(q).unwrap(), 0x07FF);
+        assert_eq!(
+            BitSelector::Field(FieldKind::Integer).mask(q).unwrap(),
+            0x7800
+        );
+        assert_eq!(
+            BitSelector::Field(FieldKind::Fraction).mask(q).unwrap(),
+            0x07FF
+        );
         assert_eq!(BitSelector::Positions(vec![0, 15]).mask(q).unwrap(), 0x8001);
         assert!(matches!(
             BitSelector::Positions(vec![16]).mask(q),
-            Err(Error::BitOutOfRange { bit: 16, max: 15, .. })
+            Err(Error::BitOutOfRange {
+                bit: 16,
+                max: 15,
+                ..
+            })
         ));
         assert!(BitSelector::Field(FieldKind::Exponent).mask(q).is_err());
     }
@@ -436,7 +446,10 @@ mod tests {
     fn timing_and_persistence_are_serde_data() {
         let json = serde_json::to_string(&Timing::AtEpisode(900)).unwrap();
         assert_eq!(json, r#"{"at-episode":900}"#);
-        assert_eq!(serde_json::from_str::<Timing>(r#""every-step""#).unwrap(), Timing::EveryStep);
+        assert_eq!(
+            serde_json::from_str::<Timing>(r#""every-step""#).unwrap(),
+            Timing::EveryStep
+        );
         let json = serde_json::to_string(&Persistence::OneRead).unwrap();
         assert_eq!(json, r#""transient-1""#);
         assert!(serde_json::from_str::<BitErrorRate>("1.5").is_err());
@@ -445,7 +458,11 @@ mod tests {
     #[test]
     fn a_flip_cannot_be_permanent() {
         let spec = FaultSpec::new(FaultModel::BitFlip, FaultAmount::Count(1));
-        assert!(spec.clone().with_persistence(Persistence::Permanent).is_err());
+        assert!(
+            spec.clone()
+                .with_persistence(Persistence::Permanent)
+                .is_err()
+        );
         assert!(spec.with_persistence(Persistence::OneRead).is_ok());
     }
 }

@@ -156,7 +156,14 @@ mod tests {
     #[test]
     fn exact_counts_are_distinct_sorted_and_in_range() {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
-        for (total, count) in [(10, 0), (10, 3), (10, 6), (10, 10), (1000, 999), (1 << 40, 50)] {
+        for (total, count) in [
+            (10, 0),
+            (10, 3),
+            (10, 6),
+            (10, 10),
+            (1000, 999),
+            (1 << 40, 50),
+        ] {
             let got = collect(Positions::exact(total, count, &mut rng), &mut rng);
             assert_eq!(got.len() as u64, count, "{total} {count}");
             assert!(got.windows(2).all(|w| w[0] < w[1]));

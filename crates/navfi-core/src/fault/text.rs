@@ -1,8 +1,7 @@
 //! The text form of a [`FaultSpec`]: `MODEL[:key=value]...`.
 
 use super::{
-    BitErrorRate, BitSelector, FaultAmount, FaultModel, FaultSpec, Persistence, SitePattern,
-    Timing,
+    BitErrorRate, BitSelector, FaultAmount, FaultModel, FaultSpec, Persistence, SitePattern, Timing,
 };
 use crate::error::Error;
 use crate::format::FieldKind;
@@ -91,9 +90,7 @@ impl FromStr for FaultSpec {
                         _ => {
                             return Err(bad(
                                 key,
-                                format!(
-                                    "`{value}` is not transient-1, transient-m or permanent"
-                                ),
+                                format!("`{value}` is not transient-1, transient-m or permanent"),
                             ));
                         }
                     })

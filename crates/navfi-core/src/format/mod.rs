@@ -168,8 +168,14 @@ impl Format {
     pub fn encode_slice(&self, values: &[f32], words: &mut [u32]) {
         assert_eq!(values.len(), words.len(), "encode_slice: length mismatch");
         match self {
-            Self::Fixed(q) => words.iter_mut().zip(values).for_each(|(w, &x)| *w = q.encode(x)),
-            Self::Float(f) => words.iter_mut().zip(values).for_each(|(w, &x)| *w = f.encode(x)),
+            Self::Fixed(q) => words
+                .iter_mut()
+                .zip(values)
+                .for_each(|(w, &x)| *w = q.encode(x)),
+            Self::Float(f) => words
+                .iter_mut()
+                .zip(values)
+                .for_each(|(w, &x)| *w = f.encode(x)),
         }
     }
 
@@ -177,8 +183,14 @@ impl Format {
     pub fn decode_slice(&self, words: &[u32], values: &mut [f32]) {
         assert_eq!(values.len(), words.len(), "decode_slice: length mismatch");
         match self {
-            Self::Fixed(q) => values.iter_mut().zip(words).for_each(|(x, &w)| *x = q.decode(w)),
-            Self::Float(f) => values.iter_mut().zip(words).for_each(|(x, &w)| *x = f.decode(w)),
+            Self::Fixed(q) => values
+                .iter_mut()
+                .zip(words)
+                .for_each(|(x, &w)| *x = q.decode(w)),
+            Self::Float(f) => values
+                .iter_mut()
+                .zip(words)
+                .for_each(|(x, &w)| *x = f.decode(w)),
         }
     }
 
@@ -287,7 +299,9 @@ impl FromStr for Format {
                 body.split('.').collect()
             };
         if parts.len() != 3 {
-            return Err(bad("a fixed point format has three numbers: sign, integer, fraction"));
+            return Err(bad(
+                "a fixed point format has three numbers: sign, integer, fraction",
+            ));
         }
         let mut numbers = [0u8; 3];
         for (slot, part) in numbers.iter_mut().zip(&parts) {
@@ -326,12 +340,27 @@ mod tests {
     #[test]
     fn every_accepted_spelling_parses() {
         let q = Format::fixed(1, 4, 11);
-        for text in ["q1.4.11", "Q(1,4,11)", "Q( 1, 4, 11 )", "Q1.4.11", " q(1,4,11) "] {
+        for text in [
+            "q1.4.11",
+            "Q(1,4,11)",
+            "Q( 1, 4, 11 )",
+            "Q1.4.11",
+            " q(1,4,11) ",
+        ] {
             assert_eq!(text.parse::<Format>().unwrap(), q, "{text}");
         }
-        assert_eq!("FP16".parse::<Format>().unwrap(), Format::Float(FloatFormat::Fp16));
-        assert_eq!("bf16".parse::<Format>().unwrap(), Format::Float(FloatFormat::Bf16));
-        assert_eq!("fp32".parse::<Format>().unwrap(), Format::Float(FloatFormat::Fp32));
+        assert_eq!(
+            "FP16".parse::<Format>().unwrap(),
+            Format::Float(FloatFormat::Fp16)
+        );
+        assert_eq!(
+            "bf16".parse::<Format>().unwrap(),
+            Format::Float(FloatFormat::Bf16)
+        );
+        assert_eq!(
+            "fp32".parse::<Format>().unwrap(),
+            Format::Float(FloatFormat::Fp32)
+        );
     }
 
     #[test]
@@ -374,7 +403,10 @@ mod tests {
         assert_eq!(q.field(FieldKind::Sign).unwrap().mask(), 0x80);
         assert!(matches!(
             q.field(FieldKind::Integer),
-            Err(Error::FieldNotInFormat { field: "integer", .. })
+            Err(Error::FieldNotInFormat {
+                field: "integer",
+                ..
+            })
         ));
     }
 
