@@ -14,7 +14,7 @@
 //!   pass the fault targets) or the word is written.
 
 use crate::error::{Error, Result};
-use crate::fault::FaultModel;
+use crate::fault::{AppliedFault, FaultModel, Persistence};
 use crate::format::Format;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -60,6 +60,9 @@ pub struct Buffer {
     values: Vec<f32>,
     /// Sorted by index, at most one entry per word.
     stuck: Vec<StuckWord>,
+    /// One bit per word, set where `stuck` has an entry, so that single-word writes skip the
+    /// binary search for the (many) words without stuck bits. Empty while `stuck` is.
+    stuck_filter: Vec<u64>,
     /// Sorted by index, at most one entry per word.
     read_faults: Vec<ReadFault>,
 }
@@ -82,6 +85,7 @@ impl Buffer {
             words: vec![zero; len],
             values: vec![format.decode(zero); len],
             stuck: Vec::new(),
+            stuck_filter: Vec::new(),
             read_faults: Vec::new(),
         })
     }
@@ -163,7 +167,8 @@ impl Buffer {
     #[inline]
     pub fn set_word(&mut self, index: usize, word: u32) {
         let mut word = word & self.format.word_mask();
-        if !self.stuck.is_empty()
+        if !self.stuck_filter.is_empty()
+            && self.stuck_filter[index / 64] >> (index % 64) & 1 == 1
             && let Ok(slot) = self.stuck_slot(index)
         {
             word = self.stuck[slot].apply(word);
@@ -244,6 +249,10 @@ impl Buffer {
         };
         let mask = 1u32 << bit;
         let before = self.words[index];
+        if self.stuck_filter.is_empty() {
+            self.stuck_filter = vec![0; self.words.len().div_ceil(64)];
+        }
+        self.stuck_filter[index / 64] |= 1 << (index % 64);
         let slot = upsert_sorted(
             &mut self.stuck,
             index as u32,
@@ -284,6 +293,55 @@ impl Buffer {
         (before, after)
     }
 
+    /// Applies faults whose positions are drawn (site, index, bit, model, persistence) in
+    /// order, filling in their before and after words: what the injector and replay share.
+    /// Errors only for a permanent bit flip; faults before it stay applied.
+    pub(crate) fn apply_faults(&mut self, faults: &mut [AppliedFault]) -> Result<()> {
+        let plain_memory = self.stuck.is_empty()
+            && self.read_faults.is_empty()
+            && faults.iter().all(|f| f.persistence == Persistence::Memory);
+        if plain_memory {
+            // The common case (transient faults into a buffer without stuck bits or read
+            // faults) as a tight loop, with the format matched once.
+            match self.format {
+                Format::Fixed(q) => self.apply_plain(faults, |w| q.decode(w)),
+                Format::Float(f) => self.apply_plain(faults, |w| f.decode(w)),
+            }
+            return Ok(());
+        }
+        for fault in faults.iter_mut() {
+            let (index, bit) = (fault.index as usize, fault.bit as u32);
+            (fault.before, fault.after) = match fault.persistence {
+                Persistence::Memory => self.fault_memory(index, bit, fault.model),
+                Persistence::OneRead => self.fault_read(index, bit, fault.model),
+                Persistence::Permanent if fault.model == FaultModel::BitFlip => {
+                    return Err(Error::IncompatiblePersistence {
+                        model: fault.model.to_string(),
+                        persistence: fault.persistence.to_string(),
+                    });
+                }
+                Persistence::Permanent => self.fault_permanent(index, bit, fault.model),
+            };
+        }
+        Ok(())
+    }
+
+    /// Memory faults with nothing stuck and no read fault armed: what
+    /// [`fault_memory`](Self::fault_memory) does, without its per-fault checks.
+    #[inline]
+    fn apply_plain(&mut self, faults: &mut [AppliedFault], decode: impl Fn(u32) -> f32) {
+        let bits = self.format.bits();
+        for fault in faults.iter_mut() {
+            let (index, bit) = (fault.index as usize, fault.bit as u32);
+            assert!(bit < bits, "bit {bit} outside format {}", self.format);
+            let before = self.words[index];
+            let after = fault.model.apply(before, bit);
+            self.words[index] = after;
+            self.values[index] = decode(after);
+            (fault.before, fault.after) = (before, after);
+        }
+    }
+
     /// Ends the read that one-read faults target: reads see the stored words again. Returns
     /// how many words had a one-read fault.
     pub fn clear_read_faults(&mut self) -> usize {
@@ -313,6 +371,7 @@ impl Buffer {
     /// Removes every permanent fault (a repaired memory); the words keep what they hold now.
     pub fn clear_stuck(&mut self) {
         self.stuck.clear();
+        self.stuck_filter = Vec::new();
     }
 
     /// Number of 0 bits and of 1 bits over all stored words (within the format's width).
@@ -335,6 +394,7 @@ impl Buffer {
         }
     }
 
+    #[inline]
     fn check_bit(&self, bit: u32) {
         assert!(
             bit < self.format.bits(),

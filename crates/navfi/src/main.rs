@@ -1,1 +1,32 @@
-fn main() {}
+//! The `navfi` command line: argument parsing and glue only; the work is in the libraries.
+
+mod commands;
+mod exit;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Inject hardware faults into the memory of learning-based navigation systems.
+#[derive(Parser)]
+#[command(name = "navfi", version, about, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List the built-in number formats with their width, range and resolution.
+    Formats(commands::formats::Args),
+    /// Show how values are held in a format: word (hex, binary), fields, decoded value.
+    Bits(commands::bits::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Formats(args) => commands::formats::run(&args),
+        Command::Bits(args) => commands::bits::run(&args),
+    };
+    exit::report(result)
+}

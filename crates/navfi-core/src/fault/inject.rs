@@ -1,6 +1,6 @@
 //! The injector: applies a [`FaultSpec`] to buffers and records what it did.
 
-use super::sample::Positions;
+use super::sample;
 use super::{FaultAmount, FaultModel, FaultSpec, Persistence};
 use crate::buffer::Buffer;
 use crate::error::{Error, Result};
@@ -128,32 +128,10 @@ impl FaultList {
                     found,
                 });
             }
-            apply(buffer, index, bit, fault.model, fault.persistence)?;
+            buffer.apply_faults(std::slice::from_mut(&mut fault.clone()))?;
         }
         Ok(())
     }
-}
-
-/// Applies one fault to one bit; the (before, after) words.
-#[inline]
-fn apply(
-    buffer: &mut Buffer,
-    index: usize,
-    bit: u32,
-    model: FaultModel,
-    persistence: Persistence,
-) -> Result<(u32, u32)> {
-    Ok(match persistence {
-        Persistence::OneRead => buffer.fault_read(index, bit, model),
-        Persistence::Memory => buffer.fault_memory(index, bit, model),
-        Persistence::Permanent if model == FaultModel::BitFlip => {
-            return Err(Error::IncompatiblePersistence {
-                model: model.to_string(),
-                persistence: persistence.to_string(),
-            });
-        }
-        Persistence::Permanent => buffer.fault_permanent(index, bit, model),
-    })
 }
 
 /// A matching site with its selected bits, seen as `words * bits_per_word` positions.
@@ -209,49 +187,71 @@ impl FaultSpec {
                 buffer,
             });
         }
-        let mut positions = match self.amount() {
-            FaultAmount::Ber(rate) => Positions::bernoulli(total, rate.value(), rng),
-            FaultAmount::Count(count) if count > total => {
-                return Err(Error::CountExceedsBits {
-                    count,
-                    available: total,
-                });
-            }
-            FaultAmount::Count(count) => Positions::exact(total, count, rng),
-        };
+        if let FaultAmount::Count(count) = self.amount()
+            && count > total
+        {
+            return Err(Error::CountExceedsBits {
+                count,
+                available: total,
+            });
+        }
         for site in &mut selected {
             site.site = out.site_id(site.buffer.name());
         }
-        out.faults.reserve(positions.expected());
+        // Two passes: draw every position into the list first, then apply them site by site,
+        // each pass a tight loop of its own.
+        let first = out.faults.len();
+        out.faults.reserve(match self.amount() {
+            FaultAmount::Ber(rate) => sample::bernoulli_capacity(total, rate.value()),
+            FaultAmount::Count(count) => count as usize,
+        });
         let (model, persistence) = (self.model(), self.persistence());
         let mut current = 0;
         let mut site_start = 0u64;
-        let mut applied = 0;
-        while let Some(position) = positions.next(rng) {
-            while position >= site_start + selected[current].positions {
-                site_start += selected[current].positions;
+        let mut site_end = selected.first().map_or(0, |s| s.positions);
+        let mut runs = vec![first; selected.len() + 1];
+        let faults = &mut out.faults;
+        let mut record = |position: u64| {
+            while position >= site_end {
                 current += 1;
+                runs[current] = faults.len();
+                site_start = site_end;
+                site_end += selected[current].positions;
             }
-            let site = &mut selected[current];
+            let site = &selected[current];
             let local = position - site_start;
             let (index, slot) = match site.shift {
                 Some(shift) => (local >> shift, local & (site.bits_per_word - 1)),
                 None => (local / site.bits_per_word, local % site.bits_per_word),
             };
-            let bit = site.bit_of[slot as usize];
-            let (before, after) =
-                apply(site.buffer, index as usize, bit as u32, model, persistence)?;
-            out.faults.push(AppliedFault {
+            faults.push(AppliedFault {
                 site: site.site,
                 index: index as u32,
-                bit,
+                bit: site.bit_of[slot as usize],
                 model,
                 persistence,
-                before,
-                after,
+                before: 0,
+                after: 0,
             });
-            applied += 1;
+        };
+        match self.amount() {
+            FaultAmount::Ber(rate) => {
+                let mut positions = sample::Bernoulli::new(total, rate.value());
+                while let Some(position) = positions.next(rng) {
+                    record(position);
+                }
+            }
+            FaultAmount::Count(count) => {
+                sample::exact(total, count, rng)
+                    .into_iter()
+                    .for_each(record);
+            }
         }
-        Ok(applied)
+        let end = out.faults.len();
+        runs[current + 1..].fill(end);
+        for (site, run) in selected.iter_mut().zip(runs.windows(2)) {
+            site.buffer.apply_faults(&mut out.faults[run[0]..run[1]])?;
+        }
+        Ok(out.faults.len() - first)
     }
 }

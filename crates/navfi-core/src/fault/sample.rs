@@ -3,127 +3,79 @@
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, Exp1};
 
-/// Increasing, distinct positions in `0..total`.
-pub(crate) enum Positions {
-    /// Each position independently with probability `p`: the gaps between hits are
-    /// geometric, drawn as `floor(E / lambda)` with `E ~ Exp(1)` and `lambda = -ln(1 - p)`,
-    /// which is exactly Geometric(p). One exponential draw per fault, nothing per bit, and
-    /// the count is Binomial(total, p) by construction.
-    Bernoulli {
-        next: u64,
-        total: u64,
-        inverse_lambda: f64,
-    },
-    /// Every position in `next..total`.
-    Every { next: u64, total: u64 },
-    /// A sorted list (exact counts).
-    Listed(std::vec::IntoIter<u64>),
+/// Each of `total` positions independently with probability `p` (in [0, 1]), in
+/// increasing order, from [`Bernoulli::next`].
+///
+/// The gaps between hits are geometric, drawn as `floor(E / lambda)` with `E ~ Exp(1)` and
+/// `lambda = -ln(1 - p)`, which is exactly Geometric(p): one exponential draw per fault,
+/// nothing per bit, and the count is Binomial(total, p) by construction.
+pub(crate) struct Bernoulli {
+    next: u64,
+    total: u64,
+    /// `1 / lambda`; infinite gaps for p = 0, and p = 1 is handled by `every`.
+    inverse_lambda: f64,
+    every: bool,
 }
 
-impl Positions {
-    /// Each of `total` positions with probability `p` (in [0, 1]).
-    pub(crate) fn bernoulli<R: Rng + ?Sized>(total: u64, p: f64, rng: &mut R) -> Self {
-        if p >= 1.0 {
-            return Self::Every { next: 0, total };
-        }
-        if p <= 0.0 || total == 0 {
-            return Self::Listed(Vec::new().into_iter());
-        }
-        let inverse_lambda = 1.0 / -(-p).ln_1p();
-        let mut positions = Self::Bernoulli {
+impl Bernoulli {
+    pub(crate) fn new(total: u64, p: f64) -> Self {
+        Self {
             next: 0,
-            total,
-            inverse_lambda,
-        };
-        positions.skip_gap(rng);
-        positions
-    }
-
-    /// Exactly `count` distinct positions out of `total`, every such set equally likely.
-    /// `count <= total` is the caller's to check.
-    pub(crate) fn exact<R: Rng + ?Sized>(total: u64, count: u64, rng: &mut R) -> Self {
-        debug_assert!(count <= total);
-        if count == total {
-            return Self::Every { next: 0, total };
-        }
-        // Past half, draw the positions left out: O(total) either way, but never a long
-        // coupon-collector tail of rejections.
-        if count > total / 2 {
-            let left_out = distinct_sorted(total, total - count, rng);
-            let mut kept = Vec::with_capacity(count as usize);
-            let mut skip = left_out.iter().peekable();
-            for position in 0..total {
-                if skip.peek() == Some(&&position) {
-                    skip.next();
-                } else {
-                    kept.push(position);
-                }
-            }
-            return Self::Listed(kept.into_iter());
-        }
-        Self::Listed(distinct_sorted(total, count, rng).into_iter())
-    }
-
-    /// Expected number of positions, to size the fault list once.
-    pub(crate) fn expected(&self) -> usize {
-        match self {
-            Self::Bernoulli {
-                next,
-                total,
-                inverse_lambda,
-            } => {
-                let p = -(-1.0 / inverse_lambda).exp_m1();
-                let mean = (total - next) as f64 * p;
-                (mean + 6.0 * mean.sqrt() + 1.0) as usize
-            }
-            Self::Every { next, total } => (total - next) as usize,
-            Self::Listed(list) => list.len(),
+            total: if p <= 0.0 { 0 } else { total },
+            inverse_lambda: 1.0 / -(-p).ln_1p(),
+            every: p >= 1.0,
         }
     }
 
-    /// The next position, drawing from `rng` only for Bernoulli gaps.
+    /// The next position, or `None` when the run is over.
     #[inline]
     pub(crate) fn next<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Option<u64> {
-        match self {
-            Self::Bernoulli { next, total, .. } => {
-                if *next >= *total {
-                    return None;
-                }
-                let hit = *next;
-                *next += 1;
-                self.skip_gap(rng);
-                Some(hit)
-            }
-            Self::Every { next, total } => {
-                if *next >= *total {
-                    return None;
-                }
-                *next += 1;
-                Some(*next - 1)
-            }
-            Self::Listed(list) => list.next(),
-        }
-    }
-
-    /// Advances `next` past a geometric run of misses (or to `total` when it runs off).
-    #[inline]
-    fn skip_gap<R: Rng + ?Sized>(&mut self, rng: &mut R) {
-        if let Self::Bernoulli {
-            next,
-            total,
-            inverse_lambda,
-        } = self
-        {
+        if !self.every {
             let exponential: f64 = Exp1.sample(rng);
-            let gap = (exponential * *inverse_lambda).floor();
-            let remaining = (*total - *next) as f64;
-            *next = if gap >= remaining {
-                *total
-            } else {
-                *next + gap as u64
-            };
+            let gap = exponential * self.inverse_lambda;
+            // Compared as f64 first, so that the cast below (truncation: floor, as the gap
+            // is non-negative) is always in range; totals are far below 2^53.
+            if gap >= (self.total - self.next) as f64 {
+                self.next = self.total;
+                return None;
+            }
+            self.next += gap as i64 as u64;
         }
+        if self.next >= self.total {
+            return None;
+        }
+        self.next += 1;
+        Some(self.next - 1)
     }
+}
+
+/// The number of hits [`Bernoulli`] is unlikely to exceed (mean + 6 sd + 1), to size a
+/// fault list once.
+pub(crate) fn bernoulli_capacity(total: u64, p: f64) -> usize {
+    let mean = total as f64 * p.clamp(0.0, 1.0);
+    (mean + 6.0 * mean.sqrt() + 1.0).min(total as f64) as usize
+}
+
+/// Exactly `count` distinct positions out of `total` (`count <= total` is the caller's to
+/// check), in increasing order, every such set equally likely.
+pub(crate) fn exact<R: Rng + ?Sized>(total: u64, count: u64, rng: &mut R) -> Vec<u64> {
+    debug_assert!(count <= total);
+    // Past half, draw the positions left out: O(total) either way, but never a long
+    // coupon-collector tail of rejections.
+    if count > total / 2 {
+        let left_out = distinct_sorted(total, total - count, rng);
+        let mut skip = left_out.iter().peekable();
+        return (0..total)
+            .filter(|position| {
+                let drop = skip.peek() == Some(&position);
+                if drop {
+                    skip.next();
+                }
+                !drop
+            })
+            .collect();
+    }
+    distinct_sorted(total, count, rng)
 }
 
 /// `count` distinct uniform positions in `0..total`, sorted: draw, sort, drop repeats, and
@@ -145,12 +97,13 @@ mod tests {
     use rand::SeedableRng;
     use rand_xoshiro::Xoshiro256PlusPlus;
 
-    fn collect(mut positions: Positions, rng: &mut Xoshiro256PlusPlus) -> Vec<u64> {
-        let mut out = Vec::new();
-        while let Some(p) = positions.next(rng) {
-            out.push(p);
-        }
-        out
+    fn exact_list(total: u64, count: u64, rng: &mut Xoshiro256PlusPlus) -> Vec<u64> {
+        exact(total, count, rng)
+    }
+
+    fn bernoulli_list(total: u64, p: f64, rng: &mut Xoshiro256PlusPlus) -> Vec<u64> {
+        let mut positions = Bernoulli::new(total, p);
+        std::iter::from_fn(|| positions.next(rng)).collect()
     }
 
     #[test]
@@ -164,7 +117,7 @@ mod tests {
             (1000, 999),
             (1 << 40, 50),
         ] {
-            let got = collect(Positions::exact(total, count, &mut rng), &mut rng);
+            let got = exact_list(total, count, &mut rng);
             assert_eq!(got.len() as u64, count, "{total} {count}");
             assert!(got.windows(2).all(|w| w[0] < w[1]));
             assert!(got.iter().all(|&p| p < total));
@@ -174,9 +127,12 @@ mod tests {
     #[test]
     fn rates_zero_and_one_are_none_and_all() {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(2);
-        assert!(collect(Positions::bernoulli(100, 0.0, &mut rng), &mut rng).is_empty());
-        let all = collect(Positions::bernoulli(100, 1.0, &mut rng), &mut rng);
-        assert_eq!(all, (0..100).collect::<Vec<_>>());
+        assert!(bernoulli_list(100, 0.0, &mut rng).is_empty());
+        assert_eq!(
+            bernoulli_list(100, 1.0, &mut rng),
+            (0..100).collect::<Vec<_>>()
+        );
+        assert!(bernoulli_list(0, 0.5, &mut rng).is_empty());
     }
 
     #[test]
@@ -186,12 +142,24 @@ mod tests {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
         let mut hits = [0u32; 20];
         for _ in 0..20_000 {
-            for p in collect(Positions::bernoulli(20, 0.3, &mut rng), &mut rng) {
+            for p in bernoulli_list(20, 0.3, &mut rng) {
                 hits[p as usize] += 1;
             }
         }
         for (position, &h) in hits.iter().enumerate() {
             assert!((h as i64 - 6000).abs() < 390, "position {position}: {h}");
         }
+    }
+
+    #[test]
+    fn every_set_of_an_exact_count_is_about_equally_likely() {
+        // 2 of 5 positions: 10 sets, 20,000 draws, each ~ Binomial(20000, 0.1), sd ~ 42.
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(4);
+        let mut sets = std::collections::HashMap::new();
+        for _ in 0..20_000 {
+            *sets.entry(exact_list(5, 2, &mut rng)).or_insert(0i64) += 1;
+        }
+        assert_eq!(sets.len(), 10);
+        assert!(sets.values().all(|&n| (n - 2000).abs() < 260), "{sets:?}");
     }
 }

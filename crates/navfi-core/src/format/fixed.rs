@@ -54,21 +54,25 @@ impl FixedPoint {
     }
 
     /// Total width `s + i + f`, 2 to 32.
+    #[inline]
     pub const fn bits(&self) -> u32 {
         self.signed as u32 + self.integer_bits as u32 + self.fraction_bits as u32
     }
 
     /// Mask of the low `bits()` bits of a word.
+    #[inline]
     pub const fn word_mask(&self) -> u32 {
         u32::MAX >> (32 - self.bits())
     }
 
     /// The value of one step, `2^-f`.
+    #[inline]
     pub fn resolution(&self) -> f64 {
         exp2(-(self.fraction_bits as i32))
     }
 
     /// Smallest integer the word can hold.
+    #[inline]
     fn min_int(&self) -> i64 {
         if self.signed {
             -(1i64 << (self.bits() - 1))
@@ -78,6 +82,7 @@ impl FixedPoint {
     }
 
     /// Largest integer the word can hold.
+    #[inline]
     fn max_int(&self) -> i64 {
         if self.signed {
             (1i64 << (self.bits() - 1)) - 1
@@ -96,13 +101,21 @@ impl FixedPoint {
         self.max_int() as f64 * self.resolution()
     }
 
-    /// The word holding integer `k`, saturating to the range.
-    fn word_of_int(&self, k: f64) -> u32 {
-        let k = k.clamp(self.min_int() as f64, self.max_int() as f64) as i64;
-        (k as u32) & self.word_mask()
+    /// `scaled` clamped to the integer range and rounded to the nearest integer, ties to
+    /// even, as the word holding it.
+    ///
+    /// Adding and subtracting 1.5 * 2^52 rounds any |z| < 2^51 to an integer, ties to even, in
+    /// IEEE arithmetic, and leaves that integer in two's complement in the low bits of the
+    /// sum: one add instead of a call to `rint`, which x86-64's baseline lacks. Clamping
+    /// first is exact because the range ends are integers.
+    #[inline]
+    fn word_of_nearest(&self, scaled: f64) -> u32 {
+        let clamped = scaled.clamp(self.min_int() as f64, self.max_int() as f64);
+        (clamped + ROUNDING_MAGIC).to_bits() as u32 & self.word_mask()
     }
 
     /// `x * 2^f` exactly (f32 to f64 and a power of two lose nothing), NaN as 0.
+    #[inline]
     fn scaled(&self, x: f32) -> f64 {
         if x.is_nan() {
             0.0
@@ -112,23 +125,33 @@ impl FixedPoint {
     }
 
     /// Encodes `x` to the nearest representable value, ties to even, saturating.
+    #[inline]
     pub fn encode(&self, x: f32) -> u32 {
-        self.word_of_int(self.scaled(x).round_ties_even())
+        self.word_of_nearest(self.scaled(x))
     }
 
     /// Encodes `x` with stochastic rounding: rounds up from `x`'s lower neighbour with
     /// probability equal to the distance to it in steps, so the expected decoded value is `x`
     /// (within the range). Draws exactly one `f64` from `rng`, even when `x` is on the grid, so
     /// a caller's stream advances the same way whatever the values.
+    #[inline]
     pub fn encode_stochastic<R: Rng + ?Sized>(&self, x: f32, rng: &mut R) -> u32 {
-        let scaled = self.scaled(x);
-        let floor = scaled.floor();
+        let scaled = self
+            .scaled(x)
+            .clamp(self.min_int() as f64, self.max_int() as f64);
+        let nearest = (scaled + ROUNDING_MAGIC) - ROUNDING_MAGIC;
+        let floor = if nearest > scaled {
+            nearest - 1.0
+        } else {
+            nearest
+        };
         let up = rng.random::<f64>() < scaled - floor;
-        self.word_of_int(floor + up as u8 as f64)
+        self.word_of_nearest(floor + up as u8 as f64)
     }
 
     /// The integer a word holds (sign-extended for signed formats); bits above `bits()` are
     /// ignored.
+    #[inline]
     pub const fn int_of_word(&self, word: u32) -> i64 {
         let spare = 32 - self.bits();
         if self.signed {
@@ -139,18 +162,24 @@ impl FixedPoint {
     }
 
     /// Decodes a word exactly.
+    #[inline]
     pub fn decode_f64(&self, word: u32) -> f64 {
         self.int_of_word(word) as f64 * self.resolution()
     }
 
     /// Decodes a word to f32: exact for formats of up to 25 bits (signed) or 24 (unsigned),
     /// otherwise the nearest f32 (ties to even) of the exact value.
+    #[inline]
     pub fn decode(&self, word: u32) -> f32 {
         self.decode_f64(word) as f32
     }
 }
 
+/// 1.5 * 2^52: see [`FixedPoint::word_of_nearest`].
+const ROUNDING_MAGIC: f64 = 6_755_399_441_055_744.0;
+
 /// `2^e` for |e| well inside the f64 exponent range, built from its bits.
+#[inline]
 fn exp2(e: i32) -> f64 {
     f64::from_bits(((1023 + e) as u64) << 52)
 }
