@@ -146,15 +146,56 @@ struct Selected<'a> {
     site: u32,
 }
 
+impl<'a> Selected<'a> {
+    fn new(buffer: &'a mut Buffer, mask: u32) -> Self {
+        let mut bit_of = [0u8; 32];
+        let mut bits_per_word = 0u64;
+        for bit in (0..32).filter(|b| mask >> b & 1 == 1) {
+            bit_of[bits_per_word as usize] = bit as u8;
+            bits_per_word += 1;
+        }
+        Self {
+            positions: buffer.len() as u64 * bits_per_word,
+            buffer,
+            bit_of,
+            bits_per_word,
+            shift: bits_per_word
+                .is_power_of_two()
+                .then(|| bits_per_word.trailing_zeros()),
+            site: 0,
+        }
+    }
+
+    /// The fault at position `local` of this site (its words not yet filled in).
+    #[inline]
+    fn fault_at(&self, local: u64, model: FaultModel, persistence: Persistence) -> AppliedFault {
+        let (index, slot) = match self.shift {
+            Some(shift) => (local >> shift, local & (self.bits_per_word - 1)),
+            None => (local / self.bits_per_word, local % self.bits_per_word),
+        };
+        AppliedFault {
+            site: self.site,
+            index: index as u32,
+            bit: self.bit_of[slot as usize],
+            model,
+            persistence,
+            before: 0,
+            after: 0,
+        }
+    }
+}
+
 impl FaultSpec {
     /// Injects this fault into the matching sites among `sites`, drawing from `rng`, and
     /// appends what it applied to `out`. Returns the number of faults applied.
     ///
-    /// Positions run over the selected bits of the matching sites in the order given, word
-    /// by word; they are drawn in O(faults) (see [`FaultAmount`] and the module docs). The
-    /// timing is the scheduler's business: this injects now. Errors: a selector that does
-    /// not fit a matching site's format, or an exact count larger than the selected bits.
-    /// No buffer changes when it errs. Sites that match nothing inject nothing.
+    /// Positions run over the selected bits of the matching sites, word by word, in the
+    /// order the sites are given; they are drawn in O(faults) (see [`FaultAmount`] and the
+    /// module docs): under a bit error rate each site independently, for an exact count over
+    /// all of them together. The timing is the scheduler's business: this injects now.
+    /// Errors: a selector that does not fit a matching site's format, or an exact count
+    /// larger than the selected bits; no buffer changes when it errs. Sites that match
+    /// nothing inject nothing.
     pub fn inject<'a, R: Rng + ?Sized>(
         &self,
         sites: impl IntoIterator<Item = &'a mut Buffer>,
@@ -162,31 +203,13 @@ impl FaultSpec {
         out: &mut FaultList,
     ) -> Result<usize> {
         let mut selected = Vec::new();
-        let mut total: u64 = 0;
         for buffer in sites {
-            if !self.sites().matches(buffer.name()) {
-                continue;
+            if self.sites().matches(buffer.name()) {
+                let mask = self.bits().mask(buffer.format())?;
+                selected.push(Selected::new(buffer, mask));
             }
-            let mask = self.bits().mask(buffer.format())?;
-            let mut bit_of = [0u8; 32];
-            let mut bits_per_word = 0u64;
-            for bit in (0..32).filter(|b| mask >> b & 1 == 1) {
-                bit_of[bits_per_word as usize] = bit as u8;
-                bits_per_word += 1;
-            }
-            let positions = buffer.len() as u64 * bits_per_word;
-            total += positions;
-            selected.push(Selected {
-                bit_of,
-                bits_per_word,
-                shift: bits_per_word
-                    .is_power_of_two()
-                    .then(|| bits_per_word.trailing_zeros()),
-                positions,
-                site: 0,
-                buffer,
-            });
         }
+        let total: u64 = selected.iter().map(|s| s.positions).sum();
         if let FaultAmount::Count(count) = self.amount()
             && count > total
         {
@@ -198,59 +221,39 @@ impl FaultSpec {
         for site in &mut selected {
             site.site = out.site_id(site.buffer.name());
         }
-        // Two passes: draw every position into the list first, then apply them site by site,
-        // each pass a tight loop of its own.
         let first = out.faults.len();
-        out.faults.reserve(match self.amount() {
-            FaultAmount::Ber(rate) => sample::bernoulli_capacity(total, rate.value()),
-            FaultAmount::Count(count) => count as usize,
-        });
         let (model, persistence) = (self.model(), self.persistence());
-        let mut current = 0;
-        let mut site_start = 0u64;
-        let mut site_end = selected.first().map_or(0, |s| s.positions);
-        let mut runs = vec![first; selected.len() + 1];
-        let faults = &mut out.faults;
-        let mut record = |position: u64| {
-            while position >= site_end {
-                current += 1;
-                runs[current] = faults.len();
-                site_start = site_end;
-                site_end += selected[current].positions;
-            }
-            let site = &selected[current];
-            let local = position - site_start;
-            let (index, slot) = match site.shift {
-                Some(shift) => (local >> shift, local & (site.bits_per_word - 1)),
-                None => (local / site.bits_per_word, local % site.bits_per_word),
-            };
-            faults.push(AppliedFault {
-                site: site.site,
-                index: index as u32,
-                bit: site.bit_of[slot as usize],
-                model,
-                persistence,
-                before: 0,
-                after: 0,
-            });
-        };
+        // Each site in two tight loops: draw its positions into the list, then apply them.
         match self.amount() {
             FaultAmount::Ber(rate) => {
-                let mut positions = sample::Bernoulli::new(total, rate.value());
-                while let Some(position) = positions.next(rng) {
-                    record(position);
+                let p = rate.value();
+                out.faults.reserve(sample::bernoulli_capacity(total, p));
+                for site in &mut selected {
+                    let start = out.faults.len();
+                    sample::bernoulli(site.positions, p, rng, |local| {
+                        out.faults.push(site.fault_at(local, model, persistence));
+                    });
+                    site.buffer.apply_faults(&mut out.faults[start..])?;
                 }
             }
             FaultAmount::Count(count) => {
-                sample::exact(total, count, rng)
-                    .into_iter()
-                    .for_each(record);
+                out.faults.reserve(count as usize);
+                let positions = sample::exact(total, count, rng);
+                let mut rest = &positions[..];
+                let mut site_start = 0;
+                for site in &mut selected {
+                    let site_end = site_start + site.positions;
+                    let here = rest.partition_point(|&p| p < site_end);
+                    let start = out.faults.len();
+                    for &position in &rest[..here] {
+                        out.faults
+                            .push(site.fault_at(position - site_start, model, persistence));
+                    }
+                    site.buffer.apply_faults(&mut out.faults[start..])?;
+                    rest = &rest[here..];
+                    site_start = site_end;
+                }
             }
-        }
-        let end = out.faults.len();
-        runs[current + 1..].fill(end);
-        for (site, run) in selected.iter_mut().zip(runs.windows(2)) {
-            site.buffer.apply_faults(&mut out.faults[run[0]..run[1]])?;
         }
         Ok(out.faults.len() - first)
     }

@@ -3,53 +3,44 @@
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, Exp1};
 
-/// Each of `total` positions independently with probability `p` (in [0, 1]), in
-/// increasing order, from [`Bernoulli::next`].
+/// Calls `hit` with each of `total` positions independently with probability `p` (in
+/// [0, 1]), in increasing order.
 ///
 /// The gaps between hits are geometric, drawn as `floor(E / lambda)` with `E ~ Exp(1)` and
 /// `lambda = -ln(1 - p)`, which is exactly Geometric(p): one exponential draw per fault,
 /// nothing per bit, and the count is Binomial(total, p) by construction.
-pub(crate) struct Bernoulli {
-    next: u64,
+#[inline]
+pub(crate) fn bernoulli<R: Rng + ?Sized>(
     total: u64,
-    /// `1 / lambda`; infinite gaps for p = 0, and p = 1 is handled by `every`.
-    inverse_lambda: f64,
-    every: bool,
-}
-
-impl Bernoulli {
-    pub(crate) fn new(total: u64, p: f64) -> Self {
-        Self {
-            next: 0,
-            total: if p <= 0.0 { 0 } else { total },
-            inverse_lambda: 1.0 / -(-p).ln_1p(),
-            every: p >= 1.0,
-        }
+    p: f64,
+    rng: &mut R,
+    mut hit: impl FnMut(u64),
+) {
+    if p >= 1.0 {
+        (0..total).for_each(hit);
+        return;
     }
-
-    /// The next position, or `None` when the run is over.
-    #[inline]
-    pub(crate) fn next<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Option<u64> {
-        if !self.every {
-            let exponential: f64 = Exp1.sample(rng);
-            let gap = exponential * self.inverse_lambda;
-            // Compared as f64 first, so that the cast below (truncation: floor, as the gap
-            // is non-negative) is always in range; totals are far below 2^53.
-            if gap >= (self.total - self.next) as f64 {
-                self.next = self.total;
-                return None;
-            }
-            self.next += gap as i64 as u64;
+    if p <= 0.0 {
+        return;
+    }
+    let inverse_lambda = 1.0 / -(-p).ln_1p();
+    let mut next = 0u64;
+    loop {
+        let exponential: f64 = Exp1.sample(rng);
+        let gap = exponential * inverse_lambda;
+        // Compared as f64 first, so that the cast (truncation: floor, as the gap is
+        // non-negative) is always in range. Through i64, which x86-64 converts in one
+        // instruction (u64 takes several); totals are far below 2^53.
+        if gap >= (total - next) as i64 as f64 {
+            return;
         }
-        if self.next >= self.total {
-            return None;
-        }
-        self.next += 1;
-        Some(self.next - 1)
+        next += gap as i64 as u64;
+        hit(next);
+        next += 1;
     }
 }
 
-/// The number of hits [`Bernoulli`] is unlikely to exceed (mean + 6 sd + 1), to size a
+/// The number of hits [`bernoulli`] is unlikely to exceed (mean + 6 sd + 1), to size a
 /// fault list once.
 pub(crate) fn bernoulli_capacity(total: u64, p: f64) -> usize {
     let mean = total as f64 * p.clamp(0.0, 1.0);
@@ -102,8 +93,9 @@ mod tests {
     }
 
     fn bernoulli_list(total: u64, p: f64, rng: &mut Xoshiro256PlusPlus) -> Vec<u64> {
-        let mut positions = Bernoulli::new(total, p);
-        std::iter::from_fn(|| positions.next(rng)).collect()
+        let mut out = Vec::new();
+        bernoulli(total, p, rng, |position| out.push(position));
+        out
     }
 
     #[test]
