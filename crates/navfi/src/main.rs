@@ -2,6 +2,7 @@
 
 mod commands;
 mod exit;
+mod output;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -20,6 +21,10 @@ enum Command {
     Formats(commands::formats::Args),
     /// Show how values are held in a format: word (hex, binary), fields, decoded value.
     Bits(commands::bits::Args),
+    /// Grid World: train and evaluate an agent under faults.
+    Gridworld(commands::gridworld::Args),
+    /// Benchmarks of whole trials.
+    Bench(commands::bench::Args),
 }
 
 fn main() -> ExitCode {
@@ -27,6 +32,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Formats(args) => commands::formats::run(&args),
         Command::Bits(args) => commands::bits::run(&args),
+        Command::Gridworld(args) => commands::gridworld::run(&args),
+        Command::Bench(args) => commands::bench::run(&args),
     };
     exit::report(result)
 }

@@ -106,3 +106,164 @@ fn usage_and_input_errors_exit_2_naming_the_argument() {
         assert!(out.stdout.is_empty(), "{args:?} wrote to stdout");
     }
 }
+
+#[test]
+fn gridworld_train_json_reports_the_run_and_its_settings() {
+    let report = json(&[
+        "gridworld",
+        "train",
+        "--map",
+        "middle",
+        "--seed",
+        "0",
+        "--json",
+    ]);
+    assert_eq!(report["success"], true);
+    assert_eq!(report["steps_to_goal"], 18);
+    let path = report["path"].as_array().unwrap();
+    assert_eq!(path.first().unwrap(), &serde_json::json!([0, 0]));
+    assert_eq!(path.last().unwrap(), &serde_json::json!([9, 9]));
+    assert_eq!(path.len(), 19);
+    assert_eq!(report["faults_applied"], 0);
+    let settings = &report["settings"];
+    assert_eq!(settings["format"], "Q(1,0,7)");
+    assert_eq!(settings["rounding"], "stochastic");
+    assert_eq!(settings["episodes"], 1000);
+    assert_eq!(settings["hell_cells"], 15);
+    assert!(
+        report["bit_statistics"]["zero_to_one_ratio"]
+            .as_f64()
+            .unwrap()
+            > 1.0
+    );
+}
+
+#[test]
+fn gridworld_train_with_faults_is_reproducible_and_counts_them() {
+    let args = [
+        "gridworld",
+        "train",
+        "--map",
+        "middle",
+        "--seed",
+        "7",
+        "--json",
+        "--fault",
+        "flip:ber=0.01:episode=900",
+        "--fault",
+        "stuck1:count=3",
+    ];
+    let first = json(&args);
+    assert_eq!(first, json(&args));
+    let faults = first["faults_applied"].as_u64().unwrap();
+    assert!(faults >= 3 && faults < 100, "{faults}");
+    assert_eq!(first["training"]["first_fault_episode"], 0);
+    assert_eq!(first["settings"]["faults"][0], "flip:ber=0.01:episode=900");
+}
+
+#[test]
+fn gridworld_curve_is_written_whole() {
+    let dir = std::env::temp_dir().join(format!("navfi-curve-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let curve = dir.join("curve.csv");
+    let out = navfi(&[
+        "gridworld",
+        "train",
+        "--map",
+        "low",
+        "--episodes",
+        "200",
+        "--curve",
+        curve.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&curve).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines[0], "episode,cumulative_reward,greedy_success");
+    assert_eq!(lines.len(), 201);
+    assert!(lines[200].starts_with("199,"));
+    let leftovers = std::fs::read_dir(&dir).unwrap().count();
+    assert_eq!(leftovers, 1, "no temporary file left behind");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn gridworld_bad_input_exits_2_naming_the_place() {
+    let dir = std::env::temp_dir().join(format!("navfi-map-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.txt");
+    std::fs::write(&bad, "S..\n.Q.\n..G\n").unwrap();
+    let bad = bad.to_str().unwrap();
+    for (args, needle) in [
+        (
+            vec!["gridworld", "train", "--map", bad],
+            format!("{bad}:2:2"),
+        ),
+        (
+            vec!["gridworld", "train", "--map", "nowhere.txt"],
+            "nowhere.txt".to_string(),
+        ),
+        (
+            vec![
+                "gridworld",
+                "train",
+                "--map",
+                "low",
+                "--fault",
+                "flip:ber=0.1:when=now",
+            ],
+            "when".to_string(),
+        ),
+        (
+            vec![
+                "gridworld",
+                "train",
+                "--map",
+                "low",
+                "--fault",
+                "flip:count=1:bits=exponent",
+            ],
+            "exponent".to_string(),
+        ),
+        (
+            vec!["gridworld", "train", "--map", "low", "--learning-rate", "2"],
+            "learning_rate".to_string(),
+        ),
+    ] {
+        let out = navfi(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(&needle), "{args:?}: {stderr}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn bench_gridworld_gives_the_same_results_on_one_and_two_threads() {
+    let one = json(&[
+        "bench",
+        "gridworld",
+        "--trials",
+        "24",
+        "--threads",
+        "1",
+        "--json",
+    ]);
+    let two = json(&[
+        "bench",
+        "gridworld",
+        "--trials",
+        "24",
+        "--threads",
+        "2",
+        "--json",
+    ]);
+    assert_eq!(one["results_digest"], two["results_digest"]);
+    assert_eq!(one["success_rate"], two["success_rate"]);
+    assert!(one["trials_per_second"].as_f64().unwrap() > 0.0);
+    assert_eq!(two["threads"], 2);
+}

@@ -14,6 +14,16 @@ pub struct FixedPoint {
     signed: bool,
     integer_bits: u8,
     fraction_bits: u8,
+    // Functions of the three above, computed once for the hot paths (so equality and
+    // hashing are still those of Q(s,i,f)). Floats are kept as their bits to stay `Eq`.
+    bits: u8,
+    word_mask: u32,
+    min_int: i64,
+    max_int: i64,
+    min_scaled: u64,
+    max_scaled: u64,
+    scale: u64,
+    resolution: u64,
 }
 
 /// Smallest and largest total widths of a fixed point format.
@@ -26,10 +36,24 @@ impl FixedPoint {
         if sign_bits > 1 || total < *FIXED_BITS.start() || total > *FIXED_BITS.end() {
             return None;
         }
+        let signed = sign_bits == 1;
+        let (min_int, max_int) = if signed {
+            (-(1i64 << (total - 1)), (1i64 << (total - 1)) - 1)
+        } else {
+            (0, (1i64 << total) - 1)
+        };
         Some(Self {
-            signed: sign_bits == 1,
+            signed,
             integer_bits,
             fraction_bits,
+            bits: total as u8,
+            word_mask: u32::MAX >> (32 - total),
+            min_int,
+            max_int,
+            min_scaled: (min_int as f64).to_bits(),
+            max_scaled: (max_int as f64).to_bits(),
+            scale: exp2_bits(fraction_bits as i32),
+            resolution: exp2_bits(-(fraction_bits as i32)),
         })
     }
 
@@ -56,49 +80,29 @@ impl FixedPoint {
     /// Total width `s + i + f`, 2 to 32.
     #[inline]
     pub const fn bits(&self) -> u32 {
-        self.signed as u32 + self.integer_bits as u32 + self.fraction_bits as u32
+        self.bits as u32
     }
 
     /// Mask of the low `bits()` bits of a word.
     #[inline]
     pub const fn word_mask(&self) -> u32 {
-        u32::MAX >> (32 - self.bits())
+        self.word_mask
     }
 
     /// The value of one step, `2^-f`.
     #[inline]
     pub fn resolution(&self) -> f64 {
-        exp2(-(self.fraction_bits as i32))
-    }
-
-    /// Smallest integer the word can hold.
-    #[inline]
-    fn min_int(&self) -> i64 {
-        if self.signed {
-            -(1i64 << (self.bits() - 1))
-        } else {
-            0
-        }
-    }
-
-    /// Largest integer the word can hold.
-    #[inline]
-    fn max_int(&self) -> i64 {
-        if self.signed {
-            (1i64 << (self.bits() - 1)) - 1
-        } else {
-            (1i64 << self.bits()) - 1
-        }
+        f64::from_bits(self.resolution)
     }
 
     /// Smallest representable value.
     pub fn min_value(&self) -> f64 {
-        self.min_int() as f64 * self.resolution()
+        self.min_int as f64 * self.resolution()
     }
 
     /// Largest representable value.
     pub fn max_value(&self) -> f64 {
-        self.max_int() as f64 * self.resolution()
+        self.max_int as f64 * self.resolution()
     }
 
     /// `scaled` clamped to the integer range and rounded to the nearest integer, ties to
@@ -110,8 +114,17 @@ impl FixedPoint {
     /// first is exact because the range ends are integers.
     #[inline]
     fn word_of_nearest(&self, scaled: f64) -> u32 {
-        let clamped = scaled.clamp(self.min_int() as f64, self.max_int() as f64);
-        (clamped + ROUNDING_MAGIC).to_bits() as u32 & self.word_mask()
+        let clamped = self.clamp(scaled);
+        (clamped + ROUNDING_MAGIC).to_bits() as u32 & self.word_mask
+    }
+
+    /// `scaled` limited to the integer range.
+    #[inline]
+    fn clamp(&self, scaled: f64) -> f64 {
+        scaled.clamp(
+            f64::from_bits(self.min_scaled),
+            f64::from_bits(self.max_scaled),
+        )
     }
 
     /// `x * 2^f` exactly (f32 to f64 and a power of two lose nothing), NaN as 0.
@@ -120,7 +133,7 @@ impl FixedPoint {
         if x.is_nan() {
             0.0
         } else {
-            x as f64 * exp2(self.fraction_bits as i32)
+            x as f64 * f64::from_bits(self.scale)
         }
     }
 
@@ -136,9 +149,7 @@ impl FixedPoint {
     /// a caller's stream advances the same way whatever the values.
     #[inline]
     pub fn encode_stochastic<R: Rng + ?Sized>(&self, x: f32, rng: &mut R) -> u32 {
-        let scaled = self
-            .scaled(x)
-            .clamp(self.min_int() as f64, self.max_int() as f64);
+        let scaled = self.clamp(self.scaled(x));
         let nearest = (scaled + ROUNDING_MAGIC) - ROUNDING_MAGIC;
         let floor = if nearest > scaled {
             nearest - 1.0
@@ -153,11 +164,11 @@ impl FixedPoint {
     /// ignored.
     #[inline]
     pub const fn int_of_word(&self, word: u32) -> i64 {
-        let spare = 32 - self.bits();
+        let spare = 32 - self.bits as u32;
         if self.signed {
             ((word << spare) as i32 >> spare) as i64
         } else {
-            (word & self.word_mask()) as i64
+            (word & self.word_mask) as i64
         }
     }
 
@@ -178,10 +189,9 @@ impl FixedPoint {
 /// 1.5 * 2^52: see [`FixedPoint::word_of_nearest`].
 const ROUNDING_MAGIC: f64 = 6_755_399_441_055_744.0;
 
-/// `2^e` for |e| well inside the f64 exponent range, built from its bits.
-#[inline]
-fn exp2(e: i32) -> f64 {
-    f64::from_bits(((1023 + e) as u64) << 52)
+/// The bits of `2^e` as an f64, for |e| well inside the exponent range.
+const fn exp2_bits(e: i32) -> u64 {
+    ((1023 + e) as u64) << 52
 }
 
 #[cfg(test)]

@@ -1,4 +1,6 @@
 //! One module per subcommand: parse arguments, call the libraries, print.
 
+pub mod bench;
 pub mod bits;
 pub mod formats;
+pub mod gridworld;

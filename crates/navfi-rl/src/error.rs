@@ -1,0 +1,52 @@
+//! The one error type of navfi-rl.
+
+use thiserror::Error;
+
+/// Everything that can go wrong in navfi-rl.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A map that does not parse or cannot be played; `line` and `column` count from 1 and
+    /// are 0 where the problem has no single place (e.g. no source at all).
+    #[error("{}", map_message(origin, *line, *column, reason))]
+    BadMap {
+        /// Where the map came from (a file name, or `<text>`).
+        origin: String,
+        /// Line of the problem, from 1; 0 when it has no single place.
+        line: usize,
+        /// Column of the problem, from 1; 0 when it has no single place.
+        column: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A setting outside its range.
+    #[error("setting `{name}` = {value}: {reason}")]
+    BadSetting {
+        /// The setting's name.
+        name: &'static str,
+        /// Its value, as text.
+        value: String,
+        /// The range it must be in.
+        reason: &'static str,
+    },
+    /// A fault could not be injected (a selector that does not fit the policy's format, or a
+    /// count larger than its bits).
+    #[error("fault `{spec}`: {source}")]
+    Fault {
+        /// The fault specification, as text.
+        spec: String,
+        /// What navfi-core said.
+        source: navfi_core::Error,
+    },
+}
+
+fn map_message(origin: &str, line: usize, column: usize, reason: &str) -> String {
+    match (line, column) {
+        (0, _) => format!("{origin}: {reason}"),
+        (line, 0) => format!("{origin}:{line}: {reason}"),
+        (line, column) => format!("{origin}:{line}:{column}: {reason}"),
+    }
+}
+
+/// Shorthand for results of navfi-rl.
+pub type Result<T, E = Error> = std::result::Result<T, E>;

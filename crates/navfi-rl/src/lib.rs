@@ -1,0 +1,27 @@
+//! navfi-rl: navigation environments, learning agents whose state lives in fault sites, the
+//! scheduling of faults during a run, and the metrics of runs.
+//!
+//! - [`gridworld`]: [`GridMap`] (text maps with precise errors) and [`GridWorld`].
+//! - [`tabular`]: tabular Q-learning on a [`QTable`] buffer: [`train`], [`evaluate`].
+//! - [`exploration`]: the [`EpsilonSchedule`] of epsilon-greedy agents.
+//! - [`schedule`]: [`FaultSchedule`] injects a plan's faults when due and logs them.
+//! - [`metrics`]: convergence after a fault, bit statistics of a stored policy.
+//!
+//! Every run is a pure function of its settings, fault plan and [`navfi_core::TrialSeed`].
+
+pub mod error;
+pub mod exploration;
+pub mod gridworld;
+pub mod metrics;
+pub mod schedule;
+pub mod tabular;
+
+pub use error::{Error, Result};
+pub use exploration::EpsilonSchedule;
+pub use gridworld::{Action, Cell, GridMap, GridWorld, Outcome};
+pub use metrics::{BitStatistics, Histogram, converged_from};
+pub use schedule::{Clock, FaultSchedule, InjectionEvent, InjectionLog};
+pub use tabular::{
+    Evaluation, QTable, Rollout, Rounding, TabularSettings, TrainingRun, evaluate, greedy_rollout,
+    train,
+};

@@ -1,0 +1,248 @@
+//! Fault scheduling: which faults of a plan are due when, applied to a policy's buffers, and
+//! the log of what was injected at which episode and step.
+
+use crate::error::{Error, Result};
+use navfi_core::{Buffer, FaultList, FaultSpec, Moment, Persistence, Timing};
+use rand::Rng;
+use serde::Serialize;
+
+/// Where a run is: episodes and steps count from 0; steps over the whole run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct Clock {
+    /// The current episode.
+    pub episode: u64,
+    /// Steps taken so far in the run.
+    pub step: u64,
+}
+
+/// One injection: `count` faults from spec `spec` of the plan at `clock`, stored at
+/// `first..first + count` of the log's fault list (when the list was kept).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct InjectionEvent {
+    /// Index of the spec in the plan.
+    pub spec: u32,
+    /// When it happened.
+    pub clock: Clock,
+    /// Index of its first fault in [`InjectionLog::faults`].
+    pub first: u64,
+    /// How many faults it applied.
+    pub count: u64,
+}
+
+/// What a run injected. The fault list is kept up to a cap (every-step one-read faults
+/// over a long run can make millions); counts are always exact.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct InjectionLog {
+    /// The faults applied, in order, while fewer than the cap.
+    pub faults: FaultList,
+    /// The injections that applied at least one fault, while fewer than the cap.
+    pub events: Vec<InjectionEvent>,
+    /// Faults applied in all.
+    pub applied: u64,
+    /// Whether faults or events were left out because of the cap.
+    pub truncated: bool,
+    #[serde(skip)]
+    keep: usize,
+}
+
+impl InjectionLog {
+    /// A log keeping at most `keep` faults in its list.
+    pub fn new(keep: usize) -> Self {
+        Self {
+            keep,
+            ..Self::default()
+        }
+    }
+}
+
+/// A fault plan with the precomputed facts the hot loop asks about.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FaultSchedule {
+    plan: Vec<FaultSpec>,
+    step_faults: bool,
+    one_read_faults: bool,
+}
+
+impl FaultSchedule {
+    /// The schedule of `plan` (an empty plan injects nothing).
+    pub fn new(plan: Vec<FaultSpec>) -> Self {
+        let step_faults = plan
+            .iter()
+            .any(|f| matches!(f.timing(), Timing::AtStep(_) | Timing::EveryStep));
+        let one_read_faults = plan.iter().any(|f| f.persistence() == Persistence::OneRead);
+        Self {
+            plan,
+            step_faults,
+            one_read_faults,
+        }
+    }
+
+    /// The plan.
+    pub fn plan(&self) -> &[FaultSpec] {
+        &self.plan
+    }
+
+    /// Whether any fault is timed by steps (so the loop must ask before every step).
+    #[inline]
+    pub fn has_step_faults(&self) -> bool {
+        self.step_faults
+    }
+
+    /// Whether any fault is one-read (so reads must be ended after every step).
+    #[inline]
+    pub fn has_one_read_faults(&self) -> bool {
+        self.one_read_faults
+    }
+
+    /// Injects every fault due at `moment` into `sites`, drawing from `rng`, and logs it at
+    /// `clock`. Returns the number of faults applied.
+    pub fn inject_due<R: Rng + ?Sized>(
+        &self,
+        moment: Moment,
+        clock: Clock,
+        sites: &mut [&mut Buffer],
+        rng: &mut R,
+        log: &mut InjectionLog,
+    ) -> Result<u64> {
+        let mut applied = 0;
+        for (index, spec) in self.plan.iter().enumerate() {
+            if !spec.timing().is_due(moment) {
+                continue;
+            }
+            let first = log.faults.len();
+            let count = if log.faults.len() < log.keep {
+                spec.inject(sites.iter_mut().map(|b| &mut **b), rng, &mut log.faults)
+            } else {
+                // Past the cap: inject into a scratch list and keep only the count.
+                let mut scratch = FaultList::new();
+                let count = spec.inject(sites.iter_mut().map(|b| &mut **b), rng, &mut scratch);
+                log.truncated |= count.as_ref().is_ok_and(|&n| n > 0);
+                count
+            }
+            .map_err(|source| Error::Fault {
+                spec: spec.to_string(),
+                source,
+            })? as u64;
+            if count > 0 && !log.truncated {
+                log.events.push(InjectionEvent {
+                    spec: index as u32,
+                    clock,
+                    first: first as u64,
+                    count,
+                });
+            }
+            applied += count;
+        }
+        log.applied += applied;
+        Ok(applied)
+    }
+
+    /// Ends the read of one-read faults on every site (call after each step when
+    /// [`has_one_read_faults`](Self::has_one_read_faults)).
+    #[inline]
+    pub fn end_step(&self, sites: &mut [&mut Buffer]) {
+        for site in sites {
+            site.clear_read_faults();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use navfi_core::{Format, TrialSeed};
+
+    #[test]
+    fn only_due_faults_are_injected_and_logged_with_their_time() {
+        let schedule = FaultSchedule::new(vec![
+            "flip:count=2:episode=3".parse().unwrap(),
+            "stuck1:count=1".parse().unwrap(),
+            "flip:count=1:mode=transient-1:step=every".parse().unwrap(),
+        ]);
+        assert!(schedule.has_step_faults());
+        assert!(schedule.has_one_read_faults());
+        let mut table = Buffer::new("qtable", Format::fixed(1, 0, 7), 16).unwrap();
+        let mut rng = TrialSeed::from_value(1).stream("faults");
+        let mut log = InjectionLog::new(usize::MAX);
+        let clock = Clock::default();
+        let sites = &mut [&mut table];
+        assert_eq!(
+            schedule
+                .inject_due(Moment::Start, clock, sites, &mut rng, &mut log)
+                .unwrap(),
+            1
+        );
+        let at = Clock {
+            episode: 3,
+            step: 40,
+        };
+        assert_eq!(
+            schedule
+                .inject_due(Moment::EpisodeStart(2), at, sites, &mut rng, &mut log)
+                .unwrap(),
+            0
+        );
+        assert_eq!(
+            schedule
+                .inject_due(Moment::EpisodeStart(3), at, sites, &mut rng, &mut log)
+                .unwrap(),
+            2
+        );
+        assert_eq!(
+            schedule
+                .inject_due(Moment::Step(40), at, sites, &mut rng, &mut log)
+                .unwrap(),
+            1
+        );
+        assert_eq!(sites[0].read_fault_count(), 1);
+        schedule.end_step(sites);
+        assert_eq!(sites[0].read_fault_count(), 0);
+        assert_eq!(log.applied, 4);
+        let specs: Vec<u32> = log.events.iter().map(|e| e.spec).collect();
+        assert_eq!(specs, [1, 0, 2]);
+        assert_eq!(log.events[1].clock, at);
+        assert_eq!(log.events[2].first, 3);
+    }
+
+    #[test]
+    fn the_cap_keeps_counts_exact() {
+        let schedule = FaultSchedule::new(vec!["flip:count=3".parse().unwrap()]);
+        let mut table = Buffer::new("qtable", Format::fixed(1, 0, 7), 16).unwrap();
+        let mut rng = TrialSeed::from_value(2).stream("faults");
+        let mut log = InjectionLog::new(4);
+        for _ in 0..3 {
+            schedule
+                .inject_due(
+                    Moment::Start,
+                    Clock::default(),
+                    &mut [&mut table],
+                    &mut rng,
+                    &mut log,
+                )
+                .unwrap();
+        }
+        assert_eq!(log.applied, 9);
+        assert_eq!(log.faults.len(), 6); // two injections fit under the cap of 4
+        assert!(log.truncated);
+    }
+
+    #[test]
+    fn a_fault_that_does_not_fit_names_its_spec() {
+        let schedule = FaultSchedule::new(vec!["flip:count=1:bits=exponent".parse().unwrap()]);
+        let mut table = Buffer::new("qtable", Format::fixed(1, 0, 7), 4).unwrap();
+        let mut rng = TrialSeed::from_value(3).stream("faults");
+        let error = schedule
+            .inject_due(
+                Moment::Start,
+                Clock::default(),
+                &mut [&mut table],
+                &mut rng,
+                &mut InjectionLog::new(10),
+            )
+            .unwrap_err();
+        assert!(
+            error.to_string().contains("flip:count=1:bits=exponent"),
+            "{error}"
+        );
+    }
+}

@@ -1,0 +1,505 @@
+//! Tabular Q-learning whose Q-table is a fault site.
+//!
+//! The table is one [`Buffer`] named `qtable` of `states x 4` words in the chosen format
+//! (default Q(1,0,7), 8 bits over [-1, 1)); its words are the only copy of the values. Each
+//! update `Q(s,a) += alpha (r + gamma max Q(s',.) - Q(s,a))` is written back rounded to the
+//! format: stochastically by default, because with 8 bits most updates are smaller than half
+//! a step and nearest rounding would drop them (learning stalls); [`Rounding::Nearest`] is
+//! there to show it.
+//!
+//! Training acts epsilon-greedily ([`EpsilonSchedule`]), breaking ties between equal
+//! Q-values at random; evaluation acts greedily and breaks ties towards the lowest action
+//! index, so that with no per-step faults one rollout decides success. NaN Q-values (possible
+//! in float formats under faults) are never preferred.
+
+use crate::error::{Error, Result};
+use crate::exploration::EpsilonSchedule;
+use crate::gridworld::{ACTIONS, GridWorld, Outcome};
+use crate::schedule::{Clock, FaultSchedule, InjectionLog};
+use navfi_core::{Buffer, Format, Moment, TrialRng, TrialSeed};
+use rand::{Rng, RngExt};
+use serde::Serialize;
+
+/// The site name of every Q-table.
+pub const QTABLE_SITE: &str = "qtable";
+
+/// How writes to the table round.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Rounding {
+    /// Round to nearest, ties to even.
+    Nearest,
+    /// Stochastic rounding from the trial's agent stream (unbiased).
+    Stochastic,
+}
+
+/// Settings of tabular Q-learning on Grid World; [`Default`] gives the defaults that learn
+/// the shipped maps.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TabularSettings {
+    /// Training episodes.
+    pub episodes: u32,
+    /// Learning rate alpha, in (0, 1].
+    pub learning_rate: f32,
+    /// Discount gamma, in [0, 1].
+    pub discount: f32,
+    /// Exploration schedule.
+    pub epsilon: EpsilonSchedule,
+    /// Format of the table's words.
+    pub format: Format,
+    /// How writes round.
+    pub rounding: Rounding,
+    /// Step cap of a training episode; `None`: 4 x cells (4 n^2).
+    pub train_step_cap: Option<u32>,
+    /// Step cap of an evaluation rollout; `None`: 2 x cells (2 n^2).
+    pub eval_step_cap: Option<u32>,
+    /// Evaluate the greedy policy after every episode (needed for convergence metrics; costs
+    /// one greedy rollout an episode).
+    pub track_greedy: bool,
+}
+
+impl Default for TabularSettings {
+    fn default() -> Self {
+        Self {
+            episodes: 1000,
+            learning_rate: 0.3,
+            discount: 0.9,
+            epsilon: EpsilonSchedule::default(),
+            format: Format::DEFAULT_8_BIT,
+            rounding: Rounding::Stochastic,
+            train_step_cap: None,
+            eval_step_cap: None,
+            track_greedy: false,
+        }
+    }
+}
+
+impl TabularSettings {
+    /// [`Error::BadSetting`] for a setting out of range.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |name, value: String, reason| {
+            Err(Error::BadSetting {
+                name,
+                value,
+                reason,
+            })
+        };
+        if !(self.learning_rate > 0.0 && self.learning_rate <= 1.0) {
+            return bad(
+                "learning_rate",
+                self.learning_rate.to_string(),
+                "must be in (0, 1]",
+            );
+        }
+        if !(0.0..=1.0).contains(&self.discount) {
+            return bad("discount", self.discount.to_string(), "must be in [0, 1]");
+        }
+        if self.train_step_cap == Some(0) || self.eval_step_cap == Some(0) {
+            return bad("step_cap", "0".into(), "must be at least 1");
+        }
+        self.epsilon.validate()
+    }
+
+    /// The training step cap for `world`.
+    pub fn train_cap(&self, world: &GridWorld) -> u32 {
+        self.train_step_cap.unwrap_or(4 * world.states() as u32)
+    }
+
+    /// The evaluation step cap for `world`.
+    pub fn eval_cap(&self, world: &GridWorld) -> u32 {
+        self.eval_step_cap.unwrap_or(2 * world.states() as u32)
+    }
+}
+
+/// A Q-table: `states x ACTIONS` values in one buffer, row `s` holding the values of state
+/// `s`'s actions in [`crate::gridworld::Action`] order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct QTable {
+    buffer: Buffer,
+}
+
+impl QTable {
+    /// A table of zeros.
+    pub fn new(states: usize, format: Format) -> Self {
+        let buffer = Buffer::new(QTABLE_SITE, format, states * ACTIONS)
+            .expect("a grid's table is far below the buffer limit");
+        Self { buffer }
+    }
+
+    /// The buffer (the fault site).
+    pub fn buffer(&self) -> &Buffer {
+        &self.buffer
+    }
+
+    /// The buffer, to inject into or write.
+    pub fn buffer_mut(&mut self) -> &mut Buffer {
+        &mut self.buffer
+    }
+
+    /// Number of states.
+    pub fn states(&self) -> usize {
+        self.buffer.len() / ACTIONS
+    }
+
+    /// The values a read of state `s`'s row sees.
+    #[inline]
+    pub fn row(&self, state: usize) -> &[f32] {
+        &self.buffer.values()[state * ACTIONS..(state + 1) * ACTIONS]
+    }
+
+    /// The greedy action of `state`: the largest value, ties to the lowest index, NaN never
+    /// preferred (a row of NaN gives action 0).
+    #[inline]
+    pub fn greedy(&self, state: usize) -> usize {
+        let row = self.row(state);
+        let mut best = 0;
+        for action in 1..ACTIONS {
+            if row[action] > row[best] || row[best].is_nan() {
+                best = action;
+            }
+        }
+        best
+    }
+}
+
+/// What training produced.
+#[derive(Debug, Clone)]
+pub struct TrainingRun {
+    /// The trained table (with whatever faults it holds).
+    pub table: QTable,
+    /// Cumulative reward of each training episode (+1 goal, -1 hell, 0 cap).
+    pub episode_rewards: Vec<f32>,
+    /// Whether the greedy policy reached the goal after each episode (empty unless
+    /// [`TabularSettings::track_greedy`]).
+    pub greedy_success: Vec<bool>,
+    /// Environment steps taken in training.
+    pub steps: u64,
+    /// What was injected, and when.
+    pub injections: InjectionLog,
+}
+
+/// Trains a tabular agent on `world` from a zero table, injecting the faults of `schedule`
+/// when due: `Static` ones (transient or stuck-at) before the first episode, `AtEpisode(k)`
+/// at the start of episode k, `AtStep(k)`/`EveryStep` before the step (one-read faults end
+/// with it). A pure function of its arguments: `seed` gives the agent stream
+/// (`"exploration"`: actions, ties, rounding) and the fault stream (`"faults"`) apart.
+pub fn train(
+    world: &GridWorld,
+    settings: &TabularSettings,
+    schedule: &FaultSchedule,
+    seed: TrialSeed,
+) -> Result<TrainingRun> {
+    settings.validate()?;
+    let mut agent_rng = seed.stream("exploration");
+    let mut fault_rng = seed.stream("faults");
+    let mut table = QTable::new(world.states(), settings.format);
+    let mut injections = InjectionLog::new(FAULT_LIST_CAP);
+    let mut clock = Clock::default();
+    schedule.inject_due(
+        Moment::Start,
+        clock,
+        &mut [&mut table.buffer],
+        &mut fault_rng,
+        &mut injections,
+    )?;
+    let cap = settings.train_cap(world);
+    let eval_cap = settings.eval_cap(world);
+    let (alpha, gamma) = (settings.learning_rate, settings.discount);
+    let stochastic = settings.rounding == Rounding::Stochastic;
+    let mut episode_rewards = Vec::with_capacity(settings.episodes as usize);
+    let mut greedy_success = Vec::new();
+    for episode in 0..settings.episodes as u64 {
+        clock.episode = episode;
+        schedule.inject_due(
+            Moment::EpisodeStart(episode),
+            clock,
+            &mut [&mut table.buffer],
+            &mut fault_rng,
+            &mut injections,
+        )?;
+        // P(draw >> 11 < explore_below) = epsilon, to 2^-53.
+        let explore_below = (settings.epsilon.rate(episode) * (1u64 << 53) as f64) as u64;
+        let mut state = world.start();
+        let mut reward = 0.0;
+        for _ in 0..cap {
+            if schedule.has_step_faults() {
+                schedule.inject_due(
+                    Moment::Step(clock.step),
+                    clock,
+                    &mut [&mut table.buffer],
+                    &mut fault_rng,
+                    &mut injections,
+                )?;
+            }
+            // One draw decides exploration (its top 53 bits against epsilon) and names the
+            // random action (its low 2 bits): independent bits of the generator.
+            let draw = agent_rng.next_u64();
+            let action = if draw >> 11 < explore_below {
+                (draw & (ACTIONS as u64 - 1)) as usize
+            } else {
+                greedy_random_ties(table.row(state), &mut agent_rng)
+            };
+            let step = world.step(state, action);
+            let next = step.next as usize;
+            let future = match step.outcome {
+                Outcome::Continue => gamma * max_value(table.row(next)),
+                Outcome::Goal | Outcome::Hell => 0.0,
+            };
+            let index = state * ACTIONS + action;
+            let old = table.buffer.get(index);
+            let new = old + alpha * (step.reward + future - old);
+            if stochastic {
+                table.buffer.set_stochastic(index, new, &mut agent_rng);
+            } else {
+                table.buffer.set(index, new);
+            }
+            if schedule.has_one_read_faults() {
+                schedule.end_step(&mut [&mut table.buffer]);
+            }
+            clock.step += 1;
+            reward += step.reward;
+            state = next;
+            if step.outcome != Outcome::Continue {
+                break;
+            }
+        }
+        episode_rewards.push(reward);
+        if settings.track_greedy {
+            greedy_success.push(greedy_rollout(world, &table, eval_cap).success);
+        }
+    }
+    Ok(TrainingRun {
+        table,
+        episode_rewards,
+        greedy_success,
+        steps: clock.step,
+        injections,
+    })
+}
+
+/// Faults kept in a run's list (counts stay exact past it).
+pub const FAULT_LIST_CAP: usize = 100_000;
+
+/// The largest value of a row, NaN ignored (a row of NaN gives -infinity).
+#[inline]
+fn max_value(row: &[f32]) -> f32 {
+    // `if v > best` rather than `f32::max`: the same on non-NaN values and one instruction.
+    row.iter().fold(
+        f32::NEG_INFINITY,
+        |best, &v| if v > best { v } else { best },
+    )
+}
+
+/// The greedy action with ties broken uniformly at random; the stream is drawn from only
+/// when there is a tie. NaN is never preferred (a row of NaN gives action 0). Branch-free
+/// but for ties: the maximum, then the mask of actions that reach it.
+#[inline]
+fn greedy_random_ties(row: &[f32], rng: &mut TrialRng) -> usize {
+    let best = max_value(row);
+    let mut maxima = 0u32;
+    for (action, &value) in row.iter().enumerate() {
+        maxima |= ((value == best) as u32) << action;
+    }
+    if maxima & maxima.wrapping_sub(1) == 0 {
+        // One maximum (or none: a row of NaN, where trailing_zeros is 32).
+        return maxima.trailing_zeros() as usize % ACTIONS;
+    }
+    // The k-th set bit, k uniform among the ties.
+    for _ in 0..rng.random_range(0..maxima.count_ones()) {
+        maxima &= maxima - 1;
+    }
+    maxima.trailing_zeros() as usize
+}
+
+/// One rollout: where it went and how it ended.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Rollout {
+    /// Whether it reached the goal.
+    pub success: bool,
+    /// How it ended: goal, hell, or continue (the step cap).
+    pub outcome: Outcome,
+    /// Steps taken.
+    pub steps: u32,
+    /// `[row, col]` of every state visited, from the source to where it stopped.
+    pub path: Vec<[usize; 2]>,
+}
+
+/// The greedy rollout of `table` from the source, at most `cap` steps, no faults.
+pub fn greedy_rollout(world: &GridWorld, table: &QTable, cap: u32) -> Rollout {
+    rollout(world, cap, |state, _| Ok(table.greedy(state))).expect("no faults, no errors")
+}
+
+/// Greedy rollout choosing with `act(state, step)`.
+fn rollout(
+    world: &GridWorld,
+    cap: u32,
+    mut act: impl FnMut(usize, u64) -> Result<usize>,
+) -> Result<Rollout> {
+    let map = world.map();
+    let mut state = world.start();
+    let mut path = vec![position(map.position(state))];
+    let mut outcome = Outcome::Continue;
+    let mut steps = 0;
+    while steps < cap {
+        let step = world.step(state, act(state, steps as u64)?);
+        steps += 1;
+        state = step.next as usize;
+        path.push(position(map.position(state)));
+        outcome = step.outcome;
+        if outcome != Outcome::Continue {
+            break;
+        }
+    }
+    Ok(Rollout {
+        success: outcome == Outcome::Goal,
+        outcome,
+        steps,
+        path,
+    })
+}
+
+fn position((row, col): (usize, usize)) -> [usize; 2] {
+    [row, col]
+}
+
+/// Rollouts of a trained table under inference faults.
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    /// Every rollout, in order.
+    pub rollouts: Vec<Rollout>,
+    /// What was injected, over all rollouts.
+    pub injections: InjectionLog,
+}
+
+impl Evaluation {
+    /// Fraction of rollouts that reached the goal.
+    pub fn success_rate(&self) -> f64 {
+        let successes = self.rollouts.iter().filter(|r| r.success).count();
+        successes as f64 / self.rollouts.len().max(1) as f64
+    }
+}
+
+/// Evaluates `table` greedily in `rollouts` independent rollouts, each on a fresh copy of the
+/// table into which `schedule`'s `Static` faults (transient-M flips, stuck-at bits) are
+/// injected before it starts, and whose `AtStep`/`EveryStep` faults (typically transient-1)
+/// are injected before each step of it, step numbers counting from 0 in each rollout. The
+/// faults come from `seed`'s `"faults"` stream; `table` itself is left as it was.
+pub fn evaluate(
+    world: &GridWorld,
+    table: &QTable,
+    settings: &TabularSettings,
+    schedule: &FaultSchedule,
+    seed: TrialSeed,
+    rollouts: u32,
+) -> Result<Evaluation> {
+    let mut fault_rng = seed.stream("faults");
+    let mut injections = InjectionLog::new(FAULT_LIST_CAP);
+    let cap = settings.eval_cap(world);
+    let mut results = Vec::with_capacity(rollouts as usize);
+    for episode in 0..rollouts as u64 {
+        let mut copy = table.clone();
+        let clock = Clock { episode, step: 0 };
+        schedule.inject_due(
+            Moment::Start,
+            clock,
+            &mut [&mut copy.buffer],
+            &mut fault_rng,
+            &mut injections,
+        )?;
+        let result = rollout(world, cap, |state, step| {
+            if schedule.has_step_faults() {
+                if schedule.has_one_read_faults() {
+                    schedule.end_step(&mut [&mut copy.buffer]);
+                }
+                let clock = Clock { episode, step };
+                schedule.inject_due(
+                    Moment::Step(step),
+                    clock,
+                    &mut [&mut copy.buffer],
+                    &mut fault_rng,
+                    &mut injections,
+                )?;
+            }
+            Ok(copy.greedy(state))
+        })?;
+        results.push(result);
+    }
+    Ok(Evaluation {
+        rollouts: results,
+        injections,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gridworld::GridMap;
+
+    fn small() -> GridWorld {
+        GridWorld::new(GridMap::parse("S..\n.H.\n..G\n", "small").unwrap())
+    }
+
+    #[test]
+    fn greedy_breaks_ties_low_and_skips_nan() {
+        let mut table = QTable::new(2, Format::Float(navfi_core::FloatFormat::Fp32));
+        table.buffer_mut().write(0, &[0.5, 0.5, 0.1, 0.5]);
+        assert_eq!(table.greedy(0), 0);
+        table.buffer_mut().write(4, &[f32::NAN, 0.2, 0.7, 0.1]);
+        assert_eq!(table.greedy(1), 2);
+    }
+
+    #[test]
+    fn random_ties_pick_each_maximum_about_equally() {
+        let mut rng = TrialSeed::from_value(9).stream("t");
+        let mut counts = [0u32; 4];
+        for _ in 0..30_000 {
+            counts[greedy_random_ties(&[0.5, 0.1, 0.5, 0.5], &mut rng)] += 1;
+        }
+        assert_eq!(counts[1], 0);
+        for &c in &[counts[0], counts[2], counts[3]] {
+            assert!((c as i64 - 10_000).abs() < 500, "{counts:?}");
+        }
+    }
+
+    #[test]
+    fn a_small_world_is_learned_and_the_path_is_shortest() {
+        let world = small();
+        let settings = TabularSettings {
+            episodes: 300,
+            ..TabularSettings::default()
+        };
+        let run = train(
+            &world,
+            &settings,
+            &FaultSchedule::default(),
+            TrialSeed::from_value(1),
+        )
+        .unwrap();
+        let rollout = greedy_rollout(&world, &run.table, settings.eval_cap(&world));
+        assert!(rollout.success, "{rollout:?}");
+        assert_eq!(
+            rollout.steps as usize,
+            world.map().shortest_path_length().unwrap()
+        );
+        assert_eq!(rollout.path.first(), Some(&[0, 0]));
+        assert_eq!(rollout.path.last(), Some(&[2, 2]));
+        assert_eq!(run.episode_rewards.len(), 300);
+    }
+
+    #[test]
+    fn bad_settings_are_refused() {
+        let world = small();
+        let settings = TabularSettings {
+            learning_rate: 0.0,
+            ..TabularSettings::default()
+        };
+        let error = train(
+            &world,
+            &settings,
+            &FaultSchedule::default(),
+            TrialSeed::from_value(1),
+        )
+        .unwrap_err();
+        assert!(error.to_string().contains("learning_rate"), "{error}");
+    }
+}

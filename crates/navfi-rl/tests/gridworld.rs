@@ -1,0 +1,266 @@
+//! Grid World and tabular Q-learning across parts: shipped maps, learning, fault semantics.
+
+use navfi_core::{FaultSpec, Persistence, TrialSeed};
+use navfi_rl::{
+    Cell, FaultSchedule, GridMap, GridWorld, Outcome, TabularSettings, converged_from, evaluate,
+    greedy_rollout, train,
+};
+
+const MAPS: [(&str, &str, usize); 3] = [
+    ("low", include_str!("../../../maps/low.txt"), 8),
+    ("middle", include_str!("../../../maps/middle.txt"), 15),
+    ("high", include_str!("../../../maps/high.txt"), 25),
+];
+
+fn world(name: &str) -> GridWorld {
+    let (_, text, _) = MAPS.iter().find(|(n, _, _)| *n == name).unwrap();
+    GridWorld::new(GridMap::parse(text, name).unwrap())
+}
+
+fn plan(specs: &[&str]) -> FaultSchedule {
+    FaultSchedule::new(
+        specs
+            .iter()
+            .map(|s| s.parse::<FaultSpec>().unwrap())
+            .collect(),
+    )
+}
+
+#[test]
+fn shipped_maps_are_ten_by_ten_with_their_hell_counts_and_a_path() {
+    for (name, text, hells) in MAPS {
+        let map = GridMap::parse(text, name).unwrap();
+        assert_eq!((map.rows(), map.cols()), (10, 10), "{name}");
+        assert_eq!(map.hell_count(), hells, "{name}");
+        assert_eq!(map.source(), 0, "{name}: source in the top-left corner");
+        assert_eq!(map.goal(), 99, "{name}: goal in the opposite corner");
+        assert_eq!(map.shortest_path_length(), Some(18), "{name}");
+    }
+}
+
+/// Fault-free, the defaults (Q(1,0,7), stochastic rounding, alpha 0.3, gamma 0.9, 1000
+/// episodes) learn every map. Over 200 seeds (measured) every map was learned in at least
+/// 197, and the greedy path was a shortest one in about 97% (low, middle) and 83% (high) of
+/// them, so six seeds must all succeed and most be shortest.
+#[test]
+fn the_defaults_learn_every_shipped_map() {
+    let settings = TabularSettings::default();
+    for (name, _, _) in MAPS {
+        let world = world(name);
+        let shortest = world.map().shortest_path_length().unwrap() as u32;
+        let mut shortest_runs = 0;
+        for seed in 0..6 {
+            let run = train(
+                &world,
+                &settings,
+                &FaultSchedule::default(),
+                TrialSeed::from_value(seed),
+            )
+            .unwrap();
+            let rollout = greedy_rollout(&world, &run.table, settings.eval_cap(&world));
+            assert!(rollout.success, "{name} seed {seed}: {rollout:?}");
+            assert!(rollout.steps >= shortest);
+            for [row, col] in &rollout.path {
+                assert_ne!(world.map().cell(row * 10 + col), Cell::Hell);
+            }
+            shortest_runs += (rollout.steps == shortest) as u32;
+            // Late in training the agent mostly reaches the goal (5% exploration).
+            let late = &run.episode_rewards[900..];
+            assert!(
+                late.iter().filter(|&&r| r == 1.0).count() > 50,
+                "{name} seed {seed}"
+            );
+        }
+        let needed = if name == "high" { 3 } else { 5 };
+        assert!(
+            shortest_runs >= needed,
+            "{name}: {shortest_runs} of 6 shortest"
+        );
+    }
+}
+
+#[test]
+fn a_run_is_a_pure_function_of_its_seed() {
+    let world = world("middle");
+    let settings = TabularSettings {
+        episodes: 300,
+        ..TabularSettings::default()
+    };
+    let schedule = plan(&["flip:ber=0.01:episode=150"]);
+    let a = train(&world, &settings, &schedule, TrialSeed::from_value(5)).unwrap();
+    let b = train(&world, &settings, &schedule, TrialSeed::from_value(5)).unwrap();
+    assert_eq!(a.table, b.table);
+    assert_eq!(a.episode_rewards, b.episode_rewards);
+    assert_eq!(a.injections, b.injections);
+    let c = train(&world, &settings, &schedule, TrialSeed::from_value(6)).unwrap();
+    assert_ne!(a.table, c.table);
+}
+
+#[test]
+fn stuck_bits_stay_stuck_through_learning() {
+    let world = world("middle");
+    let settings = TabularSettings {
+        episodes: 400,
+        ..TabularSettings::default()
+    };
+    for spec in ["stuck1:count=40", "stuck0:count=40:bits=sign"] {
+        let run = train(&world, &settings, &plan(&[spec]), TrialSeed::from_value(2)).unwrap();
+        let faults = &run.injections.faults.faults;
+        assert_eq!(faults.len(), 40, "{spec}");
+        assert_eq!(run.table.buffer().stuck_bit_count(), 40);
+        let words = run.table.buffer().words();
+        for fault in faults {
+            assert_eq!(fault.persistence, Persistence::Permanent);
+            let expected = (fault.model == navfi_core::FaultModel::StuckAt1) as u32;
+            assert_eq!(
+                words[fault.index as usize] >> fault.bit & 1,
+                expected,
+                "{spec}: {fault:?}"
+            );
+        }
+        assert_eq!(run.injections.events[0].clock.episode, 0);
+    }
+}
+
+#[test]
+fn a_transient_flip_at_episode_k_lands_then_is_unlearned() {
+    let world = world("middle");
+    let k = 500;
+    // Flip the sign of 60 words at episode k: stop right after, and the flips are there.
+    let schedule = plan(&["flip:count=60:bits=sign:episode=500"]);
+    let short = TabularSettings {
+        episodes: k + 1,
+        ..TabularSettings::default()
+    };
+    let run = train(&world, &short, &schedule, TrialSeed::from_value(3)).unwrap();
+    let event = run.injections.events[0];
+    assert_eq!((event.clock.episode, event.count), (k as u64, 60));
+    let faults = &run.injections.faults.faults;
+    assert!(faults.iter().all(|f| f.before ^ f.after == 0x80));
+    let unchanged = faults
+        .iter()
+        .filter(|f| run.table.buffer().word(f.index as usize) == f.after)
+        .count();
+    assert!(
+        unchanged > 40,
+        "only {unchanged} of 60 flips still in place one episode later"
+    );
+    // Trained on to 1000 episodes, the same seed unlearns them: the greedy policy converges
+    // again after the fault.
+    let long = TabularSettings {
+        track_greedy: true,
+        ..TabularSettings::default()
+    };
+    let run = train(&world, &long, &schedule, TrialSeed::from_value(3)).unwrap();
+    assert!(greedy_rollout(&world, &run.table, long.eval_cap(&world)).success);
+    let converged = converged_from(&run.greedy_success, k as usize).expect("converges again");
+    assert!(converged < 1000);
+    assert_eq!(run.greedy_success.len(), 1000);
+}
+
+#[test]
+fn inference_faults_act_on_a_copy_and_are_logged() {
+    let world = world("middle");
+    let settings = TabularSettings::default();
+    let trained = train(
+        &world,
+        &settings,
+        &FaultSchedule::default(),
+        TrialSeed::from_value(0),
+    )
+    .unwrap();
+    let before = trained.table.clone();
+    let clean = evaluate(
+        &world,
+        &trained.table,
+        &settings,
+        &FaultSchedule::default(),
+        TrialSeed::from_value(1),
+        3,
+    )
+    .unwrap();
+    assert_eq!(clean.success_rate(), 1.0);
+    assert_eq!(clean.injections.applied, 0);
+    // Heavy transient-M faults in memory break most rollouts.
+    let memory = evaluate(
+        &world,
+        &trained.table,
+        &settings,
+        &plan(&["flip:ber=0.05"]),
+        TrialSeed::from_value(1),
+        100,
+    )
+    .unwrap();
+    assert!(memory.success_rate() < 0.9, "{}", memory.success_rate());
+    assert!(
+        memory.injections.applied > 100 * 100,
+        "about 160 flips a rollout"
+    );
+    // Transient-1: a fault in what each step reads, nothing stored.
+    let one_read = plan(&["flip:ber=0.02:mode=transient-1:step=every"]);
+    let reads = evaluate(
+        &world,
+        &trained.table,
+        &settings,
+        &one_read,
+        TrialSeed::from_value(1),
+        100,
+    )
+    .unwrap();
+    assert!(
+        reads
+            .injections
+            .faults
+            .faults
+            .iter()
+            .all(|f| f.persistence == Persistence::OneRead)
+    );
+    assert!(reads.injections.events.iter().any(|e| e.clock.step > 0));
+    assert!(reads.success_rate() > memory.success_rate());
+    assert_eq!(
+        trained.table, before,
+        "evaluation never touches the trained table"
+    );
+    for rollout in &memory.rollouts {
+        assert_eq!(rollout.success, rollout.outcome == Outcome::Goal);
+        assert_eq!(rollout.path.len() as u32, rollout.steps + 1);
+    }
+}
+
+#[test]
+fn one_read_faults_in_training_leave_no_trace_in_memory() {
+    // With alpha = 1, gamma = 0 and nearest rounding, a visited entry holds exactly its last
+    // reward, whatever the reads saw: every stored value is 0, -1 or the top of the range,
+    // and what reads see is the stored table again after every step.
+    let world = world("low");
+    let settings = TabularSettings {
+        episodes: 50,
+        learning_rate: 1.0,
+        discount: 0.0,
+        rounding: navfi_rl::Rounding::Nearest,
+        ..TabularSettings::default()
+    };
+    let faulty = train(
+        &world,
+        &settings,
+        &plan(&["flip:ber=0.05:mode=transient-1:step=every"]),
+        TrialSeed::from_value(4),
+    )
+    .unwrap();
+    assert!(faulty.injections.applied > 1000);
+    assert_eq!(
+        faulty.table.buffer().read_fault_count(),
+        0,
+        "reads ended after every step"
+    );
+    let stored = faulty.table.buffer().words();
+    let values: Vec<f32> = faulty.table.buffer().values().to_vec();
+    let format = faulty.table.buffer().format();
+    for (word, value) in stored.iter().zip(values) {
+        assert_eq!(format.decode(*word), value);
+        assert!(
+            value == 0.0 || value == 127.0 / 128.0 || value == -1.0,
+            "{value}"
+        );
+    }
+}
