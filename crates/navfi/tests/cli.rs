@@ -156,7 +156,7 @@ fn gridworld_train_with_faults_is_reproducible_and_counts_them() {
     let first = json(&args);
     assert_eq!(first, json(&args));
     let faults = first["faults_applied"].as_u64().unwrap();
-    assert!(faults >= 3 && faults < 100, "{faults}");
+    assert!((3..100).contains(&faults), "{faults}");
     assert_eq!(first["training"]["first_fault_episode"], 0);
     assert_eq!(first["settings"]["faults"][0], "flip:ber=0.01:episode=900");
 }
