@@ -163,6 +163,14 @@ impl Buffer {
         self.set_word(index, word);
     }
 
+    /// Writes `x` with stochastic rounding from the caller's uniform draw in [0, 1) at
+    /// `index` (for callers that draw one number for several purposes); stuck bits are forced.
+    #[inline]
+    pub fn set_stochastic_with(&mut self, index: usize, x: f32, uniform: f64) {
+        let word = self.format.encode_stochastic_with(x, uniform);
+        self.set_word(index, word);
+    }
+
     /// Writes a raw word (masked to the format's width) at `index`; stuck bits are forced.
     #[inline]
     pub fn set_word(&mut self, index: usize, word: u32) {

@@ -143,8 +143,8 @@ impl QTable {
 
     /// The values a read of state `s`'s row sees.
     #[inline]
-    pub fn row(&self, state: usize) -> &[f32] {
-        &self.buffer.values()[state * ACTIONS..(state + 1) * ACTIONS]
+    pub fn row(&self, state: usize) -> &[f32; ACTIONS] {
+        &self.buffer.values().as_chunks::<ACTIONS>().0[state]
     }
 
     /// The greedy action of `state`: the largest value, ties to the lowest index, NaN never
@@ -217,8 +217,8 @@ pub fn train(
             &mut fault_rng,
             &mut injections,
         )?;
-        // P(draw >> 11 < explore_below) = epsilon, to 2^-53.
-        let explore_below = (settings.epsilon.rate(episode) * (1u64 << 53) as f64) as u64;
+        // P(30 uniform bits < explore_below) = epsilon, to 2^-30.
+        let explore_below = (settings.epsilon.rate(episode) * (1u64 << 30) as f64) as u32;
         let mut state = world.start();
         let mut reward = 0.0;
         for _ in 0..cap {
@@ -231,10 +231,11 @@ pub fn train(
                     &mut injections,
                 )?;
             }
-            // One draw decides exploration (its top 53 bits against epsilon) and names the
-            // random action (its low 2 bits): independent bits of the generator.
+            // One 64-bit draw a step: its low 2 bits name the random action, the next 30
+            // decide exploration against epsilon, the top 32 are the uniform of stochastic
+            // rounding (bias at most 2^-32). Ties draw again, rarely.
             let draw = agent_rng.next_u64();
-            let action = if draw >> 11 < explore_below {
+            let action = if (draw >> 2) as u32 & EXPLORE_MASK < explore_below {
                 (draw & (ACTIONS as u64 - 1)) as usize
             } else {
                 greedy_random_ties(table.row(state), &mut agent_rng)
@@ -249,7 +250,8 @@ pub fn train(
             let old = table.buffer.get(index);
             let new = old + alpha * (step.reward + future - old);
             if stochastic {
-                table.buffer.set_stochastic(index, new, &mut agent_rng);
+                let uniform = (draw >> 32) as f64 * (1.0 / (1u64 << 32) as f64);
+                table.buffer.set_stochastic_with(index, new, uniform);
             } else {
                 table.buffer.set(index, new);
             }
@@ -277,12 +279,15 @@ pub fn train(
     })
 }
 
+/// The 30 bits of a step's draw that decide exploration.
+const EXPLORE_MASK: u32 = (1 << 30) - 1;
+
 /// Faults kept in a run's list (counts stay exact past it).
 pub const FAULT_LIST_CAP: usize = 100_000;
 
 /// The largest value of a row, NaN ignored (a row of NaN gives -infinity).
 #[inline]
-fn max_value(row: &[f32]) -> f32 {
+fn max_value(row: &[f32; ACTIONS]) -> f32 {
     // `if v > best` rather than `f32::max`: the same on non-NaN values and one instruction.
     row.iter().fold(
         f32::NEG_INFINITY,
@@ -294,7 +299,7 @@ fn max_value(row: &[f32]) -> f32 {
 /// when there is a tie. NaN is never preferred (a row of NaN gives action 0). Branch-free
 /// but for ties: the maximum, then the mask of actions that reach it.
 #[inline]
-fn greedy_random_ties(row: &[f32], rng: &mut TrialRng) -> usize {
+fn greedy_random_ties(row: &[f32; ACTIONS], rng: &mut TrialRng) -> usize {
     let best = max_value(row);
     let mut maxima = 0u32;
     for (action, &value) in row.iter().enumerate() {

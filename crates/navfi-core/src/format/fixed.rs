@@ -149,6 +149,13 @@ impl FixedPoint {
     /// a caller's stream advances the same way whatever the values.
     #[inline]
     pub fn encode_stochastic<R: Rng + ?Sized>(&self, x: f32, rng: &mut R) -> u32 {
+        self.encode_stochastic_with(x, rng.random::<f64>())
+    }
+
+    /// Stochastic rounding with the caller's uniform draw `uniform` in [0, 1): rounds up
+    /// exactly when `uniform` is below the distance from `x`'s lower neighbour, in steps.
+    #[inline]
+    pub fn encode_stochastic_with(&self, x: f32, uniform: f64) -> u32 {
         let scaled = self.clamp(self.scaled(x));
         let nearest = (scaled + ROUNDING_MAGIC) - ROUNDING_MAGIC;
         let floor = if nearest > scaled {
@@ -156,7 +163,7 @@ impl FixedPoint {
         } else {
             nearest
         };
-        let up = rng.random::<f64>() < scaled - floor;
+        let up = uniform < scaled - floor;
         self.word_of_nearest(floor + up as u8 as f64)
     }
 

@@ -85,7 +85,13 @@ impl FloatFormat {
     /// encode as [`encode`](Self::encode) does. Draws exactly one `f64` from `rng` whatever
     /// the value. fp32 holds every f32, so it only draws.
     pub fn encode_stochastic<R: Rng + ?Sized>(&self, x: f32, rng: &mut R) -> u32 {
-        let draw = rng.random::<f64>();
+        self.encode_stochastic_with(x, rng.random::<f64>())
+    }
+
+    /// Stochastic rounding with the caller's uniform draw `uniform` in [0, 1): the upper
+    /// neighbour exactly when `uniform` is below `(x - lower) / (upper - lower)`.
+    pub fn encode_stochastic_with(&self, x: f32, uniform: f64) -> u32 {
+        let draw = uniform;
         let nearest = self.encode(x);
         let nearest_value = self.decode(nearest);
         if !x.is_finite() || !nearest_value.is_finite() || nearest_value == x {

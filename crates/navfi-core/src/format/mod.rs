@@ -145,6 +145,16 @@ impl Format {
         }
     }
 
+    /// Stochastic rounding with the caller's uniform draw in [0, 1) (see
+    /// [`encode_stochastic`](Self::encode_stochastic), which draws it from a stream).
+    #[inline]
+    pub fn encode_stochastic_with(&self, x: f32, uniform: f64) -> u32 {
+        match self {
+            Self::Fixed(q) => q.encode_stochastic_with(x, uniform),
+            Self::Float(f) => f.encode_stochastic_with(x, uniform),
+        }
+    }
+
     /// Decodes a word to f32 (exact for every built-in format; see [`FixedPoint::decode`]
     /// for wide fixed point formats). Bits above `bits()` are ignored.
     #[inline]
