@@ -270,12 +270,33 @@ fn one_read_faults_in_training_leave_no_trace_in_memory() {
 #[test]
 fn a_training_trial_is_pinned() {
     let world = world("middle");
-    let settings = TabularSettings { episodes: 200, ..TabularSettings::default() };
+    let settings = TabularSettings {
+        episodes: 200,
+        ..TabularSettings::default()
+    };
     let schedule = plan(&["flip:count=5:episode=100"]);
-    let run = train(&world, &settings, &schedule, TrialSeed::derive(2026, "golden/tabular", 0)).unwrap();
-    let words: String = run.table.buffer().words().iter().map(|w| format!("{w:02x}")).collect();
+    let run = train(
+        &world,
+        &settings,
+        &schedule,
+        TrialSeed::derive(2026, "golden/tabular", 0),
+    )
+    .unwrap();
+    let words: String = run
+        .table
+        .buffer()
+        .words()
+        .iter()
+        .map(|w| format!("{w:02x}"))
+        .collect();
     let digest = navfi_core::seed::fnv1a(&words);
-    let faults: Vec<(u32, u8)> = run.injections.faults.faults.iter().map(|f| (f.index, f.bit)).collect();
+    let faults: Vec<(u32, u8)> = run
+        .injections
+        .faults
+        .faults
+        .iter()
+        .map(|f| (f.index, f.bit))
+        .collect();
     assert_eq!(run.steps, 8964);
     assert_eq!(digest, 980650248900486422);
     assert_eq!(faults, [(59, 1), (159, 4), (245, 2), (256, 1), (392, 2)]);

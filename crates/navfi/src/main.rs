@@ -25,6 +25,14 @@ enum Command {
     Gridworld(commands::gridworld::Args),
     /// Benchmarks of whole trials.
     Bench(commands::bench::Args),
+    /// Show a campaign's points, trial count and estimated run time; or size a campaign.
+    Plan(commands::campaign::PlanArgs),
+    /// Run (or resume) a campaign into a store.
+    Run(commands::campaign::RunArgs),
+    /// Write a store's raw trials as CSV or JSON.
+    Export(commands::campaign::ExportArgs),
+    /// Write a store's report: HTML, SVG figures, CSV.
+    Report(commands::campaign::ReportArgs),
 }
 
 fn main() -> ExitCode {
@@ -34,6 +42,10 @@ fn main() -> ExitCode {
         Command::Bits(args) => commands::bits::run(&args),
         Command::Gridworld(args) => commands::gridworld::run(&args),
         Command::Bench(args) => commands::bench::run(&args),
+        Command::Plan(args) => commands::campaign::plan(&args),
+        Command::Run(args) => commands::campaign::run(&args),
+        Command::Export(args) => commands::campaign::export(&args),
+        Command::Report(args) => commands::campaign::report_command(&args),
     };
     exit::report(result)
 }

@@ -2,5 +2,6 @@
 
 pub mod bench;
 pub mod bits;
+pub mod campaign;
 pub mod formats;
 pub mod gridworld;

@@ -1,0 +1,809 @@
+//! Campaign files (TOML): the system, the fault sweep, the repetitions, the seed.
+//!
+//! ```toml
+//! [campaign]
+//! name = "fig4a-transient"          # names the store's campaign and the report
+//! seed = 2026                       # every trial's seed derives from it
+//! repetitions = 1000                # per point; or target_margin (+ confidence, caps)
+//!
+//! [system]
+//! env = "gridworld"                 # the only env so far
+//! map = "middle"                    # a shipped map (low, middle, high) or a path
+//! agent = "tabular"
+//! episodes = 1000
+//! format = "q1.0.7"
+//!
+//! [evaluation]
+//! stage = "training"                # faults during training, or "inference"
+//!
+//! [[sweep]]                         # each sweep is the product of its axes
+//! model = "flip"
+//! ber = [0.001, 0.01]
+//! episode = [100, 500, 900]         # training transients: the injection episode
+//! ```
+//!
+//! Every key is checked: unknown keys, wrong types and values out of range are
+//! [`Error::Campaign`]s naming the file, line, column and key.
+
+use crate::error::{Error, Result};
+use navfi_core::{
+    BitSelector, FaultAmount, FaultModel, FaultSpec, Format, Persistence, SitePattern, Timing,
+};
+use navfi_rl::{EpsilonSchedule, Rounding, TabularSettings};
+use serde::{Deserialize, Serialize};
+use std::ops::Range;
+use toml::Spanned;
+
+/// A parsed, checked campaign.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Campaign {
+    /// The campaign's name.
+    pub name: String,
+    /// What it reproduces, for the report.
+    pub description: String,
+    /// The campaign seed.
+    pub seed: u64,
+    /// How many repetitions each point gets.
+    pub repetitions: Repetitions,
+    /// The system under test.
+    pub system: System,
+    /// What a trial does and records.
+    pub evaluation: Evaluation,
+    /// The points, in file order, without repeats.
+    pub points: Vec<Point>,
+}
+
+/// Repetitions per point.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Repetitions {
+    /// Exactly this many.
+    Fixed(u64),
+    /// Until the success rate's Wilson interval half-width is at most `margin` at
+    /// `confidence`, from `min` repetitions in steps that double, and never past `max`.
+    TargetMargin {
+        /// The half-width wanted.
+        margin: f64,
+        /// The confidence level, e.g. 0.95.
+        confidence: f64,
+        /// Repetitions before the first check.
+        min: u64,
+        /// The cap.
+        max: u64,
+    },
+}
+
+/// The system: Grid World with tabular Q-learning (the only one so far).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct System {
+    /// `gridworld`.
+    pub env: String,
+    /// The map as given (shipped name or path).
+    pub map: String,
+    /// The map's text, read when the campaign was loaded (so a store is self-contained).
+    pub map_text: String,
+    /// `tabular`.
+    pub agent: String,
+    /// Agent settings.
+    pub settings: TabularSettings,
+}
+
+/// What one trial does.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Evaluation {
+    /// Where the faults strike.
+    pub stage: Stage,
+    /// Training episodes after the first `system.episodes` (Fig. 6b: success after 1000 more
+    /// episodes under stuck-at faults); success is recorded at both ends.
+    pub extra_episodes: u32,
+    /// Greedy rollouts per inference trial.
+    pub rollouts: u32,
+    /// Record the cumulative reward of every training episode (Fig. 5a).
+    pub reward_curve: bool,
+    /// Record the stored policy's bit statistics and value histogram (Fig. 4b).
+    pub bit_statistics: bool,
+}
+
+/// Where the faults strike.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Stage {
+    /// During training: the trial trains with the faults and evaluates fault-free.
+    Training,
+    /// During inference: one fault-free policy (trained once, from the campaign seed) is
+    /// evaluated under the faults.
+    Inference,
+}
+
+/// One point of the sweep: a fault (or none), with the axis values that made it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Point {
+    /// The canonical key: the fault in its text form, or `none`.
+    pub key: String,
+    /// The fault, if any.
+    pub fault: Option<FaultSpec>,
+    /// The axis values, for grouping in reports.
+    pub axes: Axes,
+}
+
+/// The axis values of a point.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Axes {
+    /// `none`, `flip`, `stuck0` or `stuck1`.
+    pub model: String,
+    /// The bit error rate, if the amount is a rate.
+    pub ber: Option<f64>,
+    /// The exact count, if the amount is a count.
+    pub count: Option<u64>,
+    /// The injection episode (training transients).
+    pub episode: Option<u64>,
+    /// `transient-1`, `transient-m` or `permanent`.
+    pub mode: String,
+    /// The bit selector, as text.
+    pub bits: String,
+    /// The site pattern.
+    pub site: String,
+}
+
+// ---- the file's shape ----
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    campaign: CampaignTable,
+    system: SystemTable,
+    #[serde(default)]
+    evaluation: Option<Spanned<EvaluationTable>>,
+    #[serde(default, rename = "sweep")]
+    sweeps: Vec<Spanned<SweepTable>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CampaignTable {
+    name: Spanned<String>,
+    #[serde(default)]
+    description: String,
+    seed: u64,
+    repetitions: Option<Spanned<u64>>,
+    target_margin: Option<Spanned<f64>>,
+    confidence: Option<Spanned<f64>>,
+    min_repetitions: Option<Spanned<u64>>,
+    max_repetitions: Option<Spanned<u64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SystemTable {
+    env: Spanned<String>,
+    map: Spanned<String>,
+    #[serde(default = "default_agent")]
+    agent: Spanned<String>,
+    episodes: Option<Spanned<u32>>,
+    learning_rate: Option<Spanned<f32>>,
+    discount: Option<Spanned<f32>>,
+    format: Option<Spanned<String>>,
+    rounding: Option<Spanned<String>>,
+    epsilon: Option<Spanned<EpsilonTable>>,
+    train_step_cap: Option<Spanned<u32>>,
+    eval_step_cap: Option<Spanned<u32>>,
+}
+
+fn default_agent() -> Spanned<String> {
+    Spanned::new(0..0, "tabular".to_string())
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EpsilonTable {
+    start: f64,
+    end: f64,
+    decay_episodes: u32,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct EvaluationTable {
+    stage: Option<Spanned<String>>,
+    #[serde(default)]
+    extra_episodes: u32,
+    rollouts: Option<Spanned<u32>>,
+    #[serde(default)]
+    reward_curve: bool,
+    #[serde(default)]
+    bit_statistics: bool,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SweepTable {
+    model: Spanned<OneOrMany<String>>,
+    ber: Option<Spanned<OneOrMany<f64>>>,
+    count: Option<Spanned<OneOrMany<u64>>>,
+    episode: Option<Spanned<OneOrMany<u64>>>,
+    mode: Option<Spanned<OneOrMany<String>>>,
+    bits: Option<Spanned<OneOrMany<String>>>,
+    site: Option<Spanned<OneOrMany<String>>>,
+}
+
+/// A value or a list of them.
+#[derive(Deserialize, Clone)]
+#[serde(untagged)]
+enum OneOrMany<T> {
+    One(T),
+    Many(Vec<T>),
+}
+
+impl<T: Clone> OneOrMany<T> {
+    fn to_vec(&self) -> Vec<T> {
+        match self {
+            Self::One(value) => vec![value.clone()],
+            Self::Many(values) => values.clone(),
+        }
+    }
+}
+
+/// Where in the text a problem is.
+struct Source<'a> {
+    file: &'a str,
+    text: &'a str,
+}
+
+impl Source<'_> {
+    fn error(&self, span: Range<usize>, message: impl Into<String>) -> Error {
+        let before = &self.text[..span.start.min(self.text.len())];
+        let line = before.matches('\n').count() + 1;
+        let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+        Error::Campaign {
+            file: self.file.to_string(),
+            line: if span == (0..0) { 0 } else { line },
+            column: if span == (0..0) { 0 } else { column },
+            message: message.into(),
+        }
+    }
+}
+
+impl Campaign {
+    /// Parses and checks a campaign; `file` is what errors name. `read_map` reads a map path
+    /// (relative paths are the caller's to resolve), so this module does no I/O itself.
+    pub fn parse(
+        text: &str,
+        file: &str,
+        read_map: impl Fn(&str) -> std::result::Result<String, String>,
+    ) -> Result<Self> {
+        let source = Source { file, text };
+        let parsed: File = toml::from_str(text)
+            .map_err(|e| source.error(e.span().unwrap_or(0..0), e.message().trim().to_string()))?;
+        let campaign = &parsed.campaign;
+        if campaign.name.get_ref().trim().is_empty() {
+            return Err(source.error(campaign.name.span(), "campaign.name: must not be empty"));
+        }
+        let repetitions = repetitions(campaign, &source)?;
+        let system = system(&parsed.system, &source, read_map)?;
+        let evaluation_table = parsed.evaluation.as_ref().map(|e| e.get_ref());
+        let evaluation = evaluation(evaluation_table, &source)?;
+        let mut points: Vec<Point> = Vec::new();
+        if parsed.sweeps.is_empty() {
+            return Err(source.error(0..0, "no [[sweep]]: a campaign needs at least one point (model = \"none\" for a fault-free baseline)"));
+        }
+        for sweep in &parsed.sweeps {
+            for point in sweep_points(sweep, evaluation.stage, system.settings.format, &source)? {
+                if !points.iter().any(|p| p.key == point.key) {
+                    points.push(point);
+                }
+            }
+        }
+        Ok(Self {
+            name: campaign.name.get_ref().clone(),
+            description: campaign.description.clone(),
+            seed: campaign.seed,
+            repetitions,
+            system,
+            evaluation,
+            points,
+        })
+    }
+
+    /// A digest of everything that decides the trials' results (not comments or layout):
+    /// stores refuse a campaign with another digest.
+    pub fn digest(&self) -> String {
+        let canonical = serde_json::to_string(self).expect("campaigns serialize");
+        format!("{:016x}", navfi_core::seed::fnv1a(&canonical))
+    }
+
+    /// Total trials when repetitions are fixed (the cap in target-margin mode).
+    pub fn max_trials(&self) -> u64 {
+        let per_point = match self.repetitions {
+            Repetitions::Fixed(n) => n,
+            Repetitions::TargetMargin { max, .. } => max,
+        };
+        per_point * self.points.len() as u64
+    }
+}
+
+fn repetitions(campaign: &CampaignTable, source: &Source) -> Result<Repetitions> {
+    match (&campaign.repetitions, &campaign.target_margin) {
+        (Some(_), Some(margin)) => Err(source.error(
+            margin.span(),
+            "campaign.target_margin: give either repetitions or target_margin, not both",
+        )),
+        (None, None) => {
+            Err(source.error(0..0, "campaign: give repetitions = N or target_margin = E"))
+        }
+        (Some(n), None) => {
+            if *n.get_ref() == 0 {
+                return Err(source.error(n.span(), "campaign.repetitions: must be at least 1"));
+            }
+            Ok(Repetitions::Fixed(*n.get_ref()))
+        }
+        (None, Some(margin)) => {
+            let m = *margin.get_ref();
+            if !(m > 0.0 && m < 0.5) {
+                return Err(
+                    source.error(margin.span(), "campaign.target_margin: must be in (0, 0.5)")
+                );
+            }
+            let confidence = campaign.confidence.as_ref().map_or(Ok(0.95), |c| {
+                let v = *c.get_ref();
+                if v > 0.0 && v < 1.0 {
+                    Ok(v)
+                } else {
+                    Err(source.error(c.span(), "campaign.confidence: must be in (0, 1)"))
+                }
+            })?;
+            let min = campaign
+                .min_repetitions
+                .as_ref()
+                .map_or(100, |m| *m.get_ref());
+            let max = campaign
+                .max_repetitions
+                .as_ref()
+                .map_or(10_000, |m| *m.get_ref());
+            if min == 0 || max < min {
+                let span = campaign
+                    .max_repetitions
+                    .as_ref()
+                    .or(campaign.min_repetitions.as_ref())
+                    .map_or(0..0, |s| s.span());
+                return Err(source.error(
+                    span,
+                    "campaign.min_repetitions / max_repetitions: need 1 <= min <= max",
+                ));
+            }
+            Ok(Repetitions::TargetMargin {
+                margin: m,
+                confidence,
+                min,
+                max,
+            })
+        }
+    }
+}
+
+fn system(
+    table: &SystemTable,
+    source: &Source,
+    read_map: impl Fn(&str) -> std::result::Result<String, String>,
+) -> Result<System> {
+    if table.env.get_ref() != "gridworld" {
+        return Err(source.error(
+            table.env.span(),
+            format!(
+                "system.env: `{}` is not an environment navfi has (gridworld)",
+                table.env.get_ref()
+            ),
+        ));
+    }
+    if table.agent.get_ref() != "tabular" {
+        return Err(source.error(
+            table.agent.span(),
+            format!(
+                "system.agent: `{}` is not an agent navfi has yet (tabular)",
+                table.agent.get_ref()
+            ),
+        ));
+    }
+    let map = table.map.get_ref();
+    let map_text = match navfi_rl::gridworld::SHIPPED_MAPS
+        .iter()
+        .find(|(name, _)| name == map)
+    {
+        Some((_, text)) => text.to_string(),
+        None => {
+            read_map(map).map_err(|e| source.error(table.map.span(), format!("system.map: {e}")))?
+        }
+    };
+    navfi_rl::GridMap::parse(&map_text, map)
+        .map_err(|e| source.error(table.map.span(), format!("system.map: {e}")))?;
+    let mut settings = TabularSettings::default();
+    if let Some(episodes) = &table.episodes {
+        if *episodes.get_ref() == 0 {
+            return Err(source.error(episodes.span(), "system.episodes: must be at least 1"));
+        }
+        settings.episodes = *episodes.get_ref();
+    }
+    if let Some(rate) = &table.learning_rate {
+        settings.learning_rate = *rate.get_ref();
+    }
+    if let Some(discount) = &table.discount {
+        settings.discount = *discount.get_ref();
+    }
+    if let Some(format) = &table.format {
+        settings.format = format
+            .get_ref()
+            .parse::<Format>()
+            .map_err(|e| source.error(format.span(), format!("system.format: {e}")))?;
+    }
+    if let Some(rounding) = &table.rounding {
+        settings.rounding = match rounding.get_ref().as_str() {
+            "stochastic" => Rounding::Stochastic,
+            "nearest" => Rounding::Nearest,
+            other => {
+                return Err(source.error(
+                    rounding.span(),
+                    format!("system.rounding: `{other}` is not stochastic or nearest"),
+                ));
+            }
+        };
+    }
+    if let Some(epsilon) = &table.epsilon {
+        let e = epsilon.get_ref();
+        settings.epsilon = EpsilonSchedule {
+            start: e.start,
+            end: e.end,
+            decay_episodes: e.decay_episodes,
+        };
+    }
+    settings.train_step_cap = table.train_step_cap.as_ref().map(|c| *c.get_ref());
+    settings.eval_step_cap = table.eval_step_cap.as_ref().map(|c| *c.get_ref());
+    settings.validate().map_err(|e| {
+        let span = match &e {
+            navfi_rl::Error::BadSetting {
+                name: "learning_rate",
+                ..
+            } => table.learning_rate.as_ref().map(|s| s.span()),
+            navfi_rl::Error::BadSetting {
+                name: "discount", ..
+            } => table.discount.as_ref().map(|s| s.span()),
+            navfi_rl::Error::BadSetting { name, .. } if name.starts_with("epsilon") => {
+                table.epsilon.as_ref().map(|s| s.span())
+            }
+            _ => None,
+        };
+        source.error(span.unwrap_or(0..0), format!("system.{e}"))
+    })?;
+    Ok(System {
+        env: table.env.get_ref().clone(),
+        map: map.clone(),
+        map_text,
+        agent: table.agent.get_ref().clone(),
+        settings,
+    })
+}
+
+fn evaluation(table: Option<&EvaluationTable>, source: &Source) -> Result<Evaluation> {
+    let default = EvaluationTable::default();
+    let table = table.unwrap_or(&default);
+    let stage = match &table.stage {
+        None => Stage::Training,
+        Some(stage) => match stage.get_ref().as_str() {
+            "training" => Stage::Training,
+            "inference" => Stage::Inference,
+            other => {
+                return Err(source.error(
+                    stage.span(),
+                    format!("evaluation.stage: `{other}` is not training or inference"),
+                ));
+            }
+        },
+    };
+    let rollouts = match &table.rollouts {
+        Some(r) if *r.get_ref() == 0 => {
+            return Err(source.error(r.span(), "evaluation.rollouts: must be at least 1"));
+        }
+        Some(r) => *r.get_ref(),
+        None => 1,
+    };
+    Ok(Evaluation {
+        stage,
+        extra_episodes: table.extra_episodes,
+        rollouts,
+        reward_curve: table.reward_curve,
+        bit_statistics: table.bit_statistics,
+    })
+}
+
+fn sweep_points(
+    sweep: &Spanned<SweepTable>,
+    stage: Stage,
+    format: Format,
+    source: &Source,
+) -> Result<Vec<Point>> {
+    let table = sweep.get_ref();
+    let models = table.model.get_ref().to_vec();
+    let list_or = |axis: &Option<Spanned<OneOrMany<String>>>, default: &str| {
+        axis.as_ref()
+            .map_or(vec![default.to_string()], |a| a.get_ref().to_vec())
+    };
+    let modes = table.mode.as_ref().map(|m| m.get_ref().to_vec());
+    let bits_list = list_or(&table.bits, "all");
+    let sites = list_or(&table.site, "*");
+    let span = |axis: Option<Range<usize>>| axis.unwrap_or_else(|| sweep.span());
+    let mut points = Vec::new();
+    for model_name in &models {
+        if model_name == "none" {
+            points.push(Point {
+                key: "none".into(),
+                fault: None,
+                axes: Axes {
+                    model: "none".into(),
+                    ber: None,
+                    count: None,
+                    episode: None,
+                    mode: "none".into(),
+                    bits: "all".into(),
+                    site: "*".into(),
+                },
+            });
+            continue;
+        }
+        let model = match model_name.as_str() {
+            "flip" => FaultModel::BitFlip,
+            "stuck0" => FaultModel::StuckAt0,
+            "stuck1" => FaultModel::StuckAt1,
+            other => {
+                return Err(source.error(
+                    table.model.span(),
+                    format!("sweep.model: `{other}` is not none, flip, stuck0 or stuck1"),
+                ));
+            }
+        };
+        let amounts: Vec<FaultAmount> = match (&table.ber, &table.count) {
+            (Some(_), Some(count)) => {
+                return Err(source.error(
+                    count.span(),
+                    "sweep.count: give either ber or count, not both",
+                ));
+            }
+            (None, None) => {
+                return Err(source.error(sweep.span(), "sweep: give ber = [...] or count = [...]"));
+            }
+            (Some(ber), None) => ber
+                .get_ref()
+                .to_vec()
+                .into_iter()
+                .map(|p| {
+                    navfi_core::BitErrorRate::new(p)
+                        .map(FaultAmount::Ber)
+                        .map_err(|e| source.error(ber.span(), format!("sweep.ber: {e}")))
+                })
+                .collect::<Result<_>>()?,
+            (None, Some(count)) => count
+                .get_ref()
+                .to_vec()
+                .into_iter()
+                .map(FaultAmount::Count)
+                .collect(),
+        };
+        let default_mode = match (model, stage) {
+            (FaultModel::BitFlip, _) => "transient-m",
+            _ => "permanent",
+        };
+        let modes = modes
+            .clone()
+            .unwrap_or_else(|| vec![default_mode.to_string()]);
+        let episodes: Vec<Option<u64>> = match (&table.episode, model, stage) {
+            (Some(e), FaultModel::BitFlip, Stage::Training) => e.get_ref().to_vec().into_iter().map(Some).collect(),
+            (Some(e), _, Stage::Inference) => return Err(source.error(e.span(), "sweep.episode: inference faults have no injection episode")),
+            (Some(e), _, Stage::Training) => return Err(source.error(e.span(), format!("sweep.episode: a {model_name} fault lasts the whole run; give episodes only for flip"))),
+            (None, FaultModel::BitFlip, Stage::Training) => return Err(source.error(sweep.span(), "sweep.episode: training flips need the injection episode(s)")),
+            (None, _, _) => vec![None],
+        };
+        for amount in &amounts {
+            for mode in &modes {
+                let persistence =
+                    match mode.as_str() {
+                        "transient-1" => Persistence::OneRead,
+                        "transient-m" => Persistence::Memory,
+                        "permanent" => Persistence::Permanent,
+                        other => return Err(source.error(
+                            span(table.mode.as_ref().map(|m| m.span())),
+                            format!(
+                                "sweep.mode: `{other}` is not transient-1, transient-m or permanent"
+                            ),
+                        )),
+                    };
+                for bits_text in &bits_list {
+                    let bits = parse_bits(bits_text).map_err(|e| {
+                        source.error(
+                            span(table.bits.as_ref().map(|b| b.span())),
+                            format!("sweep.bits: {e}"),
+                        )
+                    })?;
+                    bits.mask(format).map_err(|e| {
+                        source.error(
+                            span(table.bits.as_ref().map(|b| b.span())),
+                            format!("sweep.bits: {e}"),
+                        )
+                    })?;
+                    for site in &sites {
+                        for episode in &episodes {
+                            let timing = match (episode, persistence, stage) {
+                                (Some(k), _, _) => Timing::AtEpisode(*k),
+                                (None, Persistence::OneRead, _) => Timing::EveryStep,
+                                (None, _, _) => Timing::Static,
+                            };
+                            let fault = FaultSpec::new(model, *amount)
+                                .with_bits(bits.clone())
+                                .with_sites(SitePattern::new(site.clone()))
+                                .with_timing(timing)
+                                .with_persistence(persistence)
+                                .map_err(|e| {
+                                    source.error(
+                                        span(table.mode.as_ref().map(|m| m.span())),
+                                        format!("sweep.mode: {e}"),
+                                    )
+                                })?;
+                            let (ber, count) = match amount {
+                                FaultAmount::Ber(rate) => (Some(rate.value()), None),
+                                FaultAmount::Count(n) => (None, Some(*n)),
+                            };
+                            points.push(Point {
+                                key: fault.to_string(),
+                                axes: Axes {
+                                    model: model_name.clone(),
+                                    ber,
+                                    count,
+                                    episode: *episode,
+                                    mode: mode.clone(),
+                                    bits: bits_text.clone(),
+                                    site: site.clone(),
+                                },
+                                fault: Some(fault),
+                            });
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Ok(points)
+}
+
+/// A bit selector from the same words the `--fault` grammar uses.
+fn parse_bits(text: &str) -> std::result::Result<BitSelector, String> {
+    format!("flip:count=1:bits={text}")
+        .parse::<FaultSpec>()
+        .map(|spec| spec.bits().clone())
+        .map_err(|e| match e {
+            navfi_core::Error::BadFaultSpec { reason, .. } => reason,
+            other => other.to_string(),
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Campaign> {
+        Campaign::parse(text, "c.toml", |path| Err(format!("no file {path}")))
+    }
+
+    const BASE: &str = "[campaign]\nname = \"t\"\nseed = 1\nrepetitions = 10\n\n[system]\nenv = \"gridworld\"\nmap = \"middle\"\n";
+
+    fn with(extra: &str) -> String {
+        format!("{BASE}{extra}")
+    }
+
+    fn error_at(text: &str) -> (usize, String) {
+        match parse(text) {
+            Err(Error::Campaign { line, message, .. }) => (line, message),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn sweeps_are_products_of_their_axes() {
+        let campaign = parse(&with(
+            "\n[[sweep]]\nmodel = \"flip\"\nber = [0.001, 0.01]\nepisode = [100, 900]\n\n[[sweep]]\nmodel = [\"stuck0\", \"stuck1\"]\nber = 0.002\n\n[[sweep]]\nmodel = \"none\"\n",
+        ))
+        .unwrap();
+        let keys: Vec<&str> = campaign.points.iter().map(|p| p.key.as_str()).collect();
+        assert_eq!(
+            keys,
+            [
+                "flip:ber=0.001:episode=100",
+                "flip:ber=0.001:episode=900",
+                "flip:ber=0.01:episode=100",
+                "flip:ber=0.01:episode=900",
+                "stuck0:ber=0.002",
+                "stuck1:ber=0.002",
+                "none"
+            ]
+        );
+        assert_eq!(campaign.max_trials(), 70);
+        assert_eq!(campaign.points[0].axes.episode, Some(100));
+        assert_eq!(campaign.system.settings.format, Format::fixed(1, 0, 7));
+    }
+
+    #[test]
+    fn inference_modes_pick_their_timing() {
+        let campaign = parse(&with(
+            "\n[evaluation]\nstage = \"inference\"\n\n[[sweep]]\nmodel = \"flip\"\nber = 0.01\nmode = [\"transient-1\", \"transient-m\"]\n",
+        ))
+        .unwrap();
+        let keys: Vec<&str> = campaign.points.iter().map(|p| p.key.as_str()).collect();
+        assert_eq!(
+            keys,
+            ["flip:ber=0.01:mode=transient-1:step=every", "flip:ber=0.01"]
+        );
+    }
+
+    #[test]
+    fn errors_name_line_and_key() {
+        let (line, message) = error_at(&with("colour = 3\n[[sweep]]\nmodel = \"none\"\n"));
+        assert_eq!(line, 9);
+        assert!(message.contains("colour"), "{message}");
+        let (line, message) = error_at(&with("episodes = \"many\"\n[[sweep]]\nmodel = \"none\"\n"));
+        assert_eq!(line, 9);
+        assert!(message.contains("invalid type"), "{message}");
+        let (line, message) = error_at(&with(
+            "[[sweep]]\nmodel = \"flip\"\nber = [0.1, 1.5]\nepisode = 3\n",
+        ));
+        assert_eq!(line, 11);
+        assert!(message.contains("sweep.ber"), "{message}");
+        let (line, message) = error_at(&with("[[sweep]]\nmodel = \"zap\"\nber = 0.1\n"));
+        assert_eq!(line, 10);
+        assert!(message.contains("sweep.model"), "{message}");
+        let (line, message) = error_at(&with("format = \"q9\"\n[[sweep]]\nmodel = \"none\"\n"));
+        assert_eq!(line, 9);
+        assert!(message.contains("system.format"), "{message}");
+        let (_, message) = error_at(&with("learning_rate = 3.0\n[[sweep]]\nmodel = \"none\"\n"));
+        assert!(message.contains("learning_rate"), "{message}");
+        let (_, message) = error_at(&with("[[sweep]]\nmodel = \"flip\"\nber = 0.1\n"));
+        assert!(message.contains("episode"), "{message}");
+        let (_, message) = error_at(&with(
+            "[[sweep]]\nmodel = \"stuck1\"\nber = 0.1\nbits = \"exponent\"\n",
+        ));
+        assert!(message.contains("exponent"), "{message}");
+        let (_, message) = error_at(BASE);
+        assert!(message.contains("sweep"), "{message}");
+        let (line, message) = error_at(&BASE.replace("map = \"middle\"", "map = \"maps/x.txt\""));
+        assert_eq!(line, 8);
+        assert!(message.contains("no file maps/x.txt"), "{message}");
+    }
+
+    #[test]
+    fn the_digest_follows_results_not_layout() {
+        let a = parse(&with("[[sweep]]\nmodel = \"none\"\n")).unwrap();
+        let b = parse(&with("# a comment\n[[sweep]]\nmodel   =   \"none\"\n")).unwrap();
+        let c =
+            parse(&with("[[sweep]]\nmodel = \"none\"\n").replace("seed = 1", "seed = 2")).unwrap();
+        assert_eq!(a.digest(), b.digest());
+        assert_ne!(a.digest(), c.digest());
+    }
+
+    #[test]
+    fn target_margin_mode_is_checked() {
+        let text = BASE.replace(
+            "repetitions = 10",
+            "target_margin = 0.02\nmax_repetitions = 2000",
+        );
+        let campaign = parse(&format!("{text}[[sweep]]\nmodel = \"none\"\n")).unwrap();
+        assert_eq!(
+            campaign.repetitions,
+            Repetitions::TargetMargin {
+                margin: 0.02,
+                confidence: 0.95,
+                min: 100,
+                max: 2000
+            }
+        );
+        let bad = BASE.replace("repetitions = 10", "target_margin = 0.7");
+        assert!(
+            error_at(&format!("{bad}[[sweep]]\nmodel = \"none\"\n"))
+                .1
+                .contains("target_margin")
+        );
+    }
+}

@@ -1,0 +1,100 @@
+//! The one error type of navfi-lab.
+
+use thiserror::Error;
+
+/// Everything that can go wrong in navfi-lab.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A campaign file that does not parse or holds a value out of range. `line` and
+    /// `column` count from 1 (0: the whole file).
+    #[error("{file}:{line}:{column}: {message}")]
+    Campaign {
+        /// The campaign file.
+        file: String,
+        /// Line of the problem.
+        line: usize,
+        /// Column of the problem.
+        column: usize,
+        /// What is wrong, naming the key.
+        message: String,
+    },
+    /// A store made from another campaign (or another version of it).
+    #[error(
+        "store {store} was made from campaign `{stored}` (digest {stored_digest}), not from this \
+         one (`{given}`, digest {given_digest}); use another --store, or --new-store to replace it"
+    )]
+    StoreMismatch {
+        /// The store's path.
+        store: String,
+        /// The campaign name in the store.
+        stored: String,
+        /// Its digest.
+        stored_digest: String,
+        /// The campaign name given.
+        given: String,
+        /// Its digest.
+        given_digest: String,
+    },
+    /// A file that is not a navfi store.
+    #[error("{store} is not a navfi store: {reason}")]
+    NotAStore {
+        /// The path.
+        store: String,
+        /// Why.
+        reason: String,
+    },
+    /// The SQLite store failed.
+    #[error("store: {0}")]
+    Sqlite(#[from] rusqlite::Error),
+    /// A trial failed (settings the system refused, a fault that does not fit it).
+    #[error("trial {point} #{repetition}: {source}")]
+    Trial {
+        /// The point key.
+        point: String,
+        /// The repetition.
+        repetition: u64,
+        /// What the system said (boxed: it is large, and rare).
+        source: Box<navfi_rl::Error>,
+    },
+    /// Writing a report or export failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The path written.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// Drawing a plot failed.
+    #[error("plot {name}: {message}")]
+    Plot {
+        /// The plot's file name.
+        name: String,
+        /// What the plotting library said.
+        message: String,
+    },
+    /// A stored record that does not decode (a damaged or foreign store).
+    #[error("stored record {point} #{repetition}: {message}")]
+    BadRecord {
+        /// The point key.
+        point: String,
+        /// The repetition.
+        repetition: u64,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+impl Error {
+    /// Whether the user's input is at fault (a campaign file, a store that is not theirs to
+    /// reuse), rather than the machine: commands exit with 2 for these.
+    pub fn is_input_error(&self) -> bool {
+        matches!(
+            self,
+            Self::Campaign { .. } | Self::StoreMismatch { .. } | Self::NotAStore { .. }
+        )
+    }
+}
+
+/// Shorthand for results of navfi-lab.
+pub type Result<T, E = Error> = std::result::Result<T, E>;

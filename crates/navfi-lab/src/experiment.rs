@@ -1,0 +1,228 @@
+//! Trials: what one repetition of one point does, as a pure function of (campaign, point,
+//! repetition).
+
+use crate::campaign::{Campaign, Point, Stage};
+use crate::error::{Error, Result};
+use navfi_core::TrialSeed;
+use navfi_core::seed::fnv1a;
+use navfi_rl::{
+    BitStatistics, FaultSchedule, GridMap, GridWorld, InjectionLog, QTable, TabularSettings,
+    converged_from, evaluate, greedy_rollout, train,
+};
+use serde::{Deserialize, Serialize};
+use std::sync::OnceLock;
+
+/// What a trial measured. Fields a campaign did not ask for are `None`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Metrics {
+    /// The greedy policy reached the goal (training: after all episodes; inference: the
+    /// fraction of rollouts, rounded, is `success_rate`).
+    pub success: bool,
+    /// Fraction of evaluation rollouts that reached the goal.
+    pub success_rate: f64,
+    /// Steps of the (first) evaluation rollout when it reached the goal.
+    pub steps_to_goal: Option<u32>,
+    /// Mean cumulative reward per training episode (training stage).
+    pub mean_reward: Option<f64>,
+    /// Episodes from the (first) fault until the greedy policy reached the goal for good
+    /// (see `navfi_rl::converged_from`); `None` if it never did, or for inference.
+    pub episodes_to_converge: Option<u64>,
+    /// With `extra_episodes`: whether the greedy policy reached the goal after the first
+    /// `system.episodes` episodes (success is then after all of them).
+    pub success_before_extra: Option<bool>,
+    /// Cumulative reward of every training episode (-1, 0 or 1 each), when asked for.
+    pub reward_curve: Option<Vec<i8>>,
+    /// Zero and one bits of the stored policy, when asked for.
+    pub bits: Option<(u64, u64)>,
+    /// Value histogram of the stored policy (32 bins over the format's range).
+    pub histogram: Option<Vec<u64>>,
+    /// Environment steps in the trial.
+    pub steps: u64,
+}
+
+/// One trial's record, as stored.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialRecord {
+    /// The point key.
+    pub point: String,
+    /// The repetition, from 0.
+    pub repetition: u64,
+    /// The trial seed.
+    pub seed: u64,
+    /// What it measured.
+    pub metrics: Metrics,
+    /// Faults applied.
+    pub faults_applied: u64,
+    /// FNV-1a digest of the applied fault list (site, word, bit, before, after each), so two
+    /// runs can be compared without storing every fault.
+    pub faults_digest: String,
+    /// Wall time of the trial in microseconds (not part of the result: it differs run to run).
+    pub duration_us: u64,
+}
+
+/// Runs trials of one campaign; holds what trials share (the world, and for inference the
+/// one fault-free policy, trained on first use).
+pub struct Experiment<'a> {
+    campaign: &'a Campaign,
+    world: GridWorld,
+    policy: OnceLock<std::result::Result<QTable, String>>,
+}
+
+impl<'a> Experiment<'a> {
+    /// The experiment of `campaign`.
+    pub fn new(campaign: &'a Campaign) -> Self {
+        let map = GridMap::parse(&campaign.system.map_text, &campaign.system.map)
+            .expect("checked when the campaign was parsed");
+        Self {
+            campaign,
+            world: GridWorld::new(map),
+            policy: OnceLock::new(),
+        }
+    }
+
+    /// The seed of a trial: see `navfi_core::seed`.
+    pub fn seed(&self, point: &Point, repetition: u64) -> TrialSeed {
+        TrialSeed::derive(self.campaign.seed, &point.key, repetition)
+    }
+
+    /// The fault-free policy inference trials evaluate: trained once, from the campaign
+    /// seed's `"policy"` point.
+    pub fn policy(&self) -> Result<&QTable> {
+        let result = self.policy.get_or_init(|| {
+            let seed = TrialSeed::derive(self.campaign.seed, "policy", 0);
+            train(
+                &self.world,
+                &self.campaign.system.settings,
+                &FaultSchedule::default(),
+                seed,
+            )
+            .map(|run| run.table)
+            .map_err(|e| e.to_string())
+        });
+        result.as_ref().map_err(|message| Error::Trial {
+            point: "policy".into(),
+            repetition: 0,
+            source: Box::new(navfi_rl::Error::BadSetting {
+                name: "policy",
+                value: message.clone(),
+                reason: "training the policy failed",
+            }),
+        })
+    }
+
+    /// Runs repetition `repetition` of `point`.
+    pub fn run(&self, point: &Point, repetition: u64) -> Result<TrialRecord> {
+        let start = std::time::Instant::now();
+        let seed = self.seed(point, repetition);
+        let schedule = FaultSchedule::new(point.fault.iter().cloned().collect());
+        let fail = |source| Error::Trial {
+            point: point.key.clone(),
+            repetition,
+            source: Box::new(source),
+        };
+        let evaluation = &self.campaign.evaluation;
+        let base = &self.campaign.system.settings;
+        let (metrics, log) = match evaluation.stage {
+            Stage::Training => {
+                let settings = TabularSettings {
+                    episodes: base.episodes + evaluation.extra_episodes,
+                    track_greedy: true,
+                    ..base.clone()
+                };
+                let run = train(&self.world, &settings, &schedule, seed).map_err(fail)?;
+                let rollout =
+                    greedy_rollout(&self.world, &run.table, settings.eval_cap(&self.world));
+                // From the injection episode of a training transient, else from the start.
+                let from = match point.fault.as_ref().map(|f| f.timing()) {
+                    Some(navfi_core::Timing::AtEpisode(k)) => k as usize,
+                    _ => 0,
+                };
+                let episodes_to_converge =
+                    converged_from(&run.greedy_success, from).map(|e| (e - from) as u64);
+                let success_before_extra = (evaluation.extra_episodes > 0)
+                    .then(|| run.greedy_success[base.episodes as usize - 1]);
+                let mean_reward = run.episode_rewards.iter().map(|&r| r as f64).sum::<f64>()
+                    / run.episode_rewards.len().max(1) as f64;
+                let (bits, histogram) = bit_statistics(evaluation.bit_statistics, &run.table);
+                let metrics = Metrics {
+                    success: rollout.success,
+                    success_rate: rollout.success as u8 as f64,
+                    steps_to_goal: rollout.success.then_some(rollout.steps),
+                    mean_reward: Some(mean_reward),
+                    episodes_to_converge,
+                    success_before_extra,
+                    reward_curve: evaluation
+                        .reward_curve
+                        .then(|| run.episode_rewards.iter().map(|&r| r as i8).collect()),
+                    bits,
+                    histogram,
+                    steps: run.steps,
+                };
+                (metrics, run.injections)
+            }
+            Stage::Inference => {
+                let policy = self.policy()?;
+                let result = evaluate(
+                    &self.world,
+                    policy,
+                    base,
+                    &schedule,
+                    seed,
+                    evaluation.rollouts,
+                )
+                .map_err(fail)?;
+                let first = &result.rollouts[0];
+                let (bits, histogram) = bit_statistics(evaluation.bit_statistics, policy);
+                let metrics = Metrics {
+                    success: result.success_rate() >= 0.5,
+                    success_rate: result.success_rate(),
+                    steps_to_goal: first.success.then_some(first.steps),
+                    mean_reward: None,
+                    episodes_to_converge: None,
+                    success_before_extra: None,
+                    reward_curve: None,
+                    bits,
+                    histogram,
+                    steps: result.rollouts.iter().map(|r| r.steps as u64).sum(),
+                };
+                (metrics, result.injections)
+            }
+        };
+        Ok(TrialRecord {
+            point: point.key.clone(),
+            repetition,
+            seed: seed.value(),
+            metrics,
+            faults_applied: log.applied,
+            faults_digest: digest(&log),
+            duration_us: start.elapsed().as_micros() as u64,
+        })
+    }
+}
+
+fn bit_statistics(wanted: bool, table: &QTable) -> (Option<(u64, u64)>, Option<Vec<u64>>) {
+    if !wanted {
+        return (None, None);
+    }
+    let stats = BitStatistics::of(table.buffer(), 32);
+    (
+        Some((stats.zeros, stats.ones)),
+        Some(stats.histogram.counts),
+    )
+}
+
+/// FNV-1a over the applied faults (and the count, for lists cut at their cap).
+fn digest(log: &InjectionLog) -> String {
+    let mut text = format!("{};", log.applied);
+    for fault in &log.faults.faults {
+        text.push_str(&format!(
+            "{}:{}:{}:{:x}:{:x};",
+            log.faults.site_name(fault),
+            fault.index,
+            fault.bit,
+            fault.before,
+            fault.after
+        ));
+    }
+    format!("{:016x}", fnv1a(&text))
+}

@@ -1,0 +1,25 @@
+//! navfi-lab: campaigns from file to report.
+//!
+//! - [`campaign`]: [`Campaign`] files (TOML) with errors naming file, line and key.
+//! - [`experiment`]: [`Experiment`] runs one trial, a pure function of (point, repetition),
+//!   into a [`TrialRecord`].
+//! - [`runner`]: [`run`] runs a campaign's missing trials in parallel into a [`Store`].
+//! - [`store`]: the SQLite [`Store`], one row per trial, resumable and mergeable.
+//! - [`stats`] and [`summary`]: intervals, paired tests, sample sizes; per-point summaries.
+//! - [`report`]: HTML with SVG figures and their CSV; [`plot`] is the only plotters user.
+
+pub mod campaign;
+pub mod error;
+pub mod experiment;
+pub mod plot;
+pub mod report;
+pub mod runner;
+pub mod stats;
+pub mod store;
+pub mod summary;
+
+pub use campaign::{Campaign, Point, Repetitions, Stage};
+pub use error::{Error, Result};
+pub use experiment::{Experiment, Metrics, TrialRecord};
+pub use runner::{Progress, RunOptions, RunSummary, Silent, run};
+pub use store::Store;

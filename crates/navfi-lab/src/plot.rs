@@ -1,0 +1,325 @@
+//! SVG plots: the only module that knows plotters.
+
+use crate::error::{Error, Result};
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+use std::path::Path;
+
+/// One series of a line chart: `(x, estimate, low, high)` points.
+pub struct Series {
+    /// The legend label.
+    pub name: String,
+    /// The points, in x order.
+    pub points: Vec<(f64, f64, f64, f64)>,
+}
+
+const SIZE: (u32, u32) = (760, 460);
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(23, 190, 207),
+];
+
+fn plot_error(name: &Path, error: impl std::fmt::Display) -> Error {
+    Error::Plot {
+        name: name.display().to_string(),
+        message: error.to_string(),
+    }
+}
+
+/// Estimates with interval bars (and, with `band`, a shaded band) against x, one line per
+/// series; x on a log scale when `log_x`.
+pub fn line_chart(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+    log_x: bool,
+    band: bool,
+) -> Result<()> {
+    let all = series.iter().flat_map(|s| s.points.iter());
+    let (mut x_min, mut x_max, mut y_min, mut y_max) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for &(x, y, low, high) in all {
+        x_min = x_min.min(x);
+        x_max = x_max.max(x);
+        for v in [y, low, high] {
+            if v.is_finite() {
+                y_min = y_min.min(v);
+                y_max = y_max.max(v);
+            }
+        }
+    }
+    if !x_min.is_finite() {
+        return Ok(());
+    }
+    if x_max <= x_min {
+        x_max = if log_x { x_min * 10.0 } else { x_min + 1.0 };
+    }
+    if log_x {
+        x_min /= 1.5;
+        x_max *= 1.5;
+    }
+    // Headroom above for the legend.
+    let span = (y_max - y_min).max(1e-3);
+    let (y_min, y_max) = (
+        y_min - span * 0.05,
+        y_max + span * 0.05 + span * 0.08 * series.len().min(6) as f64,
+    );
+    let root = SVGBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| plot_error(path, e))?;
+    let mut builder = ChartBuilder::on(&root);
+    builder
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(60);
+    macro_rules! draw {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart
+                .configure_mesh()
+                .x_desc(x_label)
+                .y_desc(y_label)
+                .light_line_style(WHITE.mix(0.0))
+                .draw()
+                .map_err(|e| plot_error(path, e))?;
+            for (i, s) in series.iter().enumerate() {
+                let colour = PALETTE[i % PALETTE.len()];
+                if band && s.points.len() > 1 {
+                    let mut outline: Vec<(f64, f64)> =
+                        s.points.iter().map(|p| (p.0, p.3)).collect();
+                    outline.extend(s.points.iter().rev().map(|p| (p.0, p.2)));
+                    chart
+                        .draw_series(std::iter::once(Polygon::new(
+                            outline,
+                            colour.mix(0.2).filled(),
+                        )))
+                        .map_err(|e| plot_error(path, e))?;
+                } else {
+                    chart
+                        .draw_series(s.points.iter().map(|&(x, y, low, high)| {
+                            ErrorBar::new_vertical(x, low, y, high, colour.stroke_width(1), 6)
+                        }))
+                        .map_err(|e| plot_error(path, e))?;
+                }
+                chart
+                    .draw_series(LineSeries::new(
+                        s.points.iter().map(|p| (p.0, p.1)),
+                        colour.stroke_width(2),
+                    ))
+                    .map_err(|e| plot_error(path, e))?
+                    .label(s.name.clone())
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
+                    });
+                if !band {
+                    chart
+                        .draw_series(
+                            s.points
+                                .iter()
+                                .map(|&(x, y, _, _)| Circle::new((x, y), 3, colour.filled())),
+                        )
+                        .map_err(|e| plot_error(path, e))?;
+                }
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .position(SeriesLabelPosition::UpperRight)
+                .draw()
+                .map_err(|e| plot_error(path, e))?;
+        }};
+    }
+    if log_x {
+        draw!(
+            builder
+                .build_cartesian_2d((x_min..x_max).log_scale(), y_min..y_max)
+                .map_err(|e| plot_error(path, e))?
+        );
+    } else {
+        draw!(
+            builder
+                .build_cartesian_2d(x_min..x_max, y_min..y_max)
+                .map_err(|e| plot_error(path, e))?
+        );
+    }
+    root.present().map_err(|e| plot_error(path, e))
+}
+
+/// A grid of cells coloured by value in [0, 1] (dark = low), rows top to bottom, with the
+/// value printed in each cell.
+pub fn heatmap(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    columns: &[String],
+    rows: &[String],
+    values: &[Vec<Option<f64>>],
+) -> Result<()> {
+    let root = SVGBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| plot_error(path, e))?;
+    let (width, height) = (columns.len() as i32, rows.len() as i32);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(80)
+        // A segmented range a..b has a segment for every value from a to b inclusive.
+        .build_cartesian_2d(
+            (0..width - 1).into_segmented(),
+            (0..height - 1).into_segmented(),
+        )
+        .map_err(|e| plot_error(path, e))?;
+    // Row 0 of `values` is drawn at the top.
+    let label = |names: &[String], flip: bool, value: &SegmentValue<i32>| match value {
+        SegmentValue::CenterOf(i) => {
+            let index = if flip { height - 1 - *i } else { *i };
+            names.get(index as usize).cloned().unwrap_or_default()
+        }
+        _ => String::new(),
+    };
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .x_labels(columns.len() + 1)
+        .y_labels(rows.len() + 1)
+        .x_label_formatter(&|v| label(columns, false, v))
+        .y_label_formatter(&|v| label(rows, true, v))
+        .draw()
+        .map_err(|e| plot_error(path, e))?;
+    for (r, row) in values.iter().enumerate() {
+        for (c, value) in row.iter().enumerate() {
+            let (x, y) = (c as i32, height - 1 - r as i32);
+            let (fill, text) = match value {
+                Some(v) => (colour_of(*v), format!("{v:.2}")),
+                None => (RGBColor(230, 230, 230), "-".to_string()),
+            };
+            let corner =
+                |dx: i32, dy: i32| (SegmentValue::Exact(x + dx), SegmentValue::Exact(y + dy));
+            chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [corner(0, 0), corner(1, 1)],
+                    fill.filled(),
+                )))
+                .map_err(|e| plot_error(path, e))?;
+            let ink = if value.is_some_and(|v| v < 0.5) {
+                WHITE
+            } else {
+                BLACK
+            };
+            let style = ("sans-serif", 14)
+                .into_font()
+                .color(&ink)
+                .pos(Pos::new(HPos::Center, VPos::Center));
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    text,
+                    (SegmentValue::CenterOf(x), SegmentValue::CenterOf(y)),
+                    style,
+                )))
+                .map_err(|e| plot_error(path, e))?;
+        }
+    }
+    root.present().map_err(|e| plot_error(path, e))
+}
+
+/// Dark purple (0) through teal to yellow (1), like viridis.
+fn colour_of(value: f64) -> RGBColor {
+    const STOPS: [(f64, (f64, f64, f64)); 5] = [
+        (0.0, (68.0, 1.0, 84.0)),
+        (0.25, (59.0, 82.0, 139.0)),
+        (0.5, (33.0, 145.0, 140.0)),
+        (0.75, (94.0, 201.0, 98.0)),
+        (1.0, (253.0, 231.0, 37.0)),
+    ];
+    let v = value.clamp(0.0, 1.0);
+    let i = STOPS
+        .iter()
+        .rposition(|(at, _)| *at <= v)
+        .unwrap_or(0)
+        .min(STOPS.len() - 2);
+    let (a, (r0, g0, b0)) = STOPS[i];
+    let (b, (r1, g1, b1)) = STOPS[i + 1];
+    let t = (v - a) / (b - a);
+    let mix = |x: f64, y: f64| (x + (y - x) * t).round() as u8;
+    RGBColor(mix(r0, r1), mix(g0, g1), mix(b0, b1))
+}
+
+/// Bars of counts over equal bins from `low` to `high`, one colour per series, side by side.
+pub fn histogram(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    low: f64,
+    high: f64,
+    series: &[(String, Vec<u64>)],
+) -> Result<()> {
+    let Some(bins) = series.first().map(|s| s.1.len()) else {
+        return Ok(());
+    };
+    let fractions: Vec<Vec<f64>> = series
+        .iter()
+        .map(|(_, counts)| {
+            let total = counts.iter().sum::<u64>().max(1) as f64;
+            counts.iter().map(|&c| c as f64 / total).collect()
+        })
+        .collect();
+    let top = fractions
+        .iter()
+        .flatten()
+        .copied()
+        .fold(0.0, f64::max)
+        .max(1e-3)
+        * 1.1;
+    let root = SVGBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| plot_error(path, e))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(low..high, 0.0..top)
+        .map_err(|e| plot_error(path, e))?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc("fraction of values")
+        .light_line_style(WHITE.mix(0.0))
+        .draw()
+        .map_err(|e| plot_error(path, e))?;
+    let width = (high - low) / bins as f64;
+    let share = width / series.len() as f64;
+    for (s, ((name, _), values)) in series.iter().zip(&fractions).enumerate() {
+        let colour = PALETTE[s % PALETTE.len()];
+        chart
+            .draw_series(values.iter().enumerate().map(|(i, &v)| {
+                let x0 = low + width * i as f64 + share * s as f64;
+                Rectangle::new([(x0, 0.0), (x0 + share, v)], colour.filled())
+            }))
+            .map_err(|e| plot_error(path, e))?
+            .label(name.clone())
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], colour.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| plot_error(path, e))?;
+    root.present().map_err(|e| plot_error(path, e))
+}

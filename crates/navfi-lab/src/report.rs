@@ -1,0 +1,593 @@
+//! Reports: `DIR/index.html` with SVG figures and the CSV behind each, from a store alone.
+//!
+//! Figures come from what the points hold: a heatmap of success over BER x injection
+//! episode for training transients (the paper's Fig. 4a), success against BER with
+//! intervals for the other points (Figs. 4a permanent, 6b, 7a), episodes to converge
+//! (Fig. 6a), reward curves with bands (Fig. 5a) and value histograms (Fig. 4b).
+
+use crate::campaign::Axes;
+use crate::error::{Error, Result};
+use crate::plot::{self, Series};
+use crate::stats::Interval;
+use crate::store::Store;
+use crate::summary::{CONFIDENCE, PointSummary, summarize};
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// What a report wrote.
+#[derive(Debug, Clone)]
+pub struct ReportFiles {
+    /// The HTML page.
+    pub index: PathBuf,
+    /// Every figure: title, SVG, CSV.
+    pub figures: Vec<(String, PathBuf, PathBuf)>,
+}
+
+struct Figure {
+    title: String,
+    svg: String,
+    csv: String,
+    caption: String,
+}
+
+/// Writes the report of the store at `store_path` into `directory`, which is created. Files
+/// are written to temporary names and renamed, so a report is never half there.
+pub fn write_report(store: &Store, directory: &Path) -> Result<ReportFiles> {
+    std::fs::create_dir_all(directory).map_err(|source| Error::Io {
+        path: directory.display().to_string(),
+        source,
+    })?;
+    let campaign: Value =
+        serde_json::from_str(&store.meta("campaign")?).map_err(|e| Error::NotAStore {
+            store: store.path().to_string(),
+            reason: format!("campaign metadata: {e}"),
+        })?;
+    let points = points_of(&campaign)?;
+    let records = store.records()?;
+    let summaries = summarize(&points, &records);
+    let mut figures = Vec::new();
+    heatmaps(&summaries, directory, &mut figures)?;
+    success_vs_ber(&summaries, directory, &mut figures)?;
+    convergence(&summaries, directory, &mut figures)?;
+    reward_curves(&summaries, directory, &mut figures)?;
+    histograms(&summaries, &campaign, directory, &mut figures)?;
+    let html = page(&campaign, store, &summaries, &figures, records.len())?;
+    let index = directory.join("index.html");
+    write_file(&index, html.as_bytes())?;
+    Ok(ReportFiles {
+        index,
+        figures: figures
+            .iter()
+            .map(|f| {
+                (
+                    f.title.clone(),
+                    directory.join(&f.svg),
+                    directory.join(&f.csv),
+                )
+            })
+            .collect(),
+    })
+}
+
+fn points_of(campaign: &Value) -> Result<Vec<(String, Axes)>> {
+    let list = campaign["points"].as_array().cloned().unwrap_or_default();
+    list.iter()
+        .map(|p| {
+            let key = p["key"].as_str().unwrap_or_default().to_string();
+            let axes: Axes =
+                serde_json::from_value(p["axes"].clone()).map_err(|e| Error::BadRecord {
+                    point: key.clone(),
+                    repetition: 0,
+                    message: format!("axes: {e}"),
+                })?;
+            Ok((key, axes))
+        })
+        .collect()
+}
+
+/// Writes through a temporary file and a rename.
+pub fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
+    let temporary = path.with_extension(format!(
+        "{}.tmp",
+        path.extension().and_then(|e| e.to_str()).unwrap_or("out")
+    ));
+    std::fs::write(&temporary, bytes)
+        .and_then(|()| std::fs::rename(&temporary, path))
+        .map_err(|source| Error::Io {
+            path: path.display().to_string(),
+            source,
+        })
+}
+
+/// Draws into a temporary SVG and renames it.
+fn draw(directory: &Path, name: &str, render: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let final_path = directory.join(name);
+    let temporary = directory.join(format!(".{name}.tmp.svg"));
+    render(&temporary)?;
+    std::fs::rename(&temporary, &final_path).map_err(|source| Error::Io {
+        path: final_path.display().to_string(),
+        source,
+    })
+}
+
+/// The series a point belongs to on a BER axis: model, mode, bits, site.
+fn series_name(axes: &Axes) -> String {
+    let mut name = format!("{} {}", axes.model, axes.mode);
+    if axes.bits != "all" {
+        name.push_str(&format!(" bits={}", axes.bits));
+    }
+    if axes.site != "*" {
+        name.push_str(&format!(" site={}", axes.site));
+    }
+    name
+}
+
+fn heatmaps(summaries: &[PointSummary], directory: &Path, figures: &mut Vec<Figure>) -> Result<()> {
+    let mut groups: BTreeMap<String, Vec<&PointSummary>> = BTreeMap::new();
+    for s in summaries
+        .iter()
+        .filter(|s| s.axes.episode.is_some() && s.axes.ber.is_some())
+    {
+        groups.entry(series_name(&s.axes)).or_default().push(s);
+    }
+    for (index, (name, group)) in groups.iter().enumerate() {
+        let mut bers: Vec<f64> = group.iter().filter_map(|s| s.axes.ber).collect();
+        bers.sort_by(|a, b| b.partial_cmp(a).expect("finite"));
+        bers.dedup();
+        let mut episodes: Vec<u64> = group.iter().filter_map(|s| s.axes.episode).collect();
+        episodes.sort_unstable();
+        episodes.dedup();
+        if bers.len() < 2 && episodes.len() < 2 {
+            continue;
+        }
+        let cell = |ber: f64, episode: u64| {
+            group
+                .iter()
+                .find(|s| s.axes.ber == Some(ber) && s.axes.episode == Some(episode))
+        };
+        let values: Vec<Vec<Option<f64>>> = bers
+            .iter()
+            .map(|&b| {
+                episodes
+                    .iter()
+                    .map(|&e| cell(b, e).map(|s| s.success.estimate))
+                    .collect()
+            })
+            .collect();
+        let svg = format!("heatmap_{index}.svg");
+        let csv_name = format!("heatmap_{index}.csv");
+        let columns: Vec<String> = episodes.iter().map(u64::to_string).collect();
+        let rows: Vec<String> = bers.iter().map(|b| format!("{:.2}%", b * 100.0)).collect();
+        let title = format!("Success rate, {name} in training");
+        draw(directory, &svg, |path| {
+            plot::heatmap(
+                path,
+                &title,
+                "injection episode",
+                "bit error rate",
+                &columns,
+                &rows,
+                &values,
+            )
+        })?;
+        let mut csv = String::from("ber,episode,trials,success,low,high\n");
+        for &b in &bers {
+            for &e in &episodes {
+                if let Some(s) = cell(b, e) {
+                    writeln!(
+                        csv,
+                        "{b},{e},{},{},{},{}",
+                        s.trials, s.success.estimate, s.success.low, s.success.high
+                    )
+                    .ok();
+                }
+            }
+        }
+        write_file(&directory.join(&csv_name), csv.as_bytes())?;
+        figures.push(Figure {
+            title,
+            svg,
+            csv: csv_name,
+            caption: "Greedy success after training with bit flips injected at one episode (colour: success rate; darker is worse). Intervals in the CSV.".into(),
+        });
+    }
+    Ok(())
+}
+
+/// A line chart of some interval of the points against BER, one series per model/mode.
+/// The words of a chart.
+struct Labels<'a> {
+    file: &'a str,
+    title: &'a str,
+    y_label: &'a str,
+    caption: &'a str,
+}
+
+fn ber_chart(
+    summaries: &[&PointSummary],
+    directory: &Path,
+    figures: &mut Vec<Figure>,
+    labels: Labels,
+    value: impl Fn(&PointSummary) -> Vec<(String, Interval)>,
+) -> Result<()> {
+    let Labels {
+        file,
+        title,
+        y_label,
+        caption,
+    } = labels;
+    let mut series: BTreeMap<String, Vec<(f64, Interval, u64)>> = BTreeMap::new();
+    for s in summaries {
+        let Some(ber) = s.axes.ber else { continue };
+        for (suffix, interval) in value(s) {
+            series
+                .entry(format!("{}{suffix}", series_name(&s.axes)))
+                .or_default()
+                .push((ber, interval, s.trials));
+        }
+    }
+    if series.is_empty() {
+        return Ok(());
+    }
+    let mut csv = String::from("series,ber,trials,estimate,low,high\n");
+    let lines: Vec<Series> = series
+        .into_iter()
+        .map(|(name, mut points)| {
+            points.sort_by(|a, b| a.0.partial_cmp(&b.0).expect("finite"));
+            for (ber, i, n) in &points {
+                writeln!(csv, "{name},{ber},{n},{},{},{}", i.estimate, i.low, i.high).ok();
+            }
+            Series {
+                name,
+                points: points
+                    .iter()
+                    .map(|(b, i, _)| (*b, i.estimate, i.low, i.high))
+                    .collect(),
+            }
+        })
+        .collect();
+    let svg = format!("{file}.svg");
+    let csv_name = format!("{file}.csv");
+    draw(directory, &svg, |path| {
+        plot::line_chart(path, title, "bit error rate", y_label, &lines, true, false)
+    })?;
+    write_file(&directory.join(&csv_name), csv.as_bytes())?;
+    figures.push(Figure {
+        title: title.into(),
+        svg,
+        csv: csv_name,
+        caption: caption.into(),
+    });
+    Ok(())
+}
+
+fn success_vs_ber(
+    summaries: &[PointSummary],
+    directory: &Path,
+    figures: &mut Vec<Figure>,
+) -> Result<()> {
+    let points: Vec<&PointSummary> = summaries
+        .iter()
+        .filter(|s| s.axes.episode.is_none())
+        .collect();
+    ber_chart(
+        &points,
+        directory,
+        figures,
+        Labels {
+            file: "success_vs_ber",
+            title: "Success rate against bit error rate",
+            y_label: "success rate",
+            caption: "Greedy success (95% Wilson intervals). With extra training episodes, \"before\" is the success before them.",
+        },
+        |s| {
+            let mut out = vec![(String::new(), s.success)];
+            if let Some(before) = s.success_before_extra {
+                out.push((" (before extra episodes)".into(), before));
+            }
+            out
+        },
+    )
+}
+
+fn convergence(
+    summaries: &[PointSummary],
+    directory: &Path,
+    figures: &mut Vec<Figure>,
+) -> Result<()> {
+    let points: Vec<&PointSummary> = summaries
+        .iter()
+        .filter(|s| s.episodes_to_converge.is_some() && s.axes.model != "none")
+        .collect();
+    let by_episode = points.iter().any(|s| s.axes.episode.is_some());
+    ber_chart(
+        &points,
+        directory,
+        figures,
+        Labels {
+            file: "convergence",
+            title: "Episodes to converge again after the fault",
+            y_label: "episodes",
+            caption: "Mean episodes from the fault until the greedy policy reaches the goal for the rest of the run, over the trials that did (95% t intervals); the points table says how many did.",
+        },
+        |s| {
+            let label = match (by_episode, s.axes.episode) {
+                (true, Some(e)) => format!(" at episode {e}"),
+                _ => String::new(),
+            };
+            s.episodes_to_converge
+                .map(|i| (label, i))
+                .into_iter()
+                .collect()
+        },
+    )
+}
+
+fn reward_curves(
+    summaries: &[PointSummary],
+    directory: &Path,
+    figures: &mut Vec<Figure>,
+) -> Result<()> {
+    let with_curves: Vec<&PointSummary> = summaries
+        .iter()
+        .filter(|s| s.reward_curve.is_some())
+        .collect();
+    if with_curves.is_empty() {
+        return Ok(());
+    }
+    let mut csv = String::from("point,episode,trials,mean_reward,low,high\n");
+    let series: Vec<Series> = with_curves
+        .iter()
+        .map(|s| {
+            let curve = s.reward_curve.as_ref().expect("filtered");
+            for (episode, i) in curve.iter().enumerate() {
+                writeln!(
+                    csv,
+                    "{},{episode},{},{},{},{}",
+                    s.key, i.n, i.estimate, i.low, i.high
+                )
+                .ok();
+            }
+            // 10-episode means keep the lines readable; the CSV has every episode.
+            let points = curve
+                .chunks(10)
+                .enumerate()
+                .map(|(chunk, c)| {
+                    let mean =
+                        |f: fn(&Interval) -> f64| c.iter().map(f).sum::<f64>() / c.len() as f64;
+                    (
+                        (chunk * 10) as f64,
+                        mean(|i| i.estimate),
+                        mean(|i| i.low),
+                        mean(|i| i.high),
+                    )
+                })
+                .collect();
+            Series {
+                name: s.key.clone(),
+                points,
+            }
+        })
+        .collect();
+    let svg = "reward_curves.svg".to_string();
+    let title = "Cumulative reward per training episode";
+    draw(directory, &svg, |path| {
+        plot::line_chart(
+            path,
+            title,
+            "episode",
+            "cumulative reward",
+            &series,
+            false,
+            true,
+        )
+    })?;
+    write_file(&directory.join("reward_curves.csv"), csv.as_bytes())?;
+    figures.push(Figure {
+        title: title.into(),
+        svg,
+        csv: "reward_curves.csv".into(),
+        caption: "Mean over trials of each episode's cumulative reward, in 10-episode means, with 95% t bands.".into(),
+    });
+    Ok(())
+}
+
+fn histograms(
+    summaries: &[PointSummary],
+    campaign: &Value,
+    directory: &Path,
+    figures: &mut Vec<Figure>,
+) -> Result<()> {
+    let with: Vec<&PointSummary> = summaries.iter().filter(|s| s.histogram.is_some()).collect();
+    if with.is_empty() {
+        return Ok(());
+    }
+    let format: navfi_core::Format = campaign["system"]["settings"]["format"]
+        .as_str()
+        .and_then(|f| f.parse().ok())
+        .unwrap_or(navfi_core::Format::DEFAULT_8_BIT);
+    let (low, high) = (format.min_value(), format.max_value());
+    let series: Vec<(String, Vec<u64>)> = with
+        .iter()
+        .take(6)
+        .map(|s| (s.key.clone(), s.histogram.clone().expect("filtered")))
+        .collect();
+    let mut csv = String::from("point,bin_low,bin_high,count,zero_to_one_ratio\n");
+    for s in &with {
+        let counts = s.histogram.as_ref().expect("filtered");
+        let width = (high - low) / counts.len() as f64;
+        for (i, c) in counts.iter().enumerate() {
+            writeln!(
+                csv,
+                "{},{},{},{c},{}",
+                s.key,
+                low + width * i as f64,
+                low + width * (i + 1) as f64,
+                s.zero_to_one_ratio.unwrap_or(f64::NAN)
+            )
+            .ok();
+        }
+    }
+    let svg = "histogram.svg".to_string();
+    let title = format!("Stored values ({format})");
+    draw(directory, &svg, |path| {
+        plot::histogram(path, &title, "value", low, high, &series)
+    })?;
+    write_file(&directory.join("histogram.csv"), csv.as_bytes())?;
+    let ratios: Vec<String> = with
+        .iter()
+        .map(|s| format!("{}: {:.2}", s.key, s.zero_to_one_ratio.unwrap_or(f64::NAN)))
+        .collect();
+    figures.push(Figure {
+        title,
+        svg,
+        csv: "histogram.csv".into(),
+        caption: format!(
+            "Value histogram of the stored policy, summed over trials. Zero-to-one bit ratio: {}.",
+            ratios.join("; ")
+        ),
+    });
+    Ok(())
+}
+
+fn escape(text: &str) -> String {
+    text.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+fn interval_cell(i: Option<Interval>, digits: usize) -> String {
+    match i {
+        Some(i) if i.estimate.is_finite() => format!(
+            "{:.digits$} [{:.digits$}, {:.digits$}]",
+            i.estimate, i.low, i.high
+        ),
+        _ => "&ndash;".into(),
+    }
+}
+
+fn page(
+    campaign: &Value,
+    store: &Store,
+    summaries: &[PointSummary],
+    figures: &[Figure],
+    trials: usize,
+) -> Result<String> {
+    let name = campaign["name"].as_str().unwrap_or("campaign");
+    let system = &campaign["system"];
+    let settings = &system["settings"];
+    let epsilon = &settings["epsilon"];
+    let repetitions = match &campaign["repetitions"] {
+        Value::Object(o) if o.contains_key("fixed") => o["fixed"].to_string(),
+        Value::Object(o) => format!(
+            "target margin {}",
+            o.get("target-margin")
+                .map(|v| v.to_string())
+                .unwrap_or_default()
+        ),
+        other => other.to_string(),
+    };
+    let rows = [
+        ("campaign", escape(name)),
+        (
+            "description",
+            escape(campaign["description"].as_str().unwrap_or("")),
+        ),
+        (
+            "environment",
+            format!(
+                "{} map {}",
+                escape(system["env"].as_str().unwrap_or("")),
+                escape(system["map"].as_str().unwrap_or(""))
+            ),
+        ),
+        ("agent", escape(system["agent"].as_str().unwrap_or(""))),
+        (
+            "stage",
+            escape(campaign["evaluation"]["stage"].as_str().unwrap_or("")),
+        ),
+        (
+            "episodes",
+            format!(
+                "{} (+{} extra)",
+                settings["episodes"], campaign["evaluation"]["extra_episodes"]
+            ),
+        ),
+        (
+            "learning rate, discount",
+            format!("{}, {}", settings["learning_rate"], settings["discount"]),
+        ),
+        (
+            "epsilon",
+            format!(
+                "{} to {} over {} episodes (probability of a random action)",
+                epsilon["start"], epsilon["end"], epsilon["decay_episodes"]
+            ),
+        ),
+        (
+            "format, rounding",
+            format!(
+                "{}, {}",
+                escape(settings["format"].as_str().unwrap_or("")),
+                escape(settings["rounding"].as_str().unwrap_or(""))
+            ),
+        ),
+        ("seed", campaign["seed"].to_string()),
+        ("repetitions per point", repetitions),
+        ("trials in store", trials.to_string()),
+        (
+            "confidence",
+            format!("{CONFIDENCE} (Wilson intervals for rates, Student t for means)"),
+        ),
+        ("campaign digest", escape(&store.meta("campaign_digest")?)),
+        ("navfi version", escape(&store.meta("navfi_version")?)),
+    ];
+    let mut html = String::new();
+    write!(
+        html,
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>navfi report: {title}</title>\n<style>\
+         body{{font-family:sans-serif;margin:2em auto;max-width:1100px;color:#222}}\
+         table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #ccc;padding:4px 8px;text-align:left;font-size:14px}}\
+         th{{background:#f3f3f3}}figure{{margin:2em 0}}figcaption{{font-size:14px;color:#444;max-width:760px}}img{{border:1px solid #ddd}}\
+         </style></head><body>\n<h1>navfi report: {title}</h1>\n<h2>Settings</h2>\n<table>\n",
+        title = escape(name)
+    )
+    .ok();
+    for (key, value) in rows {
+        writeln!(html, "<tr><th>{key}</th><td>{value}</td></tr>").ok();
+    }
+    html.push_str("</table>\n<h2>Figures</h2>\n");
+    if figures.is_empty() {
+        html.push_str(
+            "<p>No figure: the points have no BER or episode axis to plot against.</p>\n",
+        );
+    }
+    for f in figures {
+        writeln!(
+            html,
+            "<figure><h3>{}</h3><img src=\"{}\" alt=\"{}\" width=\"760\"><figcaption>{} <a href=\"{}\">Data (CSV)</a></figcaption></figure>",
+            escape(&f.title), f.svg, escape(&f.title), escape(&f.caption), f.csv
+        )
+        .ok();
+    }
+    html.push_str("<h2>Points</h2>\n<table>\n<tr><th>point</th><th>trials</th><th>success rate [95%]</th><th>mean reward / episode</th><th>converged</th><th>episodes to converge</th><th>faults / trial</th></tr>\n");
+    for s in summaries {
+        writeln!(
+            html,
+            "<tr><td><code>{}</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.1}</td></tr>",
+            escape(&s.key),
+            s.trials,
+            interval_cell(Some(s.success), 3),
+            interval_cell(s.mean_reward, 3),
+            interval_cell(s.converged, 3),
+            interval_cell(s.episodes_to_converge, 1),
+            s.faults_applied.estimate
+        )
+        .ok();
+    }
+    html.push_str("</table>\n<p>Every number above is measured from the trials in the store; rerun with the same campaign file to reproduce it.</p>\n</body></html>\n");
+    Ok(html)
+}

@@ -1,0 +1,249 @@
+//! The runner: trials in parallel (rayon), one writer (this thread) batching them into the
+//! store. Finished trials are skipped, so running again resumes; since a trial is a pure
+//! function of (point, repetition), the final table does not depend on threads, order or
+//! interruptions.
+
+use crate::campaign::{Campaign, Point, Repetitions};
+use crate::error::{Error, Result};
+use crate::experiment::{Experiment, TrialRecord};
+use crate::stats::wilson;
+use crate::store::Store;
+use rayon::prelude::*;
+use std::collections::HashMap;
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+/// How to run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Worker threads.
+    pub threads: usize,
+    /// Stop after writing this many trials (to test resumption; `None`: run to the end).
+    pub stop_after: Option<u64>,
+    /// Longest time a finished trial waits before its batch is committed.
+    pub commit_interval: Duration,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self {
+            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            stop_after: None,
+            commit_interval: Duration::from_millis(200),
+        }
+    }
+}
+
+/// Where a run reports how far it is.
+pub trait Progress {
+    /// A round of `total` trials starts, `done` of them already in the store.
+    fn start(&mut self, total: u64, done: u64);
+    /// `count` more trials are stored.
+    fn advance(&mut self, count: u64);
+    /// The run is over.
+    fn finish(&mut self);
+}
+
+/// Progress that reports nothing.
+pub struct Silent;
+
+impl Progress for Silent {
+    fn start(&mut self, _: u64, _: u64) {}
+    fn advance(&mut self, _: u64) {}
+    fn finish(&mut self) {}
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RunSummary {
+    /// Trials found in the store and skipped.
+    pub skipped: u64,
+    /// Trials run and stored now.
+    pub ran: u64,
+    /// Whether it stopped early (`stop_after`).
+    pub stopped: bool,
+    /// Wall time.
+    pub seconds: f64,
+}
+
+/// Runs every trial of `campaign` not yet in `store`.
+pub fn run(
+    campaign: &Campaign,
+    store: &mut Store,
+    options: &RunOptions,
+    progress: &mut dyn Progress,
+) -> Result<RunSummary> {
+    let start = Instant::now();
+    let experiment = Experiment::new(campaign);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(options.threads.max(1))
+        .build()
+        .expect("a thread pool");
+    let mut summary = RunSummary::default();
+    // Fixed repetitions: one round. Target margin: rounds that double the repetitions of the
+    // points whose interval is still too wide.
+    let mut wanted: HashMap<&str, u64> = campaign
+        .points
+        .iter()
+        .map(|p| {
+            (
+                p.key.as_str(),
+                match campaign.repetitions {
+                    Repetitions::Fixed(n) => n,
+                    Repetitions::TargetMargin { min, .. } => min,
+                },
+            )
+        })
+        .collect();
+    loop {
+        let finished = store.finished()?;
+        let mut pending: Vec<(&Point, u64)> = Vec::new();
+        let mut done = 0;
+        for point in &campaign.points {
+            let have = finished.get(&point.key);
+            for repetition in 0..wanted[point.key.as_str()] {
+                if have.is_some_and(|h| h.contains(&repetition)) {
+                    done += 1;
+                } else {
+                    pending.push((point, repetition));
+                }
+            }
+        }
+        if summary.ran == 0 {
+            summary.skipped = done;
+        }
+        progress.start(done + pending.len() as u64, done);
+        let budget = options
+            .stop_after
+            .map(|limit| limit.saturating_sub(summary.ran));
+        let (ran, stopped) = run_round(
+            &experiment,
+            &pending,
+            store,
+            &pool,
+            options,
+            budget,
+            progress,
+        )?;
+        summary.ran += ran;
+        if stopped {
+            summary.stopped = true;
+            break;
+        }
+        let Repetitions::TargetMargin {
+            margin,
+            confidence,
+            max,
+            ..
+        } = campaign.repetitions
+        else {
+            break;
+        };
+        let successes = success_counts(store)?;
+        let mut more = false;
+        for point in &campaign.points {
+            let n = wanted[point.key.as_str()];
+            let (k, total) = successes.get(&point.key).copied().unwrap_or((0, 0));
+            if n < max && wilson(k, total, confidence).half_width() > margin {
+                wanted.insert(point.key.as_str(), (n * 2).min(max));
+                more = true;
+            }
+        }
+        if !more {
+            break;
+        }
+    }
+    progress.finish();
+    summary.seconds = start.elapsed().as_secs_f64();
+    Ok(summary)
+}
+
+/// Successes and trials per point, from the store.
+fn success_counts(store: &Store) -> Result<HashMap<String, (u64, u64)>> {
+    let mut counts: HashMap<String, (u64, u64)> = HashMap::new();
+    for record in store.records()? {
+        let entry = counts.entry(record.point).or_default();
+        entry.0 += record.metrics.success as u64;
+        entry.1 += 1;
+    }
+    Ok(counts)
+}
+
+/// Why the workers stopped early.
+enum Stop {
+    /// The writer hung up (it has written its budget).
+    Hung,
+    /// A trial failed.
+    Failed(Error),
+}
+
+/// Runs `pending` on the pool, writing from this thread; `(trials written, stopped early)`.
+fn run_round(
+    experiment: &Experiment,
+    pending: &[(&Point, u64)],
+    store: &mut Store,
+    pool: &rayon::ThreadPool,
+    options: &RunOptions,
+    budget: Option<u64>,
+    progress: &mut dyn Progress,
+) -> Result<(u64, bool)> {
+    if pending.is_empty() || budget == Some(0) {
+        return Ok((0, budget == Some(0) && !pending.is_empty()));
+    }
+    let (sender, receiver) = mpsc::sync_channel::<TrialRecord>(4096);
+    std::thread::scope(|scope| {
+        let workers = scope.spawn(move || {
+            pool.install(|| {
+                pending
+                    .par_iter()
+                    .try_for_each_with(sender, |sender, (point, repetition)| {
+                        let record = experiment.run(point, *repetition).map_err(Stop::Failed)?;
+                        sender.send(record).map_err(|_| Stop::Hung)
+                    })
+            })
+        });
+        let mut written = 0u64;
+        let mut batch: Vec<TrialRecord> = Vec::with_capacity(1024);
+        let mut last_commit = Instant::now();
+        let mut stopped = false;
+        let mut write_error = None;
+        loop {
+            let message = receiver.recv_timeout(options.commit_interval);
+            let closed = matches!(message, Err(mpsc::RecvTimeoutError::Disconnected));
+            if let Ok(record) = message {
+                batch.push(record);
+                if budget.is_some_and(|b| written + batch.len() as u64 >= b) {
+                    stopped = true;
+                }
+            }
+            if !batch.is_empty()
+                && (stopped
+                    || closed
+                    || batch.len() >= 1024
+                    || last_commit.elapsed() >= options.commit_interval)
+            {
+                if let Err(e) = store.insert(&batch) {
+                    write_error = Some(e);
+                    break;
+                }
+                written += batch.len() as u64;
+                progress.advance(batch.len() as u64);
+                batch.clear();
+                last_commit = Instant::now();
+            }
+            if stopped || closed {
+                break;
+            }
+        }
+        drop(receiver);
+        let outcome = workers.join().expect("workers do not panic");
+        if let Some(e) = write_error {
+            return Err(e);
+        }
+        match outcome {
+            Ok(()) => Ok((written, stopped)),
+            Err(Stop::Hung) => Ok((written, true)),
+            Err(Stop::Failed(e)) => Err(e),
+        }
+    })
+}

@@ -1,0 +1,250 @@
+//! The store: one SQLite file per campaign run (or shard), one row per trial.
+//!
+//! WAL journal, trials written in batched transactions, `PRIMARY KEY (point, repetition)`:
+//! a trial is written once, so a resumed run skips what is there and a merge of shards is a
+//! union. The campaign (as JSON, with its digest) is kept in the store, so reports and
+//! exports need nothing else, and a store refuses trials of another campaign.
+
+use crate::campaign::Campaign;
+use crate::error::{Error, Result};
+use crate::experiment::{Metrics, TrialRecord};
+use rusqlite::{Connection, OpenFlags, params};
+use std::collections::{HashMap, HashSet};
+use std::path::Path;
+
+const FORMAT: &str = "navfi-store-1";
+
+/// An open store.
+pub struct Store {
+    connection: Connection,
+    path: String,
+}
+
+impl Store {
+    /// Opens the store at `path` for `campaign`, creating it if there is none. An existing
+    /// store of another campaign is [`Error::StoreMismatch`] unless `replace`, which deletes it
+    /// first.
+    pub fn open(path: &Path, campaign: &Campaign, replace: bool) -> Result<Self> {
+        let shown = path.display().to_string();
+        if replace {
+            for suffix in ["", "-wal", "-shm"] {
+                let file = format!("{}{suffix}", path.display());
+                match std::fs::remove_file(&file) {
+                    Ok(()) => {}
+                    Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                    Err(source) => return Err(Error::Io { path: file, source }),
+                }
+            }
+        }
+        let existed = path.exists();
+        let connection = Connection::open(path)?;
+        connection.pragma_update(None, "journal_mode", "WAL")?;
+        connection.pragma_update(None, "synchronous", "NORMAL")?;
+        connection.busy_timeout(std::time::Duration::from_secs(10))?;
+        let store = Self {
+            connection,
+            path: shown,
+        };
+        if existed {
+            store.check_format()?;
+            let (name, digest) = (store.meta("campaign_name")?, store.meta("campaign_digest")?);
+            if digest != campaign.digest() {
+                return Err(Error::StoreMismatch {
+                    store: store.path.clone(),
+                    stored: name,
+                    stored_digest: digest,
+                    given: campaign.name.clone(),
+                    given_digest: campaign.digest(),
+                });
+            }
+        } else {
+            store.create(campaign)?;
+        }
+        Ok(store)
+    }
+
+    /// Opens an existing store to read (reports, exports).
+    pub fn open_read_only(path: &Path) -> Result<Self> {
+        let shown = path.display().to_string();
+        if !path.exists() {
+            return Err(Error::NotAStore {
+                store: shown,
+                reason: "no such file".into(),
+            });
+        }
+        let connection = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY)?;
+        let store = Self {
+            connection,
+            path: shown,
+        };
+        store.check_format()?;
+        Ok(store)
+    }
+
+    fn create(&self, campaign: &Campaign) -> Result<()> {
+        self.connection.execute_batch(
+            "BEGIN;
+             CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+             CREATE TABLE points (key TEXT PRIMARY KEY, ordinal INTEGER NOT NULL, axes TEXT NOT NULL);
+             CREATE TABLE trials (
+                 point TEXT NOT NULL,
+                 repetition INTEGER NOT NULL,
+                 seed INTEGER NOT NULL,
+                 success INTEGER NOT NULL,
+                 metrics TEXT NOT NULL,
+                 faults_applied INTEGER NOT NULL,
+                 faults_digest TEXT NOT NULL,
+                 duration_us INTEGER NOT NULL,
+                 PRIMARY KEY (point, repetition)
+             ) WITHOUT ROWID;",
+        )?;
+        let campaign_json = serde_json::to_string(campaign).expect("campaigns serialize");
+        for (key, value) in [
+            ("format", FORMAT.to_string()),
+            ("campaign_name", campaign.name.clone()),
+            ("campaign_digest", campaign.digest()),
+            ("campaign", campaign_json),
+            ("navfi_version", env!("CARGO_PKG_VERSION").to_string()),
+        ] {
+            self.connection.execute(
+                "INSERT INTO meta (key, value) VALUES (?1, ?2)",
+                params![key, value],
+            )?;
+        }
+        for (ordinal, point) in campaign.points.iter().enumerate() {
+            let axes = serde_json::to_string(&point.axes).expect("axes serialize");
+            self.connection.execute(
+                "INSERT INTO points (key, ordinal, axes) VALUES (?1, ?2, ?3)",
+                params![point.key, ordinal as i64, axes],
+            )?;
+        }
+        self.connection.execute_batch("COMMIT;")?;
+        Ok(())
+    }
+
+    fn check_format(&self) -> Result<()> {
+        let format: std::result::Result<String, _> =
+            self.connection
+                .query_row("SELECT value FROM meta WHERE key = 'format'", [], |row| {
+                    row.get(0)
+                });
+        match format {
+            Ok(f) if f == FORMAT => Ok(()),
+            Ok(other) => Err(Error::NotAStore {
+                store: self.path.clone(),
+                reason: format!("store format {other}, this navfi reads {FORMAT}"),
+            }),
+            Err(_) => Err(Error::NotAStore {
+                store: self.path.clone(),
+                reason: "no navfi metadata".into(),
+            }),
+        }
+    }
+
+    /// A metadata value (`campaign_name`, `campaign_digest`, `campaign` JSON, `navfi_version`).
+    pub fn meta(&self, key: &str) -> Result<String> {
+        Ok(self
+            .connection
+            .query_row("SELECT value FROM meta WHERE key = ?1", [key], |row| {
+                row.get(0)
+            })?)
+    }
+
+    /// The path the store was opened at.
+    pub fn path(&self) -> &str {
+        &self.path
+    }
+
+    /// The repetitions already stored, by point key.
+    pub fn finished(&self) -> Result<HashMap<String, HashSet<u64>>> {
+        let mut statement = self
+            .connection
+            .prepare("SELECT point, repetition FROM trials")?;
+        let mut done: HashMap<String, HashSet<u64>> = HashMap::new();
+        let rows = statement.query_map([], |row| {
+            Ok((row.get::<_, String>(0)?, row.get::<_, i64>(1)? as u64))
+        })?;
+        for row in rows {
+            let (point, repetition) = row?;
+            done.entry(point).or_default().insert(repetition);
+        }
+        Ok(done)
+    }
+
+    /// Writes `records` in one transaction; a trial already stored is left as it is.
+    pub fn insert(&mut self, records: &[TrialRecord]) -> Result<()> {
+        let transaction = self.connection.transaction()?;
+        {
+            let mut statement = transaction.prepare_cached(
+                "INSERT OR IGNORE INTO trials
+                 (point, repetition, seed, success, metrics, faults_applied, faults_digest, duration_us)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+            )?;
+            for record in records {
+                let metrics = serde_json::to_string(&record.metrics).expect("metrics serialize");
+                statement.execute(params![
+                    record.point,
+                    record.repetition as i64,
+                    record.seed as i64,
+                    record.metrics.success as i64,
+                    metrics,
+                    record.faults_applied as i64,
+                    record.faults_digest,
+                    record.duration_us as i64,
+                ])?;
+            }
+        }
+        transaction.commit()?;
+        Ok(())
+    }
+
+    /// Every stored trial, in campaign point order, then repetition.
+    pub fn records(&self) -> Result<Vec<TrialRecord>> {
+        let mut statement = self.connection.prepare(
+            "SELECT t.point, t.repetition, t.seed, t.metrics, t.faults_applied, t.faults_digest, t.duration_us
+             FROM trials t LEFT JOIN points p ON p.key = t.point
+             ORDER BY p.ordinal, t.point, t.repetition",
+        )?;
+        let rows = statement.query_map([], |row| {
+            Ok((
+                row.get::<_, String>(0)?,
+                row.get::<_, i64>(1)? as u64,
+                row.get::<_, i64>(2)? as u64,
+                row.get::<_, String>(3)?,
+                row.get::<_, i64>(4)? as u64,
+                row.get::<_, String>(5)?,
+                row.get::<_, i64>(6)? as u64,
+            ))
+        })?;
+        let mut records = Vec::new();
+        for row in rows {
+            let (point, repetition, seed, metrics, faults_applied, faults_digest, duration_us) =
+                row?;
+            let metrics: Metrics =
+                serde_json::from_str(&metrics).map_err(|e| Error::BadRecord {
+                    point: point.clone(),
+                    repetition,
+                    message: e.to_string(),
+                })?;
+            records.push(TrialRecord {
+                point,
+                repetition,
+                seed,
+                metrics,
+                faults_applied,
+                faults_digest,
+                duration_us,
+            });
+        }
+        Ok(records)
+    }
+
+    /// Number of stored trials.
+    pub fn count(&self) -> Result<u64> {
+        Ok(self
+            .connection
+            .query_row("SELECT COUNT(*) FROM trials", [], |row| {
+                row.get::<_, i64>(0)
+            })? as u64)
+    }
+}

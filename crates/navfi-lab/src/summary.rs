@@ -1,0 +1,121 @@
+//! Per-point summaries of a store's trials: estimates with intervals.
+
+use crate::campaign::Axes;
+use crate::experiment::TrialRecord;
+use crate::stats::{Interval, mean_interval, wilson};
+use serde::Serialize;
+
+/// Confidence of every interval in summaries and reports.
+pub const CONFIDENCE: f64 = 0.95;
+
+/// What the trials of one point say.
+#[derive(Debug, Clone, Serialize)]
+pub struct PointSummary {
+    /// The point key.
+    pub key: String,
+    /// Its axis values.
+    pub axes: Axes,
+    /// Trials.
+    pub trials: u64,
+    /// Success rate, Wilson interval.
+    pub success: Interval,
+    /// With extra episodes: success rate before them.
+    pub success_before_extra: Option<Interval>,
+    /// Mean cumulative reward per training episode (training stage).
+    pub mean_reward: Option<Interval>,
+    /// Fraction of trials that converged (again) after the fault.
+    pub converged: Option<Interval>,
+    /// Episodes to converge after the fault, over the trials that did.
+    pub episodes_to_converge: Option<Interval>,
+    /// Faults applied per trial.
+    pub faults_applied: Interval,
+    /// Mean fraction of evaluation rollouts that reached the goal.
+    pub success_rate_mean: Interval,
+    /// Mean zero-to-one bit ratio of the stored policy, when recorded.
+    pub zero_to_one_ratio: Option<f64>,
+    /// Value histogram summed over trials, when recorded.
+    pub histogram: Option<Vec<u64>>,
+    /// Per training episode: mean cumulative reward with its interval, when recorded.
+    pub reward_curve: Option<Vec<Interval>>,
+}
+
+/// Summaries of `records` grouped by point, in the order of `points` (keys with axes);
+/// points without trials are left out.
+pub fn summarize(points: &[(String, Axes)], records: &[TrialRecord]) -> Vec<PointSummary> {
+    points
+        .iter()
+        .filter_map(|(key, axes)| {
+            let trials: Vec<&TrialRecord> = records.iter().filter(|r| &r.point == key).collect();
+            (!trials.is_empty()).then(|| summarize_point(key, axes, &trials))
+        })
+        .collect()
+}
+
+fn summarize_point(key: &str, axes: &Axes, trials: &[&TrialRecord]) -> PointSummary {
+    let n = trials.len() as u64;
+    let count = |f: &dyn Fn(&TrialRecord) -> bool| trials.iter().filter(|r| f(r)).count() as u64;
+    let values = |f: &dyn Fn(&TrialRecord) -> Option<f64>| -> Vec<f64> {
+        trials.iter().filter_map(|r| f(r)).collect()
+    };
+    let training = trials[0].metrics.mean_reward.is_some();
+    let before: Vec<bool> = trials
+        .iter()
+        .filter_map(|r| r.metrics.success_before_extra)
+        .collect();
+    let converge_times = values(&|r| r.metrics.episodes_to_converge.map(|e| e as f64));
+    let ratios = values(&|r| {
+        r.metrics
+            .bits
+            .map(|(zeros, ones)| zeros as f64 / ones.max(1) as f64)
+    });
+    let histogram = trials[0].metrics.histogram.as_ref().map(|first| {
+        let mut total = vec![0u64; first.len()];
+        for trial in trials {
+            if let Some(h) = &trial.metrics.histogram {
+                total.iter_mut().zip(h).for_each(|(t, c)| *t += c);
+            }
+        }
+        total
+    });
+    let reward_curve = trials[0].metrics.reward_curve.as_ref().map(|first| {
+        (0..first.len())
+            .map(|episode| {
+                let at: Vec<f64> = trials
+                    .iter()
+                    .filter_map(|r| {
+                        r.metrics
+                            .reward_curve
+                            .as_ref()
+                            .and_then(|c| c.get(episode))
+                            .map(|&v| v as f64)
+                    })
+                    .collect();
+                mean_interval(&at, CONFIDENCE)
+            })
+            .collect()
+    });
+    PointSummary {
+        key: key.to_string(),
+        axes: axes.clone(),
+        trials: n,
+        success: wilson(count(&|r| r.metrics.success), n, CONFIDENCE),
+        success_before_extra: (!before.is_empty()).then(|| {
+            wilson(
+                before.iter().filter(|&&b| b).count() as u64,
+                before.len() as u64,
+                CONFIDENCE,
+            )
+        }),
+        mean_reward: training
+            .then(|| mean_interval(&values(&|r| r.metrics.mean_reward), CONFIDENCE)),
+        converged: training.then(|| wilson(converge_times.len() as u64, n, CONFIDENCE)),
+        episodes_to_converge: (training && !converge_times.is_empty())
+            .then(|| mean_interval(&converge_times, CONFIDENCE)),
+        faults_applied: mean_interval(&values(&|r| Some(r.faults_applied as f64)), CONFIDENCE),
+        success_rate_mean: mean_interval(&values(&|r| Some(r.metrics.success_rate)), CONFIDENCE),
+        zero_to_one_ratio: (!ratios.is_empty())
+            .then(|| ratios.iter().sum::<f64>() / ratios.len() as f64),
+        histogram,
+        reward_curve,
+    }
+}

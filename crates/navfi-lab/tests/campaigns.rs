@@ -1,0 +1,211 @@
+//! Campaigns end to end: resumption, thread independence, store identity, reports.
+
+use navfi_lab::{Campaign, RunOptions, Silent, Store, report, run};
+use std::path::Path;
+
+const CAMPAIGN: &str = r#"
+[campaign]
+name = "test"
+seed = 7
+repetitions = 6
+
+[system]
+env = "gridworld"
+map = "low"
+episodes = 300
+
+[evaluation]
+reward_curve = true
+bit_statistics = true
+
+[[sweep]]
+model = "flip"
+ber = [0.01, 0.05]
+episode = [100, 250]
+
+[[sweep]]
+model = ["stuck0", "stuck1"]
+ber = 0.01
+
+[[sweep]]
+model = "none"
+"#;
+
+fn campaign(text: &str) -> Campaign {
+    Campaign::parse(text, "test.toml", |p| Err(format!("no {p}"))).unwrap()
+}
+
+/// The records without their wall times (which differ run to run).
+fn results(store: &Store) -> Vec<String> {
+    store
+        .records()
+        .unwrap()
+        .into_iter()
+        .map(|mut r| {
+            r.duration_us = 0;
+            serde_json::to_string(&r).unwrap()
+        })
+        .collect()
+}
+
+fn options(threads: usize) -> RunOptions {
+    RunOptions {
+        threads,
+        ..RunOptions::default()
+    }
+}
+
+#[test]
+fn a_stopped_run_resumed_equals_an_uninterrupted_one_on_any_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = campaign(CAMPAIGN);
+    assert_eq!(c.points.len(), 7);
+    let mut whole = Store::open(&dir.path().join("whole.sqlite"), &c, false).unwrap();
+    let summary = run(&c, &mut whole, &options(1), &mut Silent).unwrap();
+    assert_eq!((summary.ran, summary.stopped), (42, false));
+
+    let path = dir.path().join("resumed.sqlite");
+    let mut store = Store::open(&path, &c, false).unwrap();
+    let stop = RunOptions {
+        stop_after: Some(10),
+        ..options(2)
+    };
+    let first = run(&c, &mut store, &stop, &mut Silent).unwrap();
+    assert!(first.stopped);
+    assert_eq!(store.count().unwrap(), 10);
+    drop(store);
+    let mut store = Store::open(&path, &c, false).unwrap();
+    let rest = run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    assert_eq!((rest.skipped, rest.ran), (10, 32));
+    assert_eq!(results(&store), results(&whole));
+    // Running again does nothing.
+    let again = run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    assert_eq!((again.skipped, again.ran), (42, 0));
+    assert_eq!(store.count().unwrap(), 42);
+}
+
+#[test]
+fn a_store_refuses_another_campaign_unless_replaced() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.sqlite");
+    let c = campaign(CAMPAIGN);
+    Store::open(&path, &c, false).unwrap();
+    // A comment or layout change is the same campaign.
+    let same = campaign(&CAMPAIGN.replace("[campaign]", "# notes\n[campaign]"));
+    assert!(Store::open(&path, &same, false).is_ok());
+    // Another seed is not.
+    let other = campaign(&CAMPAIGN.replace("seed = 7", "seed = 8"));
+    let error = Store::open(&path, &other, false).err().unwrap();
+    assert!(error.is_input_error());
+    assert!(error.to_string().contains("--new-store"), "{error}");
+    // Unless the user asks for a new store.
+    Store::open(&path, &other, true).unwrap();
+    assert!(Store::open(&path, &other, false).is_ok());
+    assert!(Store::open(&path, &c, false).is_err());
+}
+
+#[test]
+fn the_trials_measure_what_the_faults_do() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = campaign(CAMPAIGN);
+    let mut store = Store::open(&dir.path().join("s.sqlite"), &c, false).unwrap();
+    run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    let records = store.records().unwrap();
+    for r in &records {
+        match r.point.as_str() {
+            "none" => assert_eq!(r.faults_applied, 0),
+            "stuck1:ber=0.01" | "stuck0:ber=0.01" => assert!(r.faults_applied > 5, "{r:?}"),
+            _ => {}
+        }
+        assert_eq!(r.metrics.reward_curve.as_ref().map(Vec::len), Some(300));
+        let (zeros, ones) = r.metrics.bits.unwrap();
+        assert_eq!(zeros + ones, 100 * 4 * 8);
+        assert_eq!(r.metrics.success, r.metrics.steps_to_goal.is_some());
+    }
+    // Seeds are the documented hash of (campaign seed, point key, repetition).
+    let r = &records[0];
+    assert_eq!(
+        r.seed,
+        navfi_core::TrialSeed::derive(7, &r.point, r.repetition).value()
+    );
+}
+
+#[test]
+fn the_report_has_every_figure_with_its_csv() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = campaign(CAMPAIGN);
+    let path = dir.path().join("s.sqlite");
+    let mut store = Store::open(&path, &c, false).unwrap();
+    run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    drop(store);
+    let store = Store::open_read_only(&path).unwrap();
+    let out = dir.path().join("report");
+    let files = report::write_report(&store, &out).unwrap();
+    let titles: Vec<&str> = files.figures.iter().map(|f| f.0.as_str()).collect();
+    assert!(
+        titles.iter().any(|t| t.contains("flip transient-m")),
+        "{titles:?}"
+    );
+    assert!(
+        titles.iter().any(|t| t.contains("against bit error rate")),
+        "{titles:?}"
+    );
+    assert!(
+        titles.iter().any(|t| t.contains("Cumulative reward")),
+        "{titles:?}"
+    );
+    assert!(
+        titles.iter().any(|t| t.contains("Stored values")),
+        "{titles:?}"
+    );
+    for (_, svg, csv) in &files.figures {
+        let svg_text = std::fs::read_to_string(svg).unwrap();
+        assert!(svg_text.starts_with("<svg"), "{}", svg.display());
+        let csv_text = std::fs::read_to_string(csv).unwrap();
+        assert!(csv_text.lines().count() > 1, "{}", csv.display());
+    }
+    let html = std::fs::read_to_string(&files.index).unwrap();
+    for needle in [
+        "map low",
+        "Q(1,0,7)",
+        "stochastic",
+        "seed</th><td>7",
+        "repetitions per point</th><td>6",
+    ] {
+        assert!(html.contains(needle), "report lacks {needle}");
+    }
+    let leftovers: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty());
+    assert!(Path::new(&files.index).exists());
+}
+
+#[test]
+fn target_margin_adds_repetitions_until_narrow_enough() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = CAMPAIGN
+        .replace("repetitions = 6", "target_margin = 0.2\nmin_repetitions = 4\nmax_repetitions = 32")
+        .replace("[[sweep]]\nmodel = \"flip\"\nber = [0.01, 0.05]\nepisode = [100, 250]\n\n[[sweep]]\nmodel = [\"stuck0\", \"stuck1\"]\nber = 0.01\n\n", "");
+    let c = campaign(&text);
+    assert_eq!(c.points.len(), 1);
+    let mut store = Store::open(&dir.path().join("s.sqlite"), &c, false).unwrap();
+    run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    let n = store.count().unwrap();
+    // 4, 8, 16 or 32 repetitions: stops at the first whose Wilson half-width is <= 0.2.
+    assert!([4, 8, 16, 32].contains(&n), "{n}");
+    let records = store.records().unwrap();
+    let k = records.iter().filter(|r| r.metrics.success).count() as u64;
+    let width = navfi_lab::stats::wilson(k, n, 0.95).half_width();
+    assert!(width <= 0.2 || n == 32, "{n} trials, half-width {width}");
+    if n > 4 {
+        let k_half = records
+            .iter()
+            .take((n / 2) as usize)
+            .filter(|r| r.metrics.success)
+            .count() as u64;
+        assert!(navfi_lab::stats::wilson(k_half, n / 2, 0.95).half_width() > 0.2);
+    }
+}

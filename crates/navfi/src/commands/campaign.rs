@@ -1,0 +1,377 @@
+//! `navfi plan`, `navfi run`, `navfi export`, `navfi report`: campaigns from file to report.
+
+use crate::exit::input;
+use crate::output;
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressStyle};
+use navfi_lab::stats::leveugle_sample_size;
+use navfi_lab::{Campaign, Experiment, Progress, RunOptions, Store, report};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// Loads a campaign file: maps named by relative paths are read relative to the file.
+pub fn load_campaign(path: &Path) -> anyhow::Result<Campaign> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| input(format!("{}: cannot read it: {e}", path.display())))?;
+    parse_campaign(&text, &path.display().to_string(), path.parent())
+}
+
+/// Parses campaign text; `base` resolves relative map paths.
+pub fn parse_campaign(text: &str, name: &str, base: Option<&Path>) -> anyhow::Result<Campaign> {
+    Campaign::parse(text, name, |map| {
+        let candidate = Path::new(map);
+        let path = match base {
+            Some(dir) if candidate.is_relative() && !candidate.exists() => dir.join(candidate),
+            _ => candidate.to_path_buf(),
+        };
+        std::fs::read_to_string(&path)
+            .map_err(|e| format!("cannot read map {}: {e}", path.display()))
+    })
+    .map_err(lab_error)
+}
+
+/// A lab error, as an input error (exit 2) when the user's input is at fault.
+pub fn lab_error(error: navfi_lab::Error) -> anyhow::Error {
+    if error.is_input_error() {
+        input(error.to_string())
+    } else {
+        anyhow::Error::new(error)
+    }
+}
+
+/// Arguments of `navfi plan`.
+#[derive(clap::Args)]
+pub struct PlanArgs {
+    /// The campaign file (omit with --margin to size a campaign).
+    campaign: Option<PathBuf>,
+    /// Print the sample size for this margin of error (e.g. 0.01 for +-1%) instead.
+    #[arg(long)]
+    margin: Option<f64>,
+    /// Confidence level of --margin.
+    #[arg(long, default_value_t = 0.95)]
+    confidence: f64,
+    /// Size of the fault population (default: infinite).
+    #[arg(long)]
+    population: Option<u64>,
+    /// Worker threads the run-time estimate assumes (default: one per core).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+/// Runs `navfi plan`.
+pub fn plan(args: &PlanArgs) -> anyhow::Result<()> {
+    if let Some(margin) = args.margin {
+        if !(margin > 0.0 && margin < 0.5) {
+            return Err(input(format!("--margin {margin}: must be in (0, 0.5)")));
+        }
+        if !(args.confidence > 0.0 && args.confidence < 1.0) {
+            return Err(input(format!(
+                "--confidence {}: must be in (0, 1)",
+                args.confidence
+            )));
+        }
+        let n = leveugle_sample_size(margin, args.confidence, args.population);
+        let population = args
+            .population
+            .map_or("infinite".to_string(), |p| p.to_string());
+        println!(
+            "{n} trials per point for a margin of +-{margin} at {} confidence (worst case p = 0.5, population {population}; Leveugle et al., DATE 2009)",
+            args.confidence
+        );
+        return Ok(());
+    }
+    let Some(path) = &args.campaign else {
+        return Err(input("give a CAMPAIGN file, or --margin E to size one"));
+    };
+    let campaign = load_campaign(path)?;
+    let threads = args.threads.unwrap_or_else(default_threads);
+    println!(
+        "campaign {} ({}), seed {}, digest {}",
+        campaign.name,
+        path.display(),
+        campaign.seed,
+        campaign.digest()
+    );
+    println!(
+        "system: {} map {}, {} agent, {} episodes, {} with {:?} rounding; stage {:?}",
+        campaign.system.env,
+        campaign.system.map,
+        campaign.system.agent,
+        campaign.system.settings.episodes,
+        campaign.system.settings.format,
+        campaign.system.settings.rounding,
+        campaign.evaluation.stage
+    );
+    println!("{} points:", campaign.points.len());
+    for point in &campaign.points {
+        println!("  {}", point.key);
+    }
+    let trials = campaign.max_trials();
+    println!("trials: {trials} ({:?} per point)", campaign.repetitions);
+    // Time a few trials of the first points to estimate.
+    let experiment = Experiment::new(&campaign);
+    let start = Instant::now();
+    let mut timed = 0;
+    for point in campaign.points.iter().take(4) {
+        experiment.run(point, 0).map_err(|e| input(e.to_string()))?;
+        timed += 1;
+    }
+    let per_trial = start.elapsed().as_secs_f64() / timed.max(1) as f64;
+    println!(
+        "estimated run time: {:.0} s on {threads} threads ({:.2} ms a trial, timed on {timed} trials)",
+        per_trial * trials as f64 / threads as f64,
+        per_trial * 1e3
+    );
+    Ok(())
+}
+
+fn default_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// Arguments of `navfi run`.
+#[derive(clap::Args)]
+pub struct RunArgs {
+    /// The campaign file.
+    campaign: PathBuf,
+    /// The store (default: the campaign file's name with .sqlite, in the current directory).
+    #[arg(long)]
+    store: Option<PathBuf>,
+    /// Worker threads (default: one per core).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Replace a store of another campaign instead of refusing it.
+    #[arg(long)]
+    new_store: bool,
+    /// Also write the report into this directory when done.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// Stop after storing this many trials (to test resumption).
+    #[arg(long, hide = true)]
+    stop_after: Option<u64>,
+}
+
+/// The default store of a campaign file.
+pub fn default_store(campaign: &Path) -> PathBuf {
+    let stem = campaign
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("campaign");
+    PathBuf::from(format!("{stem}.sqlite"))
+}
+
+/// Runs `navfi run`.
+pub fn run(args: &RunArgs) -> anyhow::Result<()> {
+    let campaign = load_campaign(&args.campaign)?;
+    let store_path = args
+        .store
+        .clone()
+        .unwrap_or_else(|| default_store(&args.campaign));
+    run_campaign(
+        &campaign,
+        &store_path,
+        args.threads,
+        args.new_store,
+        args.stop_after,
+    )?;
+    if let Some(directory) = &args.report {
+        write_report(&store_path, directory)?;
+    }
+    Ok(())
+}
+
+/// Runs (or resumes) `campaign` into the store at `store_path`, with progress on stderr.
+pub fn run_campaign(
+    campaign: &Campaign,
+    store_path: &Path,
+    threads: Option<usize>,
+    new_store: bool,
+    stop_after: Option<u64>,
+) -> anyhow::Result<()> {
+    let mut store = Store::open(store_path, campaign, new_store).map_err(lab_error)?;
+    let options = RunOptions {
+        threads: threads.unwrap_or_else(default_threads),
+        stop_after,
+        ..RunOptions::default()
+    };
+    let mut progress = Reporter::new(&campaign.name);
+    let summary =
+        navfi_lab::run(campaign, &mut store, &options, &mut progress).map_err(lab_error)?;
+    eprintln!(
+        "{}: {} trials run, {} already in {} ({:.1} s, {:.0} trials/s on {} threads){}",
+        campaign.name,
+        summary.ran,
+        summary.skipped,
+        store_path.display(),
+        summary.seconds,
+        summary.ran as f64 / summary.seconds.max(1e-9),
+        options.threads,
+        if summary.stopped {
+            "; stopped early, run again to resume"
+        } else {
+            ""
+        }
+    );
+    Ok(())
+}
+
+/// Writes the report of a store and says where.
+pub fn write_report(store_path: &Path, directory: &Path) -> anyhow::Result<report::ReportFiles> {
+    let store = Store::open_read_only(store_path).map_err(lab_error)?;
+    let files = report::write_report(&store, directory).map_err(lab_error)?;
+    eprintln!(
+        "report: {} ({} figures)",
+        files.index.display(),
+        files.figures.len()
+    );
+    Ok(files)
+}
+
+/// Progress: a bar on a terminal, a line every few seconds otherwise.
+struct Reporter {
+    name: String,
+    bar: Option<ProgressBar>,
+    total: u64,
+    done: u64,
+    started: Instant,
+    last_line: Instant,
+}
+
+impl Reporter {
+    fn new(name: &str) -> Self {
+        Self {
+            name: name.to_string(),
+            bar: None,
+            total: 0,
+            done: 0,
+            started: Instant::now(),
+            last_line: Instant::now(),
+        }
+    }
+}
+
+impl Progress for Reporter {
+    fn start(&mut self, total: u64, done: u64) {
+        (self.total, self.done) = (total, done);
+        self.started = Instant::now();
+        if std::io::stderr().is_terminal() {
+            let bar = ProgressBar::new(total);
+            bar.set_style(
+                ProgressStyle::with_template(
+                    "{prefix} [{bar:40}] {pos}/{len} trials, {per_sec}, ETA {eta}",
+                )
+                .expect("a valid template")
+                .progress_chars("=> "),
+            );
+            bar.set_prefix(self.name.clone());
+            bar.set_position(done);
+            self.bar = Some(bar);
+        } else {
+            eprintln!("{}: {done}/{total} trials already stored", self.name);
+        }
+    }
+
+    fn advance(&mut self, count: u64) {
+        self.done += count;
+        if let Some(bar) = &self.bar {
+            bar.inc(count);
+        } else if self.last_line.elapsed() >= Duration::from_secs(5) || self.done == self.total {
+            let rate = self.done as f64 / self.started.elapsed().as_secs_f64().max(1e-9);
+            eprintln!(
+                "{}: {}/{} trials ({rate:.0}/s)",
+                self.name, self.done, self.total
+            );
+            self.last_line = Instant::now();
+        }
+    }
+
+    fn finish(&mut self) {
+        if let Some(bar) = self.bar.take() {
+            bar.finish();
+        }
+    }
+}
+
+/// Arguments of `navfi export`.
+#[derive(clap::Args)]
+pub struct ExportArgs {
+    /// The store.
+    store: PathBuf,
+    /// Write CSV (one row per trial).
+    #[arg(long, conflicts_with = "json")]
+    csv: bool,
+    /// Write JSON (an array of trial records).
+    #[arg(long)]
+    json: bool,
+    /// Write here instead of standard output.
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+}
+
+/// Runs `navfi export`.
+pub fn export(args: &ExportArgs) -> anyhow::Result<()> {
+    if !args.csv && !args.json {
+        return Err(input("give --csv or --json"));
+    }
+    let store = Store::open_read_only(&args.store).map_err(lab_error)?;
+    let records = store.records().map_err(lab_error)?;
+    let text = if args.json {
+        serde_json::to_string_pretty(&records)? + "\n"
+    } else {
+        let mut csv = String::from(
+            "point,repetition,seed,success,success_rate,steps_to_goal,mean_reward,episodes_to_converge,success_before_extra,faults_applied,faults_digest,steps,duration_us\n",
+        );
+        let opt = |v: Option<String>| v.unwrap_or_default();
+        for r in &records {
+            let m = &r.metrics;
+            csv.push_str(&format!(
+                "\"{}\",{},{},{},{},{},{},{},{},{},{},{},{}\n",
+                r.point.replace('"', "\"\""),
+                r.repetition,
+                r.seed,
+                m.success as u8,
+                m.success_rate,
+                opt(m.steps_to_goal.map(|v| v.to_string())),
+                opt(m.mean_reward.map(|v| v.to_string())),
+                opt(m.episodes_to_converge.map(|v| v.to_string())),
+                opt(m.success_before_extra.map(|v| (v as u8).to_string())),
+                r.faults_applied,
+                r.faults_digest,
+                m.steps,
+                r.duration_us
+            ));
+        }
+        csv
+    };
+    match &args.output {
+        Some(path) => output::write_atomically(path, text.as_bytes())
+            .with_context(|| format!("writing {}", path.display()))?,
+        None => output::write_stdout(text.as_bytes())?,
+    }
+    Ok(())
+}
+
+/// Arguments of `navfi report`.
+#[derive(clap::Args)]
+pub struct ReportArgs {
+    /// The store.
+    store: PathBuf,
+    /// The directory to write (default: the store's name with -report).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+}
+
+/// Runs `navfi report`.
+pub fn report_command(args: &ReportArgs) -> anyhow::Result<()> {
+    let directory = args.output.clone().unwrap_or_else(|| {
+        let stem = args
+            .store
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("store");
+        PathBuf::from(format!("{stem}-report"))
+    });
+    write_report(&args.store, &directory)?;
+    Ok(())
+}
