@@ -33,6 +33,8 @@ enum Command {
     Export(commands::campaign::ExportArgs),
     /// Write a store's report: HTML, SVG figures, CSV.
     Report(commands::campaign::ReportArgs),
+    /// Run every shipped campaign (the paper's figures) and write one page with them all.
+    Reproduce(commands::reproduce::Args),
 }
 
 fn main() -> ExitCode {
@@ -46,6 +48,7 @@ fn main() -> ExitCode {
         Command::Run(args) => commands::campaign::run(&args),
         Command::Export(args) => commands::campaign::export(&args),
         Command::Report(args) => commands::campaign::report_command(&args),
+        Command::Reproduce(args) => commands::reproduce::run(&args),
     };
     exit::report(result)
 }

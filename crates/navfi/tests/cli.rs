@@ -267,3 +267,127 @@ fn bench_gridworld_gives_the_same_results_on_one_and_two_threads() {
     assert!(one["trials_per_second"].as_f64().unwrap() > 0.0);
     assert_eq!(two["threads"], 2);
 }
+
+const SMALL_CAMPAIGN: &str = r#"
+[campaign]
+name = "cli-test"
+seed = 3
+repetitions = 4
+
+[system]
+env = "gridworld"
+map = "low"
+episodes = 200
+
+[[sweep]]
+model = "flip"
+ber = 0.02
+episode = 100
+
+[[sweep]]
+model = "none"
+"#;
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("navfi-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+#[test]
+fn plan_sizes_a_campaign_by_leveugle() {
+    let out = navfi(&["plan", "--margin", "0.01"]);
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout).starts_with("9604 trials"));
+    let out = navfi(&["plan", "--margin", "0.01", "--population", "1600"]);
+    assert!(String::from_utf8_lossy(&out.stdout).starts_with("1372 trials"));
+    assert_eq!(navfi(&["plan", "--margin", "2"]).status.code(), Some(2));
+}
+
+#[test]
+fn run_export_and_report_a_campaign() {
+    let dir = scratch("campaign");
+    let file = dir.join("small.toml");
+    std::fs::write(&file, SMALL_CAMPAIGN).unwrap();
+    let store = dir.join("small.sqlite");
+    let report = dir.join("report");
+    let (file_s, store_s, report_s) = (
+        file.to_str().unwrap(),
+        store.to_str().unwrap(),
+        report.to_str().unwrap(),
+    );
+    let out = navfi(&["plan", file_s]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("trials: 8"));
+    let out = navfi(&[
+        "run",
+        file_s,
+        "--store",
+        store_s,
+        "--threads",
+        "2",
+        "--report",
+        report_s,
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let trials = json(&["export", store_s, "--json"]);
+    assert_eq!(trials.as_array().unwrap().len(), 8);
+    assert_eq!(trials[0]["point"], "flip:ber=0.02:episode=100");
+    let csv = navfi(&["export", store_s, "--csv"]);
+    assert_eq!(String::from_utf8_lossy(&csv.stdout).lines().count(), 9);
+    assert!(report.join("index.html").exists());
+    // Running again resumes: nothing to do, nothing duplicated.
+    let out = navfi(&["run", file_s, "--store", store_s]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("0 trials run, 8 already"));
+    // Another campaign into the same store is refused with exit 2, unless --new-store.
+    std::fs::write(&file, SMALL_CAMPAIGN.replace("seed = 3", "seed = 4")).unwrap();
+    let out = navfi(&["run", file_s, "--store", store_s]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--new-store"));
+    assert!(
+        navfi(&["run", file_s, "--store", store_s, "--new-store"])
+            .status
+            .success()
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_bad_campaign_exits_2_naming_file_line_and_key_and_creates_no_store() {
+    let dir = scratch("bad-campaign");
+    let file = dir.join("bad.toml");
+    std::fs::write(
+        &file,
+        SMALL_CAMPAIGN.replace("episodes = 200", "episodes = 200\ncolour = \"red\""),
+    )
+    .unwrap();
+    let store = dir.join("bad.sqlite");
+    let out = navfi(&[
+        "run",
+        file.to_str().unwrap(),
+        "--store",
+        store.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains(&format!("{}:11:", file.display())),
+        "{stderr}"
+    );
+    assert!(stderr.contains("colour"), "{stderr}");
+    assert!(!store.exists());
+    assert_eq!(
+        navfi(&["report", store.to_str().unwrap()]).status.code(),
+        Some(2)
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

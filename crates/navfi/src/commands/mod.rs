@@ -5,3 +5,4 @@ pub mod bits;
 pub mod campaign;
 pub mod formats;
 pub mod gridworld;
+pub mod reproduce;

@@ -1,0 +1,80 @@
+//! `navfi reproduce`: every shipped campaign, run and reported on one page.
+
+use crate::commands::campaign::{parse_campaign, run_campaign, write_report};
+use crate::output;
+use anyhow::Context;
+use navfi_lab::Repetitions;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+/// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
+const CAMPAIGNS: [(&str, &str); 6] = [
+    ("fig4a", include_str!("../../../../campaigns/fig4a.toml")),
+    ("fig4b", include_str!("../../../../campaigns/fig4b.toml")),
+    ("fig5a", include_str!("../../../../campaigns/fig5a.toml")),
+    ("fig6a", include_str!("../../../../campaigns/fig6a.toml")),
+    ("fig6b", include_str!("../../../../campaigns/fig6b.toml")),
+    ("fig7a", include_str!("../../../../campaigns/fig7a.toml")),
+];
+
+/// Repetitions per point with --quick.
+const QUICK_REPETITIONS: u64 = 20;
+
+/// Arguments of `navfi reproduce`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Few repetitions per point (20), to see every figure in well under two minutes.
+    #[arg(long)]
+    quick: bool,
+    /// The directory for stores and reports.
+    #[arg(short, long, default_value = "navfi-reproduce")]
+    output: PathBuf,
+    /// Worker threads (default: one per core).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+/// Runs `navfi reproduce`.
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    let stores = args.output.join("stores");
+    std::fs::create_dir_all(&stores).with_context(|| format!("creating {}", stores.display()))?;
+    let mut page = String::from(
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>navfi: the paper's figures</title>\
+         <style>body{font-family:sans-serif;margin:2em auto;max-width:1100px;color:#222}img{border:1px solid #ddd;margin:0.5em 0}</style></head><body>\n\
+         <h1>navfi: the paper's figures</h1>\n",
+    );
+    if args.quick {
+        writeln!(page, "<p><strong>Quick run: {QUICK_REPETITIONS} repetitions per point</strong> (the campaign files ask for 1000); intervals are wide.</p>").ok();
+    }
+    for (name, text) in CAMPAIGNS {
+        let mut campaign = parse_campaign(text, &format!("campaigns/{name}.toml"), None)?;
+        if args.quick {
+            campaign.repetitions = Repetitions::Fixed(QUICK_REPETITIONS);
+        }
+        let suffix = if args.quick { "-quick" } else { "" };
+        let store = stores.join(format!("{name}{suffix}.sqlite"));
+        run_campaign(&campaign, &store, args.threads, false, None)?;
+        let report_dir = args.output.join(format!("{name}{suffix}"));
+        let files = write_report(&store, &report_dir)?;
+        writeln!(
+            page,
+            "<h2>{name}: {}</h2>\n<p><a href=\"{name}{suffix}/index.html\">Full report with settings and every point</a></p>",
+            campaign.description
+        )
+        .ok();
+        for (title, svg, _) in &files.figures {
+            let file = svg.file_name().and_then(|f| f.to_str()).unwrap_or_default();
+            writeln!(
+                page,
+                "<h3>{title}</h3><img src=\"{name}{suffix}/{file}\" width=\"760\" alt=\"{title}\">"
+            )
+            .ok();
+        }
+    }
+    page.push_str("</body></html>\n");
+    let index = args.output.join("index.html");
+    output::write_atomically(&index, page.as_bytes())
+        .with_context(|| format!("writing {}", index.display()))?;
+    eprintln!("all figures: {}", index.display());
+    Ok(())
+}
