@@ -91,6 +91,8 @@ pub fn line_chart(
                 .configure_mesh()
                 .x_desc(x_label)
                 .y_desc(y_label)
+                .x_labels(8)
+                .x_label_formatter(&|v| compact(*v))
                 .light_line_style(WHITE.mix(0.0))
                 .draw()
                 .map_err(|e| plot_error(path, e))?;
@@ -156,6 +158,24 @@ pub fn line_chart(
         );
     }
     root.present().map_err(|e| plot_error(path, e))
+}
+
+/// A number in at most 3 significant digits, without float noise (0.007, 1e-5, 900).
+fn compact(value: f64) -> String {
+    if value == 0.0 || !value.is_finite() {
+        return format!("{value}");
+    }
+    let magnitude = value.abs().log10().floor() as i32;
+    if !(-4..6).contains(&magnitude) {
+        return format!("{value:.1e}");
+    }
+    let decimals = (2 - magnitude).max(0) as usize;
+    let text = format!("{value:.decimals$}");
+    if text.contains('.') {
+        text.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        text
+    }
 }
 
 /// A grid of cells coloured by value in [0, 1] (dark = low), rows top to bottom, with the
@@ -322,4 +342,19 @@ pub fn histogram(
         .draw()
         .map_err(|e| plot_error(path, e))?;
     root.present().map_err(|e| plot_error(path, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::compact;
+
+    #[test]
+    fn labels_are_short() {
+        assert_eq!(compact(0.007000000000000001), "0.007");
+        assert_eq!(compact(0.0125), "0.0125");
+        assert_eq!(compact(900.0), "900");
+        assert_eq!(compact(0.5), "0.5");
+        assert_eq!(compact(1e-6), "1.0e-6");
+        assert_eq!(compact(0.0), "0");
+    }
 }
