@@ -25,6 +25,25 @@
 //! # Ok::<(), navfi_core::Error>(())
 //! ```
 
+/// Serializes a type as its `Display` text and deserializes it through `FromStr`, so the
+/// text and serde forms are one.
+macro_rules! serde_as_text {
+    ($type:ty) => {
+        impl serde::Serialize for $type {
+            fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+                serializer.collect_str(self)
+            }
+        }
+
+        impl<'de> serde::Deserialize<'de> for $type {
+            fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+                let text = <String as serde::Deserialize>::deserialize(deserializer)?;
+                text.parse().map_err(serde::de::Error::custom)
+            }
+        }
+    };
+}
+
 pub mod buffer;
 pub mod error;
 pub mod fault;

@@ -1,5 +1,6 @@
 //! `navfi bits`: how values are held in a format.
 
+use crate::commands::parse_format;
 use crate::exit::input;
 use navfi_core::Format;
 use serde::Serialize;
@@ -22,10 +23,6 @@ pub struct Args {
     /// Print one JSON array instead of text.
     #[arg(long)]
     json: bool,
-}
-
-fn parse_format(text: &str) -> Result<Format, String> {
-    text.parse().map_err(|e: navfi_core::Error| e.to_string())
 }
 
 #[derive(Serialize)]

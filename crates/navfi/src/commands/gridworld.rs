@@ -1,5 +1,6 @@
 //! `navfi gridworld train`: train one agent on a map, evaluate it, report.
 
+use crate::commands::{parse_fault, parse_format};
 use crate::exit::input;
 use crate::output;
 use anyhow::Context;
@@ -70,14 +71,6 @@ pub struct TrainArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
-}
-
-fn parse_format(text: &str) -> Result<Format, String> {
-    text.parse().map_err(|e: navfi_core::Error| e.to_string())
-}
-
-fn parse_fault(text: &str) -> Result<FaultSpec, String> {
-    text.parse().map_err(|e: navfi_core::Error| e.to_string())
 }
 
 /// Runs `navfi gridworld`.

@@ -6,3 +6,13 @@ pub mod campaign;
 pub mod formats;
 pub mod gridworld;
 pub mod reproduce;
+
+/// clap's parser of a number format argument.
+pub fn parse_format(text: &str) -> Result<navfi_core::Format, String> {
+    text.parse().map_err(|e: navfi_core::Error| e.to_string())
+}
+
+/// clap's parser of a `--fault` argument.
+pub fn parse_fault(text: &str) -> Result<navfi_core::FaultSpec, String> {
+    text.parse().map_err(|e: navfi_core::Error| e.to_string())
+}
