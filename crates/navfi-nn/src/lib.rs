@@ -1,0 +1,19 @@
+//! navfi-nn: a small neural network engine whose every tensor of state is a fault site.
+//!
+//! - [`kernels`]: the dense arithmetic (affine maps, ReLU and their gradients) on `f32` slices.
+//! - [`mlp`]: [`Mlp`], linear layers with ReLU whose weights, biases, input, activations and
+//!   output are [`navfi_core::Buffer`]s named `fcK.weights`, `fcK.bias`, `input`,
+//!   `fcK.activation`, `output`.
+//! - [`loss`]: MSE and Huber; [`optim`]: SGD and Adam writing back with stochastic rounding.
+//!
+//! Convolution, max-pooling and the C3F2 network of the drone policy are still to come.
+
+pub mod error;
+pub mod kernels;
+pub mod loss;
+pub mod mlp;
+pub mod optim;
+
+pub use error::{Error, Result};
+pub use mlp::{Cache, Formats, Gradients, Linear, Mlp, Shape};
+pub use optim::{Optimizer, OptimizerState};

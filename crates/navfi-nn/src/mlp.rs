@@ -1,0 +1,312 @@
+//! Multi-layer perceptrons (linear layers with ReLU between them) on fault sites.
+//!
+//! Every layer `fcK` (K from 1) holds its weights (`fcK.weights`, outputs x inputs, row
+//! major) and bias (`fcK.bias`) in buffers of the weight format. Inference of one input goes
+//! through buffers too: `input`, `fcK.activation` after each hidden layer's ReLU, and
+//! `output`, in the activation format, each written, then handed to a hook (where dynamic
+//! faults are injected), then read by the next layer. Training passes on batches compute in
+//! f32 scratch space from the weights' views: faults in training strike the weights.
+
+use crate::error::{Error, Result};
+use crate::kernels::{affine, affine_backward, relu, relu_backward};
+use crate::optim::{Optimizer, OptimizerState};
+use navfi_core::{Buffer, Format};
+use rand::{Rng, RngExt};
+
+/// Layer widths: inputs, hidden layers, outputs.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Shape {
+    /// Input features.
+    pub inputs: usize,
+    /// Widths of the hidden layers.
+    pub hidden: Vec<usize>,
+    /// Outputs.
+    pub outputs: usize,
+}
+
+/// The formats of a network's buffers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Formats {
+    /// Weights and biases.
+    pub weights: Format,
+    /// Input, activations and output of inference.
+    pub activations: Format,
+}
+
+/// One linear layer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Linear {
+    /// Outputs x inputs, row major.
+    pub weights: Buffer,
+    /// One per output.
+    pub bias: Buffer,
+}
+
+impl Linear {
+    /// Number of inputs.
+    pub fn inputs(&self) -> usize {
+        self.weights.len() / self.bias.len()
+    }
+
+    /// Number of outputs.
+    pub fn outputs(&self) -> usize {
+        self.bias.len()
+    }
+}
+
+/// An MLP; see the [module docs](self).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mlp {
+    layers: Vec<Linear>,
+    input: Buffer,
+    activations: Vec<Buffer>,
+    output: Buffer,
+    scratch: Vec<f32>,
+}
+
+/// What a batch forward pass keeps for the backward pass: the values entering each layer,
+/// then the output.
+#[derive(Debug, Clone, Default)]
+pub struct Cache {
+    values: Vec<Vec<f32>>,
+    batch: usize,
+}
+
+impl Cache {
+    /// The network's outputs of the last pass (batch x outputs).
+    pub fn output(&self) -> &[f32] {
+        self.values.last().map_or(&[], |v| &v[..])
+    }
+}
+
+/// Gradients of every layer's weights and bias.
+#[derive(Debug, Clone, Default)]
+pub struct Gradients {
+    layers: Vec<(Vec<f32>, Vec<f32>)>,
+    scratch: Vec<Vec<f32>>,
+}
+
+impl Mlp {
+    /// A network of `shape` with weights drawn uniformly in +-sqrt(6 / (inputs + outputs))
+    /// (Glorot) and zero biases, rounded to the weight format.
+    pub fn new<R: Rng + ?Sized>(shape: &Shape, formats: Formats, rng: &mut R) -> Result<Self> {
+        let widths: Vec<usize> = std::iter::once(shape.inputs)
+            .chain(shape.hidden.iter().copied())
+            .chain(std::iter::once(shape.outputs))
+            .collect();
+        if let Some(layer) = widths.iter().position(|&w| w == 0) {
+            return Err(Error::EmptyLayer { layer });
+        }
+        let mut layers = Vec::new();
+        for (k, pair) in widths.windows(2).enumerate() {
+            let (inputs, outputs) = (pair[0], pair[1]);
+            let limit = (6.0 / (inputs + outputs) as f64).sqrt();
+            let values: Vec<f32> = (0..inputs * outputs)
+                .map(|_| rng.random_range(-limit..limit) as f32)
+                .collect();
+            layers.push(Linear {
+                weights: Buffer::from_values(
+                    format!("fc{}.weights", k + 1),
+                    formats.weights,
+                    &values,
+                )?,
+                bias: Buffer::new(format!("fc{}.bias", k + 1), formats.weights, outputs)?,
+            });
+        }
+        let activations = shape
+            .hidden
+            .iter()
+            .enumerate()
+            .map(|(k, &width)| {
+                Buffer::new(
+                    format!("fc{}.activation", k + 1),
+                    formats.activations,
+                    width,
+                )
+            })
+            .collect::<std::result::Result<_, _>>()?;
+        Ok(Self {
+            layers,
+            input: Buffer::new("input", formats.activations, shape.inputs)?,
+            activations,
+            output: Buffer::new("output", formats.activations, shape.outputs)?,
+            scratch: Vec::new(),
+        })
+    }
+
+    /// The layers.
+    pub fn layers(&self) -> &[Linear] {
+        &self.layers
+    }
+
+    /// Number of outputs.
+    pub fn outputs(&self) -> usize {
+        self.output.len()
+    }
+
+    /// Number of inputs.
+    pub fn inputs(&self) -> usize {
+        self.input.len()
+    }
+
+    /// Every fault site: weights and biases of each layer, then input, activations, output.
+    pub fn sites_mut(&mut self) -> Vec<&mut Buffer> {
+        let mut sites: Vec<&mut Buffer> = Vec::new();
+        for layer in &mut self.layers {
+            sites.push(&mut layer.weights);
+            sites.push(&mut layer.bias);
+        }
+        sites.push(&mut self.input);
+        sites.extend(self.activations.iter_mut());
+        sites.push(&mut self.output);
+        sites
+    }
+
+    /// The parameter buffers (weights, bias of each layer, in order).
+    pub fn parameters_mut(&mut self) -> Vec<&mut Buffer> {
+        self.layers
+            .iter_mut()
+            .flat_map(|l| [&mut l.weights, &mut l.bias])
+            .collect()
+    }
+
+    /// Copies every parameter value of `other` (same shape) into this network's buffers,
+    /// rounded to nearest (a target network's sync). Its own stuck bits stay forced.
+    pub fn copy_parameters_from(&mut self, other: &Mlp) {
+        for (mine, theirs) in self.layers.iter_mut().zip(&other.layers) {
+            mine.weights.write(0, theirs.weights.values());
+            mine.bias.write(0, theirs.bias.values());
+        }
+    }
+
+    /// Inference of one input through the fault sites: `input` is written into the `input`
+    /// buffer, each layer's result into its activation buffer (after ReLU) or the `output`
+    /// buffer, and `hook` gets each of these buffers right after it is written and before it
+    /// is read, to inject dynamic faults. Returns the output buffer's values. One-read faults
+    /// armed by the hook end when the next pass writes the buffer.
+    pub fn forward(&mut self, input: &[f32], hook: &mut dyn FnMut(&mut Buffer)) -> &[f32] {
+        self.input.write(0, input);
+        hook(&mut self.input);
+        let last = self.layers.len() - 1;
+        for k in 0..self.layers.len() {
+            let layer = &self.layers[k];
+            let source = if k == 0 {
+                self.input.values()
+            } else {
+                self.activations[k - 1].values()
+            };
+            self.scratch.resize(layer.outputs(), 0.0);
+            affine(
+                source,
+                layer.weights.values(),
+                layer.bias.values(),
+                &mut self.scratch,
+                1,
+            );
+            let target = if k == last {
+                &mut self.output
+            } else {
+                relu(&mut self.scratch);
+                &mut self.activations[k]
+            };
+            target.write(0, &self.scratch);
+            hook(target);
+        }
+        self.output.values()
+    }
+
+    /// A training pass on `batch` inputs (batch x inputs, row major) in f32 scratch, from
+    /// the weights' current values; `cache` keeps what [`backward`](Self::backward) needs.
+    pub fn forward_batch(&self, input: &[f32], batch: usize, cache: &mut Cache) {
+        cache.values.resize(self.layers.len() + 1, Vec::new());
+        cache.batch = batch;
+        cache.values[0].clear();
+        cache.values[0].extend_from_slice(&input[..batch * self.inputs()]);
+        let last = self.layers.len() - 1;
+        for (k, layer) in self.layers.iter().enumerate() {
+            let (before, after) = cache.values.split_at_mut(k + 1);
+            let out = &mut after[0];
+            out.resize(batch * layer.outputs(), 0.0);
+            affine(
+                &before[k],
+                layer.weights.values(),
+                layer.bias.values(),
+                out,
+                batch,
+            );
+            if k != last {
+                relu(out);
+            }
+        }
+    }
+
+    /// Gradients of a loss whose gradient with respect to the last pass's outputs is
+    /// `grad_output` (batch x outputs), into `gradients`.
+    pub fn backward(&self, cache: &Cache, grad_output: &[f32], gradients: &mut Gradients) {
+        let batch = cache.batch;
+        let count = self.layers.len();
+        gradients.layers.resize(count, (Vec::new(), Vec::new()));
+        gradients.scratch.resize(count + 1, Vec::new());
+        gradients.scratch[count].clear();
+        gradients.scratch[count].extend_from_slice(grad_output);
+        for k in (0..count).rev() {
+            let layer = &self.layers[k];
+            let (gw, gb) = &mut gradients.layers[k];
+            gw.resize(layer.weights.len(), 0.0);
+            gb.resize(layer.bias.len(), 0.0);
+            let (below, above) = gradients.scratch.split_at_mut(k + 1);
+            let grad_here = &above[0];
+            let grad_input = if k > 0 {
+                below[k].resize(batch * layer.inputs(), 0.0);
+                Some(&mut below[k][..])
+            } else {
+                None
+            };
+            affine_backward(
+                &cache.values[k],
+                layer.weights.values(),
+                grad_here,
+                gw,
+                gb,
+                grad_input,
+                batch,
+            );
+            if k > 0 {
+                relu_backward(&cache.values[k], &mut below[k]);
+            }
+        }
+    }
+
+    /// A fresh optimizer state for this network's parameters.
+    pub fn optimizer(&self, optimizer: Optimizer) -> OptimizerState {
+        let lengths: Vec<usize> = self
+            .layers
+            .iter()
+            .flat_map(|l| [l.weights.len(), l.bias.len()])
+            .collect();
+        OptimizerState::new(optimizer, &lengths)
+    }
+
+    /// Applies `gradients` with `state`'s optimizer, writing the new weights with stochastic
+    /// rounding from `rng`.
+    pub fn apply<R: Rng + ?Sized>(
+        &mut self,
+        state: &mut OptimizerState,
+        gradients: &Gradients,
+        rng: &mut R,
+    ) {
+        let grads: Vec<&[f32]> = gradients
+            .layers
+            .iter()
+            .flat_map(|(w, b)| [&w[..], &b[..]])
+            .collect();
+        let mut parameters = self.parameters_mut();
+        state.step(&mut parameters, &grads, rng);
+    }
+
+    /// The gradient of layer `k`'s weights and bias from the last backward pass.
+    pub fn gradient(gradients: &Gradients, k: usize) -> (&[f32], &[f32]) {
+        let (w, b) = &gradients.layers[k];
+        (w, b)
+    }
+}
