@@ -3,12 +3,14 @@
 //!
 //! - [`gridworld`]: [`GridMap`] (text maps with precise errors) and [`GridWorld`].
 //! - [`tabular`]: tabular Q-learning on a [`QTable`] buffer: [`train`], [`evaluate`].
+//! - [`dqn`]: DQN on a `navfi_nn::Mlp` whose buffers are the fault sites: [`train_dqn`].
 //! - [`exploration`]: the [`EpsilonSchedule`] of epsilon-greedy agents.
 //! - [`schedule`]: [`FaultSchedule`] injects a plan's faults when due and logs them.
 //! - [`metrics`]: convergence after a fault, bit statistics of a stored policy.
 //!
 //! Every run is a pure function of its settings, fault plan and [`navfi_core::TrialSeed`].
 
+pub mod dqn;
 pub mod error;
 pub mod exploration;
 pub mod gridworld;
@@ -16,6 +18,7 @@ pub mod metrics;
 pub mod schedule;
 pub mod tabular;
 
+pub use dqn::{DqnPolicy, DqnRun, DqnSettings, greedy_rollout_dqn, train_dqn};
 pub use error::{Error, Result};
 pub use exploration::EpsilonSchedule;
 pub use gridworld::{Action, Cell, GridMap, GridWorld, Outcome};

@@ -299,7 +299,7 @@ fn max_value(row: &[f32; ACTIONS]) -> f32 {
 /// when there is a tie. NaN is never preferred (a row of NaN gives action 0). Branch-free
 /// but for ties: the maximum, then the mask of actions that reach it.
 #[inline]
-fn greedy_random_ties(row: &[f32; ACTIONS], rng: &mut TrialRng) -> usize {
+pub(crate) fn greedy_random_ties(row: &[f32; ACTIONS], rng: &mut TrialRng) -> usize {
     let best = max_value(row);
     let mut maxima = 0u32;
     for (action, &value) in row.iter().enumerate() {
@@ -335,7 +335,7 @@ pub fn greedy_rollout(world: &GridWorld, table: &QTable, cap: u32) -> Rollout {
 }
 
 /// Greedy rollout choosing with `act(state, step)`.
-fn rollout(
+pub(crate) fn rollout(
     world: &GridWorld,
     cap: u32,
     mut act: impl FnMut(usize, u64) -> Result<usize>,
