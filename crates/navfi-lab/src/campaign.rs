@@ -102,6 +102,29 @@ pub struct Evaluation {
     pub reward_curve: bool,
     /// Record the stored policy's bit statistics and value histogram (Fig. 4b).
     pub bit_statistics: bool,
+    /// The mitigation axis: every point is run under each, on identical seeds.
+    pub mitigations: Vec<Mitigation>,
+}
+
+/// A fault mitigation a campaign can switch on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mitigation {
+    /// None: the baseline.
+    None,
+    /// Adaptive exploration-rate adjustment in training (the paper's Sec. 5.1), with its
+    /// defaults for the tabular agent (x = 25%, y = 50, alpha = 0.8, T = 100).
+    AdaptiveExploration,
+}
+
+impl Mitigation {
+    /// The name in campaign files and point keys.
+    pub const fn name(&self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::AdaptiveExploration => "adaptive-exploration",
+        }
+    }
 }
 
 /// Where the faults strike.
@@ -115,11 +138,18 @@ pub enum Stage {
     Inference,
 }
 
-/// One point of the sweep: a fault (or none), with the axis values that made it.
+/// One point of the sweep: a fault (or none) under a mitigation, with the axis values that
+/// made it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Point {
-    /// The canonical key: the fault in its text form, or `none`.
+    /// The canonical key: the fault in its text form (or `none`), then `|mitigation` unless
+    /// the mitigation is none.
     pub key: String,
+    /// The key trial seeds derive from: the fault's alone, so that the points of one fault
+    /// under different mitigations are paired (identical seeds, identical fault lists).
+    pub seed_key: String,
+    /// The mitigation.
+    pub mitigation: Mitigation,
     /// The fault, if any.
     pub fault: Option<FaultSpec>,
     /// The axis values, for grouping in reports.
@@ -143,6 +173,13 @@ pub struct Axes {
     pub bits: String,
     /// The site pattern.
     pub site: String,
+    /// The mitigation's name.
+    #[serde(default = "no_mitigation")]
+    pub mitigation: String,
+}
+
+fn no_mitigation() -> String {
+    "none".into()
 }
 
 // ---- the file's shape ----
@@ -212,6 +249,7 @@ struct EvaluationTable {
     reward_curve: bool,
     #[serde(default)]
     bit_statistics: bool,
+    mitigation: Option<Spanned<OneOrMany<String>>>,
 }
 
 #[derive(Deserialize)]
@@ -288,8 +326,16 @@ impl Campaign {
         }
         for sweep in &parsed.sweeps {
             for point in sweep_points(sweep, evaluation.stage, system.settings.format, &source)? {
-                if !points.iter().any(|p| p.key == point.key) {
-                    points.push(point);
+                for &mitigation in &evaluation.mitigations {
+                    let mut point = point.clone();
+                    point.mitigation = mitigation;
+                    point.axes.mitigation = mitigation.name().to_string();
+                    if mitigation != Mitigation::None {
+                        point.key = format!("{}|{}", point.seed_key, mitigation.name());
+                    }
+                    if !points.iter().any(|p| p.key == point.key) {
+                        points.push(point);
+                    }
                 }
             }
         }
@@ -504,12 +550,32 @@ fn evaluation(table: Option<&EvaluationTable>, source: &Source) -> Result<Evalua
         Some(r) => *r.get_ref(),
         None => 1,
     };
+    let mitigations = match &table.mitigation {
+        None => vec![Mitigation::None],
+        Some(list) => {
+            let mut out = Vec::new();
+            for name in list.get_ref().to_vec() {
+                let mitigation = match name.as_str() {
+                    "none" => Mitigation::None,
+                    "adaptive-exploration" if stage == Stage::Training => Mitigation::AdaptiveExploration,
+                    "adaptive-exploration" => return Err(source.error(list.span(), "evaluation.mitigation: adaptive-exploration acts in training; this campaign's stage is inference")),
+                    "range-guard" | "range-clip" => return Err(source.error(list.span(), format!("evaluation.mitigation: `{name}` is not in navfi yet (none, adaptive-exploration)"))),
+                    other => return Err(source.error(list.span(), format!("evaluation.mitigation: `{other}` is not none or adaptive-exploration"))),
+                };
+                if !out.contains(&mitigation) {
+                    out.push(mitigation);
+                }
+            }
+            out
+        }
+    };
     Ok(Evaluation {
         stage,
         extra_episodes: table.extra_episodes,
         rollouts,
         reward_curve: table.reward_curve,
         bit_statistics: table.bit_statistics,
+        mitigations,
     })
 }
 
@@ -534,6 +600,8 @@ fn sweep_points(
         if model_name == "none" {
             points.push(Point {
                 key: "none".into(),
+                seed_key: "none".into(),
+                mitigation: Mitigation::None,
                 fault: None,
                 axes: Axes {
                     model: "none".into(),
@@ -543,6 +611,7 @@ fn sweep_points(
                     mode: "none".into(),
                     bits: "all".into(),
                     site: "*".into(),
+                    mitigation: no_mitigation(),
                 },
             });
             continue;
@@ -650,6 +719,8 @@ fn sweep_points(
                             };
                             points.push(Point {
                                 key: fault.to_string(),
+                                seed_key: fault.to_string(),
+                                mitigation: Mitigation::None,
                                 axes: Axes {
                                     model: model_name.clone(),
                                     ber,
@@ -658,6 +729,7 @@ fn sweep_points(
                                     mode: mode.clone(),
                                     bits: bits_text.clone(),
                                     site: site.clone(),
+                                    mitigation: no_mitigation(),
                                 },
                                 fault: Some(fault),
                             });
@@ -781,6 +853,31 @@ mod tests {
             parse(&with("[[sweep]]\nmodel = \"none\"\n").replace("seed = 1", "seed = 2")).unwrap();
         assert_eq!(a.digest(), b.digest());
         assert_ne!(a.digest(), c.digest());
+    }
+
+    #[test]
+    fn a_mitigation_axis_pairs_points_on_seeds() {
+        let campaign = parse(&with("\n[evaluation]\nmitigation = [\"none\", \"adaptive-exploration\"]\n\n[[sweep]]\nmodel = \"stuck1\"\nber = 0.001\n")).unwrap();
+        let keys: Vec<(&str, &str)> = campaign
+            .points
+            .iter()
+            .map(|p| (p.key.as_str(), p.seed_key.as_str()))
+            .collect();
+        assert_eq!(
+            keys,
+            [
+                ("stuck1:ber=0.001", "stuck1:ber=0.001"),
+                ("stuck1:ber=0.001|adaptive-exploration", "stuck1:ber=0.001")
+            ]
+        );
+        assert_eq!(
+            campaign.points[1].mitigation,
+            Mitigation::AdaptiveExploration
+        );
+        let (_, message) = error_at(&with(
+            "\n[evaluation]\nmitigation = \"range-guard\"\n[[sweep]]\nmodel = \"none\"\n",
+        ));
+        assert!(message.contains("range-guard"), "{message}");
     }
 
     #[test]

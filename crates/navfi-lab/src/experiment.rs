@@ -1,13 +1,13 @@
 //! Trials: what one repetition of one point does, as a pure function of (campaign, point,
 //! repetition).
 
-use crate::campaign::{Campaign, Point, Stage};
+use crate::campaign::{Campaign, Mitigation, Point, Stage};
 use crate::error::{Error, Result};
 use navfi_core::TrialSeed;
 use navfi_core::seed::fnv1a;
 use navfi_rl::{
-    BitStatistics, FaultSchedule, GridMap, GridWorld, InjectionLog, QTable, TabularSettings,
-    converged_from, evaluate, greedy_rollout, train,
+    AdaptiveSettings, BitStatistics, FaultSchedule, GridMap, GridWorld, InjectionLog, QTable,
+    TabularSettings, converged_from, evaluate, greedy_rollout, train,
 };
 use serde::{Deserialize, Serialize};
 use std::sync::OnceLock;
@@ -38,6 +38,16 @@ pub struct Metrics {
     pub histogram: Option<Vec<u64>>,
     /// Environment steps in the trial.
     pub steps: u64,
+    /// Adaptive exploration: detections (transient and permanent).
+    #[serde(default)]
+    pub detections: Option<u32>,
+    /// Mean exploration rate over the training episodes (training stage).
+    #[serde(default)]
+    pub mean_exploration: Option<f64>,
+    /// Largest exploration rate after the first `steady` episodes, i.e. what adjustments
+    /// raised it to (training stage; the schedule's end rate without any).
+    #[serde(default)]
+    pub max_late_exploration: Option<f64>,
 }
 
 /// One trial's record, as stored.
@@ -82,7 +92,7 @@ impl<'a> Experiment<'a> {
 
     /// The seed of a trial: see `navfi_core::seed`.
     pub fn seed(&self, point: &Point, repetition: u64) -> TrialSeed {
-        TrialSeed::derive(self.campaign.seed, &point.key, repetition)
+        TrialSeed::derive(self.campaign.seed, &point.seed_key, repetition)
     }
 
     /// The fault-free policy inference trials evaluate: trained once, from the campaign
@@ -127,6 +137,8 @@ impl<'a> Experiment<'a> {
                 let settings = TabularSettings {
                     episodes: base.episodes + evaluation.extra_episodes,
                     track_greedy: true,
+                    adaptive: (point.mitigation == Mitigation::AdaptiveExploration)
+                        .then(AdaptiveSettings::default),
                     ..base.clone()
                 };
                 let run = train(&self.world, &settings, &schedule, seed).map_err(fail)?;
@@ -157,6 +169,17 @@ impl<'a> Experiment<'a> {
                     bits,
                     histogram,
                     steps: run.steps,
+                    detections: settings
+                        .adaptive
+                        .map(|_| run.exploration_events.len() as u32),
+                    mean_exploration: Some(
+                        run.exploration_rates.iter().map(|&r| r as f64).sum::<f64>()
+                            / run.exploration_rates.len().max(1) as f64,
+                    ),
+                    max_late_exploration: run
+                        .exploration_rates
+                        .get(base.epsilon.decay_episodes as usize..)
+                        .map(|late| late.iter().copied().fold(0.0f32, f32::max) as f64),
                 };
                 (metrics, run.injections)
             }
@@ -184,6 +207,9 @@ impl<'a> Experiment<'a> {
                     bits,
                     histogram,
                     steps: result.rollouts.iter().map(|r| r.steps as u64).sum(),
+                    detections: None,
+                    mean_exploration: None,
+                    max_late_exploration: None,
                 };
                 (metrics, result.injections)
             }

@@ -10,7 +10,7 @@ use crate::error::{Error, Result};
 use crate::plot::{self, Series};
 use crate::stats::Interval;
 use crate::store::Store;
-use crate::summary::{CONFIDENCE, PointSummary, summarize};
+use crate::summary::{CONFIDENCE, PairedComparison, PointSummary, paired, summarize};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -46,14 +46,31 @@ pub fn write_report(store: &Store, directory: &Path) -> Result<ReportFiles> {
         })?;
     let points = points_of(&campaign)?;
     let records = store.records()?;
-    let summaries = summarize(&points, &records);
+    let keyed: Vec<(String, Axes)> = points
+        .iter()
+        .map(|(key, _, axes)| (key.clone(), axes.clone()))
+        .collect();
+    let summaries = summarize(&keyed, &records);
+    let seeds: Vec<(String, String, String)> = points
+        .iter()
+        .map(|(key, seed_key, axes)| (key.clone(), seed_key.clone(), axes.mitigation.clone()))
+        .collect();
+    let comparisons = paired(&seeds, &records);
     let mut figures = Vec::new();
     heatmaps(&summaries, directory, &mut figures)?;
     success_vs_ber(&summaries, directory, &mut figures)?;
     convergence(&summaries, directory, &mut figures)?;
     reward_curves(&summaries, directory, &mut figures)?;
     histograms(&summaries, &campaign, directory, &mut figures)?;
-    let html = page(&campaign, store, &summaries, &figures, records.len())?;
+    exploration(&summaries, directory, &mut figures)?;
+    let html = page(
+        &campaign,
+        store,
+        &summaries,
+        &comparisons,
+        &figures,
+        records.len(),
+    )?;
     let index = directory.join("index.html");
     write_file(&index, html.as_bytes())?;
     Ok(ReportFiles {
@@ -71,7 +88,8 @@ pub fn write_report(store: &Store, directory: &Path) -> Result<ReportFiles> {
     })
 }
 
-fn points_of(campaign: &Value) -> Result<Vec<(String, Axes)>> {
+/// (key, seed key, axes) of every point of the stored campaign.
+fn points_of(campaign: &Value) -> Result<Vec<(String, String, Axes)>> {
     let list = campaign["points"].as_array().cloned().unwrap_or_default();
     list.iter()
         .map(|p| {
@@ -82,7 +100,10 @@ fn points_of(campaign: &Value) -> Result<Vec<(String, Axes)>> {
                     repetition: 0,
                     message: format!("axes: {e}"),
                 })?;
-            Ok((key, axes))
+            let seed_key = p["seed_key"]
+                .as_str()
+                .map_or_else(|| key.clone(), str::to_string);
+            Ok((key, seed_key, axes))
         })
         .collect()
 }
@@ -120,6 +141,9 @@ fn series_name(axes: &Axes) -> String {
     }
     if axes.site != "*" {
         name.push_str(&format!(" site={}", axes.site));
+    }
+    if axes.mitigation != "none" {
+        name.push_str(&format!(" + {}", axes.mitigation));
     }
     name
 }
@@ -325,6 +349,41 @@ fn convergence(
     )
 }
 
+fn exploration(
+    summaries: &[PointSummary],
+    directory: &Path,
+    figures: &mut Vec<Figure>,
+) -> Result<()> {
+    let mitigated: Vec<&PointSummary> = summaries
+        .iter()
+        .filter(|s| s.axes.mitigation != "none" && s.axes.episode.is_none())
+        .collect();
+    if mitigated.is_empty() {
+        return Ok(());
+    }
+    ber_chart(
+        &mitigated,
+        directory,
+        figures,
+        Labels {
+            file: "exploration",
+            title: "Exploration rate the adaptive scheme raised to",
+            y_label: "exploration rate",
+            caption: "Mean over trials of the largest exploration rate after the schedule's decay (adjustments), and of the mean rate over training (95% t intervals).",
+        },
+        |s| {
+            let mut out = Vec::new();
+            if let Some(i) = s.max_late_exploration {
+                out.push((" (largest after decay)".to_string(), i));
+            }
+            if let Some(i) = s.mean_exploration {
+                out.push((" (mean)".to_string(), i));
+            }
+            out
+        },
+    )
+}
+
 fn reward_curves(
     summaries: &[PointSummary],
     directory: &Path,
@@ -473,6 +532,7 @@ fn page(
     campaign: &Value,
     store: &Store,
     summaries: &[PointSummary],
+    comparisons: &[PairedComparison],
     figures: &[Figure],
     trials: usize,
 ) -> Result<String> {
@@ -588,6 +648,25 @@ fn page(
         )
         .ok();
     }
-    html.push_str("</table>\n<p>Every number above is measured from the trials in the store; rerun with the same campaign file to reproduce it.</p>\n</body></html>\n");
+    html.push_str("</table>\n");
+    if !comparisons.is_empty() {
+        html.push_str("<h2>Mitigation against none, paired on seeds</h2>\n<table>\n<tr><th>mitigated point</th><th>pairs</th><th>only baseline succeeded</th><th>only mitigated succeeded</th><th>success difference [95%]</th><th>McNemar p</th><th>mean reward difference [95%]</th></tr>\n");
+        for c in comparisons {
+            writeln!(
+                html,
+                "<tr><td><code>{}</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.3e}</td><td>{}</td></tr>",
+                escape(&c.mitigated),
+                c.pairs,
+                c.only_baseline,
+                c.only_mitigated,
+                interval_cell(Some(c.success_difference), 3),
+                c.mcnemar_p,
+                interval_cell(c.reward_difference, 3)
+            )
+            .ok();
+        }
+        html.push_str("</table>\n");
+    }
+    html.push_str("<p>Every number above is measured from the trials in the store; rerun with the same campaign file to reproduce it.</p>\n</body></html>\n");
     Ok(html)
 }

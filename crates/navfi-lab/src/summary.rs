@@ -2,7 +2,7 @@
 
 use crate::campaign::Axes;
 use crate::experiment::TrialRecord;
-use crate::stats::{Interval, mean_interval, wilson};
+use crate::stats::{Interval, mcnemar, mean_interval, wilson};
 use serde::Serialize;
 
 /// Confidence of every interval in summaries and reports.
@@ -37,6 +37,93 @@ pub struct PointSummary {
     pub histogram: Option<Vec<u64>>,
     /// Per training episode: mean cumulative reward with its interval, when recorded.
     pub reward_curve: Option<Vec<Interval>>,
+    /// Mean exploration rate over training (training stage).
+    pub mean_exploration: Option<Interval>,
+    /// The largest exploration rate after the schedule's decay (what adjustments raised it to).
+    pub max_late_exploration: Option<Interval>,
+    /// Adaptive exploration's detections per trial.
+    pub detections: Option<Interval>,
+}
+
+/// A mitigation against no mitigation on the same faults: the trials of two points that
+/// share their seed key, paired by repetition (identical seeds, identical fault lists).
+#[derive(Debug, Clone, Serialize)]
+pub struct PairedComparison {
+    /// The baseline point (no mitigation).
+    pub baseline: String,
+    /// The mitigated point.
+    pub mitigated: String,
+    /// Pairs.
+    pub pairs: u64,
+    /// Pairs where only the baseline succeeded.
+    pub only_baseline: u64,
+    /// Pairs where only the mitigated run succeeded.
+    pub only_mitigated: u64,
+    /// McNemar's exact two-sided p-value of the difference in success.
+    pub mcnemar_p: f64,
+    /// Success rate difference (mitigated minus baseline), with the t interval of the paired
+    /// differences.
+    pub success_difference: Interval,
+    /// Mean reward difference per training episode (mitigated minus baseline), paired.
+    pub reward_difference: Option<Interval>,
+}
+
+/// Paired comparisons of every mitigated point with the baseline point of the same seed key.
+/// `points` are (key, seed key, mitigation name).
+pub fn paired(
+    points: &[(String, String, String)],
+    records: &[TrialRecord],
+) -> Vec<PairedComparison> {
+    let mut out = Vec::new();
+    for (key, seed_key, mitigation) in points.iter().filter(|p| p.2 != "none") {
+        let Some((baseline, _, _)) = points.iter().find(|p| &p.1 == seed_key && p.2 == "none")
+        else {
+            continue;
+        };
+        let _ = mitigation;
+        let by_repetition = |point: &str| -> std::collections::BTreeMap<u64, &TrialRecord> {
+            records
+                .iter()
+                .filter(|r| r.point == point)
+                .map(|r| (r.repetition, r))
+                .collect()
+        };
+        let (base, mitigated) = (by_repetition(baseline), by_repetition(key));
+        let pairs: Vec<(&TrialRecord, &TrialRecord)> = base
+            .iter()
+            .filter_map(|(rep, b)| mitigated.get(rep).map(|m| (*b, *m)))
+            .collect();
+        if pairs.is_empty() {
+            continue;
+        }
+        let only_baseline = pairs
+            .iter()
+            .filter(|(b, m)| b.metrics.success && !m.metrics.success)
+            .count() as u64;
+        let only_mitigated = pairs
+            .iter()
+            .filter(|(b, m)| !b.metrics.success && m.metrics.success)
+            .count() as u64;
+        let differences: Vec<f64> = pairs
+            .iter()
+            .map(|(b, m)| m.metrics.success as u8 as f64 - b.metrics.success as u8 as f64)
+            .collect();
+        let rewards: Vec<f64> = pairs
+            .iter()
+            .filter_map(|(b, m)| Some(m.metrics.mean_reward? - b.metrics.mean_reward?))
+            .collect();
+        out.push(PairedComparison {
+            baseline: baseline.clone(),
+            mitigated: key.clone(),
+            pairs: pairs.len() as u64,
+            only_baseline,
+            only_mitigated,
+            mcnemar_p: mcnemar(only_baseline, only_mitigated),
+            success_difference: mean_interval(&differences, CONFIDENCE),
+            reward_difference: (!rewards.is_empty()).then(|| mean_interval(&rewards, CONFIDENCE)),
+        });
+    }
+    out
 }
 
 /// Summaries of `records` grouped by point, in the order of `points` (keys with axes);
@@ -117,5 +204,15 @@ fn summarize_point(key: &str, axes: &Axes, trials: &[&TrialRecord]) -> PointSumm
             .then(|| ratios.iter().sum::<f64>() / ratios.len() as f64),
         histogram,
         reward_curve,
+        mean_exploration: training
+            .then(|| mean_interval(&values(&|r| r.metrics.mean_exploration), CONFIDENCE)),
+        max_late_exploration: training
+            .then(|| mean_interval(&values(&|r| r.metrics.max_late_exploration), CONFIDENCE)),
+        detections: trials[0].metrics.detections.map(|_| {
+            mean_interval(
+                &values(&|r| r.metrics.detections.map(f64::from)),
+                CONFIDENCE,
+            )
+        }),
     }
 }

@@ -209,3 +209,72 @@ fn target_margin_adds_repetitions_until_narrow_enough() {
         assert!(navfi_lab::stats::wilson(k_half, n / 2, 0.95).half_width() > 0.2);
     }
 }
+
+#[test]
+fn a_mitigation_axis_runs_both_arms_on_the_same_faults_and_reports_the_pairs() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = r#"
+[campaign]
+name = "mitigation"
+seed = 11
+repetitions = 8
+
+[system]
+env = "gridworld"
+map = "middle"
+episodes = 400
+
+[evaluation]
+mitigation = ["none", "adaptive-exploration"]
+
+[[sweep]]
+model = "stuck1"
+ber = 0.001
+
+[[sweep]]
+model = "flip"
+ber = 0.1
+episode = 300
+"#;
+    let c = campaign(text);
+    assert_eq!(c.points.len(), 4);
+    let path = dir.path().join("m.sqlite");
+    let mut store = Store::open(&path, &c, false).unwrap();
+    run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    let records = store.records().unwrap();
+    for base in records.iter().filter(|r| !r.point.contains('|')) {
+        let twin = records
+            .iter()
+            .find(|r| {
+                r.point == format!("{}|adaptive-exploration", base.point)
+                    && r.repetition == base.repetition
+            })
+            .unwrap();
+        assert_eq!(twin.seed, base.seed, "paired trials share their seed");
+        // The fault stream is the trial's own: the same positions in both arms (the words
+        // they hit differ once the arms' tables differ, so compare digests of static faults).
+        assert_eq!(twin.faults_applied, base.faults_applied);
+        if base.point.starts_with("stuck1") {
+            assert_eq!(
+                twin.faults_digest, base.faults_digest,
+                "identical fault lists"
+            );
+        }
+        assert!(twin.metrics.detections.is_some());
+        assert!(base.metrics.detections.is_none());
+    }
+    // The big transient at episode 300 is detected in most mitigated trials.
+    let detected = records
+        .iter()
+        .filter(|r| r.point.starts_with("flip") && r.point.ends_with("adaptive-exploration"))
+        .filter(|r| r.metrics.detections.unwrap() > 0)
+        .count();
+    assert!(detected >= 4, "{detected} of 8");
+    drop(store);
+    let store = Store::open_read_only(&path).unwrap();
+    let files = report::write_report(&store, &dir.path().join("r")).unwrap();
+    let html = std::fs::read_to_string(files.index).unwrap();
+    assert!(html.contains("paired on seeds"));
+    assert!(html.contains("McNemar"));
+    assert!(html.contains("stuck1:ber=0.001|adaptive-exploration"));
+}

@@ -20,7 +20,9 @@ pub mod tabular;
 
 pub use dqn::{DqnPolicy, DqnRun, DqnSettings, greedy_rollout_dqn, train_dqn};
 pub use error::{Error, Result};
-pub use exploration::EpsilonSchedule;
+pub use exploration::{
+    AdaptiveExploration, AdaptiveSettings, DetectedFault, EpsilonSchedule, ExplorationEvent,
+};
 pub use gridworld::{Action, Cell, GridMap, GridWorld, Outcome};
 pub use metrics::{BitStatistics, Histogram, converged_from};
 pub use schedule::{Clock, FaultSchedule, InjectionEvent, InjectionLog};

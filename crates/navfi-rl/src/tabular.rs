@@ -13,7 +13,9 @@
 //! in float formats under faults) are never preferred.
 
 use crate::error::{Error, Result};
-use crate::exploration::EpsilonSchedule;
+use crate::exploration::{
+    AdaptiveExploration, AdaptiveSettings, EpsilonSchedule, ExplorationEvent,
+};
 use crate::gridworld::{ACTIONS, GridWorld, Outcome};
 use crate::schedule::{Clock, FaultSchedule, InjectionLog};
 use navfi_core::{Buffer, Format, Moment, TrialRng, TrialSeed};
@@ -56,6 +58,9 @@ pub struct TabularSettings {
     /// Evaluate the greedy policy after every episode (needed for convergence metrics; costs
     /// one greedy rollout an episode).
     pub track_greedy: bool,
+    /// Adaptive exploration-rate adjustment (the paper's training mitigation) around
+    /// `epsilon`; `None`: the plain schedule.
+    pub adaptive: Option<AdaptiveSettings>,
 }
 
 impl Default for TabularSettings {
@@ -70,6 +75,7 @@ impl Default for TabularSettings {
             train_step_cap: None,
             eval_step_cap: None,
             track_greedy: false,
+            adaptive: None,
         }
     }
 }
@@ -176,6 +182,10 @@ pub struct TrainingRun {
     pub steps: u64,
     /// What was injected, and when.
     pub injections: InjectionLog,
+    /// The exploration rate of each episode.
+    pub exploration_rates: Vec<f32>,
+    /// Adaptive exploration's detections (empty without it).
+    pub exploration_events: Vec<ExplorationEvent>,
 }
 
 /// Trains a tabular agent on `world` from a zero table, injecting the faults of `schedule`
@@ -208,6 +218,10 @@ pub fn train(
     let stochastic = settings.rounding == Rounding::Stochastic;
     let mut episode_rewards = Vec::with_capacity(settings.episodes as usize);
     let mut greedy_success = Vec::new();
+    let mut adaptive = settings
+        .adaptive
+        .map(|a| AdaptiveExploration::new(settings.epsilon, a));
+    let mut exploration_rates = Vec::with_capacity(settings.episodes as usize);
     for episode in 0..settings.episodes as u64 {
         clock.episode = episode;
         schedule.inject_due(
@@ -217,8 +231,12 @@ pub fn train(
             &mut fault_rng,
             &mut injections,
         )?;
+        let epsilon = adaptive
+            .as_ref()
+            .map_or_else(|| settings.epsilon.rate(episode), |a| a.rate());
+        exploration_rates.push(epsilon as f32);
         // P(30 uniform bits < explore_below) = epsilon, to 2^-30.
-        let explore_below = (settings.epsilon.rate(episode) * (1u64 << 30) as f64) as u32;
+        let explore_below = (epsilon * (1u64 << 30) as f64) as u32;
         let mut state = world.start();
         let mut reward = 0.0;
         for _ in 0..cap {
@@ -266,6 +284,9 @@ pub fn train(
             }
         }
         episode_rewards.push(reward);
+        if let Some(a) = adaptive.as_mut() {
+            a.end_episode(episode, reward as f64);
+        }
         if settings.track_greedy {
             greedy_success.push(greedy_rollout(world, &table, eval_cap).success);
         }
@@ -276,6 +297,8 @@ pub fn train(
         greedy_success,
         steps: clock.step,
         injections,
+        exploration_rates,
+        exploration_events: adaptive.map(|a| a.events).unwrap_or_default(),
     })
 }
 
