@@ -36,6 +36,10 @@ pub enum Error {
         /// Its digest.
         given_digest: String,
     },
+    /// A request that cannot be carried out as asked (a shard of a target-margin campaign, a
+    /// merge of nothing).
+    #[error("{0}")]
+    Usage(String),
     /// A file that is not a navfi store.
     #[error("{store} is not a navfi store: {reason}")]
     NotAStore {
@@ -91,7 +95,10 @@ impl Error {
     pub fn is_input_error(&self) -> bool {
         matches!(
             self,
-            Self::Campaign { .. } | Self::StoreMismatch { .. } | Self::NotAStore { .. }
+            Self::Campaign { .. }
+                | Self::StoreMismatch { .. }
+                | Self::NotAStore { .. }
+                | Self::Usage(_)
         )
     }
 }

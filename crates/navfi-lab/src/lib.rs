@@ -21,5 +21,5 @@ pub mod summary;
 pub use campaign::{Campaign, Point, Repetitions, Stage};
 pub use error::{Error, Result};
 pub use experiment::{Experiment, Metrics, TrialRecord};
-pub use runner::{Progress, RunOptions, RunSummary, Silent, run};
+pub use runner::{Progress, RunOptions, RunSummary, Shard, Silent, run};
 pub use store::Store;

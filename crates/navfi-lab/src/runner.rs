@@ -22,6 +22,33 @@ pub struct RunOptions {
     pub stop_after: Option<u64>,
     /// Longest time a finished trial waits before its batch is committed.
     pub commit_interval: Duration,
+    /// Run only this shard of the trials (for job arrays: one store per shard, merged).
+    pub shard: Option<Shard>,
+}
+
+/// Shard `index` of `count`: the trials whose key hashes to `index` modulo `count`. Shards
+/// partition a campaign's trials whatever runs where, and each shard's store merges with
+/// the others' (`Store::merge`) into exactly the store of a single run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    /// Which shard, from 0.
+    pub index: u64,
+    /// How many.
+    pub count: u64,
+}
+
+impl Shard {
+    /// Parses `K/N` (0 <= K < N).
+    pub fn parse(text: &str) -> Option<Self> {
+        let (index, count) = text.split_once('/')?;
+        let (index, count) = (index.trim().parse().ok()?, count.trim().parse().ok()?);
+        (count > 0 && index < count).then_some(Self { index, count })
+    }
+
+    /// Whether repetition `repetition` of the point keyed `key` is in this shard.
+    pub fn contains(&self, key: &str, repetition: u64) -> bool {
+        navfi_core::seed::mix(navfi_core::seed::fnv1a(key) ^ repetition) % self.count == self.index
+    }
 }
 
 impl Default for RunOptions {
@@ -30,6 +57,7 @@ impl Default for RunOptions {
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
             stop_after: None,
             commit_interval: Duration::from_millis(200),
+            shard: None,
         }
     }
 }
@@ -74,6 +102,11 @@ pub fn run(
     progress: &mut dyn Progress,
 ) -> Result<RunSummary> {
     let start = Instant::now();
+    if options.shard.is_some() && matches!(campaign.repetitions, Repetitions::TargetMargin { .. }) {
+        return Err(Error::Usage(
+            "a target-margin campaign decides its repetitions from all its results, so it cannot be sharded; give it fixed repetitions".into(),
+        ));
+    }
     let experiment = Experiment::new(campaign);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(options.threads.max(1))
@@ -102,6 +135,12 @@ pub fn run(
         for point in &campaign.points {
             let have = finished.get(&point.key);
             for repetition in 0..wanted[point.key.as_str()] {
+                if options
+                    .shard
+                    .is_some_and(|s| !s.contains(&point.key, repetition))
+                {
+                    continue;
+                }
                 if have.is_some_and(|h| h.contains(&repetition)) {
                     done += 1;
                 } else {

@@ -82,22 +82,8 @@ impl Store {
     }
 
     fn create(&self, campaign: &Campaign) -> Result<()> {
-        self.connection.execute_batch(
-            "BEGIN;
-             CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
-             CREATE TABLE points (key TEXT PRIMARY KEY, ordinal INTEGER NOT NULL, axes TEXT NOT NULL);
-             CREATE TABLE trials (
-                 point TEXT NOT NULL,
-                 repetition INTEGER NOT NULL,
-                 seed INTEGER NOT NULL,
-                 success INTEGER NOT NULL,
-                 metrics TEXT NOT NULL,
-                 faults_applied INTEGER NOT NULL,
-                 faults_digest TEXT NOT NULL,
-                 duration_us INTEGER NOT NULL,
-                 PRIMARY KEY (point, repetition)
-             ) WITHOUT ROWID;",
-        )?;
+        self.connection.execute_batch("BEGIN;")?;
+        self.create_tables()?;
         let campaign_json = serde_json::to_string(campaign).expect("campaigns serialize");
         for (key, value) in [
             ("format", FORMAT.to_string()),
@@ -119,6 +105,95 @@ impl Store {
             )?;
         }
         self.connection.execute_batch("COMMIT;")?;
+        Ok(())
+    }
+
+    /// Merges the stores at `inputs` (shards of one campaign: the same digest) into a store
+    /// at `output`, created from the first input's campaign if it does not exist. A trial in
+    /// several inputs is kept once (trials are pure functions of their keys, so the copies
+    /// agree). Returns the number of trials in the output.
+    pub fn merge(output: &Path, inputs: &[&Path]) -> Result<u64> {
+        let Some(first) = inputs.first() else {
+            return Err(Error::Usage("merge needs at least one input store".into()));
+        };
+        let sources = inputs
+            .iter()
+            .map(|p| Store::open_read_only(p))
+            .collect::<Result<Vec<_>>>()?;
+        let digest = sources[0].meta("campaign_digest")?;
+        for source in &sources[1..] {
+            let other = source.meta("campaign_digest")?;
+            if other != digest {
+                return Err(Error::StoreMismatch {
+                    store: source.path.clone(),
+                    stored: source.meta("campaign_name")?,
+                    stored_digest: other,
+                    given: sources[0].meta("campaign_name")?,
+                    given_digest: digest,
+                });
+            }
+        }
+        drop(sources);
+        let existed = output.exists();
+        let connection = Connection::open(output)?;
+        connection.pragma_update(None, "journal_mode", "WAL")?;
+        let store = Self {
+            connection,
+            path: output.display().to_string(),
+        };
+        if existed {
+            store.check_format()?;
+            let have = store.meta("campaign_digest")?;
+            if have != digest {
+                return Err(Error::StoreMismatch {
+                    store: store.path.clone(),
+                    stored: store.meta("campaign_name")?,
+                    stored_digest: have,
+                    given: first.display().to_string(),
+                    given_digest: digest,
+                });
+            }
+        }
+        for (i, input) in inputs.iter().enumerate() {
+            let name = input.to_str().ok_or_else(|| {
+                Error::Usage(format!("store path {} is not UTF-8", input.display()))
+            })?;
+            store
+                .connection
+                .execute("ATTACH DATABASE ?1 AS source", [name])?;
+            let copy = |sql: &str| store.connection.execute_batch(sql).map_err(Error::from);
+            let result = (|| -> Result<()> {
+                copy("BEGIN;")?;
+                if i == 0 && !existed {
+                    store.create_tables()?;
+                    copy(
+                        "INSERT INTO meta SELECT * FROM source.meta; INSERT INTO points SELECT * FROM source.points;",
+                    )?;
+                }
+                copy("INSERT OR IGNORE INTO trials SELECT * FROM source.trials; COMMIT;")
+            })();
+            store.connection.execute_batch("DETACH DATABASE source;")?;
+            result?;
+        }
+        store.count()
+    }
+
+    fn create_tables(&self) -> Result<()> {
+        self.connection.execute_batch(
+            "CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+             CREATE TABLE points (key TEXT PRIMARY KEY, ordinal INTEGER NOT NULL, axes TEXT NOT NULL);
+             CREATE TABLE trials (
+                 point TEXT NOT NULL,
+                 repetition INTEGER NOT NULL,
+                 seed INTEGER NOT NULL,
+                 success INTEGER NOT NULL,
+                 metrics TEXT NOT NULL,
+                 faults_applied INTEGER NOT NULL,
+                 faults_digest TEXT NOT NULL,
+                 duration_us INTEGER NOT NULL,
+                 PRIMARY KEY (point, repetition)
+             ) WITHOUT ROWID;",
+        )?;
         Ok(())
     }
 

@@ -278,3 +278,41 @@ episode = 300
     assert!(html.contains("McNemar"));
     assert!(html.contains("stuck1:ber=0.001|adaptive-exploration"));
 }
+
+#[test]
+fn shards_merge_into_exactly_the_single_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = campaign(CAMPAIGN);
+    let mut whole = Store::open(&dir.path().join("whole.sqlite"), &c, false).unwrap();
+    run(&c, &mut whole, &options(2), &mut Silent).unwrap();
+    let mut shard_paths = Vec::new();
+    let mut counts = Vec::new();
+    for index in 0..3 {
+        let path = dir.path().join(format!("shard{index}.sqlite"));
+        let mut store = Store::open(&path, &c, false).unwrap();
+        let shard = RunOptions {
+            shard: Some(navfi_lab::Shard { index, count: 3 }),
+            ..options(1)
+        };
+        counts.push(run(&c, &mut store, &shard, &mut Silent).unwrap().ran);
+        shard_paths.push(path);
+    }
+    assert_eq!(
+        counts.iter().sum::<u64>(),
+        42,
+        "shards partition the trials: {counts:?}"
+    );
+    assert!(counts.iter().all(|&n| n > 0));
+    let merged_path = dir.path().join("merged.sqlite");
+    let inputs: Vec<&Path> = shard_paths.iter().map(|p| p.as_path()).collect();
+    assert_eq!(Store::merge(&merged_path, &inputs).unwrap(), 42);
+    // Merging again (or a shard twice) adds nothing.
+    assert_eq!(Store::merge(&merged_path, &inputs[..1]).unwrap(), 42);
+    let merged = Store::open(&merged_path, &c, false).unwrap();
+    assert_eq!(results(&merged), results(&whole));
+    // A shard of another campaign is refused.
+    let other = campaign(&CAMPAIGN.replace("seed = 7", "seed = 8"));
+    let stranger = dir.path().join("stranger.sqlite");
+    Store::open(&stranger, &other, false).unwrap();
+    assert!(Store::merge(&merged_path, &[stranger.as_path()]).is_err());
+}

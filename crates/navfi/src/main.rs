@@ -35,6 +35,8 @@ enum Command {
     Report(commands::campaign::ReportArgs),
     /// Run every shipped campaign (the paper's figures) and write one page with them all.
     Reproduce(commands::reproduce::Args),
+    /// Merge the stores of a sharded campaign into one.
+    Merge(commands::campaign::MergeArgs),
 }
 
 fn main() -> ExitCode {
@@ -49,6 +51,7 @@ fn main() -> ExitCode {
         Command::Export(args) => commands::campaign::export(&args),
         Command::Report(args) => commands::campaign::report_command(&args),
         Command::Reproduce(args) => commands::reproduce::run(&args),
+        Command::Merge(args) => commands::campaign::merge(&args),
     };
     exit::report(result)
 }

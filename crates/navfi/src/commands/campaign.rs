@@ -5,7 +5,7 @@ use crate::output;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use navfi_lab::stats::leveugle_sample_size;
-use navfi_lab::{Campaign, Experiment, Progress, RunOptions, Store, report};
+use navfi_lab::{Campaign, Experiment, Progress, RunOptions, Shard, Store, report};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -147,9 +147,17 @@ pub struct RunArgs {
     /// Also write the report into this directory when done.
     #[arg(long)]
     report: Option<PathBuf>,
+    /// Run only shard K of N (K from 0), e.g. --shard $SLURM_ARRAY_TASK_ID/8 with one store
+    /// per shard; `navfi merge` joins the stores.
+    #[arg(long, value_parser = parse_shard)]
+    shard: Option<Shard>,
     /// Stop after storing this many trials (to test resumption).
     #[arg(long, hide = true)]
     stop_after: Option<u64>,
+}
+
+fn parse_shard(text: &str) -> Result<Shard, String> {
+    Shard::parse(text).ok_or_else(|| format!("`{text}` is not K/N with 0 <= K < N"))
 }
 
 /// The default store of a campaign file.
@@ -168,13 +176,13 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         .store
         .clone()
         .unwrap_or_else(|| default_store(&args.campaign));
-    run_campaign(
-        &campaign,
-        &store_path,
-        args.threads,
-        args.new_store,
-        args.stop_after,
-    )?;
+    let options = RunOptions {
+        threads: args.threads.unwrap_or_else(default_threads),
+        stop_after: args.stop_after,
+        shard: args.shard,
+        ..RunOptions::default()
+    };
+    run_campaign(&campaign, &store_path, options, args.new_store)?;
     if let Some(directory) = &args.report {
         write_report(&store_path, directory)?;
     }
@@ -185,16 +193,10 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
 pub fn run_campaign(
     campaign: &Campaign,
     store_path: &Path,
-    threads: Option<usize>,
+    options: RunOptions,
     new_store: bool,
-    stop_after: Option<u64>,
 ) -> anyhow::Result<()> {
     let mut store = Store::open(store_path, campaign, new_store).map_err(lab_error)?;
-    let options = RunOptions {
-        threads: threads.unwrap_or_else(default_threads),
-        stop_after,
-        ..RunOptions::default()
-    };
     let mut progress = Reporter::new(&campaign.name);
     let summary =
         navfi_lab::run(campaign, &mut store, &options, &mut progress).map_err(lab_error)?;
@@ -373,5 +375,27 @@ pub fn report_command(args: &ReportArgs) -> anyhow::Result<()> {
         PathBuf::from(format!("{stem}-report"))
     });
     write_report(&args.store, &directory)?;
+    Ok(())
+}
+
+/// Arguments of `navfi merge`.
+#[derive(clap::Args)]
+pub struct MergeArgs {
+    /// The store to write (created if missing).
+    output: PathBuf,
+    /// The stores to merge: shards of one campaign.
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+}
+
+/// Runs `navfi merge`.
+pub fn merge(args: &MergeArgs) -> anyhow::Result<()> {
+    let inputs: Vec<&Path> = args.inputs.iter().map(PathBuf::as_path).collect();
+    let total = Store::merge(&args.output, &inputs).map_err(lab_error)?;
+    eprintln!(
+        "{}: {total} trials from {} stores",
+        args.output.display(),
+        inputs.len()
+    );
     Ok(())
 }

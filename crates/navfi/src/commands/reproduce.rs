@@ -55,7 +55,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
         let suffix = if args.quick { "-quick" } else { "" };
         let store = stores.join(format!("{name}{suffix}.sqlite"));
-        run_campaign(&campaign, &store, args.threads, false, None)?;
+        let options = navfi_lab::RunOptions {
+            threads: args
+                .threads
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+            ..navfi_lab::RunOptions::default()
+        };
+        run_campaign(&campaign, &store, options, false)?;
         let report_dir = args.output.join(format!("{name}{suffix}"));
         let files = write_report(&store, &report_dir)?;
         writeln!(
