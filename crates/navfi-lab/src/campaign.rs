@@ -500,8 +500,8 @@ fn system(
             decay_episodes: e.decay_episodes,
         };
     }
-    settings.train_step_cap = table.train_step_cap.as_ref().map(|c| *c.get_ref());
-    settings.eval_step_cap = table.eval_step_cap.as_ref().map(|c| *c.get_ref());
+    settings.caps.train = table.train_step_cap.as_ref().map(|c| *c.get_ref());
+    settings.caps.eval = table.eval_step_cap.as_ref().map(|c| *c.get_ref());
     settings.validate().map_err(|e| {
         let span = match &e {
             navfi_rl::Error::BadSetting {

@@ -16,7 +16,7 @@
 
 use crate::error::{Error, Result};
 use crate::exploration::EpsilonSchedule;
-use crate::gridworld::{ACTIONS, GridWorld, Outcome};
+use crate::gridworld::{ACTIONS, GridWorld, Outcome, StepCaps};
 use crate::schedule::{Clock, FaultSchedule, InjectionLog};
 use crate::tabular::{FAULT_LIST_CAP, Rollout, greedy_random_ties, rollout};
 use navfi_core::{Buffer, Format, Moment, TrialSeed};
@@ -51,10 +51,8 @@ pub struct DqnSettings {
     pub learn_every: u32,
     /// Learning steps between target network syncs.
     pub target_sync: u32,
-    /// Step cap of a training episode; `None`: 4 x cells.
-    pub train_step_cap: Option<u32>,
-    /// Step cap of an evaluation rollout; `None`: 2 x cells.
-    pub eval_step_cap: Option<u32>,
+    /// Step caps of training episodes and evaluation rollouts.
+    pub caps: StepCaps,
     /// Evaluate the greedy policy after every episode.
     pub track_greedy: bool,
 }
@@ -74,8 +72,7 @@ impl Default for DqnSettings {
             warmup: 200,
             learn_every: 2,
             target_sync: 100,
-            train_step_cap: None,
-            eval_step_cap: None,
+            caps: StepCaps::default(),
             track_greedy: false,
         }
     }
@@ -115,16 +112,13 @@ impl DqnSettings {
                 "learn_every and target_sync must be at least 1",
             );
         }
+        self.caps.validate()?;
         self.epsilon.validate()
-    }
-
-    fn train_cap(&self, world: &GridWorld) -> u32 {
-        self.train_step_cap.unwrap_or(4 * world.states() as u32)
     }
 
     /// The evaluation step cap for `world`.
     pub fn eval_cap(&self, world: &GridWorld) -> u32 {
-        self.eval_step_cap.unwrap_or(2 * world.states() as u32)
+        self.caps.eval(world)
     }
 }
 
@@ -266,7 +260,7 @@ pub fn train_dqn(
     let mut targets = vec![0.0f32; batch * ACTIONS];
     let mut learn_steps = 0u32;
     let mut picked: Vec<Transition> = Vec::with_capacity(batch);
-    let cap = settings.train_cap(world);
+    let cap = settings.caps.train(world);
     let eval_cap = settings.eval_cap(world);
     let mut episode_rewards = Vec::with_capacity(settings.episodes as usize);
     let mut greedy_success = Vec::new();

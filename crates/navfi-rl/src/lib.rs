@@ -23,7 +23,7 @@ pub use error::{Error, Result};
 pub use exploration::{
     AdaptiveExploration, AdaptiveSettings, DetectedFault, EpsilonSchedule, ExplorationEvent,
 };
-pub use gridworld::{Action, Cell, GridMap, GridWorld, Outcome};
+pub use gridworld::{Action, Cell, GridMap, GridWorld, Outcome, StepCaps};
 pub use metrics::{BitStatistics, Histogram, converged_from};
 pub use schedule::{Clock, FaultSchedule, InjectionEvent, InjectionLog};
 pub use tabular::{

@@ -16,7 +16,7 @@ use crate::error::{Error, Result};
 use crate::exploration::{
     AdaptiveExploration, AdaptiveSettings, EpsilonSchedule, ExplorationEvent,
 };
-use crate::gridworld::{ACTIONS, GridWorld, Outcome};
+use crate::gridworld::{ACTIONS, GridWorld, Outcome, StepCaps};
 use crate::schedule::{Clock, FaultSchedule, InjectionLog};
 use navfi_core::{Buffer, Format, Moment, TrialRng, TrialSeed};
 use rand::{Rng, RngExt};
@@ -51,10 +51,8 @@ pub struct TabularSettings {
     pub format: Format,
     /// How writes round.
     pub rounding: Rounding,
-    /// Step cap of a training episode; `None`: 4 x cells (4 n^2).
-    pub train_step_cap: Option<u32>,
-    /// Step cap of an evaluation rollout; `None`: 2 x cells (2 n^2).
-    pub eval_step_cap: Option<u32>,
+    /// Step caps of training episodes and evaluation rollouts.
+    pub caps: StepCaps,
     /// Evaluate the greedy policy after every episode (needed for convergence metrics; costs
     /// one greedy rollout an episode).
     pub track_greedy: bool,
@@ -72,8 +70,7 @@ impl Default for TabularSettings {
             epsilon: EpsilonSchedule::default(),
             format: Format::DEFAULT_8_BIT,
             rounding: Rounding::Stochastic,
-            train_step_cap: None,
-            eval_step_cap: None,
+            caps: StepCaps::default(),
             track_greedy: false,
             adaptive: None,
         }
@@ -100,20 +97,18 @@ impl TabularSettings {
         if !(0.0..=1.0).contains(&self.discount) {
             return bad("discount", self.discount.to_string(), "must be in [0, 1]");
         }
-        if self.train_step_cap == Some(0) || self.eval_step_cap == Some(0) {
-            return bad("step_cap", "0".into(), "must be at least 1");
-        }
+        self.caps.validate()?;
         self.epsilon.validate()
     }
 
     /// The training step cap for `world`.
     pub fn train_cap(&self, world: &GridWorld) -> u32 {
-        self.train_step_cap.unwrap_or(4 * world.states() as u32)
+        self.caps.train(world)
     }
 
     /// The evaluation step cap for `world`.
     pub fn eval_cap(&self, world: &GridWorld) -> u32 {
-        self.eval_step_cap.unwrap_or(2 * world.states() as u32)
+        self.caps.eval(world)
     }
 }
 

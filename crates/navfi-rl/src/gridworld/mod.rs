@@ -29,6 +29,40 @@ pub fn shipped_map(name: &str) -> Option<GridMap> {
         })
 }
 
+/// The step caps of episodes on a world; a cap left `None` is the default: 4 x cells in
+/// training, 2 x cells in evaluation (4 n^2 and 2 n^2 on an n x n grid).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct StepCaps {
+    /// Steps of a training episode.
+    pub train: Option<u32>,
+    /// Steps of an evaluation rollout.
+    pub eval: Option<u32>,
+}
+
+impl StepCaps {
+    /// The training cap on `world`.
+    pub fn train(&self, world: &GridWorld) -> u32 {
+        self.train.unwrap_or(4 * world.states() as u32)
+    }
+
+    /// The evaluation cap on `world`.
+    pub fn eval(&self, world: &GridWorld) -> u32 {
+        self.eval.unwrap_or(2 * world.states() as u32)
+    }
+
+    /// [`crate::Error::BadSetting`] for a cap of 0.
+    pub fn validate(&self) -> crate::Result<()> {
+        if self.train == Some(0) || self.eval == Some(0) {
+            return Err(crate::Error::BadSetting {
+                name: "step_cap",
+                value: "0".into(),
+                reason: "must be at least 1",
+            });
+        }
+        Ok(())
+    }
+}
+
 /// Number of actions.
 pub const ACTIONS: usize = 4;
 
