@@ -54,7 +54,7 @@ pub use buffer::{Buffer, StuckWord};
 pub use error::{Error, Result};
 pub use fault::{
     AppliedFault, BitErrorRate, BitSelector, FaultAmount, FaultList, FaultModel, FaultSpec, Moment,
-    Persistence, SitePattern, Timing,
+    Persistence, PreparedFault, SitePattern, Timing,
 };
 pub use format::{BitField, FieldKind, FixedPoint, FloatFormat, Format};
 pub use seed::{TrialRng, TrialSeed};

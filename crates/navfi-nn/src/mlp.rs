@@ -162,6 +162,19 @@ impl Mlp {
         sites
     }
 
+    /// Every fault site, to read (the same order as [`sites_mut`](Self::sites_mut)).
+    pub fn sites(&self) -> Vec<&Buffer> {
+        let mut sites: Vec<&Buffer> = Vec::new();
+        for layer in &self.layers {
+            sites.push(&layer.weights);
+            sites.push(&layer.bias);
+        }
+        sites.push(&self.input);
+        sites.extend(self.activations.iter());
+        sites.push(&self.output);
+        sites
+    }
+
     /// The parameter buffers (weights, bias of each layer, in order).
     pub fn parameters_mut(&mut self) -> Vec<&mut Buffer> {
         self.layers

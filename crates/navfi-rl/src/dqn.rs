@@ -242,6 +242,7 @@ pub fn train_dqn(
     let mut fault_rng = seed.stream("faults");
     let mut injections = InjectionLog::new(FAULT_LIST_CAP);
     let mut clock = Clock::default();
+    let schedule = schedule.prepare(&policy.network.sites())?;
     schedule.inject_due(
         Moment::Start,
         clock,

@@ -2,7 +2,7 @@
 //! the log of what was injected at which episode and step.
 
 use crate::error::{Error, Result};
-use navfi_core::{Buffer, FaultList, FaultSpec, Moment, Persistence, Timing};
+use navfi_core::{Buffer, FaultList, FaultSpec, Moment, Persistence, PreparedFault, Timing};
 use rand::Rng;
 use serde::Serialize;
 
@@ -94,8 +94,51 @@ impl FaultSchedule {
         self.one_read_faults
     }
 
-    /// Injects every fault due at `moment` into `sites`, drawing from `rng`, and logs it at
-    /// `clock`. Returns the number of faults applied.
+    /// The plan resolved against the sites of a run (see [`navfi_core::PreparedFault`]):
+    /// matching and bit selection are done once here, not at every step. Errors name the
+    /// fault that does not fit (a selector outside a site's format, a count too large).
+    pub fn prepare(&self, sites: &[&Buffer]) -> Result<PreparedSchedule> {
+        let faults = self
+            .plan
+            .iter()
+            .map(|spec| {
+                spec.prepare(sites).map_err(|source| Error::Fault {
+                    spec: spec.to_string(),
+                    source,
+                })
+            })
+            .collect::<Result<_>>()?;
+        Ok(PreparedSchedule {
+            faults,
+            step_faults: self.step_faults,
+            one_read_faults: self.one_read_faults,
+        })
+    }
+}
+
+/// A [`FaultSchedule`] prepared for the sites of one run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PreparedSchedule {
+    faults: Vec<PreparedFault>,
+    step_faults: bool,
+    one_read_faults: bool,
+}
+
+impl PreparedSchedule {
+    /// Whether any fault is timed by steps (so the loop must ask before every step).
+    #[inline]
+    pub fn has_step_faults(&self) -> bool {
+        self.step_faults
+    }
+
+    /// Whether any fault is one-read (so reads must be ended after every step).
+    #[inline]
+    pub fn has_one_read_faults(&self) -> bool {
+        self.one_read_faults
+    }
+
+    /// Injects every fault due at `moment` into `sites` (the sites it was prepared for),
+    /// drawing from `rng`, and logs it at `clock`. Returns the number of faults applied.
     pub fn inject_due<R: Rng + ?Sized>(
         &self,
         moment: Moment,
@@ -105,22 +148,22 @@ impl FaultSchedule {
         log: &mut InjectionLog,
     ) -> Result<u64> {
         let mut applied = 0;
-        for (index, spec) in self.plan.iter().enumerate() {
-            if !spec.timing().is_due(moment) {
+        for (index, fault) in self.faults.iter().enumerate() {
+            if !fault.spec().timing().is_due(moment) {
                 continue;
             }
             let first = log.faults.len();
             let count = if log.faults.len() < log.keep {
-                spec.inject(sites.iter_mut().map(|b| &mut **b), rng, &mut log.faults)
+                fault.inject(sites, rng, &mut log.faults)
             } else {
                 // Past the cap: inject into a scratch list and keep only the count.
                 let mut scratch = FaultList::new();
-                let count = spec.inject(sites.iter_mut().map(|b| &mut **b), rng, &mut scratch);
+                let count = fault.inject(sites, rng, &mut scratch);
                 log.truncated |= count.as_ref().is_ok_and(|&n| n > 0);
                 count
             }
             .map_err(|source| Error::Fault {
-                spec: spec.to_string(),
+                spec: fault.spec().to_string(),
                 source,
             })? as u64;
             if count > 0 && !log.truncated {
@@ -154,49 +197,35 @@ mod tests {
 
     #[test]
     fn only_due_faults_are_injected_and_logged_with_their_time() {
-        let schedule = FaultSchedule::new(vec![
+        let plan = FaultSchedule::new(vec![
             "flip:count=2:episode=3".parse().unwrap(),
             "stuck1:count=1".parse().unwrap(),
             "flip:count=1:mode=transient-1:step=every".parse().unwrap(),
         ]);
-        assert!(schedule.has_step_faults());
-        assert!(schedule.has_one_read_faults());
+        assert!(plan.has_step_faults());
+        assert!(plan.has_one_read_faults());
         let mut table = Buffer::new("qtable", Format::fixed(1, 0, 7), 16).unwrap();
+        let schedule = plan.prepare(&[&table]).unwrap();
         let mut rng = TrialSeed::from_value(1).stream("faults");
         let mut log = InjectionLog::new(usize::MAX);
         let clock = Clock::default();
         let sites = &mut [&mut table];
-        assert_eq!(
+        let mut due = |moment, clock| {
             schedule
-                .inject_due(Moment::Start, clock, sites, &mut rng, &mut log)
-                .unwrap(),
-            1
-        );
+                .inject_due(moment, clock, sites, &mut rng, &mut log)
+                .unwrap()
+        };
+        assert_eq!(due(Moment::Start, clock), 1);
         let at = Clock {
             episode: 3,
             step: 40,
         };
-        assert_eq!(
-            schedule
-                .inject_due(Moment::EpisodeStart(2), at, sites, &mut rng, &mut log)
-                .unwrap(),
-            0
-        );
-        assert_eq!(
-            schedule
-                .inject_due(Moment::EpisodeStart(3), at, sites, &mut rng, &mut log)
-                .unwrap(),
-            2
-        );
-        assert_eq!(
-            schedule
-                .inject_due(Moment::Step(40), at, sites, &mut rng, &mut log)
-                .unwrap(),
-            1
-        );
-        assert_eq!(sites[0].read_fault_count(), 1);
-        schedule.end_step(sites);
-        assert_eq!(sites[0].read_fault_count(), 0);
+        assert_eq!(due(Moment::EpisodeStart(2), at), 0);
+        assert_eq!(due(Moment::EpisodeStart(3), at), 2);
+        assert_eq!(due(Moment::Step(40), at), 1);
+        assert_eq!(table.read_fault_count(), 1);
+        schedule.end_step(&mut [&mut table]);
+        assert_eq!(table.read_fault_count(), 0);
         assert_eq!(log.applied, 4);
         let specs: Vec<u32> = log.events.iter().map(|e| e.spec).collect();
         assert_eq!(specs, [1, 0, 2]);
@@ -206,8 +235,10 @@ mod tests {
 
     #[test]
     fn the_cap_keeps_counts_exact() {
-        let schedule = FaultSchedule::new(vec!["flip:count=3".parse().unwrap()]);
         let mut table = Buffer::new("qtable", Format::fixed(1, 0, 7), 16).unwrap();
+        let schedule = FaultSchedule::new(vec!["flip:count=3".parse().unwrap()])
+            .prepare(&[&table])
+            .unwrap();
         let mut rng = TrialSeed::from_value(2).stream("faults");
         let mut log = InjectionLog::new(4);
         for _ in 0..3 {
@@ -228,21 +259,30 @@ mod tests {
 
     #[test]
     fn a_fault_that_does_not_fit_names_its_spec() {
-        let schedule = FaultSchedule::new(vec!["flip:count=1:bits=exponent".parse().unwrap()]);
-        let mut table = Buffer::new("qtable", Format::fixed(1, 0, 7), 4).unwrap();
-        let mut rng = TrialSeed::from_value(3).stream("faults");
-        let error = schedule
-            .inject_due(
-                Moment::Start,
-                Clock::default(),
-                &mut [&mut table],
-                &mut rng,
-                &mut InjectionLog::new(10),
-            )
-            .unwrap_err();
+        let plan = FaultSchedule::new(vec!["flip:count=1:bits=exponent".parse().unwrap()]);
+        let table = Buffer::new("qtable", Format::fixed(1, 0, 7), 4).unwrap();
+        let error = plan.prepare(&[&table]).unwrap_err();
         assert!(
             error.to_string().contains("flip:count=1:bits=exponent"),
             "{error}"
         );
+    }
+
+    #[test]
+    fn a_prepared_schedule_refuses_other_sites() {
+        let table = Buffer::new("qtable", Format::fixed(1, 0, 7), 4).unwrap();
+        let schedule = FaultSchedule::new(vec!["flip:count=1".parse().unwrap()])
+            .prepare(&[&table])
+            .unwrap();
+        let mut other = Buffer::new("other", Format::fixed(1, 0, 7), 4).unwrap();
+        let mut rng = TrialSeed::from_value(3).stream("faults");
+        let result = schedule.inject_due(
+            Moment::Start,
+            Clock::default(),
+            &mut [&mut other],
+            &mut rng,
+            &mut InjectionLog::new(10),
+        );
+        assert!(result.is_err());
     }
 }

@@ -198,6 +198,7 @@ pub fn train(
     let mut agent_rng = seed.stream("exploration");
     let mut fault_rng = seed.stream("faults");
     let mut table = QTable::new(world.states(), settings.format);
+    let schedule = schedule.prepare(&[&table.buffer])?;
     let mut injections = InjectionLog::new(FAULT_LIST_CAP);
     let mut clock = Clock::default();
     schedule.inject_due(
@@ -417,6 +418,7 @@ pub fn evaluate(
 ) -> Result<Evaluation> {
     let mut fault_rng = seed.stream("faults");
     let mut injections = InjectionLog::new(FAULT_LIST_CAP);
+    let schedule = schedule.prepare(&[&table.buffer])?;
     let cap = settings.eval_cap(world);
     let mut results = Vec::with_capacity(rollouts as usize);
     for episode in 0..rollouts as u64 {

@@ -134,20 +134,23 @@ impl FaultList {
     }
 }
 
-/// A matching site with its selected bits, seen as `words * bits_per_word` positions.
-struct Selected<'a> {
-    buffer: &'a mut Buffer,
+/// The selected bits of one matching site, seen as `words * bits_per_word` positions.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Geometry {
+    /// Index of the site in the list the fault was prepared for.
+    slot: usize,
+    /// Words the site had when prepared.
+    words: usize,
     /// Bit positions of the selected bits, lowest first.
     bit_of: [u8; 32],
     bits_per_word: u64,
     /// `log2(bits_per_word)` when it is a power of two, so the hot loop shifts.
     shift: Option<u32>,
     positions: u64,
-    site: u32,
 }
 
-impl<'a> Selected<'a> {
-    fn new(buffer: &'a mut Buffer, mask: u32) -> Self {
+impl Geometry {
+    fn new(slot: usize, buffer: &Buffer, mask: u32) -> Self {
         let mut bit_of = [0u8; 32];
         let mut bits_per_word = 0u64;
         for bit in (0..32).filter(|b| mask >> b & 1 == 1) {
@@ -155,26 +158,32 @@ impl<'a> Selected<'a> {
             bits_per_word += 1;
         }
         Self {
+            slot,
+            words: buffer.len(),
             positions: buffer.len() as u64 * bits_per_word,
-            buffer,
             bit_of,
             bits_per_word,
             shift: bits_per_word
                 .is_power_of_two()
                 .then(|| bits_per_word.trailing_zeros()),
-            site: 0,
         }
     }
 
     /// The fault at position `local` of this site (its words not yet filled in).
     #[inline]
-    fn fault_at(&self, local: u64, model: FaultModel, persistence: Persistence) -> AppliedFault {
+    fn fault_at(
+        &self,
+        site: u32,
+        local: u64,
+        model: FaultModel,
+        persistence: Persistence,
+    ) -> AppliedFault {
         let (index, slot) = match self.shift {
             Some(shift) => (local >> shift, local & (self.bits_per_word - 1)),
             None => (local / self.bits_per_word, local % self.bits_per_word),
         };
         AppliedFault {
-            site: self.site,
+            site,
             index: index as u32,
             bit: self.bit_of[slot as usize],
             model,
@@ -185,14 +194,143 @@ impl<'a> Selected<'a> {
     }
 }
 
+/// A fault resolved against one list of sites: which match, their selected bits and
+/// positions, worked out once, so that a fault injected before every step costs only its
+/// faults. Made by [`FaultSpec::prepare`]; inject with the same list of sites (same order,
+/// names and lengths), or get [`Error::UnknownSite`] / [`Error::WordOutOfRange`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct PreparedFault {
+    spec: FaultSpec,
+    sites: Vec<(String, Geometry)>,
+    total: u64,
+    /// Faults an injection is unlikely to exceed, to size the list once.
+    capacity: usize,
+}
+
+impl PreparedFault {
+    /// The fault.
+    pub fn spec(&self) -> &FaultSpec {
+        &self.spec
+    }
+
+    /// Injects the fault into `sites` (the list it was prepared for), drawing from `rng`, and
+    /// appends what it applied to `out`; see [`FaultSpec::inject`].
+    pub fn inject<R: Rng + ?Sized>(
+        &self,
+        sites: &mut [&mut Buffer],
+        rng: &mut R,
+        out: &mut FaultList,
+    ) -> Result<usize> {
+        for (name, geometry) in &self.sites {
+            let buffer = sites
+                .get(geometry.slot)
+                .ok_or_else(|| Error::UnknownSite { site: name.clone() })?;
+            if buffer.name() != name {
+                return Err(Error::UnknownSite { site: name.clone() });
+            }
+            if buffer.len() != geometry.words {
+                return Err(Error::WordOutOfRange {
+                    site: name.clone(),
+                    index: geometry.words,
+                    len: buffer.len(),
+                });
+            }
+        }
+        let first = out.faults.len();
+        let (model, persistence) = (self.spec.model(), self.spec.persistence());
+        // Each site in two tight loops: draw its positions into the list, then apply them.
+        match self.spec.amount() {
+            FaultAmount::Ber(rate) => {
+                let p = rate.value();
+                if p <= 0.0 {
+                    return Ok(0);
+                }
+                out.faults.reserve(self.capacity);
+                for (name, geometry) in &self.sites {
+                    let site = out.site_id(name);
+                    let start = out.faults.len();
+                    sample::bernoulli(geometry.positions, p, rng, |local| {
+                        out.faults
+                            .push(geometry.fault_at(site, local, model, persistence));
+                    });
+                    sites[geometry.slot].apply_faults(&mut out.faults[start..])?;
+                }
+            }
+            FaultAmount::Count(count) => {
+                if count > self.total {
+                    return Err(Error::CountExceedsBits {
+                        count,
+                        available: self.total,
+                    });
+                }
+                out.faults.reserve(count as usize);
+                let positions = sample::exact(self.total, count, rng);
+                let mut rest = &positions[..];
+                let mut site_start = 0;
+                for (name, geometry) in &self.sites {
+                    let site = out.site_id(name);
+                    let site_end = site_start + geometry.positions;
+                    let here = rest.partition_point(|&p| p < site_end);
+                    let start = out.faults.len();
+                    for &position in &rest[..here] {
+                        out.faults.push(geometry.fault_at(
+                            site,
+                            position - site_start,
+                            model,
+                            persistence,
+                        ));
+                    }
+                    sites[geometry.slot].apply_faults(&mut out.faults[start..])?;
+                    rest = &rest[here..];
+                    site_start = site_end;
+                }
+            }
+        }
+        Ok(out.faults.len() - first)
+    }
+}
+
 impl FaultSpec {
+    /// Resolves this fault against `sites`: which match its pattern, and their selected bits.
+    /// Errors: a selector that does not fit a matching site's format, or an exact count
+    /// larger than the selected bits of all matching sites.
+    pub fn prepare(&self, sites: &[&Buffer]) -> Result<PreparedFault> {
+        let mut matching = Vec::new();
+        for (slot, buffer) in sites.iter().enumerate() {
+            if self.sites().matches(buffer.name()) {
+                let mask = self.bits().mask(buffer.format())?;
+                matching.push((buffer.name().to_string(), Geometry::new(slot, buffer, mask)));
+            }
+        }
+        let total: u64 = matching.iter().map(|(_, g)| g.positions).sum();
+        if let FaultAmount::Count(count) = self.amount()
+            && count > total
+        {
+            return Err(Error::CountExceedsBits {
+                count,
+                available: total,
+            });
+        }
+        let capacity = match self.amount() {
+            FaultAmount::Ber(rate) => sample::bernoulli_capacity(total, rate.value()),
+            FaultAmount::Count(count) => count as usize,
+        };
+        Ok(PreparedFault {
+            spec: self.clone(),
+            sites: matching,
+            total,
+            capacity,
+        })
+    }
+
     /// Injects this fault into the matching sites among `sites`, drawing from `rng`, and
     /// appends what it applied to `out`. Returns the number of faults applied.
     ///
     /// Positions run over the selected bits of the matching sites, word by word, in the
     /// order the sites are given; they are drawn in O(faults) (see [`FaultAmount`] and the
     /// module docs): under a bit error rate each site independently, for an exact count over
-    /// all of them together. The timing is the scheduler's business: this injects now.
+    /// all of them together. The timing is the scheduler's business: this injects now (a
+    /// scheduler injecting the same fault often should [`prepare`](Self::prepare) it once).
     /// Errors: a selector that does not fit a matching site's format, or an exact count
     /// larger than the selected bits; no buffer changes when it errs. Sites that match
     /// nothing inject nothing.
@@ -202,59 +340,11 @@ impl FaultSpec {
         rng: &mut R,
         out: &mut FaultList,
     ) -> Result<usize> {
-        let mut selected = Vec::new();
-        for buffer in sites {
-            if self.sites().matches(buffer.name()) {
-                let mask = self.bits().mask(buffer.format())?;
-                selected.push(Selected::new(buffer, mask));
-            }
-        }
-        let total: u64 = selected.iter().map(|s| s.positions).sum();
-        if let FaultAmount::Count(count) = self.amount()
-            && count > total
-        {
-            return Err(Error::CountExceedsBits {
-                count,
-                available: total,
-            });
-        }
-        for site in &mut selected {
-            site.site = out.site_id(site.buffer.name());
-        }
-        let first = out.faults.len();
-        let (model, persistence) = (self.model(), self.persistence());
-        // Each site in two tight loops: draw its positions into the list, then apply them.
-        match self.amount() {
-            FaultAmount::Ber(rate) => {
-                let p = rate.value();
-                out.faults.reserve(sample::bernoulli_capacity(total, p));
-                for site in &mut selected {
-                    let start = out.faults.len();
-                    sample::bernoulli(site.positions, p, rng, |local| {
-                        out.faults.push(site.fault_at(local, model, persistence));
-                    });
-                    site.buffer.apply_faults(&mut out.faults[start..])?;
-                }
-            }
-            FaultAmount::Count(count) => {
-                out.faults.reserve(count as usize);
-                let positions = sample::exact(total, count, rng);
-                let mut rest = &positions[..];
-                let mut site_start = 0;
-                for site in &mut selected {
-                    let site_end = site_start + site.positions;
-                    let here = rest.partition_point(|&p| p < site_end);
-                    let start = out.faults.len();
-                    for &position in &rest[..here] {
-                        out.faults
-                            .push(site.fault_at(position - site_start, model, persistence));
-                    }
-                    site.buffer.apply_faults(&mut out.faults[start..])?;
-                    rest = &rest[here..];
-                    site_start = site_end;
-                }
-            }
-        }
-        Ok(out.faults.len() - first)
+        let mut sites: Vec<&mut Buffer> = sites.into_iter().collect();
+        let prepared = {
+            let view: Vec<&Buffer> = sites.iter().map(|b| &**b).collect();
+            self.prepare(&view)?
+        };
+        prepared.inject(&mut sites, rng, out)
     }
 }

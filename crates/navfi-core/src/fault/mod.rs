@@ -17,7 +17,7 @@ mod inject;
 mod sample;
 mod text;
 
-pub use inject::{AppliedFault, FaultList};
+pub use inject::{AppliedFault, FaultList, PreparedFault};
 
 use crate::error::{Error, Result};
 use crate::format::{FieldKind, Format};
