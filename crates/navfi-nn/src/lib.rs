@@ -8,7 +8,10 @@
 //!
 //! Convolution, max-pooling and the C3F2 network of the drone policy are still to come.
 
+pub mod c3f2;
+pub mod conv;
 pub mod error;
+pub mod gemm;
 pub mod kernels;
 pub mod loss;
 pub mod mlp;

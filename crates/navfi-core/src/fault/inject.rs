@@ -85,6 +85,46 @@ impl FaultList {
             }));
     }
 
+    /// Undoes the memory (transient-M) faults of this list on buffers found by name, last
+    /// first: each word gets its recorded `before` back, provided it still holds its `after`
+    /// ([`Error::ReplayMismatch`] otherwise). One-read faults end with
+    /// [`Buffer::clear_read_faults`] and permanent ones with [`Buffer::clear_stuck`]; they are
+    /// left alone here. Cheap (O(faults)): a benchmark or a campaign can inject, run, undo.
+    pub fn undo<'a>(&self, sites: impl IntoIterator<Item = &'a mut Buffer>) -> Result<()> {
+        let mut buffers: Vec<&mut Buffer> = sites.into_iter().collect();
+        let slots = self
+            .sites
+            .iter()
+            .map(|name| {
+                buffers
+                    .iter()
+                    .position(|b| b.name() == name)
+                    .ok_or_else(|| Error::UnknownSite { site: name.clone() })
+            })
+            .collect::<Result<Vec<usize>>>()?;
+        for fault in self
+            .faults
+            .iter()
+            .rev()
+            .filter(|f| f.persistence == Persistence::Memory)
+        {
+            let buffer = &mut *buffers[slots[fault.site as usize]];
+            let index = fault.index as usize;
+            buffer.check_index(index)?;
+            if buffer.word(index) != fault.after {
+                return Err(Error::ReplayMismatch {
+                    site: buffer.name().to_string(),
+                    index,
+                    bit: fault.bit,
+                    expected: fault.after,
+                    found: buffer.word(index),
+                });
+            }
+            buffer.set_word(index, fault.before);
+        }
+        Ok(())
+    }
+
     /// Applies the recorded faults again, in order, to buffers found by name. Each fault
     /// first checks that the word it meets is the recorded `before` (stored word, or the
     /// visible word for one-read faults), so a list replayed on buffers in the state the

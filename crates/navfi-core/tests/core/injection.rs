@@ -319,3 +319,36 @@ fn replay_refuses_a_buffer_in_another_state() {
         Err(navfi_core::Error::UnknownSite { .. })
     ));
 }
+
+#[test]
+fn undo_restores_the_buffer_bit_for_bit() {
+    let mut rng = rng(17);
+    let mut a = random_buffer("a", Format::fixed(1, 4, 11), 300, &mut rng);
+    let mut b = random_buffer("b", Format::fixed(1, 0, 7), 100, &mut rng);
+    let (pristine_a, pristine_b) = (a.clone(), b.clone());
+    let mut list = FaultList::new();
+    for text in [
+        "flip:ber=0.02",
+        "flip:count=40",
+        "stuck0:count=3:mode=transient-m",
+    ] {
+        text.parse::<FaultSpec>()
+            .unwrap()
+            .inject([&mut a, &mut b], &mut rng, &mut list)
+            .unwrap();
+    }
+    assert_ne!(a, pristine_a);
+    list.undo([&mut a, &mut b]).unwrap();
+    assert_eq!(a, pristine_a);
+    assert_eq!(b, pristine_b);
+    // A word written since is not the fault's to undo.
+    let mut again = FaultList::new();
+    "flip:count=1"
+        .parse::<FaultSpec>()
+        .unwrap()
+        .inject([&mut a], &mut rng, &mut again)
+        .unwrap();
+    let index = again.faults[0].index as usize;
+    a.set_word(index, !again.faults[0].after);
+    assert!(again.undo([&mut a]).is_err());
+}

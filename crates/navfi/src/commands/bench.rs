@@ -20,6 +20,27 @@ enum Command {
     /// Independent 1000-episode tabular training trials on the middle map, each with one
     /// transient fault (BER 1e-2 at an episode that varies by trial), then a greedy rollout.
     Gridworld(GridworldArgs),
+    /// Forward passes per second of the drone's C3F2 network (103x103x3 in, 25 out, random
+    /// weights in Q(1,4,11), activations in Q(1,7,8)): fault-free, and with a fresh BER 1e-3
+    /// flip fault in every weight buffer before each pass (injected, then undone).
+    C3f2(C3f2Args),
+}
+
+/// Arguments of `navfi bench c3f2`.
+#[derive(clap::Args)]
+pub struct C3f2Args {
+    /// Images per thread (each a batch-1 pass).
+    #[arg(long, default_value_t = 200)]
+    passes: u64,
+    /// Images per timed group: inference runs image by image, so this only groups them.
+    #[arg(long, default_value_t = 1)]
+    batch: u64,
+    /// Worker threads, each with its own copy of the network (default: one per core).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 /// Arguments of `navfi bench gridworld`.
@@ -40,6 +61,7 @@ pub struct GridworldArgs {
 pub fn run(args: &Args) -> anyhow::Result<()> {
     match &args.command {
         Command::Gridworld(gridworld) => bench_gridworld(gridworld),
+        Command::C3f2(c3f2) => bench_c3f2(c3f2),
     }
 }
 
@@ -105,6 +127,92 @@ fn bench_gridworld(args: &GridworldArgs) -> anyhow::Result<()> {
             steps as f64 / seconds / 1e6,
             successes as f64 / args.trials.max(1) as f64,
             report["results_digest"].as_str().unwrap_or_default(),
+        );
+    }
+    Ok(())
+}
+
+fn bench_c3f2(args: &C3f2Args) -> anyhow::Result<()> {
+    use navfi_core::{FaultList, Format};
+    use navfi_nn::c3f2::{C3f2, INPUTS};
+    let threads = args
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let formats = navfi_nn::Formats {
+        weights: Format::fixed(1, 4, 11),
+        activations: Format::fixed(1, 7, 8),
+    };
+    let base = C3f2::new(formats, &mut TrialSeed::from_value(1).stream("init"))?;
+    let fault: FaultSpec = "flip:ber=0.001:site=*.weights".parse()?;
+    let image: Vec<f32> = (0..INPUTS)
+        .map(|i| ((i * 31) % 255) as f32 / 255.0)
+        .collect();
+    let passes = args.passes.max(args.batch);
+    // Runs `passes` images on every thread at once; wall seconds and a checksum of outputs.
+    let run = |faulty: bool| -> anyhow::Result<(f64, f64)> {
+        let start = Instant::now();
+        let sums = std::thread::scope(|scope| {
+            let workers: Vec<_> = (0..threads)
+                .map(|t| {
+                    let (mut net, image, fault) = (base.clone(), &image, &fault);
+                    scope.spawn(move || -> anyhow::Result<f64> {
+                        let mut rng = TrialSeed::derive(1, "bench/c3f2", t as u64).stream("faults");
+                        let prepared = fault.prepare(&net.sites())?;
+                        let mut list = FaultList::new();
+                        let mut sum = 0.0f64;
+                        for _ in 0..passes {
+                            if faulty {
+                                list.clear();
+                                prepared.inject(&mut net.sites_mut(), &mut rng, &mut list)?;
+                            }
+                            sum += net
+                                .forward(image, &mut |_| {})
+                                .iter()
+                                .map(|&v| v as f64)
+                                .sum::<f64>();
+                            if faulty {
+                                list.undo(net.sites_mut())?;
+                            }
+                        }
+                        Ok(sum)
+                    })
+                })
+                .collect();
+            workers
+                .into_iter()
+                .map(|w| w.join().expect("bench threads do not panic"))
+                .collect::<anyhow::Result<Vec<f64>>>()
+        })?;
+        Ok((start.elapsed().as_secs_f64(), sums.iter().sum()))
+    };
+    let (clean_seconds, _) = run(false)?;
+    let (faulty_seconds, _) = run(true)?;
+    let images = (passes * threads as u64) as f64;
+    let report = json!({
+        "benchmark": "c3f2",
+        "parameters": base.parameter_count(),
+        "weight_format": formats.weights,
+        "activation_format": formats.activations,
+        "batch": args.batch,
+        "threads": threads,
+        "passes_per_thread": passes,
+        "fault": fault.to_string(),
+        "fault_free_per_second": images / clean_seconds,
+        "faulty_per_second": images / faulty_seconds,
+        "faulty_ratio": clean_seconds / faulty_seconds,
+        "gflops": images * 40.6e-3 / clean_seconds,
+        "train_steps_per_second": null,
+        "note": "training steps (C3F2 backward) are not in navfi yet",
+    });
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!(
+            "c3f2: {:.0} passes/s fault-free, {:.0} with a BER 1e-3 weight fault each pass ({:.0}%), {:.1} GFLOP/s, {threads} threads",
+            images / clean_seconds,
+            images / faulty_seconds,
+            100.0 * clean_seconds / faulty_seconds,
+            images * 40.6e-3 / clean_seconds
         );
     }
     Ok(())
