@@ -154,9 +154,10 @@ pub fn conv_forward(
     );
 }
 
-/// Gradients of [`conv_forward`] given `columns` from the forward pass: weights
-/// `grad_out * columns^T`, bias the row sums, and (if given) the input, `col2im(weights^T *
-/// grad_out)` with `scratch` of `patch x positions`.
+/// Gradients of [`conv_forward`] given `columns` from the forward pass: adds
+/// `grad_out * columns^T` to `grad_weights` and the row sums to `grad_bias` (so a batch
+/// accumulates; zero them first), and writes the input's, `col2im(weights^T * grad_out)`,
+/// if asked, with `scratch` of `patch x positions`.
 #[allow(clippy::too_many_arguments)]
 pub fn conv_backward(
     columns: &[f32],
@@ -172,13 +173,13 @@ pub fn conv_backward(
         View::new(grad_output, f, positions),
         View::new(columns, patch, positions).t(),
         grad_weights,
-        0.0,
+        1.0,
     );
     for (g, row) in grad_bias
         .iter_mut()
         .zip(grad_output.chunks_exact(positions))
     {
-        *g = row.iter().sum();
+        *g += row.iter().sum::<f32>();
     }
     if let Some((grad_input, scratch)) = grad_input {
         gemm(

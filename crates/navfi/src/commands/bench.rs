@@ -32,9 +32,12 @@ pub struct C3f2Args {
     /// Images per thread (each a batch-1 pass).
     #[arg(long, default_value_t = 200)]
     passes: u64,
-    /// Images per timed group: inference runs image by image, so this only groups them.
-    #[arg(long, default_value_t = 1)]
+    /// Images per training step (inference runs image by image).
+    #[arg(long, default_value_t = 32)]
     batch: u64,
+    /// Training steps to time (single thread: batch forward, Huber loss, backward, Adam).
+    #[arg(long, default_value_t = 3)]
+    train_steps: u64,
     /// Worker threads, each with its own copy of the network (default: one per core).
     #[arg(long)]
     threads: Option<usize>,
@@ -187,6 +190,28 @@ fn bench_c3f2(args: &C3f2Args) -> anyhow::Result<()> {
     };
     let (clean_seconds, _) = run(false)?;
     let (faulty_seconds, _) = run(true)?;
+    // Training steps, one thread.
+    let train_seconds = {
+        use navfi_nn::c3f2::{C3f2Cache, C3f2Gradients, OUTPUTS};
+        let mut net = base.clone();
+        let batch = args.batch.max(1) as usize;
+        let inputs: Vec<f32> = (0..batch)
+            .flat_map(|b| image.iter().map(move |v| (v + b as f32 * 0.01) % 1.0))
+            .collect();
+        let targets = vec![0.5f32; batch * OUTPUTS];
+        let (mut cache, mut grads) = (C3f2Cache::default(), C3f2Gradients::default());
+        let mut state = net.optimizer(navfi_nn::Optimizer::adam(1e-4));
+        let mut rng = TrialSeed::from_value(2).stream("train");
+        let mut grad = vec![0.0f32; batch * OUTPUTS];
+        let start = Instant::now();
+        for _ in 0..args.train_steps.max(1) {
+            net.forward_batch(&inputs, batch, &mut cache);
+            navfi_nn::loss::huber(cache.output(), &targets, 1.0, &mut grad);
+            net.backward(&cache, &grad, &mut grads);
+            net.apply(&mut state, &grads, &mut rng);
+        }
+        start.elapsed().as_secs_f64() / args.train_steps.max(1) as f64
+    };
     let images = (passes * threads as u64) as f64;
     let report = json!({
         "benchmark": "c3f2",
@@ -201,18 +226,20 @@ fn bench_c3f2(args: &C3f2Args) -> anyhow::Result<()> {
         "faulty_per_second": images / faulty_seconds,
         "faulty_ratio": clean_seconds / faulty_seconds,
         "gflops": images * 40.6e-3 / clean_seconds,
-        "train_steps_per_second": null,
-        "note": "training steps (C3F2 backward) are not in navfi yet",
+        "train_steps_per_second": 1.0 / train_seconds,
+        "train_step_batch": args.batch,
     });
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         println!(
-            "c3f2: {:.0} passes/s fault-free, {:.0} with a BER 1e-3 weight fault each pass ({:.0}%), {:.1} GFLOP/s, {threads} threads",
+            "c3f2: {:.0} passes/s fault-free, {:.0} with a BER 1e-3 weight fault each pass ({:.0}%), {:.1} GFLOP/s, {threads} threads; {:.2} training steps/s at batch {} (1 thread)",
             images / clean_seconds,
             images / faulty_seconds,
             100.0 * clean_seconds / faulty_seconds,
-            images * 40.6e-3 / clean_seconds
+            images * 40.6e-3 / clean_seconds,
+            1.0 / train_seconds,
+            args.batch
         );
     }
     Ok(())
