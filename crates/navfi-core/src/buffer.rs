@@ -350,6 +350,24 @@ impl Buffer {
         }
     }
 
+    /// Makes reads of word `index` see `value` (encoded to the format, nearest) until the read
+    /// ends or the word is written, leaving the stored word alone: how a mitigation that
+    /// skips or clips a value acts on what the computation reads. Panics if out of range.
+    pub fn override_read(&mut self, index: usize, value: f32) {
+        let word = self.format.encode(value);
+        let slot = upsert_sorted(
+            &mut self.read_faults,
+            index as u32,
+            |r| r.index,
+            || ReadFault {
+                index: index as u32,
+                word,
+            },
+        );
+        self.read_faults[slot].word = word;
+        self.values[index] = self.format.decode(word);
+    }
+
     /// Ends the read that one-read faults target: reads see the stored words again. Returns
     /// how many words had a one-read fault.
     pub fn clear_read_faults(&mut self) -> usize {

@@ -12,6 +12,7 @@ pub mod c3f2;
 pub mod conv;
 pub mod error;
 pub mod gemm;
+pub mod guard;
 pub mod kernels;
 pub mod loss;
 pub mod mlp;

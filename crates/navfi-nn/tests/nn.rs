@@ -253,3 +253,73 @@ fn stuck_weights_stay_stuck_through_training() {
         assert_eq!(words[fault.index as usize] >> fault.bit & 1, 1);
     }
 }
+
+#[test]
+fn the_range_guard_cuts_the_damage_of_weight_faults() {
+    use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
+    use rand::RngExt;
+    let shape = Shape {
+        inputs: 16,
+        hidden: vec![32],
+        outputs: 4,
+    };
+    let formats = Formats {
+        weights: Format::fixed(1, 4, 11),
+        activations: Format::fixed(1, 7, 8),
+    };
+    let mut net = network(&shape, formats, 21);
+    let mut rng = TrialSeed::from_value(22).stream("inputs");
+    let inputs: Vec<Vec<f32>> = (0..50)
+        .map(|_| (0..16).map(|_| rng.random_range(0.0..1.0)).collect())
+        .collect();
+    let mut profile = RangeProfile::default();
+    let clean: Vec<Vec<f32>> = inputs
+        .iter()
+        .map(|x| net.forward(x, &mut |b| profile.observe(b)).to_vec())
+        .collect();
+    // Sign-bit flips in fc1's weights: each faulty weight moves by 16.
+    let mut list = navfi_core::FaultList::new();
+    "flip:count=6:bits=sign:site=fc1.weights"
+        .parse::<navfi_core::FaultSpec>()
+        .unwrap()
+        .inject(
+            net.sites_mut(),
+            &mut TrialSeed::from_value(23).stream("faults"),
+            &mut list,
+        )
+        .unwrap();
+    let error = |net: &mut Mlp, guard: Option<&mut RangeGuard>| -> f32 {
+        let mut guard = guard;
+        inputs
+            .iter()
+            .zip(&clean)
+            .map(|(x, c)| {
+                let out = net.forward(x, &mut |b| {
+                    if let Some(g) = guard.as_deref_mut() {
+                        g.check(b);
+                    }
+                });
+                out.iter().zip(c).map(|(a, b)| (a - b).abs()).sum::<f32>()
+            })
+            .sum()
+    };
+    let unguarded = error(&mut net, None);
+    let mut zero = RangeGuard::new(profile.clone(), GuardMode::Zero);
+    let guarded = error(&mut net, Some(&mut zero));
+    let mut clip = RangeGuard::new(profile.clone(), GuardMode::Clip);
+    let clipped = error(&mut net, Some(&mut clip));
+    assert!(zero.alarms > 0 && clip.alarms > 0);
+    assert!(
+        guarded < unguarded / 2.0,
+        "guard {guarded} vs none {unguarded}"
+    );
+    assert!(
+        clipped < unguarded / 2.0,
+        "clip {clipped} vs none {unguarded}"
+    );
+    // Fault-free, on the profiled inputs the guard raises no alarm and changes nothing.
+    list.undo(net.sites_mut()).unwrap();
+    let mut quiet = RangeGuard::new(profile, GuardMode::Zero);
+    assert_eq!(error(&mut net, Some(&mut quiet)), 0.0);
+    assert_eq!(quiet.alarms, 0);
+}

@@ -190,6 +190,33 @@ fn bench_c3f2(args: &C3f2Args) -> anyhow::Result<()> {
     };
     let (clean_seconds, _) = run(false)?;
     let (faulty_seconds, _) = run(true)?;
+    // The range guard's overhead: fault-free passes with and without it, back to back on one
+    // thread, profiled on the bench image itself (so it raises no alarm).
+    let (plain_seconds, guarded_seconds) = {
+        use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
+        let mut net = base.clone();
+        let mut profile = RangeProfile::default();
+        net.forward(&image, &mut |b| profile.observe(b));
+        let mut guard = RangeGuard::new(profile, GuardMode::Zero);
+        let time = |net: &mut C3f2, guard: Option<&mut RangeGuard>| {
+            let mut guard = guard;
+            let start = Instant::now();
+            for _ in 0..passes.div_ceil(7) {
+                net.forward(&image, &mut |b| {
+                    if let Some(g) = guard.as_deref_mut() {
+                        g.check(b);
+                    }
+                });
+            }
+            start.elapsed().as_secs_f64()
+        };
+        // Alternate short rounds and keep the median ratio: this machine's speed drifts.
+        let mut ratios: Vec<(f64, f64)> = (0..7)
+            .map(|_| (time(&mut net, None), time(&mut net, Some(&mut guard))))
+            .collect();
+        ratios.sort_by(|a, b| (a.1 / a.0).total_cmp(&(b.1 / b.0)));
+        ratios[3]
+    };
     // Training steps, one thread.
     let train_seconds = {
         use navfi_nn::c3f2::{C3f2Cache, C3f2Gradients, OUTPUTS};
@@ -226,6 +253,7 @@ fn bench_c3f2(args: &C3f2Args) -> anyhow::Result<()> {
         "faulty_per_second": images / faulty_seconds,
         "faulty_ratio": clean_seconds / faulty_seconds,
         "gflops": images * 40.6e-3 / clean_seconds,
+        "guard_overhead": guarded_seconds / plain_seconds - 1.0,
         "train_steps_per_second": 1.0 / train_seconds,
         "train_step_batch": args.batch,
     });
@@ -233,11 +261,12 @@ fn bench_c3f2(args: &C3f2Args) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         println!(
-            "c3f2: {:.0} passes/s fault-free, {:.0} with a BER 1e-3 weight fault each pass ({:.0}%), {:.1} GFLOP/s, {threads} threads; {:.2} training steps/s at batch {} (1 thread)",
+            "c3f2: {:.0} passes/s fault-free, {:.0} with a BER 1e-3 weight fault each pass ({:.0}%), {:.1} GFLOP/s, {threads} threads; range guard overhead {:+.1}%; {:.2} training steps/s at batch {} (1 thread)",
             images / clean_seconds,
             images / faulty_seconds,
             100.0 * clean_seconds / faulty_seconds,
             images * 40.6e-3 / clean_seconds,
+            100.0 * (guarded_seconds / plain_seconds - 1.0),
             1.0 / train_seconds,
             args.batch
         );
