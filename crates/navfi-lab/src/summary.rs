@@ -75,12 +75,11 @@ pub fn paired(
     records: &[TrialRecord],
 ) -> Vec<PairedComparison> {
     let mut out = Vec::new();
-    for (key, seed_key, mitigation) in points.iter().filter(|p| p.2 != "none") {
+    for (key, seed_key, _) in points.iter().filter(|p| p.2 != "none") {
         let Some((baseline, _, _)) = points.iter().find(|p| &p.1 == seed_key && p.2 == "none")
         else {
             continue;
         };
-        let _ = mitigation;
         let by_repetition = |point: &str| -> std::collections::BTreeMap<u64, &TrialRecord> {
             records
                 .iter()
