@@ -115,6 +115,11 @@ pub enum Mitigation {
     /// Adaptive exploration-rate adjustment in training (the paper's Sec. 5.1), with its
     /// defaults for the tabular agent (x = 25%, y = 50, alpha = 0.8, T = 100).
     AdaptiveExploration,
+    /// Range-based anomaly detection in inference (the paper's Sec. 5.2): flagged values are
+    /// read as zero.
+    RangeGuard,
+    /// The Ranger-style baseline: flagged values are read as the nearest bound.
+    RangeClip,
 }
 
 impl Mitigation {
@@ -123,6 +128,8 @@ impl Mitigation {
         match self {
             Self::None => "none",
             Self::AdaptiveExploration => "adaptive-exploration",
+            Self::RangeGuard => "range-guard",
+            Self::RangeClip => "range-clip",
         }
     }
 }
@@ -559,8 +566,10 @@ fn evaluation(table: Option<&EvaluationTable>, source: &Source) -> Result<Evalua
                     "none" => Mitigation::None,
                     "adaptive-exploration" if stage == Stage::Training => Mitigation::AdaptiveExploration,
                     "adaptive-exploration" => return Err(source.error(list.span(), "evaluation.mitigation: adaptive-exploration acts in training; this campaign's stage is inference")),
-                    "range-guard" | "range-clip" => return Err(source.error(list.span(), format!("evaluation.mitigation: `{name}` is not in navfi yet (none, adaptive-exploration)"))),
-                    other => return Err(source.error(list.span(), format!("evaluation.mitigation: `{other}` is not none or adaptive-exploration"))),
+                    "range-guard" if stage == Stage::Inference => Mitigation::RangeGuard,
+                    "range-clip" if stage == Stage::Inference => Mitigation::RangeClip,
+                    "range-guard" | "range-clip" => return Err(source.error(list.span(), format!("evaluation.mitigation: {name} acts in inference; this campaign's stage is training"))),
+                    other => return Err(source.error(list.span(), format!("evaluation.mitigation: `{other}` is not none, adaptive-exploration, range-guard or range-clip"))),
                 };
                 if !out.contains(&mitigation) {
                     out.push(mitigation);

@@ -5,9 +5,10 @@ use crate::campaign::{Campaign, Mitigation, Point, Stage};
 use crate::error::{Error, Result};
 use navfi_core::TrialSeed;
 use navfi_core::seed::fnv1a;
+use navfi_nn::guard::GuardMode;
 use navfi_rl::{
     AdaptiveSettings, BitStatistics, FaultSchedule, GridMap, GridWorld, InjectionLog, QTable,
-    TabularSettings, converged_from, evaluate, greedy_rollout, train,
+    TabularSettings, converged_from, evaluate_guarded, greedy_rollout, train,
 };
 use serde::{Deserialize, Serialize};
 use std::sync::OnceLock;
@@ -48,6 +49,9 @@ pub struct Metrics {
     /// raised it to (training stage; the schedule's end rate without any).
     #[serde(default)]
     pub max_late_exploration: Option<f64>,
+    /// Range guard: values flagged over the trial's rollouts.
+    #[serde(default)]
+    pub alarms: Option<u64>,
 }
 
 /// One trial's record, as stored.
@@ -180,18 +184,25 @@ impl<'a> Experiment<'a> {
                         .exploration_rates
                         .get(base.epsilon.decay_episodes as usize..)
                         .map(|late| late.iter().copied().fold(0.0f32, f32::max) as f64),
+                    alarms: None,
                 };
                 (metrics, run.injections)
             }
             Stage::Inference => {
                 let policy = self.policy()?;
-                let result = evaluate(
+                let guard = match point.mitigation {
+                    Mitigation::RangeGuard => Some(GuardMode::Zero),
+                    Mitigation::RangeClip => Some(GuardMode::Clip),
+                    Mitigation::None | Mitigation::AdaptiveExploration => None,
+                };
+                let result = evaluate_guarded(
                     &self.world,
                     policy,
                     base,
                     &schedule,
                     seed,
                     evaluation.rollouts,
+                    guard,
                 )
                 .map_err(fail)?;
                 let first = &result.rollouts[0];
@@ -210,6 +221,7 @@ impl<'a> Experiment<'a> {
                     detections: None,
                     mean_exploration: None,
                     max_late_exploration: None,
+                    alarms: guard.map(|_| result.alarms),
                 };
                 (metrics, result.injections)
             }

@@ -19,6 +19,7 @@ use crate::exploration::{
 use crate::gridworld::{ACTIONS, GridWorld, Outcome, StepCaps};
 use crate::schedule::{Clock, FaultSchedule, InjectionLog};
 use navfi_core::{Buffer, Format, Moment, TrialRng, TrialSeed};
+use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
 use rand::{Rng, RngExt};
 use serde::Serialize;
 
@@ -393,6 +394,8 @@ pub struct Evaluation {
     pub rollouts: Vec<Rollout>,
     /// What was injected, over all rollouts.
     pub injections: InjectionLog,
+    /// Values the range guard flagged (0 without a guard).
+    pub alarms: u64,
 }
 
 impl Evaluation {
@@ -416,9 +419,30 @@ pub fn evaluate(
     seed: TrialSeed,
     rollouts: u32,
 ) -> Result<Evaluation> {
+    evaluate_guarded(world, table, settings, schedule, seed, rollouts, None)
+}
+
+/// [`evaluate`] with the range guard of the paper's Sec. 5.2 (or the Ranger-style clip) on
+/// the table: its fault-free range is profiled from `table` itself, and after every
+/// injection the values reads would see outside it (widened by 1.1; for fixed point, sign
+/// and integer bits only) are read as zero or the bound. Alarms are counted.
+pub fn evaluate_guarded(
+    world: &GridWorld,
+    table: &QTable,
+    settings: &TabularSettings,
+    schedule: &FaultSchedule,
+    seed: TrialSeed,
+    rollouts: u32,
+    guard: Option<GuardMode>,
+) -> Result<Evaluation> {
     let mut fault_rng = seed.stream("faults");
     let mut injections = InjectionLog::new(FAULT_LIST_CAP);
     let schedule = schedule.prepare(&[&table.buffer])?;
+    let mut guard = guard.map(|mode| {
+        let mut profile = RangeProfile::default();
+        profile.observe(&table.buffer);
+        RangeGuard::new(profile, mode)
+    });
     let cap = settings.eval_cap(world);
     let mut results = Vec::with_capacity(rollouts as usize);
     for episode in 0..rollouts as u64 {
@@ -431,6 +455,9 @@ pub fn evaluate(
             &mut fault_rng,
             &mut injections,
         )?;
+        if let Some(g) = guard.as_mut() {
+            g.check(&mut copy.buffer);
+        }
         let result = rollout(world, cap, |state, step| {
             if schedule.has_step_faults() {
                 if schedule.has_one_read_faults() {
@@ -444,6 +471,9 @@ pub fn evaluate(
                     &mut fault_rng,
                     &mut injections,
                 )?;
+                if let Some(g) = guard.as_mut() {
+                    g.check(&mut copy.buffer);
+                }
             }
             Ok(copy.greedy(state))
         })?;
@@ -452,6 +482,7 @@ pub fn evaluate(
     Ok(Evaluation {
         rollouts: results,
         injections,
+        alarms: guard.map_or(0, |g| g.alarms),
     })
 }
 

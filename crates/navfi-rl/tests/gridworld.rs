@@ -301,3 +301,76 @@ fn a_training_trial_is_pinned() {
     assert_eq!(digest, 980650248900486422);
     assert_eq!(faults, [(59, 1), (159, 4), (245, 2), (256, 1), (392, 2)]);
 }
+
+#[test]
+fn the_range_guard_changes_nothing_without_faults_and_helps_under_them() {
+    use navfi_nn::guard::GuardMode;
+    let world = world("middle");
+    let settings = TabularSettings {
+        format: navfi_core::Format::fixed(1, 7, 8),
+        ..TabularSettings::default()
+    };
+    let trained = train(
+        &world,
+        &settings,
+        &FaultSchedule::default(),
+        TrialSeed::from_value(0),
+    )
+    .unwrap();
+    let none = FaultSchedule::default();
+    let plain = navfi_rl::evaluate_guarded(
+        &world,
+        &trained.table,
+        &settings,
+        &none,
+        TrialSeed::from_value(1),
+        3,
+        None,
+    )
+    .unwrap();
+    let guarded = navfi_rl::evaluate_guarded(
+        &world,
+        &trained.table,
+        &settings,
+        &none,
+        TrialSeed::from_value(1),
+        3,
+        Some(GuardMode::Zero),
+    )
+    .unwrap();
+    assert_eq!(plain.rollouts, guarded.rollouts);
+    assert_eq!(guarded.alarms, 0);
+    // Flips in the table's integer bits: the guard reads the blown-up values as zero.
+    let flips = plan(&["flip:ber=0.005"]);
+    let faulty = navfi_rl::evaluate_guarded(
+        &world,
+        &trained.table,
+        &settings,
+        &flips,
+        TrialSeed::from_value(2),
+        300,
+        None,
+    )
+    .unwrap();
+    let rescued = navfi_rl::evaluate_guarded(
+        &world,
+        &trained.table,
+        &settings,
+        &flips,
+        TrialSeed::from_value(2),
+        300,
+        Some(GuardMode::Zero),
+    )
+    .unwrap();
+    assert!(rescued.alarms > 0);
+    assert_eq!(
+        faulty.injections.applied, rescued.injections.applied,
+        "the same faults"
+    );
+    assert!(
+        rescued.success_rate() > faulty.success_rate() + 0.05,
+        "{} vs {}",
+        rescued.success_rate(),
+        faulty.success_rate()
+    );
+}

@@ -8,7 +8,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-const CAMPAIGNS: [(&str, &str); 8] = [
+const CAMPAIGNS: [(&str, &str); 9] = [
     ("fig4a", include_str!("../../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../../campaigns/fig4b.toml")),
     ("fig5a", include_str!("../../../../campaigns/fig5a.toml")),
@@ -17,6 +17,7 @@ const CAMPAIGNS: [(&str, &str); 8] = [
     ("fig7a", include_str!("../../../../campaigns/fig7a.toml")),
     ("fig10a", include_str!("../../../../campaigns/fig10a.toml")),
     ("fig11", include_str!("../../../../campaigns/fig11.toml")),
+    ("fig12a", include_str!("../../../../campaigns/fig12a.toml")),
 ];
 
 /// Repetitions per point with --quick.
