@@ -4,6 +4,7 @@
 //! - [`gridworld`]: [`GridMap`] (text maps with precise errors) and [`GridWorld`].
 //! - [`tabular`]: tabular Q-learning on a [`QTable`] buffer: [`train`], [`evaluate`].
 //! - [`dqn`]: DQN on a `navfi_nn::Mlp` whose buffers are the fault sites: [`train_dqn`].
+//! - [`drone`]: the drone simulator: voxel world, camera, actions, collisions, reward.
 //! - [`exploration`]: the [`EpsilonSchedule`] of epsilon-greedy agents.
 //! - [`schedule`]: [`FaultSchedule`] injects a plan's faults when due and logs them.
 //! - [`metrics`]: convergence after a fault, bit statistics of a stored policy.
@@ -11,6 +12,7 @@
 //! Every run is a pure function of its settings, fault plan and [`navfi_core::TrialSeed`].
 
 pub mod dqn;
+pub mod drone;
 pub mod error;
 pub mod exploration;
 pub mod gridworld;

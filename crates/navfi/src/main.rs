@@ -37,6 +37,8 @@ enum Command {
     Reproduce(commands::reproduce::Args),
     /// Merge the stores of a sharded campaign into one.
     Merge(commands::campaign::MergeArgs),
+    /// The drone simulator: render what the camera sees, draw a map.
+    Drone(commands::drone::Args),
 }
 
 fn main() -> ExitCode {
@@ -52,6 +54,7 @@ fn main() -> ExitCode {
         Command::Report(args) => commands::campaign::report_command(&args),
         Command::Reproduce(args) => commands::reproduce::run(&args),
         Command::Merge(args) => commands::campaign::merge(&args),
+        Command::Drone(args) => commands::drone::run(&args),
     };
     exit::report(result)
 }

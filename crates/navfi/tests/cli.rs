@@ -391,3 +391,80 @@ fn a_bad_campaign_exits_2_naming_file_line_and_key_and_creates_no_store() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn drone_render_and_map_write_pngs_and_refuse_bad_poses() {
+    let dir = scratch("drone");
+    let (frame, depth, map) = (
+        dir.join("frame.png"),
+        dir.join("depth.png"),
+        dir.join("map.png"),
+    );
+    let out = navfi(&[
+        "drone",
+        "render",
+        "--map",
+        "vanleer",
+        "--spawn",
+        "1",
+        "--scale",
+        "1",
+        "-o",
+        frame.to_str().unwrap(),
+        "--depth",
+        depth.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for path in [&frame, &depth] {
+        let bytes = std::fs::read(path).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG");
+        // IHDR width and height: 103 x 103 at scale 1.
+        assert_eq!(u32::from_be_bytes(bytes[16..20].try_into().unwrap()), 103);
+    }
+    assert!(
+        navfi(&["drone", "map", "--map", "long", "-o", map.to_str().unwrap()])
+            .status
+            .success()
+    );
+    assert_eq!(
+        u32::from_be_bytes(std::fs::read(&map).unwrap()[16..20].try_into().unwrap()),
+        400
+    );
+    for (args, needle) in [
+        (
+            vec!["drone", "render", "--map", "mars", "-o", "x.png"],
+            "mars",
+        ),
+        (
+            vec![
+                "drone",
+                "render",
+                "--map",
+                "long",
+                "--pose",
+                "10,5,1.5,0",
+                "-o",
+                "x.png",
+            ],
+            "inside geometry",
+        ),
+        (
+            vec![
+                "drone", "render", "--map", "long", "--pose", "1,2", "-o", "x.png",
+            ],
+            "four numbers",
+        ),
+    ] {
+        let out = navfi(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains(needle),
+            "{args:?}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod bits;
 pub mod campaign;
+pub mod drone;
 pub mod formats;
 pub mod gridworld;
 pub mod reproduce;

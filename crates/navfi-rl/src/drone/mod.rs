@@ -1,0 +1,221 @@
+//! The drone simulator (navfi-rl holds no NN code): a voxel world of boxes, a level camera by
+//! ray casting, the 25 perception-based actions with their noise and 0.4 m step, collisions of
+//! a 0.3 m sphere, the depth-window reward, and Mean Safe Flight's distance.
+//! ../shared/spec/drone.md has the original's facts and our choices.
+
+pub mod camera;
+pub mod maps;
+pub mod world;
+
+use rand::{Rng, RngExt};
+use serde::Serialize;
+use world::VoxelWorld;
+
+/// Where the drone is: metres, and yaw in radians (0 along +x, counter-clockwise).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Pose {
+    /// x, metres.
+    pub x: f32,
+    /// y, metres.
+    pub y: f32,
+    /// Height, metres.
+    pub z: f32,
+    /// Heading, radians.
+    pub yaw: f32,
+}
+
+/// Number of actions: a 5 x 5 grid over the reduced field of view.
+pub const ACTIONS: usize = 25;
+/// Horizontal distance of a step, metres.
+pub const STEP: f32 = 0.4;
+/// Radius of the drone's body, metres.
+pub const RADIUS: f32 = 0.3;
+/// Horizontal span of the action grid, degrees (80 / 1.5).
+const YAW_SPAN: f32 = 80.0 / 1.5;
+/// Vertical span, degrees (45 / 1.5).
+const CLIMB_SPAN: f32 = 45.0 / 1.5;
+
+/// The yaw change and climb angle of action `a` (row a / 5 from the top, column a % 5 from
+/// the left), degrees, before noise: yaw `(53.3 / 5)(col - 2)`, climb `6 (2 - row)` (row 0
+/// climbs: the spec writes `6 (row - 2)` with row 0 "up"; we read it as up).
+pub fn action_angles(action: usize) -> (f32, f32) {
+    let (row, col) = ((action / 5) as f32, (action % 5) as f32);
+    // Yaw positive is counter-clockwise, so the image's right (col > 2) turns clockwise.
+    (
+        -(YAW_SPAN / 5.0) * (col - 2.0),
+        (CLIMB_SPAN / 5.0) * (2.0 - row),
+    )
+}
+
+/// What one step did.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Step {
+    /// The pose after the step (where it stopped, on a collision).
+    pub pose: Pose,
+    /// Horizontal distance flown.
+    pub distance: f32,
+    /// The body met geometry, the floor or the ceiling.
+    pub collided: bool,
+}
+
+/// Moves the drone by `action`, with uniform noise of +-1/6 of a cell on both angles drawn
+/// from `rng`, in substeps of at most 0.1 m so that thin walls are not jumped.
+pub fn step<R: Rng + ?Sized>(world: &VoxelWorld, pose: &Pose, action: usize, rng: &mut R) -> Step {
+    let (yaw_change, climb) = action_angles(action);
+    let yaw_noise = rng.random_range(-1.0..1.0) * (YAW_SPAN / 5.0) / 6.0;
+    let climb_noise = rng.random_range(-1.0..1.0) * (CLIMB_SPAN / 5.0) / 6.0;
+    let yaw = pose.yaw + (yaw_change + yaw_noise).to_radians();
+    let climb = (climb + climb_noise).to_radians();
+    let (dx, dy, dz) = (STEP * yaw.cos(), STEP * yaw.sin(), STEP * climb.sin());
+    let substeps = 4;
+    let mut current = Pose { yaw, ..*pose };
+    for k in 1..=substeps {
+        let f = k as f32 / substeps as f32;
+        let next = Pose {
+            x: pose.x + dx * f,
+            y: pose.y + dy * f,
+            z: pose.z + dz * f,
+            yaw,
+        };
+        if world.collides([next.x, next.y, next.z], RADIUS) {
+            let distance = ((current.x - pose.x).powi(2) + (current.y - pose.y).powi(2)).sqrt();
+            return Step {
+                pose: current,
+                distance,
+                collided: true,
+            };
+        }
+        current = next;
+    }
+    Step {
+        pose: current,
+        distance: STEP,
+        collided: false,
+    }
+}
+
+/// The obstacle measure of a depth image (metres, 103 x 103): depths clipped at 20 m and
+/// scaled to [0, 1]; a window slightly above the image centre, smaller the farther the scene
+/// (side from 61 px at mean depth 0 down to 15 px), and the mean of its lowest 5% of values.
+/// Our scale is the camera's 20 m range where AirSim's was 50 units, so the crash threshold
+/// 0.07 means 1.4 m.
+pub fn obstacle_measure(depth: &[f32]) -> f32 {
+    let side = camera::SIDE;
+    let scaled: Vec<f32> = depth
+        .iter()
+        .map(|d| d.min(camera::RANGE) / camera::RANGE)
+        .collect();
+    let mean = scaled.iter().sum::<f32>() / scaled.len() as f32;
+    let window = (61.0 - 46.0 * mean).round().clamp(15.0, 61.0) as usize;
+    let (centre_row, centre_col) = (side / 2 - side / 10, side / 2);
+    let mut values = Vec::with_capacity(window * window);
+    for r in centre_row - window / 2..centre_row - window / 2 + window {
+        for c in centre_col - window / 2..centre_col - window / 2 + window {
+            values.push(scaled[r * side + c]);
+        }
+    }
+    values.sort_by(f32::total_cmp);
+    let lowest = (values.len() / 20).max(1);
+    values[..lowest].iter().sum::<f32>() / lowest as f32
+}
+
+/// The reward of a step: -1 on a collision or when the obstacle measure falls below 0.07
+/// (a crash: the episode ends), else the measure itself.
+pub fn reward(collided: bool, measure: f32) -> (f32, bool) {
+    if collided || measure < 0.07 {
+        (-1.0, true)
+    } else {
+        (measure, false)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use navfi_core::TrialSeed;
+    use world::{Box3, material};
+
+    #[test]
+    fn the_25_actions_span_the_grid() {
+        assert_eq!(action_angles(12), (0.0, 0.0));
+        let (yaw, climb) = action_angles(0);
+        assert!(
+            (yaw - 21.333).abs() < 1e-3 && (climb - 12.0).abs() < 1e-4,
+            "{yaw} {climb}"
+        );
+        let (yaw, climb) = action_angles(24);
+        assert!((yaw + 21.333).abs() < 1e-3 && (climb + 12.0).abs() < 1e-4);
+    }
+
+    #[test]
+    fn a_step_flies_0_4_m_and_stops_at_walls() {
+        let world = VoxelWorld::new(
+            [10.0, 6.0, 3.0],
+            0.1,
+            &[Box3::new(
+                [6.0, 7.0],
+                [0.0, 6.0],
+                [0.0, 3.0],
+                material::BLOCK,
+            )],
+        );
+        let mut rng = TrialSeed::from_value(1).stream("flight");
+        let mut pose = Pose {
+            x: 1.0,
+            y: 3.0,
+            z: 1.5,
+            yaw: 0.0,
+        };
+        let mut flown = 0.0;
+        loop {
+            let s = step(&world, &pose, 12, &mut rng);
+            flown += s.distance;
+            pose = s.pose;
+            if s.collided {
+                break;
+            }
+            assert!((s.distance - 0.4).abs() < 1e-6);
+        }
+        // Stopped with its body short of the block at x = 6.
+        assert!(pose.x < 6.0 - RADIUS + 0.01 && pose.x > 4.8, "{pose:?}");
+        assert!((flown - (pose.x - 1.0)).abs() < 0.3);
+    }
+
+    #[test]
+    fn a_near_wall_is_a_crash_and_open_space_is_rewarded() {
+        let world = VoxelWorld::new(
+            [30.0, 6.0, 3.0],
+            0.1,
+            &[Box3::new(
+                [6.0, 7.0],
+                [0.0, 6.0],
+                [0.0, 3.0],
+                material::BLOCK,
+            )],
+        );
+        let near = camera::render(
+            &world,
+            &Pose {
+                x: 5.2,
+                y: 3.0,
+                z: 1.5,
+                yaw: 0.0,
+            },
+        );
+        assert!(
+            reward(false, obstacle_measure(&near.depth)).1,
+            "0.8 m from the block"
+        );
+        let open = camera::render(
+            &world,
+            &Pose {
+                x: 8.0,
+                y: 3.0,
+                z: 1.5,
+                yaw: 0.0,
+            },
+        );
+        let (r, crashed) = reward(false, obstacle_measure(&open.depth));
+        assert!(!crashed && r > 0.07, "{r}");
+    }
+}

@@ -1,0 +1,283 @@
+//! The voxel world: boxes rasterised into a grid of material ids, between a floor at z = 0
+//! and a ceiling; ray casting by voxel traversal (Amanatides and Woo).
+
+use serde::Serialize;
+
+/// Material ids (0 is empty space).
+pub mod material {
+    /// Nothing.
+    pub const EMPTY: u8 = 0;
+    /// Walls, and everything outside the map.
+    pub const WALL: u8 = 1;
+    /// Pillars and inner blocks.
+    pub const BLOCK: u8 = 2;
+    /// Clutter: boxes, bins, desks.
+    pub const CLUTTER: u8 = 3;
+    /// The floor (z = 0).
+    pub const FLOOR: u8 = 4;
+    /// The ceiling.
+    pub const CEILING: u8 = 5;
+}
+
+/// An axis-aligned box in metres, `min` inclusive to `max`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Box3 {
+    /// Lower corner (x, y, z).
+    pub min: [f32; 3],
+    /// Upper corner.
+    pub max: [f32; 3],
+    /// Its material id.
+    pub material: u8,
+}
+
+impl Box3 {
+    /// A box from x, y, z ranges.
+    pub const fn new(x: [f32; 2], y: [f32; 2], z: [f32; 2], material: u8) -> Self {
+        Self {
+            min: [x[0], y[0], z[0]],
+            max: [x[1], y[1], z[1]],
+            material,
+        }
+    }
+}
+
+/// Where a ray stopped.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hit {
+    /// Distance along the ray, metres.
+    pub distance: f32,
+    /// What it hit.
+    pub material: u8,
+    /// The face normal of the hit (axis-aligned, unit).
+    pub normal: [f32; 3],
+    /// The hit point.
+    pub point: [f32; 3],
+}
+
+/// A voxel grid of materials over `[0, size]` in metres, `voxel` metres a cell.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VoxelWorld {
+    voxel: f32,
+    cells: [usize; 3],
+    size: [f32; 3],
+    grid: Vec<u8>,
+}
+
+impl VoxelWorld {
+    /// Rasterises `boxes` (a cell is filled when its centre is inside a box; later boxes win)
+    /// into a world of `size` metres (x, y, height) with cells of `voxel` metres.
+    pub fn new(size: [f32; 3], voxel: f32, boxes: &[Box3]) -> Self {
+        let cells = size.map(|s| (s / voxel).ceil() as usize);
+        let mut grid = vec![material::EMPTY; cells[0] * cells[1] * cells[2]];
+        for b in boxes {
+            let range = |axis: usize| {
+                let low = ((b.min[axis] / voxel - 0.5).ceil().max(0.0)) as usize;
+                let high =
+                    ((b.max[axis] / voxel - 0.5).floor() as isize).min(cells[axis] as isize - 1);
+                low..(high + 1).max(0) as usize
+            };
+            for z in range(2) {
+                for y in range(1) {
+                    for x in range(0) {
+                        grid[(z * cells[1] + y) * cells[0] + x] = b.material;
+                    }
+                }
+            }
+        }
+        Self {
+            voxel,
+            cells,
+            size,
+            grid,
+        }
+    }
+
+    /// Size in metres (x, y, height).
+    pub fn size(&self) -> [f32; 3] {
+        self.size
+    }
+
+    /// Cell size in metres.
+    pub fn voxel(&self) -> f32 {
+        self.voxel
+    }
+
+    /// The material of the cell holding `point`: walls outside the map in x and y, floor
+    /// below z = 0 and ceiling above the height.
+    pub fn material_at(&self, point: [f32; 3]) -> u8 {
+        if point[2] < 0.0 {
+            return material::FLOOR;
+        }
+        if point[2] >= self.size[2] {
+            return material::CEILING;
+        }
+        let cell = point.map(|p| (p / self.voxel).floor() as isize);
+        self.cell(cell)
+    }
+
+    fn cell(&self, cell: [isize; 3]) -> u8 {
+        if cell[2] < 0 {
+            return material::FLOOR;
+        }
+        if cell[2] >= self.cells[2] as isize {
+            return material::CEILING;
+        }
+        if cell[0] < 0
+            || cell[1] < 0
+            || cell[0] >= self.cells[0] as isize
+            || cell[1] >= self.cells[1] as isize
+        {
+            return material::WALL;
+        }
+        self.grid[(cell[2] as usize * self.cells[1] + cell[1] as usize) * self.cells[0]
+            + cell[0] as usize]
+    }
+
+    /// Casts a ray from `origin` along the unit vector `direction` for at most `range`
+    /// metres; `None` if it meets nothing.
+    pub fn cast(&self, origin: [f32; 3], direction: [f32; 3], range: f32) -> Option<Hit> {
+        let v = self.voxel;
+        let mut cell = origin.map(|p| (p / v).floor() as isize);
+        let mut step = [0isize; 3];
+        let mut next = [f32::INFINITY; 3];
+        let mut delta = [f32::INFINITY; 3];
+        for a in 0..3 {
+            if direction[a] > 0.0 {
+                step[a] = 1;
+                delta[a] = v / direction[a];
+                next[a] = ((cell[a] + 1) as f32 * v - origin[a]) / direction[a];
+            } else if direction[a] < 0.0 {
+                step[a] = -1;
+                delta[a] = -v / direction[a];
+                next[a] = (cell[a] as f32 * v - origin[a]) / direction[a];
+            }
+        }
+        if self.cell(cell) != material::EMPTY {
+            return Some(Hit {
+                distance: 0.0,
+                material: self.cell(cell),
+                normal: [0.0; 3],
+                point: origin,
+            });
+        }
+        loop {
+            let axis = if next[0] < next[1] {
+                if next[0] < next[2] { 0 } else { 2 }
+            } else if next[1] < next[2] {
+                1
+            } else {
+                2
+            };
+            let t = next[axis];
+            if t > range {
+                return None;
+            }
+            cell[axis] += step[axis];
+            next[axis] += delta[axis];
+            let m = self.cell(cell);
+            if m != material::EMPTY {
+                let mut normal = [0.0; 3];
+                normal[axis] = -step[axis] as f32;
+                let point = [
+                    origin[0] + direction[0] * t,
+                    origin[1] + direction[1] * t,
+                    origin[2] + direction[2] * t,
+                ];
+                return Some(Hit {
+                    distance: t,
+                    material: m,
+                    normal,
+                    point,
+                });
+            }
+        }
+    }
+
+    /// Whether a sphere of `radius` at `centre` touches anything (geometry, floor, ceiling,
+    /// or the map's edge).
+    pub fn collides(&self, centre: [f32; 3], radius: f32) -> bool {
+        if centre[2] - radius < 0.0 || centre[2] + radius > self.size[2] {
+            return true;
+        }
+        let v = self.voxel;
+        let low = centre.map(|c| ((c - radius) / v).floor() as isize);
+        let high = centre.map(|c| ((c + radius) / v).floor() as isize);
+        for z in low[2]..=high[2] {
+            for y in low[1]..=high[1] {
+                for x in low[0]..=high[0] {
+                    if self.cell([x, y, z]) == material::EMPTY {
+                        continue;
+                    }
+                    // Distance from the centre to the cell's box.
+                    let cell = [x, y, z];
+                    let mut d2 = 0.0;
+                    for a in 0..3 {
+                        let (lo, hi) = (cell[a] as f32 * v, (cell[a] + 1) as f32 * v);
+                        let d = if centre[a] < lo {
+                            lo - centre[a]
+                        } else if centre[a] > hi {
+                            centre[a] - hi
+                        } else {
+                            0.0
+                        };
+                        d2 += d * d;
+                    }
+                    if d2 <= radius * radius {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn room() -> VoxelWorld {
+        // A 10 x 6 x 3 m room with a block at x 6..7.
+        VoxelWorld::new(
+            [10.0, 6.0, 3.0],
+            0.1,
+            &[Box3::new(
+                [6.0, 7.0],
+                [0.0, 6.0],
+                [0.0, 3.0],
+                material::BLOCK,
+            )],
+        )
+    }
+
+    #[test]
+    fn rays_stop_at_the_first_surface() {
+        let w = room();
+        let hit = w.cast([1.05, 3.05, 1.5], [1.0, 0.0, 0.0], 20.0).unwrap();
+        assert!((hit.distance - 4.95).abs() < 1e-4, "{hit:?}");
+        assert_eq!(
+            (hit.material, hit.normal),
+            (material::BLOCK, [-1.0, 0.0, 0.0])
+        );
+        let down = w.cast([1.05, 3.05, 1.5], [0.0, 0.0, -1.0], 20.0).unwrap();
+        assert_eq!(down.material, material::FLOOR);
+        assert!((down.distance - 1.5).abs() < 1e-4);
+        let up = w.cast([1.05, 3.05, 1.5], [0.0, 0.0, 1.0], 20.0).unwrap();
+        assert_eq!(up.material, material::CEILING);
+        let back = w.cast([1.05, 3.05, 1.5], [-1.0, 0.0, 0.0], 20.0).unwrap();
+        assert_eq!(back.material, material::WALL);
+        assert!((back.distance - 1.05).abs() < 1e-4);
+        assert!(w.cast([1.05, 3.05, 1.5], [1.0, 0.0, 0.0], 2.0).is_none());
+    }
+
+    #[test]
+    fn spheres_collide_with_geometry_floor_and_ceiling() {
+        let w = room();
+        assert!(!w.collides([3.0, 3.0, 1.5], 0.3));
+        assert!(w.collides([5.8, 3.0, 1.5], 0.3));
+        assert!(!w.collides([5.6, 3.0, 1.5], 0.3));
+        assert!(w.collides([3.0, 3.0, 0.2], 0.3));
+        assert!(w.collides([3.0, 3.0, 2.8], 0.3));
+        assert!(w.collides([0.1, 3.0, 1.5], 0.3), "the map's edge is a wall");
+    }
+}
