@@ -219,3 +219,103 @@ mod tests {
         assert!(!crashed && r > 0.07, "{r}");
     }
 }
+
+/// How one flight went.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Flight {
+    /// Horizontal distance flown before the episode ended, metres.
+    pub distance: f32,
+    /// Steps taken.
+    pub steps: u32,
+    /// It ended on the depth-window crash rule.
+    pub crashed: bool,
+    /// It ended on a body collision.
+    pub collided: bool,
+    /// It reached the step cap (the maps have loops).
+    pub capped: bool,
+    /// Sum of rewards.
+    pub reward: f32,
+}
+
+/// Flies one episode from `spawn` choosing actions with `policy(frame)`, until a collision or
+/// crash, or `cap` steps. With `stop_on_crash` false (evaluation: "stop only on collision"),
+/// the crash rule only scores.
+pub fn fly<R: Rng + ?Sized>(
+    world: &VoxelWorld,
+    spawn: Pose,
+    cap: u32,
+    stop_on_crash: bool,
+    rng: &mut R,
+    mut policy: impl FnMut(&camera::Frame) -> usize,
+) -> Flight {
+    let mut pose = spawn;
+    let mut flight = Flight {
+        distance: 0.0,
+        steps: 0,
+        crashed: false,
+        collided: false,
+        capped: false,
+        reward: 0.0,
+    };
+    let mut frame = camera::render(world, &pose);
+    while flight.steps < cap {
+        let action = policy(&frame).min(ACTIONS - 1);
+        let s = step(world, &pose, action, rng);
+        pose = s.pose;
+        flight.distance += s.distance;
+        flight.steps += 1;
+        frame = camera::render(world, &pose);
+        let (r, crash) = reward(s.collided, obstacle_measure(&frame.depth));
+        flight.reward += r;
+        if s.collided {
+            flight.collided = true;
+            return flight;
+        }
+        if crash {
+            flight.crashed = true;
+            if stop_on_crash {
+                return flight;
+            }
+        }
+    }
+    flight.capped = true;
+    flight
+}
+
+/// Mean Safe Flight: the mean distance per flight, metres.
+pub fn mean_safe_flight(flights: &[Flight]) -> f32 {
+    flights.iter().map(|f| f.distance).sum::<f32>() / flights.len().max(1) as f32
+}
+
+#[cfg(test)]
+mod flight_tests {
+    use super::*;
+    use navfi_core::TrialSeed;
+
+    #[test]
+    fn a_straight_flight_down_the_corridor_ends_at_the_far_wall() {
+        let map = maps::indoor_long();
+        let world = map.world();
+        let mut rng = TrialSeed::from_value(3).stream("flight");
+        // Spawn 0 flies along +x down the corridor at 1.5 m, over the low clutter.
+        let flight = fly(&world, map.spawns[0], 500, false, &mut rng, |_| 12);
+        assert!(flight.collided && !flight.capped, "{flight:?}");
+        assert!(flight.distance > 8.0, "{flight:?}");
+        assert!((flight.distance - 0.4 * (flight.steps - 1) as f32).abs() <= 0.41);
+        assert_eq!(mean_safe_flight(&[flight, flight]), flight.distance);
+    }
+
+    #[test]
+    fn flights_are_deterministic_given_the_stream() {
+        let map = maps::indoor_vanleer();
+        let world = map.world();
+        let run = |seed| {
+            let mut rng = TrialSeed::from_value(seed).stream("flight");
+            let mut choices = TrialSeed::from_value(seed).stream("policy");
+            fly(&world, map.spawns[0], 60, true, &mut rng, |_| {
+                choices.random_range(0..ACTIONS)
+            })
+        };
+        assert_eq!(run(5), run(5));
+    }
+}

@@ -22,6 +22,32 @@ enum Command {
     Render(RenderArgs),
     /// Draw the map from above, with its spawn poses.
     Map(MapArgs),
+    /// Fly episodes with a simple policy (straight ahead, or random actions) and report Mean
+    /// Safe Flight: the floor a learned policy must beat.
+    Fly(FlyArgs),
+}
+
+/// Arguments of `navfi drone fly`.
+#[derive(clap::Args)]
+pub struct FlyArgs {
+    /// The map: long or vanleer.
+    #[arg(long)]
+    map: String,
+    /// The policy: straight (action 12) or random.
+    #[arg(long, default_value = "random", value_parser = ["straight", "random"])]
+    policy: String,
+    /// Episodes, cycling through the map's spawn poses.
+    #[arg(long, default_value_t = 40)]
+    episodes: u32,
+    /// Step cap of an episode.
+    #[arg(long, default_value_t = 500)]
+    cap: u32,
+    /// Seed of the action noise (and the random policy).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 /// Arguments of `navfi drone render`.
@@ -66,6 +92,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     match &args.command {
         Command::Render(a) => render_command(a),
         Command::Map(a) => map_command(a),
+        Command::Fly(a) => fly_command(a),
     }
 }
 
@@ -210,5 +237,58 @@ fn map_command(args: &MapArgs) -> anyhow::Result<()> {
         map.spawns.len(),
         args.height
     );
+    Ok(())
+}
+
+fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
+    use navfi_core::TrialSeed;
+    use navfi_rl::drone::{ACTIONS, fly, mean_safe_flight};
+    use rand::RngExt;
+    let map = load(&args.map)?;
+    let world = map.world();
+    let flights: Vec<_> = (0..args.episodes.max(1))
+        .map(|episode| {
+            let seed = TrialSeed::derive(args.seed, "drone/fly", episode as u64);
+            let (mut noise, mut choices) = (seed.stream("flight"), seed.stream("policy"));
+            let spawn = map.spawns[episode as usize % map.spawns.len()];
+            let random = args.policy == "random";
+            // Evaluation: stop only on collision, with the cap.
+            fly(&world, spawn, args.cap, false, &mut noise, |_| {
+                if random {
+                    choices.random_range(0..ACTIONS)
+                } else {
+                    12
+                }
+            })
+        })
+        .collect();
+    let distances: Vec<f64> = flights.iter().map(|f| f.distance as f64).collect();
+    let interval = navfi_lab::stats::mean_interval(&distances, 0.95);
+    let capped = flights.iter().filter(|f| f.capped).count();
+    let report = serde_json::json!({
+        "map": map.name,
+        "policy": args.policy,
+        "episodes": flights.len(),
+        "cap": args.cap,
+        "seed": args.seed,
+        "mean_safe_flight": mean_safe_flight(&flights),
+        "interval_95": [interval.low, interval.high],
+        "capped": capped,
+        "flights": flights,
+    });
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!(
+            "{} ({} policy, {} episodes, cap {}): Mean Safe Flight {:.2} m [{:.2}, {:.2}], {capped} capped",
+            map.name,
+            args.policy,
+            flights.len(),
+            args.cap,
+            interval.estimate,
+            interval.low,
+            interval.high
+        );
+    }
     Ok(())
 }
