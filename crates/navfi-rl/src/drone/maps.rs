@@ -20,7 +20,7 @@ pub struct DroneMap {
 }
 
 /// Cell size of the voxel grid, metres.
-pub const VOXEL: f32 = 0.1;
+pub const VOXEL: f32 = 0.2;
 
 impl DroneMap {
     /// The map called `name` (`long` or `vanleer`), or `None`.
