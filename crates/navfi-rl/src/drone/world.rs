@@ -61,6 +61,9 @@ pub struct VoxelWorld {
     cells: [usize; 3],
     size: [f32; 3],
     grid: Vec<u8>,
+    /// Per cell, its Chebyshev distance in cells to the nearest solid cell (or the outside),
+    /// capped at 255: rays leap through empty space with it.
+    clearance: Vec<u8>,
 }
 
 impl VoxelWorld {
@@ -84,11 +87,13 @@ impl VoxelWorld {
                 }
             }
         }
+        let clearance = clearance(&grid, cells);
         Self {
             voxel,
             cells,
             size,
             grid,
+            clearance,
         }
     }
 
@@ -134,33 +139,70 @@ impl VoxelWorld {
     }
 
     /// Casts a ray from `origin` along the unit vector `direction` for at most `range`
-    /// metres; `None` if it meets nothing.
+    /// metres; `None` if it meets nothing. Exact voxel traversal, leaping through empty space
+    /// where the clearance allows (the result is the same as without the leaps: tested).
     pub fn cast(&self, origin: [f32; 3], direction: [f32; 3], range: f32) -> Option<Hit> {
+        self.traverse(origin, direction, range, true)
+    }
+
+    fn traverse(
+        &self,
+        origin: [f32; 3],
+        direction: [f32; 3],
+        range: f32,
+        leap: bool,
+    ) -> Option<Hit> {
         let v = self.voxel;
-        let mut cell = origin.map(|p| (p / v).floor() as isize);
-        let mut step = [0isize; 3];
-        let mut next = [f32::INFINITY; 3];
-        let mut delta = [f32::INFINITY; 3];
-        for a in 0..3 {
-            if direction[a] > 0.0 {
-                step[a] = 1;
-                delta[a] = v / direction[a];
-                next[a] = ((cell[a] + 1) as f32 * v - origin[a]) / direction[a];
-            } else if direction[a] < 0.0 {
-                step[a] = -1;
-                delta[a] = -v / direction[a];
-                next[a] = (cell[a] as f32 * v - origin[a]) / direction[a];
-            }
-        }
-        if self.cell(cell) != material::EMPTY {
+        let start = self.cell(origin.map(|p| (p / v).floor() as isize));
+        if start != material::EMPTY {
             return Some(Hit {
                 distance: 0.0,
-                material: self.cell(cell),
+                material: start,
                 normal: [0.0; 3],
                 point: origin,
             });
         }
+        // Steps, per-cell distances and inverse directions do not change along the ray.
+        let mut step = [0isize; 3];
+        let mut delta = [f32::INFINITY; 3];
+        let mut inverse = [0.0f32; 3];
+        for a in 0..3 {
+            if direction[a] != 0.0 {
+                inverse[a] = 1.0 / direction[a];
+                step[a] = if direction[a] > 0.0 { 1 } else { -1 };
+                delta[a] = v * inverse[a].abs();
+            }
+        }
+        // The cell and the next boundary crossings from the point at distance `from`.
+        let setup = |from: f32| {
+            let mut cell = [0isize; 3];
+            let mut next = [f32::INFINITY; 3];
+            for a in 0..3 {
+                let p = origin[a] + direction[a] * from;
+                cell[a] = (p / v).floor() as isize;
+                if step[a] != 0 {
+                    let boundary = (cell[a] + (step[a] > 0) as isize) as f32 * v;
+                    next[a] = from + (boundary - p) * inverse[a];
+                }
+            }
+            (cell, next)
+        };
+        let (mut cell, mut next) = setup(0.0);
+        let mut t = 0.0;
         loop {
+            if leap {
+                let room = self.clearance_of(cell);
+                if room >= 3 {
+                    // Every cell within room - 1 (Chebyshev) is empty: moving room - 2 cells'
+                    // length cannot leave that block.
+                    t += (room - 2) as f32 * v;
+                    if t > range {
+                        return None;
+                    }
+                    (cell, next) = setup(t);
+                    continue;
+                }
+            }
             let axis = if next[0] < next[1] {
                 if next[0] < next[2] { 0 } else { 2 }
             } else if next[1] < next[2] {
@@ -168,7 +210,7 @@ impl VoxelWorld {
             } else {
                 2
             };
-            let t = next[axis];
+            t = next[axis];
             if t > range {
                 return None;
             }
@@ -191,6 +233,14 @@ impl VoxelWorld {
                 });
             }
         }
+    }
+
+    fn clearance_of(&self, cell: [isize; 3]) -> u8 {
+        if (0..3).any(|a| cell[a] < 0 || cell[a] >= self.cells[a] as isize) {
+            return 0;
+        }
+        self.clearance[(cell[2] as usize * self.cells[1] + cell[1] as usize) * self.cells[0]
+            + cell[0] as usize]
     }
 
     /// Whether a sphere of `radius` at `centre` touches anything (geometry, floor, ceiling,
@@ -232,6 +282,69 @@ impl VoxelWorld {
     }
 }
 
+/// Chebyshev distance transform: two chamfer passes over the 26-neighbourhood, with the
+/// outside of the grid solid.
+fn clearance(grid: &[u8], cells: [usize; 3]) -> Vec<u8> {
+    let [nx, ny, nz] = cells;
+    let index = |x: usize, y: usize, z: usize| (z * ny + y) * nx + x;
+    let mut d = vec![0u8; grid.len()];
+    for z in 0..nz {
+        for y in 0..ny {
+            for x in 0..nx {
+                if grid[index(x, y, z)] == material::EMPTY {
+                    let edge = [x + 1, nx - x, y + 1, ny - y, z + 1, nz - z]
+                        .into_iter()
+                        .min()
+                        .unwrap_or(0);
+                    d[index(x, y, z)] = edge.min(255) as u8;
+                }
+            }
+        }
+    }
+    let mut pass = |order: &mut dyn Iterator<Item = (usize, usize, usize)>, sign: isize| {
+        for (x, y, z) in order {
+            let here = index(x, y, z);
+            if d[here] == 0 {
+                continue;
+            }
+            let mut best = d[here];
+            for dz in -1..=1isize {
+                for dy in -1..=1isize {
+                    for dx in -1..=1isize {
+                        // Only the neighbours the pass has already visited.
+                        let earlier = (dz, dy, dx) < (0, 0, 0);
+                        if (sign < 0) != earlier || (dz, dy, dx) == (0, 0, 0) {
+                            continue;
+                        }
+                        let (qx, qy, qz) = (x as isize + dx, y as isize + dy, z as isize + dz);
+                        if qx < 0
+                            || qy < 0
+                            || qz < 0
+                            || qx >= nx as isize
+                            || qy >= ny as isize
+                            || qz >= nz as isize
+                        {
+                            continue;
+                        }
+                        best = best
+                            .min(d[index(qx as usize, qy as usize, qz as usize)].saturating_add(1));
+                    }
+                }
+            }
+            d[here] = best;
+        }
+    };
+    let forward = (0..nz).flat_map(|z| (0..ny).flat_map(move |y| (0..nx).map(move |x| (x, y, z))));
+    pass(&mut forward.into_iter(), -1);
+    let backward = (0..nz).rev().flat_map(|z| {
+        (0..ny)
+            .rev()
+            .flat_map(move |y| (0..nx).rev().map(move |x| (x, y, z)))
+    });
+    pass(&mut backward.into_iter(), 1);
+    d
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -268,6 +381,64 @@ mod tests {
         assert_eq!(back.material, material::WALL);
         assert!((back.distance - 1.05).abs() < 1e-4);
         assert!(w.cast([1.05, 3.05, 1.5], [1.0, 0.0, 0.0], 2.0).is_none());
+    }
+
+    #[test]
+    fn leaping_rays_hit_exactly_what_stepping_rays_hit() {
+        let maps = [
+            crate::drone::maps::indoor_long(),
+            crate::drone::maps::indoor_vanleer(),
+        ];
+        let mut rng = navfi_core::TrialSeed::from_value(9).stream("rays");
+        use rand::RngExt;
+        for map in maps {
+            let world = map.world();
+            for pose in &map.spawns {
+                for _ in 0..300 {
+                    let (yaw, pitch): (f32, f32) =
+                        (rng.random_range(-3.2..3.2), rng.random_range(-0.8..0.8));
+                    let d = [
+                        yaw.cos() * pitch.cos(),
+                        yaw.sin() * pitch.cos(),
+                        pitch.sin(),
+                    ];
+                    let o = [pose.x, pose.y, pose.z];
+                    let (fast, slow) = (
+                        world.traverse(o, d, 20.0, true),
+                        world.traverse(o, d, 20.0, false),
+                    );
+                    match (fast, slow) {
+                        (Some(a), Some(b)) => {
+                            assert_eq!((a.material, a.normal), (b.material, b.normal), "{d:?}");
+                            assert!(
+                                (a.distance - b.distance).abs() < 1e-3,
+                                "{} vs {}",
+                                a.distance,
+                                b.distance
+                            );
+                        }
+                        (None, None) => {}
+                        other => panic!("{other:?}"),
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn clearance_is_the_chebyshev_distance_to_solid() {
+        let w = room(); // 0.1 m cells; block from x = 6 m; walls outside
+        let at = |x: f32, y: f32, z: f32| {
+            w.clearance_of([(x / 0.1) as isize, (y / 0.1) as isize, (z / 0.1) as isize])
+        };
+        assert_eq!(at(5.95, 3.05, 1.55), 1, "next to the block");
+        assert_eq!(at(5.55, 3.05, 1.55), 5);
+        assert_eq!(at(0.05, 3.05, 1.55), 1, "next to the map's edge");
+        assert_eq!(
+            at(3.05, 3.05, 1.45),
+            15,
+            "1.5 m from the floor is the nearest"
+        );
     }
 
     #[test]
