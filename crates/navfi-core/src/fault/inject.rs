@@ -85,15 +85,9 @@ impl FaultList {
             }));
     }
 
-    /// Undoes the memory (transient-M) faults of this list on buffers found by name, last
-    /// first: each word gets its recorded `before` back, provided it still holds its `after`
-    /// ([`Error::ReplayMismatch`] otherwise). One-read faults end with
-    /// [`Buffer::clear_read_faults`] and permanent ones with [`Buffer::clear_stuck`]; they are
-    /// left alone here. Cheap (O(faults)): a benchmark or a campaign can inject, run, undo.
-    pub fn undo<'a>(&self, sites: impl IntoIterator<Item = &'a mut Buffer>) -> Result<()> {
-        let mut buffers: Vec<&mut Buffer> = sites.into_iter().collect();
-        let slots = self
-            .sites
+    /// For each of the list's sites, its position among `buffers` (found by name).
+    fn slots(&self, buffers: &[&mut Buffer]) -> Result<Vec<usize>> {
+        self.sites
             .iter()
             .map(|name| {
                 buffers
@@ -101,7 +95,17 @@ impl FaultList {
                     .position(|b| b.name() == name)
                     .ok_or_else(|| Error::UnknownSite { site: name.clone() })
             })
-            .collect::<Result<Vec<usize>>>()?;
+            .collect()
+    }
+
+    /// Undoes the memory (transient-M) faults of this list on buffers found by name, last
+    /// first: each word gets its recorded `before` back, provided it still holds its `after`
+    /// ([`Error::ReplayMismatch`] otherwise). One-read faults end with
+    /// [`Buffer::clear_read_faults`] and permanent ones with [`Buffer::clear_stuck`]; they are
+    /// left alone here. Cheap (O(faults)): a benchmark or a campaign can inject, run, undo.
+    pub fn undo<'a>(&self, sites: impl IntoIterator<Item = &'a mut Buffer>) -> Result<()> {
+        let mut buffers: Vec<&mut Buffer> = sites.into_iter().collect();
+        let slots = self.slots(&buffers)?;
         for fault in self
             .faults
             .iter()
@@ -133,16 +137,7 @@ impl FaultList {
     /// Faults before the failing one stay applied.
     pub fn replay<'a>(&self, sites: impl IntoIterator<Item = &'a mut Buffer>) -> Result<()> {
         let mut buffers: Vec<&mut Buffer> = sites.into_iter().collect();
-        let slots = self
-            .sites
-            .iter()
-            .map(|name| {
-                buffers
-                    .iter()
-                    .position(|b| b.name() == name)
-                    .ok_or_else(|| Error::UnknownSite { site: name.clone() })
-            })
-            .collect::<Result<Vec<usize>>>()?;
+        let slots = self.slots(&buffers)?;
         for fault in &self.faults {
             let buffer = &mut *buffers[slots[fault.site as usize]];
             let index = fault.index as usize;
