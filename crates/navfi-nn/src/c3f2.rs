@@ -281,6 +281,33 @@ mod tests {
     }
 
     #[test]
+    fn the_layers_come_out_as_the_spec_says() {
+        let sides: Vec<usize> = CONVS.iter().map(|c| c.out_height()).collect();
+        assert_eq!(sides, [25, 8, 4]);
+        assert!(CONVS.iter().all(|c| c.out_height() == c.out_width()));
+        let pools: Vec<usize> = POOLS.iter().map(|p| p.out_height()).collect();
+        assert_eq!(pools, [12, 4]);
+        // Each layer's input is the previous layer's output.
+        assert_eq!(
+            (CONVS[1].height, CONVS[1].channels),
+            (POOLS[0].out_height(), POOLS[0].channels)
+        );
+        assert_eq!(
+            (CONVS[2].height, CONVS[2].channels),
+            (POOLS[1].out_height(), POOLS[1].channels)
+        );
+        assert_eq!(
+            (POOLS[0].height, POOLS[1].height),
+            (CONVS[0].out_height(), CONVS[1].out_height())
+        );
+        assert_eq!(
+            CONVS[2].filters * CONVS[2].positions(),
+            FCS[0].0,
+            "flatten 1024"
+        );
+    }
+
+    #[test]
     fn it_has_the_specs_size_and_names() {
         let net = network();
         // conv1 14,208 + conv2 153,664 + conv3 36,928 + fc1 1,049,600 + fc2 25,625
@@ -511,21 +538,12 @@ impl C3f2 {
                 let cols = sample(&cache.columns[k], b, s.patch() * s.positions());
                 let (front, back) = grads.parameters.split_at_mut(2 * k + 1);
                 let (gw, gb) = (&mut front[2 * k], &mut back[0]);
-                if k == 0 {
-                    crate::conv::conv_backward(
-                        cols,
-                        self.convs[k].weights.values(),
-                        &grads.conv,
-                        s,
-                        gw,
-                        gb,
-                        None,
-                    );
-                    break;
-                }
-                let pool = &POOLS[k - 1];
-                grads.pool.resize(pool.outputs(), 0.0);
-                grads.columns.resize(s.patch() * s.positions(), 0.0);
+                // conv1's input is the image: no gradient to pass further down.
+                let grad_input = (k > 0).then(|| {
+                    grads.pool.resize(POOLS[k - 1].outputs(), 0.0);
+                    grads.columns.resize(s.patch() * s.positions(), 0.0);
+                    (&mut grads.pool[..], &mut grads.columns[..])
+                });
                 crate::conv::conv_backward(
                     cols,
                     self.convs[k].weights.values(),
@@ -533,8 +551,12 @@ impl C3f2 {
                     s,
                     gw,
                     gb,
-                    Some((&mut grads.pool, &mut grads.columns)),
+                    grad_input,
                 );
+                if k == 0 {
+                    break;
+                }
+                let pool = &POOLS[k - 1];
                 let below = CONVS[k - 1].filters * CONVS[k - 1].positions();
                 grads.conv.resize(below, 0.0);
                 crate::conv::max_pool_backward(

@@ -18,7 +18,9 @@ use crate::error::{Error, Result};
 use crate::exploration::EpsilonSchedule;
 use crate::gridworld::{ACTIONS, GridWorld, Outcome, StepCaps};
 use crate::schedule::{Clock, FaultSchedule, InjectionLog};
-use crate::tabular::{FAULT_LIST_CAP, Rollout, greedy_random_ties, rollout};
+use crate::tabular::{
+    FAULT_LIST_CAP, Rollout, greedy_lowest_ties, greedy_random_ties, max_value, rollout,
+};
 use navfi_core::{Buffer, Format, Moment, TrialSeed};
 use navfi_nn::{Cache, Formats, Gradients, Mlp, Optimizer, Shape, loss};
 use rand::RngExt;
@@ -181,14 +183,7 @@ impl DqnPolicy {
     /// lowest index, NaN never preferred); `hook` sees each inference buffer after it is
     /// written (dynamic faults).
     pub fn greedy_with(&mut self, state: usize, hook: &mut dyn FnMut(&mut Buffer)) -> usize {
-        let q = self.q_values(state, hook);
-        let mut best = 0;
-        for action in 1..ACTIONS {
-            if q[action] > q[best] || q[best].is_nan() {
-                best = action;
-            }
-        }
-        best
+        greedy_lowest_ties(&self.q_values(state, hook))
     }
 
     /// The greedy action of `state`, no faults injected now.
@@ -329,11 +324,12 @@ pub fn train_dqn(
                 policy.network.forward_batch(&inputs, batch, &mut cache);
                 targets.copy_from_slice(cache.output());
                 for (b, t) in picked.iter().enumerate() {
-                    let next_q = &target_cache.output()[b * ACTIONS..(b + 1) * ACTIONS];
-                    let best = next_q
-                        .iter()
-                        .fold(f32::NEG_INFINITY, |m, &v| if v > m { v } else { m });
-                    let future = if t.terminal { 0.0 } else { gamma * best };
+                    let next_q = target_cache.output().as_chunks::<ACTIONS>().0[b];
+                    let future = if t.terminal {
+                        0.0
+                    } else {
+                        gamma * max_value(&next_q)
+                    };
                     targets[b * ACTIONS + t.action as usize] = t.reward + future;
                 }
                 loss::huber(cache.output(), &targets, 1.0, &mut grad);

@@ -30,8 +30,9 @@ pub struct InjectionEvent {
 }
 
 /// What a run injected. The fault list is kept up to a cap (every-step one-read faults
-/// over a long run can make millions); counts are always exact.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+/// over a long run can make millions); counts are always exact. Two logs are equal when
+/// what they record is (the cap and scratch space aside).
+#[derive(Debug, Clone, Default, Serialize)]
 pub struct InjectionLog {
     /// The faults applied, in order, while fewer than the cap.
     pub faults: FaultList,
@@ -43,6 +44,16 @@ pub struct InjectionLog {
     pub truncated: bool,
     #[serde(skip)]
     keep: usize,
+    /// Where injections past the cap go, reused so that they allocate nothing.
+    #[serde(skip)]
+    scratch: FaultList,
+}
+
+impl PartialEq for InjectionLog {
+    fn eq(&self, other: &Self) -> bool {
+        (&self.faults, &self.events, self.applied, self.truncated)
+            == (&other.faults, &other.events, other.applied, other.truncated)
+    }
 }
 
 impl InjectionLog {
@@ -157,8 +168,8 @@ impl PreparedSchedule {
                 fault.inject(sites, rng, &mut log.faults)
             } else {
                 // Past the cap: inject into a scratch list and keep only the count.
-                let mut scratch = FaultList::new();
-                let count = fault.inject(sites, rng, &mut scratch);
+                log.scratch.clear();
+                let count = fault.inject(sites, rng, &mut log.scratch);
                 log.truncated |= count.as_ref().is_ok_and(|&n| n > 0);
                 count
             }

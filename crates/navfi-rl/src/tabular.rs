@@ -153,14 +153,7 @@ impl QTable {
     /// preferred (a row of NaN gives action 0).
     #[inline]
     pub fn greedy(&self, state: usize) -> usize {
-        let row = self.row(state);
-        let mut best = 0;
-        for action in 1..ACTIONS {
-            if row[action] > row[best] || row[best].is_nan() {
-                best = action;
-            }
-        }
-        best
+        greedy_lowest_ties(self.row(state))
     }
 }
 
@@ -305,9 +298,22 @@ const EXPLORE_MASK: u32 = (1 << 30) - 1;
 /// Faults kept in a run's list (counts stay exact past it).
 pub const FAULT_LIST_CAP: usize = 100_000;
 
+/// The greedy action of a row of Q-values: the largest, ties to the lowest index, NaN never
+/// preferred (a row of NaN gives action 0). What evaluation acts on, for every agent.
+#[inline]
+pub(crate) fn greedy_lowest_ties(row: &[f32; ACTIONS]) -> usize {
+    let mut best = 0;
+    for action in 1..ACTIONS {
+        if row[action] > row[best] || row[best].is_nan() {
+            best = action;
+        }
+    }
+    best
+}
+
 /// The largest value of a row, NaN ignored (a row of NaN gives -infinity).
 #[inline]
-fn max_value(row: &[f32; ACTIONS]) -> f32 {
+pub(crate) fn max_value(row: &[f32; ACTIONS]) -> f32 {
     // `if v > best` rather than `f32::max`: the same on non-NaN values and one instruction.
     row.iter().fold(
         f32::NEG_INFINITY,

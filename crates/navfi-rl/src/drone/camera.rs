@@ -93,20 +93,11 @@ pub fn render(world: &VoxelWorld, pose: &Pose) -> Frame {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::drone::world::Box3;
+    use crate::drone::world::test_room;
 
     #[test]
     fn the_centre_pixel_sees_the_wall_ahead_at_its_distance() {
-        let world = VoxelWorld::new(
-            [10.0, 6.0, 3.0],
-            0.1,
-            &[Box3::new(
-                [6.0, 7.0],
-                [0.0, 6.0],
-                [0.0, 3.0],
-                material::BLOCK,
-            )],
-        );
+        let world = test_room(10.0);
         let frame = render(
             &world,
             &Pose {

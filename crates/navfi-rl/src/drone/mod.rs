@@ -133,7 +133,7 @@ pub fn reward(collided: bool, measure: f32) -> (f32, bool) {
 mod tests {
     use super::*;
     use navfi_core::TrialSeed;
-    use world::{Box3, material};
+    use world::test_room;
 
     #[test]
     fn the_25_actions_span_the_grid() {
@@ -149,16 +149,7 @@ mod tests {
 
     #[test]
     fn a_step_flies_0_4_m_and_stops_at_walls() {
-        let world = VoxelWorld::new(
-            [10.0, 6.0, 3.0],
-            0.1,
-            &[Box3::new(
-                [6.0, 7.0],
-                [0.0, 6.0],
-                [0.0, 3.0],
-                material::BLOCK,
-            )],
-        );
+        let world = test_room(10.0);
         let mut rng = TrialSeed::from_value(1).stream("flight");
         let mut pose = Pose {
             x: 1.0,
@@ -183,16 +174,7 @@ mod tests {
 
     #[test]
     fn a_near_wall_is_a_crash_and_open_space_is_rewarded() {
-        let world = VoxelWorld::new(
-            [30.0, 6.0, 3.0],
-            0.1,
-            &[Box3::new(
-                [6.0, 7.0],
-                [0.0, 6.0],
-                [0.0, 3.0],
-                material::BLOCK,
-            )],
-        );
+        let world = test_room(30.0);
         let near = camera::render(
             &world,
             &Pose {

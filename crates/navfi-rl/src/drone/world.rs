@@ -345,22 +345,28 @@ fn clearance(grid: &[u8], cells: [usize; 3]) -> Vec<u8> {
     d
 }
 
+/// The test fixture of the drone modules: a room `length` x 6 x 3 m on 0.1 m cells, with a
+/// 1 m thick block filling its width at x = 6..7 m.
+#[cfg(test)]
+pub(crate) fn test_room(length: f32) -> VoxelWorld {
+    VoxelWorld::new(
+        [length, 6.0, 3.0],
+        0.1,
+        &[Box3::new(
+            [6.0, 7.0],
+            [0.0, 6.0],
+            [0.0, 3.0],
+            material::BLOCK,
+        )],
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn room() -> VoxelWorld {
-        // A 10 x 6 x 3 m room with a block at x 6..7.
-        VoxelWorld::new(
-            [10.0, 6.0, 3.0],
-            0.1,
-            &[Box3::new(
-                [6.0, 7.0],
-                [0.0, 6.0],
-                [0.0, 3.0],
-                material::BLOCK,
-            )],
-        )
+        test_room(10.0)
     }
 
     #[test]
