@@ -197,9 +197,11 @@ impl Buffer {
     /// index order.
     pub fn write_stochastic<R: Rng + ?Sized>(&mut self, start: usize, values: &[f32], rng: &mut R) {
         let end = start + values.len();
-        let format = self.format;
-        for (word, &x) in self.words[start..end].iter_mut().zip(values) {
-            *word = format.encode_stochastic(x, rng);
+        let words = self.words[start..end].iter_mut().zip(values);
+        // One match on the format, not one a word: this loop is every optimizer step.
+        match self.format {
+            Format::Fixed(q) => words.for_each(|(word, &x)| *word = q.encode_stochastic(x, rng)),
+            Format::Float(f) => words.for_each(|(word, &x)| *word = f.encode_stochastic(x, rng)),
         }
         self.after_bulk_write(start, end);
     }

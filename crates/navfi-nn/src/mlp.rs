@@ -175,6 +175,14 @@ impl Mlp {
         sites
     }
 
+    /// The parameter buffers (weights, bias of each layer, in order), to read.
+    pub fn parameters(&self) -> Vec<&Buffer> {
+        self.layers
+            .iter()
+            .flat_map(|l| [&l.weights, &l.bias])
+            .collect()
+    }
+
     /// The parameter buffers (weights, bias of each layer, in order).
     pub fn parameters_mut(&mut self) -> Vec<&mut Buffer> {
         self.layers

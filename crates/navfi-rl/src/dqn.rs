@@ -1,11 +1,6 @@
 //! DQN on Grid World: a one-hot state in, one hidden ReLU layer, 4 Q-values out, experience
 //! replay and a target network; epsilon-greedy as the tabular agent.
 //!
-//! **Experimental:** with these defaults it learns small maps and, over 3 seeds (measured),
-//! 2 of 3 on `low` and 1 to 3 of 3 on `middle`, but none on `high`, where it never finds the
-//! goal after exploration decays (fp32 weights do no better). It is not yet wired into the
-//! command line or campaigns; the NN issue has the numbers.
-//!
 //! The online network's buffers are the fault sites (`fc1.weights`, `fc1.bias`,
 //! `fc2.weights`, `fc2.bias`, `input`, `fc1.activation`, `output`; see `navfi_nn::mlp`).
 //! Weights default to 8 bits (Q(1,0,7)) and are updated by Adam with stochastic rounding
@@ -13,15 +8,29 @@
 //! enough that Q-values a few hundredths apart stay apart. The target network is a separate
 //! memory and has no faults. Acting (in training and evaluation) goes through the fault
 //! sites, batch 1; learning computes on batches in f32 from the weights' values.
+//!
+//! What makes the defaults learn every shipped map (measured over seeds; see the NN issue):
+//! - near ties: in training, actions within [`DqnSettings::tie_tolerance`] (0.5) of the best
+//!   are chosen among at random. The tabular agent explores through exact ties between
+//!   unvisited actions (all 0) once epsilon is small; a network's values are never exactly
+//!   equal, and without this the greedy choice loops. Moves into hell (Q near -1) stay out.
+//! - a step size falling from 2e-3 to 3e-5 after exploration reaches its steady rate:
+//!   stochastic rounding turns Adam's late updates into whole 8-bit steps, which at a
+//!   constant rate keep shaking a converged policy (greedy success in the last 100 episodes
+//!   was about 45% on `high` at 3e-4 constant, over 80% with the fall).
 
 use crate::error::{Error, Result};
-use crate::exploration::EpsilonSchedule;
+use crate::exploration::{
+    AdaptiveExploration, AdaptiveSettings, EpsilonSchedule, ExplorationEvent,
+};
 use crate::gridworld::{ACTIONS, GridWorld, Outcome, StepCaps};
-use crate::schedule::{Clock, FaultSchedule, InjectionLog};
+use crate::metrics::BitStatistics;
+use crate::schedule::{Clock, FaultSchedule, InjectionLog, PreparedSchedule};
 use crate::tabular::{
-    FAULT_LIST_CAP, Rollout, greedy_lowest_ties, greedy_random_ties, max_value, rollout,
+    Evaluation, FAULT_LIST_CAP, Rollout, greedy_lowest_ties, greedy_near_ties, max_value, rollout,
 };
 use navfi_core::{Buffer, Format, Moment, TrialSeed};
+use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
 use navfi_nn::{Cache, Formats, Gradients, Mlp, Optimizer, Shape, loss};
 use rand::RngExt;
 use serde::Serialize;
@@ -41,8 +50,14 @@ pub struct DqnSettings {
     pub weight_format: Format,
     /// Format of the inference buffers (input, activations, output).
     pub activation_format: Format,
-    /// Adam's step size.
+    /// The optimizer that updates the online network.
+    pub optimizer: OptimizerKind,
+    /// The optimizer's step size.
     pub learning_rate: f32,
+    /// The step size at the last episode: it falls linearly from `learning_rate` over the
+    /// episodes after exploration reaches its steady rate, so late updates (which stochastic
+    /// rounding turns into whole steps of an 8-bit weight) shake a converged policy less.
+    pub final_learning_rate: f32,
     /// Transitions per learning step.
     pub batch: usize,
     /// Replay memory, in transitions.
@@ -57,6 +72,12 @@ pub struct DqnSettings {
     pub caps: StepCaps,
     /// Evaluate the greedy policy after every episode.
     pub track_greedy: bool,
+    /// In training, actions whose Q-value is within this of the largest count as tied and
+    /// are chosen among at random (evaluation is strictly greedy); at least 0.
+    pub tie_tolerance: f32,
+    /// Adaptive exploration-rate adjustment around `epsilon` (the paper's training
+    /// mitigation; its NN settings are [`AdaptiveSettings::neural`]); `None`: the schedule.
+    pub adaptive: Option<AdaptiveSettings>,
 }
 
 impl Default for DqnSettings {
@@ -68,7 +89,9 @@ impl Default for DqnSettings {
             hidden: 64,
             weight_format: Format::DEFAULT_8_BIT,
             activation_format: Format::fixed(1, 3, 12),
-            learning_rate: 1e-3,
+            optimizer: OptimizerKind::Adam,
+            learning_rate: 2e-3,
+            final_learning_rate: 3e-5,
             batch: 32,
             replay_capacity: 10_000,
             warmup: 200,
@@ -76,6 +99,8 @@ impl Default for DqnSettings {
             target_sync: 100,
             caps: StepCaps::default(),
             track_greedy: false,
+            tie_tolerance: 0.5,
+            adaptive: None,
         }
     }
 }
@@ -93,11 +118,19 @@ impl DqnSettings {
         if !(0.0..=1.0).contains(&self.discount) {
             return bad("discount", self.discount.to_string(), "must be in [0, 1]");
         }
-        if self.learning_rate.is_nan() || self.learning_rate <= 0.0 {
+        for (name, rate) in [
+            ("learning_rate", self.learning_rate),
+            ("final_learning_rate", self.final_learning_rate),
+        ] {
+            if !(rate.is_finite() && rate > 0.0) {
+                return bad(name, rate.to_string(), "must be positive");
+            }
+        }
+        if !(self.tie_tolerance.is_finite() && self.tie_tolerance >= 0.0) {
             return bad(
-                "learning_rate",
-                self.learning_rate.to_string(),
-                "must be positive",
+                "tie_tolerance",
+                self.tie_tolerance.to_string(),
+                "must be at least 0",
             );
         }
         if self.batch == 0 || self.hidden == 0 || self.replay_capacity < self.batch {
@@ -118,9 +151,44 @@ impl DqnSettings {
         self.epsilon.validate()
     }
 
+    /// The step size during `episode`.
+    pub fn learning_rate_at(&self, episode: u64) -> f32 {
+        let steady = self.epsilon.decay_episodes as u64;
+        if episode <= steady || self.episodes as u64 <= steady + 1 {
+            return self.learning_rate;
+        }
+        let progress = (episode - steady) as f32 / (self.episodes as u64 - 1 - steady) as f32;
+        self.learning_rate + (self.final_learning_rate - self.learning_rate) * progress.min(1.0)
+    }
+
+    /// The training step cap for `world`.
+    pub fn train_cap(&self, world: &GridWorld) -> u32 {
+        self.caps.train(world)
+    }
+
     /// The evaluation step cap for `world`.
     pub fn eval_cap(&self, world: &GridWorld) -> u32 {
         self.caps.eval(world)
+    }
+}
+
+/// Which optimizer updates the network.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OptimizerKind {
+    /// Plain stochastic gradient descent.
+    Sgd,
+    /// Adam with the usual constants.
+    Adam,
+}
+
+impl OptimizerKind {
+    /// This optimizer with step size `learning_rate`.
+    pub fn with_rate(self, learning_rate: f32) -> Optimizer {
+        match self {
+            Self::Sgd => Optimizer::Sgd { learning_rate },
+            Self::Adam => Optimizer::adam(learning_rate),
+        }
     }
 }
 
@@ -190,6 +258,25 @@ impl DqnPolicy {
     pub fn greedy(&mut self, state: usize) -> usize {
         self.greedy_with(state, &mut |_| {})
     }
+
+    /// The fault-free value range of every site, for the range guard: the parameters as
+    /// stored, and each inference buffer over a pass from every state.
+    pub fn profile(&self) -> RangeProfile {
+        let mut clean = self.clone();
+        let mut profile = RangeProfile::default();
+        for parameters in clean.network.parameters() {
+            profile.observe(parameters);
+        }
+        for state in 0..clean.one_hot.len() {
+            clean.q_values(state, &mut |buffer| profile.observe(buffer));
+        }
+        profile
+    }
+
+    /// Bit statistics of the stored weights and biases (Fig. 4d), `bins` histogram bins.
+    pub fn bit_statistics(&self, bins: usize) -> BitStatistics {
+        BitStatistics::of_all(&self.network.parameters(), bins)
+    }
 }
 
 /// What DQN training produced.
@@ -205,6 +292,10 @@ pub struct DqnRun {
     pub steps: u64,
     /// What was injected, and when.
     pub injections: InjectionLog,
+    /// The exploration rate of each episode.
+    pub exploration_rates: Vec<f32>,
+    /// Adaptive exploration's detections (empty without it).
+    pub exploration_events: Vec<ExplorationEvent>,
 }
 
 /// One stored transition.
@@ -232,7 +323,7 @@ pub fn train_dqn(
     let mut target = policy.network.clone();
     let mut optimizer = policy
         .network
-        .optimizer(Optimizer::adam(settings.learning_rate));
+        .optimizer(settings.optimizer.with_rate(settings.learning_rate));
     let mut agent_rng = seed.stream("exploration");
     let mut fault_rng = seed.stream("faults");
     let mut injections = InjectionLog::new(FAULT_LIST_CAP);
@@ -256,10 +347,14 @@ pub fn train_dqn(
     let mut targets = vec![0.0f32; batch * ACTIONS];
     let mut learn_steps = 0u32;
     let mut picked: Vec<Transition> = Vec::with_capacity(batch);
-    let cap = settings.caps.train(world);
+    let cap = settings.train_cap(world);
     let eval_cap = settings.eval_cap(world);
     let mut episode_rewards = Vec::with_capacity(settings.episodes as usize);
     let mut greedy_success = Vec::new();
+    let mut adaptive = settings
+        .adaptive
+        .map(|a| AdaptiveExploration::new(settings.epsilon, a));
+    let mut exploration_rates = Vec::with_capacity(settings.episodes as usize);
     for episode in 0..settings.episodes as u64 {
         clock.episode = episode;
         schedule.inject_due(
@@ -269,7 +364,11 @@ pub fn train_dqn(
             &mut fault_rng,
             &mut injections,
         )?;
-        let epsilon = settings.epsilon.rate(episode);
+        let epsilon = adaptive
+            .as_ref()
+            .map_or_else(|| settings.epsilon.rate(episode), |a| a.rate());
+        exploration_rates.push(epsilon as f32);
+        optimizer.set_learning_rate(settings.learning_rate_at(episode));
         let mut state = world.start();
         let mut reward = 0.0;
         for _ in 0..cap {
@@ -289,7 +388,7 @@ pub fn train_dqn(
                 agent_rng.random_range(0..ACTIONS)
             } else {
                 let q = policy.q_values(state, &mut |_| {});
-                greedy_random_ties(&q, &mut agent_rng)
+                greedy_near_ties(&q, settings.tie_tolerance, &mut agent_rng)
             };
             let step = world.step(state, action);
             let transition = Transition {
@@ -347,6 +446,9 @@ pub fn train_dqn(
             }
         }
         episode_rewards.push(reward);
+        if let Some(a) = adaptive.as_mut() {
+            a.end_episode(episode, reward as f64);
+        }
         if settings.track_greedy {
             greedy_success.push(greedy_rollout_dqn(world, &mut policy, eval_cap).success);
         }
@@ -360,12 +462,114 @@ pub fn train_dqn(
         greedy_success,
         steps: clock.step,
         injections,
+        exploration_rates,
+        exploration_events: adaptive.map(|a| a.events).unwrap_or_default(),
     })
 }
 
 /// The greedy rollout of `policy` from the source, at most `cap` steps, no faults injected.
 pub fn greedy_rollout_dqn(world: &GridWorld, policy: &mut DqnPolicy, cap: u32) -> Rollout {
     rollout(world, cap, |state, _| Ok(policy.greedy(state))).expect("no faults, no errors")
+}
+
+/// Evaluates `policy` greedily in `rollouts` independent rollouts, each on a fresh copy of
+/// the network, under `schedule`'s inference faults from `seed`'s `"faults"` stream:
+/// - `Static` ones (transient-M flips, stuck-at bits; in any site) hit the copy before the
+///   rollout starts. Stuck bits in an inference buffer survive every pass's writes.
+/// - step-timed ones in the parameters are injected before each step (one-read faults end
+///   with it); step-timed ones in an inference buffer (input, activations, output) are
+///   injected right after the pass writes it and before the next layer reads it (dynamic
+///   injection). An exact count is drawn within the parameters, or within one buffer.
+///
+/// With `guard`, the range guard of the paper's Sec. 5.2 (or the Ranger-style clip) checks
+/// every parameter after injection and every inference buffer after each pass writes it,
+/// against [`DqnPolicy::profile`] widened by 1.1 (fixed point: sign and integer bits only).
+/// `policy` itself is left as it was.
+pub fn evaluate_dqn(
+    world: &GridWorld,
+    policy: &DqnPolicy,
+    settings: &DqnSettings,
+    schedule: &FaultSchedule,
+    seed: TrialSeed,
+    rollouts: u32,
+    guard: Option<GuardMode>,
+) -> Result<Evaluation> {
+    let mut fault_rng = seed.stream("faults");
+    let mut injections = InjectionLog::new(FAULT_LIST_CAP);
+    let network = &policy.network;
+    let every = schedule.prepare(&network.sites())?;
+    let parameter_steps = schedule.prepare_step_faults(&network.parameters())?;
+    let parameter_count = network.parameters().len();
+    // The dynamic faults of each inference buffer, by its name.
+    let mut dynamic: Vec<(String, PreparedSchedule)> = Vec::new();
+    for buffer in &network.sites()[parameter_count..] {
+        let faults = schedule.prepare_step_faults(&[buffer])?;
+        if !faults.is_empty() {
+            dynamic.push((buffer.name().to_string(), faults));
+        }
+    }
+    let mut guard = guard.map(|mode| RangeGuard::new(policy.profile(), mode));
+    let cap = settings.eval_cap(world);
+    let mut results = Vec::with_capacity(rollouts as usize);
+    for episode in 0..rollouts as u64 {
+        let mut copy = policy.clone();
+        every.inject_due(
+            Moment::Start,
+            Clock { episode, step: 0 },
+            &mut copy.sites_mut(),
+            &mut fault_rng,
+            &mut injections,
+        )?;
+        let guard_parameters = |copy: &mut DqnPolicy, guard: &mut Option<RangeGuard>| {
+            if let Some(g) = guard.as_mut() {
+                for parameters in copy.network.parameters_mut() {
+                    g.check(parameters);
+                }
+            }
+        };
+        guard_parameters(&mut copy, &mut guard);
+        let result = rollout(world, cap, |state, step| {
+            let clock = Clock { episode, step };
+            if every.has_step_faults() {
+                if every.has_one_read_faults() {
+                    // Ends the last step's one-read faults (and the guard's overlays on them).
+                    every.end_step(&mut copy.sites_mut());
+                }
+                parameter_steps.inject_due(
+                    Moment::Step(step),
+                    clock,
+                    &mut copy.network.parameters_mut(),
+                    &mut fault_rng,
+                    &mut injections,
+                )?;
+                guard_parameters(&mut copy, &mut guard);
+            }
+            let mut failure = None;
+            let action = copy.greedy_with(state, &mut |buffer| {
+                if let Some((_, faults)) = dynamic.iter().find(|(name, _)| name == buffer.name())
+                    && let Err(error) = faults.inject_due(
+                        Moment::Step(step),
+                        clock,
+                        &mut [buffer],
+                        &mut fault_rng,
+                        &mut injections,
+                    )
+                {
+                    failure.get_or_insert(error);
+                }
+                if let Some(g) = guard.as_mut() {
+                    g.check(buffer);
+                }
+            });
+            failure.map_or(Ok(action), Err)
+        })?;
+        results.push(result);
+    }
+    Ok(Evaluation {
+        rollouts: results,
+        injections,
+        alarms: guard.map_or(0, |g| g.alarms),
+    })
 }
 
 #[cfg(test)]

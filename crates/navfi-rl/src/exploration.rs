@@ -110,6 +110,16 @@ impl Default for AdaptiveSettings {
     }
 }
 
+impl AdaptiveSettings {
+    /// The paper's settings for NN-based agents: the defaults with alpha = 0.4.
+    pub fn neural() -> Self {
+        Self {
+            alpha: 0.4,
+            ..Self::default()
+        }
+    }
+}
+
 /// Which kind of fault a detection assumed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]

@@ -20,7 +20,9 @@ pub mod metrics;
 pub mod schedule;
 pub mod tabular;
 
-pub use dqn::{DqnPolicy, DqnRun, DqnSettings, greedy_rollout_dqn, train_dqn};
+pub use dqn::{
+    DqnPolicy, DqnRun, DqnSettings, OptimizerKind, evaluate_dqn, greedy_rollout_dqn, train_dqn,
+};
 pub use error::{Error, Result};
 pub use exploration::{
     AdaptiveExploration, AdaptiveSettings, DetectedFault, EpsilonSchedule, ExplorationEvent,

@@ -90,14 +90,30 @@ impl BitStatistics {
     /// Statistics of `buffer`'s stored words (not of any armed one-read fault), with the
     /// value histogram in `bins` bins over the format's range.
     pub fn of(buffer: &Buffer, bins: usize) -> Self {
-        let (zeros, ones) = buffer.bit_counts();
-        let format = buffer.format();
-        let stored: Vec<f32> = buffer.words().iter().map(|&w| format.decode(w)).collect();
+        Self::of_all(&[buffer], bins)
+    }
+
+    /// Statistics of several buffers together (a network's weights and biases): bits summed,
+    /// one histogram over the widest range of their formats. No buffers: all zero.
+    pub fn of_all(buffers: &[&Buffer], bins: usize) -> Self {
+        let (mut zeros, mut ones) = (0, 0);
+        let (mut low, mut high) = (f64::INFINITY, f64::NEG_INFINITY);
+        let mut stored = Vec::new();
+        for buffer in buffers {
+            let (z, o) = buffer.bit_counts();
+            (zeros, ones) = (zeros + z, ones + o);
+            let format = buffer.format();
+            (low, high) = (low.min(format.min_value()), high.max(format.max_value()));
+            stored.extend(buffer.words().iter().map(|&w| format.decode(w)));
+        }
+        if buffers.is_empty() {
+            (low, high) = (0.0, 0.0);
+        }
         Self {
             zeros,
             ones,
             zero_to_one_ratio: zeros as f64 / ones as f64,
-            histogram: Histogram::of(&stored, format.min_value(), format.max_value(), bins),
+            histogram: Histogram::of(&stored, low, high, bins),
         }
     }
 }

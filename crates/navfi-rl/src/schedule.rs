@@ -127,6 +127,23 @@ impl FaultSchedule {
     }
 }
 
+impl FaultSchedule {
+    /// The plan's step-timed faults (`AtStep`, `EveryStep`) whose pattern matches one of
+    /// `sites`, prepared against `sites` alone: what a network injects into one of its
+    /// inference buffers right after a pass writes it (dynamic faults), or into its
+    /// parameters before a step. An exact count is drawn within `sites`.
+    pub fn prepare_step_faults(&self, sites: &[&Buffer]) -> Result<PreparedSchedule> {
+        let plan = self
+            .plan
+            .iter()
+            .filter(|spec| matches!(spec.timing(), Timing::AtStep(_) | Timing::EveryStep))
+            .filter(|spec| sites.iter().any(|site| spec.sites().matches(site.name())))
+            .cloned()
+            .collect();
+        Self::new(plan).prepare(sites)
+    }
+}
+
 /// A [`FaultSchedule`] prepared for the sites of one run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PreparedSchedule {
@@ -146,6 +163,12 @@ impl PreparedSchedule {
     #[inline]
     pub fn has_one_read_faults(&self) -> bool {
         self.one_read_faults
+    }
+
+    /// Whether the schedule holds no fault at all.
+    #[inline]
+    pub fn is_empty(&self) -> bool {
+        self.faults.is_empty()
     }
 
     /// Injects every fault due at `moment` into `sites` (the sites it was prepared for),

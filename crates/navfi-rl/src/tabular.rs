@@ -326,10 +326,19 @@ pub(crate) fn max_value(row: &[f32; ACTIONS]) -> f32 {
 /// but for ties: the maximum, then the mask of actions that reach it.
 #[inline]
 pub(crate) fn greedy_random_ties(row: &[f32; ACTIONS], rng: &mut TrialRng) -> usize {
+    greedy_near_ties(row, 0.0, rng)
+}
+
+/// The greedy action with every action within `tolerance` of the largest value counted as a
+/// tie, ties broken uniformly at random (tolerance 0: exact ties only). The stream is drawn
+/// from only when there is a tie; NaN is never preferred (a row of NaN gives action 0).
+#[inline]
+pub(crate) fn greedy_near_ties(row: &[f32; ACTIONS], tolerance: f32, rng: &mut TrialRng) -> usize {
     let best = max_value(row);
+    let floor = best - tolerance;
     let mut maxima = 0u32;
     for (action, &value) in row.iter().enumerate() {
-        maxima |= ((value == best) as u32) << action;
+        maxima |= ((value >= floor) as u32) << action;
     }
     if maxima & maxima.wrapping_sub(1) == 0 {
         // One maximum (or none: a row of NaN, where trailing_zeros is 32).

@@ -7,8 +7,8 @@ use anyhow::Context;
 use navfi_core::{FaultSpec, Format, TrialSeed};
 use navfi_rl::gridworld::shipped_map;
 use navfi_rl::{
-    BitStatistics, FaultSchedule, GridMap, GridWorld, Rounding, TabularSettings, converged_from,
-    evaluate, train,
+    BitStatistics, DqnSettings, Evaluation, FaultSchedule, GridMap, GridWorld, InjectionLog,
+    Rounding, TabularSettings, converged_from, evaluate, evaluate_dqn, train, train_dqn,
 };
 use serde_json::json;
 use std::path::PathBuf;
@@ -33,8 +33,9 @@ pub struct TrainArgs {
     /// high.
     #[arg(long)]
     map: String,
-    /// The agent (tabular Q-learning; the DQN agent comes with the NN engine).
-    #[arg(long, default_value = "tabular", value_parser = ["tabular"])]
+    /// The agent: tabular Q-learning, or DQN (one-hot state, one hidden layer of 64, 8-bit
+    /// weights; see `navfi_rl::dqn`).
+    #[arg(long, default_value = "tabular", value_parser = ["tabular", "dqn"])]
     agent: String,
     /// Training episodes.
     #[arg(long, default_value_t = 1000)]
@@ -42,18 +43,19 @@ pub struct TrainArgs {
     /// Trial seed: every random number of the run derives from it.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Format of the Q-table's words.
+    /// Format of the Q-table's words, or of the DQN's weights and biases.
     #[arg(long, default_value = "q1.0.7", value_parser = parse_format)]
     format: Format,
-    /// Learning rate alpha, in (0, 1].
-    #[arg(long, default_value_t = 0.3)]
-    learning_rate: f32,
+    /// Learning rate: tabular alpha in (0, 1] (default 0.3); DQN Adam's initial step size
+    /// (default 2e-3, falling to 3e-5 by the last episode).
+    #[arg(long)]
+    learning_rate: Option<f32>,
     /// Discount gamma, in [0, 1].
     #[arg(long, default_value_t = 0.9)]
     discount: f32,
-    /// How table writes round.
-    #[arg(long, default_value = "stochastic", value_parser = ["stochastic", "nearest"])]
-    rounding: String,
+    /// How table writes round (tabular only; DQN weights always round stochastically).
+    #[arg(long, value_parser = ["stochastic", "nearest"])]
+    rounding: Option<String>,
     /// A fault during training, MODEL[:key=value]... (repeatable), e.g.
     /// flip:ber=0.01:episode=900 or stuck1:ber=0.002.
     #[arg(long = "fault", value_parser = parse_fault)]
@@ -93,51 +95,141 @@ pub fn load_map(map: &str) -> anyhow::Result<GridMap> {
     GridMap::parse(&text, map).map_err(|e| input(e.to_string()))
 }
 
-fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
-    let world = GridWorld::new(load_map(&args.map)?);
+/// What either agent's training and evaluation produced, for the report.
+struct Outcome {
+    episode_rewards: Vec<f32>,
+    greedy_success: Vec<bool>,
+    steps: u64,
+    injections: InjectionLog,
+    evaluation: Evaluation,
+    bits: BitStatistics,
+    /// The agent's settings, as JSON.
+    settings: serde_json::Value,
+    /// One line saying what the agent is.
+    description: String,
+    train_cap: u32,
+    eval_cap: u32,
+}
+
+fn train_tabular(world: &GridWorld, args: &TrainArgs, seed: TrialSeed) -> anyhow::Result<Outcome> {
     let settings = TabularSettings {
         episodes: args.episodes,
-        learning_rate: args.learning_rate,
+        learning_rate: args.learning_rate.unwrap_or(0.3),
         discount: args.discount,
         format: args.format,
-        rounding: if args.rounding == "nearest" {
-            Rounding::Nearest
-        } else {
-            Rounding::Stochastic
+        rounding: match args.rounding.as_deref() {
+            Some("nearest") => Rounding::Nearest,
+            _ => Rounding::Stochastic,
         },
         track_greedy: true,
         ..TabularSettings::default()
     };
     settings.validate().map_err(|e| input(e.to_string()))?;
-    let seed = TrialSeed::from_value(args.seed);
     let training = FaultSchedule::new(args.faults.clone());
-    let run = train(&world, &settings, &training, seed).map_err(|e| input(e.to_string()))?;
+    let run = train(world, &settings, &training, seed).map_err(|e| input(e.to_string()))?;
     let inference = FaultSchedule::new(args.eval_faults.clone());
-    let evaluation = evaluate(
-        &world,
-        &run.table,
+    let rollouts = args.rollouts.max(1);
+    let evaluation = evaluate(world, &run.table, &settings, &inference, seed, rollouts)
+        .map_err(|e| input(e.to_string()))?;
+    Ok(Outcome {
+        episode_rewards: run.episode_rewards,
+        greedy_success: run.greedy_success,
+        steps: run.steps,
+        injections: run.injections,
+        evaluation,
+        bits: BitStatistics::of(run.table.buffer(), 32),
+        description: format!(
+            "tabular Q-learning: table {} with {:?} rounding, alpha {}, gamma {}",
+            settings.format, settings.rounding, settings.learning_rate, settings.discount
+        ),
+        train_cap: settings.train_cap(world),
+        eval_cap: settings.eval_cap(world),
+        settings: serde_json::to_value(&settings)?,
+    })
+}
+
+fn train_deep(world: &GridWorld, args: &TrainArgs, seed: TrialSeed) -> anyhow::Result<Outcome> {
+    if args.rounding.is_some() {
+        return Err(input(
+            "--rounding is a tabular setting: DQN weights always round stochastically",
+        ));
+    }
+    let defaults = DqnSettings::default();
+    let settings = DqnSettings {
+        episodes: args.episodes,
+        learning_rate: args.learning_rate.unwrap_or(defaults.learning_rate),
+        discount: args.discount,
+        weight_format: args.format,
+        track_greedy: true,
+        ..defaults
+    };
+    settings.validate().map_err(|e| input(e.to_string()))?;
+    let training = FaultSchedule::new(args.faults.clone());
+    let run = train_dqn(world, &settings, &training, seed).map_err(|e| input(e.to_string()))?;
+    let inference = FaultSchedule::new(args.eval_faults.clone());
+    let rollouts = args.rollouts.max(1);
+    let evaluation = evaluate_dqn(
+        world,
+        &run.policy,
         &settings,
         &inference,
         seed,
-        args.rollouts.max(1),
+        rollouts,
+        None,
     )
     .map_err(|e| input(e.to_string()))?;
+    Ok(Outcome {
+        episode_rewards: run.episode_rewards,
+        greedy_success: run.greedy_success,
+        steps: run.steps,
+        injections: run.injections,
+        evaluation,
+        bits: run.policy.bit_statistics(32),
+        description: format!(
+            "DQN: {} one-hot inputs, {} hidden ReLU, 4 outputs; weights {}, activations {}; \
+             Adam {} -> {}, batch {}, replay {}, target sync every {} updates, gamma {}",
+            world.states(),
+            settings.hidden,
+            settings.weight_format,
+            settings.activation_format,
+            settings.learning_rate,
+            settings.final_learning_rate,
+            settings.batch,
+            settings.replay_capacity,
+            settings.target_sync,
+            settings.discount
+        ),
+        train_cap: settings.train_cap(world),
+        eval_cap: settings.eval_cap(world),
+        settings: serde_json::to_value(&settings)?,
+    })
+}
+
+fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
+    let world = GridWorld::new(load_map(&args.map)?);
+    let seed = TrialSeed::from_value(args.seed);
+    let outcome = if args.agent == "dqn" {
+        train_deep(&world, args, seed)?
+    } else {
+        train_tabular(&world, args, seed)?
+    };
+    let evaluation = &outcome.evaluation;
     let first = &evaluation.rollouts[0];
-    let first_fault_episode = run
+    let first_fault_episode = outcome
         .injections
         .events
         .first()
         .map(|e| e.clock.episode as usize);
-    let converged_at = converged_from(&run.greedy_success, 0);
+    let converged_at = converged_from(&outcome.greedy_success, 0);
     let after_fault =
-        first_fault_episode.and_then(|k| converged_from(&run.greedy_success, k).map(|e| e - k));
-    let bits = BitStatistics::of(run.table.buffer(), 32);
+        first_fault_episode.and_then(|k| converged_from(&outcome.greedy_success, k).map(|e| e - k));
+    let bits = &outcome.bits;
     if let Some(path) = &args.curve {
         let mut csv = String::from("episode,cumulative_reward,greedy_success\n");
-        for (episode, (reward, success)) in run
+        for (episode, (reward, success)) in outcome
             .episode_rewards
             .iter()
-            .zip(&run.greedy_success)
+            .zip(&outcome.greedy_success)
             .enumerate()
         {
             csv.push_str(&format!("{episode},{reward},{}\n", *success as u8));
@@ -146,20 +238,39 @@ fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
             .with_context(|| format!("writing --curve {}", path.display()))?;
     }
     let map = world.map();
+    let training_faults = outcome.injections.applied;
+    // The run's settings: the map's, the command's, then the agent's own (flattened).
+    let mut settings = json!({
+        "map": map.name(),
+        "rows": map.rows(),
+        "cols": map.cols(),
+        "hell_cells": map.hell_count(),
+        "shortest_path": map.shortest_path_length(),
+        "agent": args.agent,
+        "seed": args.seed,
+        "train_step_cap": outcome.train_cap,
+        "eval_step_cap": outcome.eval_cap,
+        "faults": args.faults,
+        "eval_faults": args.eval_faults,
+        "navfi_version": env!("CARGO_PKG_VERSION"),
+    });
+    if let (Some(all), Some(agent)) = (settings.as_object_mut(), outcome.settings.as_object()) {
+        all.extend(agent.clone());
+    }
     let report = json!({
         "success": first.success,
         "steps_to_goal": first.success.then_some(first.steps),
         "outcome": first.outcome,
         "path": first.path,
-        "faults_applied": run.injections.applied + evaluation.injections.applied,
+        "faults_applied": training_faults + evaluation.injections.applied,
         "training": {
-            "steps": run.steps,
-            "faults_applied": run.injections.applied,
-            "injections": run.injections.events.len(),
+            "steps": outcome.steps,
+            "faults_applied": training_faults,
+            "injections": outcome.injections.events.len(),
             "converged_at_episode": converged_at,
             "first_fault_episode": first_fault_episode,
             "episodes_to_converge_after_fault": after_fault,
-            "goal_rate_last_100_episodes": goal_rate(&run.episode_rewards),
+            "goal_rate_last_100_episodes": goal_rate(&outcome.episode_rewards),
         },
         "evaluation": {
             "rollouts": evaluation.rollouts.len(),
@@ -167,49 +278,26 @@ fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
             "faults_applied": evaluation.injections.applied,
         },
         "bit_statistics": bits,
-        "settings": {
-            "map": map.name(),
-            "rows": map.rows(),
-            "cols": map.cols(),
-            "hell_cells": map.hell_count(),
-            "shortest_path": map.shortest_path_length(),
-            "agent": args.agent,
-            "seed": args.seed,
-            "episodes": settings.episodes,
-            "format": settings.format,
-            "rounding": settings.rounding,
-            "learning_rate": settings.learning_rate,
-            "discount": settings.discount,
-            "epsilon": settings.epsilon,
-            "train_step_cap": settings.train_cap(&world),
-            "eval_step_cap": settings.eval_cap(&world),
-            "faults": args.faults,
-            "eval_faults": args.eval_faults,
-            "navfi_version": env!("CARGO_PKG_VERSION"),
-        },
+        "settings": settings,
     });
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
     println!(
-        "Grid World {} ({}x{}, {} hell cells), tabular Q-learning, {} episodes, seed {}",
+        "Grid World {} ({}x{}, {} hell cells), {} episodes, seed {}",
         map.name(),
         map.rows(),
         map.cols(),
         map.hell_count(),
-        settings.episodes,
+        args.episodes,
         args.seed
     );
+    println!("  {}", outcome.description);
+    let epsilon = navfi_rl::EpsilonSchedule::default();
     println!(
-        "  table {} with {} rounding, alpha {}, gamma {}, epsilon {} -> {} over {} episodes",
-        settings.format,
-        args.rounding,
-        settings.learning_rate,
-        settings.discount,
-        settings.epsilon.start,
-        settings.epsilon.end,
-        settings.epsilon.decay_episodes
+        "  epsilon {} -> {} over {} episodes",
+        epsilon.start, epsilon.end, epsilon.decay_episodes
     );
     for spec in &args.faults {
         println!("  training fault: {spec}");
@@ -219,7 +307,7 @@ fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
     }
     println!(
         "  faults applied: {} in training, {} in evaluation",
-        run.injections.applied, evaluation.injections.applied
+        training_faults, evaluation.injections.applied
     );
     match converged_at {
         Some(episode) => println!("  greedy policy reaches the goal from episode {episode} on"),
@@ -229,7 +317,7 @@ fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
         println!("  converged again {n} episodes after the fault at episode {k}");
     }
     println!(
-        "  stored table: {} zero bits, {} one bits (ratio {:.2})",
+        "  stored policy: {} zero bits, {} one bits (ratio {:.2})",
         bits.zeros, bits.ones, bits.zero_to_one_ratio
     );
     let verdict = if first.success {

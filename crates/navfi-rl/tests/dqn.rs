@@ -1,0 +1,178 @@
+//! DQN on Grid World across parts: learning the shipped maps, and inference faults in its
+//! parameters and inference buffers, with and without the range guard.
+
+use navfi_core::{Moment, TrialSeed};
+use navfi_nn::guard::GuardMode;
+use navfi_rl::gridworld::shipped_map;
+use navfi_rl::{
+    Clock, DqnPolicy, DqnSettings, FaultSchedule, GridWorld, InjectionLog, evaluate_dqn,
+    greedy_rollout_dqn, train_dqn,
+};
+use std::sync::OnceLock;
+
+fn world(name: &str) -> GridWorld {
+    GridWorld::new(shipped_map(name).unwrap())
+}
+
+/// The default agent trained on `middle` with seed 1, once for the tests that need it.
+fn trained_middle() -> &'static DqnPolicy {
+    static POLICY: OnceLock<DqnPolicy> = OnceLock::new();
+    POLICY.get_or_init(|| {
+        let run = train_dqn(
+            &world("middle"),
+            &DqnSettings::default(),
+            &FaultSchedule::default(),
+            TrialSeed::from_value(1),
+        )
+        .unwrap();
+        run.policy
+    })
+}
+
+fn schedule(specs: &[&str]) -> FaultSchedule {
+    FaultSchedule::new(specs.iter().map(|s| s.parse().unwrap()).collect())
+}
+
+#[test]
+fn dqn_learns_every_shipped_map_with_the_defaults() {
+    let settings = DqnSettings::default();
+    for name in ["low", "middle", "high"] {
+        let world = world(name);
+        let mut run = train_dqn(
+            &world,
+            &settings,
+            &FaultSchedule::default(),
+            TrialSeed::from_value(1),
+        )
+        .unwrap();
+        let rollout = greedy_rollout_dqn(&world, &mut run.policy, settings.eval_cap(&world));
+        assert!(rollout.success, "{name}: {rollout:?}");
+        assert_eq!(
+            rollout.steps as usize,
+            world.map().shortest_path_length().unwrap(),
+            "{name}"
+        );
+        assert_eq!(run.episode_rewards.len(), 1000);
+        assert_eq!(run.exploration_rates[0], 1.0);
+    }
+}
+
+#[test]
+fn evaluation_without_faults_is_the_greedy_rollout_guarded_or_not() {
+    let world = world("middle");
+    let settings = DqnSettings::default();
+    let policy = trained_middle();
+    let greedy = greedy_rollout_dqn(&world, &mut policy.clone(), settings.eval_cap(&world));
+    assert!(greedy.success);
+    for guard in [None, Some(GuardMode::Zero), Some(GuardMode::Clip)] {
+        let evaluation = evaluate_dqn(
+            &world,
+            policy,
+            &settings,
+            &FaultSchedule::default(),
+            TrialSeed::from_value(3),
+            2,
+            guard,
+        )
+        .unwrap();
+        assert_eq!(evaluation.alarms, 0, "{guard:?}");
+        for rollout in &evaluation.rollouts {
+            assert_eq!(rollout, &greedy, "{guard:?}");
+        }
+    }
+}
+
+#[test]
+fn dynamic_activation_faults_hit_every_pass() {
+    let world = world("middle");
+    let settings = DqnSettings::default();
+    let policy = trained_middle();
+    // One flip in the hidden activations after every pass: exactly one a step.
+    let evaluation = evaluate_dqn(
+        &world,
+        policy,
+        &settings,
+        &schedule(&["flip:count=1:site=fc1.activation:mode=transient-1:step=every"]),
+        TrialSeed::from_value(4),
+        3,
+        None,
+    )
+    .unwrap();
+    let steps: u64 = evaluation.rollouts.iter().map(|r| r.steps as u64).sum();
+    assert_eq!(evaluation.injections.applied, steps);
+    let faults = &evaluation.injections.faults;
+    assert!(
+        faults
+            .faults
+            .iter()
+            .all(|f| faults.site_name(f) == "fc1.activation" && f.index < 64)
+    );
+    // The policy evaluated is untouched.
+    assert_eq!(policy.network().layers()[0].weights.stuck_bit_count(), 0);
+}
+
+#[test]
+fn stuck_bits_in_an_inference_buffer_survive_every_pass() {
+    let policy = trained_middle();
+    let mut copy = policy.clone();
+    let mut log = InjectionLog::new(100);
+    schedule(&["stuck1:count=16:site=output"])
+        .prepare(&copy.network().sites())
+        .unwrap()
+        .inject_due(
+            Moment::Start,
+            Clock::default(),
+            &mut copy.sites_mut(),
+            &mut TrialSeed::from_value(5).stream("faults"),
+            &mut log,
+        )
+        .unwrap();
+    assert_eq!(log.applied, 16);
+    // Passes from several states rewrite the output buffer; every stuck bit still reads 1.
+    for state in [0, 1, 11, 42] {
+        let _ = copy.greedy(state);
+        let sites = copy.sites_mut();
+        let output = sites.into_iter().find(|b| b.name() == "output").unwrap();
+        assert_eq!(output.stuck_bit_count(), 16);
+        for fault in &log.faults.faults {
+            assert_eq!(output.words()[fault.index as usize] >> fault.bit & 1, 1);
+        }
+    }
+}
+
+#[test]
+fn the_guard_recovers_success_lost_to_activation_upsets() {
+    let world = world("middle");
+    let settings = DqnSettings::default();
+    let policy = trained_middle();
+    // Flips of the sign and integer bits of the hidden activations, after every pass: 8-bit
+    // weights span all of [-1, 1), so their flips stay in range; activations do not.
+    let faults = schedule(&[
+        "flip:count=2:site=fc1.activation:bits=12,13,14,15:mode=transient-1:step=every",
+    ]);
+    let run = |guard| {
+        evaluate_dqn(
+            &world,
+            policy,
+            &settings,
+            &faults,
+            TrialSeed::from_value(6),
+            200,
+            guard,
+        )
+        .unwrap()
+    };
+    let (plain, guarded) = (run(None), run(Some(GuardMode::Zero)));
+    // The same fault stream; the rollouts differ in length, so the faults after that do.
+    assert_eq!(
+        plain.injections.faults.faults[..2],
+        guarded.injections.faults.faults[..2]
+    );
+    assert!(guarded.alarms > 0);
+    assert!(
+        guarded.success_rate() > plain.success_rate(),
+        "guarded {} vs plain {}",
+        guarded.success_rate(),
+        plain.success_rate()
+    );
+}
