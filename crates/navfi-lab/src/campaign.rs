@@ -29,7 +29,7 @@ use crate::error::{Error, Result};
 use navfi_core::{
     BitSelector, FaultAmount, FaultModel, FaultSpec, Format, Persistence, SitePattern, Timing,
 };
-use navfi_rl::{EpsilonSchedule, Rounding, TabularSettings};
+use navfi_rl::{DqnSettings, EpsilonSchedule, Rounding, TabularSettings};
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
 use toml::Spanned;
@@ -73,7 +73,7 @@ pub enum Repetitions {
     },
 }
 
-/// The system: Grid World with tabular Q-learning (the only one so far).
+/// The system: Grid World with tabular Q-learning or DQN.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct System {
     /// `gridworld`.
@@ -82,10 +82,69 @@ pub struct System {
     pub map: String,
     /// The map's text, read when the campaign was loaded (so a store is self-contained).
     pub map_text: String,
-    /// `tabular`.
+    /// `tabular` or `dqn`.
     pub agent: String,
     /// Agent settings.
-    pub settings: TabularSettings,
+    pub settings: AgentSettings,
+}
+
+/// The settings of the campaign's agent. Serialized as the agent's settings alone, so a
+/// tabular campaign's digest is what it was before DQN existed.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum AgentSettings {
+    /// Tabular Q-learning.
+    Tabular(TabularSettings),
+    /// DQN.
+    Dqn(DqnSettings),
+}
+
+impl AgentSettings {
+    /// Training episodes (before any extra ones).
+    pub fn episodes(&self) -> u32 {
+        match self {
+            Self::Tabular(s) => s.episodes,
+            Self::Dqn(s) => s.episodes,
+        }
+    }
+
+    /// The exploration schedule.
+    pub fn epsilon(&self) -> EpsilonSchedule {
+        match self {
+            Self::Tabular(s) => s.epsilon,
+            Self::Dqn(s) => s.epsilon,
+        }
+    }
+
+    /// The fault sites of the agent's policy with their formats, in injection order.
+    pub fn sites(&self) -> Vec<(&'static str, Format)> {
+        match self {
+            Self::Tabular(s) => vec![(navfi_rl::QTABLE_SITE, s.format)],
+            Self::Dqn(s) => {
+                let (w, a) = (s.weight_format, s.activation_format);
+                vec![
+                    ("fc1.weights", w),
+                    ("fc1.bias", w),
+                    ("fc2.weights", w),
+                    ("fc2.bias", w),
+                    ("input", a),
+                    ("fc1.activation", a),
+                    ("output", a),
+                ]
+            }
+        }
+    }
+
+    /// One line on the policy's storage, for plans and reports.
+    pub fn storage(&self) -> String {
+        match self {
+            Self::Tabular(s) => format!("table {} with {:?} rounding", s.format, s.rounding),
+            Self::Dqn(s) => format!(
+                "weights {} (stochastic rounding), activations {}, hidden {}",
+                s.weight_format, s.activation_format, s.hidden
+            ),
+        }
+    }
 }
 
 /// What one trial does.
@@ -227,6 +286,8 @@ struct SystemTable {
     learning_rate: Option<Spanned<f32>>,
     discount: Option<Spanned<f32>>,
     format: Option<Spanned<String>>,
+    activation_format: Option<Spanned<String>>,
+    hidden: Option<Spanned<usize>>,
     rounding: Option<Spanned<String>>,
     epsilon: Option<Spanned<EpsilonTable>>,
     train_step_cap: Option<Spanned<u32>>,
@@ -332,7 +393,7 @@ impl Campaign {
             return Err(source.error(0..0, "no [[sweep]]: a campaign needs at least one point (model = \"none\" for a fault-free baseline)"));
         }
         for sweep in &parsed.sweeps {
-            for point in sweep_points(sweep, evaluation.stage, system.settings.format, &source)? {
+            for point in sweep_points(sweep, evaluation.stage, &system.settings, &source)? {
                 for &mitigation in &evaluation.mitigations {
                     let mut point = point.clone();
                     point.mitigation = mitigation;
@@ -447,15 +508,6 @@ fn system(
             ),
         ));
     }
-    if table.agent.get_ref() != "tabular" {
-        return Err(source.error(
-            table.agent.span(),
-            format!(
-                "system.agent: `{}` is not an agent navfi has yet (tabular)",
-                table.agent.get_ref()
-            ),
-        ));
-    }
     let map = table.map.get_ref();
     let map_text = match navfi_rl::gridworld::SHIPPED_MAPS
         .iter()
@@ -468,12 +520,99 @@ fn system(
     };
     navfi_rl::GridMap::parse(&map_text, map)
         .map_err(|e| source.error(table.map.span(), format!("system.map: {e}")))?;
-    let mut settings = TabularSettings::default();
-    if let Some(episodes) = &table.episodes {
-        if *episodes.get_ref() == 0 {
-            return Err(source.error(episodes.span(), "system.episodes: must be at least 1"));
+    let settings = match table.agent.get_ref().as_str() {
+        "tabular" => AgentSettings::Tabular(tabular_settings(table, source)?),
+        "dqn" => AgentSettings::Dqn(dqn_settings(table, source)?),
+        other => {
+            return Err(source.error(
+                table.agent.span(),
+                format!("system.agent: `{other}` is not an agent navfi has (tabular, dqn)"),
+            ));
         }
-        settings.episodes = *episodes.get_ref();
+    };
+    Ok(System {
+        env: table.env.get_ref().clone(),
+        map: map.clone(),
+        map_text,
+        agent: table.agent.get_ref().clone(),
+        settings,
+    })
+}
+
+fn positive_episodes(table: &SystemTable, source: &Source) -> Result<Option<u32>> {
+    match &table.episodes {
+        Some(episodes) if *episodes.get_ref() == 0 => {
+            Err(source.error(episodes.span(), "system.episodes: must be at least 1"))
+        }
+        Some(episodes) => Ok(Some(*episodes.get_ref())),
+        None => Ok(None),
+    }
+}
+
+fn parse_format_key(
+    key: &Option<Spanned<String>>,
+    name: &str,
+    source: &Source,
+) -> Result<Option<Format>> {
+    key.as_ref()
+        .map(|format| {
+            format
+                .get_ref()
+                .parse::<Format>()
+                .map_err(|e| source.error(format.span(), format!("system.{name}: {e}")))
+        })
+        .transpose()
+}
+
+fn epsilon_of(table: &SystemTable) -> Option<EpsilonSchedule> {
+    table.epsilon.as_ref().map(|epsilon| {
+        let e = epsilon.get_ref();
+        EpsilonSchedule {
+            start: e.start,
+            end: e.end,
+            decay_episodes: e.decay_episodes,
+        }
+    })
+}
+
+/// A settings error at the key it names.
+fn setting_error(table: &SystemTable, source: &Source, error: navfi_rl::Error) -> Error {
+    let span = match &error {
+        navfi_rl::Error::BadSetting { name, .. } if name.ends_with("learning_rate") => {
+            table.learning_rate.as_ref().map(|s| s.span())
+        }
+        navfi_rl::Error::BadSetting {
+            name: "discount", ..
+        } => table.discount.as_ref().map(|s| s.span()),
+        navfi_rl::Error::BadSetting { name, .. } if name.starts_with("epsilon") => {
+            table.epsilon.as_ref().map(|s| s.span())
+        }
+        navfi_rl::Error::BadSetting { name: "batch", .. } => {
+            table.hidden.as_ref().map(|s| s.span())
+        }
+        _ => None,
+    };
+    source.error(span.unwrap_or(0..0), format!("system.{error}"))
+}
+
+fn tabular_settings(table: &SystemTable, source: &Source) -> Result<TabularSettings> {
+    for (key, span) in [
+        (
+            "activation_format",
+            table.activation_format.as_ref().map(|k| k.span()),
+        ),
+        ("hidden", table.hidden.as_ref().map(|k| k.span())),
+    ] {
+        if let Some(span) = span {
+            return Err(source.error(
+                span,
+                format!("system.{key}: a DQN setting; this agent is tabular"),
+            ));
+        }
+    }
+    let mut settings = TabularSettings::default();
+    if let Some(episodes) = positive_episodes(table, source)? {
+        settings.episodes = episodes;
     }
     if let Some(rate) = &table.learning_rate {
         settings.learning_rate = *rate.get_ref();
@@ -481,11 +620,8 @@ fn system(
     if let Some(discount) = &table.discount {
         settings.discount = *discount.get_ref();
     }
-    if let Some(format) = &table.format {
-        settings.format = format
-            .get_ref()
-            .parse::<Format>()
-            .map_err(|e| source.error(format.span(), format!("system.format: {e}")))?;
+    if let Some(format) = parse_format_key(&table.format, "format", source)? {
+        settings.format = format;
     }
     if let Some(rounding) = &table.rounding {
         settings.rounding = match rounding.get_ref().as_str() {
@@ -499,39 +635,52 @@ fn system(
             }
         };
     }
-    if let Some(epsilon) = &table.epsilon {
-        let e = epsilon.get_ref();
-        settings.epsilon = EpsilonSchedule {
-            start: e.start,
-            end: e.end,
-            decay_episodes: e.decay_episodes,
-        };
+    if let Some(epsilon) = epsilon_of(table) {
+        settings.epsilon = epsilon;
     }
     settings.caps.train = table.train_step_cap.as_ref().map(|c| *c.get_ref());
     settings.caps.eval = table.eval_step_cap.as_ref().map(|c| *c.get_ref());
-    settings.validate().map_err(|e| {
-        let span = match &e {
-            navfi_rl::Error::BadSetting {
-                name: "learning_rate",
-                ..
-            } => table.learning_rate.as_ref().map(|s| s.span()),
-            navfi_rl::Error::BadSetting {
-                name: "discount", ..
-            } => table.discount.as_ref().map(|s| s.span()),
-            navfi_rl::Error::BadSetting { name, .. } if name.starts_with("epsilon") => {
-                table.epsilon.as_ref().map(|s| s.span())
-            }
-            _ => None,
-        };
-        source.error(span.unwrap_or(0..0), format!("system.{e}"))
-    })?;
-    Ok(System {
-        env: table.env.get_ref().clone(),
-        map: map.clone(),
-        map_text,
-        agent: table.agent.get_ref().clone(),
-        settings,
-    })
+    settings
+        .validate()
+        .map_err(|e| setting_error(table, source, e))?;
+    Ok(settings)
+}
+
+fn dqn_settings(table: &SystemTable, source: &Source) -> Result<DqnSettings> {
+    if let Some(rounding) = &table.rounding {
+        return Err(source.error(
+            rounding.span(),
+            "system.rounding: a tabular setting; DQN weights always round stochastically",
+        ));
+    }
+    let mut settings = DqnSettings::default();
+    if let Some(episodes) = positive_episodes(table, source)? {
+        settings.episodes = episodes;
+    }
+    if let Some(rate) = &table.learning_rate {
+        settings.learning_rate = *rate.get_ref();
+    }
+    if let Some(discount) = &table.discount {
+        settings.discount = *discount.get_ref();
+    }
+    if let Some(format) = parse_format_key(&table.format, "format", source)? {
+        settings.weight_format = format;
+    }
+    if let Some(format) = parse_format_key(&table.activation_format, "activation_format", source)? {
+        settings.activation_format = format;
+    }
+    if let Some(hidden) = &table.hidden {
+        settings.hidden = *hidden.get_ref();
+    }
+    if let Some(epsilon) = epsilon_of(table) {
+        settings.epsilon = epsilon;
+    }
+    settings.caps.train = table.train_step_cap.as_ref().map(|c| *c.get_ref());
+    settings.caps.eval = table.eval_step_cap.as_ref().map(|c| *c.get_ref());
+    settings
+        .validate()
+        .map_err(|e| setting_error(table, source, e))?;
+    Ok(settings)
 }
 
 fn evaluation(table: Option<&EvaluationTable>, source: &Source) -> Result<Evaluation> {
@@ -591,7 +740,7 @@ fn evaluation(table: Option<&EvaluationTable>, source: &Source) -> Result<Evalua
 fn sweep_points(
     sweep: &Spanned<SweepTable>,
     stage: Stage,
-    format: Format,
+    agent: &AgentSettings,
     source: &Source,
 ) -> Result<Vec<Point>> {
     let table = sweep.get_ref();
@@ -604,6 +753,28 @@ fn sweep_points(
     let bits_list = list_or(&table.bits, "all");
     let sites = list_or(&table.site, "*");
     let span = |axis: Option<Range<usize>>| axis.unwrap_or_else(|| sweep.span());
+    // The formats of the sites each pattern matches; a pattern matching none is an error.
+    let agent_sites = agent.sites();
+    let mut site_formats = Vec::new();
+    for site in &sites {
+        let pattern = SitePattern::new(site.clone());
+        let formats: Vec<Format> = agent_sites
+            .iter()
+            .filter(|(name, _)| pattern.matches(name))
+            .map(|&(_, format)| format)
+            .collect();
+        if formats.is_empty() {
+            let names: Vec<&str> = agent_sites.iter().map(|(name, _)| *name).collect();
+            return Err(source.error(
+                span(table.site.as_ref().map(|s| s.span())),
+                format!(
+                    "sweep.site: `{site}` matches no site of this agent ({})",
+                    names.join(", ")
+                ),
+            ));
+        }
+        site_formats.push(formats);
+    }
     let mut points = Vec::new();
     for model_name in &models {
         if model_name == "none" {
@@ -698,12 +869,14 @@ fn sweep_points(
                             format!("sweep.bits: {e}"),
                         )
                     })?;
-                    bits.mask(format).map_err(|e| {
-                        source.error(
-                            span(table.bits.as_ref().map(|b| b.span())),
-                            format!("sweep.bits: {e}"),
-                        )
-                    })?;
+                    for &format in site_formats.iter().flatten() {
+                        bits.mask(format).map_err(|e| {
+                            source.error(
+                                span(table.bits.as_ref().map(|b| b.span())),
+                                format!("sweep.bits: {e}"),
+                            )
+                        })?;
+                    }
                     for site in &sites {
                         for episode in &episodes {
                             let timing = match (episode, persistence, stage) {
@@ -804,7 +977,10 @@ mod tests {
         );
         assert_eq!(campaign.max_trials(), 70);
         assert_eq!(campaign.points[0].axes.episode, Some(100));
-        assert_eq!(campaign.system.settings.format, Format::fixed(1, 0, 7));
+        assert_eq!(
+            campaign.system.settings,
+            AgentSettings::Tabular(TabularSettings::default())
+        );
     }
 
     #[test]

@@ -1,14 +1,15 @@
 //! Trials: what one repetition of one point does, as a pure function of (campaign, point,
 //! repetition).
 
-use crate::campaign::{Campaign, Mitigation, Point, Stage};
+use crate::campaign::{AgentSettings, Campaign, Mitigation, Point, Stage};
 use crate::error::{Error, Result};
 use navfi_core::TrialSeed;
 use navfi_core::seed::fnv1a;
 use navfi_nn::guard::GuardMode;
 use navfi_rl::{
-    AdaptiveSettings, BitStatistics, FaultSchedule, GridMap, GridWorld, InjectionLog, QTable,
-    TabularSettings, converged_from, evaluate_guarded, greedy_rollout, train,
+    AdaptiveSettings, BitStatistics, DqnPolicy, DqnSettings, Evaluation, FaultSchedule, GridMap,
+    GridWorld, InjectionLog, QTable, Rollout, TabularSettings, converged_from, evaluate_dqn,
+    evaluate_guarded, greedy_rollout, greedy_rollout_dqn, train, train_dqn,
 };
 use serde::{Deserialize, Serialize};
 use std::sync::OnceLock;
@@ -79,7 +80,38 @@ pub struct TrialRecord {
 pub struct Experiment<'a> {
     campaign: &'a Campaign,
     world: GridWorld,
-    policy: OnceLock<std::result::Result<QTable, String>>,
+    policy: OnceLock<std::result::Result<Policy, String>>,
+}
+
+/// A trained, fault-free policy of either agent.
+#[derive(Debug, Clone)]
+pub enum Policy {
+    /// A Q-table.
+    Table(QTable),
+    /// A DQN's online network (boxed: it is much larger than a table handle).
+    Network(Box<DqnPolicy>),
+}
+
+impl Policy {
+    /// Bit statistics of the stored policy (the table, or the weights and biases).
+    pub fn bit_statistics(&self) -> BitStatistics {
+        match self {
+            Self::Table(table) => BitStatistics::of(table.buffer(), 32),
+            Self::Network(network) => network.bit_statistics(32),
+        }
+    }
+}
+
+/// What a training trial produced, whichever the agent.
+struct Trained {
+    episode_rewards: Vec<f32>,
+    greedy_success: Vec<bool>,
+    steps: u64,
+    injections: InjectionLog,
+    exploration_rates: Vec<f32>,
+    detections: Option<u32>,
+    rollout: Rollout,
+    policy: Policy,
 }
 
 impl<'a> Experiment<'a> {
@@ -101,16 +133,17 @@ impl<'a> Experiment<'a> {
 
     /// The fault-free policy inference trials evaluate: trained once, from the campaign
     /// seed's `"policy"` point.
-    pub fn policy(&self) -> Result<&QTable> {
+    pub fn policy(&self) -> Result<&Policy> {
         let result = self.policy.get_or_init(|| {
             let seed = TrialSeed::derive(self.campaign.seed, "policy", 0);
-            train(
-                &self.world,
-                &self.campaign.system.settings,
-                &FaultSchedule::default(),
-                seed,
-            )
-            .map(|run| run.table)
+            let none = FaultSchedule::default();
+            match &self.campaign.system.settings {
+                AgentSettings::Tabular(settings) => {
+                    train(&self.world, settings, &none, seed).map(|run| Policy::Table(run.table))
+                }
+                AgentSettings::Dqn(settings) => train_dqn(&self.world, settings, &none, seed)
+                    .map(|run| Policy::Network(Box::new(run.policy))),
+            }
             .map_err(|e| e.to_string())
         });
         result.as_ref().map_err(|message| Error::Trial {
@@ -124,6 +157,91 @@ impl<'a> Experiment<'a> {
         })
     }
 
+    /// Trains with `schedule`'s faults for the training stage.
+    fn train(
+        &self,
+        point: &Point,
+        schedule: &FaultSchedule,
+        seed: TrialSeed,
+    ) -> navfi_rl::Result<Trained> {
+        let extra = self.campaign.evaluation.extra_episodes;
+        let adaptive = point.mitigation == Mitigation::AdaptiveExploration;
+        let world = &self.world;
+        Ok(match &self.campaign.system.settings {
+            AgentSettings::Tabular(base) => {
+                let settings = TabularSettings {
+                    episodes: base.episodes + extra,
+                    track_greedy: true,
+                    adaptive: adaptive.then(AdaptiveSettings::default),
+                    ..base.clone()
+                };
+                let run = train(world, &settings, schedule, seed)?;
+                Trained {
+                    rollout: greedy_rollout(world, &run.table, settings.eval_cap(world)),
+                    detections: adaptive.then_some(run.exploration_events.len() as u32),
+                    episode_rewards: run.episode_rewards,
+                    greedy_success: run.greedy_success,
+                    steps: run.steps,
+                    injections: run.injections,
+                    exploration_rates: run.exploration_rates,
+                    policy: Policy::Table(run.table),
+                }
+            }
+            AgentSettings::Dqn(base) => {
+                let settings = DqnSettings {
+                    episodes: base.episodes + extra,
+                    track_greedy: true,
+                    adaptive: adaptive.then(AdaptiveSettings::neural),
+                    ..base.clone()
+                };
+                let mut run = train_dqn(world, &settings, schedule, seed)?;
+                Trained {
+                    rollout: greedy_rollout_dqn(world, &mut run.policy, settings.eval_cap(world)),
+                    detections: adaptive.then_some(run.exploration_events.len() as u32),
+                    episode_rewards: run.episode_rewards,
+                    greedy_success: run.greedy_success,
+                    steps: run.steps,
+                    injections: run.injections,
+                    exploration_rates: run.exploration_rates,
+                    policy: Policy::Network(Box::new(run.policy)),
+                }
+            }
+        })
+    }
+
+    /// Evaluates the fault-free policy under `schedule`'s inference faults.
+    fn evaluate(
+        &self,
+        point: &Point,
+        repetition: u64,
+        schedule: &FaultSchedule,
+        seed: TrialSeed,
+    ) -> Result<(Evaluation, &Policy)> {
+        let policy = self.policy()?;
+        let guard = match point.mitigation {
+            Mitigation::RangeGuard => Some(GuardMode::Zero),
+            Mitigation::RangeClip => Some(GuardMode::Clip),
+            Mitigation::None | Mitigation::AdaptiveExploration => None,
+        };
+        let rollouts = self.campaign.evaluation.rollouts;
+        let world = &self.world;
+        let result = match (&self.campaign.system.settings, policy) {
+            (AgentSettings::Tabular(settings), Policy::Table(table)) => {
+                evaluate_guarded(world, table, settings, schedule, seed, rollouts, guard)
+            }
+            (AgentSettings::Dqn(settings), Policy::Network(network)) => {
+                evaluate_dqn(world, network, settings, schedule, seed, rollouts, guard)
+            }
+            _ => unreachable!("the policy is trained from these settings"),
+        };
+        let evaluation = result.map_err(|source| Error::Trial {
+            point: point.key.clone(),
+            repetition,
+            source: Box::new(source),
+        })?;
+        Ok((evaluation, policy))
+    }
+
     /// Runs repetition `repetition` of `point`.
     pub fn run(&self, point: &Point, repetition: u64) -> Result<TrialRecord> {
         let start = std::time::Instant::now();
@@ -135,19 +253,11 @@ impl<'a> Experiment<'a> {
             source: Box::new(source),
         };
         let evaluation = &self.campaign.evaluation;
-        let base = &self.campaign.system.settings;
+        let episodes = self.campaign.system.settings.episodes();
         let (metrics, log) = match evaluation.stage {
             Stage::Training => {
-                let settings = TabularSettings {
-                    episodes: base.episodes + evaluation.extra_episodes,
-                    track_greedy: true,
-                    adaptive: (point.mitigation == Mitigation::AdaptiveExploration)
-                        .then(AdaptiveSettings::default),
-                    ..base.clone()
-                };
-                let run = train(&self.world, &settings, &schedule, seed).map_err(fail)?;
-                let rollout =
-                    greedy_rollout(&self.world, &run.table, settings.eval_cap(&self.world));
+                let run = self.train(point, &schedule, seed).map_err(fail)?;
+                let rollout = &run.rollout;
                 // From the injection episode of a training transient, else from the start.
                 let from = match point.fault.as_ref().map(|f| f.timing()) {
                     Some(navfi_core::Timing::AtEpisode(k)) => k as usize,
@@ -156,10 +266,11 @@ impl<'a> Experiment<'a> {
                 let episodes_to_converge =
                     converged_from(&run.greedy_success, from).map(|e| (e - from) as u64);
                 let success_before_extra = (evaluation.extra_episodes > 0)
-                    .then(|| run.greedy_success[base.episodes as usize - 1]);
+                    .then(|| run.greedy_success[episodes as usize - 1]);
                 let mean_reward = run.episode_rewards.iter().map(|&r| r as f64).sum::<f64>()
                     / run.episode_rewards.len().max(1) as f64;
-                let (bits, histogram) = bit_statistics(evaluation.bit_statistics, &run.table);
+                let (bits, histogram) = bit_statistics(evaluation.bit_statistics, &run.policy);
+                let steady = self.campaign.system.settings.epsilon().decay_episodes as usize;
                 let metrics = Metrics {
                     success: rollout.success,
                     success_rate: rollout.success as u8 as f64,
@@ -173,40 +284,27 @@ impl<'a> Experiment<'a> {
                     bits,
                     histogram,
                     steps: run.steps,
-                    detections: settings
-                        .adaptive
-                        .map(|_| run.exploration_events.len() as u32),
+                    detections: run.detections,
                     mean_exploration: Some(
                         run.exploration_rates.iter().map(|&r| r as f64).sum::<f64>()
                             / run.exploration_rates.len().max(1) as f64,
                     ),
                     max_late_exploration: run
                         .exploration_rates
-                        .get(base.epsilon.decay_episodes as usize..)
+                        .get(steady..)
                         .map(|late| late.iter().copied().fold(0.0f32, f32::max) as f64),
                     alarms: None,
                 };
                 (metrics, run.injections)
             }
             Stage::Inference => {
-                let policy = self.policy()?;
-                let guard = match point.mitigation {
-                    Mitigation::RangeGuard => Some(GuardMode::Zero),
-                    Mitigation::RangeClip => Some(GuardMode::Clip),
-                    Mitigation::None | Mitigation::AdaptiveExploration => None,
-                };
-                let result = evaluate_guarded(
-                    &self.world,
-                    policy,
-                    base,
-                    &schedule,
-                    seed,
-                    evaluation.rollouts,
-                    guard,
-                )
-                .map_err(fail)?;
+                let (result, policy) = self.evaluate(point, repetition, &schedule, seed)?;
                 let first = &result.rollouts[0];
                 let (bits, histogram) = bit_statistics(evaluation.bit_statistics, policy);
+                let guarded = matches!(
+                    point.mitigation,
+                    Mitigation::RangeGuard | Mitigation::RangeClip
+                );
                 let metrics = Metrics {
                     success: result.success_rate() >= 0.5,
                     success_rate: result.success_rate(),
@@ -221,7 +319,7 @@ impl<'a> Experiment<'a> {
                     detections: None,
                     mean_exploration: None,
                     max_late_exploration: None,
-                    alarms: guard.map(|_| result.alarms),
+                    alarms: guarded.then_some(result.alarms),
                 };
                 (metrics, result.injections)
             }
@@ -238,11 +336,11 @@ impl<'a> Experiment<'a> {
     }
 }
 
-fn bit_statistics(wanted: bool, table: &QTable) -> (Option<(u64, u64)>, Option<Vec<u64>>) {
+fn bit_statistics(wanted: bool, policy: &Policy) -> (Option<(u64, u64)>, Option<Vec<u64>>) {
     if !wanted {
         return (None, None);
     }
-    let stats = BitStatistics::of(table.buffer(), 32);
+    let stats = policy.bit_statistics();
     (
         Some((stats.zeros, stats.ones)),
         Some(stats.histogram.counts),

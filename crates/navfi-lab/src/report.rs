@@ -528,6 +528,31 @@ fn interval_cell(i: Option<Interval>, digits: usize) -> String {
     }
 }
 
+/// How the policy is stored and learned, from the agent's serialized settings.
+fn storage(settings: &Value) -> String {
+    let text = |key: &str| escape(settings[key].as_str().unwrap_or(""));
+    if settings.get("weight_format").is_some() {
+        format!(
+            "DQN: one-hot state, {} hidden ReLU, 4 outputs; weights {} (stochastic rounding), \
+             activations {}; Adam {} falling to {} after exploration settles; batch {}, \
+             replay {}, a learning step every {} steps, target sync every {}; ties within {} \
+             explored at random",
+            settings["hidden"],
+            text("weight_format"),
+            text("activation_format"),
+            settings["learning_rate"],
+            settings["final_learning_rate"],
+            settings["batch"],
+            settings["replay_capacity"],
+            settings["learn_every"],
+            settings["target_sync"],
+            settings["tie_tolerance"]
+        )
+    } else {
+        format!("table {}, {} rounding", text("format"), text("rounding"))
+    }
+}
+
 fn page(
     campaign: &Value,
     store: &Store,
@@ -587,14 +612,7 @@ fn page(
                 epsilon["start"], epsilon["end"], epsilon["decay_episodes"]
             ),
         ),
-        (
-            "format, rounding",
-            format!(
-                "{}, {}",
-                escape(settings["format"].as_str().unwrap_or("")),
-                escape(settings["rounding"].as_str().unwrap_or(""))
-            ),
-        ),
+        ("policy storage", storage(settings)),
         ("seed", campaign["seed"].to_string()),
         ("repetitions per point", repetitions),
         ("trials in store", trials.to_string()),

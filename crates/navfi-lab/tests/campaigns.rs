@@ -316,3 +316,129 @@ fn shards_merge_into_exactly_the_single_run() {
     Store::open(&stranger, &other, false).unwrap();
     assert!(Store::merge(&merged_path, &[stranger.as_path()]).is_err());
 }
+
+const DQN_CAMPAIGN: &str = r#"
+[campaign]
+name = "dqn"
+seed = 11
+repetitions = 3
+
+[system]
+env = "gridworld"
+map = "small.txt"
+agent = "dqn"
+episodes = 300
+hidden = 16
+
+[evaluation]
+stage = "STAGE"
+MITIGATION
+
+[[sweep]]
+SWEEP
+"#;
+
+fn dqn_campaign(stage: &str, mitigation: &str, sweep: &str) -> Result<Campaign, String> {
+    let text = DQN_CAMPAIGN
+        .replace("STAGE", stage)
+        .replace("MITIGATION", mitigation)
+        .replace("SWEEP", sweep);
+    Campaign::parse(&text, "dqn.toml", |path| {
+        assert_eq!(path, "small.txt");
+        Ok("S...\n.H..\n...H\nH..G\n".to_string())
+    })
+    .map_err(|e| e.to_string())
+}
+
+#[test]
+fn a_dqn_training_campaign_is_reproducible_and_learns_without_faults() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = dqn_campaign(
+        "training",
+        "",
+        "model = \"flip\"\nber = 0.05\nepisode = 150\nsite = \"fc*.weights|fc*.bias\"\n\n[[sweep]]\nmodel = \"stuck1\"\nber = 0.01\nsite = \"fc*.weights|fc*.bias\"\n\n[[sweep]]\nmodel = \"none\"",
+    )
+    .unwrap();
+    let mut one = Store::open(&dir.path().join("one.sqlite"), &c, false).unwrap();
+    run(&c, &mut one, &options(1), &mut Silent).unwrap();
+    let mut two = Store::open(&dir.path().join("two.sqlite"), &c, false).unwrap();
+    run(&c, &mut two, &options(2), &mut Silent).unwrap();
+    assert_eq!(results(&one), results(&two));
+    let records = one.records().unwrap();
+    assert_eq!(records.len(), 9);
+    for record in &records {
+        match record.point.as_str() {
+            "none" => {
+                assert!(record.metrics.success, "{record:?}");
+                assert_eq!(record.faults_applied, 0);
+            }
+            // 0.01 of the 8-bit parameter bits: (16 x 16 + 16 + 4 x 16 + 4) x 8 = 2720 bits.
+            point => assert!(record.faults_applied > 0, "{point}"),
+        }
+    }
+}
+
+#[test]
+fn a_dqn_inference_campaign_pairs_the_guard_and_counts_alarms() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = dqn_campaign(
+        "inference",
+        "mitigation = [\"none\", \"range-guard\"]",
+        "model = \"flip\"\ncount = 2\nmode = \"transient-1\"\nbits = \"12,13,14,15\"\nsite = \"fc1.activation\"",
+    )
+    .unwrap();
+    assert_eq!(c.points.len(), 2);
+    let mut store = Store::open(&dir.path().join("guard.sqlite"), &c, false).unwrap();
+    run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    let records = store.records().unwrap();
+    let guarded: Vec<_> = records
+        .iter()
+        .filter(|r| r.point.ends_with("|range-guard"))
+        .collect();
+    assert_eq!(guarded.len(), 3);
+    assert!(guarded.iter().all(|r| r.metrics.alarms.unwrap() > 0));
+    let plain: Vec<_> = records
+        .iter()
+        .filter(|r| !r.point.ends_with("|range-guard"))
+        .collect();
+    assert!(plain.iter().all(|r| r.metrics.alarms.is_none()));
+    // Paired: the same seeds on both arms.
+    let seeds = |rs: &[&navfi_lab::TrialRecord]| rs.iter().map(|r| r.seed).collect::<Vec<_>>();
+    assert_eq!(seeds(&guarded), seeds(&plain));
+}
+
+#[test]
+fn a_dqn_campaign_checks_sites_bits_and_settings() {
+    for (mitigation, sweep, needle) in [
+        (
+            "",
+            "model = \"stuck1\"\nber = 0.01\nsite = \"qtable\"",
+            "matches no site",
+        ),
+        (
+            "",
+            "model = \"stuck1\"\nber = 0.01\nbits = \"12\"\nsite = \"fc1.weights\"",
+            "sweep.bits",
+        ),
+    ] {
+        let error = dqn_campaign("training", mitigation, sweep).unwrap_err();
+        assert!(error.contains(needle), "{error}");
+        assert!(error.contains("dqn.toml:"), "{error}");
+    }
+    // The same bits fit the 16-bit activations.
+    assert!(
+        dqn_campaign(
+            "inference",
+            "",
+            "model = \"stuck1\"\nber = 0.01\nbits = \"12\"\nsite = \"fc1.activation\""
+        )
+        .is_ok()
+    );
+    let rounding = DQN_CAMPAIGN
+        .replace("hidden = 16", "rounding = \"nearest\"")
+        .replace("STAGE", "training")
+        .replace("MITIGATION", "")
+        .replace("SWEEP", "model = \"none\"");
+    let error = Campaign::parse(&rounding, "dqn.toml", |_| Ok("S.\n.G\n".into())).unwrap_err();
+    assert!(error.to_string().contains("system.rounding"), "{error}");
+}

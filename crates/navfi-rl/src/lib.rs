@@ -31,6 +31,6 @@ pub use gridworld::{Action, Cell, GridMap, GridWorld, Outcome, StepCaps};
 pub use metrics::{BitStatistics, Histogram, converged_from};
 pub use schedule::{Clock, FaultSchedule, InjectionEvent, InjectionLog, PreparedSchedule};
 pub use tabular::{
-    Evaluation, QTable, Rollout, Rounding, TabularSettings, TrainingRun, evaluate,
+    Evaluation, QTABLE_SITE, QTable, Rollout, Rounding, TabularSettings, TrainingRun, evaluate,
     evaluate_guarded, greedy_rollout, train,
 };

@@ -94,13 +94,12 @@ pub fn plan(args: &PlanArgs) -> anyhow::Result<()> {
         campaign.digest()
     );
     println!(
-        "system: {} map {}, {} agent, {} episodes, {} with {:?} rounding; stage {:?}",
+        "system: {} map {}, {} agent, {} episodes, {}; stage {:?}",
         campaign.system.env,
         campaign.system.map,
         campaign.system.agent,
-        campaign.system.settings.episodes,
-        campaign.system.settings.format,
-        campaign.system.settings.rounding,
+        campaign.system.settings.episodes(),
+        campaign.system.settings.storage(),
         campaign.evaluation.stage
     );
     println!("{} points:", campaign.points.len());
@@ -151,6 +150,10 @@ pub struct RunArgs {
     /// per shard; `navfi merge` joins the stores.
     #[arg(long, value_parser = parse_shard)]
     shard: Option<Shard>,
+    /// Repetitions per point instead of the file's (a cheap look at a long campaign); the
+    /// store records the campaign as run, so a store of the file's count refuses it.
+    #[arg(long)]
+    repetitions: Option<u64>,
     /// Stop after storing this many trials (to test resumption).
     #[arg(long, hide = true)]
     stop_after: Option<u64>,
@@ -171,7 +174,13 @@ pub fn default_store(campaign: &Path) -> PathBuf {
 
 /// Runs `navfi run`.
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {
-    let campaign = load_campaign(&args.campaign)?;
+    let mut campaign = load_campaign(&args.campaign)?;
+    if let Some(repetitions) = args.repetitions {
+        if repetitions == 0 {
+            return Err(input("--repetitions: must be at least 1"));
+        }
+        campaign.repetitions = navfi_lab::Repetitions::Fixed(repetitions);
+    }
     let store_path = args
         .store
         .clone()

@@ -1,6 +1,7 @@
 //! `navfi reproduce`: every shipped campaign, run and reported on one page.
 
 use crate::commands::campaign::{parse_campaign, run_campaign, write_report};
+use crate::exit::input;
 use crate::output;
 use anyhow::Context;
 use navfi_lab::Repetitions;
@@ -8,27 +9,47 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-const CAMPAIGNS: [(&str, &str); 9] = [
+const CAMPAIGNS: [(&str, &str); 18] = [
     ("fig4a", include_str!("../../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../../campaigns/fig4b.toml")),
+    ("fig4c", include_str!("../../../../campaigns/fig4c.toml")),
+    ("fig4d", include_str!("../../../../campaigns/fig4d.toml")),
     ("fig5a", include_str!("../../../../campaigns/fig5a.toml")),
+    ("fig5b", include_str!("../../../../campaigns/fig5b.toml")),
     ("fig6a", include_str!("../../../../campaigns/fig6a.toml")),
     ("fig6b", include_str!("../../../../campaigns/fig6b.toml")),
+    ("fig6c", include_str!("../../../../campaigns/fig6c.toml")),
+    ("fig6d", include_str!("../../../../campaigns/fig6d.toml")),
     ("fig7a", include_str!("../../../../campaigns/fig7a.toml")),
+    ("fig7b", include_str!("../../../../campaigns/fig7b.toml")),
     ("fig10a", include_str!("../../../../campaigns/fig10a.toml")),
+    ("fig10b", include_str!("../../../../campaigns/fig10b.toml")),
     ("fig11", include_str!("../../../../campaigns/fig11.toml")),
+    ("fig11b", include_str!("../../../../campaigns/fig11b.toml")),
     ("fig12a", include_str!("../../../../campaigns/fig12a.toml")),
+    (
+        "fig12a-dqn",
+        include_str!("../../../../campaigns/fig12a-dqn.toml"),
+    ),
 ];
 
 /// Repetitions per point with --quick.
 const QUICK_REPETITIONS: u64 = 20;
 
+/// Repetitions per point with --quick for DQN training campaigns, whose trials train a
+/// network for 1000 or 2000 episodes (about 3 or 7 s a core).
+const QUICK_DQN_TRAINING_REPETITIONS: u64 = 2;
+
 /// Arguments of `navfi reproduce`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Few repetitions per point (20), to see every figure in well under two minutes.
+    /// Few repetitions per point (20; 2 for DQN training campaigns), to see every figure in
+    /// minutes rather than the days the DQN campaigns take on two cores.
     #[arg(long)]
     quick: bool,
+    /// Only these campaigns (comma-separated names, e.g. fig4a,fig7b).
+    #[arg(long, value_delimiter = ',')]
+    only: Vec<String>,
     /// The directory for stores and reports.
     #[arg(short, long, default_value = "navfi-reproduce")]
     output: PathBuf,
@@ -46,13 +67,33 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
          <style>body{font-family:sans-serif;margin:2em auto;max-width:1100px;color:#222}img{border:1px solid #ddd;margin:0.5em 0}</style></head><body>\n\
          <h1>navfi: the paper's figures</h1>\n",
     );
-    if args.quick {
-        writeln!(page, "<p><strong>Quick run: {QUICK_REPETITIONS} repetitions per point</strong> (the campaign files ask for 1000); intervals are wide.</p>").ok();
+    if let Some(unknown) = args
+        .only
+        .iter()
+        .find(|name| !CAMPAIGNS.iter().any(|(known, _)| known == name))
+    {
+        let names: Vec<&str> = CAMPAIGNS.iter().map(|(name, _)| *name).collect();
+        return Err(input(format!(
+            "--only {unknown}: not a shipped campaign ({})",
+            names.join(", ")
+        )));
     }
-    for (name, text) in CAMPAIGNS {
+    if args.quick {
+        writeln!(page, "<p><strong>Quick run: {QUICK_REPETITIONS} repetitions per point, {QUICK_DQN_TRAINING_REPETITIONS} for DQN training campaigns</strong> (the campaign files ask for 1000); intervals are wide.</p>").ok();
+    }
+    let selected = CAMPAIGNS
+        .iter()
+        .filter(|(name, _)| args.only.is_empty() || args.only.iter().any(|o| o == name));
+    for &(name, text) in selected {
         let mut campaign = parse_campaign(text, &format!("campaigns/{name}.toml"), None)?;
         if args.quick {
-            campaign.repetitions = Repetitions::Fixed(QUICK_REPETITIONS);
+            let dqn_training = campaign.system.agent == "dqn"
+                && campaign.evaluation.stage == navfi_lab::Stage::Training;
+            campaign.repetitions = Repetitions::Fixed(if dqn_training {
+                QUICK_DQN_TRAINING_REPETITIONS
+            } else {
+                QUICK_REPETITIONS
+            });
         }
         let suffix = if args.quick { "-quick" } else { "" };
         let store = stores.join(format!("{name}{suffix}.sqlite"));
