@@ -63,7 +63,11 @@ pub const fn mix(z: u64) -> u64 {
 
 /// 64-bit FNV-1a of the bytes of `text`.
 pub const fn fnv1a(text: &str) -> u64 {
-    let bytes = text.as_bytes();
+    fnv1a_bytes(text.as_bytes())
+}
+
+/// 64-bit FNV-1a of `bytes` (file checksums).
+pub const fn fnv1a_bytes(bytes: &[u8]) -> u64 {
     let mut hash = 0xCBF2_9CE4_8422_2325u64;
     let mut i = 0;
     while i < bytes.len() {

@@ -422,6 +422,15 @@ fn sample(values: &[f32], b: usize, len: usize) -> &[f32] {
 }
 
 impl C3f2 {
+    /// The parameter buffers, to read (the order of [`parameters_mut`](Self::parameters_mut)).
+    pub fn parameters(&self) -> Vec<&Buffer> {
+        self.convs
+            .iter()
+            .chain(self.fcs.iter())
+            .flat_map(|p| [&p.weights, &p.bias])
+            .collect()
+    }
+
     /// The parameter buffers: weights then bias of conv1, conv2, conv3, fc1, fc2.
     pub fn parameters_mut(&mut self) -> Vec<&mut Buffer> {
         self.convs
@@ -469,6 +478,27 @@ impl C3f2 {
                 }
             }
         }
+        self.head_pass(cache);
+    }
+
+    /// The features (conv3's 1024 outputs after ReLU) of the last [`forward`](Self::forward),
+    /// as the inference buffer holds them: what a frozen-convolution fine-tuning caches.
+    pub fn features(&self) -> &[f32] {
+        self.conv_activations[2].values()
+    }
+
+    /// A training pass of fc1 and fc2 alone on `batch` cached feature vectors (batch x
+    /// 1024); [`head_backward`](Self::head_backward) then gives their gradients.
+    pub fn head_batch(&self, features: &[f32], batch: usize, cache: &mut C3f2Cache) {
+        cache.batch = batch;
+        cache.conv[2].clear();
+        cache.conv[2].extend_from_slice(&features[..batch * FCS[0].0]);
+        self.head_pass(cache);
+    }
+
+    /// fc1 and fc2 of a training pass, from `cache.conv[2]`.
+    fn head_pass(&self, cache: &mut C3f2Cache) {
+        let batch = cache.batch;
         let (features, hidden) = FCS[0];
         cache.hidden.resize(batch * hidden, 0.0);
         dense_batch(
@@ -489,9 +519,25 @@ impl C3f2 {
         );
     }
 
+    /// Gradients of fc1 and fc2 alone (conv1-conv3 frozen) for the last pass, into
+    /// `grads` (the convolutions' gradients are left zero).
+    pub fn head_backward(&self, cache: &C3f2Cache, grad_output: &[f32], grads: &mut C3f2Gradients) {
+        self.backward_layers(cache, grad_output, grads, false);
+    }
+
     /// Gradients of a loss whose gradient with respect to the last pass's outputs is
     /// `grad_output` (batch x 25).
     pub fn backward(&self, cache: &C3f2Cache, grad_output: &[f32], grads: &mut C3f2Gradients) {
+        self.backward_layers(cache, grad_output, grads, true);
+    }
+
+    fn backward_layers(
+        &self,
+        cache: &C3f2Cache,
+        grad_output: &[f32],
+        grads: &mut C3f2Gradients,
+        convolutions: bool,
+    ) {
         let batch = cache.batch;
         let lengths: Vec<usize> = self
             .convs
@@ -526,6 +572,9 @@ impl C3f2 {
             &mut grads.parameters[6..8],
             &mut grads.features,
         );
+        if !convolutions {
+            return;
+        }
         crate::kernels::relu_backward(&cache.conv[2], &mut grads.features);
         for b in 0..batch {
             // Gradient of conv3's output for this sample, then down through the pools.
@@ -570,6 +619,46 @@ impl C3f2 {
                 );
             }
         }
+    }
+
+    /// Copies the parameter values of `other` into this network (a target network's sync):
+    /// every layer, or fc1 and fc2 alone with `head_only`. Rounded to nearest; stuck bits
+    /// stay forced.
+    pub fn copy_parameters_from(&mut self, other: &C3f2, head_only: bool) {
+        let skip = if head_only { self.convs.len() } else { 0 };
+        let mine = self.convs.iter_mut().chain(self.fcs.iter_mut()).skip(skip);
+        let theirs = other.convs.iter().chain(&other.fcs).skip(skip);
+        for (mine, theirs) in mine.zip(theirs) {
+            mine.weights.write(0, theirs.weights.values());
+            mine.bias.write(0, theirs.bias.values());
+        }
+    }
+
+    /// A fresh optimizer state for fc1 and fc2 alone (fine-tuning).
+    pub fn head_optimizer(&self, optimizer: crate::Optimizer) -> crate::OptimizerState {
+        let lengths: Vec<usize> = self
+            .fcs
+            .iter()
+            .flat_map(|p| [p.weights.len(), p.bias.len()])
+            .collect();
+        crate::OptimizerState::new(optimizer, &lengths)
+    }
+
+    /// Applies the fc1 and fc2 part of `grads` with a [`head_optimizer`](Self::head_optimizer)
+    /// state, writing back with stochastic rounding from `rng`.
+    pub fn apply_head<R: Rng + ?Sized>(
+        &mut self,
+        state: &mut crate::OptimizerState,
+        grads: &C3f2Gradients,
+        rng: &mut R,
+    ) {
+        let gradients: Vec<&[f32]> = grads.parameters[6..].iter().map(|g| &g[..]).collect();
+        let mut parameters: Vec<&mut Buffer> = self
+            .fcs
+            .iter_mut()
+            .flat_map(|p| [&mut p.weights, &mut p.bias])
+            .collect();
+        state.step(&mut parameters, &gradients, rng);
     }
 
     /// A fresh optimizer state for this network's parameters.

@@ -12,6 +12,45 @@ pub enum Error {
         /// The layer's index (0: the input).
         layer: usize,
     },
+    /// A policy file that does not start with the navfi policy magic line.
+    #[error("not a navfi policy file (it does not start with `NAVFI-POLICY`)")]
+    NotAPolicyFile,
+    /// A policy file of a version this navfi cannot read.
+    #[error("policy file version {version}: this navfi reads version 1")]
+    UnsupportedVersion {
+        /// The file's version.
+        version: String,
+    },
+    /// A header line that does not parse.
+    #[error("policy file header, line {line}: {reason}")]
+    MalformedHeader {
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// Fewer payload bytes than the header promises (or more).
+    #[error("policy file payload: {found} bytes where the header says {expected} (truncated?)")]
+    PayloadLength {
+        /// Bytes the header promises.
+        expected: usize,
+        /// Bytes present.
+        found: usize,
+    },
+    /// The payload's checksum is not the header's: the file is corrupt.
+    #[error("policy file checksum mismatch: header {expected}, payload {found} (corrupt file)")]
+    ChecksumMismatch {
+        /// The header's FNV-1a 64 of the payload.
+        expected: String,
+        /// The payload's.
+        found: String,
+    },
+    /// The file's network does not fit the one it is loaded into.
+    #[error("policy file does not fit this network: {reason}")]
+    WrongShape {
+        /// What differs (a site's name, format or length).
+        reason: String,
+    },
     /// A buffer could not be made (navfi-core said why).
     #[error(transparent)]
     Core(#[from] navfi_core::Error),

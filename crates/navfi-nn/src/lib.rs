@@ -5,8 +5,9 @@
 //!   output are [`navfi_core::Buffer`]s named `fcK.weights`, `fcK.bias`, `input`,
 //!   `fcK.activation`, `output`.
 //! - [`loss`]: MSE and Huber; [`optim`]: SGD and Adam writing back with stochastic rounding.
-//!
-//! Convolution, max-pooling and the C3F2 network of the drone policy are still to come.
+//! - [`gemm`] (the one audited unsafe call), [`conv`] (im2col convolution, max-pool) and
+//!   [`c3f2`], the drone policy's network; [`guard`], the range guard of inference.
+//! - [`policy_file`]: a trained network's words in a versioned, checksummed file.
 
 pub mod c3f2;
 pub mod conv;
@@ -17,7 +18,9 @@ pub mod kernels;
 pub mod loss;
 pub mod mlp;
 pub mod optim;
+pub mod policy_file;
 
 pub use error::{Error, Result};
 pub use mlp::{Cache, Formats, Gradients, Linear, Mlp, Shape};
 pub use optim::{Optimizer, OptimizerState};
+pub use policy_file::PolicyFile;

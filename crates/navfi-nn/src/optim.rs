@@ -70,6 +70,32 @@ impl OptimizerState {
         }
     }
 
+    /// Steps taken and the moments (first, second) of every parameter buffer: what a
+    /// checkpoint must keep for a resumed run to continue exactly.
+    pub fn moments(&self) -> (i32, &[Vec<f32>], &[Vec<f32>]) {
+        (self.step, &self.first, &self.second)
+    }
+
+    /// Restores [`moments`](Self::moments); `Err` (nothing changed) when their shapes are not
+    /// this state's.
+    pub fn restore_moments(
+        &mut self,
+        step: i32,
+        first: Vec<Vec<f32>>,
+        second: Vec<Vec<f32>>,
+    ) -> Result<(), String> {
+        let shape = |m: &[Vec<f32>]| m.iter().map(Vec::len).collect::<Vec<_>>();
+        if shape(&first) != shape(&self.first) || shape(&second) != shape(&self.second) {
+            return Err(format!(
+                "optimizer moments of shape {:?} where this network has {:?}",
+                shape(&first),
+                shape(&self.first)
+            ));
+        }
+        (self.step, self.first, self.second) = (step, first, second);
+        Ok(())
+    }
+
     /// Changes the step size from the next step on (a schedule); the moments are kept.
     pub fn set_learning_rate(&mut self, rate: f32) {
         match &mut self.optimizer {

@@ -29,6 +29,15 @@ pub enum Error {
         /// The range it must be in.
         reason: &'static str,
     },
+    /// A checkpoint that does not fit the run it should resume.
+    #[error("checkpoint: {reason}")]
+    Checkpoint {
+        /// What does not fit.
+        reason: String,
+    },
+    /// A network could not be built, loaded or saved (navfi-nn said why).
+    #[error(transparent)]
+    Network(#[from] navfi_nn::Error),
     /// A fault could not be injected (a selector that does not fit the policy's format, or a
     /// count larger than its bits).
     #[error("fault `{spec}`: {source}")]

@@ -13,6 +13,7 @@
 
 pub mod dqn;
 pub mod drone;
+pub mod drone_dqn;
 pub mod error;
 pub mod exploration;
 pub mod gridworld;

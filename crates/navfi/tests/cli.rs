@@ -468,3 +468,110 @@ fn drone_render_and_map_write_pngs_and_refuse_bad_poses() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn drone_train_resumes_from_its_checkpoint_and_fly_reads_the_policy() {
+    let dir = scratch("drone-train");
+    let (checkpoint, policy) = (dir.join("run"), dir.join("policy.navfi"));
+    let train = |policy: &std::path::Path| {
+        navfi(&[
+            "drone",
+            "finetune",
+            "--policy",
+            dir.join("start.navfi").to_str().unwrap(),
+            "--map",
+            "vanleer",
+            "--iterations",
+            "40",
+            "--checkpoint-every",
+            "20",
+            "--warmup",
+            "10",
+            "--ramp-end",
+            "30",
+            "--checkpoint",
+            checkpoint.to_str().unwrap(),
+            "-o",
+            policy.to_str().unwrap(),
+        ])
+    };
+    // The starting policy: a short offline run.
+    let start = navfi(&[
+        "drone",
+        "train",
+        "--map",
+        "vanleer",
+        "--iterations",
+        "12",
+        "--warmup",
+        "8",
+        "--ramp-end",
+        "20",
+        "--checkpoint",
+        dir.join("offline").to_str().unwrap(),
+        "-o",
+        dir.join("start.navfi").to_str().unwrap(),
+    ]);
+    assert!(
+        start.status.success(),
+        "{}",
+        String::from_utf8_lossy(&start.stderr)
+    );
+    let first = train(&policy);
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    assert!(checkpoint.join("checkpoint.navfi").exists());
+    assert!(checkpoint.join("episodes.csv").exists());
+    // Run again: it finds the finished checkpoint and writes the same policy.
+    let again = dir.join("again.navfi");
+    let second = train(&again);
+    assert!(
+        String::from_utf8_lossy(&second.stderr).contains("resuming from"),
+        "{}",
+        String::from_utf8_lossy(&second.stderr)
+    );
+    assert_eq!(
+        std::fs::read(&policy).unwrap(),
+        std::fs::read(&again).unwrap()
+    );
+    let report = json(&[
+        "drone",
+        "fly",
+        "--map",
+        "vanleer",
+        "--policy",
+        policy.to_str().unwrap(),
+        "--episodes",
+        "2",
+        "--cap",
+        "30",
+        "--json",
+    ]);
+    for key in ["msf", "msf_low", "msf_high", "capped_fraction"] {
+        assert!(report[key].is_number(), "{key}: {report}");
+    }
+    // A corrupt policy file is an input error naming the file.
+    let mut bytes = std::fs::read(&policy).unwrap();
+    let last = bytes.len() - 1;
+    bytes[last] ^= 1;
+    let corrupt = dir.join("corrupt.navfi");
+    std::fs::write(&corrupt, &bytes).unwrap();
+    let out = navfi(&[
+        "drone",
+        "fly",
+        "--map",
+        "vanleer",
+        "--policy",
+        corrupt.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("corrupt.navfi") && stderr.contains("checksum"),
+        "{stderr}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

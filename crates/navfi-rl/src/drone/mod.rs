@@ -8,11 +8,11 @@ pub mod maps;
 pub mod world;
 
 use rand::{Rng, RngExt};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use world::VoxelWorld;
 
 /// Where the drone is: metres, and yaw in radians (0 along +x, counter-clockwise).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Pose {
     /// x, metres.
     pub x: f32,

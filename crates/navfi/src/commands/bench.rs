@@ -24,6 +24,23 @@ enum Command {
     /// weights in Q(1,4,11), activations in Q(1,7,8)): fault-free, and with a fresh BER 1e-3
     /// flip fault in every weight buffer before each pass (injected, then undone).
     C3f2(C3f2Args),
+    /// Rendered camera frames per second (103 x 103 colour and depth, one ray a pixel) from
+    /// poses along random flights on both drone maps.
+    Render(RenderArgs),
+}
+
+/// Arguments of `navfi bench render`.
+#[derive(clap::Args)]
+pub struct RenderArgs {
+    /// Frames per thread.
+    #[arg(long, default_value_t = 500)]
+    frames: u64,
+    /// Worker threads (default: one per core).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 /// Arguments of `navfi bench c3f2`.
@@ -65,7 +82,77 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     match &args.command {
         Command::Gridworld(gridworld) => bench_gridworld(gridworld),
         Command::C3f2(c3f2) => bench_c3f2(c3f2),
+        Command::Render(render) => bench_render(render),
     }
+}
+
+fn bench_render(args: &RenderArgs) -> anyhow::Result<()> {
+    use navfi_rl::drone::{ACTIONS, camera, maps::DroneMap, step};
+    use rand::RngExt;
+    let threads = args
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    // The poses: random flights (restarting at the next spawn after a collision), so frames
+    // look where a policy in training looks. Worlds are built before the clock starts.
+    let maps = [DroneMap::named("long"), DroneMap::named("vanleer")].map(|m| m.expect("shipped"));
+    let worlds: Vec<_> = maps.iter().map(|m| m.world()).collect();
+    let mut poses = Vec::new();
+    let mut rng = TrialSeed::derive(0, "bench/render", 0).stream("poses");
+    for (map, world) in maps.iter().zip(&worlds) {
+        let mut spawn = 0;
+        let mut pose = map.spawns[0];
+        for _ in 0..args.frames.max(1) {
+            poses.push((world, pose));
+            let next = step(world, &pose, rng.random_range(0..ACTIONS), &mut rng);
+            pose = if next.collided {
+                spawn = (spawn + 1) % map.spawns.len();
+                map.spawns[spawn]
+            } else {
+                next.pose
+            };
+        }
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()?;
+    let per_thread = args.frames.max(1) as usize;
+    let start = Instant::now();
+    let checksum: f64 = pool.install(|| {
+        (0..threads)
+            .into_par_iter()
+            .map(|t| {
+                (0..per_thread)
+                    .map(|i| {
+                        let (world, pose) = poses[(t * 7919 + i) % poses.len()];
+                        let frame = camera::render(world, &pose);
+                        frame.depth[frame.depth.len() / 2] as f64
+                    })
+                    .sum::<f64>()
+            })
+            .sum()
+    });
+    let seconds = start.elapsed().as_secs_f64();
+    let frames = (threads * per_thread) as f64;
+    let side = camera::SIDE;
+    let report = json!({
+        "frames": frames,
+        "threads": threads,
+        "seconds": seconds,
+        "frames_per_second": frames / seconds,
+        "ms_per_frame_per_thread": seconds * 1000.0 * threads as f64 / frames,
+        "image": [camera::SIDE, camera::SIDE],
+        "centre_depth_sum": checksum,
+    });
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!(
+            "render: {frames} frames of {side}x{side} on {threads} threads in {seconds:.2} s: {:.0} frames/s ({:.2} ms a frame a thread)",
+            frames / seconds,
+            seconds * 1000.0 * threads as f64 / frames
+        );
+    }
+    Ok(())
 }
 
 /// What one bench trial gives: goal reached, rollout steps, training steps.

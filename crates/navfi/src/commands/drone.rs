@@ -1,13 +1,22 @@
 //! `navfi drone render` and `navfi drone map`: look at what the policy sees.
 
 use crate::exit::input;
+use crate::output;
 use crate::output::write_png;
 use anyhow::Context;
+use navfi_core::TrialSeed;
+use navfi_nn::c3f2::C3f2;
 use navfi_rl::drone::Pose;
 use navfi_rl::drone::camera::{RANGE, SIDE, render};
 use navfi_rl::drone::maps::DroneMap;
 use navfi_rl::drone::world::material;
+use navfi_rl::drone_dqn::{
+    DroneSettings, DroneTrainer, PolicyConfig, Trainable, greedy_action, load_policy, observe,
+    policy_bytes,
+};
+use std::path::Path;
 use std::path::PathBuf;
+use std::time::Instant;
 
 /// Arguments of `navfi drone`.
 #[derive(clap::Args)]
@@ -22,9 +31,58 @@ enum Command {
     Render(RenderArgs),
     /// Draw the map from above, with its spawn poses.
     Map(MapArgs),
-    /// Fly episodes with a simple policy (straight ahead, or random actions) and report Mean
-    /// Safe Flight: the floor a learned policy must beat.
+    /// Fly episodes with a trained policy file, or a simple policy (straight ahead, or
+    /// uniformly random actions), and report Mean Safe Flight with its interval.
     Fly(FlyArgs),
+    /// Train the C3F2 Double DQN policy offline, every layer, checkpointing as it goes and
+    /// resuming from the checkpoint after an interruption.
+    Train(TrainArgs),
+    /// Fine-tune fc1 and fc2 of a policy online with conv1-conv3 frozen (their features of
+    /// stored states cached), checkpointing and resuming as `train` does.
+    Finetune(FinetuneArgs),
+}
+
+/// Arguments of `navfi drone train`.
+#[derive(clap::Args)]
+pub struct TrainArgs {
+    /// The map: long or vanleer.
+    #[arg(long)]
+    map: String,
+    /// Environment steps (iterations) of the run.
+    #[arg(long, default_value_t = 20_000)]
+    iterations: u64,
+    /// Directory of the run's checkpoint (`checkpoint.navfi`) and episode log
+    /// (`episodes.csv`); a run finds its checkpoint there and resumes from it.
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// Iterations between checkpoints.
+    #[arg(long, default_value_t = 1000)]
+    checkpoint_every: u64,
+    /// Adam's step size.
+    #[arg(long, default_value_t = 1e-4)]
+    learning_rate: f32,
+    /// Steps before learning starts.
+    #[arg(long, default_value_t = 1000)]
+    warmup: u64,
+    /// The step by which the greedy probability reaches 1 - e^-2 (then capped at 0.95).
+    #[arg(long, default_value_t = 15_000)]
+    ramp_end: u64,
+    /// Seed of the run.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// The policy file to write at the end.
+    #[arg(short, long)]
+    output: PathBuf,
+}
+
+/// Arguments of `navfi drone finetune`.
+#[derive(clap::Args)]
+pub struct FinetuneArgs {
+    /// The policy file to start from (e.g. from `navfi drone train`).
+    #[arg(long)]
+    policy: PathBuf,
+    #[command(flatten)]
+    train: TrainArgs,
 }
 
 /// Arguments of `navfi drone fly`.
@@ -33,8 +91,8 @@ pub struct FlyArgs {
     /// The map: long or vanleer.
     #[arg(long)]
     map: String,
-    /// The policy: straight (action 12) or random.
-    #[arg(long, default_value = "random", value_parser = ["straight", "random"])]
+    /// The policy: a policy file, `straight` (action 12) or `random` (uniform actions).
+    #[arg(long, default_value = "random")]
     policy: String,
     /// Episodes, cycling through the map's spawn poses.
     #[arg(long, default_value_t = 40)]
@@ -93,7 +151,99 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         Command::Render(a) => render_command(a),
         Command::Map(a) => map_command(a),
         Command::Fly(a) => fly_command(a),
+        Command::Train(a) => train_command(a, None, Trainable::All),
+        Command::Finetune(a) => train_command(&a.train, Some(&a.policy), Trainable::Head),
     }
+}
+
+/// Reads a policy file, with the file named in errors (exit 2: the user's input).
+fn read_policy(path: &Path) -> anyhow::Result<(C3f2, PolicyConfig)> {
+    let bytes = std::fs::read(path)
+        .map_err(|e| input(format!("--policy {}: cannot read it: {e}", path.display())))?;
+    load_policy(&bytes).map_err(|e| input(format!("--policy {}: {e}", path.display())))
+}
+
+fn train_command(
+    args: &TrainArgs,
+    start: Option<&Path>,
+    trainable: Trainable,
+) -> anyhow::Result<()> {
+    let map = load(&args.map)?;
+    let settings = DroneSettings {
+        map: map.name.to_string(),
+        iterations: args.iterations,
+        trainable,
+        learning_rate: args.learning_rate,
+        warmup: args.warmup,
+        ramp_end: args.ramp_end,
+        ..DroneSettings::default()
+    };
+    settings.validate().map_err(|e| input(e.to_string()))?;
+    if args.checkpoint_every == 0 {
+        return Err(input("--checkpoint-every: must be at least 1"));
+    }
+    std::fs::create_dir_all(&args.checkpoint)
+        .with_context(|| format!("creating {}", args.checkpoint.display()))?;
+    let checkpoint = args.checkpoint.join("checkpoint.navfi");
+    let seed = TrialSeed::from_value(args.seed);
+    let mut trainer = if checkpoint.exists() {
+        let bytes = std::fs::read(&checkpoint)
+            .with_context(|| format!("reading {}", checkpoint.display()))?;
+        let trainer = DroneTrainer::from_checkpoint(&bytes)
+            .map_err(|e| input(format!("{}: {e}", checkpoint.display())))?;
+        if trainer.settings() != &settings || trainer.snapshot().seed != args.seed {
+            return Err(input(format!(
+                "{}: a checkpoint of another run (settings or seed differ); give another --checkpoint directory or remove it",
+                checkpoint.display()
+            )));
+        }
+        eprintln!(
+            "resuming from {} at iteration {}",
+            checkpoint.display(),
+            trainer.iteration()
+        );
+        trainer
+    } else {
+        let initial = start.map(read_policy).transpose()?;
+        DroneTrainer::new(settings.clone(), seed, initial.as_ref().map(|(n, _)| n))
+            .map_err(|e| input(e.to_string()))?
+    };
+    let began = Instant::now();
+    let first = trainer.iteration();
+    while trainer.iteration() < settings.iterations {
+        let next = (trainer.iteration() / args.checkpoint_every + 1) * args.checkpoint_every;
+        trainer.train_until(next)?;
+        output::write_atomically(&checkpoint, &trainer.checkpoint_bytes())
+            .with_context(|| format!("writing {}", checkpoint.display()))?;
+        let mut log = String::from("episode,iteration,distance,steps,reward\n");
+        for (k, e) in trainer.episodes().iter().enumerate() {
+            log.push_str(&format!(
+                "{k},{},{},{},{}\n",
+                e.iteration, e.distance, e.steps, e.reward
+            ));
+        }
+        output::write_atomically(&args.checkpoint.join("episodes.csv"), log.as_bytes())?;
+        let recent = &trainer.episodes()[trainer.episodes().len().saturating_sub(20)..];
+        let mean = recent.iter().map(|e| e.distance).sum::<f32>() / recent.len().max(1) as f32;
+        let seconds = began.elapsed().as_secs_f64();
+        eprintln!(
+            "iteration {} of {}: {} episodes, last 20 flew {mean:.2} m on average; {:.1} iterations/s",
+            trainer.iteration(),
+            settings.iterations,
+            trainer.episodes().len(),
+            (trainer.iteration() - first) as f64 / seconds.max(1e-9)
+        );
+    }
+    let config = PolicyConfig {
+        settings: settings.clone(),
+        seed: args.seed,
+        iterations: trainer.iteration(),
+        navfi_version: env!("CARGO_PKG_VERSION").to_string(),
+    };
+    output::write_atomically(&args.output, &policy_bytes(trainer.network(), &config))
+        .with_context(|| format!("writing {}", args.output.display()))?;
+    eprintln!("policy: {}", args.output.display());
+    Ok(())
 }
 
 fn load(name: &str) -> anyhow::Result<DroneMap> {
@@ -240,26 +390,45 @@ fn map_command(args: &MapArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// What flies in `navfi drone fly`.
+enum FlyPolicy {
+    Random,
+    Straight,
+    Network(Box<C3f2>),
+}
+
 fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
-    use navfi_core::TrialSeed;
     use navfi_rl::drone::{ACTIONS, fly, mean_safe_flight};
     use rand::RngExt;
     let map = load(&args.map)?;
     let world = map.world();
+    let mut policy = match args.policy.as_str() {
+        "random" => FlyPolicy::Random,
+        "straight" => FlyPolicy::Straight,
+        file => FlyPolicy::Network(Box::new(read_policy(Path::new(file))?.0)),
+    };
     let flights: Vec<_> = (0..args.episodes.max(1))
         .map(|episode| {
             let seed = TrialSeed::derive(args.seed, "drone/fly", episode as u64);
             let (mut noise, mut choices) = (seed.stream("flight"), seed.stream("policy"));
             let spawn = map.spawns[episode as usize % map.spawns.len()];
-            let random = args.policy == "random";
+            let mut observation = vec![0.0; navfi_nn::c3f2::INPUTS];
             // Evaluation: stop only on collision, with the cap.
-            fly(&world, spawn, args.cap, false, &mut noise, |_| {
-                if random {
-                    choices.random_range(0..ACTIONS)
-                } else {
-                    12
-                }
-            })
+            fly(
+                &world,
+                spawn,
+                args.cap,
+                false,
+                &mut noise,
+                |frame| match &mut policy {
+                    FlyPolicy::Random => choices.random_range(0..ACTIONS),
+                    FlyPolicy::Straight => 12,
+                    FlyPolicy::Network(network) => {
+                        observe(frame, &mut observation);
+                        greedy_action(network.forward(&observation, &mut |_| {}))
+                    }
+                },
+            )
         })
         .collect();
     let distances: Vec<f64> = flights.iter().map(|f| f.distance as f64).collect();
@@ -272,8 +441,12 @@ fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
         "cap": args.cap,
         "seed": args.seed,
         "mean_safe_flight": mean_safe_flight(&flights),
+        "msf": interval.estimate,
+        "msf_low": interval.low,
+        "msf_high": interval.high,
         "interval_95": [interval.low, interval.high],
         "capped": capped,
+        "capped_fraction": capped as f64 / flights.len() as f64,
         "flights": flights,
     });
     if args.json {

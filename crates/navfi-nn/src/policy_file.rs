@@ -1,0 +1,284 @@
+//! The policy file: a trained network's stored words, with what made it, in a versioned,
+//! checksummed format that reading checks end to end.
+//!
+//! ```text
+//! NAVFI-POLICY 1
+//! network c3f2
+//! site conv1.weights Q(1,4,11) 14112
+//! site conv1.bias Q(1,4,11) 96
+//! ...                               (one line a site, in the network's order)
+//! config {"map":"long",...}         (one line of the caller's text: settings and seed)
+//! checksum fnv1a64 0123456789abcdef (of the payload)
+//! payload 5120100                   (bytes that follow)
+//!
+//! <payload: every site's words, in order, as little-endian u32>
+//! ```
+//!
+//! The words are the network's only copy of its values, so a file restores a policy bit for
+//! bit (stuck bits are faults, not state: they are not stored). Reading refuses a file that is
+//! not one, of another version, whose header does not parse, whose payload is cut or corrupt;
+//! loading refuses a file whose sites differ from the network's in name, format or length.
+
+use crate::error::{Error, Result};
+use navfi_core::seed::fnv1a_bytes;
+use navfi_core::{Buffer, Format};
+
+const MAGIC: &str = "NAVFI-POLICY";
+const VERSION: &str = "1";
+
+/// A policy file's contents.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PolicyFile {
+    /// The network's kind (e.g. `c3f2`).
+    pub network: String,
+    /// The caller's one line of configuration (what produced the policy).
+    pub config: String,
+    /// Each site: name, format and stored words.
+    pub sites: Vec<(String, Format, Vec<u32>)>,
+}
+
+impl PolicyFile {
+    /// The file of `sites` (a network's parameters, in order).
+    pub fn of(network: &str, config: &str, sites: &[&Buffer]) -> Self {
+        Self {
+            network: network.to_string(),
+            config: config.replace('\n', " "),
+            sites: sites
+                .iter()
+                .map(|b| (b.name().to_string(), b.format(), b.words().to_vec()))
+                .collect(),
+        }
+    }
+
+    /// The file's bytes.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut payload = Vec::new();
+        for (_, _, words) in &self.sites {
+            for word in words {
+                payload.extend_from_slice(&word.to_le_bytes());
+            }
+        }
+        let mut text = format!("{MAGIC} {VERSION}\nnetwork {}\n", self.network);
+        for (name, format, words) in &self.sites {
+            text.push_str(&format!("site {name} {format} {}\n", words.len()));
+        }
+        text.push_str(&format!(
+            "config {}\nchecksum fnv1a64 {:016x}\npayload {}\n\n",
+            self.config,
+            fnv1a_bytes(&payload),
+            payload.len()
+        ));
+        let mut bytes = text.into_bytes();
+        bytes.extend_from_slice(&payload);
+        bytes
+    }
+
+    /// Reads a file's bytes, checking magic, version, header, payload length and checksum.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
+        let end = bytes
+            .windows(2)
+            .position(|w| w == b"\n\n")
+            .ok_or(Error::NotAPolicyFile)?;
+        let header = std::str::from_utf8(&bytes[..end]).map_err(|_| Error::NotAPolicyFile)?;
+        let payload = &bytes[end + 2..];
+        let mut lines = header.lines().enumerate().map(|(i, l)| (i + 1, l));
+        let bad = |line: usize, reason: &str| Error::MalformedHeader {
+            line,
+            reason: reason.to_string(),
+        };
+        let (_, first) = lines.next().ok_or(Error::NotAPolicyFile)?;
+        let version = first
+            .strip_prefix(MAGIC)
+            .ok_or(Error::NotAPolicyFile)?
+            .trim();
+        if version != VERSION {
+            return Err(Error::UnsupportedVersion {
+                version: version.to_string(),
+            });
+        }
+        let (mut network, mut config, mut checksum, mut length) = (None, None, None, None);
+        let mut declared = Vec::new();
+        for (number, line) in lines {
+            let (key, rest) = line.split_once(' ').unwrap_or((line, ""));
+            match key {
+                "network" => network = Some(rest.to_string()),
+                "config" => config = Some(rest.to_string()),
+                "site" => {
+                    let parts: Vec<&str> = rest.split(' ').collect();
+                    let [name, format, words] = parts[..] else {
+                        return Err(bad(number, "a site line is `site NAME FORMAT WORDS`"));
+                    };
+                    let format: Format = format
+                        .parse()
+                        .map_err(|e| bad(number, &format!("format: {e}")))?;
+                    let words: usize = words
+                        .parse()
+                        .map_err(|_| bad(number, "the word count is not a number"))?;
+                    declared.push((name.to_string(), format, words));
+                }
+                "checksum" => {
+                    let hex = rest
+                        .strip_prefix("fnv1a64 ")
+                        .ok_or_else(|| bad(number, "the checksum is `fnv1a64 HEX`"))?;
+                    checksum = Some(hex.to_string());
+                }
+                "payload" => {
+                    length = Some(
+                        rest.parse::<usize>()
+                            .map_err(|_| bad(number, "the payload length is not a number"))?,
+                    )
+                }
+                other => return Err(bad(number, &format!("unknown key `{other}`"))),
+            }
+        }
+        let missing = |key: &str| bad(0, &format!("no `{key}` line"));
+        let network = network.ok_or_else(|| missing("network"))?;
+        let checksum = checksum.ok_or_else(|| missing("checksum"))?;
+        let length = length.ok_or_else(|| missing("payload"))?;
+        let words: usize = declared.iter().map(|(_, _, n)| n).sum();
+        if length != payload.len() || length != words * 4 {
+            return Err(Error::PayloadLength {
+                expected: length.max(words * 4),
+                found: payload.len(),
+            });
+        }
+        let found = format!("{:016x}", fnv1a_bytes(payload));
+        if found != checksum {
+            return Err(Error::ChecksumMismatch {
+                expected: checksum,
+                found,
+            });
+        }
+        let mut offset = 0;
+        let sites = declared
+            .into_iter()
+            .map(|(name, format, count)| {
+                let words = payload[offset..offset + 4 * count]
+                    .chunks_exact(4)
+                    .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                    .collect();
+                offset += 4 * count;
+                (name, format, words)
+            })
+            .collect();
+        Ok(Self {
+            network,
+            config: config.unwrap_or_default(),
+            sites,
+        })
+    }
+
+    /// Writes the stored words into `sites` (a network's parameters, in order), which must
+    /// match the file's in number, names, formats and lengths; nothing is written otherwise.
+    pub fn load_into(&self, network: &str, sites: &mut [&mut Buffer]) -> Result<()> {
+        if self.network != network {
+            return Err(Error::WrongShape {
+                reason: format!("the file holds a {} network, not {network}", self.network),
+            });
+        }
+        if self.sites.len() != sites.len() {
+            return Err(Error::WrongShape {
+                reason: format!(
+                    "{} sites in the file, {} in the network",
+                    self.sites.len(),
+                    sites.len()
+                ),
+            });
+        }
+        for ((name, format, words), buffer) in self.sites.iter().zip(sites.iter()) {
+            if name != buffer.name() || *format != buffer.format() || words.len() != buffer.len() {
+                return Err(Error::WrongShape {
+                    reason: format!(
+                        "the file's site {name} {format} x {} where the network has {} {} x {}",
+                        words.len(),
+                        buffer.name(),
+                        buffer.format(),
+                        buffer.len()
+                    ),
+                });
+            }
+        }
+        for ((_, _, words), buffer) in self.sites.iter().zip(sites.iter_mut()) {
+            for (index, &word) in words.iter().enumerate() {
+                buffer.set_word(index, word);
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sites() -> Vec<Buffer> {
+        vec![
+            Buffer::from_values("fc1.weights", Format::fixed(1, 4, 11), &[0.5, -1.25, 3.0])
+                .unwrap(),
+            Buffer::from_values("fc1.bias", Format::fixed(1, 4, 11), &[0.125]).unwrap(),
+        ]
+    }
+
+    fn bytes() -> Vec<u8> {
+        let sites = sites();
+        PolicyFile::of("test", "{\"seed\":1}", &sites.iter().collect::<Vec<_>>()).to_bytes()
+    }
+
+    #[test]
+    fn a_file_round_trips_bit_for_bit() {
+        let file = PolicyFile::from_bytes(&bytes()).unwrap();
+        assert_eq!(file.config, "{\"seed\":1}");
+        let mut fresh = [
+            Buffer::new("fc1.weights", Format::fixed(1, 4, 11), 3).unwrap(),
+            Buffer::new("fc1.bias", Format::fixed(1, 4, 11), 1).unwrap(),
+        ];
+        file.load_into("test", &mut fresh.iter_mut().collect::<Vec<_>>())
+            .unwrap();
+        for (a, b) in fresh.iter().zip(&sites()) {
+            assert_eq!(a.words(), b.words());
+            assert_eq!(a.values(), b.values());
+        }
+    }
+
+    #[test]
+    fn corrupt_cut_foreign_and_future_files_are_refused() {
+        let good = bytes();
+        let mut corrupt = good.clone();
+        *corrupt.last_mut().unwrap() ^= 0x10;
+        assert!(matches!(
+            PolicyFile::from_bytes(&corrupt),
+            Err(Error::ChecksumMismatch { .. })
+        ));
+        assert!(matches!(
+            PolicyFile::from_bytes(&good[..good.len() - 3]),
+            Err(Error::PayloadLength { .. })
+        ));
+        assert!(matches!(
+            PolicyFile::from_bytes(b"PNG\n\nxxxx"),
+            Err(Error::NotAPolicyFile)
+        ));
+        let text = String::from_utf8_lossy(&good).replace("NAVFI-POLICY 1", "NAVFI-POLICY 2");
+        assert!(matches!(
+            PolicyFile::from_bytes(text.as_bytes()),
+            Err(Error::UnsupportedVersion { .. })
+        ));
+    }
+
+    #[test]
+    fn a_file_of_another_shape_is_refused_and_nothing_is_written() {
+        let file = PolicyFile::from_bytes(&bytes()).unwrap();
+        let mut other = [
+            Buffer::new("fc1.weights", Format::fixed(1, 4, 11), 4).unwrap(),
+            Buffer::new("fc1.bias", Format::fixed(1, 4, 11), 1).unwrap(),
+        ];
+        let error = file
+            .load_into("test", &mut other.iter_mut().collect::<Vec<_>>())
+            .unwrap_err();
+        assert!(error.to_string().contains("fc1.weights"), "{error}");
+        assert!(other.iter().all(|b| b.words().iter().all(|&w| w == 0)));
+        let error = file
+            .load_into("c3f2", &mut other.iter_mut().collect::<Vec<_>>())
+            .unwrap_err();
+        assert!(error.to_string().contains("c3f2"), "{error}");
+    }
+}
