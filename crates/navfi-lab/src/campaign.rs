@@ -97,22 +97,68 @@ pub enum AgentSettings {
     Tabular(TabularSettings),
     /// DQN.
     Dqn(DqnSettings),
+    /// The drone's trained C3F2 policy.
+    Drone(DroneSystem),
 }
 
+/// A drone campaign's policy: a trained C3F2 file (its bytes kept, its checksum and
+/// training settings in the digest) and the evaluation flights' step cap.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DroneSystem {
+    /// The policy file as the campaign names it.
+    pub policy: String,
+    /// FNV-1a 64 of the file: a store refuses a campaign whose policy changed.
+    pub policy_checksum: String,
+    /// The settings the policy was trained with (its formats among them).
+    pub training: navfi_rl::drone_dqn::DroneSettings,
+    /// The seed it was trained with.
+    pub policy_seed: u64,
+    /// Steps of an evaluation flight before it counts as safe for good.
+    pub cap: u32,
+    /// The file's bytes.
+    #[serde(skip)]
+    pub bytes: std::sync::Arc<Vec<u8>>,
+}
+
+/// The C3F2 network's sites in order: parameters, then the inference buffers a pass writes.
+const C3F2_SITES: [(&str, bool); 18] = [
+    ("conv1.weights", true),
+    ("conv1.bias", true),
+    ("conv2.weights", true),
+    ("conv2.bias", true),
+    ("conv3.weights", true),
+    ("conv3.bias", true),
+    ("fc1.weights", true),
+    ("fc1.bias", true),
+    ("fc2.weights", true),
+    ("fc2.bias", true),
+    ("input", false),
+    ("conv1.activation", false),
+    ("pool1.output", false),
+    ("conv2.activation", false),
+    ("pool2.output", false),
+    ("conv3.activation", false),
+    ("fc1.activation", false),
+    ("output", false),
+];
+
 impl AgentSettings {
-    /// Training episodes (before any extra ones).
+    /// Training episodes (before any extra ones); 0 for the drone, whose campaigns fly a
+    /// trained policy.
     pub fn episodes(&self) -> u32 {
         match self {
             Self::Tabular(s) => s.episodes,
             Self::Dqn(s) => s.episodes,
+            Self::Drone(_) => 0,
         }
     }
 
-    /// The exploration schedule.
+    /// The exploration schedule (the default for the drone, which does not train here).
     pub fn epsilon(&self) -> EpsilonSchedule {
         match self {
             Self::Tabular(s) => s.epsilon,
             Self::Dqn(s) => s.epsilon,
+            Self::Drone(_) => EpsilonSchedule::default(),
         }
     }
 
@@ -132,6 +178,17 @@ impl AgentSettings {
                     ("output", a),
                 ]
             }
+            Self::Drone(d) => C3F2_SITES
+                .iter()
+                .map(|&(name, parameter)| {
+                    let format = if parameter {
+                        d.training.weight_format
+                    } else {
+                        d.training.activation_format
+                    };
+                    (name, format)
+                })
+                .collect(),
         }
     }
 
@@ -142,6 +199,14 @@ impl AgentSettings {
             Self::Dqn(s) => format!(
                 "weights {} (stochastic rounding), activations {}, hidden {}",
                 s.weight_format, s.activation_format, s.hidden
+            ),
+            Self::Drone(d) => format!(
+                "C3F2 policy {} (fnv1a64 {}), weights {}, activations {}; flights of at most {} steps",
+                d.policy,
+                d.policy_checksum,
+                d.training.weight_format,
+                d.training.activation_format,
+                d.cap
             ),
         }
     }
@@ -287,6 +352,7 @@ struct SystemTable {
     discount: Option<Spanned<f32>>,
     format: Option<Spanned<String>>,
     activation_format: Option<Spanned<String>>,
+    policy: Option<Spanned<String>>,
     hidden: Option<Spanned<usize>>,
     rounding: Option<Spanned<String>>,
     epsilon: Option<Spanned<EpsilonTable>>,
@@ -370,12 +436,13 @@ impl Source<'_> {
 }
 
 impl Campaign {
-    /// Parses and checks a campaign; `file` is what errors name. `read_map` reads a map path
+    /// Parses and checks a campaign; `file` is what errors name. `read_file` reads a map or
+    /// policy path
     /// (relative paths are the caller's to resolve), so this module does no I/O itself.
     pub fn parse(
         text: &str,
         file: &str,
-        read_map: impl Fn(&str) -> std::result::Result<String, String>,
+        read_file: impl Fn(&str) -> std::result::Result<Vec<u8>, String>,
     ) -> Result<Self> {
         let source = Source { file, text };
         let parsed: File = toml::from_str(text)
@@ -385,9 +452,20 @@ impl Campaign {
             return Err(source.error(campaign.name.span(), "campaign.name: must not be empty"));
         }
         let repetitions = repetitions(campaign, &source)?;
-        let system = system(&parsed.system, &source, read_map)?;
+        let system = system(&parsed.system, &source, read_file)?;
         let evaluation_table = parsed.evaluation.as_ref().map(|e| e.get_ref());
         let evaluation = evaluation(evaluation_table, &source)?;
+        if matches!(system.settings, AgentSettings::Drone(_))
+            && evaluation.stage != Stage::Inference
+        {
+            let span = evaluation_table
+                .and_then(|e| e.stage.as_ref())
+                .map_or(0..0, |s| s.span());
+            return Err(source.error(
+                span,
+                "evaluation.stage: drone campaigns fly a trained policy: stage = \"inference\" (faults in training: navfi drone finetune)",
+            ));
+        }
         let mut points: Vec<Point> = Vec::new();
         if parsed.sweeps.is_empty() {
             return Err(source.error(0..0, "no [[sweep]]: a campaign needs at least one point (model = \"none\" for a fault-free baseline)"));
@@ -497,26 +575,33 @@ fn repetitions(campaign: &CampaignTable, source: &Source) -> Result<Repetitions>
 fn system(
     table: &SystemTable,
     source: &Source,
-    read_map: impl Fn(&str) -> std::result::Result<String, String>,
+    read_file: impl Fn(&str) -> std::result::Result<Vec<u8>, String>,
 ) -> Result<System> {
-    if table.env.get_ref() != "gridworld" {
+    let map = table.map.get_ref();
+    match table.env.get_ref().as_str() {
+        "gridworld" => {}
+        "drone" => return drone_system(table, source, read_file),
+        other => {
+            return Err(source.error(
+                table.env.span(),
+                format!("system.env: `{other}` is not an environment navfi has (gridworld, drone)"),
+            ));
+        }
+    }
+    if let Some(policy) = &table.policy {
         return Err(source.error(
-            table.env.span(),
-            format!(
-                "system.env: `{}` is not an environment navfi has (gridworld)",
-                table.env.get_ref()
-            ),
+            policy.span(),
+            "system.policy: a drone setting; Grid World campaigns train their policies",
         ));
     }
-    let map = table.map.get_ref();
     let map_text = match navfi_rl::gridworld::SHIPPED_MAPS
         .iter()
         .find(|(name, _)| name == map)
     {
         Some((_, text)) => text.to_string(),
-        None => {
-            read_map(map).map_err(|e| source.error(table.map.span(), format!("system.map: {e}")))?
-        }
+        None => read_file(map)
+            .and_then(|bytes| String::from_utf8(bytes).map_err(|_| "not UTF-8 text".into()))
+            .map_err(|e| source.error(table.map.span(), format!("system.map: {e}")))?,
     };
     navfi_rl::GridMap::parse(&map_text, map)
         .map_err(|e| source.error(table.map.span(), format!("system.map: {e}")))?;
@@ -536,6 +621,86 @@ fn system(
         map_text,
         agent: table.agent.get_ref().clone(),
         settings,
+    })
+}
+
+/// A drone campaign's system: a map and a trained C3F2 policy file, flown in inference.
+fn drone_system(
+    table: &SystemTable,
+    source: &Source,
+    read_file: impl Fn(&str) -> std::result::Result<Vec<u8>, String>,
+) -> Result<System> {
+    let map = table.map.get_ref();
+    let Some(drone_map) = navfi_rl::drone::maps::DroneMap::named(map) else {
+        return Err(source.error(
+            table.map.span(),
+            format!("system.map: `{map}` is not a drone map (long, vanleer)"),
+        ));
+    };
+    if table.agent.get_ref() != "tabular" && table.agent.get_ref() != "c3f2" {
+        return Err(source.error(
+            table.agent.span(),
+            format!(
+                "system.agent: `{}`: the drone's agent is c3f2",
+                table.agent.get_ref()
+            ),
+        ));
+    }
+    for (key, span) in [
+        ("episodes", table.episodes.as_ref().map(|k| k.span())),
+        (
+            "learning_rate",
+            table.learning_rate.as_ref().map(|k| k.span()),
+        ),
+        ("discount", table.discount.as_ref().map(|k| k.span())),
+        ("format", table.format.as_ref().map(|k| k.span())),
+        (
+            "activation_format",
+            table.activation_format.as_ref().map(|k| k.span()),
+        ),
+        ("hidden", table.hidden.as_ref().map(|k| k.span())),
+        ("rounding", table.rounding.as_ref().map(|k| k.span())),
+        ("epsilon", table.epsilon.as_ref().map(|k| k.span())),
+        (
+            "train_step_cap",
+            table.train_step_cap.as_ref().map(|k| k.span()),
+        ),
+    ] {
+        if let Some(span) = span {
+            return Err(source.error(
+                span,
+                format!("system.{key}: the drone's policy comes from its file; this key is for Grid World"),
+            ));
+        }
+    }
+    let Some(policy) = &table.policy else {
+        return Err(source.error(
+            table.env.span(),
+            "system.policy: a drone campaign needs the trained policy file (navfi drone train)",
+        ));
+    };
+    let bytes = read_file(policy.get_ref())
+        .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
+    let (_, config) = navfi_rl::drone_dqn::load_policy(&bytes)
+        .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
+    let cap = table.eval_step_cap.as_ref().map_or(500, |c| *c.get_ref());
+    if cap == 0 {
+        let span = table.eval_step_cap.as_ref().map_or(0..0, |c| c.span());
+        return Err(source.error(span, "system.eval_step_cap: must be at least 1"));
+    }
+    Ok(System {
+        env: "drone".into(),
+        map: drone_map.name.to_string(),
+        map_text: String::new(),
+        agent: "c3f2".into(),
+        settings: AgentSettings::Drone(DroneSystem {
+            policy: policy.get_ref().clone(),
+            policy_checksum: format!("{:016x}", navfi_core::seed::fnv1a_bytes(&bytes)),
+            training: config.settings,
+            policy_seed: config.seed,
+            cap,
+            bytes: std::sync::Arc::new(bytes),
+        }),
     })
 }
 

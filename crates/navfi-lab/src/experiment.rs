@@ -5,7 +5,13 @@ use crate::campaign::{AgentSettings, Campaign, Mitigation, Point, Stage};
 use crate::error::{Error, Result};
 use navfi_core::TrialSeed;
 use navfi_core::seed::fnv1a;
-use navfi_nn::guard::GuardMode;
+use navfi_nn::c3f2::C3f2;
+use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
+use navfi_rl::drone::Pose;
+use navfi_rl::drone::maps::DroneMap;
+use navfi_rl::drone::world::VoxelWorld;
+use navfi_rl::drone_dqn::{fly_under_faults, load_policy, profile, profile_poses};
+use navfi_rl::inference::InferenceFaults;
 use navfi_rl::{
     AdaptiveSettings, BitStatistics, DqnPolicy, DqnSettings, Evaluation, FaultSchedule, GridMap,
     GridWorld, InjectionLog, QTable, Rollout, TabularSettings, converged_from, evaluate_dqn,
@@ -53,6 +59,10 @@ pub struct Metrics {
     /// Range guard: values flagged over the trial's rollouts.
     #[serde(default)]
     pub alarms: Option<u64>,
+    /// Drone: the mean horizontal distance of the trial's flights, metres (its Mean Safe
+    /// Flight); `success` is then that every flight reached the step cap safely.
+    #[serde(default)]
+    pub distance: Option<f64>,
 }
 
 /// One trial's record, as stored.
@@ -79,8 +89,20 @@ pub struct TrialRecord {
 /// one fault-free policy, trained on first use).
 pub struct Experiment<'a> {
     campaign: &'a Campaign,
-    world: GridWorld,
+    /// The Grid World (`None` for a drone campaign).
+    world: Option<GridWorld>,
     policy: OnceLock<std::result::Result<Policy, String>>,
+    drone: Option<DroneExperiment>,
+}
+
+/// What a drone campaign's trials share: the world, the policy, and (for the guard) its
+/// fault-free profile, made on first use.
+struct DroneExperiment {
+    world: VoxelWorld,
+    spawns: Vec<Pose>,
+    network: C3f2,
+    cap: u32,
+    profile: OnceLock<RangeProfile>,
 }
 
 /// A trained, fault-free policy of either agent.
@@ -117,13 +139,112 @@ struct Trained {
 impl<'a> Experiment<'a> {
     /// The experiment of `campaign`.
     pub fn new(campaign: &'a Campaign) -> Self {
-        let map = GridMap::parse(&campaign.system.map_text, &campaign.system.map)
-            .expect("checked when the campaign was parsed");
+        let (world, drone) = match &campaign.system.settings {
+            AgentSettings::Drone(system) => {
+                let map = DroneMap::named(&campaign.system.map).expect("checked when parsed");
+                let (network, _) = load_policy(&system.bytes).expect("checked when parsed");
+                let drone = DroneExperiment {
+                    world: map.world(),
+                    spawns: map.spawns,
+                    network,
+                    cap: system.cap,
+                    profile: OnceLock::new(),
+                };
+                (None, Some(drone))
+            }
+            _ => {
+                let map = GridMap::parse(&campaign.system.map_text, &campaign.system.map)
+                    .expect("checked when the campaign was parsed");
+                (Some(GridWorld::new(map)), None)
+            }
+        };
         Self {
             campaign,
-            world: GridWorld::new(map),
+            world,
             policy: OnceLock::new(),
+            drone,
         }
+    }
+
+    /// The Grid World of a Grid World campaign.
+    fn grid(&self) -> &GridWorld {
+        self.world
+            .as_ref()
+            .expect("Grid World trials run only in Grid World campaigns")
+    }
+
+    /// A drone trial: `rollouts` flights of the policy, from spawns that rotate with the
+    /// repetition, under the point's inference faults.
+    fn drone_trial(
+        &self,
+        drone: &DroneExperiment,
+        point: &Point,
+        repetition: u64,
+        schedule: &FaultSchedule,
+        seed: TrialSeed,
+    ) -> navfi_rl::Result<(Metrics, InjectionLog)> {
+        let guard_mode = match point.mitigation {
+            Mitigation::RangeGuard => Some(GuardMode::Zero),
+            Mitigation::RangeClip => Some(GuardMode::Clip),
+            Mitigation::None | Mitigation::AdaptiveExploration => None,
+        };
+        let guard = guard_mode.map(|mode| {
+            let profile = drone.profile.get_or_init(|| {
+                let poses = profile_poses(
+                    &drone.world,
+                    &drone.spawns,
+                    50,
+                    TrialSeed::derive(self.campaign.seed, "profile", 0),
+                );
+                profile(&drone.network, &drone.world, &poses)
+            });
+            RangeGuard::new(profile.clone(), mode)
+        });
+        let network = &drone.network;
+        let mut faults = InferenceFaults::new(
+            schedule,
+            &network.sites(),
+            network.parameters().len(),
+            guard,
+            seed.stream("faults"),
+        )?;
+        let rollouts = self.campaign.evaluation.rollouts as usize;
+        let mut flights = Vec::with_capacity(rollouts);
+        for k in 0..rollouts {
+            let spawn = drone.spawns[(repetition as usize + k) % drone.spawns.len()];
+            let mut noise = seed.stream(&format!("noise/{k}"));
+            flights.push(fly_under_faults(
+                &drone.world,
+                network,
+                spawn,
+                drone.cap,
+                &mut faults,
+                k as u64,
+                &mut noise,
+            )?);
+        }
+        let (log, alarms) = faults.finish();
+        let capped = flights.iter().filter(|f| f.capped).count();
+        let metrics = Metrics {
+            success: capped == flights.len(),
+            success_rate: capped as f64 / flights.len() as f64,
+            steps_to_goal: None,
+            mean_reward: None,
+            episodes_to_converge: None,
+            success_before_extra: None,
+            reward_curve: None,
+            bits: None,
+            histogram: None,
+            steps: flights.iter().map(|f| f.steps as u64).sum(),
+            detections: None,
+            mean_exploration: None,
+            max_late_exploration: None,
+            alarms: guard_mode.map(|_| alarms),
+            distance: Some(
+                flights.iter().map(|f| f.distance as f64).sum::<f64>() / flights.len() as f64,
+            ),
+        };
+        Ok((metrics, log))
     }
 
     /// The seed of a trial: see `navfi_core::seed`.
@@ -139,10 +260,11 @@ impl<'a> Experiment<'a> {
             let none = FaultSchedule::default();
             match &self.campaign.system.settings {
                 AgentSettings::Tabular(settings) => {
-                    train(&self.world, settings, &none, seed).map(|run| Policy::Table(run.table))
+                    train(self.grid(), settings, &none, seed).map(|run| Policy::Table(run.table))
                 }
-                AgentSettings::Dqn(settings) => train_dqn(&self.world, settings, &none, seed)
+                AgentSettings::Dqn(settings) => train_dqn(self.grid(), settings, &none, seed)
                     .map(|run| Policy::Network(Box::new(run.policy))),
+                AgentSettings::Drone(_) => unreachable!("drone trials fly their loaded policy"),
             }
             .map_err(|e| e.to_string())
         });
@@ -166,7 +288,7 @@ impl<'a> Experiment<'a> {
     ) -> navfi_rl::Result<Trained> {
         let extra = self.campaign.evaluation.extra_episodes;
         let adaptive = point.mitigation == Mitigation::AdaptiveExploration;
-        let world = &self.world;
+        let world = self.grid();
         Ok(match &self.campaign.system.settings {
             AgentSettings::Tabular(base) => {
                 let settings = TabularSettings {
@@ -187,6 +309,7 @@ impl<'a> Experiment<'a> {
                     policy: Policy::Table(run.table),
                 }
             }
+            AgentSettings::Drone(_) => unreachable!("drone campaigns are inference only"),
             AgentSettings::Dqn(base) => {
                 let settings = DqnSettings {
                     episodes: base.episodes + extra,
@@ -224,7 +347,7 @@ impl<'a> Experiment<'a> {
             Mitigation::None | Mitigation::AdaptiveExploration => None,
         };
         let rollouts = self.campaign.evaluation.rollouts;
-        let world = &self.world;
+        let world = self.grid();
         let result = match (&self.campaign.system.settings, policy) {
             (AgentSettings::Tabular(settings), Policy::Table(table)) => {
                 evaluate_guarded(world, table, settings, schedule, seed, rollouts, guard)
@@ -254,6 +377,20 @@ impl<'a> Experiment<'a> {
         };
         let evaluation = &self.campaign.evaluation;
         let episodes = self.campaign.system.settings.episodes();
+        if let Some(drone) = &self.drone {
+            let (metrics, log) = self
+                .drone_trial(drone, point, repetition, &schedule, seed)
+                .map_err(fail)?;
+            return Ok(TrialRecord {
+                point: point.key.clone(),
+                repetition,
+                seed: seed.value(),
+                metrics,
+                faults_applied: log.applied,
+                faults_digest: digest(&log),
+                duration_us: start.elapsed().as_micros() as u64,
+            });
+        }
         let (metrics, log) = match evaluation.stage {
             Stage::Training => {
                 let run = self.train(point, &schedule, seed).map_err(fail)?;
@@ -294,6 +431,7 @@ impl<'a> Experiment<'a> {
                         .get(steady..)
                         .map(|late| late.iter().copied().fold(0.0f32, f32::max) as f64),
                     alarms: None,
+                    distance: None,
                 };
                 (metrics, run.injections)
             }
@@ -320,6 +458,7 @@ impl<'a> Experiment<'a> {
                     mean_exploration: None,
                     max_late_exploration: None,
                     alarms: guarded.then_some(result.alarms),
+                    distance: None,
                 };
                 (metrics, result.injections)
             }

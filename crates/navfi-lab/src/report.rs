@@ -59,6 +59,7 @@ pub fn write_report(store: &Store, directory: &Path) -> Result<ReportFiles> {
     let mut figures = Vec::new();
     heatmaps(&summaries, directory, &mut figures)?;
     success_vs_ber(&summaries, directory, &mut figures)?;
+    msf_vs_ber(&summaries, directory, &mut figures)?;
     convergence(&summaries, directory, &mut figures)?;
     reward_curves(&summaries, directory, &mut figures)?;
     histograms(&summaries, &campaign, directory, &mut figures)?;
@@ -316,6 +317,34 @@ fn success_vs_ber(
     )
 }
 
+fn msf_vs_ber(
+    summaries: &[PointSummary],
+    directory: &Path,
+    figures: &mut Vec<Figure>,
+) -> Result<()> {
+    let points: Vec<&PointSummary> = summaries
+        .iter()
+        .filter(|s| s.mean_distance.is_some())
+        .collect();
+    ber_chart(
+        &points,
+        directory,
+        figures,
+        Labels {
+            file: "msf_vs_ber",
+            title: "Mean Safe Flight against bit error rate",
+            y_label: "Mean Safe Flight (m)",
+            caption: "Mean horizontal distance flown before a collision or the step cap (95% t intervals over trials).",
+        },
+        |s| {
+            s.mean_distance
+                .map(|d| (String::new(), d))
+                .into_iter()
+                .collect()
+        },
+    )
+}
+
 fn convergence(
     summaries: &[PointSummary],
     directory: &Path,
@@ -531,6 +560,21 @@ fn interval_cell(i: Option<Interval>, digits: usize) -> String {
 /// How the policy is stored and learned, from the agent's serialized settings.
 fn storage(settings: &Value) -> String {
     let text = |key: &str| escape(settings[key].as_str().unwrap_or(""));
+    if settings.get("policy_checksum").is_some() {
+        let training = &settings["training"];
+        return format!(
+            "C3F2 Double DQN policy {} (fnv1a64 {}), trained {:?} on map {} for {} iterations with seed {}; weights {}, activations {}; evaluation flights of at most {} steps, stopping only on a collision",
+            text("policy"),
+            text("policy_checksum"),
+            training["trainable"].as_str().unwrap_or(""),
+            escape(training["map"].as_str().unwrap_or("")),
+            training["iterations"],
+            settings["policy_seed"],
+            escape(training["weight_format"].as_str().unwrap_or("")),
+            escape(training["activation_format"].as_str().unwrap_or("")),
+            settings["cap"]
+        );
+    }
     if settings.get("weight_format").is_some() {
         format!(
             "DQN: one-hot state, {} hidden ReLU, 4 outputs; weights {} (stochastic rounding), \
@@ -651,35 +695,37 @@ fn page(
         )
         .ok();
     }
-    html.push_str("<h2>Points</h2>\n<table>\n<tr><th>point</th><th>trials</th><th>success rate [95%]</th><th>mean reward / episode</th><th>converged</th><th>episodes to converge</th><th>faults / trial</th></tr>\n");
+    html.push_str("<h2>Points</h2>\n<table>\n<tr><th>point</th><th>trials</th><th>success rate [95%]</th><th>mean reward / episode</th><th>converged</th><th>episodes to converge</th><th>faults / trial</th><th>Mean Safe Flight (m)</th></tr>\n");
     for s in summaries {
         writeln!(
             html,
-            "<tr><td><code>{}</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.1}</td></tr>",
+            "<tr><td><code>{}</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.1}</td><td>{}</td></tr>",
             escape(&s.key),
             s.trials,
             interval_cell(Some(s.success), 3),
             interval_cell(s.mean_reward, 3),
             interval_cell(s.converged, 3),
             interval_cell(s.episodes_to_converge, 1),
-            s.faults_applied.estimate
+            s.faults_applied.estimate,
+            interval_cell(s.mean_distance, 2)
         )
         .ok();
     }
     html.push_str("</table>\n");
     if !comparisons.is_empty() {
-        html.push_str("<h2>Mitigation against none, paired on seeds</h2>\n<table>\n<tr><th>mitigated point</th><th>pairs</th><th>only baseline succeeded</th><th>only mitigated succeeded</th><th>success difference [95%]</th><th>McNemar p</th><th>mean reward difference [95%]</th></tr>\n");
+        html.push_str("<h2>Mitigation against none, paired on seeds</h2>\n<table>\n<tr><th>mitigated point</th><th>pairs</th><th>only baseline succeeded</th><th>only mitigated succeeded</th><th>success difference [95%]</th><th>McNemar p</th><th>mean reward difference [95%]</th><th>MSF difference, m [95%]</th></tr>\n");
         for c in comparisons {
             writeln!(
                 html,
-                "<tr><td><code>{}</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.3e}</td><td>{}</td></tr>",
+                "<tr><td><code>{}</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.3e}</td><td>{}</td><td>{}</td></tr>",
                 escape(&c.mitigated),
                 c.pairs,
                 c.only_baseline,
                 c.only_mitigated,
                 interval_cell(Some(c.success_difference), 3),
                 c.mcnemar_p,
-                interval_cell(c.reward_difference, 3)
+                interval_cell(c.reward_difference, 3),
+                interval_cell(c.distance_difference, 2)
             )
             .ok();
         }

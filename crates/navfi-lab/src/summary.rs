@@ -43,6 +43,8 @@ pub struct PointSummary {
     pub max_late_exploration: Option<Interval>,
     /// Adaptive exploration's detections per trial.
     pub detections: Option<Interval>,
+    /// Drone: Mean Safe Flight (metres), the t interval over trials.
+    pub mean_distance: Option<Interval>,
 }
 
 /// A mitigation against no mitigation on the same faults: the trials of two points that
@@ -66,6 +68,8 @@ pub struct PairedComparison {
     pub success_difference: Interval,
     /// Mean reward difference per training episode (mitigated minus baseline), paired.
     pub reward_difference: Option<Interval>,
+    /// Drone: Mean Safe Flight difference (mitigated minus baseline, metres), paired.
+    pub distance_difference: Option<Interval>,
 }
 
 /// Paired comparisons of every mitigated point with the baseline point of the same seed key.
@@ -111,6 +115,10 @@ pub fn paired(
             .iter()
             .filter_map(|(b, m)| Some(m.metrics.mean_reward? - b.metrics.mean_reward?))
             .collect();
+        let distances: Vec<f64> = pairs
+            .iter()
+            .filter_map(|(b, m)| Some(m.metrics.distance? - b.metrics.distance?))
+            .collect();
         out.push(PairedComparison {
             baseline: baseline.clone(),
             mitigated: key.clone(),
@@ -120,6 +128,8 @@ pub fn paired(
             mcnemar_p: mcnemar(only_baseline, only_mitigated),
             success_difference: mean_interval(&differences, CONFIDENCE),
             reward_difference: (!rewards.is_empty()).then(|| mean_interval(&rewards, CONFIDENCE)),
+            distance_difference: (!distances.is_empty())
+                .then(|| mean_interval(&distances, CONFIDENCE)),
         });
     }
     out
@@ -207,6 +217,10 @@ fn summarize_point(key: &str, axes: &Axes, trials: &[&TrialRecord]) -> PointSumm
             .then(|| mean_interval(&values(&|r| r.metrics.mean_exploration), CONFIDENCE)),
         max_late_exploration: training
             .then(|| mean_interval(&values(&|r| r.metrics.max_late_exploration), CONFIDENCE)),
+        mean_distance: trials[0]
+            .metrics
+            .distance
+            .map(|_| mean_interval(&values(&|r| r.metrics.distance), CONFIDENCE)),
         detections: trials[0].metrics.detections.map(|_| {
             mean_interval(
                 &values(&|r| r.metrics.detections.map(f64::from)),

@@ -345,7 +345,7 @@ fn dqn_campaign(stage: &str, mitigation: &str, sweep: &str) -> Result<Campaign, 
         .replace("SWEEP", sweep);
     Campaign::parse(&text, "dqn.toml", |path| {
         assert_eq!(path, "small.txt");
-        Ok("S...\n.H..\n...H\nH..G\n".to_string())
+        Ok(b"S...\n.H..\n...H\nH..G\n".to_vec())
     })
     .map_err(|e| e.to_string())
 }
@@ -439,6 +439,122 @@ fn a_dqn_campaign_checks_sites_bits_and_settings() {
         .replace("STAGE", "training")
         .replace("MITIGATION", "")
         .replace("SWEEP", "model = \"none\"");
-    let error = Campaign::parse(&rounding, "dqn.toml", |_| Ok("S.\n.G\n".into())).unwrap_err();
+    let error = Campaign::parse(&rounding, "dqn.toml", |_| Ok(b"S.\n.G\n".to_vec())).unwrap_err();
     assert!(error.to_string().contains("system.rounding"), "{error}");
+}
+
+/// A drone campaign on a policy file of random weights (the flights are short: what is
+/// tested is the machinery, not the policy).
+fn drone_campaign(sweep: &str, mitigation: &str) -> Campaign {
+    try_drone_campaign(sweep, mitigation, "inference").unwrap()
+}
+
+fn try_drone_campaign(sweep: &str, mitigation: &str, stage: &str) -> Result<Campaign, String> {
+    use navfi_rl::drone_dqn::{DroneSettings, PolicyConfig, policy_bytes};
+    let settings = DroneSettings::default();
+    let network = navfi_nn::c3f2::C3f2::new(
+        navfi_nn::Formats {
+            weights: settings.weight_format,
+            activations: settings.activation_format,
+        },
+        &mut navfi_core::TrialSeed::from_value(3).stream("init"),
+    )
+    .unwrap();
+    let bytes = policy_bytes(
+        &network,
+        &PolicyConfig {
+            settings,
+            seed: 3,
+            iterations: 0,
+            navfi_version: "test".into(),
+        },
+    );
+    let text = format!(
+        "[campaign]\nname = \"drone\"\nseed = 5\nrepetitions = 3\n\n[system]\nenv = \"drone\"\nmap = \"vanleer\"\npolicy = \"random.navfi\"\neval_step_cap = 6\n\n[evaluation]\nstage = \"{stage}\"\n{mitigation}\n\n[[sweep]]\n{sweep}\n"
+    );
+    Campaign::parse(&text, "drone.toml", |path| {
+        assert_eq!(path, "random.navfi");
+        Ok(bytes.clone())
+    })
+    .map_err(|e| e.to_string())
+}
+
+#[test]
+fn a_drone_campaign_flies_the_policy_under_faults_reproducibly() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = drone_campaign(
+        "model = \"flip\"\nber = 0.01\nmode = \"transient-1\"\nsite = \"conv1.activation|fc1.activation\"\n\n[[sweep]]\nmodel = \"stuck1\"\ncount = 3\nsite = \"fc2.weights\"\n\n[[sweep]]\nmodel = \"none\"",
+        "mitigation = [\"none\", \"range-guard\"]",
+    );
+    assert_eq!(c.points.len(), 6);
+    let mut one = Store::open(&dir.path().join("one.sqlite"), &c, false).unwrap();
+    run(&c, &mut one, &options(1), &mut Silent).unwrap();
+    let mut two = Store::open(&dir.path().join("two.sqlite"), &c, false).unwrap();
+    run(&c, &mut two, &options(2), &mut Silent).unwrap();
+    assert_eq!(results(&one), results(&two));
+    for record in one.records().unwrap() {
+        let distance = record
+            .metrics
+            .distance
+            .expect("a drone trial measures distance");
+        assert!((0.0..=6.0 * 0.41).contains(&distance), "{record:?}");
+        match record.point.as_str() {
+            p if p.starts_with("none") => assert_eq!(record.faults_applied, 0),
+            p if p.starts_with("stuck1") => assert_eq!(record.faults_applied, 3),
+            p => assert!(record.faults_applied > 0, "{p}"),
+        }
+        assert_eq!(
+            record.metrics.alarms.is_some(),
+            record.point.ends_with("|range-guard")
+        );
+    }
+    let report_dir = dir.path().join("report");
+    let files = report::write_report(&one, &report_dir).unwrap();
+    assert!(
+        files
+            .figures
+            .iter()
+            .any(|(title, _, _)| title.contains("Mean Safe Flight"))
+    );
+    let html = std::fs::read_to_string(report_dir.join("index.html")).unwrap();
+    assert!(
+        html.contains("random.navfi") && html.contains("MSF difference"),
+        "settings and pairs shown"
+    );
+}
+
+#[test]
+fn a_drone_campaign_checks_its_policy_stage_and_sites() {
+    let bad = |text: &str, bytes: Vec<u8>| {
+        Campaign::parse(text, "drone.toml", move |_| Ok(bytes.clone()))
+            .unwrap_err()
+            .to_string()
+    };
+    let base = "[campaign]\nname = \"d\"\nseed = 1\nrepetitions = 2\n\n[system]\nenv = \"drone\"\nmap = \"long\"\npolicy = \"p.navfi\"\n\n[evaluation]\nstage = \"inference\"\n\n[[sweep]]\nmodel = \"none\"\n";
+    let error = bad(base, b"not a policy".to_vec());
+    assert!(
+        error.contains("drone.toml:") && error.contains("system.policy"),
+        "{error}"
+    );
+    let error = bad(
+        &base.replace("map = \"long\"", "map = \"middle\""),
+        Vec::new(),
+    );
+    assert!(error.contains("not a drone map"), "{error}");
+    let error = bad(&base.replace("policy = \"p.navfi\"\n", ""), Vec::new());
+    assert!(error.contains("needs the trained policy"), "{error}");
+    let c = drone_campaign("model = \"none\"", "");
+    assert_eq!(c.system.agent, "c3f2");
+    let error = try_drone_campaign(
+        "model = \"flip\"\nber = 0.01\nsite = \"qtable\"",
+        "",
+        "inference",
+    )
+    .unwrap_err();
+    assert!(
+        error.contains("matches no site") && error.contains("conv1.weights"),
+        "{error}"
+    );
+    let error = try_drone_campaign("model = \"none\"", "", "training").unwrap_err();
+    assert!(error.contains("evaluation.stage"), "{error}");
 }

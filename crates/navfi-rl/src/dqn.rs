@@ -24,8 +24,9 @@ use crate::exploration::{
     AdaptiveExploration, AdaptiveSettings, EpsilonSchedule, ExplorationEvent,
 };
 use crate::gridworld::{ACTIONS, GridWorld, Outcome, StepCaps};
+use crate::inference::InferenceFaults;
 use crate::metrics::BitStatistics;
-use crate::schedule::{Clock, FaultSchedule, InjectionLog, PreparedSchedule};
+use crate::schedule::{Clock, FaultSchedule, InjectionLog};
 use crate::tabular::{
     Evaluation, FAULT_LIST_CAP, Rollout, greedy_lowest_ties, greedy_near_ties, max_value, rollout,
 };
@@ -494,81 +495,35 @@ pub fn evaluate_dqn(
     rollouts: u32,
     guard: Option<GuardMode>,
 ) -> Result<Evaluation> {
-    let mut fault_rng = seed.stream("faults");
-    let mut injections = InjectionLog::new(FAULT_LIST_CAP);
     let network = &policy.network;
-    let every = schedule.prepare(&network.sites())?;
-    let parameter_steps = schedule.prepare_step_faults(&network.parameters())?;
+    let guard = guard.map(|mode| RangeGuard::new(policy.profile(), mode));
     let parameter_count = network.parameters().len();
-    // The dynamic faults of each inference buffer, by its name.
-    let mut dynamic: Vec<(String, PreparedSchedule)> = Vec::new();
-    for buffer in &network.sites()[parameter_count..] {
-        let faults = schedule.prepare_step_faults(&[buffer])?;
-        if !faults.is_empty() {
-            dynamic.push((buffer.name().to_string(), faults));
-        }
-    }
-    let mut guard = guard.map(|mode| RangeGuard::new(policy.profile(), mode));
+    let mut faults = InferenceFaults::new(
+        schedule,
+        &network.sites(),
+        parameter_count,
+        guard,
+        seed.stream("faults"),
+    )?;
     let cap = settings.eval_cap(world);
     let mut results = Vec::with_capacity(rollouts as usize);
     for episode in 0..rollouts as u64 {
         let mut copy = policy.clone();
-        every.inject_due(
-            Moment::Start,
-            Clock { episode, step: 0 },
-            &mut copy.sites_mut(),
-            &mut fault_rng,
-            &mut injections,
-        )?;
-        let guard_parameters = |copy: &mut DqnPolicy, guard: &mut Option<RangeGuard>| {
-            if let Some(g) = guard.as_mut() {
-                for parameters in copy.network.parameters_mut() {
-                    g.check(parameters);
-                }
-            }
-        };
-        guard_parameters(&mut copy, &mut guard);
+        faults.start_episode(&mut copy.sites_mut(), episode)?;
         let result = rollout(world, cap, |state, step| {
             let clock = Clock { episode, step };
-            if every.has_step_faults() {
-                if every.has_one_read_faults() {
-                    // Ends the last step's one-read faults (and the guard's overlays on them).
-                    every.end_step(&mut copy.sites_mut());
-                }
-                parameter_steps.inject_due(
-                    Moment::Step(step),
-                    clock,
-                    &mut copy.network.parameters_mut(),
-                    &mut fault_rng,
-                    &mut injections,
-                )?;
-                guard_parameters(&mut copy, &mut guard);
-            }
-            let mut failure = None;
-            let action = copy.greedy_with(state, &mut |buffer| {
-                if let Some((_, faults)) = dynamic.iter().find(|(name, _)| name == buffer.name())
-                    && let Err(error) = faults.inject_due(
-                        Moment::Step(step),
-                        clock,
-                        &mut [buffer],
-                        &mut fault_rng,
-                        &mut injections,
-                    )
-                {
-                    failure.get_or_insert(error);
-                }
-                if let Some(g) = guard.as_mut() {
-                    g.check(buffer);
-                }
-            });
-            failure.map_or(Ok(action), Err)
+            faults.before_step(&mut copy.sites_mut(), clock)?;
+            let action = copy.greedy_with(state, &mut |buffer| faults.on_write(buffer, clock));
+            faults.take_failure()?;
+            Ok(action)
         })?;
         results.push(result);
     }
+    let (injections, alarms) = faults.finish();
     Ok(Evaluation {
         rollouts: results,
         injections,
-        alarms: guard.map_or(0, |g| g.alarms),
+        alarms,
     })
 }
 

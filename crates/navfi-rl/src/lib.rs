@@ -17,6 +17,7 @@ pub mod drone_dqn;
 pub mod error;
 pub mod exploration;
 pub mod gridworld;
+pub mod inference;
 pub mod metrics;
 pub mod schedule;
 pub mod tabular;

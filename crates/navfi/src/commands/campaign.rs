@@ -19,14 +19,13 @@ pub fn load_campaign(path: &Path) -> anyhow::Result<Campaign> {
 
 /// Parses campaign text; `base` resolves relative map paths.
 pub fn parse_campaign(text: &str, name: &str, base: Option<&Path>) -> anyhow::Result<Campaign> {
-    Campaign::parse(text, name, |map| {
-        let candidate = Path::new(map);
+    Campaign::parse(text, name, |file| {
+        let candidate = Path::new(file);
         let path = match base {
             Some(dir) if candidate.is_relative() && !candidate.exists() => dir.join(candidate),
             _ => candidate.to_path_buf(),
         };
-        std::fs::read_to_string(&path)
-            .map_err(|e| format!("cannot read map {}: {e}", path.display()))
+        std::fs::read(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))
     })
     .map_err(lab_error)
 }

@@ -1,0 +1,132 @@
+//! Inference faults in a network's sites, and the range guard on them: what the DQN's
+//! rollouts and the drone's flights share.
+//!
+//! A network lists its sites parameters first, then its inference buffers in the order a pass
+//! writes them (see `navfi_nn::mlp` and `navfi_nn::c3f2`). Of a fault plan:
+//! - `Static` faults (transient-M flips, stuck-at bits; any site) hit a fresh copy of the
+//!   network before an episode. Stuck bits in an inference buffer survive every write.
+//! - step-timed faults in the parameters are injected before each step (one-read faults end
+//!   with it); step-timed faults in an inference buffer are injected right after a pass writes
+//!   it, before the next layer reads it (dynamic injection). An exact count is drawn within the
+//!   parameters, or within one buffer.
+//!
+//! The guard (optional) checks every parameter after injection and every inference buffer
+//! after each write; values outside the fault-free profile (widened by 1.1; fixed point: sign
+//! and integer bits only) are read as zero or the bound, and counted.
+
+use crate::error::{Error, Result};
+use crate::schedule::{Clock, FaultSchedule, InjectionLog, PreparedSchedule};
+use crate::tabular::FAULT_LIST_CAP;
+use navfi_core::{Buffer, Moment, TrialRng};
+use navfi_nn::guard::RangeGuard;
+
+/// A fault plan prepared for one network's inference, with its guard and fault stream.
+pub struct InferenceFaults {
+    every: PreparedSchedule,
+    parameters: PreparedSchedule,
+    parameter_count: usize,
+    dynamic: Vec<(String, PreparedSchedule)>,
+    guard: Option<RangeGuard>,
+    rng: TrialRng,
+    log: InjectionLog,
+    failure: Option<Error>,
+}
+
+impl InferenceFaults {
+    /// `schedule` prepared for `sites` (the network's, parameters first: `parameter_count`
+    /// of them), drawing from `rng`. Errors name a fault that does not fit the sites.
+    pub fn new(
+        schedule: &FaultSchedule,
+        sites: &[&Buffer],
+        parameter_count: usize,
+        guard: Option<RangeGuard>,
+        rng: TrialRng,
+    ) -> Result<Self> {
+        let mut dynamic = Vec::new();
+        for buffer in &sites[parameter_count..] {
+            let faults = schedule.prepare_step_faults(&[buffer])?;
+            if !faults.is_empty() {
+                dynamic.push((buffer.name().to_string(), faults));
+            }
+        }
+        Ok(Self {
+            every: schedule.prepare(sites)?,
+            parameters: schedule.prepare_step_faults(&sites[..parameter_count])?,
+            parameter_count,
+            dynamic,
+            guard,
+            rng,
+            log: InjectionLog::new(FAULT_LIST_CAP),
+            failure: None,
+        })
+    }
+
+    /// Before episode `episode` on a fresh copy's `sites`: its static faults, then the guard
+    /// on the parameters.
+    pub fn start_episode(&mut self, sites: &mut [&mut Buffer], episode: u64) -> Result<()> {
+        let clock = Clock { episode, step: 0 };
+        self.every
+            .inject_due(Moment::Start, clock, sites, &mut self.rng, &mut self.log)?;
+        self.guard_parameters(sites);
+        Ok(())
+    }
+
+    /// Before the step at `clock`: the last step's one-read faults end, the step's faults in
+    /// the parameters are injected and the guard checks them.
+    pub fn before_step(&mut self, sites: &mut [&mut Buffer], clock: Clock) -> Result<()> {
+        if !self.every.has_step_faults() {
+            return Ok(());
+        }
+        if self.every.has_one_read_faults() {
+            // Ends the last step's one-read faults (and the guard's overlays on them).
+            self.every.end_step(sites);
+        }
+        self.parameters.inject_due(
+            Moment::Step(clock.step),
+            clock,
+            &mut sites[..self.parameter_count],
+            &mut self.rng,
+            &mut self.log,
+        )?;
+        self.guard_parameters(sites);
+        Ok(())
+    }
+
+    /// The hook of a pass at `clock`, for each inference buffer right after it is written:
+    /// its dynamic faults, then the guard. An injection error is kept for
+    /// [`take_failure`](Self::take_failure).
+    pub fn on_write(&mut self, buffer: &mut Buffer, clock: Clock) {
+        if let Some((_, faults)) = self.dynamic.iter().find(|(name, _)| name == buffer.name())
+            && let Err(error) = faults.inject_due(
+                Moment::Step(clock.step),
+                clock,
+                &mut [buffer],
+                &mut self.rng,
+                &mut self.log,
+            )
+        {
+            self.failure.get_or_insert(error);
+        }
+        if let Some(guard) = self.guard.as_mut() {
+            guard.check(buffer);
+        }
+    }
+
+    /// The first error a hook met, if any.
+    pub fn take_failure(&mut self) -> Result<()> {
+        self.failure.take().map_or(Ok(()), Err)
+    }
+
+    /// What was injected, and the guard's alarms (0 without a guard).
+    pub fn finish(self) -> (InjectionLog, u64) {
+        (self.log, self.guard.map_or(0, |g| g.alarms))
+    }
+
+    fn guard_parameters(&mut self, sites: &mut [&mut Buffer]) {
+        if let Some(guard) = self.guard.as_mut() {
+            for parameters in &mut sites[..self.parameter_count] {
+                guard.check(parameters);
+            }
+        }
+    }
+}
