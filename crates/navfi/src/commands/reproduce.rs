@@ -1,6 +1,6 @@
 //! `navfi reproduce`: every shipped campaign, run and reported on one page.
 
-use crate::commands::campaign::{parse_campaign, run_campaign, write_report};
+use crate::commands::campaign::{lab_error, run_campaign, write_report};
 use crate::exit::input;
 use crate::output;
 use anyhow::Context;
@@ -9,7 +9,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-const CAMPAIGNS: [(&str, &str); 18] = [
+const CAMPAIGNS: [(&str, &str); 22] = [
     ("fig4a", include_str!("../../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../../campaigns/fig4b.toml")),
     ("fig4c", include_str!("../../../../campaigns/fig4c.toml")),
@@ -22,6 +22,9 @@ const CAMPAIGNS: [(&str, &str); 18] = [
     ("fig6d", include_str!("../../../../campaigns/fig6d.toml")),
     ("fig7a", include_str!("../../../../campaigns/fig7a.toml")),
     ("fig7b", include_str!("../../../../campaigns/fig7b.toml")),
+    ("fig9b", include_str!("../../../../campaigns/fig9b.toml")),
+    ("fig9c", include_str!("../../../../campaigns/fig9c.toml")),
+    ("fig9d", include_str!("../../../../campaigns/fig9d.toml")),
     ("fig10a", include_str!("../../../../campaigns/fig10a.toml")),
     ("fig10b", include_str!("../../../../campaigns/fig10b.toml")),
     ("fig11", include_str!("../../../../campaigns/fig11.toml")),
@@ -31,7 +34,15 @@ const CAMPAIGNS: [(&str, &str); 18] = [
         "fig12a-dqn",
         include_str!("../../../../campaigns/fig12a-dqn.toml"),
     ),
+    ("fig12b", include_str!("../../../../campaigns/fig12b.toml")),
 ];
+
+/// The shipped policy files the drone campaigns name (relative to the campaign files), compiled
+/// in too.
+const POLICIES: [(&str, &[u8]); 1] = [(
+    "../models/drone-long.navfi",
+    include_bytes!("../../../../models/drone-long.navfi"),
+)];
 
 /// Repetitions per point with --quick.
 const QUICK_REPETITIONS: u64 = 20;
@@ -39,6 +50,22 @@ const QUICK_REPETITIONS: u64 = 20;
 /// Repetitions per point with --quick for DQN training campaigns, whose trials train a
 /// network for 1000 or 2000 episodes (about 3 or 7 s a core).
 const QUICK_DQN_TRAINING_REPETITIONS: u64 = 2;
+
+/// Repetitions per point with --quick for drone campaigns (a flight of up to 500 steps
+/// renders and runs C3F2 at every step: up to about 2 s).
+const QUICK_DRONE_REPETITIONS: u64 = 4;
+
+/// A shipped campaign, its policy files read from the binary.
+fn shipped_campaign(name: &str, text: &str) -> anyhow::Result<navfi_lab::Campaign> {
+    let file = format!("campaigns/{name}.toml");
+    navfi_lab::Campaign::parse(text, &file, |path| {
+        match POLICIES.iter().find(|(name, _)| *name == path) {
+            Some((_, bytes)) => Ok(bytes.to_vec()),
+            None => std::fs::read(path).map_err(|e| format!("cannot read {path}: {e}")),
+        }
+    })
+    .map_err(lab_error)
+}
 
 /// Arguments of `navfi reproduce`.
 #[derive(clap::Args)]
@@ -79,17 +106,19 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         )));
     }
     if args.quick {
-        writeln!(page, "<p><strong>Quick run: {QUICK_REPETITIONS} repetitions per point, {QUICK_DQN_TRAINING_REPETITIONS} for DQN training campaigns</strong> (the campaign files ask for 1000); intervals are wide.</p>").ok();
+        writeln!(page, "<p><strong>Quick run: {QUICK_REPETITIONS} repetitions per point, {QUICK_DQN_TRAINING_REPETITIONS} for DQN training campaigns, {QUICK_DRONE_REPETITIONS} for drone flights</strong> (the campaign files ask for 1000); intervals are wide.</p>").ok();
     }
     let selected = CAMPAIGNS
         .iter()
         .filter(|(name, _)| args.only.is_empty() || args.only.iter().any(|o| o == name));
     for &(name, text) in selected {
-        let mut campaign = parse_campaign(text, &format!("campaigns/{name}.toml"), None)?;
+        let mut campaign = shipped_campaign(name, text)?;
         if args.quick {
             let dqn_training = campaign.system.agent == "dqn"
                 && campaign.evaluation.stage == navfi_lab::Stage::Training;
-            campaign.repetitions = Repetitions::Fixed(if dqn_training {
+            campaign.repetitions = Repetitions::Fixed(if campaign.system.env == "drone" {
+                QUICK_DRONE_REPETITIONS
+            } else if dqn_training {
                 QUICK_DQN_TRAINING_REPETITIONS
             } else {
                 QUICK_REPETITIONS
@@ -127,4 +156,41 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .with_context(|| format!("writing {}", index.display()))?;
     eprintln!("all figures: {}", index.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_shipped_campaign_parses_and_is_listed() {
+        for (name, text) in CAMPAIGNS {
+            let campaign = shipped_campaign(name, text).unwrap();
+            assert_eq!(campaign.name, name);
+        }
+        let directory = concat!(env!("CARGO_MANIFEST_DIR"), "/../../campaigns");
+        for entry in std::fs::read_dir(directory).unwrap() {
+            let path = entry.unwrap().path();
+            let stem = path.file_stem().unwrap().to_str().unwrap().to_string();
+            if stem != "quickstart" {
+                assert!(
+                    CAMPAIGNS.iter().any(|(name, _)| *name == stem),
+                    "{stem} is not in reproduce"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_shipped_drone_policy_is_the_file_in_models() {
+        let on_disk = std::fs::read(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../models/drone-long.navfi"
+        ))
+        .unwrap();
+        assert_eq!(on_disk, POLICIES[0].1);
+        let (network, config) = navfi_rl::drone_dqn::load_policy(&on_disk).unwrap();
+        assert_eq!(network.parameter_count(), 1_280_025);
+        assert_eq!(config.settings.map, "long");
+    }
 }
