@@ -92,12 +92,15 @@ pub fn plan(args: &PlanArgs) -> anyhow::Result<()> {
         campaign.seed,
         campaign.digest()
     );
+    let episodes = match campaign.system.settings.episodes() {
+        0 => String::new(),
+        n => format!("{n} training episodes, "),
+    };
     println!(
-        "system: {} map {}, {} agent, {} episodes, {}; stage {:?}",
+        "system: {} map {}, {} agent, {episodes}{}; stage {:?}",
         campaign.system.env,
         campaign.system.map,
         campaign.system.agent,
-        campaign.system.settings.episodes(),
         campaign.system.settings.storage(),
         campaign.evaluation.stage
     );
