@@ -258,8 +258,18 @@ enum Payload {
 /// What [`DroneTrainer::stored`] gives: frames (offline) or features (fine-tuning).
 type Stored = (Option<[Vec<u8>; 2]>, Option<[Vec<f32>; 2]>);
 
+/// The last step's next state, which is the next step's state unless the episode ended:
+/// frames are pure functions of a pose and conv features of frozen layers, so reusing them
+/// changes nothing but the time.
+struct Carried {
+    pose: Pose,
+    frame: Frame,
+    features: Option<Vec<f32>>,
+}
+
 /// A drone training run in progress.
 pub struct DroneTrainer {
+    carried: Option<Carried>,
     settings: DroneSettings,
     seed: TrialSeed,
     world: VoxelWorld,
@@ -316,6 +326,7 @@ impl DroneTrainer {
             optimizer_step: 0,
         };
         Ok(Self {
+            carried: None,
             world: map.world(),
             spawns: map.spawns,
             settings,
@@ -401,7 +412,7 @@ impl DroneTrainer {
         }
         for transition in &snapshot.replay {
             let frames = [transition.pose, transition.next].map(|p| camera::render(&run.world, &p));
-            let stored = run.stored(&frames);
+            let stored = run.stored(&frames, None);
             match &mut run.payload {
                 Payload::Frames(frames) => frames.push(stored.0.expect("frames")),
                 Payload::Features(features) => features.push(stored.1.expect("features")),
@@ -411,8 +422,9 @@ impl DroneTrainer {
         Ok(run)
     }
 
-    /// What the replay keeps of a transition's two frames.
-    fn stored(&mut self, frames: &[Frame; 2]) -> Stored {
+    /// What the replay keeps of a transition's two frames (`known`: the first frame's
+    /// features, when already computed).
+    fn stored(&mut self, frames: &[Frame; 2], known: Option<Vec<f32>>) -> Stored {
         match self.settings.trainable {
             Trainable::All => (
                 Some(frames.each_ref().map(|f| {
@@ -424,12 +436,13 @@ impl DroneTrainer {
                 None,
             ),
             Trainable::Head => {
-                let features = frames.each_ref().map(|f| {
-                    observe(f, &mut self.observation);
+                let mut features_of = |frame: &Frame| {
+                    observe(frame, &mut self.observation);
                     self.online.forward(&self.observation, &mut |_| {});
                     self.online.features().to_vec()
-                });
-                (None, Some(features))
+                };
+                let first = known.unwrap_or_else(|| features_of(&frames[0]));
+                (None, Some([first, features_of(&frames[1])]))
             }
         }
     }
@@ -458,7 +471,11 @@ impl DroneTrainer {
                 spawn
             }
         };
-        let frame = camera::render(&self.world, &pose);
+        // The last step's next frame (and features) are this step's: reuse them.
+        let (frame, known) = match self.carried.take().filter(|c| c.pose == pose) {
+            Some(carried) => (carried.frame, carried.features),
+            None => (camera::render(&self.world, &pose), None),
+        };
         let greedy = rng.random::<f64>() < self.settings.greedy_probability(t);
         let action = if greedy {
             observe(&frame, &mut self.observation);
@@ -481,7 +498,14 @@ impl DroneTrainer {
             next: moved.pose,
             terminal,
         };
-        let stored = self.stored(&[frame, next_frame]);
+        let frames = [frame, next_frame];
+        let stored = self.stored(&frames, known);
+        let [_, next_frame] = frames;
+        self.carried = Some(Carried {
+            pose: moved.pose,
+            frame: next_frame,
+            features: stored.1.as_ref().map(|f| f[1].clone()),
+        });
         self.remember(transition, stored);
         let cut = self.state.episode_steps >= self.settings.episode_cap;
         if terminal || cut {
