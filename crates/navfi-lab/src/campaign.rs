@@ -345,8 +345,7 @@ struct CampaignTable {
 struct SystemTable {
     env: Spanned<String>,
     map: Spanned<String>,
-    #[serde(default = "default_agent")]
-    agent: Spanned<String>,
+    agent: Option<Spanned<String>>,
     episodes: Option<Spanned<u32>>,
     learning_rate: Option<Spanned<f32>>,
     discount: Option<Spanned<f32>>,
@@ -358,10 +357,6 @@ struct SystemTable {
     epsilon: Option<Spanned<EpsilonTable>>,
     train_step_cap: Option<Spanned<u32>>,
     eval_step_cap: Option<Spanned<u32>>,
-}
-
-fn default_agent() -> Spanned<String> {
-    Spanned::new(0..0, "tabular".to_string())
 }
 
 #[derive(Deserialize)]
@@ -605,13 +600,20 @@ fn system(
     };
     navfi_rl::GridMap::parse(&map_text, map)
         .map_err(|e| source.error(table.map.span(), format!("system.map: {e}")))?;
-    let settings = match table.agent.get_ref().as_str() {
+    let agent = table
+        .agent
+        .as_ref()
+        .map_or("tabular", |a| a.get_ref().as_str());
+    let agent_span = table.agent.as_ref().map_or(0..0, |a| a.span());
+    let settings = match agent {
         "tabular" => AgentSettings::Tabular(tabular_settings(table, source)?),
         "dqn" => AgentSettings::Dqn(dqn_settings(table, source)?),
         other => {
             return Err(source.error(
-                table.agent.span(),
-                format!("system.agent: `{other}` is not an agent navfi has (tabular, dqn)"),
+                agent_span,
+                format!(
+                    "system.agent: `{other}` is not a Grid World agent navfi has (tabular, dqn)"
+                ),
             ));
         }
     };
@@ -619,7 +621,7 @@ fn system(
         env: table.env.get_ref().clone(),
         map: map.clone(),
         map_text,
-        agent: table.agent.get_ref().clone(),
+        agent: agent.to_string(),
         settings,
     })
 }
@@ -637,12 +639,12 @@ fn drone_system(
             format!("system.map: `{map}` is not a drone map (long, vanleer)"),
         ));
     };
-    if table.agent.get_ref() != "tabular" && table.agent.get_ref() != "c3f2" {
+    if let Some(agent) = table.agent.as_ref().filter(|a| a.get_ref() != "c3f2") {
         return Err(source.error(
-            table.agent.span(),
+            agent.span(),
             format!(
                 "system.agent: `{}`: the drone's agent is c3f2",
-                table.agent.get_ref()
+                agent.get_ref()
             ),
         ));
     }

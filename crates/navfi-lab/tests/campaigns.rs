@@ -541,6 +541,11 @@ fn a_drone_campaign_checks_its_policy_stage_and_sites() {
         Vec::new(),
     );
     assert!(error.contains("not a drone map"), "{error}");
+    let error = bad(
+        &base.replace("map = \"long\"", "map = \"long\"\nagent = \"dqn\""),
+        Vec::new(),
+    );
+    assert!(error.contains("the drone's agent is c3f2"), "{error}");
     let error = bad(&base.replace("policy = \"p.navfi\"\n", ""), Vec::new());
     assert!(error.contains("needs the trained policy"), "{error}");
     let c = drone_campaign("model = \"none\"", "");
