@@ -731,15 +731,51 @@ fn parse_format_key(
         .transpose()
 }
 
-fn epsilon_of(table: &SystemTable) -> Option<EpsilonSchedule> {
-    table.epsilon.as_ref().map(|epsilon| {
-        let e = epsilon.get_ref();
-        EpsilonSchedule {
-            start: e.start,
-            end: e.end,
-            decay_episodes: e.decay_episodes,
-        }
-    })
+/// The `[system]` keys both Grid World agents share, read and checked once.
+struct CommonKeys {
+    episodes: Option<u32>,
+    learning_rate: Option<f32>,
+    discount: Option<f32>,
+    epsilon: Option<EpsilonSchedule>,
+    caps: navfi_rl::StepCaps,
+}
+
+impl CommonKeys {
+    fn of(table: &SystemTable, source: &Source) -> Result<Self> {
+        Ok(Self {
+            episodes: positive_episodes(table, source)?,
+            learning_rate: table.learning_rate.as_ref().map(|r| *r.get_ref()),
+            discount: table.discount.as_ref().map(|d| *d.get_ref()),
+            epsilon: table.epsilon.as_ref().map(|epsilon| {
+                let e = epsilon.get_ref();
+                EpsilonSchedule {
+                    start: e.start,
+                    end: e.end,
+                    decay_episodes: e.decay_episodes,
+                }
+            }),
+            caps: navfi_rl::StepCaps {
+                train: table.train_step_cap.as_ref().map(|c| *c.get_ref()),
+                eval: table.eval_step_cap.as_ref().map(|c| *c.get_ref()),
+            },
+        })
+    }
+
+    /// Sets the agent's fields the file gives (the step caps always: absent means default).
+    fn apply(
+        &self,
+        episodes: &mut u32,
+        learning_rate: &mut f32,
+        discount: &mut f32,
+        epsilon: &mut EpsilonSchedule,
+        caps: &mut navfi_rl::StepCaps,
+    ) {
+        *episodes = self.episodes.unwrap_or(*episodes);
+        *learning_rate = self.learning_rate.unwrap_or(*learning_rate);
+        *discount = self.discount.unwrap_or(*discount);
+        *epsilon = self.epsilon.unwrap_or(*epsilon);
+        *caps = self.caps;
+    }
 }
 
 /// A settings error at the key it names.
@@ -777,16 +813,15 @@ fn tabular_settings(table: &SystemTable, source: &Source) -> Result<TabularSetti
             ));
         }
     }
+    let common = CommonKeys::of(table, source)?;
     let mut settings = TabularSettings::default();
-    if let Some(episodes) = positive_episodes(table, source)? {
-        settings.episodes = episodes;
-    }
-    if let Some(rate) = &table.learning_rate {
-        settings.learning_rate = *rate.get_ref();
-    }
-    if let Some(discount) = &table.discount {
-        settings.discount = *discount.get_ref();
-    }
+    common.apply(
+        &mut settings.episodes,
+        &mut settings.learning_rate,
+        &mut settings.discount,
+        &mut settings.epsilon,
+        &mut settings.caps,
+    );
     if let Some(format) = parse_format_key(&table.format, "format", source)? {
         settings.format = format;
     }
@@ -802,11 +837,6 @@ fn tabular_settings(table: &SystemTable, source: &Source) -> Result<TabularSetti
             }
         };
     }
-    if let Some(epsilon) = epsilon_of(table) {
-        settings.epsilon = epsilon;
-    }
-    settings.caps.train = table.train_step_cap.as_ref().map(|c| *c.get_ref());
-    settings.caps.eval = table.eval_step_cap.as_ref().map(|c| *c.get_ref());
     settings
         .validate()
         .map_err(|e| setting_error(table, source, e))?;
@@ -820,16 +850,15 @@ fn dqn_settings(table: &SystemTable, source: &Source) -> Result<DqnSettings> {
             "system.rounding: a tabular setting; DQN weights always round stochastically",
         ));
     }
+    let common = CommonKeys::of(table, source)?;
     let mut settings = DqnSettings::default();
-    if let Some(episodes) = positive_episodes(table, source)? {
-        settings.episodes = episodes;
-    }
-    if let Some(rate) = &table.learning_rate {
-        settings.learning_rate = *rate.get_ref();
-    }
-    if let Some(discount) = &table.discount {
-        settings.discount = *discount.get_ref();
-    }
+    common.apply(
+        &mut settings.episodes,
+        &mut settings.learning_rate,
+        &mut settings.discount,
+        &mut settings.epsilon,
+        &mut settings.caps,
+    );
     if let Some(format) = parse_format_key(&table.format, "format", source)? {
         settings.weight_format = format;
     }
@@ -839,11 +868,6 @@ fn dqn_settings(table: &SystemTable, source: &Source) -> Result<DqnSettings> {
     if let Some(hidden) = &table.hidden {
         settings.hidden = *hidden.get_ref();
     }
-    if let Some(epsilon) = epsilon_of(table) {
-        settings.epsilon = epsilon;
-    }
-    settings.caps.train = table.train_step_cap.as_ref().map(|c| *c.get_ref());
-    settings.caps.eval = table.eval_step_cap.as_ref().map(|c| *c.get_ref());
     settings
         .validate()
         .map_err(|e| setting_error(table, source, e))?;

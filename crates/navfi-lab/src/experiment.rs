@@ -377,22 +377,11 @@ impl<'a> Experiment<'a> {
         };
         let evaluation = &self.campaign.evaluation;
         let episodes = self.campaign.system.settings.episodes();
-        if let Some(drone) = &self.drone {
-            let (metrics, log) = self
+        let (metrics, log) = match (&self.drone, evaluation.stage) {
+            (Some(drone), _) => self
                 .drone_trial(drone, point, repetition, &schedule, seed)
-                .map_err(fail)?;
-            return Ok(TrialRecord {
-                point: point.key.clone(),
-                repetition,
-                seed: seed.value(),
-                metrics,
-                faults_applied: log.applied,
-                faults_digest: digest(&log),
-                duration_us: start.elapsed().as_micros() as u64,
-            });
-        }
-        let (metrics, log) = match evaluation.stage {
-            Stage::Training => {
+                .map_err(fail)?,
+            (None, Stage::Training) => {
                 let run = self.train(point, &schedule, seed).map_err(fail)?;
                 let rollout = &run.rollout;
                 // From the injection episode of a training transient, else from the start.
@@ -435,7 +424,7 @@ impl<'a> Experiment<'a> {
                 };
                 (metrics, run.injections)
             }
-            Stage::Inference => {
+            (None, Stage::Inference) => {
                 let (result, policy) = self.evaluate(point, repetition, &schedule, seed)?;
                 let first = &result.rollouts[0];
                 let (bits, histogram) = bit_statistics(evaluation.bit_statistics, policy);
