@@ -9,7 +9,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-const CAMPAIGNS: [(&str, &str); 22] = [
+const CAMPAIGNS: [(&str, &str); 23] = [
     ("fig4a", include_str!("../../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../../campaigns/fig4b.toml")),
     ("fig4c", include_str!("../../../../campaigns/fig4c.toml")),
@@ -23,6 +23,10 @@ const CAMPAIGNS: [(&str, &str); 22] = [
     ("fig7a", include_str!("../../../../campaigns/fig7a.toml")),
     ("fig7b", include_str!("../../../../campaigns/fig7b.toml")),
     ("fig9b", include_str!("../../../../campaigns/fig9b.toml")),
+    (
+        "fig9b-vanleer",
+        include_str!("../../../../campaigns/fig9b-vanleer.toml"),
+    ),
     ("fig9c", include_str!("../../../../campaigns/fig9c.toml")),
     ("fig9d", include_str!("../../../../campaigns/fig9d.toml")),
     ("fig10a", include_str!("../../../../campaigns/fig10a.toml")),
@@ -39,10 +43,16 @@ const CAMPAIGNS: [(&str, &str); 22] = [
 
 /// The shipped policy files the drone campaigns name (relative to the campaign files), compiled
 /// in too.
-const POLICIES: [(&str, &[u8]); 1] = [(
-    "../models/drone-long.navfi",
-    include_bytes!("../../../../models/drone-long.navfi"),
-)];
+const POLICIES: [(&str, &[u8]); 2] = [
+    (
+        "../models/drone-long.navfi",
+        include_bytes!("../../../../models/drone-long.navfi"),
+    ),
+    (
+        "../models/drone-vanleer.navfi",
+        include_bytes!("../../../../models/drone-vanleer.navfi"),
+    ),
+];
 
 /// Repetitions per point with --quick.
 const QUICK_REPETITIONS: u64 = 20;
@@ -182,15 +192,13 @@ mod tests {
     }
 
     #[test]
-    fn the_shipped_drone_policy_is_the_file_in_models() {
-        let on_disk = std::fs::read(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../../models/drone-long.navfi"
-        ))
-        .unwrap();
-        assert_eq!(on_disk, POLICIES[0].1);
-        let (network, config) = navfi_rl::drone_dqn::load_policy(&on_disk).unwrap();
-        assert_eq!(network.parameter_count(), 1_280_025);
-        assert_eq!(config.settings.map, "long");
+    fn the_shipped_drone_policies_are_the_files_in_models() {
+        for (path, bytes) in POLICIES {
+            let file = format!("{}/../../campaigns/{path}", env!("CARGO_MANIFEST_DIR"));
+            assert_eq!(std::fs::read(&file).unwrap(), bytes, "{path}");
+            let (network, config) = navfi_rl::drone_dqn::load_policy(bytes).unwrap();
+            assert_eq!(network.parameter_count(), 1_280_025);
+            assert!(path.ends_with(&format!("drone-{}.navfi", config.settings.map)));
+        }
     }
 }
