@@ -19,25 +19,83 @@ pub mod material {
     pub const CEILING: u8 = 5;
 }
 
-/// An axis-aligned box in metres, `min` inclusive to `max`.
+/// A box in metres, `min` inclusive to `max`, turned by `yaw` radians (counter-clockwise)
+/// about its vertical centre line: a rotated wall when thin. `yaw` 0 is axis-aligned.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Box3 {
-    /// Lower corner (x, y, z).
+    /// Lower corner (x, y, z) before the turn.
     pub min: [f32; 3],
-    /// Upper corner.
+    /// Upper corner before the turn.
     pub max: [f32; 3],
     /// Its material id.
     pub material: u8,
+    /// The turn about the vertical line through the box's centre, radians.
+    pub yaw: f32,
 }
 
 impl Box3 {
-    /// A box from x, y, z ranges.
+    /// An axis-aligned box from x, y, z ranges.
     pub const fn new(x: [f32; 2], y: [f32; 2], z: [f32; 2], material: u8) -> Self {
         Self {
             min: [x[0], y[0], z[0]],
             max: [x[1], y[1], z[1]],
             material,
+            yaw: 0.0,
         }
+    }
+
+    /// A wall `length` x `thickness` metres in plan, centred on `centre` (x, y), spanning
+    /// heights `z`, its length along the direction `yaw` radians from +x.
+    pub fn rotated_wall(
+        centre: [f32; 2],
+        length: f32,
+        thickness: f32,
+        z: [f32; 2],
+        yaw: f32,
+        material: u8,
+    ) -> Self {
+        let (half_l, half_t) = (length / 2.0, thickness / 2.0);
+        Self {
+            min: [centre[0] - half_l, centre[1] - half_t, z[0]],
+            max: [centre[0] + half_l, centre[1] + half_t, z[1]],
+            material,
+            yaw,
+        }
+    }
+
+    /// Whether the point (x, y) is inside the turned box's plan.
+    fn contains_plan(&self, x: f32, y: f32) -> bool {
+        let centre = [
+            (self.min[0] + self.max[0]) / 2.0,
+            (self.min[1] + self.max[1]) / 2.0,
+        ];
+        let (sin, cos) = self.yaw.sin_cos();
+        // Into the box's own frame: turn back by yaw.
+        let (dx, dy) = (x - centre[0], y - centre[1]);
+        let (u, v) = (cos * dx + sin * dy, -sin * dx + cos * dy);
+        u.abs() <= (self.max[0] - self.min[0]) / 2.0 && v.abs() <= (self.max[1] - self.min[1]) / 2.0
+    }
+
+    /// The plan's axis-aligned bounds (x, y) after the turn.
+    fn plan_bounds(&self) -> ([f32; 2], [f32; 2]) {
+        if self.yaw == 0.0 {
+            return ([self.min[0], self.max[0]], [self.min[1], self.max[1]]);
+        }
+        let centre = [
+            (self.min[0] + self.max[0]) / 2.0,
+            (self.min[1] + self.max[1]) / 2.0,
+        ];
+        let (half_x, half_y) = (
+            (self.max[0] - self.min[0]) / 2.0,
+            (self.max[1] - self.min[1]) / 2.0,
+        );
+        let (sin, cos) = self.yaw.sin_cos();
+        let reach_x = half_x * cos.abs() + half_y * sin.abs();
+        let reach_y = half_x * sin.abs() + half_y * cos.abs();
+        (
+            [centre[0] - reach_x, centre[0] + reach_x],
+            [centre[1] - reach_y, centre[1] + reach_y],
+        )
     }
 }
 
@@ -73,16 +131,22 @@ impl VoxelWorld {
         let cells = size.map(|s| (s / voxel).ceil() as usize);
         let mut grid = vec![material::EMPTY; cells[0] * cells[1] * cells[2]];
         for b in boxes {
+            let (plan_x, plan_y) = b.plan_bounds();
+            let bounds = [plan_x, plan_y, [b.min[2], b.max[2]]];
             let range = |axis: usize| {
-                let low = ((b.min[axis] / voxel - 0.5).ceil().max(0.0)) as usize;
-                let high =
-                    ((b.max[axis] / voxel - 0.5).floor() as isize).min(cells[axis] as isize - 1);
+                let low = ((bounds[axis][0] / voxel - 0.5).ceil().max(0.0)) as usize;
+                let high = ((bounds[axis][1] / voxel - 0.5).floor() as isize)
+                    .min(cells[axis] as isize - 1);
                 low..(high + 1).max(0) as usize
             };
             for z in range(2) {
                 for y in range(1) {
                     for x in range(0) {
-                        grid[(z * cells[1] + y) * cells[0] + x] = b.material;
+                        // A turned box also tests each cell centre in its own frame.
+                        let centre = |i: usize| (i as f32 + 0.5) * voxel;
+                        if b.yaw == 0.0 || b.contains_plan(centre(x), centre(y)) {
+                            grid[(z * cells[1] + y) * cells[0] + x] = b.material;
+                        }
                     }
                 }
             }
@@ -367,6 +431,42 @@ mod tests {
 
     fn room() -> VoxelWorld {
         test_room(10.0)
+    }
+
+    #[test]
+    fn a_rotated_wall_is_hit_where_its_plane_is() {
+        // A wall at 45 degrees through (5, 3), along x - y = 2: at height y its face towards
+        // -x is at x = y + 2 - (thickness / 2) sqrt(2).
+        let wall = Box3::rotated_wall(
+            [5.0, 3.0],
+            6.0,
+            0.4,
+            [0.0, 3.0],
+            std::f32::consts::FRAC_PI_4,
+            material::BLOCK,
+        );
+        let world = VoxelWorld::new([10.0, 6.0, 3.0], 0.1, &[wall]);
+        for y0 in [1.5f32, 2.5, 3.5] {
+            // A ray along +x from (1, y0) meets the face at x = y0 + 2 - 0.2 sqrt(2).
+            let hit = world.cast([1.0, y0, 1.5], [1.0, 0.0, 0.0], 20.0).unwrap();
+            let expected = y0 + 2.0 - 0.2 * std::f32::consts::SQRT_2 - 1.0;
+            // Voxels make a staircase: within one cell's diagonal.
+            assert!(
+                (hit.distance - expected).abs() <= 0.1 * std::f32::consts::SQRT_2,
+                "from y {y0}: {} against {expected}",
+                hit.distance
+            );
+            assert_eq!(hit.material, material::BLOCK);
+        }
+        // Beyond its ends (|along| > 3 m) there is no wall: a ray at y = 0.3 passes below it.
+        let clear = world.cast([0.5, 0.3, 1.5], [1.0, 0.0, 0.0], 20.0).unwrap();
+        assert_eq!(
+            clear.material,
+            material::WALL,
+            "the map's edge, not the wall"
+        );
+        // An axis-aligned box rasterises as before.
+        assert_eq!(Box3::new([0.0, 1.0], [0.0, 1.0], [0.0, 1.0], 2).yaw, 0.0);
     }
 
     #[test]
