@@ -417,6 +417,17 @@ struct Source<'a> {
 }
 
 impl Source<'_> {
+    /// An error at the first of `keys` (name, span if the file gives it) that the file
+    /// gives: `system.KEY: why`. The keys do not belong to this system.
+    fn refuse_keys(&self, keys: &[(&str, Option<Range<usize>>)], why: &str) -> Result<()> {
+        match keys.iter().find(|(_, span)| span.is_some()) {
+            Some((key, Some(span))) => {
+                Err(self.error(span.clone(), format!("system.{key}: {why}")))
+            }
+            _ => Ok(()),
+        }
+    }
+
     fn error(&self, span: Range<usize>, message: impl Into<String>) -> Error {
         let before = &self.text[..span.start.min(self.text.len())];
         let line = before.matches('\n').count() + 1;
@@ -583,12 +594,10 @@ fn system(
             ));
         }
     }
-    if let Some(policy) = &table.policy {
-        return Err(source.error(
-            policy.span(),
-            "system.policy: a drone setting; Grid World campaigns train their policies",
-        ));
-    }
+    source.refuse_keys(
+        &[("policy", table.policy.as_ref().map(|k| k.span()))],
+        "a drone setting; Grid World campaigns train their policies",
+    )?;
     let map_text = match navfi_rl::gridworld::SHIPPED_MAPS
         .iter()
         .find(|(name, _)| name == map)
@@ -648,33 +657,29 @@ fn drone_system(
             ),
         ));
     }
-    for (key, span) in [
-        ("episodes", table.episodes.as_ref().map(|k| k.span())),
-        (
-            "learning_rate",
-            table.learning_rate.as_ref().map(|k| k.span()),
-        ),
-        ("discount", table.discount.as_ref().map(|k| k.span())),
-        ("format", table.format.as_ref().map(|k| k.span())),
-        (
-            "activation_format",
-            table.activation_format.as_ref().map(|k| k.span()),
-        ),
-        ("hidden", table.hidden.as_ref().map(|k| k.span())),
-        ("rounding", table.rounding.as_ref().map(|k| k.span())),
-        ("epsilon", table.epsilon.as_ref().map(|k| k.span())),
-        (
-            "train_step_cap",
-            table.train_step_cap.as_ref().map(|k| k.span()),
-        ),
-    ] {
-        if let Some(span) = span {
-            return Err(source.error(
-                span,
-                format!("system.{key}: the drone's policy comes from its file; this key is for Grid World"),
-            ));
-        }
-    }
+    source.refuse_keys(
+        &[
+            ("episodes", table.episodes.as_ref().map(|k| k.span())),
+            (
+                "learning_rate",
+                table.learning_rate.as_ref().map(|k| k.span()),
+            ),
+            ("discount", table.discount.as_ref().map(|k| k.span())),
+            ("format", table.format.as_ref().map(|k| k.span())),
+            (
+                "activation_format",
+                table.activation_format.as_ref().map(|k| k.span()),
+            ),
+            ("hidden", table.hidden.as_ref().map(|k| k.span())),
+            ("rounding", table.rounding.as_ref().map(|k| k.span())),
+            ("epsilon", table.epsilon.as_ref().map(|k| k.span())),
+            (
+                "train_step_cap",
+                table.train_step_cap.as_ref().map(|k| k.span()),
+            ),
+        ],
+        "the drone's policy comes from its file; this key is for Grid World",
+    )?;
     let Some(policy) = &table.policy else {
         return Err(source.error(
             table.env.span(),
@@ -799,20 +804,16 @@ fn setting_error(table: &SystemTable, source: &Source, error: navfi_rl::Error) -
 }
 
 fn tabular_settings(table: &SystemTable, source: &Source) -> Result<TabularSettings> {
-    for (key, span) in [
-        (
-            "activation_format",
-            table.activation_format.as_ref().map(|k| k.span()),
-        ),
-        ("hidden", table.hidden.as_ref().map(|k| k.span())),
-    ] {
-        if let Some(span) = span {
-            return Err(source.error(
-                span,
-                format!("system.{key}: a DQN setting; this agent is tabular"),
-            ));
-        }
-    }
+    source.refuse_keys(
+        &[
+            (
+                "activation_format",
+                table.activation_format.as_ref().map(|k| k.span()),
+            ),
+            ("hidden", table.hidden.as_ref().map(|k| k.span())),
+        ],
+        "a DQN setting; this agent is tabular",
+    )?;
     let common = CommonKeys::of(table, source)?;
     let mut settings = TabularSettings::default();
     common.apply(
@@ -844,12 +845,10 @@ fn tabular_settings(table: &SystemTable, source: &Source) -> Result<TabularSetti
 }
 
 fn dqn_settings(table: &SystemTable, source: &Source) -> Result<DqnSettings> {
-    if let Some(rounding) = &table.rounding {
-        return Err(source.error(
-            rounding.span(),
-            "system.rounding: a tabular setting; DQN weights always round stochastically",
-        ));
-    }
+    source.refuse_keys(
+        &[("rounding", table.rounding.as_ref().map(|k| k.span()))],
+        "a tabular setting; DQN weights always round stochastically",
+    )?;
     let common = CommonKeys::of(table, source)?;
     let mut settings = DqnSettings::default();
     common.apply(

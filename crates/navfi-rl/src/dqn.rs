@@ -16,10 +16,11 @@
 //!   equal, and without this the greedy choice loops. Moves into hell (Q near -1) stay out.
 //! - a step size falling from 2e-3 to 3e-5 after exploration reaches its steady rate:
 //!   stochastic rounding turns Adam's late updates into whole 8-bit steps, which at a
-//!   constant rate keep shaking a converged policy (greedy success in the last 100 episodes
-//!   was about 45% on `high` at 3e-4 constant, over 80% with the fall).
+//!   constant rate keep shaking a converged policy. Measured on `high` with 8 seeds at a tie
+//!   tolerance of 0.3: greedy success over the last 100 episodes averaged about 43% at a
+//!   constant 3e-4, and about 82% with a fall from 1e-3 to 3e-5.
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, bad_setting};
 use crate::exploration::{
     AdaptiveExploration, AdaptiveSettings, EpsilonSchedule, ExplorationEvent,
 };
@@ -109,40 +110,33 @@ impl Default for DqnSettings {
 impl DqnSettings {
     /// [`Error::BadSetting`] for a setting out of range.
     pub fn validate(&self) -> Result<()> {
-        let bad = |name, value: String, reason| {
-            Err(Error::BadSetting {
-                name,
-                value,
-                reason,
-            })
-        };
         if !(0.0..=1.0).contains(&self.discount) {
-            return bad("discount", self.discount.to_string(), "must be in [0, 1]");
+            return bad_setting("discount", self.discount.to_string(), "must be in [0, 1]");
         }
         for (name, rate) in [
             ("learning_rate", self.learning_rate),
             ("final_learning_rate", self.final_learning_rate),
         ] {
             if !(rate.is_finite() && rate > 0.0) {
-                return bad(name, rate.to_string(), "must be positive");
+                return bad_setting(name, rate.to_string(), "must be positive");
             }
         }
         if !(self.tie_tolerance.is_finite() && self.tie_tolerance >= 0.0) {
-            return bad(
+            return bad_setting(
                 "tie_tolerance",
                 self.tie_tolerance.to_string(),
                 "must be at least 0",
             );
         }
         if self.batch == 0 || self.hidden == 0 || self.replay_capacity < self.batch {
-            return bad(
+            return bad_setting(
                 "batch",
                 self.batch.to_string(),
                 "batch and hidden must be at least 1, and replay_capacity at least batch",
             );
         }
         if self.learn_every == 0 || self.target_sync == 0 {
-            return bad(
+            return bad_setting(
                 "learn_every",
                 self.learn_every.to_string(),
                 "learn_every and target_sync must be at least 1",
@@ -512,7 +506,9 @@ pub fn evaluate_dqn(
         faults.start_episode(&mut copy.sites_mut(), episode)?;
         let result = rollout(world, cap, |state, step| {
             let clock = Clock { episode, step };
-            faults.before_step(&mut copy.sites_mut(), clock)?;
+            if faults.has_step_faults() {
+                faults.before_step(&mut copy.sites_mut(), clock)?;
+            }
             let action = copy.greedy_with(state, &mut |buffer| faults.on_write(buffer, clock));
             faults.take_failure()?;
             Ok(action)

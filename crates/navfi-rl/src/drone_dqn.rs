@@ -17,7 +17,7 @@ use crate::drone::camera::{self, Frame};
 use crate::drone::maps::DroneMap;
 use crate::drone::world::VoxelWorld;
 use crate::drone::{ACTIONS, Flight, Pose, fly, obstacle_measure, reward, step};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, bad_setting};
 use crate::inference::InferenceFaults;
 use crate::schedule::Clock;
 use navfi_core::{Format, TrialRng, TrialSeed};
@@ -97,46 +97,39 @@ impl Default for DroneSettings {
 impl DroneSettings {
     /// [`Error::BadSetting`] for a setting out of range.
     pub fn validate(&self) -> Result<()> {
-        let bad = |name, value: String, reason| {
-            Err(Error::BadSetting {
-                name,
-                value,
-                reason,
-            })
-        };
         if DroneMap::named(&self.map).is_none() {
-            return bad("map", self.map.clone(), "is not long or vanleer");
+            return bad_setting("map", self.map.clone(), "is not long or vanleer");
         }
         if self.batch == 0 || self.replay_capacity < self.batch {
-            return bad(
+            return bad_setting(
                 "batch",
                 self.batch.to_string(),
                 "must be at least 1 and at most replay_capacity",
             );
         }
         if self.learn_every == 0 || self.target_sync == 0 || self.episode_cap == 0 {
-            return bad(
+            return bad_setting(
                 "learn_every",
                 self.learn_every.to_string(),
                 "learn_every, target_sync and episode_cap must be at least 1",
             );
         }
         if self.ramp_end <= self.warmup {
-            return bad(
+            return bad_setting(
                 "ramp_end",
                 self.ramp_end.to_string(),
                 "must be after warmup",
             );
         }
         if !(0.0..=1.0).contains(&self.greedy_cap) || !(0.0..=1.0).contains(&self.discount) {
-            return bad(
+            return bad_setting(
                 "greedy_cap",
                 self.greedy_cap.to_string(),
                 "greedy_cap and discount must be in [0, 1]",
             );
         }
         if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
-            return bad(
+            return bad_setting(
                 "learning_rate",
                 self.learning_rate.to_string(),
                 "must be positive",
@@ -289,6 +282,7 @@ pub struct DroneTrainer {
     gradients: C3f2Gradients,
     grad: Vec<f32>,
     targets: Vec<f32>,
+    picked: Vec<usize>,
 }
 
 impl DroneTrainer {
@@ -345,6 +339,7 @@ impl DroneTrainer {
             gradients: C3f2Gradients::default(),
             grad: Vec::new(),
             targets: Vec::new(),
+            picked: Vec::new(),
         })
     }
 
@@ -561,9 +556,9 @@ impl DroneTrainer {
     /// the target network.
     fn learn(&mut self, rng: &mut TrialRng) {
         let batch = self.settings.batch;
-        let picked: Vec<usize> = (0..batch)
-            .map(|_| rng.random_range(0..self.state.replay.len()))
-            .collect();
+        let mut picked = std::mem::take(&mut self.picked);
+        picked.clear();
+        picked.extend((0..batch).map(|_| rng.random_range(0..self.state.replay.len())));
         match &self.payload {
             Payload::Frames(frames) => {
                 self.inputs.resize(batch * INPUTS, 0.0);
@@ -635,6 +630,7 @@ impl DroneTrainer {
                     .apply_head(&mut self.optimizer, &self.gradients, rng);
             }
         }
+        self.picked = picked;
         self.state.learn_steps += 1;
         if self
             .state
@@ -809,7 +805,9 @@ pub fn fly_under_faults(
     let flight = fly(world, spawn, cap, false, noise, |frame| {
         let clock = Clock { episode, step };
         step += 1;
-        if let Err(error) = faults.before_step(&mut copy.sites_mut(), clock) {
+        if faults.has_step_faults()
+            && let Err(error) = faults.before_step(&mut copy.sites_mut(), clock)
+        {
             failure = Err(error);
         }
         observe(frame, &mut observation);

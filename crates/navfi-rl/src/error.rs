@@ -57,5 +57,14 @@ fn map_message(origin: &str, line: usize, column: usize, reason: &str) -> String
     }
 }
 
+/// `Err(`[`Error::BadSetting`]`)`: what every settings type's `validate` returns.
+pub(crate) fn bad_setting<T>(name: &'static str, value: String, reason: &'static str) -> Result<T> {
+    Err(Error::BadSetting {
+        name,
+        value,
+        reason,
+    })
+}
+
 /// Shorthand for results of navfi-rl.
 pub type Result<T, E = Error> = std::result::Result<T, E>;

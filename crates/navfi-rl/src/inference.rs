@@ -1,5 +1,6 @@
-//! Inference faults in a network's sites, and the range guard on them: what the DQN's
-//! rollouts and the drone's flights share.
+//! Inference faults in a policy's sites, and the range guard on them: what the Q-table's and
+//! the DQN's rollouts and the drone's flights share (a table is one parameter site and no
+//! inference buffers).
 //!
 //! A network lists its sites parameters first, then its inference buffers in the order a pass
 //! writes them (see `navfi_nn::mlp` and `navfi_nn::c3f2`). Of a fault plan:
@@ -69,6 +70,13 @@ impl InferenceFaults {
             .inject_due(Moment::Start, clock, sites, &mut self.rng, &mut self.log)?;
         self.guard_parameters(sites);
         Ok(())
+    }
+
+    /// Whether any fault is step-timed, i.e. [`before_step`](Self::before_step) has work:
+    /// callers skip gathering their sites every step when not.
+    #[inline]
+    pub fn has_step_faults(&self) -> bool {
+        self.every.has_step_faults()
     }
 
     /// Before the step at `clock`: the last step's one-read faults end, the step's faults in

@@ -66,26 +66,21 @@ impl InjectionLog {
     }
 }
 
-/// A fault plan with the precomputed facts the hot loop asks about.
+/// A fault plan; [`prepare`](Self::prepare) resolves it for a run's sites.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct FaultSchedule {
     plan: Vec<FaultSpec>,
-    step_faults: bool,
-    one_read_faults: bool,
+}
+
+/// Whether a fault is injected before steps rather than at the start of an episode or run.
+fn step_timed(spec: &FaultSpec) -> bool {
+    matches!(spec.timing(), Timing::AtStep(_) | Timing::EveryStep)
 }
 
 impl FaultSchedule {
     /// The schedule of `plan` (an empty plan injects nothing).
     pub fn new(plan: Vec<FaultSpec>) -> Self {
-        let step_faults = plan
-            .iter()
-            .any(|f| matches!(f.timing(), Timing::AtStep(_) | Timing::EveryStep));
-        let one_read_faults = plan.iter().any(|f| f.persistence() == Persistence::OneRead);
-        Self {
-            plan,
-            step_faults,
-            one_read_faults,
-        }
+        Self { plan }
     }
 
     /// The plan.
@@ -93,61 +88,71 @@ impl FaultSchedule {
         &self.plan
     }
 
-    /// Whether any fault is timed by steps (so the loop must ask before every step).
-    #[inline]
+    /// Whether any fault is timed by steps.
     pub fn has_step_faults(&self) -> bool {
-        self.step_faults
+        self.plan.iter().any(step_timed)
     }
 
-    /// Whether any fault is one-read (so reads must be ended after every step).
-    #[inline]
+    /// Whether any fault is one-read.
     pub fn has_one_read_faults(&self) -> bool {
-        self.one_read_faults
+        self.plan
+            .iter()
+            .any(|f| f.persistence() == Persistence::OneRead)
     }
 
     /// The plan resolved against the sites of a run (see [`navfi_core::PreparedFault`]):
     /// matching and bit selection are done once here, not at every step. Errors name the
     /// fault that does not fit (a selector outside a site's format, a count too large).
     pub fn prepare(&self, sites: &[&Buffer]) -> Result<PreparedSchedule> {
-        let faults = self
+        self.prepare_where(sites, |_| true)
+    }
+
+    /// The plan's step-timed faults (`AtStep`, `EveryStep`) whose pattern matches one of
+    /// `sites`, prepared against `sites` alone: what a network injects into one of its
+    /// inference buffers right after a pass writes it (dynamic faults), or into its
+    /// parameters before a step. An exact count is drawn within `sites`. Logged injections
+    /// name their fault by its index in the whole plan.
+    pub fn prepare_step_faults(&self, sites: &[&Buffer]) -> Result<PreparedSchedule> {
+        self.prepare_where(sites, |spec| {
+            step_timed(spec) && sites.iter().any(|site| spec.sites().matches(site.name()))
+        })
+    }
+
+    /// The faults `keep` accepts, prepared against `sites`, with their plan indices.
+    fn prepare_where(
+        &self,
+        sites: &[&Buffer],
+        keep: impl Fn(&FaultSpec) -> bool,
+    ) -> Result<PreparedSchedule> {
+        let faults: Vec<(u32, PreparedFault)> = self
             .plan
             .iter()
-            .map(|spec| {
-                spec.prepare(sites).map_err(|source| Error::Fault {
-                    spec: spec.to_string(),
-                    source,
-                })
+            .enumerate()
+            .filter(|(_, spec)| keep(spec))
+            .map(|(index, spec)| {
+                spec.prepare(sites)
+                    .map(|prepared| (index as u32, prepared))
+                    .map_err(|source| Error::Fault {
+                        spec: spec.to_string(),
+                        source,
+                    })
             })
             .collect::<Result<_>>()?;
         Ok(PreparedSchedule {
+            step_faults: faults.iter().any(|(_, f)| step_timed(f.spec())),
+            one_read_faults: faults
+                .iter()
+                .any(|(_, f)| f.spec().persistence() == Persistence::OneRead),
             faults,
-            step_faults: self.step_faults,
-            one_read_faults: self.one_read_faults,
         })
     }
 }
 
-impl FaultSchedule {
-    /// The plan's step-timed faults (`AtStep`, `EveryStep`) whose pattern matches one of
-    /// `sites`, prepared against `sites` alone: what a network injects into one of its
-    /// inference buffers right after a pass writes it (dynamic faults), or into its
-    /// parameters before a step. An exact count is drawn within `sites`.
-    pub fn prepare_step_faults(&self, sites: &[&Buffer]) -> Result<PreparedSchedule> {
-        let plan = self
-            .plan
-            .iter()
-            .filter(|spec| matches!(spec.timing(), Timing::AtStep(_) | Timing::EveryStep))
-            .filter(|spec| sites.iter().any(|site| spec.sites().matches(site.name())))
-            .cloned()
-            .collect();
-        Self::new(plan).prepare(sites)
-    }
-}
-
-/// A [`FaultSchedule`] prepared for the sites of one run.
+/// A [`FaultSchedule`] (or part of it) prepared for the sites of one run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PreparedSchedule {
-    faults: Vec<PreparedFault>,
+    /// Each fault with its index in the plan, which logged injections name.
+    faults: Vec<(u32, PreparedFault)>,
     step_faults: bool,
     one_read_faults: bool,
 }
@@ -182,7 +187,7 @@ impl PreparedSchedule {
         log: &mut InjectionLog,
     ) -> Result<u64> {
         let mut applied = 0;
-        for (index, fault) in self.faults.iter().enumerate() {
+        for &(index, ref fault) in &self.faults {
             if !fault.spec().timing().is_due(moment) {
                 continue;
             }
@@ -202,7 +207,7 @@ impl PreparedSchedule {
             })? as u64;
             if count > 0 && !log.truncated {
                 log.events.push(InjectionEvent {
-                    spec: index as u32,
+                    spec: index,
                     clock,
                     first: first as u64,
                     count,
@@ -265,6 +270,31 @@ mod tests {
         assert_eq!(specs, [1, 0, 2]);
         assert_eq!(log.events[1].clock, at);
         assert_eq!(log.events[2].first, 3);
+    }
+
+    #[test]
+    fn a_part_of_the_plan_logs_its_faults_by_their_index_in_the_whole_plan() {
+        let plan = FaultSchedule::new(vec![
+            "stuck1:count=1".parse().unwrap(),
+            "flip:count=1:site=activation:mode=transient-1:step=every"
+                .parse()
+                .unwrap(),
+        ]);
+        let mut activation = Buffer::new("activation", Format::fixed(1, 3, 12), 8).unwrap();
+        let part = plan.prepare_step_faults(&[&activation]).unwrap();
+        assert!(part.has_step_faults() && part.has_one_read_faults());
+        let mut log = InjectionLog::new(10);
+        let mut rng = TrialSeed::from_value(4).stream("faults");
+        part.inject_due(
+            Moment::Step(0),
+            Clock::default(),
+            &mut [&mut activation],
+            &mut rng,
+            &mut log,
+        )
+        .unwrap();
+        assert_eq!(log.events.len(), 1);
+        assert_eq!(log.events[0].spec, 1);
     }
 
     #[test]

@@ -12,11 +12,12 @@
 //! index, so that with no per-step faults one rollout decides success. NaN Q-values (possible
 //! in float formats under faults) are never preferred.
 
-use crate::error::{Error, Result};
+use crate::error::{Result, bad_setting};
 use crate::exploration::{
     AdaptiveExploration, AdaptiveSettings, EpsilonSchedule, ExplorationEvent,
 };
 use crate::gridworld::{ACTIONS, GridWorld, Outcome, StepCaps};
+use crate::inference::InferenceFaults;
 use crate::schedule::{Clock, FaultSchedule, InjectionLog};
 use navfi_core::{Buffer, Format, Moment, TrialRng, TrialSeed};
 use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
@@ -81,22 +82,15 @@ impl Default for TabularSettings {
 impl TabularSettings {
     /// [`Error::BadSetting`] for a setting out of range.
     pub fn validate(&self) -> Result<()> {
-        let bad = |name, value: String, reason| {
-            Err(Error::BadSetting {
-                name,
-                value,
-                reason,
-            })
-        };
         if !(self.learning_rate > 0.0 && self.learning_rate <= 1.0) {
-            return bad(
+            return bad_setting(
                 "learning_rate",
                 self.learning_rate.to_string(),
                 "must be in (0, 1]",
             );
         }
         if !(0.0..=1.0).contains(&self.discount) {
-            return bad("discount", self.discount.to_string(), "must be in [0, 1]");
+            return bad_setting("discount", self.discount.to_string(), "must be in [0, 1]");
         }
         self.caps.validate()?;
         self.epsilon.validate()
@@ -450,54 +444,31 @@ pub fn evaluate_guarded(
     rollouts: u32,
     guard: Option<GuardMode>,
 ) -> Result<Evaluation> {
-    let mut fault_rng = seed.stream("faults");
-    let mut injections = InjectionLog::new(FAULT_LIST_CAP);
-    let schedule = schedule.prepare(&[&table.buffer])?;
-    let mut guard = guard.map(|mode| {
+    let guard = guard.map(|mode| {
         let mut profile = RangeProfile::default();
         profile.observe(&table.buffer);
         RangeGuard::new(profile, mode)
     });
+    let mut faults =
+        InferenceFaults::new(schedule, &[&table.buffer], 1, guard, seed.stream("faults"))?;
     let cap = settings.eval_cap(world);
     let mut results = Vec::with_capacity(rollouts as usize);
     for episode in 0..rollouts as u64 {
         let mut copy = table.clone();
-        let clock = Clock { episode, step: 0 };
-        schedule.inject_due(
-            Moment::Start,
-            clock,
-            &mut [&mut copy.buffer],
-            &mut fault_rng,
-            &mut injections,
-        )?;
-        if let Some(g) = guard.as_mut() {
-            g.check(&mut copy.buffer);
-        }
+        faults.start_episode(&mut [&mut copy.buffer], episode)?;
         let result = rollout(world, cap, |state, step| {
-            if schedule.has_step_faults() {
-                if schedule.has_one_read_faults() {
-                    schedule.end_step(&mut [&mut copy.buffer]);
-                }
-                let clock = Clock { episode, step };
-                schedule.inject_due(
-                    Moment::Step(step),
-                    clock,
-                    &mut [&mut copy.buffer],
-                    &mut fault_rng,
-                    &mut injections,
-                )?;
-                if let Some(g) = guard.as_mut() {
-                    g.check(&mut copy.buffer);
-                }
+            if faults.has_step_faults() {
+                faults.before_step(&mut [&mut copy.buffer], Clock { episode, step })?;
             }
             Ok(copy.greedy(state))
         })?;
         results.push(result);
     }
+    let (injections, alarms) = faults.finish();
     Ok(Evaluation {
         rollouts: results,
         injections,
-        alarms: guard.map_or(0, |g| g.alarms),
+        alarms,
     })
 }
 
