@@ -115,9 +115,40 @@ pub struct DroneSystem {
     pub policy_seed: u64,
     /// Steps of an evaluation flight before it counts as safe for good.
     pub cap: u32,
+    /// Training-stage campaigns: how each trial fine-tunes the policy (under the point's
+    /// faults) before its flights. `None` for inference campaigns, and then not serialized,
+    /// so their digests are what they were before training campaigns existed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fine_tuning: Option<FineTuning>,
     /// The file's bytes.
     #[serde(skip)]
     pub bytes: std::sync::Arc<Vec<u8>>,
+}
+
+/// How a drone training trial fine-tunes the campaign's policy: fc1 and fc2 learn online,
+/// conv1-conv3 frozen, with the policy's own training settings otherwise.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct FineTuning {
+    /// Iterations (environment steps) of the fine-tuning.
+    pub iterations: u64,
+    /// Iterations of random actions before learning starts.
+    pub warmup: u64,
+    /// The iteration by which the greedy probability reaches 1 - e^-2 (then capped).
+    pub ramp_end: u64,
+}
+
+impl DroneSystem {
+    /// The settings a training trial fine-tunes with (`None` for inference campaigns).
+    pub fn fine_tuning_settings(&self) -> Option<navfi_rl::drone_dqn::DroneSettings> {
+        self.fine_tuning
+            .map(|f| navfi_rl::drone_dqn::DroneSettings {
+                iterations: f.iterations,
+                warmup: f.warmup,
+                ramp_end: f.ramp_end,
+                trainable: navfi_rl::drone_dqn::Trainable::Head,
+                ..self.training.clone()
+            })
+    }
 }
 
 /// The C3F2 network's sites in order: parameters, then the inference buffers a pass writes.
@@ -200,14 +231,22 @@ impl AgentSettings {
                 "weights {} (stochastic rounding), activations {}, hidden {}",
                 s.weight_format, s.activation_format, s.hidden
             ),
-            Self::Drone(d) => format!(
-                "C3F2 policy {} (fnv1a64 {}), weights {}, activations {}; flights of at most {} steps",
-                d.policy,
-                d.policy_checksum,
-                d.training.weight_format,
-                d.training.activation_format,
-                d.cap
-            ),
+            Self::Drone(d) => {
+                let fine_tuning = d.fine_tuning.map_or(String::new(), |f| {
+                    format!(
+                        "; each trial fine-tunes fc1 and fc2 for {} iterations (warm-up {}, ramp end {}) under the faults",
+                        f.iterations, f.warmup, f.ramp_end
+                    )
+                });
+                format!(
+                    "C3F2 policy {} (fnv1a64 {}), weights {}, activations {}; flights of at most {} steps{fine_tuning}",
+                    d.policy,
+                    d.policy_checksum,
+                    d.training.weight_format,
+                    d.training.activation_format,
+                    d.cap
+                )
+            }
         }
     }
 }
@@ -298,6 +337,10 @@ pub struct Axes {
     pub count: Option<u64>,
     /// The injection episode (training transients).
     pub episode: Option<u64>,
+    /// The injection step (training transients timed by steps; a drone's iterations). Not
+    /// serialized when absent, so older campaigns keep their digests.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub step: Option<u64>,
     /// `transient-1`, `transient-m` or `permanent`.
     pub mode: String,
     /// The bit selector, as text.
@@ -357,6 +400,9 @@ struct SystemTable {
     epsilon: Option<Spanned<EpsilonTable>>,
     train_step_cap: Option<Spanned<u32>>,
     eval_step_cap: Option<Spanned<u32>>,
+    fine_tune_iterations: Option<Spanned<u64>>,
+    warmup: Option<Spanned<u64>>,
+    ramp_end: Option<Spanned<u64>>,
 }
 
 #[derive(Deserialize)]
@@ -388,6 +434,7 @@ struct SweepTable {
     ber: Option<Spanned<OneOrMany<f64>>>,
     count: Option<Spanned<OneOrMany<u64>>>,
     episode: Option<Spanned<OneOrMany<u64>>>,
+    step: Option<Spanned<OneOrMany<u64>>>,
     mode: Option<Spanned<OneOrMany<String>>>,
     bits: Option<Spanned<OneOrMany<String>>>,
     site: Option<Spanned<OneOrMany<String>>>,
@@ -461,16 +508,42 @@ impl Campaign {
         let system = system(&parsed.system, &source, read_file)?;
         let evaluation_table = parsed.evaluation.as_ref().map(|e| e.get_ref());
         let evaluation = evaluation(evaluation_table, &source)?;
-        if matches!(system.settings, AgentSettings::Drone(_))
-            && evaluation.stage != Stage::Inference
-        {
-            let span = evaluation_table
+        if let AgentSettings::Drone(drone) = &system.settings {
+            let stage_span = evaluation_table
                 .and_then(|e| e.stage.as_ref())
                 .map_or(0..0, |s| s.span());
-            return Err(source.error(
-                span,
-                "evaluation.stage: drone campaigns fly a trained policy: stage = \"inference\" (faults in training: navfi drone finetune)",
-            ));
+            match (evaluation.stage, &drone.fine_tuning) {
+                (Stage::Training, None) => {
+                    return Err(source.error(
+                        stage_span,
+                        "evaluation.stage: a drone training campaign fine-tunes its policy under the faults: give system.fine_tune_iterations (or stage = \"inference\")",
+                    ));
+                }
+                (Stage::Inference, Some(_)) => {
+                    let span = parsed
+                        .system
+                        .fine_tune_iterations
+                        .as_ref()
+                        .map_or(0..0, |k| k.span());
+                    return Err(source.error(
+                        span,
+                        "system.fine_tune_iterations: inference campaigns fly the policy as it is; fine-tuning is for stage = \"training\"",
+                    ));
+                }
+                _ => {}
+            }
+            if evaluation
+                .mitigations
+                .contains(&Mitigation::AdaptiveExploration)
+            {
+                let span = evaluation_table
+                    .and_then(|e| e.mitigation.as_ref())
+                    .map_or(0..0, |m| m.span());
+                return Err(source.error(
+                    span,
+                    "evaluation.mitigation: adaptive-exploration is for the Grid World agents; the drone's greedy probability follows its schedule",
+                ));
+            }
         }
         let mut points: Vec<Point> = Vec::new();
         if parsed.sweeps.is_empty() {
@@ -595,7 +668,15 @@ fn system(
         }
     }
     source.refuse_keys(
-        &[("policy", table.policy.as_ref().map(|k| k.span()))],
+        &[
+            ("policy", table.policy.as_ref().map(|k| k.span())),
+            (
+                "fine_tune_iterations",
+                table.fine_tune_iterations.as_ref().map(|k| k.span()),
+            ),
+            ("warmup", table.warmup.as_ref().map(|k| k.span())),
+            ("ramp_end", table.ramp_end.as_ref().map(|k| k.span())),
+        ],
         "a drone setting; Grid World campaigns train their policies",
     )?;
     let map_text = match navfi_rl::gridworld::SHIPPED_MAPS
@@ -695,20 +776,61 @@ fn drone_system(
         let span = table.eval_step_cap.as_ref().map_or(0..0, |c| c.span());
         return Err(source.error(span, "system.eval_step_cap: must be at least 1"));
     }
+    let fine_tuning = fine_tuning(table, source)?;
+    let system = DroneSystem {
+        policy: policy.get_ref().clone(),
+        policy_checksum: format!("{:016x}", navfi_core::seed::fnv1a_bytes(&bytes)),
+        training: config.settings,
+        policy_seed: config.seed,
+        cap,
+        fine_tuning,
+        bytes: std::sync::Arc::new(bytes),
+    };
+    if let Some(settings) = system.fine_tuning_settings() {
+        settings.validate().map_err(|e| {
+            let span = table
+                .ramp_end
+                .as_ref()
+                .or(table.warmup.as_ref())
+                .or(table.fine_tune_iterations.as_ref())
+                .map_or(0..0, |k| k.span());
+            source.error(span, format!("system.{e}"))
+        })?;
+    }
     Ok(System {
         env: "drone".into(),
         map: drone_map.name.to_string(),
         map_text: String::new(),
         agent: "c3f2".into(),
-        settings: AgentSettings::Drone(DroneSystem {
-            policy: policy.get_ref().clone(),
-            policy_checksum: format!("{:016x}", navfi_core::seed::fnv1a_bytes(&bytes)),
-            training: config.settings,
-            policy_seed: config.seed,
-            cap,
-            bytes: std::sync::Arc::new(bytes),
-        }),
+        settings: AgentSettings::Drone(system),
     })
+}
+
+/// A drone campaign's fine-tuning keys: `fine_tune_iterations` (training campaigns), with
+/// `warmup` (default a tenth of it) and `ramp_end` (default half of it).
+fn fine_tuning(table: &SystemTable, source: &Source) -> Result<Option<FineTuning>> {
+    let Some(iterations) = &table.fine_tune_iterations else {
+        source.refuse_keys(
+            &[
+                ("warmup", table.warmup.as_ref().map(|k| k.span())),
+                ("ramp_end", table.ramp_end.as_ref().map(|k| k.span())),
+            ],
+            "a fine-tuning setting; give fine_tune_iterations too",
+        )?;
+        return Ok(None);
+    };
+    let count = *iterations.get_ref();
+    if count < 10 {
+        return Err(source.error(
+            iterations.span(),
+            "system.fine_tune_iterations: must be at least 10",
+        ));
+    }
+    Ok(Some(FineTuning {
+        iterations: count,
+        warmup: table.warmup.as_ref().map_or(count / 10, |w| *w.get_ref()),
+        ramp_end: table.ramp_end.as_ref().map_or(count / 2, |r| *r.get_ref()),
+    }))
 }
 
 fn positive_episodes(table: &SystemTable, source: &Source) -> Result<Option<u32>> {
@@ -978,6 +1100,7 @@ fn sweep_points(
                     ber: None,
                     count: None,
                     episode: None,
+                    step: None,
                     mode: "none".into(),
                     bits: "all".into(),
                     site: "*".into(),
@@ -1031,13 +1154,7 @@ fn sweep_points(
         let modes = modes
             .clone()
             .unwrap_or_else(|| vec![default_mode.to_string()]);
-        let episodes: Vec<Option<u64>> = match (&table.episode, model, stage) {
-            (Some(e), FaultModel::BitFlip, Stage::Training) => e.get_ref().to_vec().into_iter().map(Some).collect(),
-            (Some(e), _, Stage::Inference) => return Err(source.error(e.span(), "sweep.episode: inference faults have no injection episode")),
-            (Some(e), _, Stage::Training) => return Err(source.error(e.span(), format!("sweep.episode: a {model_name} fault lasts the whole run; give episodes only for flip"))),
-            (None, FaultModel::BitFlip, Stage::Training) => return Err(source.error(sweep.span(), "sweep.episode: training flips need the injection episode(s)")),
-            (None, _, _) => vec![None],
-        };
+        let times = injection_times(table, sweep, model, model_name, stage, source)?;
         for amount in &amounts {
             for mode in &modes {
                 let persistence =
@@ -1068,11 +1185,16 @@ fn sweep_points(
                         })?;
                     }
                     for site in &sites {
-                        for episode in &episodes {
-                            let timing = match (episode, persistence, stage) {
-                                (Some(k), _, _) => Timing::AtEpisode(*k),
-                                (None, Persistence::OneRead, _) => Timing::EveryStep,
-                                (None, _, _) => Timing::Static,
+                        for &time in &times {
+                            let timing = match (time, persistence) {
+                                (Some(time), _) => time,
+                                (None, Persistence::OneRead) => Timing::EveryStep,
+                                (None, _) => Timing::Static,
+                            };
+                            let (episode, step) = match timing {
+                                Timing::AtEpisode(k) => (Some(k), None),
+                                Timing::AtStep(k) => (None, Some(k)),
+                                _ => (None, None),
                             };
                             let fault = FaultSpec::new(model, *amount)
                                 .with_bits(bits.clone())
@@ -1097,7 +1219,8 @@ fn sweep_points(
                                     model: model_name.clone(),
                                     ber,
                                     count,
-                                    episode: *episode,
+                                    episode,
+                                    step,
                                     mode: mode.clone(),
                                     bits: bits_text.clone(),
                                     site: site.clone(),
@@ -1112,6 +1235,52 @@ fn sweep_points(
         }
     }
     Ok(points)
+}
+
+/// When a sweep's training flips strike: at each of its `episode`s or `step`s (one of
+/// them, for flips in training only); `[None]` (the fault's default timing) otherwise.
+fn injection_times(
+    table: &SweepTable,
+    sweep: &Spanned<SweepTable>,
+    model: FaultModel,
+    model_name: &str,
+    stage: Stage,
+    source: &Source,
+) -> Result<Vec<Option<Timing>>> {
+    let axis = match (&table.episode, &table.step) {
+        (Some(_), Some(step)) => {
+            return Err(source.error(
+                step.span(),
+                "sweep.step: give either episode or step, not both",
+            ));
+        }
+        (Some(e), None) => Some(("episode", e, Timing::AtEpisode as fn(u64) -> Timing)),
+        (None, Some(s)) => Some(("step", s, Timing::AtStep as fn(u64) -> Timing)),
+        (None, None) => None,
+    };
+    match (axis, model, stage) {
+        (Some((_, values, timing)), FaultModel::BitFlip, Stage::Training) => Ok(values
+            .get_ref()
+            .to_vec()
+            .into_iter()
+            .map(|k| Some(timing(k)))
+            .collect()),
+        (Some((name, values, _)), _, Stage::Inference) => Err(source.error(
+            values.span(),
+            format!("sweep.{name}: inference faults have no injection {name}"),
+        )),
+        (Some((name, values, _)), _, Stage::Training) => Err(source.error(
+            values.span(),
+            format!(
+                "sweep.{name}: a {model_name} fault lasts the whole run; give {name}s only for flip"
+            ),
+        )),
+        (None, FaultModel::BitFlip, Stage::Training) => Err(source.error(
+            sweep.span(),
+            "sweep.episode: training flips need the injection episode(s) (or step(s))",
+        )),
+        (None, _, _) => Ok(vec![None]),
+    }
 }
 
 /// A bit selector from the same words the `--fault` grammar uses.

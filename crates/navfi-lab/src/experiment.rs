@@ -7,10 +7,13 @@ use navfi_core::TrialSeed;
 use navfi_core::seed::fnv1a;
 use navfi_nn::c3f2::C3f2;
 use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
+use navfi_rl::drone::Flight;
 use navfi_rl::drone::Pose;
 use navfi_rl::drone::maps::DroneMap;
 use navfi_rl::drone::world::VoxelWorld;
-use navfi_rl::drone_dqn::{fly_under_faults, load_policy, profile, profile_poses};
+use navfi_rl::drone_dqn::{
+    fly_under_faults, load_policy, profile, profile_poses, train_under_faults,
+};
 use navfi_rl::inference::InferenceFaults;
 use navfi_rl::{
     AdaptiveSettings, BitStatistics, DqnPolicy, DqnSettings, Evaluation, FaultSchedule, GridMap,
@@ -208,43 +211,74 @@ impl<'a> Experiment<'a> {
             guard,
             seed.stream("faults"),
         )?;
-        let rollouts = self.campaign.evaluation.rollouts as usize;
-        let mut flights = Vec::with_capacity(rollouts);
-        for k in 0..rollouts {
-            let spawn = drone.spawns[(repetition as usize + k) % drone.spawns.len()];
-            let mut noise = seed.stream(&format!("noise/{k}"));
-            flights.push(fly_under_faults(
-                &drone.world,
-                network,
-                spawn,
-                drone.cap,
-                &mut faults,
-                k as u64,
-                &mut noise,
-            )?);
-        }
+        let flights = self.flights(drone, network, repetition, &mut faults, seed)?;
         let (log, alarms) = faults.finish();
-        let capped = flights.iter().filter(|f| f.capped).count();
-        let metrics = Metrics {
-            success: capped == flights.len(),
-            success_rate: capped as f64 / flights.len() as f64,
-            steps_to_goal: None,
-            mean_reward: None,
-            episodes_to_converge: None,
-            success_before_extra: None,
-            reward_curve: None,
-            bits: None,
-            histogram: None,
-            steps: flights.iter().map(|f| f.steps as u64).sum(),
-            detections: None,
-            mean_exploration: None,
-            max_late_exploration: None,
-            alarms: guard_mode.map(|_| alarms),
-            distance: Some(
-                flights.iter().map(|f| f.distance as f64).sum::<f64>() / flights.len() as f64,
-            ),
-        };
+        let mut metrics = flight_metrics(&flights);
+        metrics.alarms = guard_mode.map(|_| alarms);
         Ok((metrics, log))
+    }
+
+    /// A drone training trial: the policy fine-tuned (fc1 and fc2; see
+    /// [`crate::campaign::FineTuning`]) under the point's faults, then flown fault-free
+    /// (stuck bits stay stuck) as an inference trial flies.
+    fn drone_training_trial(
+        &self,
+        drone: &DroneExperiment,
+        repetition: u64,
+        schedule: &FaultSchedule,
+        seed: TrialSeed,
+    ) -> navfi_rl::Result<(Metrics, InjectionLog)> {
+        let AgentSettings::Drone(system) = &self.campaign.system.settings else {
+            unreachable!("a drone experiment has a drone system")
+        };
+        let settings = system
+            .fine_tuning_settings()
+            .expect("training campaigns fine-tune (checked when parsed)");
+        let run = train_under_faults(settings, seed, Some(&drone.network), schedule)?;
+        let none = FaultSchedule::default();
+        let mut faults = InferenceFaults::new(
+            &none,
+            &run.network.sites(),
+            run.network.parameters().len(),
+            None,
+            seed.stream("faults"),
+        )?;
+        let flights = self.flights(drone, &run.network, repetition, &mut faults, seed)?;
+        let mut metrics = flight_metrics(&flights);
+        metrics.steps += run.iterations;
+        metrics.mean_reward = Some(
+            run.episodes.iter().map(|e| e.reward as f64).sum::<f64>()
+                / run.episodes.len().max(1) as f64,
+        );
+        Ok((metrics, run.injections))
+    }
+
+    /// The evaluation flights of a drone trial: `rollouts` of them, from spawns that rotate
+    /// with the repetition, each with its own noise stream.
+    fn flights(
+        &self,
+        drone: &DroneExperiment,
+        network: &C3f2,
+        repetition: u64,
+        faults: &mut InferenceFaults,
+        seed: TrialSeed,
+    ) -> navfi_rl::Result<Vec<Flight>> {
+        let rollouts = self.campaign.evaluation.rollouts as usize;
+        (0..rollouts)
+            .map(|k| {
+                let spawn = drone.spawns[(repetition as usize + k) % drone.spawns.len()];
+                let mut noise = seed.stream(&format!("noise/{k}"));
+                fly_under_faults(
+                    &drone.world,
+                    network,
+                    spawn,
+                    drone.cap,
+                    faults,
+                    k as u64,
+                    &mut noise,
+                )
+            })
+            .collect()
     }
 
     /// The seed of a trial: see `navfi_core::seed`.
@@ -378,8 +412,11 @@ impl<'a> Experiment<'a> {
         let evaluation = &self.campaign.evaluation;
         let episodes = self.campaign.system.settings.episodes();
         let (metrics, log) = match (&self.drone, evaluation.stage) {
-            (Some(drone), _) => self
+            (Some(drone), Stage::Inference) => self
                 .drone_trial(drone, point, repetition, &schedule, seed)
+                .map_err(fail)?,
+            (Some(drone), Stage::Training) => self
+                .drone_training_trial(drone, repetition, &schedule, seed)
                 .map_err(fail)?,
             (None, Stage::Training) => {
                 let run = self.train(point, &schedule, seed).map_err(fail)?;
@@ -461,6 +498,31 @@ impl<'a> Experiment<'a> {
             faults_digest: digest(&log),
             duration_us: start.elapsed().as_micros() as u64,
         })
+    }
+}
+
+/// What a drone trial's flights measured: their mean distance, and success as every flight
+/// reaching the step cap safely.
+fn flight_metrics(flights: &[Flight]) -> Metrics {
+    let capped = flights.iter().filter(|f| f.capped).count();
+    Metrics {
+        success: capped == flights.len(),
+        success_rate: capped as f64 / flights.len() as f64,
+        steps_to_goal: None,
+        mean_reward: None,
+        episodes_to_converge: None,
+        success_before_extra: None,
+        reward_curve: None,
+        bits: None,
+        histogram: None,
+        steps: flights.iter().map(|f| f.steps as u64).sum(),
+        detections: None,
+        mean_exploration: None,
+        max_late_exploration: None,
+        alarms: None,
+        distance: Some(
+            flights.iter().map(|f| f.distance as f64).sum::<f64>() / flights.len() as f64,
+        ),
     }
 }
 

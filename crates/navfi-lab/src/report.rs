@@ -143,6 +143,9 @@ fn series_name(axes: &Axes) -> String {
     if axes.site != "*" {
         name.push_str(&format!(" site={}", axes.site));
     }
+    if let Some(step) = axes.step {
+        name.push_str(&format!(" at step {step}"));
+    }
     if axes.mitigation != "none" {
         name.push_str(&format!(" + {}", axes.mitigation));
     }
@@ -562,8 +565,20 @@ fn storage(settings: &Value) -> String {
     let text = |key: &str| escape(settings[key].as_str().unwrap_or(""));
     if settings.get("policy_checksum").is_some() {
         let training = &settings["training"];
+        let fine_tuning = &settings["fine_tuning"];
+        let trial = if fine_tuning.is_object() {
+            format!(
+                "; each trial fine-tunes fc1 and fc2 (conv1-conv3 frozen) for {} iterations under the point's faults (warm-up {}, greedy probability 1 - e^-2 at iteration {}, capped at {}), then flies",
+                fine_tuning["iterations"],
+                fine_tuning["warmup"],
+                fine_tuning["ramp_end"],
+                training["greedy_cap"]
+            )
+        } else {
+            String::new()
+        };
         return format!(
-            "C3F2 Double DQN policy {} (fnv1a64 {}), trained {:?} on map {} for {} iterations with seed {}; weights {}, activations {}; evaluation flights of at most {} steps, stopping only on a collision",
+            "C3F2 Double DQN policy {} (fnv1a64 {}), trained {:?} on map {} for {} iterations with seed {}; weights {}, activations {}; evaluation flights of at most {} steps, stopping only on a collision{trial}",
             text("policy"),
             text("policy_checksum"),
             training["trainable"].as_str().unwrap_or(""),

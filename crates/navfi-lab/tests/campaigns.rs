@@ -450,6 +450,16 @@ fn drone_campaign(sweep: &str, mitigation: &str) -> Campaign {
 }
 
 fn try_drone_campaign(sweep: &str, mitigation: &str, stage: &str) -> Result<Campaign, String> {
+    try_drone_campaign_with("", sweep, mitigation, stage)
+}
+
+/// As [`try_drone_campaign`], with `system` lines added to `[system]`.
+fn try_drone_campaign_with(
+    system: &str,
+    sweep: &str,
+    mitigation: &str,
+    stage: &str,
+) -> Result<Campaign, String> {
     use navfi_rl::drone_dqn::{DroneSettings, PolicyConfig, policy_bytes};
     let settings = DroneSettings::default();
     let network = navfi_nn::c3f2::C3f2::new(
@@ -470,7 +480,7 @@ fn try_drone_campaign(sweep: &str, mitigation: &str, stage: &str) -> Result<Camp
         },
     );
     let text = format!(
-        "[campaign]\nname = \"drone\"\nseed = 5\nrepetitions = 3\n\n[system]\nenv = \"drone\"\nmap = \"vanleer\"\npolicy = \"random.navfi\"\neval_step_cap = 6\n\n[evaluation]\nstage = \"{stage}\"\n{mitigation}\n\n[[sweep]]\n{sweep}\n"
+        "[campaign]\nname = \"drone\"\nseed = 5\nrepetitions = 3\n\n[system]\nenv = \"drone\"\nmap = \"vanleer\"\npolicy = \"random.navfi\"\neval_step_cap = 6\n{system}\n\n[evaluation]\nstage = \"{stage}\"\n{mitigation}\n\n[[sweep]]\n{sweep}\n"
     );
     Campaign::parse(&text, "drone.toml", |path| {
         assert_eq!(path, "random.navfi");
@@ -562,4 +572,89 @@ fn a_drone_campaign_checks_its_policy_stage_and_sites() {
     );
     let error = try_drone_campaign("model = \"none\"", "", "training").unwrap_err();
     assert!(error.contains("evaluation.stage"), "{error}");
+}
+
+#[test]
+fn a_drone_training_campaign_fine_tunes_under_the_faults_reproducibly() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = try_drone_campaign_with(
+        "fine_tune_iterations = 60\nwarmup = 40\nramp_end = 50",
+        "model = \"flip\"\ncount = 20\nstep = [45, 55]\nsite = \"fc1.weights\"\n\n[[sweep]]\nmodel = \"stuck1\"\ncount = 5\nsite = \"fc2.weights\"\n\n[[sweep]]\nmodel = \"none\"",
+        "rollouts = 2",
+        "training",
+    )
+    .unwrap();
+    assert_eq!(c.points.len(), 4);
+    assert_eq!(c.points[0].axes.step, Some(45));
+    let mut one = Store::open(&dir.path().join("one.sqlite"), &c, false).unwrap();
+    run(&c, &mut one, &options(1), &mut Silent).unwrap();
+    let mut two = Store::open(&dir.path().join("two.sqlite"), &c, false).unwrap();
+    run(&c, &mut two, &options(2), &mut Silent).unwrap();
+    assert_eq!(results(&one), results(&two));
+    let records = one.records().unwrap();
+    assert_eq!(records.len(), 12);
+    for record in &records {
+        let m = &record.metrics;
+        assert!(
+            m.distance.is_some() && m.mean_reward.is_some(),
+            "{record:?}"
+        );
+        assert!(m.steps >= 60, "fine-tuning iterations count as steps");
+        let expected = match record.point.as_str() {
+            p if p.starts_with("flip") => 20,
+            p if p.starts_with("stuck1") => 5,
+            _ => 0,
+        };
+        assert_eq!(record.faults_applied, expected, "{}", record.point);
+    }
+    let digests = |prefix: &str| -> Vec<String> {
+        records
+            .iter()
+            .filter(|r| r.point.starts_with(prefix))
+            .map(|r| r.faults_digest.clone())
+            .collect()
+    };
+    assert_ne!(digests("flip")[0], digests("none")[0]);
+    let report_dir = dir.path().join("report");
+    report::write_report(&one, &report_dir).unwrap();
+    let html = std::fs::read_to_string(report_dir.join("index.html")).unwrap();
+    assert!(html.contains("fine-tunes fc1 and fc2 (conv1-conv3 frozen) for 60 iterations"));
+}
+
+#[test]
+fn a_drone_training_campaign_checks_its_fine_tuning_keys() {
+    let error = |system: &str, sweep: &str, mitigation: &str, stage: &str| {
+        try_drone_campaign_with(system, sweep, mitigation, stage).unwrap_err()
+    };
+    let tuned = "fine_tune_iterations = 60";
+    let e = error(tuned, "model = \"none\"", "", "inference");
+    assert!(
+        e.contains("system.fine_tune_iterations") && e.contains("drone.toml:"),
+        "{e}"
+    );
+    let e = error("warmup = 5", "model = \"none\"", "", "inference");
+    assert!(e.contains("system.warmup"), "{e}");
+    let e = error(
+        "fine_tune_iterations = 60\nwarmup = 30\nramp_end = 20",
+        "model = \"none\"",
+        "",
+        "training",
+    );
+    assert!(e.contains("ramp_end"), "{e}");
+    let e = error(
+        tuned,
+        "model = \"flip\"\ncount = 1\nstep = 3\nepisode = 1",
+        "",
+        "training",
+    );
+    assert!(e.contains("either episode or step"), "{e}");
+    let e = error("", "model = \"flip\"\ncount = 1\nstep = 3", "", "inference");
+    assert!(e.contains("sweep.step"), "{e}");
+    let e = error(
+        tuned,
+        "model = \"none\"",
+        "mitigation = [\"none\", \"adaptive-exploration\"]",
+        "training",
+    );
+    assert!(e.contains("adaptive-exploration"), "{e}");
 }

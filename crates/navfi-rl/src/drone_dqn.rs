@@ -19,8 +19,8 @@ use crate::drone::world::VoxelWorld;
 use crate::drone::{ACTIONS, Flight, Pose, fly, obstacle_measure, reward, step};
 use crate::error::{Error, Result, bad_setting};
 use crate::inference::InferenceFaults;
-use crate::schedule::Clock;
-use navfi_core::{Format, TrialRng, TrialSeed};
+use crate::schedule::{Clock, FaultSchedule, InjectionLog, PreparedSchedule};
+use navfi_core::{Format, Moment, TrialRng, TrialSeed};
 use navfi_nn::c3f2::{C3f2, C3f2Cache, C3f2Gradients, INPUTS, OUTPUTS};
 use navfi_nn::guard::RangeProfile;
 use navfi_nn::{Formats, Optimizer, OptimizerState, PolicyFile, loss};
@@ -260,9 +260,18 @@ struct Carried {
     features: Option<Vec<f32>>,
 }
 
+/// Faults a run injects into its online network as it trains (see
+/// [`train_under_faults`]); not part of snapshots.
+struct TrainingFaults {
+    schedule: PreparedSchedule,
+    rng: TrialRng,
+    log: InjectionLog,
+}
+
 /// A drone training run in progress.
 pub struct DroneTrainer {
     carried: Option<Carried>,
+    faults: Option<TrainingFaults>,
     settings: DroneSettings,
     seed: TrialSeed,
     world: VoxelWorld,
@@ -321,6 +330,7 @@ impl DroneTrainer {
         };
         Ok(Self {
             carried: None,
+            faults: None,
             world: map.world(),
             spawns: map.spawns,
             settings,
@@ -446,13 +456,37 @@ impl DroneTrainer {
     pub fn train_until(&mut self, iterations: u64) -> Result<()> {
         let end = iterations.min(self.settings.iterations);
         while self.state.iteration < end {
-            self.iterate();
+            self.iterate()?;
         }
         Ok(())
     }
 
+    /// Injects the faults due at `moment` into the online network (none without faults).
+    fn inject(&mut self, moment: Moment) -> Result<()> {
+        let Some(faults) = self.faults.as_mut() else {
+            return Ok(());
+        };
+        let clock = Clock {
+            episode: self.state.episodes_started.saturating_sub(1),
+            step: self.state.iteration,
+        };
+        let sites = &mut self.online.sites_mut();
+        if let Moment::Step(_) = moment {
+            if !faults.schedule.has_step_faults() {
+                return Ok(());
+            }
+            if faults.schedule.has_one_read_faults() {
+                faults.schedule.end_step(sites);
+            }
+        }
+        faults
+            .schedule
+            .inject_due(moment, clock, sites, &mut faults.rng, &mut faults.log)?;
+        Ok(())
+    }
+
     /// One environment step, and a learning step when due.
-    fn iterate(&mut self) {
+    fn iterate(&mut self) -> Result<()> {
         let t = self.state.iteration;
         let mut rng = self.seed.stream(&format!("iteration/{t}"));
         let pose = match self.state.pose {
@@ -460,12 +494,14 @@ impl DroneTrainer {
             None => {
                 let spawn = self.spawns[self.state.episodes_started as usize % self.spawns.len()];
                 self.state.episodes_started += 1;
+                self.inject(Moment::EpisodeStart(self.state.episodes_started - 1))?;
                 self.state.episode_steps = 0;
                 self.state.episode_distance = 0.0;
                 self.state.episode_reward = 0.0;
                 spawn
             }
         };
+        self.inject(Moment::Step(t))?;
         // The last step's next frame (and features) are this step's: reuse them.
         let (frame, known) = match self.carried.take().filter(|c| c.pose == pose) {
             Some(carried) => (carried.frame, carried.features),
@@ -521,6 +557,7 @@ impl DroneTrainer {
         {
             self.learn(&mut rng);
         }
+        Ok(())
     }
 
     fn remember(&mut self, transition: Transition, stored: Stored) {
@@ -641,6 +678,50 @@ impl DroneTrainer {
             self.target.copy_parameters_from(&self.online, head_only);
         }
     }
+}
+
+/// What [`train_under_faults`] produced.
+pub struct FaultyTraining {
+    /// The online network at the end, faults and stuck bits included.
+    pub network: C3f2,
+    /// The training episodes.
+    pub episodes: Vec<Episode>,
+    /// Iterations run.
+    pub iterations: u64,
+    /// What was injected.
+    pub injections: InjectionLog,
+}
+
+/// A whole training run (from `start`'s parameters, if given) with `schedule`'s faults
+/// injected into the online network when due, drawn from `seed`'s `"faults"` stream:
+/// static ones before the first iteration, `episode=K` ones when episode K starts,
+/// `step=K` ones before iteration K (one-read ones last that iteration). Target networks
+/// copy what the online one holds. A pure function of its arguments; not resumable
+/// (snapshots do not hold faults), which a campaign trial does not need.
+pub fn train_under_faults(
+    settings: DroneSettings,
+    seed: TrialSeed,
+    start: Option<&C3f2>,
+    schedule: &FaultSchedule,
+) -> Result<FaultyTraining> {
+    let mut run = DroneTrainer::new(settings, seed, start)?;
+    run.faults = Some(TrainingFaults {
+        schedule: schedule.prepare(&run.online.sites())?,
+        rng: seed.stream("faults"),
+        log: InjectionLog::new(crate::tabular::FAULT_LIST_CAP),
+    });
+    run.inject(Moment::Start)?;
+    run.train_until(run.settings.iterations)?;
+    let faults = run.faults.take().expect("set above");
+    if faults.schedule.has_one_read_faults() {
+        faults.schedule.end_step(&mut run.online.sites_mut());
+    }
+    Ok(FaultyTraining {
+        network: run.online,
+        episodes: run.state.episodes,
+        iterations: run.state.iteration,
+        injections: faults.log,
+    })
 }
 
 /// The network kind policy files of the drone agent name.
@@ -957,5 +1038,51 @@ mod tests {
         let after = words(run.network());
         assert_eq!(before[..6], after[..6], "conv1-conv3 frozen");
         assert_ne!(before[6..], after[6..], "fc1 and fc2 learn");
+    }
+
+    #[test]
+    fn training_under_no_faults_is_the_plain_run() {
+        let settings = tiny(Trainable::Head);
+        let seed = TrialSeed::from_value(7);
+        let mut plain = DroneTrainer::new(settings.clone(), seed, None).unwrap();
+        plain.train_until(24).unwrap();
+        let faulty = train_under_faults(settings, seed, None, &FaultSchedule::default()).unwrap();
+        assert_eq!(words(&faulty.network), words(plain.network()));
+        assert_eq!(faulty.episodes, plain.episodes());
+        assert_eq!((faulty.iterations, faulty.injections.applied), (24, 0));
+    }
+
+    #[test]
+    fn stuck_bits_survive_fine_tuning_and_a_timed_flip_lands_at_its_step() {
+        let settings = tiny(Trainable::Head);
+        let seed = TrialSeed::from_value(8);
+        let schedule = FaultSchedule::new(vec![
+            "stuck1:count=40:site=fc2.weights".parse().unwrap(),
+            "flip:count=3:site=fc1.bias:step=13".parse().unwrap(),
+        ]);
+        let run = train_under_faults(settings.clone(), seed, None, &schedule).unwrap();
+        assert_eq!(run.injections.applied, 43);
+        let events: Vec<(u32, u64)> = run
+            .injections
+            .events
+            .iter()
+            .map(|e| (e.spec, e.clock.step))
+            .collect();
+        assert_eq!(events, [(0, 0), (1, 13)]);
+        let fc2 = &run.network.parameters()[8];
+        assert_eq!(fc2.name(), "fc2.weights");
+        assert_eq!(fc2.stuck_bit_count(), 40);
+        for stuck in fc2.stuck_words() {
+            assert_eq!(
+                fc2.word(stuck.index as usize) & stuck.mask,
+                stuck.mask,
+                "a stuck-at-1 bit reads 1 after every update"
+            );
+        }
+        // fc2 learned around its stuck bits: its other words moved.
+        let mut plain = DroneTrainer::new(settings, seed, None).unwrap();
+        let before = words(plain.network());
+        plain.train_until(24).unwrap();
+        assert_ne!(fc2.words(), &before[8][..]);
     }
 }

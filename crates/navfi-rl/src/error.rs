@@ -47,6 +47,17 @@ pub enum Error {
         /// What navfi-core said.
         source: navfi_core::Error,
     },
+    /// A fault whose site pattern matches none of the policy's sites (it would inject
+    /// nothing, silently).
+    #[error("fault `{spec}`: site `{pattern}` matches none of the policy's sites ({sites})")]
+    NoSuchSite {
+        /// The fault specification, as text.
+        spec: String,
+        /// Its site pattern.
+        pattern: String,
+        /// The sites there are, comma-separated.
+        sites: String,
+    },
 }
 
 fn map_message(origin: &str, line: usize, column: usize, reason: &str) -> String {

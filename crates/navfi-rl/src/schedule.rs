@@ -100,10 +100,28 @@ impl FaultSchedule {
             .any(|f| f.persistence() == Persistence::OneRead)
     }
 
+    /// Checks that every fault's site pattern matches at least one of `sites` (names):
+    /// a pattern that matches nothing is almost always a typo, and would inject nothing.
+    pub fn check_sites(&self, sites: &[&str]) -> Result<()> {
+        for spec in &self.plan {
+            if !sites.iter().any(|name| spec.sites().matches(name)) {
+                return Err(Error::NoSuchSite {
+                    spec: spec.to_string(),
+                    pattern: spec.sites().as_str().to_string(),
+                    sites: sites.join(", "),
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// The plan resolved against the sites of a run (see [`navfi_core::PreparedFault`]):
     /// matching and bit selection are done once here, not at every step. Errors name the
-    /// fault that does not fit (a selector outside a site's format, a count too large).
+    /// fault that does not fit (a selector outside a site's format, a count too large, a
+    /// site pattern that matches none of `sites`: see [`check_sites`](Self::check_sites)).
     pub fn prepare(&self, sites: &[&Buffer]) -> Result<PreparedSchedule> {
+        let names: Vec<&str> = sites.iter().map(|site| site.name()).collect();
+        self.check_sites(&names)?;
         self.prepare_where(sites, |_| true)
     }
 
@@ -270,6 +288,22 @@ mod tests {
         assert_eq!(specs, [1, 0, 2]);
         assert_eq!(log.events[1].clock, at);
         assert_eq!(log.events[2].first, 3);
+    }
+
+    #[test]
+    fn a_site_pattern_that_matches_no_site_is_refused_when_prepared() {
+        let table = Buffer::new("qtable", Format::fixed(1, 0, 7), 16).unwrap();
+        let plan = FaultSchedule::new(vec![
+            "flip:count=1".parse().unwrap(),
+            "flip:count=1:site=fc1.*".parse().unwrap(),
+        ]);
+        let error = plan.prepare(&[&table]).unwrap_err();
+        assert!(
+            matches!(&error, Error::NoSuchSite { pattern, sites, .. } if pattern == "fc1.*" && sites == "qtable"),
+            "{error}"
+        );
+        let fits = FaultSchedule::new(vec!["flip:count=1:site=q*".parse().unwrap()]);
+        assert!(fits.prepare(&[&table]).is_ok());
     }
 
     #[test]

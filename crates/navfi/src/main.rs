@@ -37,7 +37,8 @@ enum Command {
     Reproduce(commands::reproduce::Args),
     /// Merge the stores of a sharded campaign into one.
     Merge(commands::campaign::MergeArgs),
-    /// The drone simulator: render what the camera sees, draw a map.
+    /// The drone: render what the camera sees, draw a map, train and fine-tune the C3F2
+    /// policy, fly it (with faults, if given).
     Drone(commands::drone::Args),
 }
 

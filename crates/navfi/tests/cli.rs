@@ -553,6 +553,39 @@ fn drone_train_resumes_from_its_checkpoint_and_fly_reads_the_policy() {
     for key in ["msf", "msf_low", "msf_high", "capped_fraction"] {
         assert!(report[key].is_number(), "{key}: {report}");
     }
+    assert_eq!(report["faults_applied"], 0);
+    // Static faults strike a fresh copy of the network before each flight.
+    let faulty = json(&[
+        "drone",
+        "fly",
+        "--map",
+        "vanleer",
+        "--policy",
+        policy.to_str().unwrap(),
+        "--episodes",
+        "2",
+        "--cap",
+        "30",
+        "--fault",
+        "stuck1:count=7:site=fc2.weights",
+        "--json",
+    ]);
+    assert_eq!(faulty["faults_applied"], 14, "{faulty}");
+    for (fault, policy, why) in [
+        (
+            "flip:count=1:site=fc3.*",
+            policy.to_str().unwrap(),
+            "matches none",
+        ),
+        ("flip:count=1", "random", "no memory"),
+    ] {
+        let out = navfi(&[
+            "drone", "fly", "--map", "vanleer", "--policy", policy, "--fault", fault,
+        ]);
+        assert_eq!(out.status.code(), Some(2), "{fault}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(why), "{stderr}");
+    }
     // A corrupt policy file is an input error naming the file.
     let mut bytes = std::fs::read(&policy).unwrap();
     let last = bytes.len() - 1;

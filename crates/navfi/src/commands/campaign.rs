@@ -333,13 +333,13 @@ pub fn export(args: &ExportArgs) -> anyhow::Result<()> {
         serde_json::to_string_pretty(&records)? + "\n"
     } else {
         let mut csv = String::from(
-            "point,repetition,seed,success,success_rate,steps_to_goal,mean_reward,episodes_to_converge,success_before_extra,faults_applied,faults_digest,steps,duration_us\n",
+            "point,repetition,seed,success,success_rate,steps_to_goal,mean_reward,episodes_to_converge,success_before_extra,faults_applied,faults_digest,steps,duration_us,detections,mean_exploration,max_late_exploration,alarms,distance\n",
         );
         let opt = |v: Option<String>| v.unwrap_or_default();
         for r in &records {
             let m = &r.metrics;
             csv.push_str(&format!(
-                "\"{}\",{},{},{},{},{},{},{},{},{},{},{},{}\n",
+                "\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
                 r.point.replace('"', "\"\""),
                 r.repetition,
                 r.seed,
@@ -352,7 +352,12 @@ pub fn export(args: &ExportArgs) -> anyhow::Result<()> {
                 r.faults_applied,
                 r.faults_digest,
                 m.steps,
-                r.duration_us
+                r.duration_us,
+                opt(m.detections.map(|v| v.to_string())),
+                opt(m.mean_exploration.map(|v| v.to_string())),
+                opt(m.max_late_exploration.map(|v| v.to_string())),
+                opt(m.alarms.map(|v| v.to_string())),
+                opt(m.distance.map(|v| v.to_string())),
             ));
         }
         csv

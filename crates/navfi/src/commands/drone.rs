@@ -1,19 +1,23 @@
-//! `navfi drone render` and `navfi drone map`: look at what the policy sees.
+//! `navfi drone`: look at what the policy sees (`render`, `map`), train and fine-tune it,
+//! and fly it, with or without faults.
 
+use crate::commands::{parse_fault, parse_format};
 use crate::exit::input;
 use crate::output;
 use crate::output::write_png;
 use anyhow::Context;
-use navfi_core::TrialSeed;
+use navfi_core::{FaultSpec, Format, TrialSeed};
 use navfi_nn::c3f2::C3f2;
+use navfi_rl::FaultSchedule;
 use navfi_rl::drone::Pose;
 use navfi_rl::drone::camera::{RANGE, SIDE, render};
 use navfi_rl::drone::maps::DroneMap;
 use navfi_rl::drone::world::material;
 use navfi_rl::drone_dqn::{
-    DroneSettings, DroneTrainer, PolicyConfig, Trainable, greedy_action, load_policy, observe,
+    DroneSettings, DroneTrainer, PolicyConfig, Trainable, fly_under_faults, load_policy,
     policy_bytes,
 };
+use navfi_rl::inference::InferenceFaults;
 use std::path::Path;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -70,6 +74,12 @@ pub struct TrainArgs {
     /// Seed of the run.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Format of the weights and biases (a starting policy's are rounded into it).
+    #[arg(long, default_value = "q1.4.11", value_parser = parse_format)]
+    weight_format: Format,
+    /// Format of the inference buffers (input, activations, output).
+    #[arg(long, default_value = "q1.7.8", value_parser = parse_format)]
+    activation_format: Format,
     /// The policy file to write at the end.
     #[arg(short, long)]
     output: PathBuf,
@@ -100,9 +110,14 @@ pub struct FlyArgs {
     /// Step cap of an episode.
     #[arg(long, default_value_t = 500)]
     cap: u32,
-    /// Seed of the action noise (and the random policy).
+    /// Seed of the action noise (and the random policy, and the faults).
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// A fault to inject into a policy file's network (repeatable), e.g.
+    /// `flip:ber=1e-4:site=*.weights` (see `navfi faults`); the episodes share one fault
+    /// stream, each starting from a clean copy of the network.
+    #[arg(long = "fault", value_parser = parse_fault)]
+    faults: Vec<FaultSpec>,
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
@@ -176,6 +191,8 @@ fn train_command(
         learning_rate: args.learning_rate,
         warmup: args.warmup,
         ramp_end: args.ramp_end,
+        weight_format: args.weight_format,
+        activation_format: args.activation_format,
         ..DroneSettings::default()
     };
     settings.validate().map_err(|e| input(e.to_string()))?;
@@ -398,7 +415,7 @@ enum FlyPolicy {
 }
 
 fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
-    use navfi_rl::drone::{ACTIONS, fly, mean_safe_flight};
+    use navfi_rl::drone::{ACTIONS, fly};
     use rand::RngExt;
     let map = load(&args.map)?;
     let world = map.world();
@@ -407,30 +424,50 @@ fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
         "straight" => FlyPolicy::Straight,
         file => FlyPolicy::Network(Box::new(read_policy(Path::new(file))?.0)),
     };
-    let flights: Vec<_> = (0..args.episodes.max(1))
-        .map(|episode| {
-            let seed = TrialSeed::derive(args.seed, "drone/fly", episode as u64);
-            let (mut noise, mut choices) = (seed.stream("flight"), seed.stream("policy"));
-            let spawn = map.spawns[episode as usize % map.spawns.len()];
-            let mut observation = vec![0.0; navfi_nn::c3f2::INPUTS];
-            // Evaluation: stop only on collision, with the cap.
-            fly(
+    let schedule = FaultSchedule::new(args.faults.clone());
+    let mut faults = match &policy {
+        FlyPolicy::Network(network) => Some(
+            InferenceFaults::new(
+                &schedule,
+                &network.sites(),
+                network.parameters().len(),
+                None,
+                TrialSeed::derive(args.seed, "drone/fly/faults", 0).stream("faults"),
+            )
+            .map_err(|e| input(format!("--fault: {e}")))?,
+        ),
+        _ if !args.faults.is_empty() => {
+            return Err(input(format!(
+                "--fault: the {} policy has no memory to inject into; give a policy file",
+                args.policy
+            )));
+        }
+        _ => None,
+    };
+    let mut flights = Vec::with_capacity(args.episodes.max(1) as usize);
+    for episode in 0..args.episodes.max(1) {
+        let seed = TrialSeed::derive(args.seed, "drone/fly", episode as u64);
+        let (mut noise, mut choices) = (seed.stream("flight"), seed.stream("policy"));
+        let spawn = map.spawns[episode as usize % map.spawns.len()];
+        // Evaluation: stop only on collision, with the cap.
+        let flight = match (&mut policy, faults.as_mut()) {
+            (FlyPolicy::Network(network), Some(faults)) => fly_under_faults(
                 &world,
+                network,
                 spawn,
                 args.cap,
-                false,
+                faults,
+                episode as u64,
                 &mut noise,
-                |frame| match &mut policy {
-                    FlyPolicy::Random => choices.random_range(0..ACTIONS),
-                    FlyPolicy::Straight => 12,
-                    FlyPolicy::Network(network) => {
-                        observe(frame, &mut observation);
-                        greedy_action(network.forward(&observation, &mut |_| {}))
-                    }
-                },
-            )
-        })
-        .collect();
+            )?,
+            (FlyPolicy::Random, _) => fly(&world, spawn, args.cap, false, &mut noise, |_| {
+                choices.random_range(0..ACTIONS)
+            }),
+            _ => fly(&world, spawn, args.cap, false, &mut noise, |_| 12),
+        };
+        flights.push(flight);
+    }
+    let applied = faults.map_or(0, |f| f.finish().0.applied);
     let distances: Vec<f64> = flights.iter().map(|f| f.distance as f64).collect();
     let interval = navfi_lab::stats::mean_interval(&distances, 0.95);
     let capped = flights.iter().filter(|f| f.capped).count();
@@ -440,7 +477,9 @@ fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
         "episodes": flights.len(),
         "cap": args.cap,
         "seed": args.seed,
-        "mean_safe_flight": mean_safe_flight(&flights),
+        "faults": args.faults.iter().map(|f| f.to_string()).collect::<Vec<_>>(),
+        "faults_applied": applied,
+        "mean_safe_flight": navfi_rl::drone::mean_safe_flight(&flights),
         "msf": interval.estimate,
         "msf_low": interval.low,
         "msf_high": interval.high,
@@ -453,7 +492,7 @@ fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         println!(
-            "{} ({} policy, {} episodes, cap {}): Mean Safe Flight {:.2} m [{:.2}, {:.2}], {capped} capped",
+            "{} ({} policy, {} episodes, cap {}, {applied} faults applied): Mean Safe Flight {:.2} m [{:.2}, {:.2}], {capped} capped",
             map.name,
             args.policy,
             flights.len(),

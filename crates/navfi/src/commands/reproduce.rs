@@ -9,7 +9,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-const CAMPAIGNS: [(&str, &str); 23] = [
+const CAMPAIGNS: [(&str, &str); 24] = [
     ("fig4a", include_str!("../../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../../campaigns/fig4b.toml")),
     ("fig4c", include_str!("../../../../campaigns/fig4c.toml")),
@@ -22,6 +22,7 @@ const CAMPAIGNS: [(&str, &str); 23] = [
     ("fig6d", include_str!("../../../../campaigns/fig6d.toml")),
     ("fig7a", include_str!("../../../../campaigns/fig7a.toml")),
     ("fig7b", include_str!("../../../../campaigns/fig7b.toml")),
+    ("fig9a", include_str!("../../../../campaigns/fig9a.toml")),
     ("fig9b", include_str!("../../../../campaigns/fig9b.toml")),
     (
         "fig9b-vanleer",
@@ -64,6 +65,10 @@ const QUICK_DQN_TRAINING_REPETITIONS: u64 = 2;
 /// Repetitions per point with --quick for drone campaigns (a flight of up to 500 steps
 /// renders and runs C3F2 at every step: up to about 2 s).
 const QUICK_DRONE_REPETITIONS: u64 = 4;
+
+/// Repetitions per point with --quick for drone training campaigns, whose trials fine-tune
+/// the policy for 2000 iterations before flying (about 25-45 s a core).
+const QUICK_DRONE_TRAINING_REPETITIONS: u64 = 2;
 
 /// A shipped campaign, its policy files read from the binary.
 fn shipped_campaign(name: &str, text: &str) -> anyhow::Result<navfi_lab::Campaign> {
@@ -116,7 +121,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         )));
     }
     if args.quick {
-        writeln!(page, "<p><strong>Quick run: {QUICK_REPETITIONS} repetitions per point, {QUICK_DQN_TRAINING_REPETITIONS} for DQN training campaigns, {QUICK_DRONE_REPETITIONS} for drone flights</strong> (the campaign files ask for 1000); intervals are wide.</p>").ok();
+        writeln!(page, "<p><strong>Quick run: {QUICK_REPETITIONS} repetitions per point, {QUICK_DQN_TRAINING_REPETITIONS} for DQN training campaigns, {QUICK_DRONE_REPETITIONS} for drone flights, {QUICK_DRONE_TRAINING_REPETITIONS} for drone fine-tuning</strong> (the campaign files ask for 1000); intervals are wide.</p>").ok();
     }
     let selected = CAMPAIGNS
         .iter()
@@ -124,9 +129,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     for &(name, text) in selected {
         let mut campaign = shipped_campaign(name, text)?;
         if args.quick {
-            let dqn_training = campaign.system.agent == "dqn"
-                && campaign.evaluation.stage == navfi_lab::Stage::Training;
-            campaign.repetitions = Repetitions::Fixed(if campaign.system.env == "drone" {
+            let training = campaign.evaluation.stage == navfi_lab::Stage::Training;
+            let drone = campaign.system.env == "drone";
+            let dqn_training = campaign.system.agent == "dqn" && training;
+            campaign.repetitions = Repetitions::Fixed(if drone && training {
+                QUICK_DRONE_TRAINING_REPETITIONS
+            } else if drone {
                 QUICK_DRONE_REPETITIONS
             } else if dqn_training {
                 QUICK_DQN_TRAINING_REPETITIONS
