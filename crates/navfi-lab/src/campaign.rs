@@ -29,6 +29,7 @@ use crate::error::{Error, Result};
 use navfi_core::{
     BitSelector, FaultAmount, FaultModel, FaultSpec, Format, Persistence, SitePattern, Timing,
 };
+use navfi_nn::guard::{PROFILE_PREFIX, asks_for_profile};
 use navfi_rl::{DqnSettings, EpsilonSchedule, Rounding, TabularSettings};
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
@@ -550,7 +551,12 @@ impl Campaign {
             return Err(source.error(0..0, "no [[sweep]]: a campaign needs at least one point (model = \"none\" for a fault-free baseline)"));
         }
         for sweep in &parsed.sweeps {
-            for point in sweep_points(sweep, evaluation.stage, &system.settings, &source)? {
+            let guarded = evaluation
+                .mitigations
+                .iter()
+                .any(|m| matches!(m, Mitigation::RangeGuard | Mitigation::RangeClip));
+            for point in sweep_points(sweep, evaluation.stage, guarded, &system.settings, &source)?
+            {
                 for &mitigation in &evaluation.mitigations {
                     let mut point = point.clone();
                     point.mitigation = mitigation;
@@ -1052,6 +1058,7 @@ fn evaluation(table: Option<&EvaluationTable>, source: &Source) -> Result<Evalua
 fn sweep_points(
     sweep: &Spanned<SweepTable>,
     stage: Stage,
+    guarded: bool,
     agent: &AgentSettings,
     source: &Source,
 ) -> Result<Vec<Point>> {
@@ -1066,7 +1073,29 @@ fn sweep_points(
     let sites = list_or(&table.site, "*");
     let span = |axis: Option<Range<usize>>| axis.unwrap_or_else(|| sweep.span());
     // The formats of the sites each pattern matches; a pattern matching none is an error.
-    let agent_sites = agent.sites();
+    // The guard's profile (`guard.<site>`, in the site's format) is a site only for a
+    // pattern that names it, and only where a guard runs.
+    let mut agent_sites: Vec<(String, Format)> = agent
+        .sites()
+        .into_iter()
+        .map(|(name, format)| (name.to_string(), format))
+        .collect();
+    if sites
+        .iter()
+        .any(|site| asks_for_profile(&SitePattern::new(site.clone())))
+    {
+        if stage != Stage::Inference || !guarded {
+            return Err(source.error(
+                span(table.site.as_ref().map(|s| s.span())),
+                "sweep.site: the guard's profile (guard.*) is memory only where the range guard runs: stage = \"inference\" with range-guard or range-clip in evaluation.mitigation",
+            ));
+        }
+        let profile: Vec<(String, Format)> = agent_sites
+            .iter()
+            .map(|(name, format)| (format!("{PROFILE_PREFIX}{name}"), *format))
+            .collect();
+        agent_sites.extend(profile);
+    }
     let mut site_formats = Vec::new();
     for site in &sites {
         let pattern = SitePattern::new(site.clone());
@@ -1076,7 +1105,7 @@ fn sweep_points(
             .map(|&(_, format)| format)
             .collect();
         if formats.is_empty() {
-            let names: Vec<&str> = agent_sites.iter().map(|(name, _)| *name).collect();
+            let names: Vec<&str> = agent_sites.iter().map(|(name, _)| name.as_str()).collect();
             return Err(source.error(
                 span(table.site.as_ref().map(|s| s.span())),
                 format!(

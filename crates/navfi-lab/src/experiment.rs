@@ -12,7 +12,7 @@ use navfi_rl::drone::Pose;
 use navfi_rl::drone::maps::DroneMap;
 use navfi_rl::drone::world::VoxelWorld;
 use navfi_rl::drone_dqn::{
-    fly_under_faults, load_policy, profile, profile_poses, train_under_faults,
+    fly_under_faults, load_policy, load_profile, stored_profile, train_under_faults,
 };
 use navfi_rl::inference::InferenceFaults;
 use navfi_rl::{
@@ -95,17 +95,20 @@ pub struct Experiment<'a> {
     /// The Grid World (`None` for a drone campaign).
     world: Option<GridWorld>,
     policy: OnceLock<std::result::Result<Policy, String>>,
+    /// The trained policy's range-guard profile, taken once after training and kept with it.
+    profile: OnceLock<RangeProfile>,
     drone: Option<DroneExperiment>,
 }
 
 /// What a drone campaign's trials share: the world, the policy, and (for the guard) its
-/// fault-free profile, made on first use.
+/// fault-free profile: the one its file stores, or for a file without one, the one
+/// `navfi drone train` would store, from the campaign seed.
 struct DroneExperiment {
     world: VoxelWorld,
     spawns: Vec<Pose>,
     network: C3f2,
     cap: u32,
-    profile: OnceLock<RangeProfile>,
+    profile: RangeProfile,
 }
 
 /// A trained, fault-free policy of either agent.
@@ -118,6 +121,14 @@ pub enum Policy {
 }
 
 impl Policy {
+    /// The range guard's profile of the policy (taken fault-free, once, after training).
+    pub fn profile(&self) -> RangeProfile {
+        match self {
+            Self::Table(table) => table.profile(),
+            Self::Network(network) => network.profile(),
+        }
+    }
+
     /// Bit statistics of the stored policy (the table, or the weights and biases).
     pub fn bit_statistics(&self) -> BitStatistics {
         match self {
@@ -146,12 +157,15 @@ impl<'a> Experiment<'a> {
             AgentSettings::Drone(system) => {
                 let map = DroneMap::named(&campaign.system.map).expect("checked when parsed");
                 let (network, _) = load_policy(&system.bytes).expect("checked when parsed");
+                let profile = load_profile(&system.bytes)
+                    .expect("checked when parsed")
+                    .unwrap_or_else(|| stored_profile(&network, &map, campaign.seed));
                 let drone = DroneExperiment {
                     world: map.world(),
-                    spawns: map.spawns,
+                    spawns: map.spawns.clone(),
                     network,
                     cap: system.cap,
-                    profile: OnceLock::new(),
+                    profile,
                 };
                 (None, Some(drone))
             }
@@ -165,6 +179,7 @@ impl<'a> Experiment<'a> {
             campaign,
             world,
             policy: OnceLock::new(),
+            profile: OnceLock::new(),
             drone,
         }
     }
@@ -186,23 +201,8 @@ impl<'a> Experiment<'a> {
         schedule: &FaultSchedule,
         seed: TrialSeed,
     ) -> navfi_rl::Result<(Metrics, InjectionLog)> {
-        let guard_mode = match point.mitigation {
-            Mitigation::RangeGuard => Some(GuardMode::Zero),
-            Mitigation::RangeClip => Some(GuardMode::Clip),
-            Mitigation::None | Mitigation::AdaptiveExploration => None,
-        };
-        let guard = guard_mode.map(|mode| {
-            let profile = drone.profile.get_or_init(|| {
-                let poses = profile_poses(
-                    &drone.world,
-                    &drone.spawns,
-                    50,
-                    TrialSeed::derive(self.campaign.seed, "profile", 0),
-                );
-                profile(&drone.network, &drone.world, &poses)
-            });
-            RangeGuard::new(profile.clone(), mode)
-        });
+        let guard_mode = guard_mode(point.mitigation);
+        let guard = guard_mode.map(|mode| RangeGuard::new(drone.profile.clone(), mode));
         let network = &drone.network;
         let mut faults = InferenceFaults::new(
             schedule,
@@ -375,11 +375,10 @@ impl<'a> Experiment<'a> {
         seed: TrialSeed,
     ) -> Result<(Evaluation, &Policy)> {
         let policy = self.policy()?;
-        let guard = match point.mitigation {
-            Mitigation::RangeGuard => Some(GuardMode::Zero),
-            Mitigation::RangeClip => Some(GuardMode::Clip),
-            Mitigation::None | Mitigation::AdaptiveExploration => None,
-        };
+        let guard = guard_mode(point.mitigation).map(|mode| {
+            let profile = self.profile.get_or_init(|| policy.profile());
+            RangeGuard::new(profile.clone(), mode)
+        });
         let rollouts = self.campaign.evaluation.rollouts;
         let world = self.grid();
         let result = match (&self.campaign.system.settings, policy) {
@@ -498,6 +497,15 @@ impl<'a> Experiment<'a> {
             faults_digest: digest(&log),
             duration_us: start.elapsed().as_micros() as u64,
         })
+    }
+}
+
+/// The guard a mitigation switches on, if any.
+fn guard_mode(mitigation: Mitigation) -> Option<GuardMode> {
+    match mitigation {
+        Mitigation::RangeGuard => Some(GuardMode::Zero),
+        Mitigation::RangeClip => Some(GuardMode::Clip),
+        Mitigation::None | Mitigation::AdaptiveExploration => None,
     }
 }
 

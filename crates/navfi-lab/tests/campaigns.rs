@@ -478,6 +478,7 @@ fn try_drone_campaign_with(
             iterations: 0,
             navfi_version: "test".into(),
         },
+        None,
     );
     let text = format!(
         "[campaign]\nname = \"drone\"\nseed = 5\nrepetitions = 3\n\n[system]\nenv = \"drone\"\nmap = \"vanleer\"\npolicy = \"random.navfi\"\neval_step_cap = 6\n{system}\n\n[evaluation]\nstage = \"{stage}\"\n{mitigation}\n\n[[sweep]]\n{sweep}\n"
@@ -657,4 +658,42 @@ fn a_drone_training_campaign_checks_its_fine_tuning_keys() {
         "training",
     );
     assert!(e.contains("adaptive-exploration"), "{e}");
+}
+
+#[test]
+fn the_guard_profile_is_a_fault_site_of_a_campaign_only_where_named_and_guarded() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = drone_campaign(
+        "model = \"flip\"\ncount = 2\nsite = \"guard.fc*\"\n\n[[sweep]]\nmodel = \"flip\"\ncount = 2\nsite = \"*\"",
+        "mitigation = [\"none\", \"range-guard\"]",
+    );
+    let mut store = Store::open(&dir.path().join("s.sqlite"), &c, false).unwrap();
+    run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    for record in store.records().unwrap() {
+        let expected = match record.point.as_str() {
+            p if p.contains("guard.fc*") && p.ends_with("|range-guard") => 2,
+            p if p.contains("guard.fc*") => 0,
+            _ => 2,
+        };
+        assert_eq!(record.faults_applied, expected, "{}", record.point);
+    }
+    for (mitigation, stage) in [("", "inference"), ("mitigation = \"none\"", "inference")] {
+        let error = try_drone_campaign(
+            "model = \"flip\"\ncount = 1\nsite = \"guard.*\"",
+            mitigation,
+            stage,
+        )
+        .unwrap_err();
+        assert!(
+            error.contains("sweep.site") && error.contains("range guard"),
+            "{error}"
+        );
+    }
+    let error = try_drone_campaign(
+        "model = \"flip\"\ncount = 1\nsite = \"guard.qtable\"",
+        "mitigation = \"range-guard\"",
+        "inference",
+    )
+    .unwrap_err();
+    assert!(error.contains("guard.fc2.weights"), "{error}");
 }

@@ -16,7 +16,7 @@ pub enum Error {
     #[error("not a navfi policy file (it does not start with `NAVFI-POLICY`)")]
     NotAPolicyFile,
     /// A policy file of a version this navfi cannot read.
-    #[error("policy file version {version}: this navfi reads version 1")]
+    #[error("policy file version {version}: this navfi reads versions 1 and 2")]
     UnsupportedVersion {
         /// The file's version.
         version: String,
@@ -49,6 +49,14 @@ pub enum Error {
     #[error("policy file does not fit this network: {reason}")]
     WrongShape {
         /// What differs (a site's name, format or length).
+        reason: String,
+    },
+    /// A range-guard profile buffer that is not one.
+    #[error("guard profile `{site}`: {reason}")]
+    BadProfile {
+        /// The buffer's name.
+        site: String,
+        /// What is wrong.
         reason: String,
     },
     /// A buffer could not be made (navfi-core said why).

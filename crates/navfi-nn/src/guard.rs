@@ -11,8 +11,27 @@
 //! bound ([`GuardMode::Clip`]). Only the view that reads see changes, as a one-read
 //! overlay: stored words stay as they are. Every flag counts as an alarm.
 
-use navfi_core::{Buffer, Format};
-use std::collections::HashMap;
+//!
+//! The profile is memory too: each site's bounds are a two-word buffer `guard.<site>` in the
+//! site's own format (its observed values are exactly representable there). It is stored
+//! with the policy (see `navfi_rl::drone_dqn::policy_bytes`) and is a fault site only for a
+//! fault whose site pattern asks for it by name: an alternative that starts with
+//! [`PROFILE_PREFIX`] (`guard.*`, `guard.fc1.*`). `*` or `*.weights` never reach it.
+
+use crate::error::{Error, Result};
+use navfi_core::{Buffer, Format, SitePattern};
+
+/// What every profile buffer's name starts with.
+pub const PROFILE_PREFIX: &str = "guard.";
+
+/// Whether `pattern` asks for the guard's profile: one of its alternatives starts with
+/// [`PROFILE_PREFIX`] literally.
+pub fn asks_for_profile(pattern: &SitePattern) -> bool {
+    pattern
+        .as_str()
+        .split('|')
+        .any(|alternative| alternative.starts_with(PROFILE_PREFIX))
+}
 
 /// What a flagged value is read as.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -23,15 +42,17 @@ pub enum GuardMode {
     Clip,
 }
 
-/// Per-site value ranges of fault-free inference.
+/// Per-site value ranges of fault-free inference: for each profiled site, a buffer
+/// `guard.<site>` of two words, the smallest and the largest value seen, in the site's
+/// format.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct RangeProfile {
-    ranges: HashMap<String, (f32, f32)>,
+    bounds: Vec<Buffer>,
 }
 
 impl RangeProfile {
     /// Widens the range of `buffer`'s site to cover its current values (call from the hook of
-    /// fault-free profiling passes).
+    /// fault-free profiling passes). A buffer with no finite value leaves the profile as it is.
     pub fn observe(&mut self, buffer: &Buffer) {
         let (low, high) = buffer
             .values()
@@ -40,16 +61,65 @@ impl RangeProfile {
             .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), &v| {
                 (l.min(v), h.max(v))
             });
-        let entry = self
-            .ranges
-            .entry(buffer.name().to_string())
-            .or_insert((low, high));
-        *entry = (entry.0.min(low), entry.1.max(high));
+        if low > high {
+            return;
+        }
+        let name = format!("{PROFILE_PREFIX}{}", buffer.name());
+        match self.bounds.iter_mut().find(|b| b.name() == name) {
+            Some(bounds) => {
+                let (old_low, old_high) = (bounds.get(0), bounds.get(1));
+                bounds.write(0, &[old_low.min(low), old_high.max(high)]);
+            }
+            None => self.bounds.push(
+                Buffer::from_values(name, buffer.format(), &[low, high])
+                    .expect("two words fit any buffer"),
+            ),
+        }
     }
 
-    /// The range of a site, if profiled.
+    /// The range of a site, if profiled, as its bounds' buffer reads now (faults included).
     pub fn range(&self, site: &str) -> Option<(f32, f32)> {
-        self.ranges.get(site).copied()
+        self.bounds_of(site).map(|b| (b.get(0), b.get(1)))
+    }
+
+    fn bounds_of(&self, site: &str) -> Option<&Buffer> {
+        self.bounds.iter().find(|b| {
+            b.name()
+                .strip_prefix(PROFILE_PREFIX)
+                .is_some_and(|rest| rest == site)
+        })
+    }
+
+    /// The bounds' buffers, in the order sites were first observed.
+    pub fn buffers(&self) -> Vec<&Buffer> {
+        self.bounds.iter().collect()
+    }
+
+    /// The bounds' buffers, for fault injection.
+    pub fn buffers_mut(&mut self) -> Vec<&mut Buffer> {
+        self.bounds.iter_mut().collect()
+    }
+
+    /// A profile from stored bounds (e.g. read from a policy file). Errors on a buffer whose
+    /// name does not start with [`PROFILE_PREFIX`] or that is not two words.
+    pub fn from_buffers(bounds: Vec<Buffer>) -> Result<Self> {
+        for buffer in &bounds {
+            if !buffer.name().starts_with(PROFILE_PREFIX) || buffer.len() != 2 {
+                return Err(Error::BadProfile {
+                    site: buffer.name().to_string(),
+                    reason: format!(
+                        "a profile buffer is named {PROFILE_PREFIX}<site> and holds 2 words (low, high); this one holds {}",
+                        buffer.len()
+                    ),
+                });
+            }
+        }
+        Ok(Self { bounds })
+    }
+
+    /// The format of a site's bounds, if profiled.
+    pub fn format(&self, site: &str) -> Option<Format> {
+        self.bounds_of(site).map(|b| b.format())
     }
 }
 
@@ -72,6 +142,16 @@ impl RangeGuard {
             mode,
             alarms: 0,
         }
+    }
+
+    /// The profile it checks against (as faults left it).
+    pub fn profile(&self) -> &RangeProfile {
+        &self.profile
+    }
+
+    /// The profile, for fault injection into its bounds.
+    pub fn profile_mut(&mut self) -> &mut RangeProfile {
+        &mut self.profile
     }
 
     /// Checks the values reads of `buffer` will see; flagged ones are overlaid with zero or
@@ -169,5 +249,49 @@ mod tests {
         let before = b.values().to_vec();
         assert_eq!(guard.check(&mut b), 0);
         assert_eq!(b.values(), &before[..]);
+    }
+
+    #[test]
+    fn only_patterns_that_name_the_profile_ask_for_it() {
+        for (pattern, asks) in [
+            ("*", false),
+            ("*.weights", false),
+            ("fc1.*|*", false),
+            ("guard.*", true),
+            ("fc1.weights|guard.fc1.*", true),
+        ] {
+            assert_eq!(
+                asks_for_profile(&SitePattern::new(pattern)),
+                asks,
+                "{pattern}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_fault_in_the_profile_changes_what_the_guard_flags() {
+        let q = Format::fixed(1, 7, 8);
+        let (mut b, mut guard, _) = profiled(&[0.0, 3.2], q);
+        assert_eq!(guard.profile().buffers()[0].name(), "guard.fc1.activation");
+        b.write(0, &[40.0, 1.0]);
+        assert_eq!(guard.check(&mut b), 1, "40 is far outside [0, 3.52]");
+        // Flip the high bound's integer bit 14 (+64): 67.2, and 40 passes.
+        let bounds = &mut guard.profile_mut().buffers_mut()[0];
+        bounds.fault_memory(1, 14, FaultModel::BitFlip);
+        assert!((bounds.get(1) - 67.2).abs() < 0.01, "{}", bounds.get(1));
+        b.write(0, &[40.0, 1.0]);
+        assert_eq!(guard.check(&mut b), 0);
+    }
+
+    #[test]
+    fn a_profile_is_rebuilt_from_its_buffers_and_refuses_others() {
+        let (_, guard, _) = profiled(&[-1.0, 2.0], Format::fixed(1, 7, 8));
+        let buffers: Vec<Buffer> = guard.profile().buffers().into_iter().cloned().collect();
+        assert_eq!(
+            &RangeProfile::from_buffers(buffers).unwrap(),
+            guard.profile()
+        );
+        let stray = Buffer::new("fc1.weights", Format::fixed(1, 7, 8), 2).unwrap();
+        assert!(RangeProfile::from_buffers(vec![stray]).is_err());
     }
 }

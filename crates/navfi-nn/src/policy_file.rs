@@ -7,6 +7,7 @@
 //! site conv1.weights Q(1,4,11) 14112
 //! site conv1.bias Q(1,4,11) 96
 //! ...                               (one line a site, in the network's order)
+//! site guard.conv1.activation Q(1,7,8) 2   (version 2: the range guard's profile, if stored)
 //! config {"map":"long",...}         (one line of the caller's text: settings and seed)
 //! checksum fnv1a64 0123456789abcdef (of the payload)
 //! payload 5120100                   (bytes that follow)
@@ -18,13 +19,21 @@
 //! bit (stuck bits are faults, not state: they are not stored). Reading refuses a file that is
 //! not one, of another version, whose header does not parse, whose payload is cut or corrupt;
 //! loading refuses a file whose sites differ from the network's in name, format or length.
+//!
+//! Version 2 adds the range guard's profile (see [`crate::guard`]): sites named `guard.<site>`
+//! of two words each, after the network's. A file without them is written as version 1,
+//! byte for byte what earlier navfi wrote; both versions are read.
 
 use crate::error::{Error, Result};
+use crate::guard::{PROFILE_PREFIX, RangeProfile};
 use navfi_core::seed::fnv1a_bytes;
 use navfi_core::{Buffer, Format};
 
 const MAGIC: &str = "NAVFI-POLICY";
+/// Files without a profile.
 const VERSION: &str = "1";
+/// Files with the range guard's profile.
+const VERSION_WITH_PROFILE: &str = "2";
 
 /// A policy file's contents.
 #[derive(Debug, Clone, PartialEq)]
@@ -50,6 +59,46 @@ impl PolicyFile {
         }
     }
 
+    /// The file with `profile`'s bounds stored after the network's sites (replacing any).
+    pub fn with_profile(mut self, profile: &RangeProfile) -> Self {
+        self.sites
+            .retain(|(name, _, _)| !name.starts_with(PROFILE_PREFIX));
+        self.sites.extend(
+            profile
+                .buffers()
+                .iter()
+                .map(|b| (b.name().to_string(), b.format(), b.words().to_vec())),
+        );
+        self
+    }
+
+    /// The stored range-guard profile (`None` when the file has none).
+    pub fn profile(&self) -> Result<Option<RangeProfile>> {
+        let bounds = self
+            .sites
+            .iter()
+            .filter(|(name, _, _)| name.starts_with(PROFILE_PREFIX))
+            .map(|(name, format, words)| {
+                let mut buffer = Buffer::new(name.clone(), *format, words.len())?;
+                for (index, &word) in words.iter().enumerate() {
+                    buffer.set_word(index, word);
+                }
+                Ok(buffer)
+            })
+            .collect::<Result<Vec<_>>>()?;
+        if bounds.is_empty() {
+            return Ok(None);
+        }
+        RangeProfile::from_buffers(bounds).map(Some)
+    }
+
+    /// The network's sites: all but the profile's.
+    fn network_sites(&self) -> impl Iterator<Item = &(String, Format, Vec<u32>)> {
+        self.sites
+            .iter()
+            .filter(|(name, _, _)| !name.starts_with(PROFILE_PREFIX))
+    }
+
     /// The file's bytes.
     pub fn to_bytes(&self) -> Vec<u8> {
         let mut payload = Vec::new();
@@ -58,7 +107,12 @@ impl PolicyFile {
                 payload.extend_from_slice(&word.to_le_bytes());
             }
         }
-        let mut text = format!("{MAGIC} {VERSION}\nnetwork {}\n", self.network);
+        let version = if self.network_sites().count() < self.sites.len() {
+            VERSION_WITH_PROFILE
+        } else {
+            VERSION
+        };
+        let mut text = format!("{MAGIC} {version}\nnetwork {}\n", self.network);
         for (name, format, words) in &self.sites {
             text.push_str(&format!("site {name} {format} {}\n", words.len()));
         }
@@ -91,7 +145,7 @@ impl PolicyFile {
             .strip_prefix(MAGIC)
             .ok_or(Error::NotAPolicyFile)?
             .trim();
-        if version != VERSION {
+        if version != VERSION && version != VERSION_WITH_PROFILE {
             return Err(Error::UnsupportedVersion {
                 version: version.to_string(),
             });
@@ -176,16 +230,13 @@ impl PolicyFile {
                 reason: format!("the file holds a {} network, not {network}", self.network),
             });
         }
-        if self.sites.len() != sites.len() {
+        let count = self.network_sites().count();
+        if count != sites.len() {
             return Err(Error::WrongShape {
-                reason: format!(
-                    "{} sites in the file, {} in the network",
-                    self.sites.len(),
-                    sites.len()
-                ),
+                reason: format!("{count} sites in the file, {} in the network", sites.len()),
             });
         }
-        for ((name, format, words), buffer) in self.sites.iter().zip(sites.iter()) {
+        for ((name, format, words), buffer) in self.network_sites().zip(sites.iter()) {
             if name != buffer.name() || *format != buffer.format() || words.len() != buffer.len() {
                 return Err(Error::WrongShape {
                     reason: format!(
@@ -198,7 +249,7 @@ impl PolicyFile {
                 });
             }
         }
-        for ((_, _, words), buffer) in self.sites.iter().zip(sites.iter_mut()) {
+        for ((_, _, words), buffer) in self.network_sites().zip(sites.iter_mut()) {
             for (index, &word) in words.iter().enumerate() {
                 buffer.set_word(index, word);
             }
@@ -257,7 +308,7 @@ mod tests {
             PolicyFile::from_bytes(b"PNG\n\nxxxx"),
             Err(Error::NotAPolicyFile)
         ));
-        let text = String::from_utf8_lossy(&good).replace("NAVFI-POLICY 1", "NAVFI-POLICY 2");
+        let text = String::from_utf8_lossy(&good).replace("NAVFI-POLICY 1", "NAVFI-POLICY 3");
         assert!(matches!(
             PolicyFile::from_bytes(text.as_bytes()),
             Err(Error::UnsupportedVersion { .. })
@@ -280,5 +331,40 @@ mod tests {
             .load_into("c3f2", &mut other.iter_mut().collect::<Vec<_>>())
             .unwrap_err();
         assert!(error.to_string().contains("c3f2"), "{error}");
+    }
+
+    #[test]
+    fn a_stored_profile_round_trips_and_leaves_the_network_alone() {
+        let plain = bytes();
+        assert!(
+            plain.starts_with(b"NAVFI-POLICY 1\n"),
+            "no profile: version 1"
+        );
+        let sites = sites();
+        let mut profile = RangeProfile::default();
+        let activation =
+            Buffer::from_values("fc1.activation", Format::fixed(1, 7, 8), &[-0.5, 3.25]).unwrap();
+        profile.observe(&activation);
+        let file =
+            PolicyFile::of("test", "{}", &sites.iter().collect::<Vec<_>>()).with_profile(&profile);
+        let with = file.to_bytes();
+        assert!(with.starts_with(b"NAVFI-POLICY 2\n"));
+        let read = PolicyFile::from_bytes(&with).unwrap();
+        assert_eq!(read.profile().unwrap(), Some(profile.clone()));
+        assert_eq!(
+            read.profile().unwrap().unwrap().range("fc1.activation"),
+            Some((-0.5, 3.25))
+        );
+        assert_eq!(
+            PolicyFile::from_bytes(&plain).unwrap().profile().unwrap(),
+            None
+        );
+        let mut fresh = [
+            Buffer::new("fc1.weights", Format::fixed(1, 4, 11), 3).unwrap(),
+            Buffer::new("fc1.bias", Format::fixed(1, 4, 11), 1).unwrap(),
+        ];
+        read.load_into("test", &mut fresh.iter_mut().collect::<Vec<_>>())
+            .unwrap();
+        assert_eq!(fresh[0].words(), sites[0].words());
     }
 }

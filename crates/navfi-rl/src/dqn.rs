@@ -32,7 +32,7 @@ use crate::tabular::{
     Evaluation, FAULT_LIST_CAP, Rollout, greedy_lowest_ties, greedy_near_ties, max_value, rollout,
 };
 use navfi_core::{Buffer, Format, Moment, TrialSeed};
-use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
+use navfi_nn::guard::{RangeGuard, RangeProfile};
 use navfi_nn::{Cache, Formats, Gradients, Mlp, Optimizer, Shape, loss};
 use rand::RngExt;
 use serde::Serialize;
@@ -478,7 +478,8 @@ pub fn greedy_rollout_dqn(world: &GridWorld, policy: &mut DqnPolicy, cap: u32) -
 ///
 /// With `guard`, the range guard of the paper's Sec. 5.2 (or the Ranger-style clip) checks
 /// every parameter after injection and every inference buffer after each pass writes it,
-/// against [`DqnPolicy::profile`] widened by 1.1 (fixed point: sign and integer bits only).
+/// against its profile (e.g. [`DqnPolicy::profile`], made once after training) widened by
+/// 1.1 (fixed point: sign and integer bits only).
 /// `policy` itself is left as it was.
 pub fn evaluate_dqn(
     world: &GridWorld,
@@ -487,10 +488,9 @@ pub fn evaluate_dqn(
     schedule: &FaultSchedule,
     seed: TrialSeed,
     rollouts: u32,
-    guard: Option<GuardMode>,
+    guard: Option<RangeGuard>,
 ) -> Result<Evaluation> {
     let network = &policy.network;
-    let guard = guard.map(|mode| RangeGuard::new(policy.profile(), mode));
     let parameter_count = network.parameters().len();
     let mut faults = InferenceFaults::new(
         schedule,

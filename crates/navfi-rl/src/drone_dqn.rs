@@ -741,10 +741,39 @@ pub struct PolicyConfig {
     pub navfi_version: String,
 }
 
-/// The bytes of a policy file of `network` (see [`navfi_nn::policy_file`]).
-pub fn policy_bytes(network: &C3f2, config: &PolicyConfig) -> Vec<u8> {
+/// The bytes of a policy file of `network` (see [`navfi_nn::policy_file`]), with the range
+/// guard's `profile` stored after it if given (version 2).
+pub fn policy_bytes(
+    network: &C3f2,
+    config: &PolicyConfig,
+    profile: Option<&RangeProfile>,
+) -> Vec<u8> {
     let line = serde_json::to_string(config).expect("settings serialize");
-    PolicyFile::of(NETWORK, &line, &network.parameters()).to_bytes()
+    let file = PolicyFile::of(NETWORK, &line, &network.parameters());
+    match profile {
+        Some(profile) => file.with_profile(profile),
+        None => file,
+    }
+    .to_bytes()
+}
+
+/// The range guard's profile a policy file stores (`None` for a file without one). Errors as
+/// [`load_policy`], and on profile buffers that are not two words named `guard.<site>`.
+pub fn load_profile(bytes: &[u8]) -> Result<Option<RangeProfile>> {
+    Ok(PolicyFile::from_bytes(bytes)?.profile()?)
+}
+
+/// The profile a policy file stores: [`profile`] over [`profile_poses`] (50 steps from each
+/// of `map`'s spawns, from `seed`'s `"profile"` point), the way `navfi drone train` makes it.
+pub fn stored_profile(network: &C3f2, map: &DroneMap, seed: u64) -> RangeProfile {
+    let world = map.world();
+    let poses = profile_poses(
+        &world,
+        &map.spawns,
+        50,
+        TrialSeed::derive(seed, "profile", 0),
+    );
+    profile(network, &world, &poses)
 }
 
 /// A C3F2 policy from a policy file's bytes, with what produced it. Errors: not a policy
@@ -1020,7 +1049,7 @@ mod tests {
             iterations: 24,
             navfi_version: "test".into(),
         };
-        let bytes = policy_bytes(whole.network(), &config);
+        let bytes = policy_bytes(whole.network(), &config, None);
         let (network, read) = load_policy(&bytes).unwrap();
         assert_eq!(read, config);
         assert_eq!(words(&network), words(whole.network()));

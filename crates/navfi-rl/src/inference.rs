@@ -13,13 +13,16 @@
 //!
 //! The guard (optional) checks every parameter after injection and every inference buffer
 //! after each write; values outside the fault-free profile (widened by 1.1; fixed point: sign
-//! and integer bits only) are read as zero or the bound, and counted.
+//! and integer bits only) are read as zero or the bound, and counted. Its profile is memory
+//! too: faults whose site pattern asks for it (`guard.*`; see `navfi_nn::guard`) strike a
+//! fresh copy of its bounds each episode (static ones) or before a step (step-timed ones).
+//! Without a guard they have nothing to strike.
 
 use crate::error::{Error, Result};
 use crate::schedule::{Clock, FaultSchedule, InjectionLog, PreparedSchedule};
 use crate::tabular::FAULT_LIST_CAP;
 use navfi_core::{Buffer, Moment, TrialRng};
-use navfi_nn::guard::RangeGuard;
+use navfi_nn::guard::{RangeGuard, RangeProfile};
 
 /// A fault plan prepared for one network's inference, with its guard and fault stream.
 pub struct InferenceFaults {
@@ -28,6 +31,8 @@ pub struct InferenceFaults {
     parameter_count: usize,
     dynamic: Vec<(String, PreparedSchedule)>,
     guard: Option<RangeGuard>,
+    /// The guard's profile as stored, and its faults.
+    profile: Option<(RangeProfile, PreparedSchedule)>,
     rng: TrialRng,
     log: InjectionLog,
     failure: Option<Error>,
@@ -50,7 +55,15 @@ impl InferenceFaults {
                 dynamic.push((buffer.name().to_string(), faults));
             }
         }
+        let profile = match &guard {
+            Some(guard) => {
+                let faults = schedule.prepare_profile(&guard.profile().buffers())?;
+                (!faults.is_empty()).then(|| (guard.profile().clone(), faults))
+            }
+            None => None,
+        };
         Ok(Self {
+            profile,
             every: schedule.prepare(sites)?,
             parameters: schedule.prepare_step_faults(&sites[..parameter_count])?,
             parameter_count,
@@ -68,6 +81,16 @@ impl InferenceFaults {
         let clock = Clock { episode, step: 0 };
         self.every
             .inject_due(Moment::Start, clock, sites, &mut self.rng, &mut self.log)?;
+        if let (Some((stored, faults)), Some(guard)) = (&self.profile, self.guard.as_mut()) {
+            *guard.profile_mut() = stored.clone();
+            faults.inject_due(
+                Moment::Start,
+                clock,
+                &mut guard.profile_mut().buffers_mut(),
+                &mut self.rng,
+                &mut self.log,
+            )?;
+        }
         self.guard_parameters(sites);
         Ok(())
     }
@@ -77,12 +100,16 @@ impl InferenceFaults {
     #[inline]
     pub fn has_step_faults(&self) -> bool {
         self.every.has_step_faults()
+            || self
+                .profile
+                .as_ref()
+                .is_some_and(|(_, faults)| faults.has_step_faults())
     }
 
     /// Before the step at `clock`: the last step's one-read faults end, the step's faults in
     /// the parameters are injected and the guard checks them.
     pub fn before_step(&mut self, sites: &mut [&mut Buffer], clock: Clock) -> Result<()> {
-        if !self.every.has_step_faults() {
+        if !self.has_step_faults() {
             return Ok(());
         }
         if self.every.has_one_read_faults() {
@@ -96,6 +123,21 @@ impl InferenceFaults {
             &mut self.rng,
             &mut self.log,
         )?;
+        if let (Some((_, faults)), Some(guard)) = (&self.profile, self.guard.as_mut())
+            && faults.has_step_faults()
+        {
+            let bounds = &mut guard.profile_mut().buffers_mut();
+            if faults.has_one_read_faults() {
+                faults.end_step(bounds);
+            }
+            faults.inject_due(
+                Moment::Step(clock.step),
+                clock,
+                bounds,
+                &mut self.rng,
+                &mut self.log,
+            )?;
+        }
         self.guard_parameters(sites);
         Ok(())
     }

@@ -3,6 +3,7 @@
 
 use crate::error::{Error, Result};
 use navfi_core::{Buffer, FaultList, FaultSpec, Moment, Persistence, PreparedFault, Timing};
+use navfi_nn::guard::asks_for_profile;
 use rand::Rng;
 use serde::Serialize;
 
@@ -102,8 +103,15 @@ impl FaultSchedule {
 
     /// Checks that every fault's site pattern matches at least one of `sites` (names):
     /// a pattern that matches nothing is almost always a typo, and would inject nothing.
+    /// Faults that ask for the range guard's profile (see
+    /// [`navfi_nn::guard::asks_for_profile`]) are checked against it instead, where there is
+    /// one ([`prepare_profile`](Self::prepare_profile)).
     pub fn check_sites(&self, sites: &[&str]) -> Result<()> {
-        for spec in &self.plan {
+        self.check_sites_of(sites, |spec| !asks_for_profile(spec.sites()))
+    }
+
+    fn check_sites_of(&self, sites: &[&str], checked: impl Fn(&FaultSpec) -> bool) -> Result<()> {
+        for spec in self.plan.iter().filter(|spec| checked(spec)) {
             if !sites.iter().any(|name| spec.sites().matches(name)) {
                 return Err(Error::NoSuchSite {
                     spec: spec.to_string(),
@@ -122,7 +130,18 @@ impl FaultSchedule {
     pub fn prepare(&self, sites: &[&Buffer]) -> Result<PreparedSchedule> {
         let names: Vec<&str> = sites.iter().map(|site| site.name()).collect();
         self.check_sites(&names)?;
-        self.prepare_where(sites, |_| true)
+        self.prepare_where(sites, |spec| {
+            !asks_for_profile(spec.sites()) || names.iter().any(|name| spec.sites().matches(name))
+        })
+    }
+
+    /// The faults that ask for the range guard's profile, prepared against its bounds'
+    /// buffers (`profile`); each must match one of them.
+    pub fn prepare_profile(&self, profile: &[&Buffer]) -> Result<PreparedSchedule> {
+        let names: Vec<&str> = profile.iter().map(|site| site.name()).collect();
+        let asks = |spec: &FaultSpec| asks_for_profile(spec.sites());
+        self.check_sites_of(&names, asks)?;
+        self.prepare_where(profile, asks)
     }
 
     /// The plan's step-timed faults (`AtStep`, `EveryStep`) whose pattern matches one of

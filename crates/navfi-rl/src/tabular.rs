@@ -20,7 +20,7 @@ use crate::gridworld::{ACTIONS, GridWorld, Outcome, StepCaps};
 use crate::inference::InferenceFaults;
 use crate::schedule::{Clock, FaultSchedule, InjectionLog};
 use navfi_core::{Buffer, Format, Moment, TrialRng, TrialSeed};
-use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
+use navfi_nn::guard::{RangeGuard, RangeProfile};
 use rand::{Rng, RngExt};
 use serde::Serialize;
 
@@ -115,6 +115,14 @@ pub struct QTable {
 }
 
 impl QTable {
+    /// The range guard's profile of the table: the range its values span now (take it after
+    /// training, fault-free, and keep it with the table).
+    pub fn profile(&self) -> RangeProfile {
+        let mut profile = RangeProfile::default();
+        profile.observe(&self.buffer);
+        profile
+    }
+
     /// A table of zeros.
     pub fn new(states: usize, format: Format) -> Self {
         let buffer = Buffer::new(QTABLE_SITE, format, states * ACTIONS)
@@ -432,9 +440,9 @@ pub fn evaluate(
 }
 
 /// [`evaluate`] with the range guard of the paper's Sec. 5.2 (or the Ranger-style clip) on
-/// the table: its fault-free range is profiled from `table` itself, and after every
-/// injection the values reads would see outside it (widened by 1.1; for fixed point, sign
-/// and integer bits only) are read as zero or the bound. Alarms are counted.
+/// the table, e.g. `RangeGuard::new(table.profile(), mode)` made once after training: after
+/// every injection the values reads would see outside its profile (widened by 1.1; for fixed
+/// point, sign and integer bits only) are read as zero or the bound. Alarms are counted.
 pub fn evaluate_guarded(
     world: &GridWorld,
     table: &QTable,
@@ -442,13 +450,8 @@ pub fn evaluate_guarded(
     schedule: &FaultSchedule,
     seed: TrialSeed,
     rollouts: u32,
-    guard: Option<GuardMode>,
+    guard: Option<RangeGuard>,
 ) -> Result<Evaluation> {
-    let guard = guard.map(|mode| {
-        let mut profile = RangeProfile::default();
-        profile.observe(&table.buffer);
-        RangeGuard::new(profile, mode)
-    });
     let mut faults =
         InferenceFaults::new(schedule, &[&table.buffer], 1, guard, seed.stream("faults"))?;
     let cap = settings.eval_cap(world);

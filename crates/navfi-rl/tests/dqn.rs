@@ -2,7 +2,7 @@
 //! parameters and inference buffers, with and without the range guard.
 
 use navfi_core::{Moment, TrialSeed};
-use navfi_nn::guard::GuardMode;
+use navfi_nn::guard::{GuardMode, RangeGuard};
 use navfi_rl::gridworld::shipped_map;
 use navfi_rl::{
     Clock, DqnPolicy, DqnSettings, FaultSchedule, GridWorld, InjectionLog, evaluate_dqn,
@@ -72,7 +72,7 @@ fn evaluation_without_faults_is_the_greedy_rollout_guarded_or_not() {
             &FaultSchedule::default(),
             TrialSeed::from_value(3),
             2,
-            guard,
+            guard.map(|mode| RangeGuard::new(policy.profile(), mode)),
         )
         .unwrap();
         assert_eq!(evaluation.alarms, 0, "{guard:?}");
@@ -150,7 +150,7 @@ fn the_guard_recovers_success_lost_to_activation_upsets() {
     let faults = schedule(&[
         "flip:count=2:site=fc1.activation:bits=12,13,14,15:mode=transient-1:step=every",
     ]);
-    let run = |guard| {
+    let run = |guard: Option<GuardMode>| {
         evaluate_dqn(
             &world,
             policy,
@@ -158,7 +158,7 @@ fn the_guard_recovers_success_lost_to_activation_upsets() {
             &faults,
             TrialSeed::from_value(6),
             200,
-            guard,
+            guard.map(|mode| RangeGuard::new(policy.profile(), mode)),
         )
         .unwrap()
     };

@@ -304,7 +304,7 @@ fn a_training_trial_is_pinned() {
 
 #[test]
 fn the_range_guard_changes_nothing_without_faults_and_helps_under_them() {
-    use navfi_nn::guard::GuardMode;
+    use navfi_nn::guard::{GuardMode, RangeGuard};
     let world = world("middle");
     let settings = TabularSettings {
         format: navfi_core::Format::fixed(1, 7, 8),
@@ -335,7 +335,7 @@ fn the_range_guard_changes_nothing_without_faults_and_helps_under_them() {
         &none,
         TrialSeed::from_value(1),
         3,
-        Some(GuardMode::Zero),
+        Some(RangeGuard::new(trained.table.profile(), GuardMode::Zero)),
     )
     .unwrap();
     assert_eq!(plain.rollouts, guarded.rollouts);
@@ -359,7 +359,7 @@ fn the_range_guard_changes_nothing_without_faults_and_helps_under_them() {
         &flips,
         TrialSeed::from_value(2),
         300,
-        Some(GuardMode::Zero),
+        Some(RangeGuard::new(trained.table.profile(), GuardMode::Zero)),
     )
     .unwrap();
     assert!(rescued.alarms > 0);
@@ -373,4 +373,76 @@ fn the_range_guard_changes_nothing_without_faults_and_helps_under_them() {
         rescued.success_rate(),
         faulty.success_rate()
     );
+}
+
+#[test]
+fn the_guard_profile_is_a_fault_site_only_when_a_pattern_names_it() {
+    use navfi_nn::guard::{GuardMode, RangeGuard};
+    let world = world("middle");
+    let settings = TabularSettings {
+        format: navfi_core::Format::fixed(1, 7, 8),
+        ..TabularSettings::default()
+    };
+    let trained = train(
+        &world,
+        &settings,
+        &FaultSchedule::default(),
+        TrialSeed::from_value(0),
+    )
+    .unwrap();
+    let applied = |faults: &[&str], guarded: bool| {
+        let guard = guarded.then(|| RangeGuard::new(trained.table.profile(), GuardMode::Zero));
+        navfi_rl::evaluate_guarded(
+            &world,
+            &trained.table,
+            &settings,
+            &plan(faults),
+            TrialSeed::from_value(3),
+            4,
+            guard,
+        )
+        .unwrap()
+        .injections
+        .applied
+    };
+    // `*` reaches the table alone, guarded or not: 3 faults a rollout.
+    assert_eq!(applied(&["flip:count=3:site=*"], false), 12);
+    assert_eq!(applied(&["flip:count=3:site=*"], true), 12);
+    // The profile is memory only where there is a guard.
+    assert_eq!(applied(&["flip:count=1:site=guard.*"], false), 0);
+    assert_eq!(applied(&["flip:count=1:site=guard.*"], true), 4);
+    assert_eq!(
+        applied(
+            &["flip:count=3:site=*", "stuck1:count=2:site=guard.qtable"],
+            true
+        ),
+        20
+    );
+    // Its fault-free bounds come back each rollout: sign bits stuck at 1 in both bounds
+    // (all of them, here) make the guard zero most of the table, every rollout alike.
+    let broken = navfi_rl::evaluate_guarded(
+        &world,
+        &trained.table,
+        &settings,
+        &plan(&["stuck1:count=2:site=guard.qtable:bits=sign"]),
+        TrialSeed::from_value(3),
+        4,
+        Some(RangeGuard::new(trained.table.profile(), GuardMode::Zero)),
+    )
+    .unwrap();
+    assert_eq!(broken.injections.applied, 8);
+    assert!(broken.alarms > 0);
+    assert_eq!(broken.alarms % 4, 0, "{}", broken.alarms);
+    // A pattern naming no bound of the profile is refused.
+    let error = navfi_rl::evaluate_guarded(
+        &world,
+        &trained.table,
+        &settings,
+        &plan(&["flip:count=1:site=guard.fc1.*"]),
+        TrialSeed::from_value(3),
+        1,
+        Some(RangeGuard::new(trained.table.profile(), GuardMode::Zero)),
+    )
+    .unwrap_err();
+    assert!(error.to_string().contains("guard.qtable"), "{error}");
 }

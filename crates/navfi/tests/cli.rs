@@ -524,6 +524,12 @@ fn drone_train_resumes_from_its_checkpoint_and_fly_reads_the_policy() {
         String::from_utf8_lossy(&first.stderr)
     );
     assert!(checkpoint.join("checkpoint.navfi").exists());
+    assert!(
+        std::fs::read(&policy)
+            .unwrap()
+            .starts_with(b"NAVFI-POLICY 2\n"),
+        "a trained policy stores its guard profile"
+    );
     assert!(checkpoint.join("episodes.csv").exists());
     // Run again: it finds the finished checkpoint and writes the same policy.
     let again = dir.join("again.navfi");

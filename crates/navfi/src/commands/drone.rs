@@ -15,7 +15,7 @@ use navfi_rl::drone::maps::DroneMap;
 use navfi_rl::drone::world::material;
 use navfi_rl::drone_dqn::{
     DroneSettings, DroneTrainer, PolicyConfig, Trainable, fly_under_faults, load_policy,
-    policy_bytes,
+    policy_bytes, stored_profile,
 };
 use navfi_rl::inference::InferenceFaults;
 use std::path::Path;
@@ -44,6 +44,24 @@ enum Command {
     /// Fine-tune fc1 and fc2 of a policy online with conv1-conv3 frozen (their features of
     /// stored states cached), checkpointing and resuming as `train` does.
     Finetune(FinetuneArgs),
+    /// Store the range guard's profile in a policy file (train and finetune store it
+    /// already): the value range of every site over fault-free flights' frames.
+    Profile(ProfileArgs),
+}
+
+/// Arguments of `navfi drone profile`.
+#[derive(clap::Args)]
+pub struct ProfileArgs {
+    /// The policy file.
+    #[arg(long)]
+    policy: PathBuf,
+    /// Seed of the random flights whose frames are profiled (50 steps from each spawn of the
+    /// policy's map).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// The policy file to write (the same network and config, with the profile).
+    #[arg(short, long)]
+    output: PathBuf,
 }
 
 /// Arguments of `navfi drone train`.
@@ -168,7 +186,26 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         Command::Fly(a) => fly_command(a),
         Command::Train(a) => train_command(a, None, Trainable::All),
         Command::Finetune(a) => train_command(&a.train, Some(&a.policy), Trainable::Head),
+        Command::Profile(a) => profile_command(a),
     }
+}
+
+fn profile_command(args: &ProfileArgs) -> anyhow::Result<()> {
+    let (network, config) = read_policy(&args.policy)?;
+    let map = load(&config.settings.map)?;
+    let profile = stored_profile(&network, &map, args.seed);
+    output::write_atomically(
+        &args.output,
+        &policy_bytes(&network, &config, Some(&profile)),
+    )
+    .with_context(|| format!("writing {}", args.output.display()))?;
+    eprintln!(
+        "policy with its guard profile ({} sites, seed {}): {}",
+        profile.buffers().len(),
+        args.seed,
+        args.output.display()
+    );
+    Ok(())
 }
 
 /// Reads a policy file, with the file named in errors (exit 2: the user's input).
@@ -257,8 +294,13 @@ fn train_command(
         iterations: trainer.iteration(),
         navfi_version: env!("CARGO_PKG_VERSION").to_string(),
     };
-    output::write_atomically(&args.output, &policy_bytes(trainer.network(), &config))
-        .with_context(|| format!("writing {}", args.output.display()))?;
+    // The guard's profile, stored with the policy: frames of random flights from the spawns.
+    let profile = stored_profile(trainer.network(), &map, args.seed);
+    output::write_atomically(
+        &args.output,
+        &policy_bytes(trainer.network(), &config, Some(&profile)),
+    )
+    .with_context(|| format!("writing {}", args.output.display()))?;
     eprintln!("policy: {}", args.output.display());
     Ok(())
 }
