@@ -44,22 +44,28 @@ enum Command {
     /// Fine-tune fc1 and fc2 of a policy online with conv1-conv3 frozen (their features of
     /// stored states cached), checkpointing and resuming as `train` does.
     Finetune(FinetuneArgs),
-    /// Store the range guard's profile in a policy file (train and finetune store it
-    /// already): the value range of every site over fault-free flights' frames.
-    Profile(ProfileArgs),
+    /// Rewrite a policy file: its weights rounded (to nearest) into other formats, if given,
+    /// and the range guard's profile stored (train and finetune store it already).
+    Convert(ConvertArgs),
 }
 
-/// Arguments of `navfi drone profile`.
+/// Arguments of `navfi drone convert`.
 #[derive(clap::Args)]
-pub struct ProfileArgs {
+pub struct ConvertArgs {
     /// The policy file.
     #[arg(long)]
     policy: PathBuf,
-    /// Seed of the random flights whose frames are profiled (50 steps from each spawn of the
-    /// policy's map).
+    /// Round the weights and biases into this format (default: keep the file's).
+    #[arg(long, value_parser = parse_format)]
+    weight_format: Option<Format>,
+    /// Run the inference buffers in this format (default: keep the file's).
+    #[arg(long, value_parser = parse_format)]
+    activation_format: Option<Format>,
+    /// Seed of the random flights whose frames the profile covers (50 steps from each
+    /// spawn of the policy's map).
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// The policy file to write (the same network and config, with the profile).
+    /// The policy file to write.
     #[arg(short, long)]
     output: PathBuf,
 }
@@ -186,26 +192,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         Command::Fly(a) => fly_command(a),
         Command::Train(a) => train_command(a, None, Trainable::All),
         Command::Finetune(a) => train_command(&a.train, Some(&a.policy), Trainable::Head),
-        Command::Profile(a) => profile_command(a),
+        Command::Convert(a) => convert_command(a),
     }
-}
-
-fn profile_command(args: &ProfileArgs) -> anyhow::Result<()> {
-    let (network, config) = read_policy(&args.policy)?;
-    let map = load(&config.settings.map)?;
-    let profile = stored_profile(&network, &map, args.seed);
-    output::write_atomically(
-        &args.output,
-        &policy_bytes(&network, &config, Some(&profile)),
-    )
-    .with_context(|| format!("writing {}", args.output.display()))?;
-    eprintln!(
-        "policy with its guard profile ({} sites, seed {}): {}",
-        profile.buffers().len(),
-        args.seed,
-        args.output.display()
-    );
-    Ok(())
 }
 
 /// Reads a policy file, with the file named in errors (exit 2: the user's input).
@@ -213,6 +201,40 @@ fn read_policy(path: &Path) -> anyhow::Result<(C3f2, PolicyConfig)> {
     let bytes = std::fs::read(path)
         .map_err(|e| input(format!("--policy {}: cannot read it: {e}", path.display())))?;
     load_policy(&bytes).map_err(|e| input(format!("--policy {}: {e}", path.display())))
+}
+
+fn convert_command(args: &ConvertArgs) -> anyhow::Result<()> {
+    let (network, mut config) = read_policy(&args.policy)?;
+    let map = load(&config.settings.map)?;
+    config.settings.weight_format = args.weight_format.unwrap_or(config.settings.weight_format);
+    config.settings.activation_format = args
+        .activation_format
+        .unwrap_or(config.settings.activation_format);
+    let mut converted = C3f2::new(
+        navfi_nn::Formats {
+            weights: config.settings.weight_format,
+            activations: config.settings.activation_format,
+        },
+        &mut TrialSeed::from_value(0).stream("init"),
+    )
+    .map_err(|e| input(format!("--weight-format / --activation-format: {e}")))?;
+    converted.copy_parameters_from(&network, false);
+    let profile = stored_profile(&converted, &map, args.seed);
+    config.navfi_version = env!("CARGO_PKG_VERSION").to_string();
+    output::write_atomically(
+        &args.output,
+        &policy_bytes(&converted, &config, Some(&profile)),
+    )
+    .with_context(|| format!("writing {}", args.output.display()))?;
+    eprintln!(
+        "policy: weights {}, activations {}, guard profile of {} sites (seed {}): {}",
+        config.settings.weight_format,
+        config.settings.activation_format,
+        profile.buffers().len(),
+        args.seed,
+        args.output.display()
+    );
+    Ok(())
 }
 
 fn train_command(

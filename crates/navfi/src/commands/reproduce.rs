@@ -9,7 +9,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-const CAMPAIGNS: [(&str, &str); 24] = [
+const CAMPAIGNS: [(&str, &str); 27] = [
     ("fig4a", include_str!("../../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../../campaigns/fig4b.toml")),
     ("fig4c", include_str!("../../../../campaigns/fig4c.toml")),
@@ -30,6 +30,18 @@ const CAMPAIGNS: [(&str, &str); 24] = [
     ),
     ("fig9c", include_str!("../../../../campaigns/fig9c.toml")),
     ("fig9d", include_str!("../../../../campaigns/fig9d.toml")),
+    (
+        "fig9e-q4-11",
+        include_str!("../../../../campaigns/fig9e-q4-11.toml"),
+    ),
+    (
+        "fig9e-q7-8",
+        include_str!("../../../../campaigns/fig9e-q7-8.toml"),
+    ),
+    (
+        "fig9e-q10-5",
+        include_str!("../../../../campaigns/fig9e-q10-5.toml"),
+    ),
     ("fig10a", include_str!("../../../../campaigns/fig10a.toml")),
     ("fig10b", include_str!("../../../../campaigns/fig10b.toml")),
     ("fig11", include_str!("../../../../campaigns/fig11.toml")),
@@ -44,7 +56,7 @@ const CAMPAIGNS: [(&str, &str); 24] = [
 
 /// The shipped policy files the drone campaigns name (relative to the campaign files), compiled
 /// in too.
-const POLICIES: [(&str, &[u8]); 2] = [
+const POLICIES: [(&str, &[u8]); 4] = [
     (
         "../models/drone-long.navfi",
         include_bytes!("../../../../models/drone-long.navfi"),
@@ -52,6 +64,14 @@ const POLICIES: [(&str, &[u8]); 2] = [
     (
         "../models/drone-vanleer.navfi",
         include_bytes!("../../../../models/drone-vanleer.navfi"),
+    ),
+    (
+        "../models/drone-long-q1.7.8.navfi",
+        include_bytes!("../../../../models/drone-long-q1.7.8.navfi"),
+    ),
+    (
+        "../models/drone-long-q1.10.5.navfi",
+        include_bytes!("../../../../models/drone-long-q1.10.5.navfi"),
     ),
 ];
 
@@ -206,7 +226,16 @@ mod tests {
             assert_eq!(std::fs::read(&file).unwrap(), bytes, "{path}");
             let (network, config) = navfi_rl::drone_dqn::load_policy(bytes).unwrap();
             assert_eq!(network.parameter_count(), 1_280_025);
-            assert!(path.ends_with(&format!("drone-{}.navfi", config.settings.map)));
+            let map = config.settings.map.clone();
+            assert!(path.contains(&format!("drone-{map}")), "{path}");
+            // Each stores the guard profile `navfi drone convert --seed 2026` makes (what the
+            // campaigns, seed 2026, computed before profiles were stored).
+            let map = navfi_rl::drone::maps::DroneMap::named(&map).unwrap();
+            assert_eq!(
+                navfi_rl::drone_dqn::load_profile(bytes).unwrap(),
+                Some(navfi_rl::drone_dqn::stored_profile(&network, &map, 2026)),
+                "{path}"
+            );
         }
     }
 }
