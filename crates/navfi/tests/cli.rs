@@ -577,6 +577,25 @@ fn drone_train_resumes_from_its_checkpoint_and_fly_reads_the_policy() {
         "--json",
     ]);
     assert_eq!(faulty["faults_applied"], 14, "{faulty}");
+    // The guard reads the stored profile and flags integer-bit flips in small weights.
+    let guarded = json(&[
+        "drone",
+        "fly",
+        "--map",
+        "vanleer",
+        "--policy",
+        policy.to_str().unwrap(),
+        "--episodes",
+        "2",
+        "--cap",
+        "30",
+        "--fault",
+        "flip:count=50:bits=integer:site=fc2.weights",
+        "--guard",
+        "zero",
+        "--json",
+    ]);
+    assert!(guarded["alarms"].as_u64().unwrap() > 0, "{guarded}");
     for (fault, policy, why) in [
         (
             "flip:count=1:site=fc3.*",

@@ -8,6 +8,7 @@ use crate::output::write_png;
 use anyhow::Context;
 use navfi_core::{FaultSpec, Format, TrialSeed};
 use navfi_nn::c3f2::C3f2;
+use navfi_nn::guard::{GuardMode, RangeGuard};
 use navfi_rl::FaultSchedule;
 use navfi_rl::drone::Pose;
 use navfi_rl::drone::camera::{RANGE, SIDE, render};
@@ -15,7 +16,7 @@ use navfi_rl::drone::maps::DroneMap;
 use navfi_rl::drone::world::material;
 use navfi_rl::drone_dqn::{
     DroneSettings, DroneTrainer, PolicyConfig, Trainable, fly_under_faults, load_policy,
-    policy_bytes, stored_profile,
+    load_profile, policy_bytes, stored_profile,
 };
 use navfi_rl::inference::InferenceFaults;
 use std::path::Path;
@@ -142,6 +143,10 @@ pub struct FlyArgs {
     /// stream, each starting from a clean copy of the network.
     #[arg(long = "fault", value_parser = parse_fault)]
     faults: Vec<FaultSpec>,
+    /// Run the range guard on a policy file's network, with the profile the file stores:
+    /// flagged values read as zero (`zero`, the paper's) or as the bound (`clip`, Ranger's).
+    #[arg(long, value_parser = ["zero", "clip"])]
+    guard: Option<String>,
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
@@ -488,6 +493,33 @@ fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
         "straight" => FlyPolicy::Straight,
         file => FlyPolicy::Network(Box::new(read_policy(Path::new(file))?.0)),
     };
+    let guard = match (&args.guard, &policy) {
+        (None, _) => None,
+        (Some(mode), FlyPolicy::Network(_)) => {
+            let bytes = std::fs::read(&args.policy)
+                .map_err(|e| input(format!("--policy {}: cannot read it: {e}", args.policy)))?;
+            let profile = load_profile(&bytes)
+                .map_err(|e| input(format!("--policy {}: {e}", args.policy)))?
+                .ok_or_else(|| {
+                    input(format!(
+                        "--guard: {} stores no guard profile (a version 1 file); add one with navfi drone convert",
+                        args.policy
+                    ))
+                })?;
+            let mode = if mode == "zero" {
+                GuardMode::Zero
+            } else {
+                GuardMode::Clip
+            };
+            Some(RangeGuard::new(profile, mode))
+        }
+        (Some(_), _) => {
+            return Err(input(format!(
+                "--guard: the {} policy has no network to guard; give a policy file",
+                args.policy
+            )));
+        }
+    };
     let schedule = FaultSchedule::new(args.faults.clone());
     let mut faults = match &policy {
         FlyPolicy::Network(network) => Some(
@@ -495,7 +527,7 @@ fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
                 &schedule,
                 &network.sites(),
                 network.parameters().len(),
-                None,
+                guard,
                 TrialSeed::derive(args.seed, "drone/fly/faults", 0).stream("faults"),
             )
             .map_err(|e| input(format!("--fault: {e}")))?,
@@ -531,7 +563,10 @@ fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
         };
         flights.push(flight);
     }
-    let applied = faults.map_or(0, |f| f.finish().0.applied);
+    let (applied, alarms) = faults.map_or((0, 0), |f| {
+        let (log, alarms) = f.finish();
+        (log.applied, alarms)
+    });
     let distances: Vec<f64> = flights.iter().map(|f| f.distance as f64).collect();
     let interval = navfi_lab::stats::mean_interval(&distances, 0.95);
     let capped = flights.iter().filter(|f| f.capped).count();
@@ -543,6 +578,8 @@ fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
         "seed": args.seed,
         "faults": args.faults.iter().map(|f| f.to_string()).collect::<Vec<_>>(),
         "faults_applied": applied,
+        "guard": args.guard,
+        "alarms": alarms,
         "mean_safe_flight": navfi_rl::drone::mean_safe_flight(&flights),
         "msf": interval.estimate,
         "msf_low": interval.low,
@@ -556,7 +593,7 @@ fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         println!(
-            "{} ({} policy, {} episodes, cap {}, {applied} faults applied): Mean Safe Flight {:.2} m [{:.2}, {:.2}], {capped} capped",
+            "{} ({} policy, {} episodes, cap {}, {applied} faults applied, {alarms} guard alarms): Mean Safe Flight {:.2} m [{:.2}, {:.2}], {capped} capped",
             map.name,
             args.policy,
             flights.len(),
