@@ -3,7 +3,7 @@
 //! planar depth in metres.
 
 use super::Pose;
-use super::world::{VoxelWorld, material};
+use super::world::{RAY_BATCH, VoxelWorld, material};
 
 /// Image side in pixels.
 pub const SIDE: usize = 103;
@@ -56,34 +56,45 @@ pub fn render(world: &VoxelWorld, pose: &Pose) -> Frame {
     let mut rgb = vec![0.0; 3 * SIDE * SIDE];
     let mut depth = vec![RANGE; SIDE * SIDE];
     let origin = [pose.x, pose.y, pose.z];
+    let mut directions = [[0.0f32; 3]; RAY_BATCH];
+    let mut norms = [0.0f32; RAY_BATCH];
+    let mut hits = [None; RAY_BATCH];
     for row in 0..SIDE {
         let up = (1.0 - 2.0 * (row as f32 + 0.5) / SIDE as f32) * half_h;
-        for col in 0..SIDE {
-            let across = (2.0 * (col as f32 + 0.5) / SIDE as f32 - 1.0) * half_w;
-            let d = [
-                forward[0] + across * right[0],
-                forward[1] + across * right[1],
-                up,
-            ];
-            let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-            let direction = d.map(|v| v / norm);
-            let pixel = row * SIDE + col;
-            let colour = match world.cast(origin, direction, RANGE) {
-                Some(hit) => {
-                    // Planar depth: along the optical axis.
-                    depth[pixel] = (hit.distance / norm).min(RANGE);
-                    let lambert = (hit.normal[0] * light[0]
-                        + hit.normal[1] * light[1]
-                        + hit.normal[2] * light[2])
-                        .abs();
-                    let fog = (-hit.distance / 25.0).exp();
-                    let base = albedo(hit.material, hit.point);
-                    base.map(|a| a * (0.35 + 0.65 * lambert) * fog + 0.6 * (1.0 - fog))
+        // A few pixels of the row at a time: their rays are traversed together.
+        for first in (0..SIDE).step_by(RAY_BATCH) {
+            let count = RAY_BATCH.min(SIDE - first);
+            for k in 0..count {
+                let col = first + k;
+                let across = (2.0 * (col as f32 + 0.5) / SIDE as f32 - 1.0) * half_w;
+                let d = [
+                    forward[0] + across * right[0],
+                    forward[1] + across * right[1],
+                    up,
+                ];
+                norms[k] = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                directions[k] = d.map(|v| v / norms[k]);
+            }
+            world.cast_batch(origin, &directions[..count], RANGE, &mut hits[..count]);
+            for k in 0..count {
+                let pixel = row * SIDE + first + k;
+                let colour = match hits[k] {
+                    Some(hit) => {
+                        // Planar depth: along the optical axis.
+                        depth[pixel] = (hit.distance / norms[k]).min(RANGE);
+                        let lambert = (hit.normal[0] * light[0]
+                            + hit.normal[1] * light[1]
+                            + hit.normal[2] * light[2])
+                            .abs();
+                        let fog = (-hit.distance / 25.0).exp();
+                        let base = albedo(hit.material, hit.point);
+                        base.map(|a| a * (0.35 + 0.65 * lambert) * fog + 0.6 * (1.0 - fog))
+                    }
+                    None => [0.6, 0.6, 0.6],
+                };
+                for (c, value) in colour.iter().enumerate() {
+                    rgb[c * SIDE * SIDE + pixel] = value.clamp(0.0, 1.0);
                 }
-                None => [0.6, 0.6, 0.6],
-            };
-            for (c, value) in colour.iter().enumerate() {
-                rgb[c * SIDE * SIDE + pixel] = value.clamp(0.0, 1.0);
             }
         }
     }

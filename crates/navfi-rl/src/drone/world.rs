@@ -99,6 +99,41 @@ impl Box3 {
     }
 }
 
+/// Rays [`VoxelWorld::cast_batch`] traverses together.
+pub const RAY_BATCH: usize = 4;
+
+/// A ray in traversal: what does not change along it, its cell, the distances to its next
+/// boundary crossings, and how far it has come.
+#[derive(Debug, Clone, Copy)]
+struct Ray {
+    origin: [f32; 3],
+    direction: [f32; 3],
+    step: [isize; 3],
+    delta: [f32; 3],
+    inverse: [f32; 3],
+    cell: [isize; 3],
+    next: [f32; 3],
+    t: f32,
+    /// The clearance of `cell` (0: solid or outside; every empty cell has at least 1).
+    room: u8,
+}
+
+impl Ray {
+    /// The cell and the next boundary crossings from the point at distance `from`.
+    #[inline(always)]
+    fn setup(&mut self, from: f32, v: f32) {
+        for a in 0..3 {
+            let p = self.origin[a] + self.direction[a] * from;
+            self.cell[a] = (p / v).floor() as isize;
+            self.next[a] = f32::INFINITY;
+            if self.step[a] != 0 {
+                let boundary = (self.cell[a] + (self.step[a] > 0) as isize) as f32 * v;
+                self.next[a] = from + (boundary - p) * self.inverse[a];
+            }
+        }
+    }
+}
+
 /// Where a ray stopped.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Hit {
@@ -209,6 +244,41 @@ impl VoxelWorld {
         self.traverse(origin, direction, range, true)
     }
 
+    /// [`cast`](Self::cast) of up to [`RAY_BATCH`] rays from one `origin`, bit for bit the
+    /// same hits, traversed in lockstep: one ray's steps wait on memory and division, so
+    /// several independent rays keep the core busy.
+    pub fn cast_batch(
+        &self,
+        origin: [f32; 3],
+        directions: &[[f32; 3]],
+        range: f32,
+        hits: &mut [Option<Hit>],
+    ) {
+        assert!(directions.len() <= RAY_BATCH && hits.len() == directions.len());
+        let mut rays: [Option<Ray>; RAY_BATCH] = [None; RAY_BATCH];
+        let mut active = 0;
+        for (k, &direction) in directions.iter().enumerate() {
+            match self.start(origin, direction) {
+                Ok(ray) => {
+                    rays[k] = Some(ray);
+                    active += 1;
+                }
+                Err(hit) => hits[k] = Some(hit),
+            }
+        }
+        while active > 0 {
+            for (k, slot) in rays.iter_mut().enumerate().take(directions.len()) {
+                if let Some(ray) = slot
+                    && let Some(outcome) = self.advance(ray, range, true)
+                {
+                    hits[k] = outcome;
+                    *slot = None;
+                    active -= 1;
+                }
+            }
+        }
+    }
+
     fn traverse(
         &self,
         origin: [f32; 3],
@@ -216,10 +286,23 @@ impl VoxelWorld {
         range: f32,
         leap: bool,
     ) -> Option<Hit> {
+        let mut ray = match self.start(origin, direction) {
+            Ok(ray) => ray,
+            Err(hit) => return Some(hit),
+        };
+        loop {
+            if let Some(outcome) = self.advance(&mut ray, range, leap) {
+                return outcome;
+            }
+        }
+    }
+
+    /// A ray's state at its origin, or the hit if the origin is inside something.
+    fn start(&self, origin: [f32; 3], direction: [f32; 3]) -> Result<Ray, Hit> {
         let v = self.voxel;
         let start = self.cell(origin.map(|p| (p / v).floor() as isize));
         if start != material::EMPTY {
-            return Some(Hit {
+            return Err(Hit {
                 distance: 0.0,
                 material: start,
                 normal: [0.0; 3],
@@ -227,76 +310,79 @@ impl VoxelWorld {
             });
         }
         // Steps, per-cell distances and inverse directions do not change along the ray.
-        let mut step = [0isize; 3];
-        let mut delta = [f32::INFINITY; 3];
-        let mut inverse = [0.0f32; 3];
-        for a in 0..3 {
-            if direction[a] != 0.0 {
-                inverse[a] = 1.0 / direction[a];
-                step[a] = if direction[a] > 0.0 { 1 } else { -1 };
-                delta[a] = v * inverse[a].abs();
-            }
-        }
-        // The cell and the next boundary crossings from the point at distance `from`.
-        let setup = |from: f32| {
-            let mut cell = [0isize; 3];
-            let mut next = [f32::INFINITY; 3];
-            for a in 0..3 {
-                let p = origin[a] + direction[a] * from;
-                cell[a] = (p / v).floor() as isize;
-                if step[a] != 0 {
-                    let boundary = (cell[a] + (step[a] > 0) as isize) as f32 * v;
-                    next[a] = from + (boundary - p) * inverse[a];
-                }
-            }
-            (cell, next)
+        let mut ray = Ray {
+            origin,
+            direction,
+            step: [0; 3],
+            delta: [f32::INFINITY; 3],
+            inverse: [0.0; 3],
+            cell: [0; 3],
+            next: [f32::INFINITY; 3],
+            t: 0.0,
+            room: 0,
         };
-        let (mut cell, mut next) = setup(0.0);
-        let mut t = 0.0;
-        loop {
-            if leap {
-                let room = self.clearance_of(cell);
-                if room >= 3 {
-                    // Every cell within room - 1 (Chebyshev) is empty: moving room - 2 cells'
-                    // length cannot leave that block.
-                    t += (room - 2) as f32 * v;
-                    if t > range {
-                        return None;
-                    }
-                    (cell, next) = setup(t);
-                    continue;
-                }
-            }
-            let axis = if next[0] < next[1] {
-                if next[0] < next[2] { 0 } else { 2 }
-            } else if next[1] < next[2] {
-                1
-            } else {
-                2
-            };
-            t = next[axis];
-            if t > range {
-                return None;
-            }
-            cell[axis] += step[axis];
-            next[axis] += delta[axis];
-            let m = self.cell(cell);
-            if m != material::EMPTY {
-                let mut normal = [0.0; 3];
-                normal[axis] = -step[axis] as f32;
-                let point = [
-                    origin[0] + direction[0] * t,
-                    origin[1] + direction[1] * t,
-                    origin[2] + direction[2] * t,
-                ];
-                return Some(Hit {
-                    distance: t,
-                    material: m,
-                    normal,
-                    point,
-                });
+        for (a, &d) in direction.iter().enumerate() {
+            if d != 0.0 {
+                ray.inverse[a] = 1.0 / d;
+                ray.step[a] = if d > 0.0 { 1 } else { -1 };
+                ray.delta[a] = v * ray.inverse[a].abs();
             }
         }
+        ray.setup(0.0, v);
+        ray.room = self.clearance_of(ray.cell);
+        Ok(ray)
+    }
+
+    /// One step of `ray`: a leap through empty space (with `leap`, where the clearance allows)
+    /// or a move to the next cell. `Some(outcome)` when the ray is done: its hit, or `None`
+    /// past `range`.
+    #[inline(always)]
+    fn advance(&self, ray: &mut Ray, range: f32, leap: bool) -> Option<Option<Hit>> {
+        let v = self.voxel;
+        if leap && ray.room >= 3 {
+            // Every cell within room - 1 (Chebyshev) is empty: moving room - 2 cells' length
+            // cannot leave that block.
+            ray.t += (ray.room - 2) as f32 * v;
+            if ray.t > range {
+                return Some(None);
+            }
+            ray.setup(ray.t, v);
+            ray.room = self.clearance_of(ray.cell);
+            return None;
+        }
+        let next = ray.next;
+        let axis = if next[0] < next[1] {
+            if next[0] < next[2] { 0 } else { 2 }
+        } else if next[1] < next[2] {
+            1
+        } else {
+            2
+        };
+        ray.t = next[axis];
+        if ray.t > range {
+            return Some(None);
+        }
+        ray.cell[axis] += ray.step[axis];
+        ray.next[axis] += ray.delta[axis];
+        // One load tells empty from solid (clearance 0) and gives the next leap's room.
+        ray.room = self.clearance_of(ray.cell);
+        if ray.room != 0 {
+            return None;
+        }
+        let m = self.cell(ray.cell);
+        let mut normal = [0.0; 3];
+        normal[axis] = -ray.step[axis] as f32;
+        let (origin, direction, t) = (ray.origin, ray.direction, ray.t);
+        Some(Some(Hit {
+            distance: t,
+            material: m,
+            normal,
+            point: [
+                origin[0] + direction[0] * t,
+                origin[1] + direction[1] * t,
+                origin[2] + direction[2] * t,
+            ],
+        }))
     }
 
     fn clearance_of(&self, cell: [isize; 3]) -> u8 {
@@ -529,6 +615,54 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn batched_rays_hit_bit_for_bit_what_single_rays_hit() {
+        let map = crate::drone::maps::indoor_long();
+        let world = map.world();
+        let mut rng = navfi_core::TrialSeed::from_value(10).stream("rays");
+        use rand::RngExt;
+        for pose in &map.spawns {
+            let origin = [pose.x, pose.y, pose.z];
+            for count in [1, RAY_BATCH - 1, RAY_BATCH, 2, RAY_BATCH] {
+                let directions: Vec<[f32; 3]> = (0..count)
+                    .map(|_| {
+                        let (yaw, pitch): (f32, f32) =
+                            (rng.random_range(-3.2..3.2), rng.random_range(-0.8..0.8));
+                        [
+                            yaw.cos() * pitch.cos(),
+                            yaw.sin() * pitch.cos(),
+                            pitch.sin(),
+                        ]
+                    })
+                    .collect();
+                let range = rng.random_range(0.5..20.0);
+                let mut hits = vec![None; count];
+                world.cast_batch(origin, &directions, range, &mut hits);
+                for (direction, hit) in directions.iter().zip(&hits) {
+                    let single = world.cast(origin, *direction, range);
+                    assert_eq!(
+                        hit.map(|h| (h.distance.to_bits(), h.material, h.point.map(f32::to_bits))),
+                        single.map(|h| (
+                            h.distance.to_bits(),
+                            h.material,
+                            h.point.map(f32::to_bits)
+                        )),
+                        "{direction:?}"
+                    );
+                }
+            }
+        }
+        // A ray from inside a wall stops where it starts, in a batch too.
+        let mut hits = [None; 2];
+        world.cast_batch(
+            [-1.0, 1.0, 1.0],
+            &[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+            20.0,
+            &mut hits,
+        );
+        assert!(hits.iter().all(|h| h.is_some_and(|h| h.distance == 0.0)));
     }
 
     #[test]
