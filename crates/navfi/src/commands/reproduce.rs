@@ -9,7 +9,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-const CAMPAIGNS: [(&str, &str); 27] = [
+const CAMPAIGNS: [(&str, &str); 28] = [
     ("fig4a", include_str!("../../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../../campaigns/fig4b.toml")),
     ("fig4c", include_str!("../../../../campaigns/fig4c.toml")),
@@ -52,6 +52,10 @@ const CAMPAIGNS: [(&str, &str); 27] = [
         include_str!("../../../../campaigns/fig12a-dqn.toml"),
     ),
     ("fig12b", include_str!("../../../../campaigns/fig12b.toml")),
+    (
+        "guard-profile",
+        include_str!("../../../../campaigns/guard-profile.toml"),
+    ),
 ];
 
 /// The shipped policy files the drone campaigns name (relative to the campaign files), compiled
