@@ -29,7 +29,7 @@ use crate::error::{Error, Result};
 use navfi_core::{
     BitSelector, FaultAmount, FaultModel, FaultSpec, Format, Persistence, SitePattern, Timing,
 };
-use navfi_nn::guard::{PROFILE_PREFIX, asks_for_profile};
+use navfi_nn::guard::{PROFILE_PREFIX, asks_for_profile, profile_part};
 use navfi_rl::{DqnSettings, EpsilonSchedule, Rounding, TabularSettings};
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
@@ -1094,6 +1094,22 @@ fn sweep_points(
             .iter()
             .map(|(name, format)| (format!("{PROFILE_PREFIX}{name}"), *format))
             .collect();
+        // What a pattern strikes of the profile is its `guard.` part alone.
+        for site in &sites {
+            if let Some(part) = profile_part(&SitePattern::new(site.clone()))
+                && !profile.iter().any(|(name, _)| part.matches(name))
+            {
+                let names: Vec<&str> = profile.iter().map(|(name, _)| name.as_str()).collect();
+                return Err(source.error(
+                    span(table.site.as_ref().map(|s| s.span())),
+                    format!(
+                        "sweep.site: `{}` matches none of the guard's profile ({})",
+                        part.as_str(),
+                        names.join(", ")
+                    ),
+                ));
+            }
+        }
         agent_sites.extend(profile);
     }
     let mut site_formats = Vec::new();

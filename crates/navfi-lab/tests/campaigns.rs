@@ -696,4 +696,11 @@ fn the_guard_profile_is_a_fault_site_of_a_campaign_only_where_named_and_guarded(
     )
     .unwrap_err();
     assert!(error.contains("guard.fc2.weights"), "{error}");
+    let error = try_drone_campaign(
+        "model = \"flip\"\ncount = 1\nsite = \"guard.qtable|*\"",
+        "mitigation = \"range-guard\"",
+        "inference",
+    )
+    .unwrap_err();
+    assert!(error.contains("none of the guard's profile"), "{error}");
 }

@@ -27,10 +27,19 @@ pub const PROFILE_PREFIX: &str = "guard.";
 /// Whether `pattern` asks for the guard's profile: one of its alternatives starts with
 /// [`PROFILE_PREFIX`] literally.
 pub fn asks_for_profile(pattern: &SitePattern) -> bool {
-    pattern
+    profile_part(pattern).is_some()
+}
+
+/// The alternatives of `pattern` that ask for the guard's profile, as a pattern of their own
+/// (`None` if there are none): what a fault strikes of the profile, so that `guard.x|*`
+/// reaches `guard.x` there, not the whole profile.
+pub fn profile_part(pattern: &SitePattern) -> Option<SitePattern> {
+    let part: Vec<&str> = pattern
         .as_str()
         .split('|')
-        .any(|alternative| alternative.starts_with(PROFILE_PREFIX))
+        .filter(|alternative| alternative.starts_with(PROFILE_PREFIX))
+        .collect();
+    (!part.is_empty()).then(|| SitePattern::new(part.join("|")))
 }
 
 /// What a flagged value is read as.

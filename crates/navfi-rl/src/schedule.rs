@@ -3,7 +3,7 @@
 
 use crate::error::{Error, Result};
 use navfi_core::{Buffer, FaultList, FaultSpec, Moment, Persistence, PreparedFault, Timing};
-use navfi_nn::guard::asks_for_profile;
+use navfi_nn::guard::{asks_for_profile, profile_part};
 use rand::Rng;
 use serde::Serialize;
 
@@ -136,12 +136,23 @@ impl FaultSchedule {
     }
 
     /// The faults that ask for the range guard's profile, prepared against its bounds'
-    /// buffers (`profile`); each must match one of them.
+    /// buffers (`profile`) with only their pattern's `guard.` alternatives (see
+    /// [`navfi_nn::guard::profile_part`]); each must match one of them.
     pub fn prepare_profile(&self, profile: &[&Buffer]) -> Result<PreparedSchedule> {
         let names: Vec<&str> = profile.iter().map(|site| site.name()).collect();
+        let part = FaultSchedule::new(
+            self.plan
+                .iter()
+                .map(|spec| match profile_part(spec.sites()) {
+                    Some(part) => spec.clone().with_sites(part),
+                    None => spec.clone(),
+                })
+                .collect(),
+        );
         let asks = |spec: &FaultSpec| asks_for_profile(spec.sites());
-        self.check_sites_of(&names, asks)?;
-        self.prepare_where(profile, asks)
+        part.check_sites_of(&names, asks)?;
+        // The rewritten plan keeps every spec's place, so logs name the same plan indices.
+        part.prepare_where(profile, asks)
     }
 
     /// The plan's step-timed faults (`AtStep`, `EveryStep`) whose pattern matches one of

@@ -418,6 +418,10 @@ fn the_guard_profile_is_a_fault_site_only_when_a_pattern_names_it() {
         ),
         20
     );
+    // A mixed pattern strikes the table through `*` and the profile through its `guard.`
+    // alternatives alone: `*` does not reach the profile there either.
+    assert_eq!(applied(&["flip:count=1:site=guard.qtable|*"], true), 8);
+    assert_eq!(applied(&["flip:count=1:site=guard.nothing|*"], false), 4);
     // Its fault-free bounds come back each rollout: sign bits stuck at 1 in both bounds
     // (all of them, here) make the guard zero most of the table, every rollout alike.
     let broken = navfi_rl::evaluate_guarded(
@@ -433,7 +437,18 @@ fn the_guard_profile_is_a_fault_site_only_when_a_pattern_names_it() {
     assert_eq!(broken.injections.applied, 8);
     assert!(broken.alarms > 0);
     assert_eq!(broken.alarms % 4, 0, "{}", broken.alarms);
-    // A pattern naming no bound of the profile is refused.
+    // A pattern naming no bound of the profile is refused (`*` beside it does not count).
+    let error = navfi_rl::evaluate_guarded(
+        &world,
+        &trained.table,
+        &settings,
+        &plan(&["flip:count=1:site=guard.nothing|*"]),
+        TrialSeed::from_value(3),
+        1,
+        Some(RangeGuard::new(trained.table.profile(), GuardMode::Zero)),
+    )
+    .unwrap_err();
+    assert!(error.to_string().contains("guard.nothing"), "{error}");
     let error = navfi_rl::evaluate_guarded(
         &world,
         &trained.table,
