@@ -7,7 +7,7 @@
 //! repetitions = 1000                # per point; or target_margin (+ confidence, caps)
 //!
 //! [system]
-//! env = "gridworld"                 # the only env so far
+//! env = "gridworld"                 # or "drone" (below)
 //! map = "middle"                    # a shipped map (low, middle, high) or a path
 //! agent = "tabular"
 //! episodes = 1000
@@ -20,7 +20,14 @@
 //! model = "flip"
 //! ber = [0.001, 0.01]
 //! episode = [100, 500, 900]         # training transients: the injection episode
+//!                                   # (or step = [...]: the injection step)
 //! ```
+//!
+//! Drone campaigns (`env = "drone"`) name a trained C3F2 `policy` file instead of training
+//! one. In inference they fly it under the faults; with `stage = "training"` and
+//! `fine_tune_iterations = N` (optional `warmup`, `ramp_end`) each trial fine-tunes fc1 and
+//! fc2 under the faults first. Sites named `guard.<site>` are the range guard's stored
+//! profile: a fault site only for patterns that name `guard.`, in guarded inference.
 //!
 //! Every key is checked: unknown keys, wrong types and values out of range are
 //! [`Error::Campaign`]s naming the file, line, column and key.
