@@ -588,11 +588,15 @@ impl Campaign {
         })
     }
 
-    /// A digest of everything that decides the trials' results (not comments or layout):
-    /// stores refuse a campaign with another digest.
+    /// A digest of everything that decides the trials' results (not comments or layout,
+    /// nor the repetitions: a trial is a function of its point and repetition alone, so a
+    /// store can take more of them later): stores refuse a campaign with another digest.
     pub fn digest(&self) -> String {
-        let canonical = serde_json::to_string(self).expect("campaigns serialize");
-        format!("{:016x}", navfi_core::seed::fnv1a(&canonical))
+        let mut canonical = serde_json::to_value(self).expect("campaigns serialize");
+        if let Some(fields) = canonical.as_object_mut() {
+            fields.remove("repetitions");
+        }
+        format!("{:016x}", navfi_core::seed::fnv1a(&canonical.to_string()))
     }
 
     /// Total trials when repetitions are fixed (the cap in target-margin mode).
@@ -1449,6 +1453,16 @@ mod tests {
             parse(&with("[[sweep]]\nmodel = \"none\"\n").replace("seed = 1", "seed = 2")).unwrap();
         assert_eq!(a.digest(), b.digest());
         assert_ne!(a.digest(), c.digest());
+        let more = parse(
+            &with("[[sweep]]\nmodel = \"none\"\n").replace("repetitions = ", "repetitions = 1"),
+        )
+        .unwrap();
+        assert_ne!(a.repetitions, more.repetitions);
+        assert_eq!(
+            a.digest(),
+            more.digest(),
+            "repetitions are not in the digest"
+        );
     }
 
     #[test]

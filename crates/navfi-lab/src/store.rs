@@ -23,7 +23,8 @@ pub struct Store {
 impl Store {
     /// Opens the store at `path` for `campaign`, creating it if there is none. An existing
     /// store of another campaign is [`Error::StoreMismatch`] unless `replace`, which deletes it
-    /// first.
+    /// first. The same campaign with other repetitions is the same store: running it adds
+    /// only the trials the store lacks.
     pub fn open(path: &Path, campaign: &Campaign, replace: bool) -> Result<Self> {
         let shown = path.display().to_string();
         if replace {
@@ -56,6 +57,15 @@ impl Store {
                     given: campaign.name.clone(),
                     given_digest: campaign.digest(),
                 });
+            }
+            // The same campaign with other repetitions: the store keeps its trials and
+            // records what was last asked (reports count the trials themselves).
+            let campaign_json = serde_json::to_string(campaign).expect("campaigns serialize");
+            if store.meta("campaign")? != campaign_json {
+                store.connection.execute(
+                    "UPDATE meta SET value = ?1 WHERE key = 'campaign'",
+                    params![campaign_json],
+                )?;
             }
         } else {
             store.create(campaign)?;

@@ -105,6 +105,32 @@ fn a_store_refuses_another_campaign_unless_replaced() {
 }
 
 #[test]
+fn more_repetitions_extend_a_store_with_only_the_new_trials() {
+    let dir = tempfile::tempdir().unwrap();
+    let few = campaign(&CAMPAIGN.replace("repetitions = 6", "repetitions = 2"));
+    let all = campaign(CAMPAIGN);
+    let mut grown = Store::open(&dir.path().join("grown.sqlite"), &few, false).unwrap();
+    run(&few, &mut grown, &options(2), &mut Silent).unwrap();
+    assert_eq!(grown.records().unwrap().len(), 2 * few.points.len());
+    drop(grown);
+    let mut grown = Store::open(&dir.path().join("grown.sqlite"), &all, false).unwrap();
+    let summary = run(&all, &mut grown, &options(2), &mut Silent).unwrap();
+    assert_eq!(
+        summary.ran,
+        4 * all.points.len() as u64,
+        "only the new repetitions run"
+    );
+    let mut fresh = Store::open(&dir.path().join("fresh.sqlite"), &all, false).unwrap();
+    run(&all, &mut fresh, &options(1), &mut Silent).unwrap();
+    assert_eq!(results(&grown), results(&fresh));
+    let stored: serde_json::Value = serde_json::from_str(&grown.meta("campaign").unwrap()).unwrap();
+    assert_eq!(
+        stored["repetitions"]["fixed"], 6,
+        "the store records what was last asked"
+    );
+}
+
+#[test]
 fn the_trials_measure_what_the_faults_do() {
     let dir = tempfile::tempdir().unwrap();
     let c = campaign(CAMPAIGN);
