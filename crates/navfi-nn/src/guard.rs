@@ -140,6 +140,8 @@ pub struct RangeGuard {
     mode: GuardMode,
     /// Values flagged so far.
     pub alarms: u64,
+    /// Scratch: the indices one check flagged (kept to reuse its allocation).
+    flagged: Vec<u32>,
 }
 
 impl RangeGuard {
@@ -150,6 +152,7 @@ impl RangeGuard {
             margin: 1.1,
             mode,
             alarms: 0,
+            flagged: Vec::new(),
         }
     }
 
@@ -190,21 +193,31 @@ impl RangeGuard {
         {
             return 0;
         }
-        let mut flagged = 0;
-        for index in 0..buffer.len() {
-            let v = buffer.get(index);
-            if !inside(v) {
-                let replacement = match self.mode {
-                    GuardMode::Zero => 0.0,
-                    GuardMode::Clip if v > high => high,
-                    GuardMode::Clip => low,
-                };
-                buffer.override_read(index, replacement);
-                flagged += 1;
-            }
+        // Gather the flagged words first (a slice scan), then overlay them.
+        let mut flagged = std::mem::take(&mut self.flagged);
+        flagged.clear();
+        flagged.extend(
+            buffer
+                .values()
+                .iter()
+                .enumerate()
+                .filter(|&(_, &v)| !inside(v))
+                .map(|(index, _)| index as u32),
+        );
+        for &index in &flagged {
+            let v = buffer.get(index as usize);
+            let replacement = match self.mode {
+                GuardMode::Zero => 0.0,
+                GuardMode::Clip if v > high => high,
+                GuardMode::Clip => low,
+            };
+            buffer.override_read(index as usize, replacement);
         }
-        self.alarms += flagged;
-        flagged
+        let count = flagged.len() as u64;
+        flagged.clear();
+        self.flagged = flagged;
+        self.alarms += count;
+        count
     }
 }
 

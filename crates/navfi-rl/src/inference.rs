@@ -11,7 +11,8 @@
 //!   it, before the next layer reads it (dynamic injection). An exact count is drawn within the
 //!   parameters, or within one buffer.
 //!
-//! The guard (optional) checks every parameter after injection and every inference buffer
+//! The guard (optional) checks every parameter after an injection (a copy no fault touched
+//! holds the profiled policy's values, all inside its profile) and every inference buffer
 //! after each write; values outside the fault-free profile (widened by 1.1; fixed point: sign
 //! and integer bits only) are read as zero or the bound, and counted. Its profile is memory
 //! too: faults whose site pattern asks for it (`guard.*`; see `navfi_nn::guard`) strike a
@@ -79,6 +80,7 @@ impl InferenceFaults {
     /// on the parameters.
     pub fn start_episode(&mut self, sites: &mut [&mut Buffer], episode: u64) -> Result<()> {
         let clock = Clock { episode, step: 0 };
+        let before = self.log.applied;
         self.every
             .inject_due(Moment::Start, clock, sites, &mut self.rng, &mut self.log)?;
         if let (Some((stored, faults)), Some(guard)) = (&self.profile, self.guard.as_mut()) {
@@ -91,7 +93,7 @@ impl InferenceFaults {
                 &mut self.log,
             )?;
         }
-        self.guard_parameters(sites);
+        self.guard_parameters(sites, before);
         Ok(())
     }
 
@@ -116,6 +118,7 @@ impl InferenceFaults {
             // Ends the last step's one-read faults (and the guard's overlays on them).
             self.every.end_step(sites);
         }
+        let before = self.log.applied;
         self.parameters.inject_due(
             Moment::Step(clock.step),
             clock,
@@ -138,7 +141,7 @@ impl InferenceFaults {
                 &mut self.log,
             )?;
         }
-        self.guard_parameters(sites);
+        self.guard_parameters(sites, before);
         Ok(())
     }
 
@@ -172,7 +175,14 @@ impl InferenceFaults {
         (self.log, self.guard.map_or(0, |g| g.alarms))
     }
 
-    fn guard_parameters(&mut self, sites: &mut [&mut Buffer]) {
+    /// The guard over the parameters, unless nothing has struck them or the profile since
+    /// `before` (the log's count then): the profile covers the fault-free policy's
+    /// parameters, so an untouched copy has nothing to flag, and skipping the check keeps
+    /// small policies' rollouts from paying for it.
+    fn guard_parameters(&mut self, sites: &mut [&mut Buffer], before: u64) {
+        if self.log.applied == before && self.profile.is_none() {
+            return;
+        }
         if let Some(guard) = self.guard.as_mut() {
             for parameters in &mut sites[..self.parameter_count] {
                 guard.check(parameters);

@@ -72,6 +72,11 @@ pub struct GridworldArgs {
     /// Worker threads (default: one per core).
     #[arg(long)]
     threads: Option<usize>,
+    /// Greedy rollouts a side of each round of the range guard's timing (one thread: a
+    /// trained table fault-free and under BER 0.5% flips, with and without the guard, in
+    /// alternating order; 7 rounds after a warm-up). 0 skips it.
+    #[arg(long, default_value_t = 20_000)]
+    guard_rollouts: u32,
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
@@ -192,6 +197,24 @@ fn bench_gridworld(args: &GridworldArgs) -> anyhow::Result<()> {
             text.push_str(&format!("{ok}:{steps}:{train_steps};"));
             text
         });
+    // The guard on one trained table: fault-free, and under BER 0.5% flips.
+    let guard = if args.guard_rollouts == 0 {
+        None
+    } else {
+        let seed = TrialSeed::derive(0, "bench/guard", 0);
+        let table = train(&world, &settings, &FaultSchedule::default(), seed)?.table;
+        let flips = FaultSchedule::new(vec!["flip:ber=0.005".parse()?]);
+        Some((
+            guard_overhead(
+                &world,
+                &settings,
+                &table,
+                &FaultSchedule::default(),
+                args.guard_rollouts,
+            )?,
+            guard_overhead(&world, &settings, &table, &flips, args.guard_rollouts)?,
+        ))
+    };
     let report = json!({
         "benchmark": "gridworld",
         "map": "maps/middle.txt",
@@ -206,6 +229,11 @@ fn bench_gridworld(args: &GridworldArgs) -> anyhow::Result<()> {
         "nanoseconds_per_step_per_thread": seconds * 1e9 * threads as f64 / steps.max(1) as f64,
         "success_rate": successes as f64 / args.trials.max(1) as f64,
         "results_digest": format!("{:016x}", fnv1a(&digest)),
+        "guard_rollouts": args.guard_rollouts,
+        "guard_overhead_fault_free": guard.as_ref().map(|g| g.0.0),
+        "guard_overhead_fault_free_rounds": guard.as_ref().map(|g| g.0.1.clone()),
+        "guard_overhead_flips": guard.as_ref().map(|g| g.1.0),
+        "guard_overhead_flips_rounds": guard.as_ref().map(|g| g.1.1.clone()),
     });
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
@@ -218,8 +246,56 @@ fn bench_gridworld(args: &GridworldArgs) -> anyhow::Result<()> {
             successes as f64 / args.trials.max(1) as f64,
             report["results_digest"].as_str().unwrap_or_default(),
         );
+        if let Some(((fault_free, _), (flips, _))) = &guard {
+            println!(
+                "range guard on the table: {:+.2}% time a rollout fault-free, {:+.2}% under BER 0.5% flips (medians of 7 rounds of {} rollouts a side, one thread)",
+                fault_free * 100.0,
+                flips * 100.0,
+                args.guard_rollouts
+            );
+        }
     }
     Ok(())
+}
+
+/// The range guard's cost on tabular inference under `faults`: the median over 7 rounds of
+/// (guarded time / unguarded time - 1), each side `rollouts` greedy rollouts of the same
+/// trained table under the same faults, the two sides' order alternating by round, after
+/// one warm-up round. Returns the median and the rounds.
+fn guard_overhead(
+    world: &GridWorld,
+    settings: &TabularSettings,
+    table: &navfi_rl::QTable,
+    faults: &FaultSchedule,
+    rollouts: u32,
+) -> anyhow::Result<(f64, Vec<f64>)> {
+    use navfi_nn::guard::{GuardMode, RangeGuard};
+    let seed = TrialSeed::derive(0, "bench/guard", 1);
+    let profile = table.profile();
+    let time = |guarded: bool| -> anyhow::Result<f64> {
+        let guard = guarded.then(|| RangeGuard::new(profile.clone(), GuardMode::Zero));
+        let start = Instant::now();
+        let evaluation =
+            navfi_rl::evaluate_guarded(world, table, settings, faults, seed, rollouts, guard)?;
+        std::hint::black_box(evaluation.success_rate());
+        Ok(start.elapsed().as_secs_f64())
+    };
+    time(false)?;
+    time(true)?;
+    let mut rounds = Vec::new();
+    for round in 0..7 {
+        let (plain, guarded) = if round % 2 == 0 {
+            let plain = time(false)?;
+            (plain, time(true)?)
+        } else {
+            let guarded = time(true)?;
+            (time(false)?, guarded)
+        };
+        rounds.push(guarded / plain - 1.0);
+    }
+    let mut sorted = rounds.clone();
+    sorted.sort_by(f64::total_cmp);
+    Ok((sorted[3], rounds))
 }
 
 fn bench_c3f2(args: &C3f2Args) -> anyhow::Result<()> {
