@@ -302,9 +302,8 @@ fn a_training_trial_is_pinned() {
     assert_eq!(faults, [(59, 1), (159, 4), (245, 2), (256, 1), (392, 2)]);
 }
 
-#[test]
-fn the_range_guard_changes_nothing_without_faults_and_helps_under_them() {
-    use navfi_nn::guard::{GuardMode, RangeGuard};
+/// The fig12a policy the guard tests share: a Q(1,7,8) table trained on middle, seed 0.
+fn guarded_policy() -> (GridWorld, TabularSettings, navfi_rl::TrainingRun) {
     let world = world("middle");
     let settings = TabularSettings {
         format: navfi_core::Format::fixed(1, 7, 8),
@@ -317,6 +316,13 @@ fn the_range_guard_changes_nothing_without_faults_and_helps_under_them() {
         TrialSeed::from_value(0),
     )
     .unwrap();
+    (world, settings, trained)
+}
+
+#[test]
+fn the_range_guard_changes_nothing_without_faults_and_helps_under_them() {
+    use navfi_nn::guard::{GuardMode, RangeGuard};
+    let (world, settings, trained) = guarded_policy();
     let none = FaultSchedule::default();
     let plain = navfi_rl::evaluate_guarded(
         &world,
@@ -378,18 +384,7 @@ fn the_range_guard_changes_nothing_without_faults_and_helps_under_them() {
 #[test]
 fn the_guard_profile_is_a_fault_site_only_when_a_pattern_names_it() {
     use navfi_nn::guard::{GuardMode, RangeGuard};
-    let world = world("middle");
-    let settings = TabularSettings {
-        format: navfi_core::Format::fixed(1, 7, 8),
-        ..TabularSettings::default()
-    };
-    let trained = train(
-        &world,
-        &settings,
-        &FaultSchedule::default(),
-        TrialSeed::from_value(0),
-    )
-    .unwrap();
+    let (world, settings, trained) = guarded_policy();
     let applied = |faults: &[&str], guarded: bool| {
         let guard = guarded.then(|| RangeGuard::new(trained.table.profile(), GuardMode::Zero));
         navfi_rl::evaluate_guarded(

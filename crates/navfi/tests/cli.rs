@@ -543,57 +543,38 @@ fn drone_train_resumes_from_its_checkpoint_and_fly_reads_the_policy() {
         std::fs::read(&policy).unwrap(),
         std::fs::read(&again).unwrap()
     );
-    let report = json(&[
-        "drone",
-        "fly",
-        "--map",
-        "vanleer",
-        "--policy",
-        policy.to_str().unwrap(),
-        "--episodes",
-        "2",
-        "--cap",
-        "30",
-        "--json",
-    ]);
+    // Two short flights of the policy, with `extra` arguments.
+    let fly = |extra: &[&str]| {
+        let mut args = vec![
+            "drone",
+            "fly",
+            "--map",
+            "vanleer",
+            "--policy",
+            policy.to_str().unwrap(),
+            "--episodes",
+            "2",
+            "--cap",
+            "30",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        json(&args)
+    };
+    let report = fly(&[]);
     for key in ["msf", "msf_low", "msf_high", "capped_fraction"] {
         assert!(report[key].is_number(), "{key}: {report}");
     }
     assert_eq!(report["faults_applied"], 0);
     // Static faults strike a fresh copy of the network before each flight.
-    let faulty = json(&[
-        "drone",
-        "fly",
-        "--map",
-        "vanleer",
-        "--policy",
-        policy.to_str().unwrap(),
-        "--episodes",
-        "2",
-        "--cap",
-        "30",
-        "--fault",
-        "stuck1:count=7:site=fc2.weights",
-        "--json",
-    ]);
+    let faulty = fly(&["--fault", "stuck1:count=7:site=fc2.weights"]);
     assert_eq!(faulty["faults_applied"], 14, "{faulty}");
     // The guard reads the stored profile and flags integer-bit flips in small weights.
-    let guarded = json(&[
-        "drone",
-        "fly",
-        "--map",
-        "vanleer",
-        "--policy",
-        policy.to_str().unwrap(),
-        "--episodes",
-        "2",
-        "--cap",
-        "30",
+    let guarded = fly(&[
         "--fault",
         "flip:count=50:bits=integer:site=fc2.weights",
         "--guard",
         "zero",
-        "--json",
     ]);
     assert!(guarded["alarms"].as_u64().unwrap() > 0, "{guarded}");
     for (fault, policy, why) in [
