@@ -465,6 +465,11 @@ impl<T: Clone> OneOrMany<T> {
     }
 }
 
+/// The span of a key the file may give.
+fn at<T>(key: &Option<Spanned<T>>) -> Option<Range<usize>> {
+    key.as_ref().map(|k| k.span())
+}
+
 /// Where in the text a problem is.
 struct Source<'a> {
     file: &'a str,
@@ -686,13 +691,10 @@ fn system(
     }
     source.refuse_keys(
         &[
-            ("policy", table.policy.as_ref().map(|k| k.span())),
-            (
-                "fine_tune_iterations",
-                table.fine_tune_iterations.as_ref().map(|k| k.span()),
-            ),
-            ("warmup", table.warmup.as_ref().map(|k| k.span())),
-            ("ramp_end", table.ramp_end.as_ref().map(|k| k.span())),
+            ("policy", at(&table.policy)),
+            ("fine_tune_iterations", at(&table.fine_tune_iterations)),
+            ("warmup", at(&table.warmup)),
+            ("ramp_end", at(&table.ramp_end)),
         ],
         "a drone setting; Grid World campaigns train their policies",
     )?;
@@ -757,24 +759,15 @@ fn drone_system(
     }
     source.refuse_keys(
         &[
-            ("episodes", table.episodes.as_ref().map(|k| k.span())),
-            (
-                "learning_rate",
-                table.learning_rate.as_ref().map(|k| k.span()),
-            ),
-            ("discount", table.discount.as_ref().map(|k| k.span())),
-            ("format", table.format.as_ref().map(|k| k.span())),
-            (
-                "activation_format",
-                table.activation_format.as_ref().map(|k| k.span()),
-            ),
-            ("hidden", table.hidden.as_ref().map(|k| k.span())),
-            ("rounding", table.rounding.as_ref().map(|k| k.span())),
-            ("epsilon", table.epsilon.as_ref().map(|k| k.span())),
-            (
-                "train_step_cap",
-                table.train_step_cap.as_ref().map(|k| k.span()),
-            ),
+            ("episodes", at(&table.episodes)),
+            ("learning_rate", at(&table.learning_rate)),
+            ("discount", at(&table.discount)),
+            ("format", at(&table.format)),
+            ("activation_format", at(&table.activation_format)),
+            ("hidden", at(&table.hidden)),
+            ("rounding", at(&table.rounding)),
+            ("epsilon", at(&table.epsilon)),
+            ("train_step_cap", at(&table.train_step_cap)),
         ],
         "the drone's policy comes from its file; this key is for Grid World",
     )?;
@@ -786,7 +779,8 @@ fn drone_system(
     };
     let bytes = read_file(policy.get_ref())
         .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
-    let (_, config) = navfi_rl::drone_dqn::load_policy(&bytes)
+    // The profile too: trials rely on the file having been checked whole.
+    let (_, config, _) = navfi_rl::drone_dqn::load_policy_and_profile(&bytes)
         .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
     let cap = table.eval_step_cap.as_ref().map_or(500, |c| *c.get_ref());
     if cap == 0 {
@@ -829,8 +823,8 @@ fn fine_tuning(table: &SystemTable, source: &Source) -> Result<Option<FineTuning
     let Some(iterations) = &table.fine_tune_iterations else {
         source.refuse_keys(
             &[
-                ("warmup", table.warmup.as_ref().map(|k| k.span())),
-                ("ramp_end", table.ramp_end.as_ref().map(|k| k.span())),
+                ("warmup", at(&table.warmup)),
+                ("ramp_end", at(&table.ramp_end)),
             ],
             "a fine-tuning setting; give fine_tune_iterations too",
         )?;
@@ -926,17 +920,15 @@ impl CommonKeys {
 fn setting_error(table: &SystemTable, source: &Source, error: navfi_rl::Error) -> Error {
     let span = match &error {
         navfi_rl::Error::BadSetting { name, .. } if name.ends_with("learning_rate") => {
-            table.learning_rate.as_ref().map(|s| s.span())
+            at(&table.learning_rate)
         }
         navfi_rl::Error::BadSetting {
             name: "discount", ..
-        } => table.discount.as_ref().map(|s| s.span()),
+        } => at(&table.discount),
         navfi_rl::Error::BadSetting { name, .. } if name.starts_with("epsilon") => {
-            table.epsilon.as_ref().map(|s| s.span())
+            at(&table.epsilon)
         }
-        navfi_rl::Error::BadSetting { name: "batch", .. } => {
-            table.hidden.as_ref().map(|s| s.span())
-        }
+        navfi_rl::Error::BadSetting { name: "batch", .. } => at(&table.hidden),
         _ => None,
     };
     source.error(span.unwrap_or(0..0), format!("system.{error}"))
@@ -945,11 +937,8 @@ fn setting_error(table: &SystemTable, source: &Source, error: navfi_rl::Error) -
 fn tabular_settings(table: &SystemTable, source: &Source) -> Result<TabularSettings> {
     source.refuse_keys(
         &[
-            (
-                "activation_format",
-                table.activation_format.as_ref().map(|k| k.span()),
-            ),
-            ("hidden", table.hidden.as_ref().map(|k| k.span())),
+            ("activation_format", at(&table.activation_format)),
+            ("hidden", at(&table.hidden)),
         ],
         "a DQN setting; this agent is tabular",
     )?;
@@ -985,7 +974,7 @@ fn tabular_settings(table: &SystemTable, source: &Source) -> Result<TabularSetti
 
 fn dqn_settings(table: &SystemTable, source: &Source) -> Result<DqnSettings> {
     source.refuse_keys(
-        &[("rounding", table.rounding.as_ref().map(|k| k.span()))],
+        &[("rounding", at(&table.rounding))],
         "a tabular setting; DQN weights always round stochastically",
     )?;
     let common = CommonKeys::of(table, source)?;
@@ -1097,7 +1086,7 @@ fn sweep_points(
     {
         if stage != Stage::Inference || !guarded {
             return Err(source.error(
-                span(table.site.as_ref().map(|s| s.span())),
+                span(at(&table.site)),
                 "sweep.site: the guard's profile (guard.*) is memory only where the range guard runs: stage = \"inference\" with range-guard or range-clip in evaluation.mitigation",
             ));
         }
@@ -1112,7 +1101,7 @@ fn sweep_points(
             {
                 let names: Vec<&str> = profile.iter().map(|(name, _)| name.as_str()).collect();
                 return Err(source.error(
-                    span(table.site.as_ref().map(|s| s.span())),
+                    span(at(&table.site)),
                     format!(
                         "sweep.site: `{}` matches none of the guard's profile ({})",
                         part.as_str(),
@@ -1134,7 +1123,7 @@ fn sweep_points(
         if formats.is_empty() {
             let names: Vec<&str> = agent_sites.iter().map(|(name, _)| name.as_str()).collect();
             return Err(source.error(
-                span(table.site.as_ref().map(|s| s.span())),
+                span(at(&table.site)),
                 format!(
                     "sweep.site: `{site}` matches no site of this agent ({})",
                     names.join(", ")
@@ -1219,7 +1208,7 @@ fn sweep_points(
                         "transient-m" => Persistence::Memory,
                         "permanent" => Persistence::Permanent,
                         other => return Err(source.error(
-                            span(table.mode.as_ref().map(|m| m.span())),
+                            span(at(&table.mode)),
                             format!(
                                 "sweep.mode: `{other}` is not transient-1, transient-m or permanent"
                             ),
@@ -1227,17 +1216,11 @@ fn sweep_points(
                     };
                 for bits_text in &bits_list {
                     let bits = parse_bits(bits_text).map_err(|e| {
-                        source.error(
-                            span(table.bits.as_ref().map(|b| b.span())),
-                            format!("sweep.bits: {e}"),
-                        )
+                        source.error(span(at(&table.bits)), format!("sweep.bits: {e}"))
                     })?;
                     for &format in site_formats.iter().flatten() {
                         bits.mask(format).map_err(|e| {
-                            source.error(
-                                span(table.bits.as_ref().map(|b| b.span())),
-                                format!("sweep.bits: {e}"),
-                            )
+                            source.error(span(at(&table.bits)), format!("sweep.bits: {e}"))
                         })?;
                     }
                     for site in &sites {
@@ -1258,10 +1241,7 @@ fn sweep_points(
                                 .with_timing(timing)
                                 .with_persistence(persistence)
                                 .map_err(|e| {
-                                    source.error(
-                                        span(table.mode.as_ref().map(|m| m.span())),
-                                        format!("sweep.mode: {e}"),
-                                    )
+                                    source.error(span(at(&table.mode)), format!("sweep.mode: {e}"))
                                 })?;
                             let (ber, count) = match amount {
                                 FaultAmount::Ber(rate) => (Some(rate.value()), None),

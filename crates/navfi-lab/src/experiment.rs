@@ -12,7 +12,7 @@ use navfi_rl::drone::Pose;
 use navfi_rl::drone::maps::DroneMap;
 use navfi_rl::drone::world::VoxelWorld;
 use navfi_rl::drone_dqn::{
-    fly_under_faults, load_policy, load_profile, stored_profile, train_under_faults,
+    fly_under_faults, load_policy_and_profile, stored_profile, train_under_faults,
 };
 use navfi_rl::inference::InferenceFaults;
 use navfi_rl::{
@@ -156,10 +156,10 @@ impl<'a> Experiment<'a> {
         let (world, drone) = match &campaign.system.settings {
             AgentSettings::Drone(system) => {
                 let map = DroneMap::named(&campaign.system.map).expect("checked when parsed");
-                let (network, _) = load_policy(&system.bytes).expect("checked when parsed");
-                let profile = load_profile(&system.bytes)
-                    .expect("checked when parsed")
-                    .unwrap_or_else(|| stored_profile(&network, &map, campaign.seed));
+                let (network, _, stored) =
+                    load_policy_and_profile(&system.bytes).expect("checked when parsed");
+                let profile =
+                    stored.unwrap_or_else(|| stored_profile(&network, &map, campaign.seed));
                 let drone = DroneExperiment {
                     world: map.world(),
                     spawns: map.spawns.clone(),
@@ -343,7 +343,9 @@ impl<'a> Experiment<'a> {
                     policy: Policy::Table(run.table),
                 }
             }
-            AgentSettings::Drone(_) => unreachable!("drone campaigns are inference only"),
+            AgentSettings::Drone(_) => {
+                unreachable!("drone trials fine-tune in drone_training_trial")
+            }
             AgentSettings::Dqn(base) => {
                 let settings = DqnSettings {
                     episodes: base.episodes + extra,

@@ -599,6 +599,34 @@ fn a_drone_campaign_checks_its_policy_stage_and_sites() {
     );
     let error = try_drone_campaign("model = \"none\"", "", "training").unwrap_err();
     assert!(error.contains("evaluation.stage"), "{error}");
+    // A stored guard profile that is not one is refused when the campaign is read.
+    let settings = navfi_rl::drone_dqn::DroneSettings::default();
+    let network = navfi_nn::c3f2::C3f2::new(
+        navfi_nn::Formats {
+            weights: settings.weight_format,
+            activations: settings.activation_format,
+        },
+        &mut navfi_core::TrialSeed::from_value(3).stream("init"),
+    )
+    .unwrap();
+    let config = navfi_rl::drone_dqn::PolicyConfig {
+        settings,
+        seed: 3,
+        iterations: 0,
+        navfi_version: "test".into(),
+    };
+    let good = navfi_rl::drone_dqn::policy_bytes(&network, &config, None);
+    let mut file = navfi_nn::PolicyFile::from_bytes(&good).unwrap();
+    file.sites.push((
+        "guard.fc1.weights".into(),
+        navfi_core::Format::fixed(1, 4, 11),
+        vec![0; 3],
+    ));
+    let error = bad(base, file.to_bytes());
+    assert!(
+        error.contains("system.policy") && error.contains("guard profile"),
+        "{error}"
+    );
 }
 
 #[test]

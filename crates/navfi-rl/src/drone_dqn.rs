@@ -757,10 +757,13 @@ pub fn policy_bytes(
     .to_bytes()
 }
 
-/// The range guard's profile a policy file stores (`None` for a file without one). Errors as
-/// [`load_policy`], and on profile buffers that are not two words named `guard.<site>`.
-pub fn load_profile(bytes: &[u8]) -> Result<Option<RangeProfile>> {
-    Ok(PolicyFile::from_bytes(bytes)?.profile()?)
+/// [`load_policy`] and the range guard's profile the file stores (`None` for a file without
+/// one), from one reading of the file. Errors as [`load_policy`], and on profile buffers that
+/// are not two words named `guard.<site>`.
+pub fn load_policy_and_profile(bytes: &[u8]) -> Result<(C3f2, PolicyConfig, Option<RangeProfile>)> {
+    let file = PolicyFile::from_bytes(bytes)?;
+    let (network, config) = network_of(&file)?;
+    Ok((network, config, file.profile()?))
 }
 
 /// The profile a policy file stores: [`profile`] over [`profile_poses`] (50 steps from each
@@ -779,7 +782,11 @@ pub fn stored_profile(network: &C3f2, map: &DroneMap, seed: u64) -> RangeProfile
 /// A C3F2 policy from a policy file's bytes, with what produced it. Errors: not a policy
 /// file, corrupt, of another version or shape.
 pub fn load_policy(bytes: &[u8]) -> Result<(C3f2, PolicyConfig)> {
-    let file = PolicyFile::from_bytes(bytes)?;
+    network_of(&PolicyFile::from_bytes(bytes)?)
+}
+
+/// The network and config of a read policy file.
+fn network_of(file: &PolicyFile) -> Result<(C3f2, PolicyConfig)> {
     let config: PolicyConfig =
         serde_json::from_str(&file.config).map_err(|e| Error::Checkpoint {
             reason: format!("the policy's config line does not parse: {e}"),

@@ -8,15 +8,15 @@ use crate::output::write_png;
 use anyhow::Context;
 use navfi_core::{FaultSpec, Format, TrialSeed};
 use navfi_nn::c3f2::C3f2;
-use navfi_nn::guard::{GuardMode, RangeGuard};
+use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
 use navfi_rl::FaultSchedule;
 use navfi_rl::drone::Pose;
 use navfi_rl::drone::camera::{RANGE, SIDE, render};
 use navfi_rl::drone::maps::DroneMap;
 use navfi_rl::drone::world::material;
 use navfi_rl::drone_dqn::{
-    DroneSettings, DroneTrainer, PolicyConfig, Trainable, fly_under_faults, load_policy,
-    load_profile, policy_bytes, stored_profile,
+    DroneSettings, DroneTrainer, PolicyConfig, Trainable, fly_under_faults,
+    load_policy_and_profile, policy_bytes, stored_profile,
 };
 use navfi_rl::inference::InferenceFaults;
 use std::path::Path;
@@ -201,15 +201,16 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
 }
 
-/// Reads a policy file, with the file named in errors (exit 2: the user's input).
-fn read_policy(path: &Path) -> anyhow::Result<(C3f2, PolicyConfig)> {
+/// Reads a policy file and the guard profile it stores, with the file named in errors
+/// (exit 2: the user's input).
+fn read_policy(path: &Path) -> anyhow::Result<(C3f2, PolicyConfig, Option<RangeProfile>)> {
     let bytes = std::fs::read(path)
         .map_err(|e| input(format!("--policy {}: cannot read it: {e}", path.display())))?;
-    load_policy(&bytes).map_err(|e| input(format!("--policy {}: {e}", path.display())))
+    load_policy_and_profile(&bytes).map_err(|e| input(format!("--policy {}: {e}", path.display())))
 }
 
 fn convert_command(args: &ConvertArgs) -> anyhow::Result<()> {
-    let (network, mut config) = read_policy(&args.policy)?;
+    let (network, mut config, _) = read_policy(&args.policy)?;
     let map = load(&config.settings.map)?;
     config.settings.weight_format = args.weight_format.unwrap_or(config.settings.weight_format);
     config.settings.activation_format = args
@@ -286,7 +287,7 @@ fn train_command(
         trainer
     } else {
         let initial = start.map(read_policy).transpose()?;
-        DroneTrainer::new(settings.clone(), seed, initial.as_ref().map(|(n, _)| n))
+        DroneTrainer::new(settings.clone(), seed, initial.as_ref().map(|(n, _, _)| n))
             .map_err(|e| input(e.to_string()))?
     };
     let began = Instant::now();
@@ -488,19 +489,18 @@ fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
     use rand::RngExt;
     let map = load(&args.map)?;
     let world = map.world();
-    let mut policy = match args.policy.as_str() {
-        "random" => FlyPolicy::Random,
-        "straight" => FlyPolicy::Straight,
-        file => FlyPolicy::Network(Box::new(read_policy(Path::new(file))?.0)),
+    let (mut policy, profile) = match args.policy.as_str() {
+        "random" => (FlyPolicy::Random, None),
+        "straight" => (FlyPolicy::Straight, None),
+        file => {
+            let (network, _, profile) = read_policy(Path::new(file))?;
+            (FlyPolicy::Network(Box::new(network)), profile)
+        }
     };
     let guard = match (&args.guard, &policy) {
         (None, _) => None,
         (Some(mode), FlyPolicy::Network(_)) => {
-            let bytes = std::fs::read(&args.policy)
-                .map_err(|e| input(format!("--policy {}: cannot read it: {e}", args.policy)))?;
-            let profile = load_profile(&bytes)
-                .map_err(|e| input(format!("--policy {}: {e}", args.policy)))?
-                .ok_or_else(|| {
+            let profile = profile.ok_or_else(|| {
                     input(format!(
                         "--guard: {} stores no guard profile (a version 1 file); add one with navfi drone convert",
                         args.policy

@@ -228,7 +228,8 @@ mod tests {
         for (path, bytes) in POLICIES {
             let file = format!("{}/../../campaigns/{path}", env!("CARGO_MANIFEST_DIR"));
             assert_eq!(std::fs::read(&file).unwrap(), bytes, "{path}");
-            let (network, config) = navfi_rl::drone_dqn::load_policy(bytes).unwrap();
+            let (network, config, profile) =
+                navfi_rl::drone_dqn::load_policy_and_profile(bytes).unwrap();
             assert_eq!(network.parameter_count(), 1_280_025);
             let map = config.settings.map.clone();
             assert!(path.contains(&format!("drone-{map}")), "{path}");
@@ -236,7 +237,7 @@ mod tests {
             // campaigns, seed 2026, computed before profiles were stored).
             let map = navfi_rl::drone::maps::DroneMap::named(&map).unwrap();
             assert_eq!(
-                navfi_rl::drone_dqn::load_profile(bytes).unwrap(),
+                profile,
                 Some(navfi_rl::drone_dqn::stored_profile(&network, &map, 2026)),
                 "{path}"
             );
