@@ -470,14 +470,13 @@ impl DroneTrainer {
             episode: self.state.episodes_started.saturating_sub(1),
             step: self.state.iteration,
         };
+        // Most plans have no step faults: no gathering of sites every iteration then.
+        if matches!(moment, Moment::Step(_)) && !faults.schedule.has_step_faults() {
+            return Ok(());
+        }
         let sites = &mut self.online.sites_mut();
-        if let Moment::Step(_) = moment {
-            if !faults.schedule.has_step_faults() {
-                return Ok(());
-            }
-            if faults.schedule.has_one_read_faults() {
-                faults.schedule.end_step(sites);
-            }
+        if matches!(moment, Moment::Step(_)) && faults.schedule.has_one_read_faults() {
+            faults.schedule.end_step(sites);
         }
         faults
             .schedule
