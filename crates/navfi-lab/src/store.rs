@@ -25,8 +25,17 @@ impl Store {
     /// store of another campaign is [`Error::StoreMismatch`] unless `replace`, which deletes it
     /// first. The same campaign with other repetitions is the same store: running it adds
     /// only the trials the store lacks.
+    ///
+    /// A file at `path` that is not a navfi store (a campaign file, a CSV, anything else) is
+    /// [`Error::NotAStore`] and is left as it is, `replace` or not: a store replaces only a
+    /// store.
     pub fn open(path: &Path, campaign: &Campaign, replace: bool) -> Result<Self> {
         let shown = path.display().to_string();
+        if path.exists() {
+            // Checked read-only first, so that nothing is written to (or deleted from) a
+            // file that is not ours.
+            Self::open_read_only(path)?;
+        }
         if replace {
             for suffix in ["", "-wal", "-shm"] {
                 let file = format!("{}{suffix}", path.display());

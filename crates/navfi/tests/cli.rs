@@ -362,6 +362,52 @@ fn run_export_and_report_a_campaign() {
 }
 
 #[test]
+fn no_command_overwrites_its_input_or_a_file_that_is_not_a_store() {
+    let dir = scratch("overwrite");
+    let file = dir.join("small.toml");
+    std::fs::write(&file, SMALL_CAMPAIGN).unwrap();
+    let notes = dir.join("notes.txt");
+    std::fs::write(&notes, "my notes\n").unwrap();
+    let store = dir.join("small.sqlite");
+    let (file_s, notes_s, store_s) = (
+        file.to_str().unwrap(),
+        notes.to_str().unwrap(),
+        store.to_str().unwrap(),
+    );
+    // The campaign file as its own store, with or without --new-store, by another spelling.
+    let dotted = dir.join(".").join("small.toml");
+    for extra in [&[][..], &["--new-store"][..]] {
+        let mut run = vec!["run", file_s, "--store", dotted.to_str().unwrap()];
+        run.extend_from_slice(extra);
+        let out = navfi(&run);
+        assert_eq!(out.status.code(), Some(2), "{run:?}");
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains("campaign file this command reads"),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert_eq!(std::fs::read_to_string(&file).unwrap(), SMALL_CAMPAIGN);
+    }
+    // --new-store replaces a navfi store only: another file is refused and left whole.
+    let out = navfi(&["run", file_s, "--store", notes_s, "--new-store"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not a navfi store"));
+    assert_eq!(std::fs::read_to_string(&notes).unwrap(), "my notes\n");
+    // An export over its own store is refused; the store stays.
+    assert!(navfi(&["run", file_s, "--store", store_s]).status.success());
+    let before = json(&["export", store_s, "--json"]);
+    let out = navfi(&["export", store_s, "--csv", "-o", store_s]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("store file this command reads"));
+    assert_eq!(json(&["export", store_s, "--json"]), before);
+    // A merge into one of its inputs is refused.
+    let out = navfi(&["merge", store_s, store_s]);
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(json(&["export", store_s, "--json"]), before);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn a_bad_campaign_exits_2_naming_file_line_and_key_and_creates_no_store() {
     let dir = scratch("bad-campaign");
     let file = dir.join("bad.toml");

@@ -187,6 +187,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         .store
         .clone()
         .unwrap_or_else(|| default_store(&args.campaign));
+    output::refuse_overwriting_inputs("--store", &store_path, &[("campaign", &args.campaign)])?;
     let options = RunOptions {
         threads: args.threads.unwrap_or_else(default_threads),
         stop_after: args.stop_after,
@@ -327,6 +328,9 @@ pub fn export(args: &ExportArgs) -> anyhow::Result<()> {
     if !args.csv && !args.json {
         return Err(input("give --csv or --json"));
     }
+    if let Some(path) = &args.output {
+        output::refuse_overwriting_inputs("-o", path, &[("store", &args.store)])?;
+    }
     let store = Store::open_read_only(&args.store).map_err(lab_error)?;
     let records = store.records().map_err(lab_error)?;
     let text = if args.json {
@@ -407,6 +411,8 @@ pub struct MergeArgs {
 /// Runs `navfi merge`.
 pub fn merge(args: &MergeArgs) -> anyhow::Result<()> {
     let inputs: Vec<&Path> = args.inputs.iter().map(PathBuf::as_path).collect();
+    let named: Vec<(&str, &Path)> = inputs.iter().map(|&path| ("input store", path)).collect();
+    output::refuse_overwriting_inputs("output store", &args.output, &named)?;
     let total = Store::merge(&args.output, &inputs).map_err(lab_error)?;
     eprintln!(
         "{}: {total} trials from {} stores",

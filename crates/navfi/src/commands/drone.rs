@@ -210,6 +210,7 @@ fn read_policy(path: &Path) -> anyhow::Result<(C3f2, PolicyConfig, Option<RangeP
 }
 
 fn convert_command(args: &ConvertArgs) -> anyhow::Result<()> {
+    output::refuse_overwriting_inputs("-o", &args.output, &[("--policy", &args.policy)])?;
     let (network, mut config, _) = read_policy(&args.policy)?;
     let map = load(&config.settings.map)?;
     config.settings.weight_format = args.weight_format.unwrap_or(config.settings.weight_format);
@@ -248,6 +249,9 @@ fn train_command(
     start: Option<&Path>,
     trainable: Trainable,
 ) -> anyhow::Result<()> {
+    if let Some(start) = start {
+        output::refuse_overwriting_inputs("-o", &args.output, &[("--policy", start)])?;
+    }
     let map = load(&args.map)?;
     let settings = DroneSettings {
         map: map.name.to_string(),

@@ -11,7 +11,7 @@ use navfi_rl::{
     Rounding, TabularSettings, converged_from, evaluate, evaluate_dqn, train, train_dqn,
 };
 use serde_json::json;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Arguments of `navfi gridworld`.
 #[derive(clap::Args)]
@@ -206,6 +206,9 @@ fn train_deep(world: &GridWorld, args: &TrainArgs, seed: TrialSeed) -> anyhow::R
 }
 
 fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
+    if let Some(curve) = &args.curve {
+        output::refuse_overwriting_inputs("--curve", curve, &[("--map", Path::new(&args.map))])?;
+    }
     let world = GridWorld::new(load_map(&args.map)?);
     let seed = TrialSeed::from_value(args.seed);
     let outcome = if args.agent == "dqn" {
