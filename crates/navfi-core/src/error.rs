@@ -73,6 +73,15 @@ pub enum Error {
         /// What was wrong with it.
         reason: String,
     },
+    /// One word of the fault grammar (a model, a mode, a bit selector) that is none of its
+    /// accepted spellings; `key` names which (`model`, `mode`, `bits`).
+    #[error("{key}: {reason}")]
+    BadFaultWord {
+        /// `model`, `mode` or `bits`.
+        key: &'static str,
+        /// What was wrong, with the accepted words.
+        reason: String,
+    },
     /// A bit error rate outside [0, 1] or not a number.
     #[error("bit error rate {value} is outside [0, 1]")]
     BadBitErrorRate {

@@ -1154,17 +1154,13 @@ fn sweep_points(
             });
             continue;
         }
-        let model = match model_name.as_str() {
-            "flip" => FaultModel::BitFlip,
-            "stuck0" => FaultModel::StuckAt0,
-            "stuck1" => FaultModel::StuckAt1,
-            other => {
-                return Err(source.error(
-                    table.model.span(),
-                    format!("sweep.model: `{other}` is not none, flip, stuck0 or stuck1"),
-                ));
-            }
-        };
+        let model: FaultModel = model_name.parse().map_err(|e| {
+            source.error(
+                table.model.span(),
+                format!("sweep.{e} (or none, for a fault-free point)"),
+            )
+        })?;
+        let model_name = model.name();
         let amounts: Vec<FaultAmount> = match (&table.ber, &table.count) {
             (Some(_), Some(count)) => {
                 return Err(source.error(
@@ -1202,22 +1198,13 @@ fn sweep_points(
         let times = injection_times(table, sweep, model, model_name, stage, source)?;
         for amount in &amounts {
             for mode in &modes {
-                let persistence =
-                    match mode.as_str() {
-                        "transient-1" => Persistence::OneRead,
-                        "transient-m" => Persistence::Memory,
-                        "permanent" => Persistence::Permanent,
-                        other => return Err(source.error(
-                            span(at(&table.mode)),
-                            format!(
-                                "sweep.mode: `{other}` is not transient-1, transient-m or permanent"
-                            ),
-                        )),
-                    };
+                let persistence: Persistence = mode
+                    .parse()
+                    .map_err(|e| source.error(span(at(&table.mode)), format!("sweep.{e}")))?;
                 for bits_text in &bits_list {
-                    let bits = parse_bits(bits_text).map_err(|e| {
-                        source.error(span(at(&table.bits)), format!("sweep.bits: {e}"))
-                    })?;
+                    let bits: BitSelector = bits_text
+                        .parse()
+                        .map_err(|e| source.error(span(at(&table.bits)), format!("sweep.{e}")))?;
                     for &format in site_formats.iter().flatten() {
                         bits.mask(format).map_err(|e| {
                             source.error(span(at(&table.bits)), format!("sweep.bits: {e}"))
@@ -1252,13 +1239,13 @@ fn sweep_points(
                                 seed_key: fault.to_string(),
                                 mitigation: Mitigation::None,
                                 axes: Axes {
-                                    model: model_name.clone(),
+                                    model: model_name.to_string(),
                                     ber,
                                     count,
                                     episode,
                                     step,
-                                    mode: mode.clone(),
-                                    bits: bits_text.clone(),
+                                    mode: persistence.name().to_string(),
+                                    bits: bits.to_string(),
                                     site: site.clone(),
                                     mitigation: no_mitigation(),
                                 },
@@ -1317,17 +1304,6 @@ fn injection_times(
         )),
         (None, _, _) => Ok(vec![None]),
     }
-}
-
-/// A bit selector from the same words the `--fault` grammar uses.
-fn parse_bits(text: &str) -> std::result::Result<BitSelector, String> {
-    format!("flip:count=1:bits={text}")
-        .parse::<FaultSpec>()
-        .map(|spec| spec.bits().clone())
-        .map_err(|e| match e {
-            navfi_core::Error::BadFaultSpec { reason, .. } => reason,
-            other => other.to_string(),
-        })
 }
 
 #[cfg(test)]
@@ -1423,6 +1399,54 @@ mod tests {
         let (line, message) = error_at(&BASE.replace("map = \"middle\"", "map = \"maps/x.txt\""));
         assert_eq!(line, 8);
         assert!(message.contains("no file maps/x.txt"), "{message}");
+    }
+
+    #[test]
+    fn sweeps_take_the_words_of_the_fault_grammar() {
+        // The --fault grammar's spellings, in a sweep, make the points of its canonical words.
+        let spelled = parse(&with(
+            "[evaluation]\nstage = \"inference\"\n[[sweep]]\nmodel = [\"BitFlip\", \"stuck-at-1\"]\nber = 0.01\nmode = [\"t1\", \"TM\"]\nbits = \"7,0\"\n",
+        ))
+        .unwrap();
+        let canonical = parse(&with(
+            "[evaluation]\nstage = \"inference\"\n[[sweep]]\nmodel = [\"flip\", \"stuck1\"]\nber = 0.01\nmode = [\"transient-1\", \"transient-m\"]\nbits = \"0,7\"\n",
+        ))
+        .unwrap();
+        assert_eq!(spelled.points, canonical.points);
+        assert_eq!(spelled.digest(), canonical.digest());
+        for point in &canonical.points {
+            let spec = point.fault.as_ref().unwrap();
+            // Each point's key is a --fault spec that parses back to its fault.
+            assert_eq!(&point.key.parse::<FaultSpec>().unwrap(), spec);
+            assert_eq!(point.axes.model, spec.model().name());
+            assert_eq!(point.axes.mode, spec.persistence().name());
+            assert_eq!(point.axes.bits, "0,7");
+        }
+        // A word neither accepts is refused with the grammar's own reason.
+        for (key, sweep, word) in [
+            ("model", "model = \"zap\"\nber = 0.1", "zap"),
+            (
+                "mode",
+                "model = \"flip\"\nber = 0.1\nmode = \"forever\"",
+                "forever",
+            ),
+            ("bits", "model = \"flip\"\nber = 0.1\nbits = \"top\"", "top"),
+        ] {
+            let (_, message) = error_at(&with(&format!(
+                "[evaluation]\nstage = \"inference\"\n[[sweep]]\n{sweep}\n"
+            )));
+            let grammar = format!("flip:ber=0.1:{key}={word}")
+                .replace("flip:ber=0.1:model=zap", "zap:ber=0.1")
+                .parse::<FaultSpec>()
+                .unwrap_err();
+            let navfi_core::Error::BadFaultSpec { reason, .. } = grammar else {
+                panic!("{grammar:?}")
+            };
+            assert!(
+                message.starts_with(&format!("sweep.{key}: {reason}")),
+                "{message} / {reason}"
+            );
+        }
     }
 
     #[test]

@@ -31,18 +31,11 @@ impl FromStr for FaultSpec {
             reason,
         };
         let mut parts = spec.trim().split(':');
-        let model_text = parts.next().unwrap_or_default().trim();
-        let model = match model_text.to_ascii_lowercase().as_str() {
-            "flip" | "bitflip" | "bit-flip" => FaultModel::BitFlip,
-            "stuck0" | "stuck-at-0" => FaultModel::StuckAt0,
-            "stuck1" | "stuck-at-1" => FaultModel::StuckAt1,
-            _ => {
-                return Err(bad(
-                    "model",
-                    format!("`{model_text}` is not flip, stuck0 or stuck1"),
-                ));
-            }
-        };
+        let model: FaultModel = parts
+            .next()
+            .unwrap_or_default()
+            .parse()
+            .map_err(|e| bad("model", word_reason(e)))?;
         let mut amount = None;
         let mut bits = None;
         let mut sites = None;
@@ -75,26 +68,14 @@ impl FromStr for FaultSpec {
                     amount = Some(FaultAmount::Ber(rate));
                 }
                 "count" => amount = Some(FaultAmount::Count(number("a whole number")?)),
-                "bits" => bits = Some(parse_bits(value).map_err(|reason| bad(key, reason))?),
+                "bits" => bits = Some(value.parse().map_err(|e| bad(key, word_reason(e)))?),
                 "site" => {
                     if value.is_empty() {
                         return Err(bad(key, "empty pattern".into()));
                     }
                     sites = Some(SitePattern::new(value));
                 }
-                "mode" => {
-                    persistence = Some(match value.to_ascii_lowercase().as_str() {
-                        "transient-1" | "t1" => Persistence::OneRead,
-                        "transient-m" | "tm" => Persistence::Memory,
-                        "permanent" => Persistence::Permanent,
-                        _ => {
-                            return Err(bad(
-                                key,
-                                format!("`{value}` is not transient-1, transient-m or permanent"),
-                            ));
-                        }
-                    })
-                }
+                "mode" => persistence = Some(value.parse().map_err(|e| bad(key, word_reason(e)))?),
                 "episode" | "step" if timing.is_some() => {
                     return Err(bad(key, "give either episode or step, not both".into()));
                 }
@@ -118,32 +99,110 @@ impl FromStr for FaultSpec {
     }
 }
 
-fn parse_bits(value: &str) -> Result<BitSelector, String> {
-    Ok(match value.to_ascii_lowercase().as_str() {
-        "all" => BitSelector::All,
-        "sign" => BitSelector::Field(FieldKind::Sign),
-        "integer" => BitSelector::Field(FieldKind::Integer),
-        "fraction" => BitSelector::Field(FieldKind::Fraction),
-        "exponent" => BitSelector::Field(FieldKind::Exponent),
-        "mantissa" => BitSelector::Field(FieldKind::Mantissa),
-        list => {
-            let mut positions = list
-                .split(',')
-                .map(|p| {
-                    p.trim().parse::<u32>().map_err(|_| {
-                        format!(
-                            "`{}` is not all, sign, integer, fraction, exponent, mantissa \
-                             or a bit position",
-                            p.trim()
-                        )
-                    })
-                })
-                .collect::<Result<Vec<_>, _>>()?;
-            positions.sort_unstable();
-            positions.dedup();
-            BitSelector::Positions(positions)
+/// The reason of a [`Error::BadFaultWord`] (the spec's error names the key itself).
+fn word_reason(error: Error) -> String {
+    match error {
+        Error::BadFaultWord { reason, .. } => reason,
+        other => other.to_string(),
+    }
+}
+
+/// `flip` (also `bitflip`, `bit-flip`), `stuck0` (`stuck-at-0`) or `stuck1` (`stuck-at-1`),
+/// in any case: the words of the `--fault` grammar and of campaign files alike.
+impl FromStr for FaultModel {
+    type Err = Error;
+
+    fn from_str(text: &str) -> Result<Self, Error> {
+        match text.trim().to_ascii_lowercase().as_str() {
+            "flip" | "bitflip" | "bit-flip" => Ok(Self::BitFlip),
+            "stuck0" | "stuck-at-0" => Ok(Self::StuckAt0),
+            "stuck1" | "stuck-at-1" => Ok(Self::StuckAt1),
+            _ => Err(Error::BadFaultWord {
+                key: "model",
+                reason: format!("`{}` is not flip, stuck0 or stuck1", text.trim()),
+            }),
         }
-    })
+    }
+}
+
+/// `transient-1` (also `t1`), `transient-m` (`tm`) or `permanent`, in any case.
+impl FromStr for Persistence {
+    type Err = Error;
+
+    fn from_str(text: &str) -> Result<Self, Error> {
+        match text.trim().to_ascii_lowercase().as_str() {
+            "transient-1" | "t1" => Ok(Self::OneRead),
+            "transient-m" | "tm" => Ok(Self::Memory),
+            "permanent" => Ok(Self::Permanent),
+            _ => Err(Error::BadFaultWord {
+                key: "mode",
+                reason: format!(
+                    "`{}` is not transient-1, transient-m or permanent",
+                    text.trim()
+                ),
+            }),
+        }
+    }
+}
+
+/// `all`, a field (`sign`, `integer`, `fraction`, `exponent`, `mantissa`) or a list of bit
+/// positions `N[,N]...` (sorted, repeats dropped), in any case. Whether the format of a site
+/// has the field or the positions is [`BitSelector::mask`]'s to say.
+impl FromStr for BitSelector {
+    type Err = Error;
+
+    fn from_str(text: &str) -> Result<Self, Error> {
+        let bad = |reason: String| Error::BadFaultWord {
+            key: "bits",
+            reason,
+        };
+        Ok(match text.trim().to_ascii_lowercase().as_str() {
+            "all" => Self::All,
+            "sign" => Self::Field(FieldKind::Sign),
+            "integer" => Self::Field(FieldKind::Integer),
+            "fraction" => Self::Field(FieldKind::Fraction),
+            "exponent" => Self::Field(FieldKind::Exponent),
+            "mantissa" => Self::Field(FieldKind::Mantissa),
+            list => {
+                let mut positions = list
+                    .split(',')
+                    .map(|p| {
+                        let p = p.trim();
+                        p.parse::<u32>().map_err(|_| {
+                            bad(if list.contains(',') {
+                                format!("`{p}` in the list `{list}` is not a bit position (a list holds positions only; a field is given alone)")
+                            } else {
+                                format!("`{p}` is not all, sign, integer, fraction, exponent, mantissa or a bit position")
+                            })
+                        })
+                    })
+                    .collect::<Result<Vec<_>, _>>()?;
+                positions.sort_unstable();
+                positions.dedup();
+                Self::Positions(positions)
+            }
+        })
+    }
+}
+
+/// The canonical text [`BitSelector::from_str`] reads back: `all`, the field's name, or the
+/// positions joined by commas.
+impl fmt::Display for BitSelector {
+    fn fmt(&self, out: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::All => out.write_str("all"),
+            Self::Field(kind) => out.write_str(kind.name()),
+            Self::Positions(list) => {
+                for (i, bit) in list.iter().enumerate() {
+                    if i > 0 {
+                        out.write_str(",")?;
+                    }
+                    write!(out, "{bit}")?;
+                }
+                Ok(())
+            }
+        }
+    }
 }
 
 impl fmt::Display for FaultSpec {
@@ -153,13 +212,8 @@ impl fmt::Display for FaultSpec {
             FaultAmount::Ber(rate) => write!(out, ":ber={}", rate.value())?,
             FaultAmount::Count(n) => write!(out, ":count={n}")?,
         }
-        match &self.bits {
-            BitSelector::All => {}
-            BitSelector::Field(kind) => write!(out, ":bits={}", kind.name())?,
-            BitSelector::Positions(list) => {
-                let list: Vec<String> = list.iter().map(u32::to_string).collect();
-                write!(out, ":bits={}", list.join(","))?;
-            }
+        if self.bits != BitSelector::All {
+            write!(out, ":bits={}", self.bits)?;
         }
         if self.sites.as_str() != "*" {
             write!(out, ":site={}", self.sites.as_str())?;
@@ -251,5 +305,46 @@ mod tests {
         }
         let json = serde_json::to_string(&"flip:ber=0.5".parse::<FaultSpec>().unwrap()).unwrap();
         assert_eq!(json, "\"flip:ber=0.5\"");
+    }
+
+    #[test]
+    fn the_words_parse_alone_as_in_a_spec_and_display_back() {
+        for (word, model) in [
+            ("flip", FaultModel::BitFlip),
+            ("BitFlip", FaultModel::BitFlip),
+            ("bit-flip", FaultModel::BitFlip),
+            ("stuck-at-0", FaultModel::StuckAt0),
+            ("stuck1", FaultModel::StuckAt1),
+        ] {
+            assert_eq!(word.parse::<FaultModel>().unwrap(), model);
+            let spec: FaultSpec = format!("{word}:count=1").parse().unwrap();
+            assert_eq!(spec.model(), model);
+            assert_eq!(model.name().parse::<FaultModel>().unwrap(), model);
+        }
+        for (word, persistence) in [
+            ("t1", Persistence::OneRead),
+            ("Transient-M", Persistence::Memory),
+            ("permanent", Persistence::Permanent),
+        ] {
+            assert_eq!(word.parse::<Persistence>().unwrap(), persistence);
+            assert_eq!(
+                persistence.name().parse::<Persistence>().unwrap(),
+                persistence
+            );
+        }
+        for (word, canonical) in [("ALL", "all"), ("sign", "sign"), ("7, 0,3,0", "0,3,7")] {
+            let bits: BitSelector = word.parse().unwrap();
+            assert_eq!(bits.to_string(), canonical);
+            assert_eq!(canonical.parse::<BitSelector>().unwrap(), bits);
+        }
+        let list = "sign,sign".parse::<BitSelector>().unwrap_err().to_string();
+        assert!(list.contains("a list holds positions only"), "{list}");
+        for error in [
+            "zap".parse::<FaultModel>().unwrap_err(),
+            "forever".parse::<Persistence>().unwrap_err(),
+            "top".parse::<BitSelector>().unwrap_err(),
+        ] {
+            assert!(matches!(error, Error::BadFaultWord { .. }), "{error:?}");
+        }
     }
 }
