@@ -4,7 +4,6 @@
 use crate::campaign::{AgentSettings, Campaign, Mitigation, Point, Stage};
 use crate::error::{Error, Result};
 use navfi_core::TrialSeed;
-use navfi_core::seed::fnv1a;
 use navfi_nn::c3f2::C3f2;
 use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
 use navfi_rl::drone::Flight;
@@ -20,73 +19,8 @@ use navfi_rl::{
     GridWorld, InjectionLog, QTable, Rollout, TabularSettings, converged_from, evaluate_dqn,
     evaluate_guarded, greedy_rollout, greedy_rollout_dqn, train, train_dqn,
 };
-use serde::{Deserialize, Serialize};
+use crate::record::{Metrics, TrialRecord, fault_digest};
 use std::sync::OnceLock;
-
-/// What a trial measured. Fields a campaign did not ask for are `None`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Metrics {
-    /// The greedy policy reached the goal (training: after all episodes; inference: the
-    /// fraction of rollouts, rounded, is `success_rate`).
-    pub success: bool,
-    /// Fraction of evaluation rollouts that reached the goal.
-    pub success_rate: f64,
-    /// Steps of the (first) evaluation rollout when it reached the goal.
-    pub steps_to_goal: Option<u32>,
-    /// Mean cumulative reward per training episode (training stage).
-    pub mean_reward: Option<f64>,
-    /// Episodes from the (first) fault until the greedy policy reached the goal for good
-    /// (see `navfi_rl::converged_from`); `None` if it never did, or for inference.
-    pub episodes_to_converge: Option<u64>,
-    /// With `extra_episodes`: whether the greedy policy reached the goal after the first
-    /// `system.episodes` episodes (success is then after all of them).
-    pub success_before_extra: Option<bool>,
-    /// Cumulative reward of every training episode (-1, 0 or 1 each), when asked for.
-    pub reward_curve: Option<Vec<i8>>,
-    /// Zero and one bits of the stored policy, when asked for.
-    pub bits: Option<(u64, u64)>,
-    /// Value histogram of the stored policy (32 bins over the format's range).
-    pub histogram: Option<Vec<u64>>,
-    /// Environment steps in the trial.
-    pub steps: u64,
-    /// Adaptive exploration: detections (transient and permanent).
-    #[serde(default)]
-    pub detections: Option<u32>,
-    /// Mean exploration rate over the training episodes (training stage).
-    #[serde(default)]
-    pub mean_exploration: Option<f64>,
-    /// Largest exploration rate after the first `steady` episodes, i.e. what adjustments
-    /// raised it to (training stage; the schedule's end rate without any).
-    #[serde(default)]
-    pub max_late_exploration: Option<f64>,
-    /// Range guard: values flagged over the trial's rollouts.
-    #[serde(default)]
-    pub alarms: Option<u64>,
-    /// Drone: the mean horizontal distance of the trial's flights, metres (its Mean Safe
-    /// Flight); `success` is then that every flight reached the step cap safely.
-    #[serde(default)]
-    pub distance: Option<f64>,
-}
-
-/// One trial's record, as stored.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TrialRecord {
-    /// The point key.
-    pub point: String,
-    /// The repetition, from 0.
-    pub repetition: u64,
-    /// The trial seed.
-    pub seed: u64,
-    /// What it measured.
-    pub metrics: Metrics,
-    /// Faults applied.
-    pub faults_applied: u64,
-    /// FNV-1a digest of the applied fault list (site, word, bit, before, after each), so two
-    /// runs can be compared without storing every fault.
-    pub faults_digest: String,
-    /// Wall time of the trial in microseconds (not part of the result: it differs run to run).
-    pub duration_us: u64,
-}
 
 /// Runs trials of one campaign; holds what trials share (the world, and for inference the
 /// one fault-free policy, trained on first use).
@@ -496,7 +430,7 @@ impl<'a> Experiment<'a> {
             seed: seed.value(),
             metrics,
             faults_applied: log.applied,
-            faults_digest: digest(&log),
+            faults_digest: fault_digest(&log),
             duration_us: start.elapsed().as_micros() as u64,
         })
     }
@@ -547,18 +481,3 @@ fn bit_statistics(wanted: bool, policy: &Policy) -> (Option<(u64, u64)>, Option<
     )
 }
 
-/// FNV-1a over the applied faults (and the count, for lists cut at their cap).
-fn digest(log: &InjectionLog) -> String {
-    let mut text = format!("{};", log.applied);
-    for fault in &log.faults.faults {
-        text.push_str(&format!(
-            "{}:{}:{}:{:x}:{:x};",
-            log.faults.site_name(fault),
-            fault.index,
-            fault.bit,
-            fault.before,
-            fault.after
-        ));
-    }
-    format!("{:016x}", fnv1a(&text))
-}

@@ -2,7 +2,7 @@
 //!
 //! - [`campaign`]: [`Campaign`] files (TOML) with errors naming file, line and key.
 //! - [`experiment`]: [`Experiment`] runs one trial, a pure function of (point, repetition),
-//!   into a [`TrialRecord`].
+//!   into a [`TrialRecord`] ([`record`]: metrics, fault digest, CSV row).
 //! - [`runner`]: [`run`] runs a campaign's missing trials in parallel into a [`Store`].
 //! - [`store`]: the SQLite [`Store`], one row per trial, resumable and mergeable.
 //! - [`stats`] and [`summary`]: intervals, paired tests, sample sizes; per-point summaries.
@@ -12,6 +12,7 @@ pub mod campaign;
 pub mod error;
 pub mod experiment;
 pub mod plot;
+pub mod record;
 pub mod report;
 pub mod runner;
 pub mod stats;
@@ -20,6 +21,7 @@ pub mod summary;
 
 pub use campaign::{Campaign, Point, Repetitions, Stage};
 pub use error::{Error, Result};
-pub use experiment::{Experiment, Metrics, TrialRecord};
+pub use experiment::Experiment;
+pub use record::{Metrics, TrialRecord};
 pub use runner::{Progress, RunOptions, RunSummary, Shard, Silent, run};
 pub use store::Store;

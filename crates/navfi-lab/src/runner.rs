@@ -5,7 +5,8 @@
 
 use crate::campaign::{Campaign, Point, Repetitions};
 use crate::error::{Error, Result};
-use crate::experiment::{Experiment, TrialRecord};
+use crate::experiment::Experiment;
+use crate::record::TrialRecord;
 use crate::stats::wilson;
 use crate::store::Store;
 use rayon::prelude::*;

@@ -7,7 +7,7 @@
 
 use crate::campaign::Campaign;
 use crate::error::{Error, Result};
-use crate::experiment::{Metrics, TrialRecord};
+use crate::record::{Metrics, TrialRecord};
 use rusqlite::{Connection, OpenFlags, params};
 use std::collections::{HashMap, HashSet};
 use std::path::Path;

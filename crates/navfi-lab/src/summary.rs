@@ -1,7 +1,7 @@
 //! Per-point summaries of a store's trials: estimates with intervals.
 
 use crate::campaign::Axes;
-use crate::experiment::TrialRecord;
+use crate::record::TrialRecord;
 use crate::stats::{Interval, mcnemar, mean_interval, wilson};
 use serde::Serialize;
 

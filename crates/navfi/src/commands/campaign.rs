@@ -336,33 +336,9 @@ pub fn export(args: &ExportArgs) -> anyhow::Result<()> {
     let text = if args.json {
         serde_json::to_string_pretty(&records)? + "\n"
     } else {
-        let mut csv = String::from(
-            "point,repetition,seed,success,success_rate,steps_to_goal,mean_reward,episodes_to_converge,success_before_extra,faults_applied,faults_digest,steps,duration_us,detections,mean_exploration,max_late_exploration,alarms,distance\n",
-        );
-        let opt = |v: Option<String>| v.unwrap_or_default();
-        for r in &records {
-            let m = &r.metrics;
-            csv.push_str(&format!(
-                "\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
-                r.point.replace('"', "\"\""),
-                r.repetition,
-                r.seed,
-                m.success as u8,
-                m.success_rate,
-                opt(m.steps_to_goal.map(|v| v.to_string())),
-                opt(m.mean_reward.map(|v| v.to_string())),
-                opt(m.episodes_to_converge.map(|v| v.to_string())),
-                opt(m.success_before_extra.map(|v| (v as u8).to_string())),
-                r.faults_applied,
-                r.faults_digest,
-                m.steps,
-                r.duration_us,
-                opt(m.detections.map(|v| v.to_string())),
-                opt(m.mean_exploration.map(|v| v.to_string())),
-                opt(m.max_late_exploration.map(|v| v.to_string())),
-                opt(m.alarms.map(|v| v.to_string())),
-                opt(m.distance.map(|v| v.to_string())),
-            ));
+        let mut csv = String::from(navfi_lab::record::CSV_HEADER);
+        for record in &records {
+            csv.push_str(&navfi_lab::record::csv_row(record));
         }
         csv
     };

@@ -1,0 +1,119 @@
+//! A trial's record: what it measured ([`Metrics`]), the digest of the faults it applied, and
+//! its CSV row. The store keeps records; exports and summaries read them.
+
+use navfi_core::seed::fnv1a;
+use navfi_rl::InjectionLog;
+use serde::{Deserialize, Serialize};
+
+/// What a trial measured. Fields a campaign did not ask for are `None`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Metrics {
+    /// The greedy policy reached the goal (training: after all episodes; inference: the
+    /// fraction of rollouts, rounded, is `success_rate`).
+    pub success: bool,
+    /// Fraction of evaluation rollouts that reached the goal.
+    pub success_rate: f64,
+    /// Steps of the (first) evaluation rollout when it reached the goal.
+    pub steps_to_goal: Option<u32>,
+    /// Mean cumulative reward per training episode (training stage).
+    pub mean_reward: Option<f64>,
+    /// Episodes from the (first) fault until the greedy policy reached the goal for good
+    /// (see `navfi_rl::converged_from`); `None` if it never did, or for inference.
+    pub episodes_to_converge: Option<u64>,
+    /// With `extra_episodes`: whether the greedy policy reached the goal after the first
+    /// `system.episodes` episodes (success is then after all of them).
+    pub success_before_extra: Option<bool>,
+    /// Cumulative reward of every training episode (-1, 0 or 1 each), when asked for.
+    pub reward_curve: Option<Vec<i8>>,
+    /// Zero and one bits of the stored policy, when asked for.
+    pub bits: Option<(u64, u64)>,
+    /// Value histogram of the stored policy (32 bins over the format's range).
+    pub histogram: Option<Vec<u64>>,
+    /// Environment steps in the trial.
+    pub steps: u64,
+    /// Adaptive exploration: detections (transient and permanent).
+    #[serde(default)]
+    pub detections: Option<u32>,
+    /// Mean exploration rate over the training episodes (training stage).
+    #[serde(default)]
+    pub mean_exploration: Option<f64>,
+    /// Largest exploration rate after the first `steady` episodes, i.e. what adjustments
+    /// raised it to (training stage; the schedule's end rate without any).
+    #[serde(default)]
+    pub max_late_exploration: Option<f64>,
+    /// Range guard: values flagged over the trial's rollouts.
+    #[serde(default)]
+    pub alarms: Option<u64>,
+    /// Drone: the mean horizontal distance of the trial's flights, metres (its Mean Safe
+    /// Flight); `success` is then that every flight reached the step cap safely.
+    #[serde(default)]
+    pub distance: Option<f64>,
+}
+
+/// One trial's record, as stored.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialRecord {
+    /// The point key.
+    pub point: String,
+    /// The repetition, from 0.
+    pub repetition: u64,
+    /// The trial seed.
+    pub seed: u64,
+    /// What it measured.
+    pub metrics: Metrics,
+    /// Faults applied.
+    pub faults_applied: u64,
+    /// FNV-1a digest of the applied fault list (site, word, bit, before, after each), so two
+    /// runs can be compared without storing every fault.
+    pub faults_digest: String,
+    /// Wall time of the trial in microseconds (not part of the result: it differs run to run).
+    pub duration_us: u64,
+}
+
+/// The FNV-1a digest of the applied faults (and their count, for lists cut at their cap):
+/// site, word, bit, word before and after of each, in the order they were applied.
+pub fn fault_digest(log: &InjectionLog) -> String {
+    let mut text = format!("{};", log.applied);
+    for fault in &log.faults.faults {
+        text.push_str(&format!(
+            "{}:{}:{}:{:x}:{:x};",
+            log.faults.site_name(fault),
+            fault.index,
+            fault.bit,
+            fault.before,
+            fault.after
+        ));
+    }
+    format!("{:016x}", fnv1a(&text))
+}
+
+/// The columns of [`csv_row`], one line with its newline: `navfi export --csv`'s header.
+pub const CSV_HEADER: &str = "point,repetition,seed,success,success_rate,steps_to_goal,mean_reward,episodes_to_converge,success_before_extra,faults_applied,faults_digest,steps,duration_us,detections,mean_exploration,max_late_exploration,alarms,distance\n";
+
+/// One record as a CSV line (with its newline) under [`CSV_HEADER`]: the point quoted, booleans
+/// as 0/1, absent metrics empty.
+pub fn csv_row(record: &TrialRecord) -> String {
+    let optional = |value: Option<String>| value.unwrap_or_default();
+    let metrics = &record.metrics;
+    format!(
+        "\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+        record.point.replace('"', "\"\""),
+        record.repetition,
+        record.seed,
+        metrics.success as u8,
+        metrics.success_rate,
+        optional(metrics.steps_to_goal.map(|v| v.to_string())),
+        optional(metrics.mean_reward.map(|v| v.to_string())),
+        optional(metrics.episodes_to_converge.map(|v| v.to_string())),
+        optional(metrics.success_before_extra.map(|v| (v as u8).to_string())),
+        record.faults_applied,
+        record.faults_digest,
+        metrics.steps,
+        record.duration_us,
+        optional(metrics.detections.map(|v| v.to_string())),
+        optional(metrics.mean_exploration.map(|v| v.to_string())),
+        optional(metrics.max_late_exploration.map(|v| v.to_string())),
+        optional(metrics.alarms.map(|v| v.to_string())),
+        optional(metrics.distance.map(|v| v.to_string())),
+    )
+}
