@@ -14,7 +14,7 @@
 //!
 //! The profile is memory too: each site's bounds are a two-word buffer `guard.<site>` in the
 //! site's own format (its observed values are exactly representable there). It is stored
-//! with the policy (see `navfi_rl::drone_dqn::policy_bytes`) and is a fault site only for a
+//! with the policy (see `navfi_rl::drone::agent::policy_bytes`) and is a fault site only for a
 //! fault whose site pattern asks for it by name: an alternative that starts with
 //! [`PROFILE_PREFIX`] (`guard.*`, `guard.fc1.*`). `*` or `*.weights` never reach it.
 

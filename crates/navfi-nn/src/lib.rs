@@ -7,6 +7,8 @@
 //! - [`loss`]: MSE and Huber; [`optim`]: SGD and Adam writing back with stochastic rounding.
 //! - [`gemm`] (the one audited unsafe call), [`conv`] (im2col convolution, max-pool) and
 //!   [`c3f2`], the drone policy's network; [`guard`], the range guard of inference.
+//! - [`network`]: [`Network`], the contract both networks keep (sites with names, parameters,
+//!   forward).
 //! - [`policy_file`]: a trained network's words in a versioned, checksummed file.
 
 pub mod c3f2;
@@ -17,10 +19,12 @@ pub mod guard;
 pub mod kernels;
 pub mod loss;
 pub mod mlp;
+pub mod network;
 pub mod optim;
 pub mod policy_file;
 
 pub use error::{Error, Result};
 pub use mlp::{Cache, Formats, Gradients, Linear, Mlp, Shape};
+pub use network::Network;
 pub use optim::{Optimizer, OptimizerState};
 pub use policy_file::PolicyFile;
