@@ -486,7 +486,7 @@ fn try_drone_campaign_with(
     mitigation: &str,
     stage: &str,
 ) -> Result<Campaign, String> {
-    use navfi_rl::drone_dqn::{DroneSettings, PolicyConfig, policy_bytes};
+    use navfi_rl::drone::agent::{DroneSettings, PolicyConfig, policy_bytes};
     let settings = DroneSettings::default();
     let network = navfi_nn::c3f2::C3f2::new(
         navfi_nn::Formats {
@@ -586,7 +586,7 @@ fn a_drone_campaign_checks_its_policy_stage_and_sites() {
     let error = bad(&base.replace("policy = \"p.navfi\"\n", ""), Vec::new());
     assert!(error.contains("needs the trained policy"), "{error}");
     let c = drone_campaign("model = \"none\"", "");
-    assert_eq!(c.system.agent, "c3f2");
+    assert_eq!(c.system.agent_name(), "c3f2");
     let error = try_drone_campaign(
         "model = \"flip\"\nber = 0.01\nsite = \"qtable\"",
         "",
@@ -600,7 +600,7 @@ fn a_drone_campaign_checks_its_policy_stage_and_sites() {
     let error = try_drone_campaign("model = \"none\"", "", "training").unwrap_err();
     assert!(error.contains("evaluation.stage"), "{error}");
     // A stored guard profile that is not one is refused when the campaign is read.
-    let settings = navfi_rl::drone_dqn::DroneSettings::default();
+    let settings = navfi_rl::drone::agent::DroneSettings::default();
     let network = navfi_nn::c3f2::C3f2::new(
         navfi_nn::Formats {
             weights: settings.weight_format,
@@ -609,13 +609,13 @@ fn a_drone_campaign_checks_its_policy_stage_and_sites() {
         &mut navfi_core::TrialSeed::from_value(3).stream("init"),
     )
     .unwrap();
-    let config = navfi_rl::drone_dqn::PolicyConfig {
+    let config = navfi_rl::drone::agent::PolicyConfig {
         settings,
         seed: 3,
         iterations: 0,
         navfi_version: "test".into(),
     };
-    let good = navfi_rl::drone_dqn::policy_bytes(&network, &config, None);
+    let good = navfi_rl::drone::agent::policy_bytes(&network, &config, None);
     let mut file = navfi_nn::PolicyFile::from_bytes(&good).unwrap();
     file.sites.push((
         "guard.fc1.weights".into(),

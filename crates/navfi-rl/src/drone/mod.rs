@@ -3,6 +3,7 @@
 //! a 0.3 m sphere, the depth-window reward, and Mean Safe Flight's distance.
 //! ../shared/spec/drone.md has the original's facts and our choices.
 
+pub mod agent;
 pub mod camera;
 pub mod maps;
 pub mod world;

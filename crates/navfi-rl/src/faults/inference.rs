@@ -20,8 +20,8 @@
 //! Without a guard they have nothing to strike.
 
 use crate::error::{Error, Result};
-use crate::schedule::{Clock, FaultSchedule, InjectionLog, PreparedSchedule};
-use crate::tabular::FAULT_LIST_CAP;
+use crate::faults::FAULT_LIST_CAP;
+use crate::faults::{Clock, FaultSchedule, InjectionLog, PreparedSchedule};
 use navfi_core::{Buffer, Moment, TrialRng};
 use navfi_nn::guard::{RangeGuard, RangeProfile};
 

@@ -24,16 +24,16 @@ use crate::error::{Error, Result, bad_setting};
 use crate::exploration::{
     AdaptiveExploration, AdaptiveSettings, EpsilonSchedule, ExplorationEvent,
 };
+use crate::faults::FAULT_LIST_CAP;
+use crate::faults::InferenceFaults;
+use crate::faults::{Clock, FaultSchedule, InjectionLog};
+use crate::greedy::{greedy_lowest_ties, greedy_near_ties, max_value};
+use crate::gridworld::rollout::{Evaluation, Rollout, rollout};
 use crate::gridworld::{ACTIONS, GridWorld, Outcome, StepCaps};
-use crate::inference::InferenceFaults;
 use crate::metrics::BitStatistics;
-use crate::schedule::{Clock, FaultSchedule, InjectionLog};
-use crate::tabular::{
-    Evaluation, FAULT_LIST_CAP, Rollout, greedy_lowest_ties, greedy_near_ties, max_value, rollout,
-};
 use navfi_core::{Buffer, Format, Moment, TrialSeed};
 use navfi_nn::guard::{RangeGuard, RangeProfile};
-use navfi_nn::{Cache, Formats, Gradients, Mlp, Optimizer, Shape, loss};
+use navfi_nn::{Cache, Formats, Gradients, Mlp, Network, Optimizer, Shape, loss};
 use rand::RngExt;
 use serde::Serialize;
 
@@ -230,6 +230,18 @@ impl DqnPolicy {
         self.one_hot[state] = 1.0;
         let q = self.network.forward(&self.one_hot, hook);
         [q[0], q[1], q[2], q[3]]
+    }
+
+    /// The fault sites of a DQN policy with `settings`, names and formats in injection order,
+    /// asked of a network of the same layers (the widths do not change the names, so it is
+    /// built one unit wide). Errors as building the policy does.
+    pub fn site_formats(settings: &DqnSettings) -> Result<Vec<(String, Format)>> {
+        let narrow = DqnSettings {
+            hidden: 1,
+            ..settings.clone()
+        };
+        let policy = Self::new(1, &narrow, TrialSeed::from_value(0))?;
+        Ok(Network::site_formats(&policy.network))
     }
 
     /// The network.

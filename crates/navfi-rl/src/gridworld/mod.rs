@@ -5,7 +5,14 @@
 //! cell gives 0. A move off the grid leaves the agent where it is, with reward 0. Episodes
 //! also end at a step cap, which the agent's settings choose.
 
+//!
+//! Its agents live here too: [`tabular`] Q-learning on a Q-table buffer, [`dqn`] on a network
+//! of buffers, both evaluated through the one loop of [`rollout`].
+
+pub mod dqn;
 mod map;
+pub mod rollout;
+pub mod tabular;
 
 pub use map::{Cell, GridMap};
 

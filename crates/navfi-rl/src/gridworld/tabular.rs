@@ -16,12 +16,13 @@ use crate::error::{Result, bad_setting};
 use crate::exploration::{
     AdaptiveExploration, AdaptiveSettings, EpsilonSchedule, ExplorationEvent,
 };
+use crate::faults::{Clock, FAULT_LIST_CAP, FaultSchedule, InferenceFaults, InjectionLog};
+use crate::greedy::{greedy_lowest_ties, greedy_random_ties, max_value};
+use crate::gridworld::rollout::{Evaluation, Rollout, rollout};
 use crate::gridworld::{ACTIONS, GridWorld, Outcome, StepCaps};
-use crate::inference::InferenceFaults;
-use crate::schedule::{Clock, FaultSchedule, InjectionLog};
-use navfi_core::{Buffer, Format, Moment, TrialRng, TrialSeed};
+use navfi_core::{Buffer, Format, Moment, TrialSeed};
 use navfi_nn::guard::{RangeGuard, RangeProfile};
-use rand::{Rng, RngExt};
+use rand::Rng;
 use serde::Serialize;
 
 /// The site name of every Q-table.
@@ -297,130 +298,9 @@ pub fn train(
 /// The 30 bits of a step's draw that decide exploration.
 const EXPLORE_MASK: u32 = (1 << 30) - 1;
 
-/// Faults kept in a run's list (counts stay exact past it).
-pub const FAULT_LIST_CAP: usize = 100_000;
-
-/// The greedy action of a row of Q-values: the largest, ties to the lowest index, NaN never
-/// preferred (a row of NaN gives action 0). What evaluation acts on, for every agent.
-#[inline]
-pub(crate) fn greedy_lowest_ties(row: &[f32; ACTIONS]) -> usize {
-    let mut best = 0;
-    for action in 1..ACTIONS {
-        if row[action] > row[best] || row[best].is_nan() {
-            best = action;
-        }
-    }
-    best
-}
-
-/// The largest value of a row, NaN ignored (a row of NaN gives -infinity).
-#[inline]
-pub(crate) fn max_value(row: &[f32; ACTIONS]) -> f32 {
-    // `if v > best` rather than `f32::max`: the same on non-NaN values and one instruction.
-    row.iter().fold(
-        f32::NEG_INFINITY,
-        |best, &v| if v > best { v } else { best },
-    )
-}
-
-/// The greedy action with ties broken uniformly at random; the stream is drawn from only
-/// when there is a tie. NaN is never preferred (a row of NaN gives action 0). Branch-free
-/// but for ties: the maximum, then the mask of actions that reach it.
-#[inline]
-pub(crate) fn greedy_random_ties(row: &[f32; ACTIONS], rng: &mut TrialRng) -> usize {
-    greedy_near_ties(row, 0.0, rng)
-}
-
-/// The greedy action with every action within `tolerance` of the largest value counted as a
-/// tie, ties broken uniformly at random (tolerance 0: exact ties only). The stream is drawn
-/// from only when there is a tie; NaN is never preferred (a row of NaN gives action 0).
-#[inline]
-pub(crate) fn greedy_near_ties(row: &[f32; ACTIONS], tolerance: f32, rng: &mut TrialRng) -> usize {
-    let best = max_value(row);
-    let floor = best - tolerance;
-    let mut maxima = 0u32;
-    for (action, &value) in row.iter().enumerate() {
-        maxima |= ((value >= floor) as u32) << action;
-    }
-    if maxima & maxima.wrapping_sub(1) == 0 {
-        // One maximum (or none: a row of NaN, where trailing_zeros is 32).
-        return maxima.trailing_zeros() as usize % ACTIONS;
-    }
-    // The k-th set bit, k uniform among the ties.
-    for _ in 0..rng.random_range(0..maxima.count_ones()) {
-        maxima &= maxima - 1;
-    }
-    maxima.trailing_zeros() as usize
-}
-
-/// One rollout: where it went and how it ended.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Rollout {
-    /// Whether it reached the goal.
-    pub success: bool,
-    /// How it ended: goal, hell, or continue (the step cap).
-    pub outcome: Outcome,
-    /// Steps taken.
-    pub steps: u32,
-    /// `[row, col]` of every state visited, from the source to where it stopped.
-    pub path: Vec<[usize; 2]>,
-}
-
 /// The greedy rollout of `table` from the source, at most `cap` steps, no faults.
 pub fn greedy_rollout(world: &GridWorld, table: &QTable, cap: u32) -> Rollout {
     rollout(world, cap, |state, _| Ok(table.greedy(state))).expect("no faults, no errors")
-}
-
-/// Greedy rollout choosing with `act(state, step)`.
-pub(crate) fn rollout(
-    world: &GridWorld,
-    cap: u32,
-    mut act: impl FnMut(usize, u64) -> Result<usize>,
-) -> Result<Rollout> {
-    let map = world.map();
-    let mut state = world.start();
-    let mut path = vec![position(map.position(state))];
-    let mut outcome = Outcome::Continue;
-    let mut steps = 0;
-    while steps < cap {
-        let step = world.step(state, act(state, steps as u64)?);
-        steps += 1;
-        state = step.next as usize;
-        path.push(position(map.position(state)));
-        outcome = step.outcome;
-        if outcome != Outcome::Continue {
-            break;
-        }
-    }
-    Ok(Rollout {
-        success: outcome == Outcome::Goal,
-        outcome,
-        steps,
-        path,
-    })
-}
-
-fn position((row, col): (usize, usize)) -> [usize; 2] {
-    [row, col]
-}
-
-/// Rollouts of a trained table under inference faults.
-#[derive(Debug, Clone)]
-pub struct Evaluation {
-    /// Every rollout, in order.
-    pub rollouts: Vec<Rollout>,
-    /// What was injected, over all rollouts.
-    pub injections: InjectionLog,
-    /// Values the range guard flagged (0 without a guard).
-    pub alarms: u64,
-}
-
-impl Evaluation {
-    /// Fraction of rollouts that reached the goal.
-    pub fn success_rate(&self) -> f64 {
-        let successes = self.rollouts.iter().filter(|r| r.success).count();
-        successes as f64 / self.rollouts.len().max(1) as f64
-    }
 }
 
 /// Evaluates `table` greedily in `rollouts` independent rollouts, each on a fresh copy of the

@@ -92,16 +92,18 @@ pub fn plan(args: &PlanArgs) -> anyhow::Result<()> {
         campaign.seed,
         campaign.digest()
     );
-    let episodes = match campaign.system.settings.episodes() {
-        0 => String::new(),
-        n => format!("{n} training episodes, "),
+    let episodes = match &campaign.system {
+        navfi_lab::campaign::System::GridWorld(grid) => {
+            format!("{} training episodes, ", grid.agent.episodes())
+        }
+        navfi_lab::campaign::System::Drone(_) => String::new(),
     };
     println!(
         "system: {} map {}, {} agent, {episodes}{}; stage {:?}",
-        campaign.system.env,
-        campaign.system.map,
-        campaign.system.agent,
-        campaign.system.settings.storage(),
+        campaign.system.env_name(),
+        campaign.system.map_name(),
+        campaign.system.agent_name(),
+        campaign.system.storage(),
         campaign.evaluation.stage
     );
     println!("{} points:", campaign.points.len());

@@ -11,14 +11,14 @@ use navfi_nn::c3f2::C3f2;
 use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
 use navfi_rl::FaultSchedule;
 use navfi_rl::drone::Pose;
-use navfi_rl::drone::camera::{RANGE, SIDE, render};
-use navfi_rl::drone::maps::DroneMap;
-use navfi_rl::drone::world::material;
-use navfi_rl::drone_dqn::{
+use navfi_rl::drone::agent::{
     DroneSettings, DroneTrainer, PolicyConfig, Trainable, fly_under_faults,
     load_policy_and_profile, policy_bytes, stored_profile,
 };
-use navfi_rl::inference::InferenceFaults;
+use navfi_rl::drone::camera::{RANGE, SIDE, render};
+use navfi_rl::drone::maps::DroneMap;
+use navfi_rl::drone::world::material;
+use navfi_rl::faults::InferenceFaults;
 use std::path::Path;
 use std::path::PathBuf;
 use std::time::Instant;

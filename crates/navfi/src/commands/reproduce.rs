@@ -5,6 +5,7 @@ use crate::exit::input;
 use crate::output;
 use anyhow::Context;
 use navfi_lab::Repetitions;
+use navfi_lab::campaign::{GridAgent, System};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
@@ -154,8 +155,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         let mut campaign = shipped_campaign(name, text)?;
         if args.quick {
             let training = campaign.evaluation.stage == navfi_lab::Stage::Training;
-            let drone = campaign.system.env == "drone";
-            let dqn_training = campaign.system.agent == "dqn" && training;
+            let drone = matches!(campaign.system, System::Drone(_));
+            let dqn = matches!(&campaign.system, System::GridWorld(grid) if matches!(grid.agent, GridAgent::Dqn(_)));
+            let dqn_training = dqn && training;
             campaign.repetitions = Repetitions::Fixed(if drone && training {
                 QUICK_DRONE_TRAINING_REPETITIONS
             } else if drone {
@@ -229,7 +231,7 @@ mod tests {
             let file = format!("{}/../../campaigns/{path}", env!("CARGO_MANIFEST_DIR"));
             assert_eq!(std::fs::read(&file).unwrap(), bytes, "{path}");
             let (network, config, profile) =
-                navfi_rl::drone_dqn::load_policy_and_profile(bytes).unwrap();
+                navfi_rl::drone::agent::load_policy_and_profile(bytes).unwrap();
             assert_eq!(network.parameter_count(), 1_280_025);
             let map = config.settings.map.clone();
             assert!(path.contains(&format!("drone-{map}")), "{path}");
@@ -238,7 +240,7 @@ mod tests {
             let map = navfi_rl::drone::maps::DroneMap::named(&map).unwrap();
             assert_eq!(
                 profile,
-                Some(navfi_rl::drone_dqn::stored_profile(&network, &map, 2026)),
+                Some(navfi_rl::drone::agent::stored_profile(&network, &map, 2026)),
                 "{path}"
             );
         }

@@ -1,0 +1,146 @@
+//! The campaign file's shape: the TOML tables as serde reads them (every key spanned, so an
+//! error names its line and column), and [`Source`], which turns a span into that error.
+
+use crate::error::{Error, Result};
+use serde::Deserialize;
+use std::ops::Range;
+use toml::Spanned;
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct File {
+    pub(super) campaign: CampaignTable,
+    pub(super) system: SystemTable,
+    #[serde(default)]
+    pub(super) evaluation: Option<Spanned<EvaluationTable>>,
+    #[serde(default, rename = "sweep")]
+    pub(super) sweeps: Vec<Spanned<SweepTable>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct CampaignTable {
+    pub(super) name: Spanned<String>,
+    #[serde(default)]
+    pub(super) description: String,
+    pub(super) seed: u64,
+    pub(super) repetitions: Option<Spanned<u64>>,
+    pub(super) target_margin: Option<Spanned<f64>>,
+    pub(super) confidence: Option<Spanned<f64>>,
+    pub(super) min_repetitions: Option<Spanned<u64>>,
+    pub(super) max_repetitions: Option<Spanned<u64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct SystemTable {
+    pub(super) env: Spanned<String>,
+    pub(super) map: Spanned<String>,
+    pub(super) agent: Option<Spanned<String>>,
+    pub(super) episodes: Option<Spanned<u32>>,
+    pub(super) learning_rate: Option<Spanned<f32>>,
+    pub(super) discount: Option<Spanned<f32>>,
+    pub(super) format: Option<Spanned<String>>,
+    pub(super) activation_format: Option<Spanned<String>>,
+    pub(super) policy: Option<Spanned<String>>,
+    pub(super) hidden: Option<Spanned<usize>>,
+    pub(super) rounding: Option<Spanned<String>>,
+    pub(super) epsilon: Option<Spanned<EpsilonTable>>,
+    pub(super) train_step_cap: Option<Spanned<u32>>,
+    pub(super) eval_step_cap: Option<Spanned<u32>>,
+    pub(super) fine_tune_iterations: Option<Spanned<u64>>,
+    pub(super) warmup: Option<Spanned<u64>>,
+    pub(super) ramp_end: Option<Spanned<u64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct EpsilonTable {
+    pub(super) start: f64,
+    pub(super) end: f64,
+    pub(super) decay_episodes: u32,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub(super) struct EvaluationTable {
+    pub(super) stage: Option<Spanned<String>>,
+    #[serde(default)]
+    pub(super) extra_episodes: u32,
+    pub(super) rollouts: Option<Spanned<u32>>,
+    #[serde(default)]
+    pub(super) reward_curve: bool,
+    #[serde(default)]
+    pub(super) bit_statistics: bool,
+    pub(super) mitigation: Option<Spanned<OneOrMany<String>>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct SweepTable {
+    pub(super) model: Spanned<OneOrMany<String>>,
+    pub(super) ber: Option<Spanned<OneOrMany<f64>>>,
+    pub(super) count: Option<Spanned<OneOrMany<u64>>>,
+    pub(super) episode: Option<Spanned<OneOrMany<u64>>>,
+    pub(super) step: Option<Spanned<OneOrMany<u64>>>,
+    pub(super) mode: Option<Spanned<OneOrMany<String>>>,
+    pub(super) bits: Option<Spanned<OneOrMany<String>>>,
+    pub(super) site: Option<Spanned<OneOrMany<String>>>,
+}
+
+/// A value or a list of them.
+#[derive(Deserialize, Clone)]
+#[serde(untagged)]
+pub(super) enum OneOrMany<T> {
+    One(T),
+    Many(Vec<T>),
+}
+
+impl<T: Clone> OneOrMany<T> {
+    pub(super) fn to_vec(&self) -> Vec<T> {
+        match self {
+            Self::One(value) => vec![value.clone()],
+            Self::Many(values) => values.clone(),
+        }
+    }
+}
+
+/// The span of a key the file may give.
+pub(super) fn at<T>(key: &Option<Spanned<T>>) -> Option<Range<usize>> {
+    key.as_ref().map(|k| k.span())
+}
+
+/// Where in the text a problem is.
+pub(super) struct Source<'a> {
+    pub(super) file: &'a str,
+    pub(super) text: &'a str,
+}
+
+impl Source<'_> {
+    /// An error at the first of `keys` (name, span if the file gives it) that the file
+    /// gives: `system.KEY: why`. The keys do not belong to this system.
+    pub(super) fn refuse_keys(
+        &self,
+        keys: &[(&str, Option<Range<usize>>)],
+        why: &str,
+    ) -> Result<()> {
+        match keys.iter().find(|(_, span)| span.is_some()) {
+            Some((key, Some(span))) => {
+                Err(self.error(span.clone(), format!("system.{key}: {why}")))
+            }
+            _ => Ok(()),
+        }
+    }
+
+    pub(super) fn error(&self, span: Range<usize>, message: impl Into<String>) -> Error {
+        let before = &self.text[..span.start.min(self.text.len())];
+        let line = before.matches('\n').count() + 1;
+        let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+        Error::Campaign {
+            file: self.file.to_string(),
+            line: if span == (0..0) { 0 } else { line },
+            column: if span == (0..0) { 0 } else { column },
+            message: message.into(),
+        }
+    }
+}

@@ -1,0 +1,334 @@
+//! A `[[sweep]]` table into points: the product of its axes (model, amount, mode, bits,
+//! site, injection time), each site pattern checked against the system's sites.
+
+use super::file::{OneOrMany, Source, SweepTable, at};
+use super::{Axes, Mitigation, Point, Stage, System, no_mitigation};
+use crate::error::Result;
+use navfi_core::{
+    BitErrorRate, BitSelector, FaultAmount, FaultModel, FaultSpec, Format, Persistence,
+    SitePattern, Timing,
+};
+use navfi_nn::guard::{PROFILE_PREFIX, asks_for_profile, profile_part};
+use std::ops::Range;
+use toml::Spanned;
+
+/// The points of one sweep, in axis order (model, amount, mode, bits, site, time), before
+/// the mitigation axis multiplies them.
+pub(super) fn points(
+    sweep: &Spanned<SweepTable>,
+    stage: Stage,
+    guarded: bool,
+    system: &System,
+    source: &Source,
+) -> Result<Vec<Point>> {
+    let table = sweep.get_ref();
+    let span = |axis: Option<Range<usize>>| axis.unwrap_or_else(|| sweep.span());
+    let bits_words = words(&table.bits, "all");
+    let sites = words(&table.site, "*");
+    let formats = site_formats(
+        &sites,
+        stage,
+        guarded,
+        system,
+        span(at(&table.site)),
+        source,
+    )?;
+    let mut points = Vec::new();
+    for model_word in table.model.get_ref().to_vec() {
+        if model_word == "none" {
+            points.push(fault_free());
+            continue;
+        }
+        let model: FaultModel = model_word.parse().map_err(|e| {
+            source.error(
+                table.model.span(),
+                format!("sweep.{e} (or none, for a fault-free point)"),
+            )
+        })?;
+        let amounts = amounts(table, sweep, source)?;
+        let persistences = persistences(table, model, span(at(&table.mode)), source)?;
+        let times = injection_times(table, sweep, model, stage, source)?;
+        for &amount in &amounts {
+            for &persistence in &persistences {
+                for bits_word in &bits_words {
+                    let bits = bits(bits_word, &formats, span(at(&table.bits)), source)?;
+                    for site in &sites {
+                        for &time in &times {
+                            let fault = fault(model, amount, &bits, site, persistence, time)
+                                .map_err(|e| {
+                                    source.error(span(at(&table.mode)), format!("sweep.mode: {e}"))
+                                })?;
+                            points.push(fault_point(fault));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Ok(points)
+}
+
+/// An axis of words, or `[default]` when the sweep does not give it.
+fn words(axis: &Option<Spanned<OneOrMany<String>>>, default: &str) -> Vec<String> {
+    axis.as_ref()
+        .map_or(vec![default.to_string()], |a| a.get_ref().to_vec())
+}
+
+/// The formats of the sites each pattern matches (a pattern matching none is an error). The
+/// guard's profile (`guard.<site>`, in the site's format) is a site only for a pattern that
+/// names it, and only where a guard runs.
+fn site_formats(
+    patterns: &[String],
+    stage: Stage,
+    guarded: bool,
+    system: &System,
+    span: Range<usize>,
+    source: &Source,
+) -> Result<Vec<Format>> {
+    let mut sites = system.sites();
+    if patterns
+        .iter()
+        .any(|site| asks_for_profile(&SitePattern::new(site.clone())))
+    {
+        if stage != Stage::Inference || !guarded {
+            return Err(source.error(
+                span,
+                "sweep.site: the guard's profile (guard.*) is memory only where the range guard runs: stage = \"inference\" with range-guard or range-clip in evaluation.mitigation",
+            ));
+        }
+        let profile: Vec<(String, Format)> = sites
+            .iter()
+            .map(|(name, format)| (format!("{PROFILE_PREFIX}{name}"), *format))
+            .collect();
+        // What a pattern strikes of the profile is its `guard.` part alone.
+        for site in patterns {
+            if let Some(part) = profile_part(&SitePattern::new(site.clone()))
+                && !profile.iter().any(|(name, _)| part.matches(name))
+            {
+                return Err(source.error(
+                    span,
+                    format!(
+                        "sweep.site: `{}` matches none of the guard's profile ({})",
+                        part.as_str(),
+                        names(&profile)
+                    ),
+                ));
+            }
+        }
+        sites.extend(profile);
+    }
+    let mut formats = Vec::new();
+    for site in patterns {
+        let pattern = SitePattern::new(site.clone());
+        let matched = formats.len();
+        formats.extend(
+            sites
+                .iter()
+                .filter(|(name, _)| pattern.matches(name))
+                .map(|&(_, format)| format),
+        );
+        if formats.len() == matched {
+            return Err(source.error(
+                span,
+                format!(
+                    "sweep.site: `{site}` matches no site of this agent ({})",
+                    names(&sites)
+                ),
+            ));
+        }
+    }
+    Ok(formats)
+}
+
+/// The site names of a list, comma-separated, for errors.
+fn names(sites: &[(String, Format)]) -> String {
+    let names: Vec<&str> = sites.iter().map(|(name, _)| name.as_str()).collect();
+    names.join(", ")
+}
+
+/// The sweep's amounts: its `ber`s or its `count`s (exactly one of the axes).
+fn amounts(
+    table: &SweepTable,
+    sweep: &Spanned<SweepTable>,
+    source: &Source,
+) -> Result<Vec<FaultAmount>> {
+    match (&table.ber, &table.count) {
+        (Some(_), Some(count)) => Err(source.error(
+            count.span(),
+            "sweep.count: give either ber or count, not both",
+        )),
+        (None, None) => Err(source.error(sweep.span(), "sweep: give ber = [...] or count = [...]")),
+        (Some(ber), None) => ber
+            .get_ref()
+            .to_vec()
+            .into_iter()
+            .map(|p| {
+                BitErrorRate::new(p)
+                    .map(FaultAmount::Ber)
+                    .map_err(|e| source.error(ber.span(), format!("sweep.ber: {e}")))
+            })
+            .collect(),
+        (None, Some(count)) => Ok(count
+            .get_ref()
+            .to_vec()
+            .into_iter()
+            .map(FaultAmount::Count)
+            .collect()),
+    }
+}
+
+/// The sweep's modes, or the model's default (transient-M for a flip, permanent otherwise).
+fn persistences(
+    table: &SweepTable,
+    model: FaultModel,
+    span: Range<usize>,
+    source: &Source,
+) -> Result<Vec<Persistence>> {
+    match &table.mode {
+        None => Ok(vec![model.default_persistence()]),
+        Some(modes) => modes
+            .get_ref()
+            .to_vec()
+            .iter()
+            .map(|mode| {
+                mode.parse()
+                    .map_err(|e| source.error(span.clone(), format!("sweep.{e}")))
+            })
+            .collect(),
+    }
+}
+
+/// A bit selector, checked against the format of every site the sweep's patterns match.
+fn bits(
+    word: &str,
+    formats: &[Format],
+    span: Range<usize>,
+    source: &Source,
+) -> Result<BitSelector> {
+    let bits: BitSelector = word
+        .parse()
+        .map_err(|e| source.error(span.clone(), format!("sweep.{e}")))?;
+    for &format in formats {
+        bits.mask(format)
+            .map_err(|e| source.error(span.clone(), format!("sweep.bits: {e}")))?;
+    }
+    Ok(bits)
+}
+
+/// One fault of the sweep; `time` is its injection time where the sweep gives one (else
+/// every step for a one-read fault, static otherwise).
+fn fault(
+    model: FaultModel,
+    amount: FaultAmount,
+    bits: &BitSelector,
+    site: &str,
+    persistence: Persistence,
+    time: Option<Timing>,
+) -> navfi_core::Result<FaultSpec> {
+    let timing = match (time, persistence) {
+        (Some(time), _) => time,
+        (None, Persistence::OneRead) => Timing::EveryStep,
+        (None, _) => Timing::Static,
+    };
+    FaultSpec::new(model, amount)
+        .with_bits(bits.clone())
+        .with_sites(SitePattern::new(site))
+        .with_timing(timing)
+        .with_persistence(persistence)
+}
+
+/// The point of a fault, its axes the fault's canonical words.
+fn fault_point(fault: FaultSpec) -> Point {
+    let (ber, count) = match fault.amount() {
+        FaultAmount::Ber(rate) => (Some(rate.value()), None),
+        FaultAmount::Count(n) => (None, Some(n)),
+    };
+    let (episode, step) = match fault.timing() {
+        Timing::AtEpisode(k) => (Some(k), None),
+        Timing::AtStep(k) => (None, Some(k)),
+        _ => (None, None),
+    };
+    Point {
+        key: fault.to_string(),
+        seed_key: fault.to_string(),
+        mitigation: Mitigation::None,
+        axes: Axes {
+            model: fault.model().name().to_string(),
+            ber,
+            count,
+            episode,
+            step,
+            mode: fault.persistence().name().to_string(),
+            bits: fault.bits().to_string(),
+            site: fault.sites().as_str().to_string(),
+            mitigation: no_mitigation(),
+        },
+        fault: Some(fault),
+    }
+}
+
+/// The fault-free point.
+fn fault_free() -> Point {
+    Point {
+        key: "none".into(),
+        seed_key: "none".into(),
+        mitigation: Mitigation::None,
+        fault: None,
+        axes: Axes {
+            model: "none".into(),
+            ber: None,
+            count: None,
+            episode: None,
+            step: None,
+            mode: "none".into(),
+            bits: "all".into(),
+            site: "*".into(),
+            mitigation: no_mitigation(),
+        },
+    }
+}
+
+/// When a sweep's training flips strike: at each of its `episode`s or `step`s (one of
+/// them, for flips in training only); `[None]` (the fault's default timing) otherwise.
+fn injection_times(
+    table: &SweepTable,
+    sweep: &Spanned<SweepTable>,
+    model: FaultModel,
+    stage: Stage,
+    source: &Source,
+) -> Result<Vec<Option<Timing>>> {
+    let axis = match (&table.episode, &table.step) {
+        (Some(_), Some(step)) => {
+            return Err(source.error(
+                step.span(),
+                "sweep.step: give either episode or step, not both",
+            ));
+        }
+        (Some(e), None) => Some(("episode", e, Timing::AtEpisode as fn(u64) -> Timing)),
+        (None, Some(s)) => Some(("step", s, Timing::AtStep as fn(u64) -> Timing)),
+        (None, None) => None,
+    };
+    match (axis, model, stage) {
+        (Some((_, values, timing)), FaultModel::BitFlip, Stage::Training) => Ok(values
+            .get_ref()
+            .to_vec()
+            .into_iter()
+            .map(|k| Some(timing(k)))
+            .collect()),
+        (Some((name, values, _)), _, Stage::Inference) => Err(source.error(
+            values.span(),
+            format!("sweep.{name}: inference faults have no injection {name}"),
+        )),
+        (Some((name, values, _)), _, Stage::Training) => Err(source.error(
+            values.span(),
+            format!(
+                "sweep.{name}: a {model} fault lasts the whole run; give {name}s only for flip"
+            ),
+        )),
+        (None, FaultModel::BitFlip, Stage::Training) => Err(source.error(
+            sweep.span(),
+            "sweep.episode: training flips need the injection episode(s) (or step(s))",
+        )),
+        (None, _, _) => Ok(vec![None]),
+    }
+}

@@ -1,0 +1,382 @@
+//! The `[system]` table: Grid World with its agent's settings, or the drone with its policy
+//! file, each key checked against the system it belongs to.
+
+use super::file::{EvaluationTable, Source, SystemTable, at};
+use super::{
+    DroneSystem, Evaluation, FineTuning, GridAgent, GridWorldSystem, Mitigation, Stage, System,
+};
+use crate::error::{Error, Result};
+use navfi_core::Format;
+use navfi_rl::drone::maps::DroneMap;
+use navfi_rl::{DqnPolicy, DqnSettings, EpsilonSchedule, Rounding, TabularSettings};
+use std::sync::Arc;
+use toml::Spanned;
+
+/// The system a `[system]` table describes, its map and policy read through `read_file`.
+pub(super) fn system(
+    table: &SystemTable,
+    source: &Source,
+    read_file: impl Fn(&str) -> std::result::Result<Vec<u8>, String>,
+) -> Result<System> {
+    let map = table.map.get_ref();
+    match table.env.get_ref().as_str() {
+        "gridworld" => {}
+        "drone" => return drone_system(table, source, read_file),
+        other => {
+            return Err(source.error(
+                table.env.span(),
+                format!("system.env: `{other}` is not an environment navfi has (gridworld, drone)"),
+            ));
+        }
+    }
+    source.refuse_keys(
+        &[
+            ("policy", at(&table.policy)),
+            ("fine_tune_iterations", at(&table.fine_tune_iterations)),
+            ("warmup", at(&table.warmup)),
+            ("ramp_end", at(&table.ramp_end)),
+        ],
+        "a drone setting; Grid World campaigns train their policies",
+    )?;
+    let map_text = match navfi_rl::gridworld::SHIPPED_MAPS
+        .iter()
+        .find(|(name, _)| name == map)
+    {
+        Some((_, text)) => text.to_string(),
+        None => read_file(map)
+            .and_then(|bytes| String::from_utf8(bytes).map_err(|_| "not UTF-8 text".into()))
+            .map_err(|e| source.error(table.map.span(), format!("system.map: {e}")))?,
+    };
+    let grid_map = navfi_rl::GridMap::parse(&map_text, map)
+        .map_err(|e| source.error(table.map.span(), format!("system.map: {e}")))?;
+    let agent = table
+        .agent
+        .as_ref()
+        .map_or("tabular", |a| a.get_ref().as_str());
+    let agent_span = table.agent.as_ref().map_or(0..0, |a| a.span());
+    let agent = match agent {
+        "tabular" => GridAgent::Tabular(tabular_settings(table, source)?),
+        "dqn" => GridAgent::Dqn(dqn_settings(table, source)?),
+        other => {
+            return Err(source.error(
+                agent_span,
+                format!(
+                    "system.agent: `{other}` is not a Grid World agent navfi has (tabular, dqn)"
+                ),
+            ));
+        }
+    };
+    Ok(System::GridWorld(GridWorldSystem {
+        map_name: map.clone(),
+        map_text,
+        map: grid_map,
+        agent,
+    }))
+}
+
+/// A drone campaign's system: a map and a trained C3F2 policy file, flown in inference.
+fn drone_system(
+    table: &SystemTable,
+    source: &Source,
+    read_file: impl Fn(&str) -> std::result::Result<Vec<u8>, String>,
+) -> Result<System> {
+    let map = table.map.get_ref();
+    let Some(drone_map) = DroneMap::named(map) else {
+        return Err(source.error(
+            table.map.span(),
+            format!("system.map: `{map}` is not a drone map (long, vanleer)"),
+        ));
+    };
+    if let Some(agent) = table.agent.as_ref().filter(|a| a.get_ref() != "c3f2") {
+        return Err(source.error(
+            agent.span(),
+            format!(
+                "system.agent: `{}`: the drone's agent is c3f2",
+                agent.get_ref()
+            ),
+        ));
+    }
+    source.refuse_keys(
+        &[
+            ("episodes", at(&table.episodes)),
+            ("learning_rate", at(&table.learning_rate)),
+            ("discount", at(&table.discount)),
+            ("format", at(&table.format)),
+            ("activation_format", at(&table.activation_format)),
+            ("hidden", at(&table.hidden)),
+            ("rounding", at(&table.rounding)),
+            ("epsilon", at(&table.epsilon)),
+            ("train_step_cap", at(&table.train_step_cap)),
+        ],
+        "the drone's policy comes from its file; this key is for Grid World",
+    )?;
+    let Some(policy) = &table.policy else {
+        return Err(source.error(
+            table.env.span(),
+            "system.policy: a drone campaign needs the trained policy file (navfi drone train)",
+        ));
+    };
+    let bytes = read_file(policy.get_ref())
+        .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
+    // The profile too: trials rely on the file having been checked whole.
+    let (network, config, stored_profile) = navfi_rl::drone::agent::load_policy_and_profile(&bytes)
+        .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
+    let cap = table.eval_step_cap.as_ref().map_or(500, |c| *c.get_ref());
+    if cap == 0 {
+        let span = table.eval_step_cap.as_ref().map_or(0..0, |c| c.span());
+        return Err(source.error(span, "system.eval_step_cap: must be at least 1"));
+    }
+    let fine_tuning = fine_tuning(table, source)?;
+    let system = DroneSystem {
+        map: drone_map,
+        policy: policy.get_ref().clone(),
+        policy_checksum: format!("{:016x}", navfi_core::seed::fnv1a_bytes(&bytes)),
+        training: config.settings,
+        policy_seed: config.seed,
+        cap,
+        fine_tuning,
+        network: Arc::new(network),
+        stored_profile: stored_profile.map(Arc::new),
+    };
+    if let Some(settings) = system.fine_tuning_settings() {
+        settings.validate().map_err(|e| {
+            let span = table
+                .ramp_end
+                .as_ref()
+                .or(table.warmup.as_ref())
+                .or(table.fine_tune_iterations.as_ref())
+                .map_or(0..0, |k| k.span());
+            source.error(span, format!("system.{e}"))
+        })?;
+    }
+    Ok(System::Drone(system))
+}
+
+/// A drone campaign's evaluation checked against its system: training campaigns fine-tune
+/// (and only they do), and adaptive exploration is for the Grid World agents.
+pub(super) fn check_drone_evaluation(
+    drone: &DroneSystem,
+    evaluation: &Evaluation,
+    evaluation_table: Option<&EvaluationTable>,
+    table: &SystemTable,
+    source: &Source,
+) -> Result<()> {
+    let stage_span = evaluation_table
+        .and_then(|e| e.stage.as_ref())
+        .map_or(0..0, |s| s.span());
+    match (evaluation.stage, &drone.fine_tuning) {
+        (Stage::Training, None) => {
+            return Err(source.error(
+                stage_span,
+                "evaluation.stage: a drone training campaign fine-tunes its policy under the faults: give system.fine_tune_iterations (or stage = \"inference\")",
+            ));
+        }
+        (Stage::Inference, Some(_)) => {
+            let span = at(&table.fine_tune_iterations).unwrap_or(0..0);
+            return Err(source.error(
+                span,
+                "system.fine_tune_iterations: inference campaigns fly the policy as it is; fine-tuning is for stage = \"training\"",
+            ));
+        }
+        _ => {}
+    }
+    if evaluation
+        .mitigations
+        .contains(&Mitigation::AdaptiveExploration)
+    {
+        let span = evaluation_table
+            .and_then(|e| e.mitigation.as_ref())
+            .map_or(0..0, |m| m.span());
+        return Err(source.error(
+            span,
+            "evaluation.mitigation: adaptive-exploration is for the Grid World agents; the drone's greedy probability follows its schedule",
+        ));
+    }
+    Ok(())
+}
+
+/// A drone campaign's fine-tuning keys: `fine_tune_iterations` (training campaigns), with
+/// `warmup` (default a tenth of it) and `ramp_end` (default half of it).
+fn fine_tuning(table: &SystemTable, source: &Source) -> Result<Option<FineTuning>> {
+    let Some(iterations) = &table.fine_tune_iterations else {
+        source.refuse_keys(
+            &[
+                ("warmup", at(&table.warmup)),
+                ("ramp_end", at(&table.ramp_end)),
+            ],
+            "a fine-tuning setting; give fine_tune_iterations too",
+        )?;
+        return Ok(None);
+    };
+    let count = *iterations.get_ref();
+    if count < 10 {
+        return Err(source.error(
+            iterations.span(),
+            "system.fine_tune_iterations: must be at least 10",
+        ));
+    }
+    Ok(Some(FineTuning {
+        iterations: count,
+        warmup: table.warmup.as_ref().map_or(count / 10, |w| *w.get_ref()),
+        ramp_end: table.ramp_end.as_ref().map_or(count / 2, |r| *r.get_ref()),
+    }))
+}
+
+fn positive_episodes(table: &SystemTable, source: &Source) -> Result<Option<u32>> {
+    match &table.episodes {
+        Some(episodes) if *episodes.get_ref() == 0 => {
+            Err(source.error(episodes.span(), "system.episodes: must be at least 1"))
+        }
+        Some(episodes) => Ok(Some(*episodes.get_ref())),
+        None => Ok(None),
+    }
+}
+
+fn parse_format_key(
+    key: &Option<Spanned<String>>,
+    name: &str,
+    source: &Source,
+) -> Result<Option<Format>> {
+    key.as_ref()
+        .map(|format| {
+            format
+                .get_ref()
+                .parse::<Format>()
+                .map_err(|e| source.error(format.span(), format!("system.{name}: {e}")))
+        })
+        .transpose()
+}
+
+/// The `[system]` keys both Grid World agents share, read and checked once.
+struct CommonKeys {
+    episodes: Option<u32>,
+    learning_rate: Option<f32>,
+    discount: Option<f32>,
+    epsilon: Option<EpsilonSchedule>,
+    caps: navfi_rl::StepCaps,
+}
+
+impl CommonKeys {
+    fn of(table: &SystemTable, source: &Source) -> Result<Self> {
+        Ok(Self {
+            episodes: positive_episodes(table, source)?,
+            learning_rate: table.learning_rate.as_ref().map(|r| *r.get_ref()),
+            discount: table.discount.as_ref().map(|d| *d.get_ref()),
+            epsilon: table.epsilon.as_ref().map(|epsilon| {
+                let e = epsilon.get_ref();
+                EpsilonSchedule {
+                    start: e.start,
+                    end: e.end,
+                    decay_episodes: e.decay_episodes,
+                }
+            }),
+            caps: navfi_rl::StepCaps {
+                train: table.train_step_cap.as_ref().map(|c| *c.get_ref()),
+                eval: table.eval_step_cap.as_ref().map(|c| *c.get_ref()),
+            },
+        })
+    }
+
+    /// Sets the agent's fields the file gives (the step caps always: absent means default).
+    fn apply(
+        &self,
+        episodes: &mut u32,
+        learning_rate: &mut f32,
+        discount: &mut f32,
+        epsilon: &mut EpsilonSchedule,
+        caps: &mut navfi_rl::StepCaps,
+    ) {
+        *episodes = self.episodes.unwrap_or(*episodes);
+        *learning_rate = self.learning_rate.unwrap_or(*learning_rate);
+        *discount = self.discount.unwrap_or(*discount);
+        *epsilon = self.epsilon.unwrap_or(*epsilon);
+        *caps = self.caps;
+    }
+}
+
+/// A settings error at the key it names.
+fn setting_error(table: &SystemTable, source: &Source, error: navfi_rl::Error) -> Error {
+    let span = match &error {
+        navfi_rl::Error::BadSetting { name, .. } if name.ends_with("learning_rate") => {
+            at(&table.learning_rate)
+        }
+        navfi_rl::Error::BadSetting {
+            name: "discount", ..
+        } => at(&table.discount),
+        navfi_rl::Error::BadSetting { name, .. } if name.starts_with("epsilon") => {
+            at(&table.epsilon)
+        }
+        navfi_rl::Error::BadSetting { name: "batch", .. } => at(&table.hidden),
+        _ => None,
+    };
+    source.error(span.unwrap_or(0..0), format!("system.{error}"))
+}
+
+fn tabular_settings(table: &SystemTable, source: &Source) -> Result<TabularSettings> {
+    source.refuse_keys(
+        &[
+            ("activation_format", at(&table.activation_format)),
+            ("hidden", at(&table.hidden)),
+        ],
+        "a DQN setting; this agent is tabular",
+    )?;
+    let common = CommonKeys::of(table, source)?;
+    let mut settings = TabularSettings::default();
+    common.apply(
+        &mut settings.episodes,
+        &mut settings.learning_rate,
+        &mut settings.discount,
+        &mut settings.epsilon,
+        &mut settings.caps,
+    );
+    if let Some(format) = parse_format_key(&table.format, "format", source)? {
+        settings.format = format;
+    }
+    if let Some(rounding) = &table.rounding {
+        settings.rounding = match rounding.get_ref().as_str() {
+            "stochastic" => Rounding::Stochastic,
+            "nearest" => Rounding::Nearest,
+            other => {
+                return Err(source.error(
+                    rounding.span(),
+                    format!("system.rounding: `{other}` is not stochastic or nearest"),
+                ));
+            }
+        };
+    }
+    settings
+        .validate()
+        .map_err(|e| setting_error(table, source, e))?;
+    Ok(settings)
+}
+
+fn dqn_settings(table: &SystemTable, source: &Source) -> Result<DqnSettings> {
+    source.refuse_keys(
+        &[("rounding", at(&table.rounding))],
+        "a tabular setting; DQN weights always round stochastically",
+    )?;
+    let common = CommonKeys::of(table, source)?;
+    let mut settings = DqnSettings::default();
+    common.apply(
+        &mut settings.episodes,
+        &mut settings.learning_rate,
+        &mut settings.discount,
+        &mut settings.epsilon,
+        &mut settings.caps,
+    );
+    if let Some(format) = parse_format_key(&table.format, "format", source)? {
+        settings.weight_format = format;
+    }
+    if let Some(format) = parse_format_key(&table.activation_format, "activation_format", source)? {
+        settings.activation_format = format;
+    }
+    if let Some(hidden) = &table.hidden {
+        settings.hidden = *hidden.get_ref();
+    }
+    settings
+        .validate()
+        .map_err(|e| setting_error(table, source, e))?;
+    // The sweep asks the network for its sites: it must build in these formats.
+    DqnPolicy::site_formats(&settings).map_err(|e| setting_error(table, source, e))?;
+    Ok(settings)
+}

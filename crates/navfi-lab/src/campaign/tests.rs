@@ -1,0 +1,210 @@
+use super::*;
+use crate::error::Error;
+use navfi_core::FaultSpec;
+
+fn parse(text: &str) -> Result<Campaign> {
+    Campaign::parse(text, "c.toml", |path| Err(format!("no file {path}")))
+}
+
+const BASE: &str = "[campaign]\nname = \"t\"\nseed = 1\nrepetitions = 10\n\n[system]\nenv = \"gridworld\"\nmap = \"middle\"\n";
+
+fn with(extra: &str) -> String {
+    format!("{BASE}{extra}")
+}
+
+fn error_at(text: &str) -> (usize, String) {
+    match parse(text) {
+        Err(Error::Campaign { line, message, .. }) => (line, message),
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn sweeps_are_products_of_their_axes() {
+    let campaign = parse(&with(
+        "\n[[sweep]]\nmodel = \"flip\"\nber = [0.001, 0.01]\nepisode = [100, 900]\n\n[[sweep]]\nmodel = [\"stuck0\", \"stuck1\"]\nber = 0.002\n\n[[sweep]]\nmodel = \"none\"\n",
+    ))
+    .unwrap();
+    let keys: Vec<&str> = campaign.points.iter().map(|p| p.key.as_str()).collect();
+    assert_eq!(
+        keys,
+        [
+            "flip:ber=0.001:episode=100",
+            "flip:ber=0.001:episode=900",
+            "flip:ber=0.01:episode=100",
+            "flip:ber=0.01:episode=900",
+            "stuck0:ber=0.002",
+            "stuck1:ber=0.002",
+            "none"
+        ]
+    );
+    assert_eq!(campaign.max_trials(), 70);
+    assert_eq!(campaign.points[0].axes.episode, Some(100));
+    let System::GridWorld(grid) = &campaign.system else {
+        panic!("{:?}", campaign.system)
+    };
+    assert_eq!(grid.agent, GridAgent::Tabular(TabularSettings::default()));
+    assert_eq!(grid.map_name, "middle");
+}
+
+#[test]
+fn inference_modes_pick_their_timing() {
+    let campaign = parse(&with(
+        "\n[evaluation]\nstage = \"inference\"\n\n[[sweep]]\nmodel = \"flip\"\nber = 0.01\nmode = [\"transient-1\", \"transient-m\"]\n",
+    ))
+    .unwrap();
+    let keys: Vec<&str> = campaign.points.iter().map(|p| p.key.as_str()).collect();
+    assert_eq!(
+        keys,
+        ["flip:ber=0.01:mode=transient-1:step=every", "flip:ber=0.01"]
+    );
+}
+
+#[test]
+fn errors_name_line_and_key() {
+    let (line, message) = error_at(&with("colour = 3\n[[sweep]]\nmodel = \"none\"\n"));
+    assert_eq!(line, 9);
+    assert!(message.contains("colour"), "{message}");
+    let (line, message) = error_at(&with("episodes = \"many\"\n[[sweep]]\nmodel = \"none\"\n"));
+    assert_eq!(line, 9);
+    assert!(message.contains("invalid type"), "{message}");
+    let (line, message) = error_at(&with(
+        "[[sweep]]\nmodel = \"flip\"\nber = [0.1, 1.5]\nepisode = 3\n",
+    ));
+    assert_eq!(line, 11);
+    assert!(message.contains("sweep.ber"), "{message}");
+    let (line, message) = error_at(&with("[[sweep]]\nmodel = \"zap\"\nber = 0.1\n"));
+    assert_eq!(line, 10);
+    assert!(message.contains("sweep.model"), "{message}");
+    let (line, message) = error_at(&with("format = \"q9\"\n[[sweep]]\nmodel = \"none\"\n"));
+    assert_eq!(line, 9);
+    assert!(message.contains("system.format"), "{message}");
+    let (_, message) = error_at(&with("learning_rate = 3.0\n[[sweep]]\nmodel = \"none\"\n"));
+    assert!(message.contains("learning_rate"), "{message}");
+    let (_, message) = error_at(&with("[[sweep]]\nmodel = \"flip\"\nber = 0.1\n"));
+    assert!(message.contains("episode"), "{message}");
+    let (_, message) = error_at(&with(
+        "[[sweep]]\nmodel = \"stuck1\"\nber = 0.1\nbits = \"exponent\"\n",
+    ));
+    assert!(message.contains("exponent"), "{message}");
+    let (_, message) = error_at(BASE);
+    assert!(message.contains("sweep"), "{message}");
+    let (line, message) = error_at(&BASE.replace("map = \"middle\"", "map = \"maps/x.txt\""));
+    assert_eq!(line, 8);
+    assert!(message.contains("no file maps/x.txt"), "{message}");
+}
+
+#[test]
+fn sweeps_take_the_words_of_the_fault_grammar() {
+    // The --fault grammar's spellings, in a sweep, make the points of its canonical words.
+    let spelled = parse(&with(
+        "[evaluation]\nstage = \"inference\"\n[[sweep]]\nmodel = [\"BitFlip\", \"stuck-at-1\"]\nber = 0.01\nmode = [\"t1\", \"TM\"]\nbits = \"7,0\"\n",
+    ))
+    .unwrap();
+    let canonical = parse(&with(
+        "[evaluation]\nstage = \"inference\"\n[[sweep]]\nmodel = [\"flip\", \"stuck1\"]\nber = 0.01\nmode = [\"transient-1\", \"transient-m\"]\nbits = \"0,7\"\n",
+    ))
+    .unwrap();
+    assert_eq!(spelled.points, canonical.points);
+    assert_eq!(spelled.digest(), canonical.digest());
+    for point in &canonical.points {
+        let spec = point.fault.as_ref().unwrap();
+        // Each point's key is a --fault spec that parses back to its fault.
+        assert_eq!(&point.key.parse::<FaultSpec>().unwrap(), spec);
+        assert_eq!(point.axes.model, spec.model().name());
+        assert_eq!(point.axes.mode, spec.persistence().name());
+        assert_eq!(point.axes.bits, "0,7");
+    }
+    // A word neither accepts is refused with the grammar's own reason.
+    for (key, sweep, word) in [
+        ("model", "model = \"zap\"\nber = 0.1", "zap"),
+        (
+            "mode",
+            "model = \"flip\"\nber = 0.1\nmode = \"forever\"",
+            "forever",
+        ),
+        ("bits", "model = \"flip\"\nber = 0.1\nbits = \"top\"", "top"),
+    ] {
+        let (_, message) = error_at(&with(&format!(
+            "[evaluation]\nstage = \"inference\"\n[[sweep]]\n{sweep}\n"
+        )));
+        let grammar = format!("flip:ber=0.1:{key}={word}")
+            .replace("flip:ber=0.1:model=zap", "zap:ber=0.1")
+            .parse::<FaultSpec>()
+            .unwrap_err();
+        let navfi_core::Error::BadFaultSpec { reason, .. } = grammar else {
+            panic!("{grammar:?}")
+        };
+        assert!(
+            message.starts_with(&format!("sweep.{key}: {reason}")),
+            "{message} / {reason}"
+        );
+    }
+}
+
+#[test]
+fn the_digest_follows_results_not_layout() {
+    let a = parse(&with("[[sweep]]\nmodel = \"none\"\n")).unwrap();
+    let b = parse(&with("# a comment\n[[sweep]]\nmodel   =   \"none\"\n")).unwrap();
+    let c = parse(&with("[[sweep]]\nmodel = \"none\"\n").replace("seed = 1", "seed = 2")).unwrap();
+    assert_eq!(a.digest(), b.digest());
+    assert_ne!(a.digest(), c.digest());
+    let more =
+        parse(&with("[[sweep]]\nmodel = \"none\"\n").replace("repetitions = ", "repetitions = 1"))
+            .unwrap();
+    assert_ne!(a.repetitions, more.repetitions);
+    assert_eq!(
+        a.digest(),
+        more.digest(),
+        "repetitions are not in the digest"
+    );
+}
+
+#[test]
+fn a_mitigation_axis_pairs_points_on_seeds() {
+    let campaign = parse(&with("\n[evaluation]\nmitigation = [\"none\", \"adaptive-exploration\"]\n\n[[sweep]]\nmodel = \"stuck1\"\nber = 0.001\n")).unwrap();
+    let keys: Vec<(&str, &str)> = campaign
+        .points
+        .iter()
+        .map(|p| (p.key.as_str(), p.seed_key.as_str()))
+        .collect();
+    assert_eq!(
+        keys,
+        [
+            ("stuck1:ber=0.001", "stuck1:ber=0.001"),
+            ("stuck1:ber=0.001|adaptive-exploration", "stuck1:ber=0.001")
+        ]
+    );
+    assert_eq!(
+        campaign.points[1].mitigation,
+        Mitigation::AdaptiveExploration
+    );
+    let (_, message) = error_at(&with(
+        "\n[evaluation]\nmitigation = \"range-guard\"\n[[sweep]]\nmodel = \"none\"\n",
+    ));
+    assert!(message.contains("range-guard"), "{message}");
+}
+
+#[test]
+fn target_margin_mode_is_checked() {
+    let text = BASE.replace(
+        "repetitions = 10",
+        "target_margin = 0.02\nmax_repetitions = 2000",
+    );
+    let campaign = parse(&format!("{text}[[sweep]]\nmodel = \"none\"\n")).unwrap();
+    assert_eq!(
+        campaign.repetitions,
+        Repetitions::TargetMargin {
+            margin: 0.02,
+            confidence: 0.95,
+            min: 100,
+            max: 2000
+        }
+    );
+    let bad = BASE.replace("repetitions = 10", "target_margin = 0.7");
+    assert!(
+        error_at(&format!("{bad}[[sweep]]\nmodel = \"none\"\n"))
+            .1
+            .contains("target_margin")
+    );
+}

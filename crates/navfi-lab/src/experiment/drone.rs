@@ -1,0 +1,167 @@
+//! Drone trials: flights of the campaign's C3F2 policy under inference faults, or its
+//! fine-tuning under the faults and then flights.
+
+use super::guard_mode;
+use crate::campaign::{DroneSystem, Evaluation, Point, Stage};
+use crate::record::Metrics;
+use navfi_core::TrialSeed;
+use navfi_nn::c3f2::C3f2;
+use navfi_nn::guard::{RangeGuard, RangeProfile};
+use navfi_rl::drone::agent::{fly_under_faults, stored_profile, train_under_faults};
+use navfi_rl::drone::world::VoxelWorld;
+use navfi_rl::drone::{Flight, Pose};
+use navfi_rl::faults::InferenceFaults;
+use navfi_rl::{FaultSchedule, InjectionLog};
+
+/// What a drone campaign's trials share: the world, the policy, and (for the guard) its
+/// fault-free profile: the one its file stores, or for a file without one, the one
+/// `navfi drone train` would store, from the campaign seed.
+pub(super) struct DroneExperiment<'a> {
+    system: &'a DroneSystem,
+    evaluation: &'a Evaluation,
+    world: VoxelWorld,
+    spawns: Vec<Pose>,
+    profile: RangeProfile,
+}
+
+impl<'a> DroneExperiment<'a> {
+    /// The experiment of a drone campaign with this system, evaluation and seed.
+    pub(super) fn new(system: &'a DroneSystem, evaluation: &'a Evaluation, seed: u64) -> Self {
+        let profile = match &system.stored_profile {
+            Some(profile) => RangeProfile::clone(profile),
+            None => stored_profile(&system.network, &system.map, seed),
+        };
+        Self {
+            system,
+            evaluation,
+            world: system.map.world(),
+            spawns: system.map.spawns.clone(),
+            profile,
+        }
+    }
+
+    /// One trial: flights under the point's faults (inference), or fine-tuning under them
+    /// and then flights (training).
+    pub(super) fn trial(
+        &self,
+        point: &Point,
+        repetition: u64,
+        schedule: &FaultSchedule,
+        seed: TrialSeed,
+    ) -> navfi_rl::Result<(Metrics, InjectionLog)> {
+        match self.evaluation.stage {
+            Stage::Inference => self.inference_trial(point, repetition, schedule, seed),
+            Stage::Training => self.training_trial(repetition, schedule, seed),
+        }
+    }
+
+    /// `rollouts` flights of the policy, from spawns that rotate with the repetition, under
+    /// the point's inference faults.
+    fn inference_trial(
+        &self,
+        point: &Point,
+        repetition: u64,
+        schedule: &FaultSchedule,
+        seed: TrialSeed,
+    ) -> navfi_rl::Result<(Metrics, InjectionLog)> {
+        let guard_mode = guard_mode(point.mitigation);
+        let guard = guard_mode.map(|mode| RangeGuard::new(self.profile.clone(), mode));
+        let network = &*self.system.network;
+        let mut faults = InferenceFaults::new(
+            schedule,
+            &network.sites(),
+            network.parameters().len(),
+            guard,
+            seed.stream("faults"),
+        )?;
+        let flights = self.flights(network, repetition, &mut faults, seed)?;
+        let (log, alarms) = faults.finish();
+        let mut metrics = flight_metrics(&flights);
+        metrics.alarms = guard_mode.map(|_| alarms);
+        Ok((metrics, log))
+    }
+
+    /// The policy fine-tuned (fc1 and fc2; see [`crate::campaign::FineTuning`]) under the
+    /// point's faults, then flown fault-free (stuck bits stay stuck) as an inference trial
+    /// flies.
+    fn training_trial(
+        &self,
+        repetition: u64,
+        schedule: &FaultSchedule,
+        seed: TrialSeed,
+    ) -> navfi_rl::Result<(Metrics, InjectionLog)> {
+        let settings = self
+            .system
+            .fine_tuning_settings()
+            .expect("training campaigns fine-tune (checked when parsed)");
+        let run = train_under_faults(settings, seed, Some(&self.system.network), schedule)?;
+        let none = FaultSchedule::default();
+        let mut faults = InferenceFaults::new(
+            &none,
+            &run.network.sites(),
+            run.network.parameters().len(),
+            None,
+            seed.stream("faults"),
+        )?;
+        let flights = self.flights(&run.network, repetition, &mut faults, seed)?;
+        let mut metrics = flight_metrics(&flights);
+        metrics.steps += run.iterations;
+        metrics.mean_reward = Some(
+            run.episodes.iter().map(|e| e.reward as f64).sum::<f64>()
+                / run.episodes.len().max(1) as f64,
+        );
+        Ok((metrics, run.injections))
+    }
+
+    /// The evaluation flights of a trial: `rollouts` of them, from spawns that rotate with
+    /// the repetition, each with its own noise stream.
+    fn flights(
+        &self,
+        network: &C3f2,
+        repetition: u64,
+        faults: &mut InferenceFaults,
+        seed: TrialSeed,
+    ) -> navfi_rl::Result<Vec<Flight>> {
+        let rollouts = self.evaluation.rollouts as usize;
+        (0..rollouts)
+            .map(|k| {
+                let spawn = self.spawns[(repetition as usize + k) % self.spawns.len()];
+                let mut noise = seed.stream(&format!("noise/{k}"));
+                fly_under_faults(
+                    &self.world,
+                    network,
+                    spawn,
+                    self.system.cap,
+                    faults,
+                    k as u64,
+                    &mut noise,
+                )
+            })
+            .collect()
+    }
+}
+
+/// What a trial's flights measured: their mean distance, and success as every flight
+/// reaching the step cap safely.
+fn flight_metrics(flights: &[Flight]) -> Metrics {
+    let capped = flights.iter().filter(|f| f.capped).count();
+    Metrics {
+        success: capped == flights.len(),
+        success_rate: capped as f64 / flights.len() as f64,
+        steps_to_goal: None,
+        mean_reward: None,
+        episodes_to_converge: None,
+        success_before_extra: None,
+        reward_curve: None,
+        bits: None,
+        histogram: None,
+        steps: flights.iter().map(|f| f.steps as u64).sum(),
+        detections: None,
+        mean_exploration: None,
+        max_late_exploration: None,
+        alarms: None,
+        distance: Some(
+            flights.iter().map(|f| f.distance as f64).sum::<f64>() / flights.len() as f64,
+        ),
+    }
+}

@@ -1,0 +1,312 @@
+//! Grid World trials: a tabular or DQN agent trained under the point's faults (training), or
+//! the one fault-free policy of the campaign evaluated under them (inference).
+
+use super::guard_mode;
+use crate::campaign::{Evaluation, GridAgent, GridWorldSystem, Mitigation, Point, Stage};
+use crate::error::{Error, Result};
+use crate::record::Metrics;
+use navfi_core::TrialSeed;
+use navfi_nn::guard::{RangeGuard, RangeProfile};
+use navfi_rl::{
+    AdaptiveSettings, BitStatistics, DqnPolicy, DqnSettings, Evaluation as Rollouts, FaultSchedule,
+    GridWorld, InjectionLog, QTable, Rollout, TabularSettings, converged_from, evaluate_dqn,
+    evaluate_guarded, greedy_rollout, greedy_rollout_dqn, train, train_dqn,
+};
+use std::sync::OnceLock;
+
+/// A trained, fault-free policy of either agent.
+#[derive(Debug, Clone)]
+pub enum Policy {
+    /// A Q-table.
+    Table(QTable),
+    /// A DQN's online network (boxed: it is much larger than a table handle).
+    Network(Box<DqnPolicy>),
+}
+
+impl Policy {
+    /// The range guard's profile of the policy (taken fault-free, once, after training).
+    pub fn profile(&self) -> RangeProfile {
+        match self {
+            Self::Table(table) => table.profile(),
+            Self::Network(network) => network.profile(),
+        }
+    }
+
+    /// Bit statistics of the stored policy (the table, or the weights and biases).
+    pub fn bit_statistics(&self) -> BitStatistics {
+        match self {
+            Self::Table(table) => BitStatistics::of(table.buffer(), 32),
+            Self::Network(network) => network.bit_statistics(32),
+        }
+    }
+}
+
+/// What a training trial produced, whichever the agent.
+struct Trained {
+    episode_rewards: Vec<f32>,
+    greedy_success: Vec<bool>,
+    steps: u64,
+    injections: InjectionLog,
+    exploration_rates: Vec<f32>,
+    detections: Option<u32>,
+    rollout: Rollout,
+    policy: Policy,
+}
+
+/// What a Grid World campaign's trials share: the world, and for inference the one
+/// fault-free policy (trained on first use) with its range-guard profile.
+pub(super) struct GridWorldExperiment<'a> {
+    system: &'a GridWorldSystem,
+    evaluation: &'a Evaluation,
+    campaign_seed: u64,
+    world: GridWorld,
+    policy: OnceLock<std::result::Result<Policy, String>>,
+    /// The trained policy's range-guard profile, taken once after training and kept with it.
+    profile: OnceLock<RangeProfile>,
+}
+
+impl<'a> GridWorldExperiment<'a> {
+    /// The experiment of a Grid World campaign with this system, evaluation and seed.
+    pub(super) fn new(system: &'a GridWorldSystem, evaluation: &'a Evaluation, seed: u64) -> Self {
+        Self {
+            system,
+            evaluation,
+            campaign_seed: seed,
+            world: GridWorld::new(system.map.clone()),
+            policy: OnceLock::new(),
+            profile: OnceLock::new(),
+        }
+    }
+
+    /// One trial: training under the point's faults, or inference of the fault-free policy
+    /// under them.
+    pub(super) fn trial(
+        &self,
+        point: &Point,
+        repetition: u64,
+        schedule: &FaultSchedule,
+        seed: TrialSeed,
+    ) -> Result<(Metrics, InjectionLog)> {
+        match self.evaluation.stage {
+            Stage::Training => self.training_trial(point, repetition, schedule, seed),
+            Stage::Inference => self.inference_trial(point, repetition, schedule, seed),
+        }
+    }
+
+    /// Trains under the faults, then measures the greedy policy, convergence after the
+    /// fault, rewards and exploration.
+    fn training_trial(
+        &self,
+        point: &Point,
+        repetition: u64,
+        schedule: &FaultSchedule,
+        seed: TrialSeed,
+    ) -> Result<(Metrics, InjectionLog)> {
+        let fail = |source| Error::Trial {
+            point: point.key.clone(),
+            repetition,
+            source: Box::new(source),
+        };
+        let evaluation = self.evaluation;
+        let episodes = self.system.agent.episodes();
+        let run = self.train(point, schedule, seed).map_err(fail)?;
+        let rollout = &run.rollout;
+        // From the injection episode of a training transient, else from the start.
+        let from = match point.fault.as_ref().map(|f| f.timing()) {
+            Some(navfi_core::Timing::AtEpisode(k)) => k as usize,
+            _ => 0,
+        };
+        let episodes_to_converge =
+            converged_from(&run.greedy_success, from).map(|e| (e - from) as u64);
+        let success_before_extra =
+            (evaluation.extra_episodes > 0).then(|| run.greedy_success[episodes as usize - 1]);
+        let mean_reward = run.episode_rewards.iter().map(|&r| r as f64).sum::<f64>()
+            / run.episode_rewards.len().max(1) as f64;
+        let (bits, histogram) = bit_statistics(evaluation.bit_statistics, &run.policy);
+        let steady = self.system.agent.epsilon().decay_episodes as usize;
+        let metrics = Metrics {
+            success: rollout.success,
+            success_rate: rollout.success as u8 as f64,
+            steps_to_goal: rollout.success.then_some(rollout.steps),
+            mean_reward: Some(mean_reward),
+            episodes_to_converge,
+            success_before_extra,
+            reward_curve: evaluation
+                .reward_curve
+                .then(|| run.episode_rewards.iter().map(|&r| r as i8).collect()),
+            bits,
+            histogram,
+            steps: run.steps,
+            detections: run.detections,
+            mean_exploration: Some(
+                run.exploration_rates.iter().map(|&r| r as f64).sum::<f64>()
+                    / run.exploration_rates.len().max(1) as f64,
+            ),
+            max_late_exploration: run
+                .exploration_rates
+                .get(steady..)
+                .map(|late| late.iter().copied().fold(0.0f32, f32::max) as f64),
+            alarms: None,
+            distance: None,
+        };
+        Ok((metrics, run.injections))
+    }
+
+    /// Evaluates the fault-free policy's rollouts under the faults (with the guard, if the
+    /// point's mitigation is one).
+    fn inference_trial(
+        &self,
+        point: &Point,
+        repetition: u64,
+        schedule: &FaultSchedule,
+        seed: TrialSeed,
+    ) -> Result<(Metrics, InjectionLog)> {
+        let evaluation = self.evaluation;
+        let (result, policy) = self.evaluate(point, repetition, schedule, seed)?;
+        let first = &result.rollouts[0];
+        let (bits, histogram) = bit_statistics(evaluation.bit_statistics, policy);
+        let guarded = matches!(
+            point.mitigation,
+            Mitigation::RangeGuard | Mitigation::RangeClip
+        );
+        let metrics = Metrics {
+            success: result.success_rate() >= 0.5,
+            success_rate: result.success_rate(),
+            steps_to_goal: first.success.then_some(first.steps),
+            mean_reward: None,
+            episodes_to_converge: None,
+            success_before_extra: None,
+            reward_curve: None,
+            bits,
+            histogram,
+            steps: result.rollouts.iter().map(|r| r.steps as u64).sum(),
+            detections: None,
+            mean_exploration: None,
+            max_late_exploration: None,
+            alarms: guarded.then_some(result.alarms),
+            distance: None,
+        };
+        Ok((metrics, result.injections))
+    }
+
+    /// The fault-free policy inference trials evaluate: trained once, from the campaign
+    /// seed's `"policy"` point.
+    fn policy(&self) -> Result<&Policy> {
+        let result = self.policy.get_or_init(|| {
+            let seed = TrialSeed::derive(self.campaign_seed, "policy", 0);
+            let none = FaultSchedule::default();
+            match &self.system.agent {
+                GridAgent::Tabular(settings) => {
+                    train(&self.world, settings, &none, seed).map(|run| Policy::Table(run.table))
+                }
+                GridAgent::Dqn(settings) => train_dqn(&self.world, settings, &none, seed)
+                    .map(|run| Policy::Network(Box::new(run.policy))),
+            }
+            .map_err(|e| e.to_string())
+        });
+        result.as_ref().map_err(|message| Error::Trial {
+            point: "policy".into(),
+            repetition: 0,
+            source: Box::new(navfi_rl::Error::BadSetting {
+                name: "policy",
+                value: message.clone(),
+                reason: "training the policy failed",
+            }),
+        })
+    }
+
+    /// Trains with `schedule`'s faults for the training stage.
+    fn train(
+        &self,
+        point: &Point,
+        schedule: &FaultSchedule,
+        seed: TrialSeed,
+    ) -> navfi_rl::Result<Trained> {
+        let extra = self.evaluation.extra_episodes;
+        let adaptive = point.mitigation == Mitigation::AdaptiveExploration;
+        let world = &self.world;
+        Ok(match &self.system.agent {
+            GridAgent::Tabular(base) => {
+                let settings = TabularSettings {
+                    episodes: base.episodes + extra,
+                    track_greedy: true,
+                    adaptive: adaptive.then(AdaptiveSettings::default),
+                    ..base.clone()
+                };
+                let run = train(world, &settings, schedule, seed)?;
+                Trained {
+                    rollout: greedy_rollout(world, &run.table, settings.eval_cap(world)),
+                    detections: adaptive.then_some(run.exploration_events.len() as u32),
+                    episode_rewards: run.episode_rewards,
+                    greedy_success: run.greedy_success,
+                    steps: run.steps,
+                    injections: run.injections,
+                    exploration_rates: run.exploration_rates,
+                    policy: Policy::Table(run.table),
+                }
+            }
+            GridAgent::Dqn(base) => {
+                let settings = DqnSettings {
+                    episodes: base.episodes + extra,
+                    track_greedy: true,
+                    adaptive: adaptive.then(AdaptiveSettings::neural),
+                    ..base.clone()
+                };
+                let mut run = train_dqn(world, &settings, schedule, seed)?;
+                Trained {
+                    rollout: greedy_rollout_dqn(world, &mut run.policy, settings.eval_cap(world)),
+                    detections: adaptive.then_some(run.exploration_events.len() as u32),
+                    episode_rewards: run.episode_rewards,
+                    greedy_success: run.greedy_success,
+                    steps: run.steps,
+                    injections: run.injections,
+                    exploration_rates: run.exploration_rates,
+                    policy: Policy::Network(Box::new(run.policy)),
+                }
+            }
+        })
+    }
+
+    /// Evaluates the fault-free policy under `schedule`'s inference faults.
+    fn evaluate(
+        &self,
+        point: &Point,
+        repetition: u64,
+        schedule: &FaultSchedule,
+        seed: TrialSeed,
+    ) -> Result<(Rollouts, &Policy)> {
+        let policy = self.policy()?;
+        let guard = guard_mode(point.mitigation).map(|mode| {
+            let profile = self.profile.get_or_init(|| policy.profile());
+            RangeGuard::new(profile.clone(), mode)
+        });
+        let rollouts = self.evaluation.rollouts;
+        let world = &self.world;
+        let result = match (&self.system.agent, policy) {
+            (GridAgent::Tabular(settings), Policy::Table(table)) => {
+                evaluate_guarded(world, table, settings, schedule, seed, rollouts, guard)
+            }
+            (GridAgent::Dqn(settings), Policy::Network(network)) => {
+                evaluate_dqn(world, network, settings, schedule, seed, rollouts, guard)
+            }
+            _ => unreachable!("the policy is trained from these settings"),
+        };
+        let evaluation = result.map_err(|source| Error::Trial {
+            point: point.key.clone(),
+            repetition,
+            source: Box::new(source),
+        })?;
+        Ok((evaluation, policy))
+    }
+}
+
+fn bit_statistics(wanted: bool, policy: &Policy) -> (Option<(u64, u64)>, Option<Vec<u64>>) {
+    if !wanted {
+        return (None, None);
+    }
+    let stats = policy.bit_statistics();
+    (
+        Some((stats.zeros, stats.ones)),
+        Some(stats.histogram.counts),
+    )
+}

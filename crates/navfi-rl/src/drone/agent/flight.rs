@@ -1,0 +1,88 @@
+//! Flights of a trained policy under faults, and the range guard's profile of a policy.
+
+use super::observe;
+use crate::drone::camera;
+use crate::drone::world::VoxelWorld;
+use crate::drone::{ACTIONS, Flight, Pose, fly, step};
+use crate::error::Result;
+use crate::faults::Clock;
+use crate::faults::InferenceFaults;
+use crate::greedy::greedy_lowest_ties;
+use navfi_core::{TrialRng, TrialSeed};
+use navfi_nn::c3f2::{C3f2, INPUTS};
+use navfi_nn::guard::RangeProfile;
+use rand::RngExt;
+
+/// The fault-free value range of every site of `network`: the parameters as stored, and each
+/// inference buffer over passes on the frames seen from `poses`.
+pub fn profile(network: &C3f2, world: &VoxelWorld, poses: &[Pose]) -> RangeProfile {
+    let mut clean = network.clone();
+    let mut profile = RangeProfile::default();
+    for parameters in clean.parameters() {
+        profile.observe(parameters);
+    }
+    let mut observation = vec![0.0; INPUTS];
+    for pose in poses {
+        observe(&camera::render(world, pose), &mut observation);
+        clean.forward(&observation, &mut |buffer| profile.observe(buffer));
+    }
+    profile
+}
+
+/// Poses for a profile: `count` steps of a seeded random flight from each spawn (restarting
+/// at the spawn after a collision), so the profile sees the views a policy meets.
+pub fn profile_poses(
+    world: &VoxelWorld,
+    spawns: &[Pose],
+    count: usize,
+    seed: TrialSeed,
+) -> Vec<Pose> {
+    let mut rng = seed.stream("profile");
+    let mut poses = Vec::new();
+    for &spawn in spawns {
+        let mut pose = spawn;
+        for _ in 0..count {
+            poses.push(pose);
+            let moved = step(world, &pose, rng.random_range(0..ACTIONS), &mut rng);
+            pose = if moved.collided { spawn } else { moved.pose };
+        }
+    }
+    poses
+}
+
+/// One evaluation flight of `network` from `spawn` (stopping only on a collision, or at
+/// `cap` steps) under `faults` (see [`crate::inference`]): a fresh copy of the network takes
+/// the episode's static faults, every step its step faults, every pass its dynamic ones.
+/// `noise` is the action noise's stream.
+pub fn fly_under_faults(
+    world: &VoxelWorld,
+    network: &C3f2,
+    spawn: Pose,
+    cap: u32,
+    faults: &mut InferenceFaults,
+    episode: u64,
+    noise: &mut TrialRng,
+) -> Result<Flight> {
+    let mut copy = network.clone();
+    faults.start_episode(&mut copy.sites_mut(), episode)?;
+    let mut observation = vec![0.0; INPUTS];
+    let mut step = 0u64;
+    let mut failure = Ok(());
+    let flight = fly(world, spawn, cap, false, noise, |frame| {
+        let clock = Clock { episode, step };
+        step += 1;
+        if faults.has_step_faults()
+            && let Err(error) = faults.before_step(&mut copy.sites_mut(), clock)
+        {
+            failure = Err(error);
+        }
+        observe(frame, &mut observation);
+        let action =
+            greedy_lowest_ties(copy.forward(&observation, &mut |b| faults.on_write(b, clock)));
+        if let Err(error) = faults.take_failure() {
+            failure = Err(error);
+        }
+        action
+    });
+    failure.map(|()| flight)
+}

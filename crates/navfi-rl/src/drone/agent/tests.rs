@@ -1,0 +1,175 @@
+use super::*;
+use crate::drone::camera;
+use crate::drone::maps::DroneMap;
+use crate::faults::FaultSchedule;
+use navfi_core::TrialSeed;
+use navfi_nn::c3f2::{C3f2, INPUTS};
+
+fn tiny(trainable: Trainable) -> DroneSettings {
+    DroneSettings {
+        iterations: 24,
+        trainable,
+        replay_capacity: 16,
+        batch: 4,
+        learn_every: 2,
+        warmup: 8,
+        ramp_end: 16,
+        target_sync: 3,
+        episode_cap: 10,
+        ..DroneSettings::default()
+    }
+}
+
+fn words(network: &C3f2) -> Vec<Vec<u32>> {
+    network
+        .parameters()
+        .iter()
+        .map(|b| b.words().to_vec())
+        .collect()
+}
+
+#[test]
+fn the_greedy_probability_rises_as_the_original_and_is_capped() {
+    let s = DroneSettings {
+        warmup: 5_000,
+        ramp_end: 100_000,
+        ..DroneSettings::default()
+    };
+    assert_eq!(s.greedy_probability(4_999), 0.0);
+    assert_eq!(s.greedy_probability(5_000), 0.0);
+    let mid = s.greedy_probability(52_500);
+    assert!((mid - (1.0 - (-1.0f64).exp())).abs() < 1e-12, "{mid}");
+    assert_eq!(s.greedy_probability(1_000_000), 0.95);
+}
+
+#[test]
+fn observations_are_standardised() {
+    let frame = camera::render(
+        &DroneMap::named("long").unwrap().world(),
+        &DroneMap::named("long").unwrap().spawns[0],
+    );
+    let mut out = vec![0.0; INPUTS];
+    observe(&frame, &mut out);
+    let mean = out.iter().map(|&v| v as f64).sum::<f64>() / INPUTS as f64;
+    let var = out.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / INPUTS as f64;
+    assert!(
+        mean.abs() < 1e-4 && (var - 1.0).abs() < 1e-3,
+        "{mean} {var}"
+    );
+}
+
+#[test]
+fn a_run_resumed_from_its_snapshot_equals_the_uninterrupted_run() {
+    for trainable in [Trainable::Head, Trainable::All] {
+        let settings = tiny(trainable);
+        let seed = TrialSeed::from_value(4);
+        let mut whole = DroneTrainer::new(settings.clone(), seed, None).unwrap();
+        whole.train_until(24).unwrap();
+        let mut first = DroneTrainer::new(settings.clone(), seed, None).unwrap();
+        first.train_until(13).unwrap();
+        let (_, m, v) = first.optimizer().moments();
+        let mut resumed = DroneTrainer::restore(
+            first.snapshot(),
+            first.network(),
+            first.target(),
+            m.to_vec(),
+            v.to_vec(),
+        )
+        .unwrap();
+        resumed.train_until(24).unwrap();
+        assert!(whole.snapshot().learn_steps > 3, "{trainable:?}");
+        assert_eq!(whole.snapshot(), resumed.snapshot(), "{trainable:?}");
+        assert_eq!(
+            words(whole.network()),
+            words(resumed.network()),
+            "{trainable:?}"
+        );
+        assert_eq!(
+            words(whole.target()),
+            words(resumed.target()),
+            "{trainable:?}"
+        );
+    }
+}
+
+#[test]
+fn a_checkpoint_file_resumes_the_run_and_a_policy_file_restores_the_network() {
+    let settings = tiny(Trainable::Head);
+    let seed = TrialSeed::from_value(6);
+    let mut whole = DroneTrainer::new(settings.clone(), seed, None).unwrap();
+    whole.train_until(24).unwrap();
+    let mut first = DroneTrainer::new(settings, seed, None).unwrap();
+    first.train_until(11).unwrap();
+    let mut resumed = DroneTrainer::from_checkpoint(&first.checkpoint_bytes()).unwrap();
+    resumed.train_until(24).unwrap();
+    assert_eq!(words(whole.network()), words(resumed.network()));
+    let config = PolicyConfig {
+        settings: whole.settings().clone(),
+        seed: 6,
+        iterations: 24,
+        navfi_version: "test".into(),
+    };
+    let bytes = policy_bytes(whole.network(), &config, None);
+    let (network, read) = load_policy(&bytes).unwrap();
+    assert_eq!(read, config);
+    assert_eq!(words(&network), words(whole.network()));
+    // A checkpoint is not a policy, and a cut file is refused.
+    assert!(load_policy(&first.checkpoint_bytes()).is_err());
+    assert!(load_policy(&bytes[..bytes.len() - 1]).is_err());
+}
+
+#[test]
+fn fine_tuning_leaves_the_convolutions_alone() {
+    let mut run = DroneTrainer::new(tiny(Trainable::Head), TrialSeed::from_value(5), None).unwrap();
+    let before = words(run.network());
+    run.train_until(24).unwrap();
+    let after = words(run.network());
+    assert_eq!(before[..6], after[..6], "conv1-conv3 frozen");
+    assert_ne!(before[6..], after[6..], "fc1 and fc2 learn");
+}
+
+#[test]
+fn training_under_no_faults_is_the_plain_run() {
+    let settings = tiny(Trainable::Head);
+    let seed = TrialSeed::from_value(7);
+    let mut plain = DroneTrainer::new(settings.clone(), seed, None).unwrap();
+    plain.train_until(24).unwrap();
+    let faulty = train_under_faults(settings, seed, None, &FaultSchedule::default()).unwrap();
+    assert_eq!(words(&faulty.network), words(plain.network()));
+    assert_eq!(faulty.episodes, plain.episodes());
+    assert_eq!((faulty.iterations, faulty.injections.applied), (24, 0));
+}
+
+#[test]
+fn stuck_bits_survive_fine_tuning_and_a_timed_flip_lands_at_its_step() {
+    let settings = tiny(Trainable::Head);
+    let seed = TrialSeed::from_value(8);
+    let schedule = FaultSchedule::new(vec![
+        "stuck1:count=40:site=fc2.weights".parse().unwrap(),
+        "flip:count=3:site=fc1.bias:step=13".parse().unwrap(),
+    ]);
+    let run = train_under_faults(settings.clone(), seed, None, &schedule).unwrap();
+    assert_eq!(run.injections.applied, 43);
+    let events: Vec<(u32, u64)> = run
+        .injections
+        .events
+        .iter()
+        .map(|e| (e.spec, e.clock.step))
+        .collect();
+    assert_eq!(events, [(0, 0), (1, 13)]);
+    let fc2 = &run.network.parameters()[8];
+    assert_eq!(fc2.name(), "fc2.weights");
+    assert_eq!(fc2.stuck_bit_count(), 40);
+    for stuck in fc2.stuck_words() {
+        assert_eq!(
+            fc2.word(stuck.index as usize) & stuck.mask,
+            stuck.mask,
+            "a stuck-at-1 bit reads 1 after every update"
+        );
+    }
+    // fc2 learned around its stuck bits: its other words moved.
+    let mut plain = DroneTrainer::new(settings, seed, None).unwrap();
+    let before = words(plain.network());
+    plain.train_until(24).unwrap();
+    assert_ne!(fc2.words(), &before[8][..]);
+}

@@ -1,0 +1,557 @@
+//! [`DroneTrainer`]: a drone training run in progress (replay of poses, per-iteration
+//! streams, snapshots), and [`train_under_faults`], a campaign trial's fine-tuning.
+
+use super::{DroneSettings, Trainable, observe, standardise};
+use crate::drone::camera::{self, Frame};
+use crate::drone::maps::DroneMap;
+use crate::drone::world::VoxelWorld;
+use crate::drone::{ACTIONS, Pose, obstacle_measure, reward, step};
+use crate::error::{Error, Result};
+use crate::faults::{Clock, FaultSchedule, InjectionLog, PreparedSchedule};
+use crate::greedy::greedy_lowest_ties;
+use navfi_core::{Moment, TrialRng, TrialSeed};
+use navfi_nn::c3f2::{C3f2, C3f2Cache, C3f2Gradients, INPUTS, OUTPUTS};
+use navfi_nn::{Optimizer, OptimizerState, loss};
+use rand::RngExt;
+use serde::{Deserialize, Serialize};
+
+/// One stored transition; its frames (or features) are rebuilt from the poses.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Transition {
+    /// Where the drone was.
+    pub pose: Pose,
+    /// What it did.
+    pub action: u8,
+    /// What it got.
+    pub reward: f32,
+    /// Where it went.
+    pub next: Pose,
+    /// The episode ended there (crash or collision; not the step cap).
+    pub terminal: bool,
+}
+
+/// One finished training episode.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Episode {
+    /// The iteration it ended at.
+    pub iteration: u64,
+    /// Horizontal distance flown, metres.
+    pub distance: f32,
+    /// Steps.
+    pub steps: u32,
+    /// Sum of rewards.
+    pub reward: f32,
+}
+
+/// Everything of a run but its network and optimizer state (which travel as buffers).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Snapshot {
+    /// The run's settings.
+    pub settings: DroneSettings,
+    /// The run's seed.
+    pub seed: u64,
+    /// Iterations done.
+    pub iteration: u64,
+    /// Learning steps done.
+    pub learn_steps: u64,
+    /// Episodes started.
+    pub episodes_started: u64,
+    /// The current pose (`None` between episodes).
+    pub pose: Option<Pose>,
+    /// Steps of the current episode.
+    pub episode_steps: u32,
+    /// Distance of the current episode.
+    pub episode_distance: f32,
+    /// Reward of the current episode.
+    pub episode_reward: f32,
+    /// The replay memory in ring order and the ring's next slot.
+    pub replay: Vec<Transition>,
+    /// The next slot to overwrite once the replay is full.
+    pub replay_next: usize,
+    /// Finished episodes.
+    pub episodes: Vec<Episode>,
+    /// The optimizer's step count.
+    pub optimizer_step: i32,
+}
+
+/// What the replay keeps of each transition's two states: 8-bit frames (offline) or conv
+/// features (fine-tuning).
+enum Payload {
+    Frames(Vec<[Vec<u8>; 2]>),
+    Features(Vec<[Vec<f32>; 2]>),
+}
+
+/// What [`DroneTrainer::stored`] gives: frames (offline) or features (fine-tuning).
+type Stored = (Option<[Vec<u8>; 2]>, Option<[Vec<f32>; 2]>);
+
+/// The last step's next state, which is the next step's state unless the episode ended:
+/// frames are pure functions of a pose and conv features of frozen layers, so reusing them
+/// changes nothing but the time.
+struct Carried {
+    pose: Pose,
+    frame: Frame,
+    features: Option<Vec<f32>>,
+}
+
+/// Faults a run injects into its online network as it trains (see
+/// [`train_under_faults`]); not part of snapshots.
+struct TrainingFaults {
+    schedule: PreparedSchedule,
+    rng: TrialRng,
+    log: InjectionLog,
+}
+
+/// A drone training run in progress.
+pub struct DroneTrainer {
+    carried: Option<Carried>,
+    faults: Option<TrainingFaults>,
+    settings: DroneSettings,
+    seed: TrialSeed,
+    world: VoxelWorld,
+    spawns: Vec<Pose>,
+    pub(super) online: C3f2,
+    pub(super) target: C3f2,
+    pub(super) optimizer: OptimizerState,
+    state: Snapshot,
+    payload: Payload,
+    // Scratch, reused every step.
+    observation: Vec<f32>,
+    inputs: Vec<f32>,
+    next_inputs: Vec<f32>,
+    cache: C3f2Cache,
+    next_cache: C3f2Cache,
+    target_cache: C3f2Cache,
+    gradients: C3f2Gradients,
+    grad: Vec<f32>,
+    targets: Vec<f32>,
+    picked: Vec<usize>,
+}
+
+impl DroneTrainer {
+    /// A fresh run: the network initialised from `seed`'s `"init"` stream (or `start`'s
+    /// parameters, e.g. an offline policy to fine-tune, copied into the run's formats).
+    pub fn new(settings: DroneSettings, seed: TrialSeed, start: Option<&C3f2>) -> Result<Self> {
+        settings.validate()?;
+        let map = DroneMap::named(&settings.map).expect("validated");
+        let mut online = C3f2::new(settings.formats(), &mut seed.stream("init"))?;
+        if let Some(start) = start {
+            online.copy_parameters_from(start, false);
+        }
+        let target = online.clone();
+        let optimizer = match settings.trainable {
+            Trainable::All => online.optimizer(Optimizer::adam(settings.learning_rate)),
+            Trainable::Head => online.head_optimizer(Optimizer::adam(settings.learning_rate)),
+        };
+        let payload = match settings.trainable {
+            Trainable::All => Payload::Frames(Vec::new()),
+            Trainable::Head => Payload::Features(Vec::new()),
+        };
+        let state = Snapshot {
+            settings: settings.clone(),
+            seed: seed.value(),
+            iteration: 0,
+            learn_steps: 0,
+            episodes_started: 0,
+            pose: None,
+            episode_steps: 0,
+            episode_distance: 0.0,
+            episode_reward: 0.0,
+            replay: Vec::new(),
+            replay_next: 0,
+            episodes: Vec::new(),
+            optimizer_step: 0,
+        };
+        Ok(Self {
+            carried: None,
+            faults: None,
+            world: map.world(),
+            spawns: map.spawns,
+            settings,
+            seed,
+            online,
+            target,
+            optimizer,
+            state,
+            payload,
+            observation: vec![0.0; INPUTS],
+            inputs: Vec::new(),
+            next_inputs: Vec::new(),
+            cache: C3f2Cache::default(),
+            next_cache: C3f2Cache::default(),
+            target_cache: C3f2Cache::default(),
+            gradients: C3f2Gradients::default(),
+            grad: Vec::new(),
+            targets: Vec::new(),
+            picked: Vec::new(),
+        })
+    }
+
+    /// The online network (the policy).
+    pub fn network(&self) -> &C3f2 {
+        &self.online
+    }
+
+    /// The target network.
+    pub fn target(&self) -> &C3f2 {
+        &self.target
+    }
+
+    /// The optimizer's state.
+    pub fn optimizer(&self) -> &OptimizerState {
+        &self.optimizer
+    }
+
+    /// The run's settings.
+    pub fn settings(&self) -> &DroneSettings {
+        &self.settings
+    }
+
+    /// Iterations done.
+    pub fn iteration(&self) -> u64 {
+        self.state.iteration
+    }
+
+    /// Finished training episodes.
+    pub fn episodes(&self) -> &[Episode] {
+        &self.state.episodes
+    }
+
+    /// Everything but the networks and the optimizer moments (see [`restore`](Self::restore)).
+    pub fn snapshot(&self) -> Snapshot {
+        let mut snapshot = self.state.clone();
+        snapshot.optimizer_step = self.optimizer.moments().0;
+        snapshot
+    }
+
+    /// A run resumed from `snapshot`, the online and target networks' parameters and the
+    /// optimizer moments it was taken with. Rebuilds the replay's frames or features from
+    /// its poses. Errors on shapes that do not fit.
+    pub fn restore(
+        snapshot: Snapshot,
+        online: &C3f2,
+        target: &C3f2,
+        first: Vec<Vec<f32>>,
+        second: Vec<Vec<f32>>,
+    ) -> Result<Self> {
+        let seed = TrialSeed::from_value(snapshot.seed);
+        let mut run = Self::new(snapshot.settings.clone(), seed, Some(online))?;
+        run.target.copy_parameters_from(target, false);
+        run.optimizer
+            .restore_moments(snapshot.optimizer_step, first, second)
+            .map_err(|reason| Error::Checkpoint { reason })?;
+        if snapshot.replay.len() > run.settings.replay_capacity {
+            return Err(Error::Checkpoint {
+                reason: format!(
+                    "{} stored transitions for a replay of {}",
+                    snapshot.replay.len(),
+                    run.settings.replay_capacity
+                ),
+            });
+        }
+        for transition in &snapshot.replay {
+            let frames = [transition.pose, transition.next].map(|p| camera::render(&run.world, &p));
+            let stored = run.stored(&frames, None);
+            match &mut run.payload {
+                Payload::Frames(frames) => frames.push(stored.0.expect("frames")),
+                Payload::Features(features) => features.push(stored.1.expect("features")),
+            }
+        }
+        run.state = snapshot;
+        Ok(run)
+    }
+
+    /// What the replay keeps of a transition's two frames (`known`: the first frame's
+    /// features, when already computed).
+    fn stored(&mut self, frames: &[Frame; 2], known: Option<Vec<f32>>) -> Stored {
+        match self.settings.trainable {
+            Trainable::All => (
+                Some(frames.each_ref().map(|f| {
+                    f.rgb
+                        .iter()
+                        .map(|&v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
+                        .collect()
+                })),
+                None,
+            ),
+            Trainable::Head => {
+                let mut features_of = |frame: &Frame| {
+                    observe(frame, &mut self.observation);
+                    self.online.forward(&self.observation, &mut |_| {});
+                    self.online.features().to_vec()
+                };
+                let first = known.unwrap_or_else(|| features_of(&frames[0]));
+                (None, Some([first, features_of(&frames[1])]))
+            }
+        }
+    }
+
+    /// Runs iterations until `iterations` are done (at most the settings' count).
+    pub fn train_until(&mut self, iterations: u64) -> Result<()> {
+        let end = iterations.min(self.settings.iterations);
+        while self.state.iteration < end {
+            self.iterate()?;
+        }
+        Ok(())
+    }
+
+    /// Injects the faults due at `moment` into the online network (none without faults).
+    fn inject(&mut self, moment: Moment) -> Result<()> {
+        let Some(faults) = self.faults.as_mut() else {
+            return Ok(());
+        };
+        let clock = Clock {
+            episode: self.state.episodes_started.saturating_sub(1),
+            step: self.state.iteration,
+        };
+        // Most plans have no step faults: no gathering of sites every iteration then.
+        if matches!(moment, Moment::Step(_)) && !faults.schedule.has_step_faults() {
+            return Ok(());
+        }
+        let sites = &mut self.online.sites_mut();
+        if matches!(moment, Moment::Step(_)) && faults.schedule.has_one_read_faults() {
+            faults.schedule.end_step(sites);
+        }
+        faults
+            .schedule
+            .inject_due(moment, clock, sites, &mut faults.rng, &mut faults.log)?;
+        Ok(())
+    }
+
+    /// One environment step, and a learning step when due.
+    fn iterate(&mut self) -> Result<()> {
+        let t = self.state.iteration;
+        let mut rng = self.seed.stream(&format!("iteration/{t}"));
+        let pose = match self.state.pose {
+            Some(pose) => pose,
+            None => {
+                let spawn = self.spawns[self.state.episodes_started as usize % self.spawns.len()];
+                self.state.episodes_started += 1;
+                self.inject(Moment::EpisodeStart(self.state.episodes_started - 1))?;
+                self.state.episode_steps = 0;
+                self.state.episode_distance = 0.0;
+                self.state.episode_reward = 0.0;
+                spawn
+            }
+        };
+        self.inject(Moment::Step(t))?;
+        // The last step's next frame (and features) are this step's: reuse them.
+        let (frame, known) = match self.carried.take().filter(|c| c.pose == pose) {
+            Some(carried) => (carried.frame, carried.features),
+            None => (camera::render(&self.world, &pose), None),
+        };
+        let greedy = rng.random::<f64>() < self.settings.greedy_probability(t);
+        let action = if greedy {
+            observe(&frame, &mut self.observation);
+            let q = self.online.forward(&self.observation, &mut |_| {});
+            greedy_lowest_ties(q)
+        } else {
+            rng.random_range(0..ACTIONS)
+        };
+        let moved = step(&self.world, &pose, action, &mut rng);
+        let next_frame = camera::render(&self.world, &moved.pose);
+        let (r, crashed) = reward(moved.collided, obstacle_measure(&next_frame.depth));
+        let terminal = moved.collided || crashed;
+        self.state.episode_steps += 1;
+        self.state.episode_distance += moved.distance;
+        self.state.episode_reward += r;
+        let transition = Transition {
+            pose,
+            action: action as u8,
+            reward: r,
+            next: moved.pose,
+            terminal,
+        };
+        let frames = [frame, next_frame];
+        let stored = self.stored(&frames, known);
+        let [_, next_frame] = frames;
+        self.carried = Some(Carried {
+            pose: moved.pose,
+            frame: next_frame,
+            features: stored.1.as_ref().map(|f| f[1].clone()),
+        });
+        self.remember(transition, stored);
+        let cut = self.state.episode_steps >= self.settings.episode_cap;
+        if terminal || cut {
+            self.state.episodes.push(Episode {
+                iteration: t,
+                distance: self.state.episode_distance,
+                steps: self.state.episode_steps,
+                reward: self.state.episode_reward,
+            });
+            self.state.pose = None;
+        } else {
+            self.state.pose = Some(moved.pose);
+        }
+        self.state.iteration += 1;
+        if t + 1 >= self.settings.warmup
+            && self.state.replay.len() >= self.settings.batch
+            && (t + 1).is_multiple_of(self.settings.learn_every)
+        {
+            self.learn(&mut rng);
+        }
+        Ok(())
+    }
+
+    fn remember(&mut self, transition: Transition, stored: Stored) {
+        let capacity = self.settings.replay_capacity;
+        let slot = self.state.replay_next;
+        if self.state.replay.len() < capacity {
+            self.state.replay.push(transition);
+        } else {
+            self.state.replay[slot] = transition;
+        }
+        match &mut self.payload {
+            Payload::Frames(frames) => {
+                let value = stored.0.expect("frames");
+                if frames.len() < capacity {
+                    frames.push(value);
+                } else {
+                    frames[slot] = value;
+                }
+            }
+            Payload::Features(features) => {
+                let value = stored.1.expect("features");
+                if features.len() < capacity {
+                    features.push(value);
+                } else {
+                    features[slot] = value;
+                }
+            }
+        }
+        self.state.replay_next = (slot + 1) % capacity;
+    }
+
+    /// A Double DQN step: actions of the next states by the online network, their values by
+    /// the target network.
+    fn learn(&mut self, rng: &mut TrialRng) {
+        let batch = self.settings.batch;
+        let mut picked = std::mem::take(&mut self.picked);
+        picked.clear();
+        picked.extend((0..batch).map(|_| rng.random_range(0..self.state.replay.len())));
+        match &self.payload {
+            Payload::Frames(frames) => {
+                self.inputs.resize(batch * INPUTS, 0.0);
+                self.next_inputs.resize(batch * INPUTS, 0.0);
+                for (b, &i) in picked.iter().enumerate() {
+                    for (which, out) in [&mut self.inputs, &mut self.next_inputs]
+                        .into_iter()
+                        .enumerate()
+                    {
+                        let slot = &mut out[b * INPUTS..(b + 1) * INPUTS];
+                        for (o, &v) in slot.iter_mut().zip(&frames[i][which]) {
+                            *o = v as f32 / 255.0;
+                        }
+                        standardise(slot);
+                    }
+                }
+                self.online
+                    .forward_batch(&self.inputs, batch, &mut self.cache);
+                self.online
+                    .forward_batch(&self.next_inputs, batch, &mut self.next_cache);
+                self.target
+                    .forward_batch(&self.next_inputs, batch, &mut self.target_cache);
+            }
+            Payload::Features(features) => {
+                let width = features.first().map_or(0, |f| f[0].len());
+                self.inputs.resize(batch * width, 0.0);
+                self.next_inputs.resize(batch * width, 0.0);
+                for (b, &i) in picked.iter().enumerate() {
+                    self.inputs[b * width..(b + 1) * width].copy_from_slice(&features[i][0]);
+                    self.next_inputs[b * width..(b + 1) * width].copy_from_slice(&features[i][1]);
+                }
+                self.online.head_batch(&self.inputs, batch, &mut self.cache);
+                self.online
+                    .head_batch(&self.next_inputs, batch, &mut self.next_cache);
+                self.target
+                    .head_batch(&self.next_inputs, batch, &mut self.target_cache);
+            }
+        }
+        self.targets.clear();
+        self.targets.extend_from_slice(self.cache.output());
+        let gamma = self.settings.discount;
+        for (b, &i) in picked.iter().enumerate() {
+            let t = self.state.replay[i];
+            let row = |values: &[f32]| -> [f32; OUTPUTS] {
+                values[b * OUTPUTS..(b + 1) * OUTPUTS]
+                    .try_into()
+                    .expect("25")
+            };
+            let best = greedy_lowest_ties(&row(self.next_cache.output()));
+            let future = if t.terminal {
+                0.0
+            } else {
+                gamma * row(self.target_cache.output())[best]
+            };
+            self.targets[b * OUTPUTS + t.action as usize] = t.reward + future;
+        }
+        self.grad.resize(batch * OUTPUTS, 0.0);
+        loss::huber(self.cache.output(), &self.targets, 1.0, &mut self.grad);
+        match self.settings.trainable {
+            Trainable::All => {
+                self.online
+                    .backward(&self.cache, &self.grad, &mut self.gradients);
+                self.online.apply(&mut self.optimizer, &self.gradients, rng);
+            }
+            Trainable::Head => {
+                self.online
+                    .head_backward(&self.cache, &self.grad, &mut self.gradients);
+                self.online
+                    .apply_head(&mut self.optimizer, &self.gradients, rng);
+            }
+        }
+        self.picked = picked;
+        self.state.learn_steps += 1;
+        if self
+            .state
+            .learn_steps
+            .is_multiple_of(self.settings.target_sync)
+        {
+            let head_only = self.settings.trainable == Trainable::Head;
+            self.target.copy_parameters_from(&self.online, head_only);
+        }
+    }
+}
+
+/// What [`train_under_faults`] produced.
+pub struct FaultyTraining {
+    /// The online network at the end, faults and stuck bits included.
+    pub network: C3f2,
+    /// The training episodes.
+    pub episodes: Vec<Episode>,
+    /// Iterations run.
+    pub iterations: u64,
+    /// What was injected.
+    pub injections: InjectionLog,
+}
+
+/// A whole training run (from `start`'s parameters, if given) with `schedule`'s faults
+/// injected into the online network when due, drawn from `seed`'s `"faults"` stream:
+/// static ones before the first iteration, `episode=K` ones when episode K starts,
+/// `step=K` ones before iteration K (one-read ones last that iteration). Target networks
+/// copy what the online one holds. A pure function of its arguments; not resumable
+/// (snapshots do not hold faults), which a campaign trial does not need.
+pub fn train_under_faults(
+    settings: DroneSettings,
+    seed: TrialSeed,
+    start: Option<&C3f2>,
+    schedule: &FaultSchedule,
+) -> Result<FaultyTraining> {
+    let mut run = DroneTrainer::new(settings, seed, start)?;
+    run.faults = Some(TrainingFaults {
+        schedule: schedule.prepare(&run.online.sites())?,
+        rng: seed.stream("faults"),
+        log: InjectionLog::new(crate::faults::FAULT_LIST_CAP),
+    });
+    run.inject(Moment::Start)?;
+    run.train_until(run.settings.iterations)?;
+    let faults = run.faults.take().expect("set above");
+    if faults.schedule.has_one_read_faults() {
+        faults.schedule.end_step(&mut run.online.sites_mut());
+    }
+    Ok(FaultyTraining {
+        network: run.online,
+        episodes: run.state.episodes,
+        iterations: run.state.iteration,
+        injections: faults.log,
+    })
+}

@@ -1,0 +1,18 @@
+//! Faults during a run, what every agent shares:
+//!
+//! - [`schedule`]: [`FaultSchedule`] says which faults of a plan are due at a
+//!   [`navfi_core::Moment`] and injects them; [`InjectionLog`] keeps what was applied, with
+//!   episode and step.
+//! - [`inference`]: [`InferenceFaults`], the one inference-fault sequence of Q-table
+//!   rollouts, DQN rollouts and drone flights (static faults into a fresh copy, step faults
+//!   into parameters, dynamic faults into an inference buffer right after a pass writes it,
+//!   the range guard after each).
+
+pub mod inference;
+pub mod schedule;
+
+pub use inference::InferenceFaults;
+pub use schedule::{Clock, FaultSchedule, InjectionEvent, InjectionLog, PreparedSchedule};
+
+/// Faults kept in a run's list (counts stay exact past it).
+pub const FAULT_LIST_CAP: usize = 100_000;
