@@ -1,10 +1,13 @@
 //! Trials: what one repetition of one point does, as a pure function of (campaign, point,
 //! repetition). One experiment per system: [`gridworld`] trains or evaluates a Grid World
-//! agent, [`drone`] flies (or fine-tunes, then flies) the drone's policy.
+//! agent, `drone` flies (or fine-tunes, then flies) the drone's policy; [`flights`] flies a
+//! policy outside a campaign (`navfi drone fly`).
 
 mod drone;
+pub mod flights;
 mod gridworld;
 
+pub use flights::{FlightReport, FlightRequest, FlyPolicy, fly_flights};
 pub use gridworld::Policy;
 
 use crate::campaign::{Campaign, Mitigation, Point, System};

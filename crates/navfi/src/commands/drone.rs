@@ -1,24 +1,24 @@
 //! `navfi drone`: look at what the policy sees (`render`, `map`), train and fine-tune it,
 //! and fly it, with or without faults.
 
+use crate::commands::campaign::lab_error;
 use crate::commands::{parse_fault, parse_format};
 use crate::exit::input;
 use crate::output;
 use crate::output::write_png;
 use anyhow::Context;
 use navfi_core::{FaultSpec, Format, TrialSeed};
+use navfi_lab::experiment::{FlightRequest, FlyPolicy, fly_flights};
 use navfi_nn::c3f2::C3f2;
-use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
-use navfi_rl::FaultSchedule;
+use navfi_nn::guard::{GuardMode, RangeProfile};
 use navfi_rl::drone::Pose;
 use navfi_rl::drone::agent::{
-    DroneSettings, DroneTrainer, PolicyConfig, Trainable, fly_under_faults,
-    load_policy_and_profile, policy_bytes, stored_profile,
+    DroneSettings, DroneTrainer, PolicyConfig, Trainable, load_policy_and_profile, policy_bytes,
+    stored_profile,
 };
 use navfi_rl::drone::camera::{RANGE, SIDE, render};
 use navfi_rl::drone::maps::DroneMap;
 use navfi_rl::drone::world::material;
-use navfi_rl::faults::InferenceFaults;
 use std::path::Path;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -481,99 +481,34 @@ fn map_command(args: &MapArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// What flies in `navfi drone fly`.
-enum FlyPolicy {
-    Random,
-    Straight,
-    Network(Box<C3f2>),
-}
-
 fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
-    use navfi_rl::drone::{ACTIONS, fly};
-    use rand::RngExt;
     let map = load(&args.map)?;
-    let world = map.world();
-    let (mut policy, profile) = match args.policy.as_str() {
-        "random" => (FlyPolicy::Random, None),
-        "straight" => (FlyPolicy::Straight, None),
+    let policy = match args.policy.as_str() {
+        "random" => FlyPolicy::Random,
+        "straight" => FlyPolicy::Straight,
         file => {
             let (network, _, profile) = read_policy(Path::new(file))?;
-            (FlyPolicy::Network(Box::new(network)), profile)
+            FlyPolicy::Network {
+                network: Box::new(network),
+                profile,
+            }
         }
     };
-    let guard = match (&args.guard, &policy) {
-        (None, _) => None,
-        (Some(mode), FlyPolicy::Network(_)) => {
-            let profile = profile.ok_or_else(|| {
-                    input(format!(
-                        "--guard: {} stores no guard profile (a version 1 file); add one with navfi drone convert",
-                        args.policy
-                    ))
-                })?;
-            let mode = if mode == "zero" {
-                GuardMode::Zero
-            } else {
-                GuardMode::Clip
-            };
-            Some(RangeGuard::new(profile, mode))
-        }
-        (Some(_), _) => {
-            return Err(input(format!(
-                "--guard: the {} policy has no network to guard; give a policy file",
-                args.policy
-            )));
-        }
+    let request = FlightRequest {
+        map: map.clone(),
+        policy,
+        episodes: args.episodes,
+        cap: args.cap,
+        seed: args.seed,
+        faults: args.faults.clone(),
+        guard: args.guard.as_deref().map(|mode| match mode {
+            "zero" => GuardMode::Zero,
+            _ => GuardMode::Clip,
+        }),
     };
-    let schedule = FaultSchedule::new(args.faults.clone());
-    let mut faults = match &policy {
-        FlyPolicy::Network(network) => Some(
-            InferenceFaults::new(
-                &schedule,
-                &network.sites(),
-                network.parameters().len(),
-                guard,
-                TrialSeed::derive(args.seed, "drone/fly/faults", 0).stream("faults"),
-            )
-            .map_err(|e| input(format!("--fault: {e}")))?,
-        ),
-        _ if !args.faults.is_empty() => {
-            return Err(input(format!(
-                "--fault: the {} policy has no memory to inject into; give a policy file",
-                args.policy
-            )));
-        }
-        _ => None,
-    };
-    let mut flights = Vec::with_capacity(args.episodes.max(1) as usize);
-    for episode in 0..args.episodes.max(1) {
-        let seed = TrialSeed::derive(args.seed, "drone/fly", episode as u64);
-        let (mut noise, mut choices) = (seed.stream("flight"), seed.stream("policy"));
-        let spawn = map.spawns[episode as usize % map.spawns.len()];
-        // Evaluation: stop only on collision, with the cap.
-        let flight = match (&mut policy, faults.as_mut()) {
-            (FlyPolicy::Network(network), Some(faults)) => fly_under_faults(
-                &world,
-                network,
-                spawn,
-                args.cap,
-                faults,
-                episode as u64,
-                &mut noise,
-            )?,
-            (FlyPolicy::Random, _) => fly(&world, spawn, args.cap, false, &mut noise, |_| {
-                choices.random_range(0..ACTIONS)
-            }),
-            _ => fly(&world, spawn, args.cap, false, &mut noise, |_| 12),
-        };
-        flights.push(flight);
-    }
-    let (applied, alarms) = faults.map_or((0, 0), |f| {
-        let (log, alarms) = f.finish();
-        (log.applied, alarms)
-    });
-    let distances: Vec<f64> = flights.iter().map(|f| f.distance as f64).collect();
-    let interval = navfi_lab::stats::mean_interval(&distances, 0.95);
-    let capped = flights.iter().filter(|f| f.capped).count();
+    let result = fly_flights(request).map_err(lab_error)?;
+    let (flights, interval, capped) = (&result.flights, &result.msf, result.capped);
+    let (applied, alarms) = (result.faults_applied, result.alarms);
     let report = serde_json::json!({
         "map": map.name,
         "policy": args.policy,
@@ -584,7 +519,7 @@ fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
         "faults_applied": applied,
         "guard": args.guard,
         "alarms": alarms,
-        "mean_safe_flight": navfi_rl::drone::mean_safe_flight(&flights),
+        "mean_safe_flight": navfi_rl::drone::mean_safe_flight(flights),
         "msf": interval.estimate,
         "msf_low": interval.low,
         "msf_high": interval.high,

@@ -1,0 +1,221 @@
+//! Flights outside a campaign (`navfi drone fly`): a policy file's network, straight ahead or
+//! uniformly random actions, flown from the map's spawns in turn, with faults and the range
+//! guard for a network, and Mean Safe Flight with its interval.
+
+use crate::error::{Error, Result};
+use crate::stats::{Interval, mean_interval};
+use navfi_core::{FaultSpec, TrialSeed};
+use navfi_nn::c3f2::C3f2;
+use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
+use navfi_rl::FaultSchedule;
+use navfi_rl::drone::agent::fly_under_faults;
+use navfi_rl::drone::maps::DroneMap;
+use navfi_rl::drone::{ACTIONS, Flight, fly};
+use navfi_rl::faults::InferenceFaults;
+use rand::RngExt;
+
+/// The action a flown policy takes straight ahead.
+const STRAIGHT: usize = 12;
+
+/// What flies.
+#[derive(Debug, Clone)]
+pub enum FlyPolicy {
+    /// Uniformly random actions.
+    Random,
+    /// Straight ahead at every step.
+    Straight,
+    /// A trained C3F2 network, with the guard profile its file stores (if any).
+    Network {
+        /// The network (boxed: it is large).
+        network: Box<C3f2>,
+        /// The stored guard profile.
+        profile: Option<RangeProfile>,
+    },
+}
+
+/// A request for flights.
+#[derive(Debug, Clone)]
+pub struct FlightRequest {
+    /// The map.
+    pub map: DroneMap,
+    /// What flies.
+    pub policy: FlyPolicy,
+    /// Flights (at least 1), cycling through the map's spawns.
+    pub episodes: u32,
+    /// Steps of a flight before it counts as safe for good (at least 1).
+    pub cap: u32,
+    /// Seed of the action noise, the random policy and the faults.
+    pub seed: u64,
+    /// Faults in the network (static ones strike a clean copy before each flight).
+    pub faults: Vec<FaultSpec>,
+    /// The range guard on the network, with the profile its file stores.
+    pub guard: Option<GuardMode>,
+}
+
+/// What the flights gave.
+#[derive(Debug, Clone)]
+pub struct FlightReport {
+    /// Every flight, in order.
+    pub flights: Vec<Flight>,
+    /// Faults applied over all flights.
+    pub faults_applied: u64,
+    /// Values the guard flagged over all flights (0 without a guard).
+    pub alarms: u64,
+    /// Mean Safe Flight (metres) with its 95% Student t interval.
+    pub msf: Interval,
+    /// Flights that reached the cap without a collision.
+    pub capped: usize,
+}
+
+/// Flies `request`. Input errors ([`Error::Usage`], exit 2 at the command line): no flights
+/// or a zero cap, faults or a guard for a policy without a network, a guard for a file that
+/// stores no profile, a fault that does not fit the network.
+pub fn fly_flights(request: FlightRequest) -> Result<FlightReport> {
+    if request.episodes == 0 {
+        return Err(Error::Usage("--episodes: must be at least 1".into()));
+    }
+    if request.cap == 0 {
+        return Err(Error::Usage("--cap: must be at least 1".into()));
+    }
+    let FlightRequest {
+        map, mut policy, ..
+    } = request;
+    let world = map.world();
+    let mut faults = match &policy {
+        FlyPolicy::Network { network, profile } => {
+            let guard = match (request.guard, profile) {
+                (None, _) => None,
+                (Some(mode), Some(profile)) => Some(RangeGuard::new(profile.clone(), mode)),
+                (Some(_), None) => {
+                    return Err(Error::Usage(
+                        "--guard: the policy file stores no guard profile (a version 1 file); add one with navfi drone convert".into(),
+                    ));
+                }
+            };
+            let schedule = FaultSchedule::new(request.faults.clone());
+            let stream = TrialSeed::derive(request.seed, "drone/fly/faults", 0).stream("faults");
+            Some(
+                InferenceFaults::new(
+                    &schedule,
+                    &network.sites(),
+                    network.parameters().len(),
+                    guard,
+                    stream,
+                )
+                .map_err(|e| Error::Usage(format!("--fault: {e}")))?,
+            )
+        }
+        _ if request.guard.is_some() => {
+            return Err(Error::Usage(
+                "--guard: this policy has no network to guard; give a policy file".into(),
+            ));
+        }
+        _ if !request.faults.is_empty() => {
+            return Err(Error::Usage(
+                "--fault: this policy has no memory to inject into; give a policy file".into(),
+            ));
+        }
+        _ => None,
+    };
+    let mut flights = Vec::with_capacity(request.episodes as usize);
+    for episode in 0..request.episodes {
+        let seed = TrialSeed::derive(request.seed, "drone/fly", episode as u64);
+        let (mut noise, mut choices) = (seed.stream("flight"), seed.stream("policy"));
+        let spawn = map.spawns[episode as usize % map.spawns.len()];
+        // Evaluation: stop only on a collision, or at the cap.
+        let flight = match (&mut policy, faults.as_mut()) {
+            (FlyPolicy::Network { network, .. }, Some(faults)) => fly_under_faults(
+                &world,
+                network,
+                spawn,
+                request.cap,
+                faults,
+                episode as u64,
+                &mut noise,
+            )
+            .map_err(|source| Error::Trial {
+                point: "drone fly".into(),
+                repetition: episode as u64,
+                source: Box::new(source),
+            })?,
+            (FlyPolicy::Random, _) => fly(&world, spawn, request.cap, false, &mut noise, |_| {
+                choices.random_range(0..ACTIONS)
+            }),
+            _ => fly(&world, spawn, request.cap, false, &mut noise, |_| STRAIGHT),
+        };
+        flights.push(flight);
+    }
+    let (faults_applied, alarms) = faults.map_or((0, 0), |f| {
+        let (log, alarms) = f.finish();
+        (log.applied, alarms)
+    });
+    let distances: Vec<f64> = flights.iter().map(|f| f.distance as f64).collect();
+    Ok(FlightReport {
+        msf: mean_interval(&distances, 0.95),
+        capped: flights.iter().filter(|f| f.capped).count(),
+        flights,
+        faults_applied,
+        alarms,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn request(policy: FlyPolicy) -> FlightRequest {
+        FlightRequest {
+            map: DroneMap::named("long").unwrap(),
+            policy,
+            episodes: 3,
+            cap: 20,
+            seed: 5,
+            faults: Vec::new(),
+            guard: None,
+        }
+    }
+
+    #[test]
+    fn flights_cycle_the_spawns_and_repeat_with_the_seed() {
+        let first = fly_flights(request(FlyPolicy::Random)).unwrap();
+        let again = fly_flights(request(FlyPolicy::Random)).unwrap();
+        assert_eq!(first.flights, again.flights);
+        assert_eq!(first.flights.len(), 3);
+        assert!(first.flights.iter().all(|f| f.steps <= 20));
+        let mean = first.flights.iter().map(|f| f.distance as f64).sum::<f64>() / 3.0;
+        assert!((first.msf.estimate - mean).abs() < 1e-9);
+        assert_eq!(first.capped, first.flights.iter().filter(|f| f.capped).count());
+        assert_eq!((first.faults_applied, first.alarms), (0, 0));
+    }
+
+    #[test]
+    fn what_cannot_be_flown_is_a_usage_error() {
+        let none = FlightRequest {
+            episodes: 0,
+            ..request(FlyPolicy::Straight)
+        };
+        let uncapped = FlightRequest {
+            cap: 0,
+            ..request(FlyPolicy::Straight)
+        };
+        let guarded = FlightRequest {
+            guard: Some(GuardMode::Zero),
+            ..request(FlyPolicy::Random)
+        };
+        let faulty = FlightRequest {
+            faults: vec!["flip:count=1".parse().unwrap()],
+            ..request(FlyPolicy::Straight)
+        };
+        for (bad, why) in [
+            (none, "--episodes"),
+            (uncapped, "--cap"),
+            (guarded, "no network to guard"),
+            (faulty, "no memory"),
+        ] {
+            match fly_flights(bad) {
+                Err(Error::Usage(message)) => assert!(message.contains(why), "{message}"),
+                other => panic!("{why}: {other:?}"),
+            }
+        }
+    }
+}
