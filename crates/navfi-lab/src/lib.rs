@@ -8,6 +8,7 @@
 //! - [`stats`] and [`summary`]: intervals, paired tests, sample sizes; per-point summaries.
 //! - [`report`]: HTML with SVG figures and their CSV; [`plot`] is the only plotters user.
 
+pub mod bench;
 pub mod campaign;
 pub mod error;
 pub mod experiment;

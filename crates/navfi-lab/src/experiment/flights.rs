@@ -184,7 +184,10 @@ mod tests {
         assert!(first.flights.iter().all(|f| f.steps <= 20));
         let mean = first.flights.iter().map(|f| f.distance as f64).sum::<f64>() / 3.0;
         assert!((first.msf.estimate - mean).abs() < 1e-9);
-        assert_eq!(first.capped, first.flights.iter().filter(|f| f.capped).count());
+        assert_eq!(
+            first.capped,
+            first.flights.iter().filter(|f| f.capped).count()
+        );
         assert_eq!((first.faults_applied, first.alarms), (0, 0));
     }
 
