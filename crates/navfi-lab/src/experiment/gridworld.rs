@@ -310,3 +310,116 @@ fn bit_statistics(wanted: bool, policy: &Policy) -> (Option<(u64, u64)>, Option<
         Some(stats.histogram.counts),
     )
 }
+
+/// One Grid World agent trained (under `training` faults) and evaluated (under
+/// `evaluation` faults), outside a campaign: what `navfi gridworld train` reports.
+#[derive(Debug, Clone)]
+pub struct TrainedAgent {
+    /// Cumulative reward of every training episode.
+    pub episode_rewards: Vec<f32>,
+    /// Whether the greedy policy reached the goal after each training episode.
+    pub greedy_success: Vec<bool>,
+    /// Environment steps of the training.
+    pub steps: u64,
+    /// What training injected.
+    pub injections: InjectionLog,
+    /// The evaluation rollouts.
+    pub evaluation: Rollouts,
+    /// Zero and one bits (and the value histogram) of the stored policy after training.
+    pub bits: BitStatistics,
+    /// Step caps of a training episode and of an evaluation rollout.
+    pub caps: (u32, u32),
+    /// The first episode from which the greedy policy reaches the goal for good.
+    pub converged_at: Option<usize>,
+    /// The episode of the first training injection, if any.
+    pub first_fault_episode: Option<usize>,
+    /// Episodes from that injection until the greedy policy reached the goal for good.
+    pub episodes_to_converge_after_fault: Option<usize>,
+    /// Fraction of the last 100 training episodes that reached the goal.
+    pub goal_rate_last_100_episodes: f64,
+}
+
+/// Trains `agent` on `world` with `training` faults from `seed`, then evaluates its greedy
+/// policy in `rollouts` rollouts under `evaluation` faults. Errors: no rollouts, settings or
+/// faults the agent refuses.
+pub fn train_and_evaluate(
+    world: &GridWorld,
+    agent: &GridAgent,
+    training: &FaultSchedule,
+    evaluation: &FaultSchedule,
+    rollouts: u32,
+    seed: TrialSeed,
+) -> navfi_rl::Result<TrainedAgent> {
+    if rollouts == 0 {
+        return Err(navfi_rl::Error::BadSetting {
+            name: "rollouts",
+            value: "0".into(),
+            reason: "must be at least 1",
+        });
+    }
+    let mut trained = match agent {
+        GridAgent::Tabular(settings) => {
+            let settings = TabularSettings {
+                track_greedy: true,
+                ..settings.clone()
+            };
+            let run = train(world, &settings, training, seed)?;
+            TrainedAgent {
+                evaluation: evaluate_guarded(
+                    world, &run.table, &settings, evaluation, seed, rollouts, None,
+                )?,
+                bits: BitStatistics::of(run.table.buffer(), 32),
+                caps: (settings.train_cap(world), settings.eval_cap(world)),
+                episode_rewards: run.episode_rewards,
+                greedy_success: run.greedy_success,
+                steps: run.steps,
+                injections: run.injections,
+                converged_at: None,
+                first_fault_episode: None,
+                episodes_to_converge_after_fault: None,
+                goal_rate_last_100_episodes: 0.0,
+            }
+        }
+        GridAgent::Dqn(settings) => {
+            let settings = DqnSettings {
+                track_greedy: true,
+                ..settings.clone()
+            };
+            let run = train_dqn(world, &settings, training, seed)?;
+            TrainedAgent {
+                evaluation: evaluate_dqn(
+                    world,
+                    &run.policy,
+                    &settings,
+                    evaluation,
+                    seed,
+                    rollouts,
+                    None,
+                )?,
+                bits: run.policy.bit_statistics(32),
+                caps: (settings.train_cap(world), settings.eval_cap(world)),
+                episode_rewards: run.episode_rewards,
+                greedy_success: run.greedy_success,
+                steps: run.steps,
+                injections: run.injections,
+                converged_at: None,
+                first_fault_episode: None,
+                episodes_to_converge_after_fault: None,
+                goal_rate_last_100_episodes: 0.0,
+            }
+        }
+    };
+    trained.converged_at = converged_from(&trained.greedy_success, 0);
+    trained.first_fault_episode = trained
+        .injections
+        .events
+        .first()
+        .map(|e| e.clock.episode as usize);
+    trained.episodes_to_converge_after_fault = trained
+        .first_fault_episode
+        .and_then(|k| converged_from(&trained.greedy_success, k).map(|e| e - k));
+    let last = &trained.episode_rewards[trained.episode_rewards.len().saturating_sub(100)..];
+    trained.goal_rate_last_100_episodes =
+        last.iter().filter(|&&r| r > 0.0).count() as f64 / last.len().max(1) as f64;
+    Ok(trained)
+}

@@ -5,10 +5,10 @@
 
 mod drone;
 pub mod flights;
-mod gridworld;
+pub mod gridworld;
 
 pub use flights::{FlightReport, FlightRequest, FlyPolicy, fly_flights};
-pub use gridworld::Policy;
+pub use gridworld::{Policy, TrainedAgent, train_and_evaluate};
 
 use crate::campaign::{Campaign, Mitigation, Point, System};
 use crate::error::{Error, Result};

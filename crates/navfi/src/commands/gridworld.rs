@@ -5,11 +5,10 @@ use crate::exit::input;
 use crate::output;
 use anyhow::Context;
 use navfi_core::{FaultSpec, Format, TrialSeed};
+use navfi_lab::campaign::GridAgent;
+use navfi_lab::experiment::train_and_evaluate;
 use navfi_rl::gridworld::shipped_map;
-use navfi_rl::{
-    BitStatistics, DqnSettings, Evaluation, FaultSchedule, GridMap, GridWorld, InjectionLog,
-    Rounding, TabularSettings, converged_from, evaluate, evaluate_dqn, train, train_dqn,
-};
+use navfi_rl::{DqnSettings, FaultSchedule, GridMap, GridWorld, Rounding, TabularSettings};
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
@@ -95,60 +94,27 @@ pub fn load_map(map: &str) -> anyhow::Result<GridMap> {
     GridMap::parse(&text, map).map_err(|e| input(e.to_string()))
 }
 
-/// What either agent's training and evaluation produced, for the report.
-struct Outcome {
-    episode_rewards: Vec<f32>,
-    greedy_success: Vec<bool>,
-    steps: u64,
-    injections: InjectionLog,
-    evaluation: Evaluation,
-    bits: BitStatistics,
-    /// The agent's settings, as JSON.
-    settings: serde_json::Value,
-    /// One line saying what the agent is.
-    description: String,
-    train_cap: u32,
-    eval_cap: u32,
-}
-
-fn train_tabular(world: &GridWorld, args: &TrainArgs, seed: TrialSeed) -> anyhow::Result<Outcome> {
-    let settings = TabularSettings {
-        episodes: args.episodes,
-        learning_rate: args.learning_rate.unwrap_or(0.3),
-        discount: args.discount,
-        format: args.format,
-        rounding: match args.rounding.as_deref() {
-            Some("nearest") => Rounding::Nearest,
-            _ => Rounding::Stochastic,
-        },
-        track_greedy: true,
-        ..TabularSettings::default()
-    };
-    settings.validate().map_err(|e| input(e.to_string()))?;
-    let training = FaultSchedule::new(args.faults.clone());
-    let run = train(world, &settings, &training, seed).map_err(|e| input(e.to_string()))?;
-    let inference = FaultSchedule::new(args.eval_faults.clone());
-    let rollouts = args.rollouts.max(1);
-    let evaluation = evaluate(world, &run.table, &settings, &inference, seed, rollouts)
-        .map_err(|e| input(e.to_string()))?;
-    Ok(Outcome {
-        episode_rewards: run.episode_rewards,
-        greedy_success: run.greedy_success,
-        steps: run.steps,
-        injections: run.injections,
-        evaluation,
-        bits: BitStatistics::of(run.table.buffer(), 32),
-        description: format!(
+/// The agent's settings from the arguments, checked, with one line saying what it is.
+fn agent(world: &GridWorld, args: &TrainArgs) -> anyhow::Result<(GridAgent, String)> {
+    if args.agent == "tabular" {
+        let settings = TabularSettings {
+            episodes: args.episodes,
+            learning_rate: args.learning_rate.unwrap_or(0.3),
+            discount: args.discount,
+            format: args.format,
+            rounding: match args.rounding.as_deref() {
+                Some("nearest") => Rounding::Nearest,
+                _ => Rounding::Stochastic,
+            },
+            ..TabularSettings::default()
+        };
+        settings.validate().map_err(|e| input(e.to_string()))?;
+        let description = format!(
             "tabular Q-learning: table {} with {:?} rounding, alpha {}, gamma {}",
             settings.format, settings.rounding, settings.learning_rate, settings.discount
-        ),
-        train_cap: settings.train_cap(world),
-        eval_cap: settings.eval_cap(world),
-        settings: serde_json::to_value(&settings)?,
-    })
-}
-
-fn train_deep(world: &GridWorld, args: &TrainArgs, seed: TrialSeed) -> anyhow::Result<Outcome> {
+        );
+        return Ok((GridAgent::Tabular(settings), description));
+    }
     if args.rounding.is_some() {
         return Err(input(
             "--rounding is a tabular setting: DQN weights always round stochastically",
@@ -160,49 +126,24 @@ fn train_deep(world: &GridWorld, args: &TrainArgs, seed: TrialSeed) -> anyhow::R
         learning_rate: args.learning_rate.unwrap_or(defaults.learning_rate),
         discount: args.discount,
         weight_format: args.format,
-        track_greedy: true,
         ..defaults
     };
     settings.validate().map_err(|e| input(e.to_string()))?;
-    let training = FaultSchedule::new(args.faults.clone());
-    let run = train_dqn(world, &settings, &training, seed).map_err(|e| input(e.to_string()))?;
-    let inference = FaultSchedule::new(args.eval_faults.clone());
-    let rollouts = args.rollouts.max(1);
-    let evaluation = evaluate_dqn(
-        world,
-        &run.policy,
-        &settings,
-        &inference,
-        seed,
-        rollouts,
-        None,
-    )
-    .map_err(|e| input(e.to_string()))?;
-    Ok(Outcome {
-        episode_rewards: run.episode_rewards,
-        greedy_success: run.greedy_success,
-        steps: run.steps,
-        injections: run.injections,
-        evaluation,
-        bits: run.policy.bit_statistics(32),
-        description: format!(
-            "DQN: {} one-hot inputs, {} hidden ReLU, 4 outputs; weights {}, activations {}; \
-             Adam {} -> {}, batch {}, replay {}, target sync every {} updates, gamma {}",
-            world.states(),
-            settings.hidden,
-            settings.weight_format,
-            settings.activation_format,
-            settings.learning_rate,
-            settings.final_learning_rate,
-            settings.batch,
-            settings.replay_capacity,
-            settings.target_sync,
-            settings.discount
-        ),
-        train_cap: settings.train_cap(world),
-        eval_cap: settings.eval_cap(world),
-        settings: serde_json::to_value(&settings)?,
-    })
+    let description = format!(
+        "DQN: {} one-hot inputs, {} hidden ReLU, 4 outputs; weights {}, activations {}; \
+         Adam {} -> {}, batch {}, replay {}, target sync every {} updates, gamma {}",
+        world.states(),
+        settings.hidden,
+        settings.weight_format,
+        settings.activation_format,
+        settings.learning_rate,
+        settings.final_learning_rate,
+        settings.batch,
+        settings.replay_capacity,
+        settings.target_sync,
+        settings.discount
+    );
+    Ok((GridAgent::Dqn(settings), description))
 }
 
 fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
@@ -211,21 +152,18 @@ fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
     }
     let world = GridWorld::new(load_map(&args.map)?);
     let seed = TrialSeed::from_value(args.seed);
-    let outcome = if args.agent == "dqn" {
-        train_deep(&world, args, seed)?
-    } else {
-        train_tabular(&world, args, seed)?
-    };
+    let (agent, description) = agent(&world, args)?;
+    let training = FaultSchedule::new(args.faults.clone());
+    let inference = FaultSchedule::new(args.eval_faults.clone());
+    let outcome = train_and_evaluate(&world, &agent, &training, &inference, args.rollouts, seed)
+        .map_err(|e| input(e.to_string()))?;
     let evaluation = &outcome.evaluation;
     let first = &evaluation.rollouts[0];
-    let first_fault_episode = outcome
-        .injections
-        .events
-        .first()
-        .map(|e| e.clock.episode as usize);
-    let converged_at = converged_from(&outcome.greedy_success, 0);
-    let after_fault =
-        first_fault_episode.and_then(|k| converged_from(&outcome.greedy_success, k).map(|e| e - k));
+    let (converged_at, first_fault_episode, after_fault) = (
+        outcome.converged_at,
+        outcome.first_fault_episode,
+        outcome.episodes_to_converge_after_fault,
+    );
     let bits = &outcome.bits;
     if let Some(path) = &args.curve {
         let mut csv = String::from("episode,cumulative_reward,greedy_success\n");
@@ -251,13 +189,23 @@ fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
         "shortest_path": map.shortest_path_length(),
         "agent": args.agent,
         "seed": args.seed,
-        "train_step_cap": outcome.train_cap,
-        "eval_step_cap": outcome.eval_cap,
+        "train_step_cap": outcome.caps.0,
+        "eval_step_cap": outcome.caps.1,
         "faults": args.faults,
         "eval_faults": args.eval_faults,
         "navfi_version": env!("CARGO_PKG_VERSION"),
     });
-    if let (Some(all), Some(agent)) = (settings.as_object_mut(), outcome.settings.as_object()) {
+    let agent_settings = match &agent {
+        GridAgent::Tabular(settings) => serde_json::to_value(TabularSettings {
+            track_greedy: true,
+            ..settings.clone()
+        })?,
+        GridAgent::Dqn(settings) => serde_json::to_value(DqnSettings {
+            track_greedy: true,
+            ..settings.clone()
+        })?,
+    };
+    if let (Some(all), Some(agent)) = (settings.as_object_mut(), agent_settings.as_object()) {
         all.extend(agent.clone());
     }
     let report = json!({
@@ -273,7 +221,7 @@ fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
             "converged_at_episode": converged_at,
             "first_fault_episode": first_fault_episode,
             "episodes_to_converge_after_fault": after_fault,
-            "goal_rate_last_100_episodes": goal_rate(&outcome.episode_rewards),
+            "goal_rate_last_100_episodes": outcome.goal_rate_last_100_episodes,
         },
         "evaluation": {
             "rollouts": evaluation.rollouts.len(),
@@ -296,7 +244,7 @@ fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
         args.episodes,
         args.seed
     );
-    println!("  {}", outcome.description);
+    println!("  {description}");
     let epsilon = navfi_rl::EpsilonSchedule::default();
     println!(
         "  epsilon {} -> {} over {} episodes",
@@ -339,12 +287,6 @@ fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
     );
     print!("{}", draw_path(map, &first.path));
     Ok(())
-}
-
-/// Fraction of the last 100 training episodes that reached the goal.
-fn goal_rate(rewards: &[f32]) -> f64 {
-    let last = &rewards[rewards.len().saturating_sub(100)..];
-    last.iter().filter(|&&r| r > 0.0).count() as f64 / last.len().max(1) as f64
 }
 
 /// The map with the path marked `*`.
