@@ -6,6 +6,8 @@
 //! - [`runner`]: [`run`] runs a campaign's missing trials in parallel into a [`Store`].
 //! - [`store`]: the SQLite [`Store`], one row per trial, resumable and mergeable.
 //! - [`stats`] and [`summary`]: intervals, paired tests, sample sizes; per-point summaries.
+//! - [`shipped`]: the shipped campaigns and policies, compiled in; [`bench`]: the workloads of
+//!   `navfi bench`.
 //! - [`report`]: HTML with SVG figures and their CSV; [`plot`] is the only plotters user.
 
 pub mod bench;
@@ -16,6 +18,7 @@ pub mod plot;
 pub mod record;
 pub mod report;
 pub mod runner;
+pub mod shipped;
 pub mod stats;
 pub mod store;
 pub mod summary;
