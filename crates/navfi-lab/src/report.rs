@@ -5,13 +5,12 @@
 //! intervals for the other points (Figs. 4a permanent, 6b, 7a), episodes to converge
 //! (Fig. 6a), reward curves with bands (Fig. 5a) and value histograms (Fig. 4b).
 
-use crate::campaign::Axes;
+use crate::campaign::{Axes, GridAgent, Repetitions, Stage, StoredCampaign, StoredSystem};
 use crate::error::{Error, Result};
 use crate::plot::{self, Series};
 use crate::stats::Interval;
 use crate::store::Store;
 use crate::summary::{CONFIDENCE, PairedComparison, PointSummary, paired, summarize};
-use serde_json::Value;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -39,12 +38,12 @@ pub fn write_report(store: &Store, directory: &Path) -> Result<ReportFiles> {
         path: directory.display().to_string(),
         source,
     })?;
-    let campaign: Value =
-        serde_json::from_str(&store.meta("campaign")?).map_err(|e| Error::NotAStore {
-            store: store.path().to_string(),
-            reason: format!("campaign metadata: {e}"),
-        })?;
-    let points = points_of(&campaign)?;
+    let campaign = store.campaign()?;
+    let points: Vec<(String, String, Axes)> = campaign
+        .points
+        .iter()
+        .map(|p| (p.key.clone(), p.seed_key().to_string(), p.axes.clone()))
+        .collect();
     let records = store.records()?;
     let keyed: Vec<(String, Axes)> = points
         .iter()
@@ -87,26 +86,6 @@ pub fn write_report(store: &Store, directory: &Path) -> Result<ReportFiles> {
             })
             .collect(),
     })
-}
-
-/// (key, seed key, axes) of every point of the stored campaign.
-fn points_of(campaign: &Value) -> Result<Vec<(String, String, Axes)>> {
-    let list = campaign["points"].as_array().cloned().unwrap_or_default();
-    list.iter()
-        .map(|p| {
-            let key = p["key"].as_str().unwrap_or_default().to_string();
-            let axes: Axes =
-                serde_json::from_value(p["axes"].clone()).map_err(|e| Error::BadRecord {
-                    point: key.clone(),
-                    repetition: 0,
-                    message: format!("axes: {e}"),
-                })?;
-            let seed_key = p["seed_key"]
-                .as_str()
-                .map_or_else(|| key.clone(), str::to_string);
-            Ok((key, seed_key, axes))
-        })
-        .collect()
 }
 
 /// Writes through a temporary file and a rename.
@@ -487,7 +466,7 @@ fn reward_curves(
 
 fn histograms(
     summaries: &[PointSummary],
-    campaign: &Value,
+    campaign: &StoredCampaign,
     directory: &Path,
     figures: &mut Vec<Figure>,
 ) -> Result<()> {
@@ -495,10 +474,18 @@ fn histograms(
     if with.is_empty() {
         return Ok(());
     }
-    let format: navfi_core::Format = campaign["system"]["settings"]["format"]
-        .as_str()
-        .and_then(|f| f.parse().ok())
-        .unwrap_or(navfi_core::Format::DEFAULT_8_BIT);
+    // The format of the stored policy's words: the table's, or the weights'.
+    let format = match &campaign.system {
+        StoredSystem::GridWorld {
+            agent: GridAgent::Tabular(settings),
+            ..
+        } => settings.format,
+        StoredSystem::GridWorld {
+            agent: GridAgent::Dqn(settings),
+            ..
+        } => settings.weight_format,
+        StoredSystem::Drone(drone) => drone.training.weight_format,
+    };
     let (low, high) = (format.min_value(), format.max_value());
     let series: Vec<(String, Vec<u64>)> = with
         .iter()
@@ -560,119 +547,106 @@ fn interval_cell(i: Option<Interval>, digits: usize) -> String {
     }
 }
 
-/// How the policy is stored and learned, from the agent's serialized settings.
-fn storage(settings: &Value) -> String {
-    let text = |key: &str| escape(settings[key].as_str().unwrap_or(""));
-    if settings.get("policy_checksum").is_some() {
-        let training = &settings["training"];
-        let fine_tuning = &settings["fine_tuning"];
-        let trial = if fine_tuning.is_object() {
-            format!(
-                "; each trial fine-tunes fc1 and fc2 (conv1-conv3 frozen) for {} iterations under the point's faults (warm-up {}, greedy probability 1 - e^-2 at iteration {}, capped at {}), then flies",
-                fine_tuning["iterations"],
-                fine_tuning["warmup"],
-                fine_tuning["ramp_end"],
-                training["greedy_cap"]
-            )
-        } else {
-            String::new()
-        };
-        return format!(
-            "C3F2 Double DQN policy {} (fnv1a64 {}), trained {:?} on map {} for {} iterations with seed {}; weights {}, activations {}; evaluation flights of at most {} steps, stopping only on a collision{trial}",
-            text("policy"),
-            text("policy_checksum"),
-            training["trainable"].as_str().unwrap_or(""),
-            escape(training["map"].as_str().unwrap_or("")),
-            training["iterations"],
-            settings["policy_seed"],
-            escape(training["weight_format"].as_str().unwrap_or("")),
-            escape(training["activation_format"].as_str().unwrap_or("")),
-            settings["cap"]
-        );
-    }
-    if settings.get("weight_format").is_some() {
-        format!(
-            "DQN: one-hot state, {} hidden ReLU, 4 outputs; weights {} (stochastic rounding), \
-             activations {}; Adam {} falling to {} after exploration settles; batch {}, \
-             replay {}, a learning step every {} steps, target sync every {}; ties within {} \
-             explored at random",
-            settings["hidden"],
-            text("weight_format"),
-            text("activation_format"),
-            settings["learning_rate"],
-            settings["final_learning_rate"],
-            settings["batch"],
-            settings["replay_capacity"],
-            settings["learn_every"],
-            settings["target_sync"],
-            settings["tie_tolerance"]
-        )
-    } else {
-        format!("table {}, {} rounding", text("format"), text("rounding"))
-    }
-}
-
 fn page(
-    campaign: &Value,
+    campaign: &StoredCampaign,
     store: &Store,
     summaries: &[PointSummary],
     comparisons: &[PairedComparison],
     figures: &[Figure],
     trials: usize,
 ) -> Result<String> {
-    let name = campaign["name"].as_str().unwrap_or("campaign");
-    let system = &campaign["system"];
-    let settings = &system["settings"];
-    let epsilon = &settings["epsilon"];
-    let repetitions = match &campaign["repetitions"] {
-        Value::Object(o) if o.contains_key("fixed") => o["fixed"].to_string(),
-        Value::Object(o) => format!(
-            "target margin {}",
-            o.get("target-margin")
-                .map(|v| v.to_string())
-                .unwrap_or_default()
+    let name = campaign.name.as_str();
+    let repetitions = match campaign.repetitions {
+        Repetitions::Fixed(n) => n.to_string(),
+        Repetitions::TargetMargin {
+            margin,
+            confidence,
+            min,
+            max,
+        } => format!(
+            "until the success rate's {confidence} interval is within +-{margin} (from {min}, at most {max})"
         ),
-        other => other.to_string(),
     };
-    let rows = [
+    let evaluation = &campaign.evaluation;
+    let stage = match evaluation.stage {
+        Stage::Training => "training (faults while the policy learns)",
+        Stage::Inference => "inference (faults while the trained policy acts)",
+    };
+    let mut rows: Vec<(&str, String)> = vec![
         ("campaign", escape(name)),
-        (
-            "description",
-            escape(campaign["description"].as_str().unwrap_or("")),
-        ),
-        (
-            "environment",
-            format!(
-                "{} map {}",
-                escape(system["env"].as_str().unwrap_or("")),
-                escape(system["map"].as_str().unwrap_or(""))
-            ),
-        ),
-        ("agent", escape(system["agent"].as_str().unwrap_or(""))),
-        (
-            "stage",
-            escape(campaign["evaluation"]["stage"].as_str().unwrap_or("")),
-        ),
-        (
-            "episodes",
-            format!(
-                "{} (+{} extra)",
-                settings["episodes"], campaign["evaluation"]["extra_episodes"]
-            ),
-        ),
-        (
-            "learning rate, discount",
-            format!("{}, {}", settings["learning_rate"], settings["discount"]),
-        ),
-        (
-            "epsilon",
-            format!(
-                "{} to {} over {} episodes (probability of a random action)",
-                epsilon["start"], epsilon["end"], epsilon["decay_episodes"]
-            ),
-        ),
-        ("policy storage", storage(settings)),
-        ("seed", campaign["seed"].to_string()),
+        ("description", escape(&campaign.description)),
+    ];
+    // Each system's own settings, with units.
+    match &campaign.system {
+        StoredSystem::GridWorld { map, agent, .. } => {
+            let (learning_rate, discount) = agent.learning_rate_and_discount();
+            let epsilon = agent.epsilon();
+            rows.extend([
+                ("environment", format!("Grid World, map {}", escape(map))),
+                ("agent", agent.name().to_string()),
+                ("stage", stage.to_string()),
+                (
+                    "training episodes",
+                    format!(
+                        "{} (+{} extra)",
+                        agent.episodes(),
+                        evaluation.extra_episodes
+                    ),
+                ),
+                (
+                    "learning rate, discount",
+                    format!("{learning_rate}, {discount}"),
+                ),
+                (
+                    "epsilon",
+                    format!(
+                        "{} to {} over {} episodes (probability of a random action)",
+                        epsilon.start, epsilon.end, epsilon.decay_episodes
+                    ),
+                ),
+                ("policy storage", escape(&campaign.system.storage())),
+            ]);
+            if evaluation.stage == Stage::Inference {
+                rows.push(("rollouts a trial", evaluation.rollouts.to_string()));
+            }
+        }
+        StoredSystem::Drone(drone) => {
+            rows.extend([
+                ("environment", format!("drone, map {}", escape(&drone.map))),
+                ("agent", "c3f2 (Double DQN)".to_string()),
+                ("stage", stage.to_string()),
+                (
+                    "policy",
+                    format!(
+                        "{} (fnv1a64 {})",
+                        escape(&drone.policy),
+                        escape(&drone.policy_checksum)
+                    ),
+                ),
+                (
+                    "formats",
+                    format!(
+                        "weights {}, activations {}",
+                        drone.training.weight_format, drone.training.activation_format
+                    ),
+                ),
+                ("flights a trial", evaluation.rollouts.to_string()),
+                ("flight step cap", format!("{} steps", drone.cap)),
+            ]);
+            if let Some(fine_tuning) = drone.fine_tuning {
+                rows.push((
+                    "fine-tuning a trial",
+                    format!(
+                        "{} iterations (warm-up {}, ramp end {})",
+                        fine_tuning.iterations, fine_tuning.warmup, fine_tuning.ramp_end
+                    ),
+                ));
+            }
+            rows.push(("policy storage", escape(&campaign.system.storage())));
+        }
+    }
+    rows.extend([
+        ("seed", campaign.seed.to_string()),
         ("repetitions per point", repetitions),
         ("trials in store", trials.to_string()),
         (
@@ -681,7 +655,7 @@ fn page(
         ),
         ("campaign digest", escape(&store.meta("campaign_digest")?)),
         ("navfi version", escape(&store.meta("navfi_version")?)),
-    ];
+    ]);
     let mut html = String::new();
     write!(
         html,

@@ -141,6 +141,43 @@ mod tests {
     }
 
     #[test]
+    fn every_shipped_campaign_reads_back_from_its_stored_json_as_it_was() {
+        use crate::campaign::{StoredCampaign, StoredSystem};
+        for (name, text) in CAMPAIGNS {
+            let campaign = shipped_campaign(name, text).unwrap();
+            let json = serde_json::to_string(&campaign).unwrap();
+            let stored: StoredCampaign = serde_json::from_str(&json).unwrap();
+            assert_eq!(stored.name, campaign.name);
+            assert_eq!(
+                (stored.seed, stored.repetitions),
+                (campaign.seed, campaign.repetitions)
+            );
+            assert_eq!(stored.evaluation, campaign.evaluation, "{name}");
+            let keys: Vec<(&str, &str)> = stored
+                .points
+                .iter()
+                .map(|p| (p.key.as_str(), p.seed_key()))
+                .collect();
+            let expected: Vec<(&str, &str)> = campaign
+                .points
+                .iter()
+                .map(|p| (p.key.as_str(), p.seed_key.as_str()))
+                .collect();
+            assert_eq!(keys, expected, "{name}");
+            assert_eq!(stored.system.storage(), campaign.system.storage(), "{name}");
+            match (&stored.system, &campaign.system) {
+                (StoredSystem::GridWorld { map, agent, .. }, System::GridWorld(grid)) => {
+                    assert_eq!((map, agent), (&grid.map_name, &grid.agent), "{name}");
+                }
+                (StoredSystem::Drone(stored), System::Drone(drone)) => {
+                    assert_eq!(stored, &drone.stored(), "{name}");
+                }
+                _ => panic!("{name}: another system read back"),
+            }
+        }
+    }
+
+    #[test]
     fn the_shipped_drone_policies_are_the_files_in_models() {
         for (path, bytes) in POLICIES {
             let file = format!("{}/../../campaigns/{path}", env!("CARGO_MANIFEST_DIR"));

@@ -5,7 +5,7 @@
 //! union. The campaign (as JSON, with its digest) is kept in the store, so reports and
 //! exports need nothing else, and a store refuses trials of another campaign.
 
-use crate::campaign::Campaign;
+use crate::campaign::{Campaign, StoredCampaign};
 use crate::error::{Error, Result};
 use crate::record::{Metrics, TrialRecord};
 use rusqlite::{Connection, OpenFlags, params};
@@ -233,6 +233,15 @@ impl Store {
                 reason: "no navfi metadata".into(),
             }),
         }
+    }
+
+    /// The campaign the store was made from, as a type ([`Error::NotAStore`] if its
+    /// metadata does not decode).
+    pub fn campaign(&self) -> Result<StoredCampaign> {
+        serde_json::from_str(&self.meta("campaign")?).map_err(|e| Error::NotAStore {
+            store: self.path.clone(),
+            reason: format!("campaign metadata: {e}"),
+        })
     }
 
     /// A metadata value (`campaign_name`, `campaign_digest`, `campaign` JSON, `navfi_version`).

@@ -674,6 +674,20 @@ fn a_drone_training_campaign_fine_tunes_under_the_faults_reproducibly() {
     report::write_report(&one, &report_dir).unwrap();
     let html = std::fs::read_to_string(report_dir.join("index.html")).unwrap();
     assert!(html.contains("fine-tunes fc1 and fc2 (conv1-conv3 frozen) for 60 iterations"));
+    // The settings table shows the drone's own settings, none of Grid World's.
+    let settings =
+        &html[html.find("<h2>Settings</h2>").unwrap()..html.find("<h2>Figures</h2>").unwrap()];
+    for drone in [
+        "flight step cap",
+        "fine-tuning a trial",
+        "flights a trial",
+        "fnv1a64",
+    ] {
+        assert!(settings.contains(drone), "{drone}: {settings}");
+    }
+    for grid_world in ["null", "epsilon", "training episodes", "learning rate"] {
+        assert!(!settings.contains(grid_world), "{grid_world}: {settings}");
+    }
 }
 
 #[test]

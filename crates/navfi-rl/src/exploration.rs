@@ -2,12 +2,12 @@
 //! taking a uniformly random action instead of the greedy one.
 
 use crate::error::{Error, Result};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Epsilon decaying linearly from `start` at episode 0 to `end` at episode `decay_episodes`,
 /// then constant: the paper's steady exploitation state is reached after `decay_episodes`
 /// (its T = 100).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct EpsilonSchedule {
     /// Rate at episode 0, in [0, 1].
     pub start: f64,
@@ -76,7 +76,8 @@ mod tests {
 
 /// The settings of adaptive exploration-rate adjustment (the paper's Sec. 5.1); the
 /// defaults are the paper's for the tabular agent: x = 25%, y = 50, alpha = 0.8, T = 100.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct AdaptiveSettings {
     /// x: a transient is assumed when the smoothed reward falls by more than this fraction of
     /// the maximum reward below its peak of the last `window` episodes.

@@ -33,6 +33,7 @@
 //! [`crate::Error::Campaign`]s naming the file, line, column and key.
 
 mod file;
+mod stored;
 mod sweep;
 mod system;
 #[cfg(test)]
@@ -49,6 +50,8 @@ use navfi_rl::{DqnPolicy, DqnSettings, EpsilonSchedule, GridMap, TabularSettings
 use serde::ser::SerializeStruct;
 use serde::{Deserialize, Serialize, Serializer};
 use std::sync::Arc;
+
+pub use stored::{StoredCampaign, StoredDrone, StoredPoint, StoredSystem};
 
 /// A parsed, checked campaign.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -70,7 +73,7 @@ pub struct Campaign {
 }
 
 /// Repetitions per point.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Repetitions {
     /// Exactly this many.
@@ -155,7 +158,7 @@ pub struct DroneSystem {
 
 /// How a drone training trial fine-tunes the campaign's policy: fc1 and fc2 learn online,
 /// conv1-conv3 frozen, with the policy's own training settings otherwise.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct FineTuning {
     /// Iterations (environment steps) of the fine-tuning.
     pub iterations: u64,
@@ -166,6 +169,19 @@ pub struct FineTuning {
 }
 
 impl DroneSystem {
+    /// What a store keeps of this system (all but the network).
+    pub fn stored(&self) -> StoredDrone {
+        StoredDrone {
+            map: self.map.name.to_string(),
+            policy: self.policy.clone(),
+            policy_checksum: self.policy_checksum.clone(),
+            training: self.training.clone(),
+            policy_seed: self.policy_seed,
+            cap: self.cap,
+            fine_tuning: self.fine_tuning,
+        }
+    }
+
     /// The settings a training trial fine-tunes with (`None` for inference campaigns).
     pub fn fine_tuning_settings(&self) -> Option<navfi_rl::drone::agent::DroneSettings> {
         self.fine_tuning
@@ -201,6 +217,37 @@ impl GridAgent {
         match self {
             Self::Tabular(s) => s.epsilon,
             Self::Dqn(s) => s.epsilon,
+        }
+    }
+
+    /// Learning rate (tabular alpha; DQN Adam's initial step size) and discount.
+    pub fn learning_rate_and_discount(&self) -> (f32, f32) {
+        match self {
+            Self::Tabular(s) => (s.learning_rate, s.discount),
+            Self::Dqn(s) => (s.learning_rate, s.discount),
+        }
+    }
+
+    /// One line on how the policy is stored and learned.
+    pub fn storage(&self) -> String {
+        match self {
+            Self::Tabular(s) => format!("table {}, {} rounding", s.format, s.rounding.name()),
+            Self::Dqn(s) => format!(
+                "DQN: one-hot state, {} hidden ReLU, 4 outputs; weights {} (stochastic rounding), \
+                 activations {}; Adam {} falling to {} after exploration settles; batch {}, \
+                 replay {}, a learning step every {} steps, target sync every {}; ties within {} \
+                 explored at random",
+                s.hidden,
+                s.weight_format,
+                s.activation_format,
+                s.learning_rate,
+                s.final_learning_rate,
+                s.batch,
+                s.replay_capacity,
+                s.learn_every,
+                s.target_sync,
+                s.tie_tolerance
+            ),
         }
     }
 }
@@ -247,34 +294,11 @@ impl System {
         }
     }
 
-    /// One line on the policy's storage, for plans and reports.
+    /// One line on how the policy is stored and learned (or flown), for plans and reports.
     pub fn storage(&self) -> String {
         match self {
-            Self::GridWorld(grid) => match &grid.agent {
-                GridAgent::Tabular(s) => {
-                    format!("table {} with {:?} rounding", s.format, s.rounding)
-                }
-                GridAgent::Dqn(s) => format!(
-                    "weights {} (stochastic rounding), activations {}, hidden {}",
-                    s.weight_format, s.activation_format, s.hidden
-                ),
-            },
-            Self::Drone(d) => {
-                let fine_tuning = d.fine_tuning.map_or(String::new(), |f| {
-                    format!(
-                        "; each trial fine-tunes fc1 and fc2 for {} iterations (warm-up {}, ramp end {}) under the faults",
-                        f.iterations, f.warmup, f.ramp_end
-                    )
-                });
-                format!(
-                    "C3F2 policy {} (fnv1a64 {}), weights {}, activations {}; flights of at most {} steps{fine_tuning}",
-                    d.policy,
-                    d.policy_checksum,
-                    d.training.weight_format,
-                    d.training.activation_format,
-                    d.cap
-                )
-            }
+            Self::GridWorld(grid) => grid.agent.storage(),
+            Self::Drone(drone) => drone.stored().storage(),
         }
     }
 }
@@ -304,7 +328,7 @@ impl Serialize for System {
 }
 
 /// What one trial does.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Evaluation {
     /// Where the faults strike.
     pub stage: Stage,
@@ -317,12 +341,14 @@ pub struct Evaluation {
     pub reward_curve: bool,
     /// Record the stored policy's bit statistics and value histogram (Fig. 4b).
     pub bit_statistics: bool,
-    /// The mitigation axis: every point is run under each, on identical seeds.
+    /// The mitigation axis: every point is run under each, on identical seeds (stores made
+    /// before mitigations existed have none, read as `[none]`).
+    #[serde(default = "no_mitigations")]
     pub mitigations: Vec<Mitigation>,
 }
 
 /// A fault mitigation a campaign can switch on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Mitigation {
     /// None: the baseline.
@@ -350,7 +376,7 @@ impl Mitigation {
 }
 
 /// Where the faults strike.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Stage {
     /// During training: the trial trains with the faults and evaluates fault-free.
@@ -402,6 +428,10 @@ pub struct Axes {
     /// The mitigation's name.
     #[serde(default = "no_mitigation")]
     pub mitigation: String,
+}
+
+fn no_mitigations() -> Vec<Mitigation> {
+    vec![Mitigation::None]
 }
 
 fn no_mitigation() -> String {

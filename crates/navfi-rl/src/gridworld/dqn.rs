@@ -35,10 +35,12 @@ use navfi_core::{Buffer, Format, Moment, TrialSeed};
 use navfi_nn::guard::{RangeGuard, RangeProfile};
 use navfi_nn::{Cache, Formats, Gradients, Mlp, Network, Optimizer, Shape, loss};
 use rand::RngExt;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Settings of DQN on Grid World; [`Default`] learns the shipped maps.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// Deserialized (a store's campaign) with missing keys at their defaults.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct DqnSettings {
     /// Training episodes.
     pub episodes: u32,
@@ -168,7 +170,7 @@ impl DqnSettings {
 }
 
 /// Which optimizer updates the network.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum OptimizerKind {
     /// Plain stochastic gradient descent.

@@ -16,7 +16,7 @@ pub mod tabular;
 
 pub use map::{Cell, GridMap};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The maps shipped in `maps/`, by name: `low`, `middle` (the paper's main layout) and
 /// `high` obstacle density, each 10 x 10 with the source and goal in opposite corners.
@@ -38,7 +38,7 @@ pub fn shipped_map(name: &str) -> Option<GridMap> {
 
 /// The step caps of episodes on a world; a cap left `None` is the default: 4 x cells in
 /// training, 2 x cells in evaluation (4 n^2 and 2 n^2 on an n x n grid).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct StepCaps {
     /// Steps of a training episode.
     pub train: Option<u32>,

@@ -23,13 +23,13 @@ use crate::gridworld::{ACTIONS, GridWorld, Outcome, StepCaps};
 use navfi_core::{Buffer, Format, Moment, TrialSeed};
 use navfi_nn::guard::{RangeGuard, RangeProfile};
 use rand::Rng;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The site name of every Q-table.
 pub const QTABLE_SITE: &str = "qtable";
 
 /// How writes to the table round.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Rounding {
     /// Round to nearest, ties to even.
@@ -38,9 +38,21 @@ pub enum Rounding {
     Stochastic,
 }
 
+impl Rounding {
+    /// `nearest` or `stochastic`, as campaign files and stores write it.
+    pub const fn name(&self) -> &'static str {
+        match self {
+            Self::Nearest => "nearest",
+            Self::Stochastic => "stochastic",
+        }
+    }
+}
+
 /// Settings of tabular Q-learning on Grid World; [`Default`] gives the defaults that learn
 /// the shipped maps.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// Deserialized (a store's campaign) with missing keys at their defaults.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct TabularSettings {
     /// Training episodes.
     pub episodes: u32,
