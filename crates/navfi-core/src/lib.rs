@@ -1,7 +1,7 @@
 //! navfi-core: the contracts every other part of navfi runs through. It knows nothing about
 //! reinforcement learning and does no I/O.
 //!
-//! - [`format`]: number formats ([`Format`]: fixed point Q(s,i,f), fp32, fp16, bf16), their
+//! - [`mod@format`]: number formats ([`Format`]: fixed point Q(s,i,f), fp32, fp16, bf16), their
 //!   bit fields and rounding.
 //! - [`buffer`]: [`Buffer`], a named fault site holding words of one format, with an `f32`
 //!   view for computation, permanent (stuck-at) bits re-applied on every write, and one-read

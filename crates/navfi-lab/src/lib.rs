@@ -6,7 +6,7 @@
 //! - [`runner`]: [`run`] runs a campaign's missing trials in parallel into a [`Store`].
 //! - [`store`]: the SQLite [`Store`], one row per trial, resumable and mergeable.
 //! - [`stats`] and [`summary`]: intervals, paired tests, sample sizes; per-point summaries.
-//! - [`shipped`]: the shipped campaigns and policies, compiled in; [`bench`]: the workloads of
+//! - [`shipped`]: the shipped campaigns and policies, compiled in; [`mod@bench`]: the workloads of
 //!   `navfi bench`.
 //! - [`report`]: HTML with SVG figures and their CSV; [`plot`] is the only plotters user.
 

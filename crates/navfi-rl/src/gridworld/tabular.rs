@@ -93,7 +93,7 @@ impl Default for TabularSettings {
 }
 
 impl TabularSettings {
-    /// [`Error::BadSetting`] for a setting out of range.
+    /// [`crate::Error::BadSetting`] for a setting out of range.
     pub fn validate(&self) -> Result<()> {
         if !(self.learning_rate > 0.0 && self.learning_rate <= 1.0) {
             return bad_setting(

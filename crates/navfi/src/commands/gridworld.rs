@@ -33,7 +33,7 @@ pub struct TrainArgs {
     #[arg(long)]
     map: String,
     /// The agent: tabular Q-learning, or DQN (one-hot state, one hidden layer of 64, 8-bit
-    /// weights; see `navfi_rl::dqn`).
+    /// weights; see `navfi_rl::gridworld::dqn`).
     #[arg(long, default_value = "tabular", value_parser = ["tabular", "dqn"])]
     agent: String,
     /// Training episodes.

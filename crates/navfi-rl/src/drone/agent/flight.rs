@@ -51,7 +51,7 @@ pub fn profile_poses(
 }
 
 /// One evaluation flight of `network` from `spawn` (stopping only on a collision, or at
-/// `cap` steps) under `faults` (see [`crate::inference`]): a fresh copy of the network takes
+/// `cap` steps) under `faults` (see [`crate::faults::inference`]): a fresh copy of the network takes
 /// the episode's static faults, every step its step faults, every pass its dynamic ones.
 /// `noise` is the action noise's stream.
 pub fn fly_under_faults(

@@ -74,7 +74,7 @@ impl Default for DroneSettings {
 }
 
 impl DroneSettings {
-    /// [`Error::BadSetting`] for a setting out of range.
+    /// [`crate::Error::BadSetting`] for a setting out of range.
     pub fn validate(&self) -> Result<()> {
         if DroneMap::named(&self.map).is_none() {
             return bad_setting("map", self.map.clone(), "is not long or vanleer");
