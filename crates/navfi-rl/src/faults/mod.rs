@@ -7,12 +7,16 @@
 //!   rollouts, DQN rollouts and drone flights (static faults into a fresh copy, step faults
 //!   into parameters, dynamic faults into an inference buffer right after a pass writes it,
 //!   the range guard after each).
+//! - [`training`]: [`TrainingFaults`], the one training-fault sequence of the tabular, DQN
+//!   and drone trainers; a one-read fault ends when the step it was armed for ends.
 
 pub mod inference;
 pub mod schedule;
+pub mod training;
 
 pub use inference::InferenceFaults;
 pub use schedule::{Clock, FaultSchedule, InjectionEvent, InjectionLog, PreparedSchedule};
+pub use training::TrainingFaults;
 
 /// Faults kept in a run's list (counts stay exact past it).
 pub const FAULT_LIST_CAP: usize = 100_000;

@@ -24,14 +24,14 @@ use crate::error::{Error, Result, bad_setting};
 use crate::exploration::{
     AdaptiveExploration, AdaptiveSettings, EpsilonSchedule, ExplorationEvent,
 };
-use crate::faults::FAULT_LIST_CAP;
 use crate::faults::InferenceFaults;
+use crate::faults::TrainingFaults;
 use crate::faults::{Clock, FaultSchedule, InjectionLog};
 use crate::greedy::{greedy_lowest_ties, greedy_near_ties, max_value};
 use crate::gridworld::rollout::{Evaluation, Rollout, rollout};
 use crate::gridworld::{ACTIONS, GridWorld, Outcome, StepCaps};
 use crate::metrics::BitStatistics;
-use navfi_core::{Buffer, Format, Moment, TrialSeed};
+use navfi_core::{Buffer, Format, TrialSeed};
 use navfi_nn::guard::{RangeGuard, RangeProfile};
 use navfi_nn::{Cache, Formats, Gradients, Mlp, Network, Optimizer, Shape, loss};
 use rand::RngExt;
@@ -334,17 +334,9 @@ pub fn train_dqn(
         .network
         .optimizer(settings.optimizer.with_rate(settings.learning_rate));
     let mut agent_rng = seed.stream("exploration");
-    let mut fault_rng = seed.stream("faults");
-    let mut injections = InjectionLog::new(FAULT_LIST_CAP);
     let mut clock = Clock::default();
-    let schedule = schedule.prepare(&policy.network.sites())?;
-    schedule.inject_due(
-        Moment::Start,
-        clock,
-        &mut policy.sites_mut(),
-        &mut fault_rng,
-        &mut injections,
-    )?;
+    let mut faults = TrainingFaults::new(schedule, &policy.network.sites(), seed)?;
+    faults.start(&mut policy.sites_mut())?;
     let mut replay: Vec<Transition> = Vec::with_capacity(settings.replay_capacity);
     let mut replay_next = 0;
     let (batch, gamma) = (settings.batch, settings.discount);
@@ -366,13 +358,7 @@ pub fn train_dqn(
     let mut exploration_rates = Vec::with_capacity(settings.episodes as usize);
     for episode in 0..settings.episodes as u64 {
         clock.episode = episode;
-        schedule.inject_due(
-            Moment::EpisodeStart(episode),
-            clock,
-            &mut policy.sites_mut(),
-            &mut fault_rng,
-            &mut injections,
-        )?;
+        faults.episode_start(clock, &mut policy.sites_mut())?;
         let epsilon = adaptive
             .as_ref()
             .map_or_else(|| settings.epsilon.rate(episode), |a| a.rate());
@@ -381,18 +367,7 @@ pub fn train_dqn(
         let mut state = world.start();
         let mut reward = 0.0;
         for _ in 0..cap {
-            if schedule.has_step_faults() {
-                if schedule.has_one_read_faults() {
-                    schedule.end_step(&mut policy.sites_mut());
-                }
-                schedule.inject_due(
-                    Moment::Step(clock.step),
-                    clock,
-                    &mut policy.sites_mut(),
-                    &mut fault_rng,
-                    &mut injections,
-                )?;
-            }
+            faults.before_step(clock, || policy.sites_mut())?;
             let action = if agent_rng.random::<f64>() < epsilon {
                 agent_rng.random_range(0..ACTIONS)
             } else {
@@ -450,6 +425,7 @@ pub fn train_dqn(
                     target.copy_parameters_from(&policy.network);
                 }
             }
+            faults.after_step(|| policy.sites_mut());
             if step.outcome != Outcome::Continue {
                 break;
             }
@@ -462,15 +438,12 @@ pub fn train_dqn(
             greedy_success.push(greedy_rollout_dqn(world, &mut policy, eval_cap).success);
         }
     }
-    if schedule.has_one_read_faults() {
-        schedule.end_step(&mut policy.sites_mut());
-    }
     Ok(DqnRun {
         policy,
         episode_rewards,
         greedy_success,
         steps: clock.step,
-        injections,
+        injections: faults.finish(),
         exploration_rates,
         exploration_events: adaptive.map(|a| a.events).unwrap_or_default(),
     })

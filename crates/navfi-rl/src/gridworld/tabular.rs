@@ -16,11 +16,12 @@ use crate::error::{Result, bad_setting};
 use crate::exploration::{
     AdaptiveExploration, AdaptiveSettings, EpsilonSchedule, ExplorationEvent,
 };
-use crate::faults::{Clock, FAULT_LIST_CAP, FaultSchedule, InferenceFaults, InjectionLog};
+use crate::faults::TrainingFaults;
+use crate::faults::{Clock, FaultSchedule, InferenceFaults, InjectionLog};
 use crate::greedy::{greedy_lowest_ties, greedy_random_ties, max_value};
 use crate::gridworld::rollout::{Evaluation, Rollout, rollout};
 use crate::gridworld::{ACTIONS, GridWorld, Outcome, StepCaps};
-use navfi_core::{Buffer, Format, Moment, TrialSeed};
+use navfi_core::{Buffer, Format, TrialSeed};
 use navfi_nn::guard::{RangeGuard, RangeProfile};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -205,18 +206,10 @@ pub fn train(
 ) -> Result<TrainingRun> {
     settings.validate()?;
     let mut agent_rng = seed.stream("exploration");
-    let mut fault_rng = seed.stream("faults");
     let mut table = QTable::new(world.states(), settings.format);
-    let schedule = schedule.prepare(&[&table.buffer])?;
-    let mut injections = InjectionLog::new(FAULT_LIST_CAP);
+    let mut faults = TrainingFaults::new(schedule, &[&table.buffer], seed)?;
     let mut clock = Clock::default();
-    schedule.inject_due(
-        Moment::Start,
-        clock,
-        &mut [&mut table.buffer],
-        &mut fault_rng,
-        &mut injections,
-    )?;
+    faults.start(&mut [&mut table.buffer])?;
     let cap = settings.train_cap(world);
     let eval_cap = settings.eval_cap(world);
     let (alpha, gamma) = (settings.learning_rate, settings.discount);
@@ -229,13 +222,7 @@ pub fn train(
     let mut exploration_rates = Vec::with_capacity(settings.episodes as usize);
     for episode in 0..settings.episodes as u64 {
         clock.episode = episode;
-        schedule.inject_due(
-            Moment::EpisodeStart(episode),
-            clock,
-            &mut [&mut table.buffer],
-            &mut fault_rng,
-            &mut injections,
-        )?;
+        faults.episode_start(clock, &mut [&mut table.buffer])?;
         let epsilon = adaptive
             .as_ref()
             .map_or_else(|| settings.epsilon.rate(episode), |a| a.rate());
@@ -245,15 +232,7 @@ pub fn train(
         let mut state = world.start();
         let mut reward = 0.0;
         for _ in 0..cap {
-            if schedule.has_step_faults() {
-                schedule.inject_due(
-                    Moment::Step(clock.step),
-                    clock,
-                    &mut [&mut table.buffer],
-                    &mut fault_rng,
-                    &mut injections,
-                )?;
-            }
+            faults.before_step(clock, || [&mut table.buffer])?;
             // One 64-bit draw a step: its low 2 bits name the random action, the next 30
             // decide exploration against epsilon, the top 32 are the uniform of stochastic
             // rounding (bias at most 2^-32). Ties draw again, rarely.
@@ -278,9 +257,7 @@ pub fn train(
             } else {
                 table.buffer.set(index, new);
             }
-            if schedule.has_one_read_faults() {
-                schedule.end_step(&mut [&mut table.buffer]);
-            }
+            faults.after_step(|| [&mut table.buffer]);
             clock.step += 1;
             reward += step.reward;
             state = next;
@@ -301,7 +278,7 @@ pub fn train(
         episode_rewards,
         greedy_success,
         steps: clock.step,
-        injections,
+        injections: faults.finish(),
         exploration_rates,
         exploration_events: adaptive.map(|a| a.events).unwrap_or_default(),
     })

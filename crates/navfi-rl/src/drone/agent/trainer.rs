@@ -7,9 +7,10 @@ use crate::drone::maps::DroneMap;
 use crate::drone::world::VoxelWorld;
 use crate::drone::{ACTIONS, Pose, obstacle_measure, reward, step};
 use crate::error::{Error, Result};
-use crate::faults::{Clock, FaultSchedule, InjectionLog, PreparedSchedule};
+use crate::faults::TrainingFaults;
+use crate::faults::{Clock, FaultSchedule, InjectionLog};
 use crate::greedy::greedy_lowest_ties;
-use navfi_core::{Moment, TrialRng, TrialSeed};
+use navfi_core::{TrialRng, TrialSeed};
 use navfi_nn::c3f2::{C3f2, C3f2Cache, C3f2Gradients, INPUTS, OUTPUTS};
 use navfi_nn::{Optimizer, OptimizerState, loss};
 use rand::RngExt;
@@ -93,17 +94,11 @@ struct Carried {
     features: Option<Vec<f32>>,
 }
 
-/// Faults a run injects into its online network as it trains (see
-/// [`train_under_faults`]); not part of snapshots.
-struct TrainingFaults {
-    schedule: PreparedSchedule,
-    rng: TrialRng,
-    log: InjectionLog,
-}
-
 /// A drone training run in progress.
 pub struct DroneTrainer {
     carried: Option<Carried>,
+    /// Faults injected into the online network as it trains (see [`train_under_faults`]);
+    /// not part of snapshots.
     faults: Option<TrainingFaults>,
     settings: DroneSettings,
     seed: TrialSeed,
@@ -294,29 +289,6 @@ impl DroneTrainer {
         Ok(())
     }
 
-    /// Injects the faults due at `moment` into the online network (none without faults).
-    fn inject(&mut self, moment: Moment) -> Result<()> {
-        let Some(faults) = self.faults.as_mut() else {
-            return Ok(());
-        };
-        let clock = Clock {
-            episode: self.state.episodes_started.saturating_sub(1),
-            step: self.state.iteration,
-        };
-        // Most plans have no step faults: no gathering of sites every iteration then.
-        if matches!(moment, Moment::Step(_)) && !faults.schedule.has_step_faults() {
-            return Ok(());
-        }
-        let sites = &mut self.online.sites_mut();
-        if matches!(moment, Moment::Step(_)) && faults.schedule.has_one_read_faults() {
-            faults.schedule.end_step(sites);
-        }
-        faults
-            .schedule
-            .inject_due(moment, clock, sites, &mut faults.rng, &mut faults.log)?;
-        Ok(())
-    }
-
     /// One environment step, and a learning step when due.
     fn iterate(&mut self) -> Result<()> {
         let t = self.state.iteration;
@@ -326,14 +298,20 @@ impl DroneTrainer {
             None => {
                 let spawn = self.spawns[self.state.episodes_started as usize % self.spawns.len()];
                 self.state.episodes_started += 1;
-                self.inject(Moment::EpisodeStart(self.state.episodes_started - 1))?;
+                let clock = self.clock();
+                if let Some(faults) = self.faults.as_mut() {
+                    faults.episode_start(clock, &mut self.online.sites_mut())?;
+                }
                 self.state.episode_steps = 0;
                 self.state.episode_distance = 0.0;
                 self.state.episode_reward = 0.0;
                 spawn
             }
         };
-        self.inject(Moment::Step(t))?;
+        let clock = self.clock();
+        if let Some(faults) = self.faults.as_mut() {
+            faults.before_step(clock, || self.online.sites_mut())?;
+        }
         // The last step's next frame (and features) are this step's: reuse them.
         let (frame, known) = match self.carried.take().filter(|c| c.pose == pose) {
             Some(carried) => (carried.frame, carried.features),
@@ -389,7 +367,18 @@ impl DroneTrainer {
         {
             self.learn(&mut rng);
         }
+        if let Some(faults) = self.faults.as_mut() {
+            faults.after_step(|| self.online.sites_mut());
+        }
         Ok(())
+    }
+
+    /// Where the run is, for the fault log: the episode under way and the iteration.
+    fn clock(&self) -> Clock {
+        Clock {
+            episode: self.state.episodes_started.saturating_sub(1),
+            step: self.state.iteration,
+        }
     }
 
     fn remember(&mut self, transition: Transition, stored: Stored) {
@@ -537,21 +526,15 @@ pub fn train_under_faults(
     schedule: &FaultSchedule,
 ) -> Result<FaultyTraining> {
     let mut run = DroneTrainer::new(settings, seed, start)?;
-    run.faults = Some(TrainingFaults {
-        schedule: schedule.prepare(&run.online.sites())?,
-        rng: seed.stream("faults"),
-        log: InjectionLog::new(crate::faults::FAULT_LIST_CAP),
-    });
-    run.inject(Moment::Start)?;
+    let mut faults = TrainingFaults::new(schedule, &run.online.sites(), seed)?;
+    faults.start(&mut run.online.sites_mut())?;
+    run.faults = Some(faults);
     run.train_until(run.settings.iterations)?;
     let faults = run.faults.take().expect("set above");
-    if faults.schedule.has_one_read_faults() {
-        faults.schedule.end_step(&mut run.online.sites_mut());
-    }
     Ok(FaultyTraining {
         network: run.online,
         episodes: run.state.episodes,
         iterations: run.state.iteration,
-        injections: faults.log,
+        injections: faults.finish(),
     })
 }
