@@ -357,28 +357,26 @@ pub fn train_and_evaluate(
             reason: "must be at least 1",
         });
     }
-    let mut trained = match agent {
+    // (evaluation, bits, caps) of either agent, and the training run's shared record.
+    let (evaluation, bits, caps, run) = match agent {
         GridAgent::Tabular(settings) => {
             let settings = TabularSettings {
                 track_greedy: true,
                 ..settings.clone()
             };
             let run = train(world, &settings, training, seed)?;
-            TrainedAgent {
-                evaluation: evaluate_guarded(
-                    world, &run.table, &settings, evaluation, seed, rollouts, None,
-                )?,
-                bits: BitStatistics::of(run.table.buffer(), 32),
-                caps: (settings.train_cap(world), settings.eval_cap(world)),
-                episode_rewards: run.episode_rewards,
-                greedy_success: run.greedy_success,
-                steps: run.steps,
-                injections: run.injections,
-                converged_at: None,
-                first_fault_episode: None,
-                episodes_to_converge_after_fault: None,
-                goal_rate_last_100_episodes: 0.0,
-            }
+            let evaluation = evaluate_guarded(
+                world, &run.table, &settings, evaluation, seed, rollouts, None,
+            )?;
+            let bits = BitStatistics::of(run.table.buffer(), 32);
+            let caps = (settings.train_cap(world), settings.eval_cap(world));
+            let record = (
+                run.episode_rewards,
+                run.greedy_success,
+                run.steps,
+                run.injections,
+            );
+            (evaluation, bits, caps, record)
         }
         GridAgent::Dqn(settings) => {
             let settings = DqnSettings {
@@ -386,28 +384,39 @@ pub fn train_and_evaluate(
                 ..settings.clone()
             };
             let run = train_dqn(world, &settings, training, seed)?;
-            TrainedAgent {
-                evaluation: evaluate_dqn(
-                    world,
-                    &run.policy,
-                    &settings,
-                    evaluation,
-                    seed,
-                    rollouts,
-                    None,
-                )?,
-                bits: run.policy.bit_statistics(32),
-                caps: (settings.train_cap(world), settings.eval_cap(world)),
-                episode_rewards: run.episode_rewards,
-                greedy_success: run.greedy_success,
-                steps: run.steps,
-                injections: run.injections,
-                converged_at: None,
-                first_fault_episode: None,
-                episodes_to_converge_after_fault: None,
-                goal_rate_last_100_episodes: 0.0,
-            }
+            let evaluation = evaluate_dqn(
+                world,
+                &run.policy,
+                &settings,
+                evaluation,
+                seed,
+                rollouts,
+                None,
+            )?;
+            let bits = run.policy.bit_statistics(32);
+            let caps = (settings.train_cap(world), settings.eval_cap(world));
+            let record = (
+                run.episode_rewards,
+                run.greedy_success,
+                run.steps,
+                run.injections,
+            );
+            (evaluation, bits, caps, record)
         }
+    };
+    let (episode_rewards, greedy_success, steps, injections) = run;
+    let mut trained = TrainedAgent {
+        episode_rewards,
+        greedy_success,
+        steps,
+        injections,
+        evaluation,
+        bits,
+        caps,
+        converged_at: None,
+        first_fault_episode: None,
+        episodes_to_converge_after_fault: None,
+        goal_rate_last_100_episodes: 0.0,
     };
     trained.converged_at = converged_from(&trained.greedy_success, 0);
     trained.first_fault_episode = trained
