@@ -189,13 +189,17 @@ impl PolicyFile {
         let network = network.ok_or_else(|| missing("network"))?;
         let checksum = checksum.ok_or_else(|| missing("checksum"))?;
         let length = length.ok_or_else(|| missing("payload"))?;
-        let words: usize = declared.iter().map(|(_, _, n)| n).sum();
-        if length != payload.len() || length != words * 4 {
+        // Checked: the header is not under the checksum, so its counts may be anything.
+        let bytes = declared
+            .iter()
+            .try_fold(0usize, |sum, (_, _, n)| sum.checked_add(n.checked_mul(4)?));
+        let Some(bytes) = bytes.filter(|&b| b == length && b == payload.len()) else {
             return Err(Error::PayloadLength {
-                expected: length.max(words * 4),
+                expected: bytes.unwrap_or(usize::MAX).max(length),
                 found: payload.len(),
             });
-        }
+        };
+        debug_assert_eq!(bytes, payload.len());
         let found = format!("{:016x}", fnv1a_bytes(payload));
         if found != checksum {
             return Err(Error::ChecksumMismatch {
@@ -307,6 +311,21 @@ mod tests {
         assert!(matches!(
             PolicyFile::from_bytes(b"PNG\n\nxxxx"),
             Err(Error::NotAPolicyFile)
+        ));
+        // A crafted header (not under the checksum) whose word counts wrap when summed.
+        let end = good.windows(2).position(|w| w == b"\n\n").unwrap();
+        let header = std::str::from_utf8(&good[..end]).unwrap();
+        // Each count's bytes fit a usize; their sum does not.
+        let huge = (usize::MAX / 8 + 1).to_string();
+        let crafted = header
+            .replacen(") 3\n", &format!(") {huge}\n"), 1)
+            .replacen(") 1\n", &format!(") {huge}\n"), 1);
+        assert_ne!(crafted, header);
+        let mut bytes = crafted.into_bytes();
+        bytes.extend_from_slice(&good[end..]);
+        assert!(matches!(
+            PolicyFile::from_bytes(&bytes),
+            Err(Error::PayloadLength { .. })
         ));
         let text = String::from_utf8_lossy(&good).replace("NAVFI-POLICY 1", "NAVFI-POLICY 3");
         assert!(matches!(
