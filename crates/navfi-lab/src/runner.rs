@@ -95,6 +95,29 @@ pub struct RunSummary {
     pub seconds: f64,
 }
 
+/// The most worker threads a run or benchmark takes: far past any machine's cores, and
+/// below what makes thread creation itself the work.
+pub const MAX_THREADS: usize = 1024;
+
+/// Checks a thread count: 0 or more than [`MAX_THREADS`] is [`Error::Usage`].
+pub fn check_threads(threads: usize) -> Result<()> {
+    if threads == 0 || threads > MAX_THREADS {
+        return Err(Error::Usage(format!(
+            "--threads {threads}: give 1 to {MAX_THREADS} (the limit is navfi_lab::runner::MAX_THREADS)"
+        )));
+    }
+    Ok(())
+}
+
+/// A pool of `threads` workers (checked by [`check_threads`]).
+pub fn thread_pool(threads: usize) -> Result<rayon::ThreadPool> {
+    check_threads(threads)?;
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Error::Usage(format!("--threads {threads}: {e}")))
+}
+
 /// Runs every trial of `campaign` not yet in `store`.
 pub fn run(
     campaign: &Campaign,
@@ -108,11 +131,9 @@ pub fn run(
             "a target-margin campaign decides its repetitions from all its results, so it cannot be sharded; give it fixed repetitions".into(),
         ));
     }
+    campaign.check_size()?;
+    let pool = thread_pool(options.threads)?;
     let experiment = Experiment::new(campaign);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(options.threads.max(1))
-        .build()
-        .expect("a thread pool");
     let mut summary = RunSummary::default();
     // Fixed repetitions: one round. Target margin: rounds that double the repetitions of the
     // points whose interval is still too wide.

@@ -467,6 +467,22 @@ fn a_dqn_campaign_checks_sites_bits_and_settings() {
         .replace("SWEEP", "model = \"none\"");
     let error = Campaign::parse(&rounding, "dqn.toml", |_| Ok(b"S.\n.G\n".to_vec())).unwrap_err();
     assert!(error.to_string().contains("system.rounding"), "{error}");
+    // A network too large to allocate is refused at its key, before any memory is taken.
+    for hidden in ["0", "100000000"] {
+        let huge = DQN_CAMPAIGN
+            .replace("hidden = 16", &format!("hidden = {hidden}"))
+            .replace("STAGE", "training")
+            .replace("MITIGATION", "")
+            .replace("SWEEP", "model = \"none\"");
+        let line = 1 + huge[..huge.find("hidden =").unwrap()].matches('\n').count();
+        let error = Campaign::parse(&huge, "dqn.toml", |_| Ok(b"S.\n.G\n".to_vec())).unwrap_err();
+        let text = error.to_string();
+        assert!(text.contains(&format!("dqn.toml:{line}:")), "{text}");
+        assert!(
+            text.contains("system.setting `hidden`") && text.contains("MAX_HIDDEN"),
+            "{text}"
+        );
+    }
 }
 
 /// A drone campaign on a policy file of random weights (the flights are short: what is
@@ -726,6 +742,17 @@ fn a_drone_training_campaign_checks_its_fine_tuning_keys() {
         "training",
     );
     assert!(e.contains("adaptive-exploration"), "{e}");
+    // A flip timed past the fine-tuning's last iteration would strike nothing.
+    let e = error(
+        tuned,
+        "model = \"flip\"\nber = 0.001\nstep = [30, 60]\nsite = \"fc2.bias\"",
+        "",
+        "training",
+    );
+    assert!(
+        e.contains("sweep.step") && e.contains("step 60 is past"),
+        "{e}"
+    );
 }
 
 #[test]

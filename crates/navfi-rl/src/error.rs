@@ -47,6 +47,16 @@ pub enum Error {
         /// What navfi-core said.
         source: navfi_core::Error,
     },
+    /// A fault timed after the run ends (it would inject nothing, silently).
+    #[error("fault `{spec}`: {when} is past the run, whose last is {last}")]
+    PastTheRun {
+        /// The fault specification, as text.
+        spec: String,
+        /// Its timing: `episode K` or `step K`.
+        when: String,
+        /// The run's last episode or step, as text (`episode N` or `step N`).
+        last: String,
+    },
     /// A fault whose site pattern matches none of the policy's sites (it would inject
     /// nothing, silently).
     #[error("fault `{spec}`: site `{pattern}` matches none of the policy's sites ({sites})")]

@@ -408,6 +408,65 @@ fn no_command_overwrites_its_input_or_a_file_that_is_not_a_store() {
 }
 
 #[test]
+fn what_would_do_nothing_or_too_much_is_refused_before_any_work() {
+    let dir = scratch("limits");
+    let file = dir.join("small.toml");
+    std::fs::write(&file, SMALL_CAMPAIGN).unwrap();
+    let store = dir.join("small.sqlite");
+    let (file_s, store_s) = (file.to_str().unwrap(), store.to_str().unwrap());
+    for (args, why) in [
+        (
+            vec!["run", file_s, "--store", store_s, "--threads", "0"],
+            "--threads 0",
+        ),
+        (
+            vec!["run", file_s, "--store", store_s, "--threads", "100000"],
+            "MAX_THREADS",
+        ),
+        (
+            vec![
+                "run",
+                file_s,
+                "--store",
+                store_s,
+                "--repetitions",
+                "10000000000",
+            ],
+            "MAX_TRIALS",
+        ),
+        (
+            vec![
+                "gridworld",
+                "train",
+                "--map",
+                "middle",
+                "--episodes",
+                "100",
+                "--fault",
+                "flip:ber=0.01:episode=5000",
+            ],
+            "episode 5000 is past the run",
+        ),
+        (
+            vec!["gridworld", "train", "--map", "low", "--rollouts", "0"],
+            "rollouts",
+        ),
+        (
+            vec!["drone", "fly", "--map", "long", "--episodes", "0"],
+            "--episodes",
+        ),
+        (vec!["bench", "render", "--threads", "0"], "--threads 0"),
+    ] {
+        let out = navfi(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(why), "{args:?}: {stderr}");
+        assert!(!store.exists(), "{args:?} left a store");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn a_bad_campaign_exits_2_naming_file_line_and_key_and_creates_no_store() {
     let dir = scratch("bad-campaign");
     let file = dir.join("bad.toml");

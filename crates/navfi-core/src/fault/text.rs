@@ -64,6 +64,17 @@ impl FromStr for FaultSpec {
                     let p: f64 = value
                         .parse()
                         .map_err(|_| bad(key, format!("`{value}` is not a number")))?;
+                    // A rate below the smallest float reads as 0: say so rather than inject
+                    // nothing under a name that promises faults.
+                    let mantissa = value.split(['e', 'E']).next().unwrap_or_default();
+                    if p == 0.0 && mantissa.chars().any(|c| ('1'..='9').contains(&c)) {
+                        return Err(bad(
+                            key,
+                            format!(
+                                "`{value}` is below the smallest rate a float holds and would read as 0"
+                            ),
+                        ));
+                    }
                     let rate = BitErrorRate::new(p).map_err(|e| bad(key, e.to_string()))?;
                     amount = Some(FaultAmount::Ber(rate));
                 }
@@ -282,6 +293,7 @@ mod tests {
             ("flip:ber=0.1:ber=0.2", "ber"),
             ("flip:ber=0.1:site=", "site"),
             ("flip:ber=0.1:episode", "episode"),
+            ("flip:ber=1e-400", "ber"),
         ] {
             match text.parse::<FaultSpec>() {
                 Err(Error::BadFaultSpec { key: got, .. }) => assert_eq!(got, key, "{text}"),

@@ -1,7 +1,7 @@
 //! The drone's C3F2 network: batch-1 forward passes a second, fault-free and with a fresh
 //! weight fault before each pass, the range guard's cost, and learning steps a second.
 
-use crate::error::{Error, Result};
+use crate::error::Result;
 use navfi_core::{FaultList, FaultSpec, Format, TrialSeed};
 use navfi_nn::c3f2::{C3f2, C3f2Cache, C3f2Gradients, INPUTS, OUTPUTS};
 use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
@@ -53,9 +53,8 @@ pub struct C3f2Report {
 /// guard's cost on one thread; and `train_steps` (at least 1) learning steps at `batch`
 /// (forward, Huber loss, backward, Adam) on one thread.
 pub fn bench_c3f2(passes: u64, batch: u64, train_steps: u64, threads: usize) -> Result<C3f2Report> {
-    if threads == 0 {
-        return Err(Error::Usage("--threads: must be at least 1".into()));
-    }
+    // The passes run on threads of their own (one network copy each), checked as a pool's.
+    super::pool(threads)?;
     let formats = Formats {
         weights: Format::fixed(1, 4, 11),
         activations: Format::fixed(1, 7, 8),

@@ -8,18 +8,8 @@ pub mod c3f2;
 pub mod gridworld;
 pub mod render;
 
-use crate::error::{Error, Result};
-
-/// A pool of `threads` workers; 0 is a usage error.
-fn pool(threads: usize) -> Result<rayon::ThreadPool> {
-    if threads == 0 {
-        return Err(Error::Usage("--threads: must be at least 1".into()));
-    }
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| Error::Usage(format!("--threads {threads}: {e}")))
-}
+use crate::error::Error;
+pub(crate) use crate::runner::thread_pool as pool;
 
 /// A failure inside a benchmark's workload, named after the benchmark.
 fn failed(bench: &str, source: navfi_rl::Error) -> Error {

@@ -53,6 +53,10 @@ use std::sync::Arc;
 
 pub use stored::{StoredCampaign, StoredDrone, StoredPoint, StoredSystem};
 
+/// The most trials a campaign may plan (points x repetitions): a runner keeps one entry a
+/// trial in memory, and a day of the fastest trials on a large machine is far below it.
+pub const MAX_TRIALS: u64 = 20_000_000;
+
 /// A parsed, checked campaign.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Campaign {
@@ -474,9 +478,10 @@ impl Campaign {
             .mitigations
             .iter()
             .any(|m| matches!(m, Mitigation::RangeGuard | Mitigation::RangeClip));
+        let run = run_length(&system, &evaluation);
         let mut points: Vec<Point> = Vec::new();
         for sweep in &parsed.sweeps {
-            for point in sweep::points(sweep, evaluation.stage, guarded, &system, &source)? {
+            for point in sweep::points(sweep, evaluation.stage, guarded, &system, run, &source)? {
                 for point in under_mitigations(&point, &evaluation.mitigations) {
                     if !points.iter().any(|p| p.key == point.key) {
                         points.push(point);
@@ -484,7 +489,7 @@ impl Campaign {
                 }
             }
         }
-        Ok(Self {
+        let campaign = Self {
             name: campaign.name.get_ref().clone(),
             description: campaign.description.clone(),
             seed: campaign.seed,
@@ -492,7 +497,11 @@ impl Campaign {
             system,
             evaluation,
             points,
-        })
+        };
+        campaign
+            .check_size()
+            .map_err(|e| source.error(0..0, format!("campaign: {e}")))?;
+        Ok(campaign)
     }
 
     /// A digest of everything that decides the trials' results (not comments or layout,
@@ -506,6 +515,22 @@ impl Campaign {
         format!("{:016x}", navfi_core::seed::fnv1a(&canonical.to_string()))
     }
 
+    /// Checks the campaign's size against [`MAX_TRIALS`] ([`crate::Error::Usage`] past it),
+    /// before any work or memory is spent on it.
+    pub fn check_size(&self) -> Result<()> {
+        let per_point = match self.repetitions {
+            Repetitions::Fixed(n) => n,
+            Repetitions::TargetMargin { max, .. } => max,
+        };
+        match per_point.checked_mul(self.points.len() as u64) {
+            Some(trials) if trials <= MAX_TRIALS => Ok(()),
+            _ => Err(crate::Error::Usage(format!(
+                "{} points x {per_point} repetitions is more than the {MAX_TRIALS} trials a campaign may plan (navfi_lab::campaign::MAX_TRIALS): give fewer repetitions or points, or split the campaign",
+                self.points.len()
+            ))),
+        }
+    }
+
     /// Total trials when repetitions are fixed (the cap in target-margin mode).
     pub fn max_trials(&self) -> u64 {
         let per_point = match self.repetitions {
@@ -513,6 +538,26 @@ impl Campaign {
             Repetitions::TargetMargin { max, .. } => max,
         };
         per_point * self.points.len() as u64
+    }
+}
+
+/// How long a training trial runs: (episodes, at most these steps) for Grid World,
+/// (unknown, iterations) for drone fine-tuning; nothing known for inference.
+fn run_length(system: &System, evaluation: &Evaluation) -> (Option<u64>, Option<u64>) {
+    if evaluation.stage != Stage::Training {
+        return (None, None);
+    }
+    match system {
+        System::GridWorld(grid) => {
+            let world = navfi_rl::GridWorld::new(grid.map.clone());
+            let episodes = grid.agent.episodes() as u64 + evaluation.extra_episodes as u64;
+            let cap = match &grid.agent {
+                GridAgent::Tabular(settings) => settings.train_cap(&world),
+                GridAgent::Dqn(settings) => settings.train_cap(&world),
+            };
+            (Some(episodes), Some(episodes * cap as u64))
+        }
+        System::Drone(drone) => (None, drone.fine_tuning.map(|f| f.iterations)),
     }
 }
 

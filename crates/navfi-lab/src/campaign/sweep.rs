@@ -9,20 +9,25 @@ use navfi_core::{
     SitePattern, Timing,
 };
 use navfi_nn::guard::{PROFILE_PREFIX, asks_for_profile, profile_part};
+use navfi_rl::FaultSchedule;
 use std::ops::Range;
 use toml::Spanned;
 
 /// The points of one sweep, in axis order (model, amount, mode, bits, site, time), before
 /// the mitigation axis multiplies them.
+/// `run` is how long a training trial runs (episodes, steps; `None` where not known): a
+/// fault timed past it is refused.
 pub(super) fn points(
     sweep: &Spanned<SweepTable>,
     stage: Stage,
     guarded: bool,
     system: &System,
+    run: (Option<u64>, Option<u64>),
     source: &Source,
 ) -> Result<Vec<Point>> {
     let table = sweep.get_ref();
     let span = |axis: Option<Range<usize>>| axis.unwrap_or_else(|| sweep.span());
+    refuse_empty_axes(table, source)?;
     let bits_words = words(&table.bits, "all");
     let sites = words(&table.site, "*");
     let formats = site_formats(
@@ -47,7 +52,7 @@ pub(super) fn points(
         })?;
         let amounts = amounts(table, sweep, source)?;
         let persistences = persistences(table, model, span(at(&table.mode)), source)?;
-        let times = injection_times(table, sweep, model, stage, source)?;
+        let times = injection_times(table, model, stage, source)?;
         for &amount in &amounts {
             for &persistence in &persistences {
                 for bits_word in &bits_words {
@@ -58,6 +63,15 @@ pub(super) fn points(
                                 .map_err(|e| {
                                     source.error(span(at(&table.mode)), format!("sweep.mode: {e}"))
                                 })?;
+                            FaultSchedule::new(vec![fault.clone()])
+                                .check_within(run.0, run.1)
+                                .map_err(|e| {
+                                    let (key, axis) = match fault.timing() {
+                                        Timing::AtEpisode(_) => ("episode", at(&table.episode)),
+                                        _ => ("step", at(&table.step)),
+                                    };
+                                    source.error(span(axis), format!("sweep.{key}: {e}"))
+                                })?;
                             points.push(fault_point(fault));
                         }
                     }
@@ -66,6 +80,63 @@ pub(super) fn points(
         }
     }
     Ok(points)
+}
+
+/// An axis given as an empty list would make no points (and a campaign of none): refused,
+/// naming it.
+fn refuse_empty_axes(table: &SweepTable, source: &Source) -> Result<()> {
+    fn empty<T>(axis: &OneOrMany<T>) -> bool {
+        matches!(axis, OneOrMany::Many(values) if values.is_empty())
+    }
+    let axes = [
+        (
+            "model",
+            Some(empty(table.model.get_ref())),
+            Some(table.model.span()),
+        ),
+        (
+            "ber",
+            table.ber.as_ref().map(|a| empty(a.get_ref())),
+            at(&table.ber),
+        ),
+        (
+            "count",
+            table.count.as_ref().map(|a| empty(a.get_ref())),
+            at(&table.count),
+        ),
+        (
+            "episode",
+            table.episode.as_ref().map(|a| empty(a.get_ref())),
+            at(&table.episode),
+        ),
+        (
+            "step",
+            table.step.as_ref().map(|a| empty(a.get_ref())),
+            at(&table.step),
+        ),
+        (
+            "mode",
+            table.mode.as_ref().map(|a| empty(a.get_ref())),
+            at(&table.mode),
+        ),
+        (
+            "bits",
+            table.bits.as_ref().map(|a| empty(a.get_ref())),
+            at(&table.bits),
+        ),
+        (
+            "site",
+            table.site.as_ref().map(|a| empty(a.get_ref())),
+            at(&table.site),
+        ),
+    ];
+    match axes.into_iter().find(|(_, empty, _)| *empty == Some(true)) {
+        Some((key, _, span)) => Err(source.error(
+            span.unwrap_or(0..0),
+            format!("sweep.{key}: an empty list makes no points; give at least one value"),
+        )),
+        None => Ok(()),
+    }
 }
 
 /// An axis of words, or `[default]` when the sweep does not give it.
@@ -163,6 +234,13 @@ fn amounts(
             .to_vec()
             .into_iter()
             .map(|p| {
+                if p == 0.0 {
+                    // Also what a rate too small for a float (1e-400) reads as.
+                    return Err(source.error(
+                        ber.span(),
+                        "sweep.ber: a BER of 0 (or below 1e-308, which reads as 0) injects nothing; use model = \"none\" for a fault-free point",
+                    ));
+                }
                 BitErrorRate::new(p)
                     .map(FaultAmount::Ber)
                     .map_err(|e| source.error(ber.span(), format!("sweep.ber: {e}")))
@@ -292,7 +370,6 @@ fn fault_free() -> Point {
 /// them, for flips in training only); `[None]` (the fault's default timing) otherwise.
 fn injection_times(
     table: &SweepTable,
-    sweep: &Spanned<SweepTable>,
     model: FaultModel,
     stage: Stage,
     source: &Source,
@@ -325,10 +402,8 @@ fn injection_times(
                 "sweep.{name}: a {model} fault lasts the whole run; give {name}s only for flip"
             ),
         )),
-        (None, FaultModel::BitFlip, Stage::Training) => Err(source.error(
-            sweep.span(),
-            "sweep.episode: training flips need the injection episode(s) (or step(s))",
-        )),
+        // Without a time, a training flip strikes before training, as the same words do in
+        // `--fault` (one grammar, one meaning).
         (None, _, _) => Ok(vec![None]),
     }
 }

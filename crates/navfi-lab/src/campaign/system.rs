@@ -306,7 +306,7 @@ fn setting_error(table: &SystemTable, source: &Source, error: navfi_rl::Error) -
         navfi_rl::Error::BadSetting { name, .. } if name.starts_with("epsilon") => {
             at(&table.epsilon)
         }
-        navfi_rl::Error::BadSetting { name: "batch", .. } => at(&table.hidden),
+        navfi_rl::Error::BadSetting { name: "hidden", .. } => at(&table.hidden),
         _ => None,
     };
     source.error(span.unwrap_or(0..0), format!("system.{error}"))

@@ -81,8 +81,7 @@ fn errors_name_line_and_key() {
     assert!(message.contains("system.format"), "{message}");
     let (_, message) = error_at(&with("learning_rate = 3.0\n[[sweep]]\nmodel = \"none\"\n"));
     assert!(message.contains("learning_rate"), "{message}");
-    let (_, message) = error_at(&with("[[sweep]]\nmodel = \"flip\"\nber = 0.1\n"));
-    assert!(message.contains("episode"), "{message}");
+
     let (_, message) = error_at(&with(
         "[[sweep]]\nmodel = \"stuck1\"\nber = 0.1\nbits = \"exponent\"\n",
     ));
@@ -140,6 +139,50 @@ fn sweeps_take_the_words_of_the_fault_grammar() {
             "{message} / {reason}"
         );
     }
+}
+
+#[test]
+fn a_training_flip_without_a_time_strikes_before_training_as_its_spec_does() {
+    let campaign = parse(&with("[[sweep]]\nmodel = \"flip\"\nber = 0.1\n")).unwrap();
+    let fault = campaign.points[0].fault.as_ref().unwrap();
+    assert_eq!(fault, &"flip:ber=0.1".parse::<FaultSpec>().unwrap());
+    assert_eq!(fault.timing(), navfi_core::Timing::Static);
+}
+
+#[test]
+fn sweeps_refuse_what_would_inject_nothing() {
+    for (sweep, line, why) in [
+        ("model = []", 10, "sweep.model: an empty list"),
+        (
+            "model = \"flip\"\nber = []\nepisode = 5",
+            11,
+            "sweep.ber: an empty list",
+        ),
+        (
+            "model = \"stuck1\"\ncount = 3\nsite = []",
+            12,
+            "sweep.site: an empty list",
+        ),
+        ("model = \"flip\"\nber = 0.0\nepisode = 5", 11, "a BER of 0"),
+        (
+            "model = \"flip\"\nber = 1e-400\nepisode = 5",
+            11,
+            "a BER of 0",
+        ),
+        // The shipped middle map with the default 1000 episodes: the last is 999.
+        (
+            "model = \"flip\"\nber = 0.01\nepisode = [500, 1000]",
+            12,
+            "episode 1000 is past",
+        ),
+    ] {
+        let (at, message) = error_at(&with(&format!("[[sweep]]\n{sweep}\n")));
+        assert_eq!(at, line, "{sweep}: {message}");
+        assert!(message.contains(why), "{sweep}: {message}");
+    }
+    // Extra episodes lengthen the run.
+    let longer = "[evaluation]\nextra_episodes = 1000\n[[sweep]]\nmodel = \"flip\"\nber = 0.01\nepisode = 1500\n";
+    assert_eq!(parse(&with(longer)).unwrap().points.len(), 1);
 }
 
 #[test]

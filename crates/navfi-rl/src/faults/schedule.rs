@@ -101,6 +101,29 @@ impl FaultSchedule {
             .any(|f| f.persistence() == Persistence::OneRead)
     }
 
+    /// Checks that every fault is timed within a run of `episodes` episodes and at most
+    /// `steps` steps (either `None`: not known, not checked): `episode=K` needs K below
+    /// `episodes`, `step=K` K below `steps`. A fault past the run would inject nothing.
+    pub fn check_within(&self, episodes: Option<u64>, steps: Option<u64>) -> Result<()> {
+        for spec in &self.plan {
+            let (when, limit, unit) = match spec.timing() {
+                Timing::AtEpisode(k) => (k, episodes, "episode"),
+                Timing::AtStep(k) => (k, steps, "step"),
+                Timing::Static | Timing::EveryStep => continue,
+            };
+            if let Some(limit) = limit
+                && when >= limit
+            {
+                return Err(Error::PastTheRun {
+                    spec: spec.to_string(),
+                    when: format!("{unit} {when}"),
+                    last: format!("{unit} {}", limit.saturating_sub(1)),
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// Checks that every fault's site pattern matches at least one of `sites` (names):
     /// a pattern that matches nothing is almost always a typo, and would inject nothing.
     /// Faults that ask for the range guard's profile (see

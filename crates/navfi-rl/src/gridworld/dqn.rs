@@ -109,8 +109,19 @@ impl Default for DqnSettings {
     }
 }
 
+/// The widest hidden layer a DQN may have: a network's memory is checked before it is
+/// allocated (a Grid World of 10,000 states at this width is 655 M weights, 2.6 GB).
+pub const MAX_HIDDEN: usize = 65_536;
+
+/// The largest learning batch.
+pub const MAX_BATCH: usize = 65_536;
+
+/// The largest replay memory, in transitions (16 bytes each).
+pub const MAX_REPLAY: usize = 100_000_000;
+
 impl DqnSettings {
-    /// [`Error::BadSetting`] for a setting out of range.
+    /// [`crate::Error::BadSetting`] for a setting out of range (sizes past [`MAX_HIDDEN`],
+    /// [`MAX_BATCH`], [`MAX_REPLAY`] among them, so nothing huge is allocated).
     pub fn validate(&self) -> Result<()> {
         if !(0.0..=1.0).contains(&self.discount) {
             return bad_setting("discount", self.discount.to_string(), "must be in [0, 1]");
@@ -130,11 +141,25 @@ impl DqnSettings {
                 "must be at least 0",
             );
         }
-        if self.batch == 0 || self.hidden == 0 || self.replay_capacity < self.batch {
+        if self.hidden == 0 || self.hidden > MAX_HIDDEN {
+            return bad_setting(
+                "hidden",
+                self.hidden.to_string(),
+                "must be 1 to 65536 (MAX_HIDDEN)",
+            );
+        }
+        if self.batch == 0 || self.batch > MAX_BATCH || self.replay_capacity < self.batch {
             return bad_setting(
                 "batch",
                 self.batch.to_string(),
-                "batch and hidden must be at least 1, and replay_capacity at least batch",
+                "batch must be 1 to 65536 (MAX_BATCH), and replay_capacity at least batch",
+            );
+        }
+        if self.replay_capacity > MAX_REPLAY {
+            return bad_setting(
+                "replay_capacity",
+                self.replay_capacity.to_string(),
+                "must be at most 100000000 (MAX_REPLAY)",
             );
         }
         if self.learn_every == 0 || self.target_sync == 0 {
@@ -335,6 +360,11 @@ pub fn train_dqn(
         .optimizer(settings.optimizer.with_rate(settings.learning_rate));
     let mut agent_rng = seed.stream("exploration");
     let mut clock = Clock::default();
+    let episodes = settings.episodes as u64;
+    schedule.check_within(
+        Some(episodes),
+        Some(episodes * settings.train_cap(world) as u64),
+    )?;
     let mut faults = TrainingFaults::new(schedule, &policy.network.sites(), seed)?;
     faults.start(&mut policy.sites_mut())?;
     let mut replay: Vec<Transition> = Vec::with_capacity(settings.replay_capacity);

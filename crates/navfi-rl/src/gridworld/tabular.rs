@@ -207,6 +207,11 @@ pub fn train(
     settings.validate()?;
     let mut agent_rng = seed.stream("exploration");
     let mut table = QTable::new(world.states(), settings.format);
+    let episodes = settings.episodes as u64;
+    schedule.check_within(
+        Some(episodes),
+        Some(episodes * settings.train_cap(world) as u64),
+    )?;
     let mut faults = TrainingFaults::new(schedule, &[&table.buffer], seed)?;
     let mut clock = Clock::default();
     faults.start(&mut [&mut table.buffer])?;

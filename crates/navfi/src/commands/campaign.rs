@@ -184,6 +184,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
             return Err(input("--repetitions: must be at least 1"));
         }
         campaign.repetitions = navfi_lab::Repetitions::Fixed(repetitions);
+        campaign.check_size().map_err(lab_error)?;
     }
     let store_path = args
         .store
@@ -210,6 +211,8 @@ pub fn run_campaign(
     options: RunOptions,
     new_store: bool,
 ) -> anyhow::Result<()> {
+    // Before the store exists: a run that cannot start leaves no file behind.
+    navfi_lab::runner::check_threads(options.threads).map_err(lab_error)?;
     let mut store = Store::open(store_path, campaign, new_store).map_err(lab_error)?;
     let mut progress = Reporter::new(&campaign.name);
     let summary =

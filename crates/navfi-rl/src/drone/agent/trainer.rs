@@ -526,6 +526,7 @@ pub fn train_under_faults(
     schedule: &FaultSchedule,
 ) -> Result<FaultyTraining> {
     let mut run = DroneTrainer::new(settings, seed, start)?;
+    schedule.check_within(None, Some(run.settings.iterations))?;
     let mut faults = TrainingFaults::new(schedule, &run.online.sites(), seed)?;
     faults.start(&mut run.online.sites_mut())?;
     run.faults = Some(faults);
