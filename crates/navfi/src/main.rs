@@ -21,6 +21,8 @@ enum Command {
     Formats(commands::formats::Args),
     /// Show how values are held in a format: word (hex, binary), fields, decoded value.
     Bits(commands::bits::Args),
+    /// The fault grammar of --fault and campaign sweeps, with examples.
+    Faults(commands::faults::Args),
     /// Grid World: train and evaluate an agent under faults.
     Gridworld(commands::gridworld::Args),
     /// Benchmarks of whole trials.
@@ -47,6 +49,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Formats(args) => commands::formats::run(&args),
         Command::Bits(args) => commands::bits::run(&args),
+        Command::Faults(args) => commands::faults::run(&args),
         Command::Gridworld(args) => commands::gridworld::run(&args),
         Command::Bench(args) => commands::bench::run(&args),
         Command::Plan(args) => commands::campaign::plan(&args),

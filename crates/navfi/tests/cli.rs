@@ -408,6 +408,35 @@ fn no_command_overwrites_its_input_or_a_file_that_is_not_a_store() {
 }
 
 #[test]
+fn the_fault_grammar_is_one_command_away_and_errors_point_to_it() {
+    let out = navfi(&["faults"]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    for key in [
+        "MODEL",
+        "ber=P",
+        "count=N",
+        "bits=",
+        "site=",
+        "mode=",
+        "episode=K",
+        "step=every",
+    ] {
+        assert!(text.contains(key), "{key}: {text}");
+    }
+    let out = navfi(&[
+        "gridworld",
+        "train",
+        "--map",
+        "low",
+        "--fault",
+        "zap:ber=0.1",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("navfi faults"));
+}
+
+#[test]
 fn what_would_do_nothing_or_too_much_is_refused_before_any_work() {
     let dir = scratch("limits");
     let file = dir.join("small.toml");

@@ -18,6 +18,7 @@ mod sample;
 mod text;
 
 pub use inject::{AppliedFault, FaultList, PreparedFault};
+pub use text::GRAMMAR_HELP;
 
 use crate::error::{Error, Result};
 use crate::format::{FieldKind, Format};

@@ -10,6 +10,36 @@ use std::str::FromStr;
 
 const KEYS: &str = "ber, count, bits, site, mode, episode, step";
 
+/// The fault grammar for people (`navfi faults` prints it): every key with its words, and
+/// examples that parse (a test checks they do).
+pub const GRAMMAR_HELP: &str = "\
+A fault is MODEL[:key=value]... (the same words in --fault and in campaign sweeps).
+
+MODEL        flip (also bitflip, bit-flip), stuck0 (stuck-at-0), stuck1 (stuck-at-1)
+ber=P        each selected bit is faulty with probability P (0 < P <= 1), e.g. ber=1e-3
+count=N      exactly N distinct bits among the selected ones (give ber or count)
+bits=WHICH   all (default), sign, integer, fraction (fixed point), exponent, mantissa
+             (floats), or bit positions 0,3,7 (bit 0 is the least significant)
+site=PATTERN the buffers hit: names with * (any run), ? (one character), | (or);
+             default * (every site of the policy). Sites: qtable; fc1.weights, fc1.bias,
+             ..., input, fc1.activation, output; conv1.weights ... pool1.output ...;
+             guard.<site> (the range guard's bounds, only where a guard runs)
+mode=M       transient-m (default for flip: the stored word, until next written),
+             transient-1 (t1: one read), permanent (default for stuck-at: forced on every
+             write)
+episode=K    strike when training episode K starts (from 0)
+step=K       strike before step K (training: of the run; inference: of each rollout)
+step=every   strike before every step (one-read faults in inference: dynamic faults)
+             no time: static, before training or before each rollout
+
+Examples:
+  flip:ber=0.01:episode=900
+  stuck1:ber=0.002
+  stuck0:count=5:bits=sign:site=fc2.*
+  flip:ber=1e-4:site=conv*.activation|fc1.activation:mode=transient-1:step=every
+  flip:count=1:bits=0,7:site=qtable:step=40
+";
+
 /// Parses `MODEL[:key=value]...`:
 ///
 /// - `MODEL`: `flip`, `stuck0` or `stuck1`;
@@ -317,6 +347,22 @@ mod tests {
         }
         let json = serde_json::to_string(&"flip:ber=0.5".parse::<FaultSpec>().unwrap()).unwrap();
         assert_eq!(json, "\"flip:ber=0.5\"");
+    }
+
+    #[test]
+    fn the_grammar_help_examples_parse() {
+        let examples: Vec<&str> = GRAMMAR_HELP
+            .lines()
+            .skip_while(|l| !l.starts_with("Examples:"))
+            .skip(1)
+            .map(str::trim)
+            .filter(|l| !l.is_empty())
+            .collect();
+        assert_eq!(examples.len(), 5);
+        for example in examples {
+            let spec: FaultSpec = example.parse().unwrap();
+            assert_eq!(spec.to_string(), example);
+        }
     }
 
     #[test]

@@ -99,19 +99,33 @@ pub fn plan(args: &PlanArgs) -> anyhow::Result<()> {
         navfi_lab::campaign::System::Drone(_) => String::new(),
     };
     println!(
-        "system: {} map {}, {} agent, {episodes}{}; stage {:?}",
+        "system: {} map {}, {} agent, {episodes}{}; faults in {}",
         campaign.system.env_name(),
         campaign.system.map_name(),
         campaign.system.agent_name(),
         campaign.system.storage(),
-        campaign.evaluation.stage
+        match campaign.evaluation.stage {
+            navfi_lab::Stage::Training => "training",
+            navfi_lab::Stage::Inference => "inference",
+        }
     );
     println!("{} points:", campaign.points.len());
     for point in &campaign.points {
         println!("  {}", point.key);
     }
     let trials = campaign.max_trials();
-    println!("trials: {trials} ({:?} per point)", campaign.repetitions);
+    let per_point = match campaign.repetitions {
+        navfi_lab::Repetitions::Fixed(n) => format!("{n} repetitions a point"),
+        navfi_lab::Repetitions::TargetMargin {
+            margin,
+            confidence,
+            min,
+            max,
+        } => format!(
+            "at most {max} repetitions a point: from {min}, doubling until the success rate's {confidence} interval is within +-{margin}"
+        ),
+    };
+    println!("trials: {trials} ({per_point})");
     // Time a few trials of the first points to estimate.
     let experiment = Experiment::new(&campaign);
     let start = Instant::now();

@@ -56,11 +56,12 @@ pub struct TrainArgs {
     #[arg(long, value_parser = ["stochastic", "nearest"])]
     rounding: Option<String>,
     /// A fault during training, MODEL[:key=value]... (repeatable), e.g.
-    /// flip:ber=0.01:episode=900 or stuck1:ber=0.002.
+    /// flip:ber=0.01:episode=900 or stuck1:ber=0.002 (the grammar: navfi faults).
     #[arg(long = "fault", value_parser = parse_fault)]
     faults: Vec<FaultSpec>,
     /// A fault during evaluation (repeatable): static ones hit the table before each
-    /// rollout, step=every ones each step (e.g. flip:ber=0.01:mode=transient-1:step=every).
+    /// rollout, step=every ones each step (e.g. flip:ber=0.01:mode=transient-1:step=every;
+    /// the grammar: navfi faults).
     #[arg(long = "eval-fault", value_parser = parse_fault)]
     eval_faults: Vec<FaultSpec>,
     /// Evaluation rollouts (each with fresh evaluation faults).
@@ -110,8 +111,11 @@ fn agent(world: &GridWorld, args: &TrainArgs) -> anyhow::Result<(GridAgent, Stri
         };
         settings.validate().map_err(|e| input(e.to_string()))?;
         let description = format!(
-            "tabular Q-learning: table {} with {:?} rounding, alpha {}, gamma {}",
-            settings.format, settings.rounding, settings.learning_rate, settings.discount
+            "tabular Q-learning: table {} with {} rounding, alpha {}, gamma {}",
+            settings.format,
+            settings.rounding.name(),
+            settings.learning_rate,
+            settings.discount
         );
         return Ok((GridAgent::Tabular(settings), description));
     }
@@ -278,7 +282,15 @@ fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
             map.shortest_path_length().unwrap_or(0)
         )
     } else {
-        format!("failed ({:?} after {} steps)", first.outcome, first.steps)
+        match first.outcome {
+            navfi_rl::Outcome::Hell => {
+                format!("failed: fell into hell after {} steps", first.steps)
+            }
+            _ => format!(
+                "failed: still short of the goal at the step cap ({} steps)",
+                first.steps
+            ),
+        }
     };
     println!(
         "  evaluation: {verdict}; success rate {:.3} over {} rollouts",
