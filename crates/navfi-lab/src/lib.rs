@@ -27,5 +27,5 @@ pub use campaign::{Campaign, Point, Repetitions, Stage};
 pub use error::{Error, Result};
 pub use experiment::Experiment;
 pub use record::{Metrics, TrialRecord};
-pub use runner::{Progress, RunOptions, RunSummary, Shard, Silent, run};
+pub use runner::{Pace, Progress, RunOptions, RunSummary, Shard, Silent, run};
 pub use store::Store;

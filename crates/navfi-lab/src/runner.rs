@@ -95,6 +95,39 @@ pub struct RunSummary {
     pub seconds: f64,
 }
 
+/// How fast a run goes and when it will end, for progress lines: `12.5 trials/s, 3m 20s
+/// left`, or `25.8 s/trial, 15m 28s left` when a trial takes more than a second.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pace {
+    /// Trials run so far in this run (not those the store already had).
+    pub ran: u64,
+    /// Seconds this run has taken so far.
+    pub seconds: f64,
+    /// Trials still to run.
+    pub remaining: u64,
+}
+
+impl std::fmt::Display for Pace {
+    fn fmt(&self, out: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.ran == 0 || self.seconds <= 0.0 {
+            return out.write_str("timing the first trials");
+        }
+        let per_second = self.ran as f64 / self.seconds;
+        if per_second >= 1.0 {
+            write!(out, "{per_second:.1} trials/s")?;
+        } else {
+            write!(out, "{:.1} s/trial", 1.0 / per_second)?;
+        }
+        let left = (self.remaining as f64 / per_second).round() as u64;
+        match left {
+            0 => out.write_str(", done"),
+            s if s < 60 => write!(out, ", {s} s left"),
+            s if s < 3600 => write!(out, ", {}m {:02}s left", s / 60, s % 60),
+            s => write!(out, ", {}h {:02}m left", s / 3600, s % 3600 / 60),
+        }
+    }
+}
+
 /// The most worker threads a run or benchmark takes: far past any machine's cores, and
 /// below what makes thread creation itself the work.
 pub const MAX_THREADS: usize = 1024;
@@ -307,4 +340,26 @@ fn run_round(
             Err(Stop::Failed(e)) => Err(e),
         }
     })
+}
+
+#[cfg(test)]
+mod pace_tests {
+    use super::*;
+
+    #[test]
+    fn the_pace_says_the_larger_unit_and_the_time_left() {
+        let pace = |ran, seconds, remaining| {
+            Pace {
+                ran,
+                seconds,
+                remaining,
+            }
+            .to_string()
+        };
+        assert_eq!(pace(0, 0.0, 10), "timing the first trials");
+        assert_eq!(pace(100, 8.0, 250), "12.5 trials/s, 20 s left");
+        assert_eq!(pace(4, 103.2, 36), "25.8 s/trial, 15m 29s left");
+        assert_eq!(pace(1, 1.0, 7200), "1.0 trials/s, 2h 00m left");
+        assert_eq!(pace(5, 1.0, 0), "5.0 trials/s, done");
+    }
 }

@@ -172,6 +172,10 @@ pub struct RunArgs {
     /// store records the campaign as run, so a store of the file's count refuses it.
     #[arg(long)]
     repetitions: Option<u64>,
+    /// Progress lines on stderr even when it is not a terminal (a line every 10 s: trials,
+    /// pace, time left); a terminal always gets one updating line.
+    #[arg(long)]
+    progress: bool,
     /// Stop after storing this many trials (to test resumption).
     #[arg(long, hide = true)]
     stop_after: Option<u64>,
@@ -211,7 +215,13 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         shard: args.shard,
         ..RunOptions::default()
     };
-    run_campaign(&campaign, &store_path, options, args.new_store)?;
+    run_campaign(
+        &campaign,
+        &store_path,
+        options,
+        args.new_store,
+        args.progress,
+    )?;
     if let Some(directory) = &args.report {
         write_report(&store_path, directory)?;
     }
@@ -224,11 +234,12 @@ pub fn run_campaign(
     store_path: &Path,
     options: RunOptions,
     new_store: bool,
+    progress_lines: bool,
 ) -> anyhow::Result<()> {
     // Before the store exists: a run that cannot start leaves no file behind.
     navfi_lab::runner::check_threads(options.threads).map_err(lab_error)?;
     let mut store = Store::open(store_path, campaign, new_store).map_err(lab_error)?;
-    let mut progress = Reporter::new(&campaign.name);
+    let mut progress = Reporter::new(&campaign.name, progress_lines);
     let summary =
         navfi_lab::run(campaign, &mut store, &options, &mut progress).map_err(lab_error)?;
     eprintln!(
@@ -261,59 +272,77 @@ pub fn write_report(store_path: &Path, directory: &Path) -> anyhow::Result<repor
     Ok(files)
 }
 
-/// Progress: a bar on a terminal, a line every few seconds otherwise.
+/// Progress on stderr: one updating line on a terminal (trials done, the pace and the time
+/// left); elsewhere nothing, unless asked for (`--progress`: a line every 10 seconds).
 struct Reporter {
     name: String,
     bar: Option<ProgressBar>,
+    lines: bool,
     total: u64,
     done: u64,
+    ran: u64,
     started: Instant,
     last_line: Instant,
 }
 
 impl Reporter {
-    fn new(name: &str) -> Self {
+    fn new(name: &str, lines: bool) -> Self {
         Self {
             name: name.to_string(),
             bar: None,
+            lines,
             total: 0,
             done: 0,
+            ran: 0,
             started: Instant::now(),
             last_line: Instant::now(),
+        }
+    }
+
+    fn pace(&self) -> navfi_lab::Pace {
+        navfi_lab::Pace {
+            ran: self.ran,
+            seconds: self.started.elapsed().as_secs_f64(),
+            remaining: self.total - self.done,
         }
     }
 }
 
 impl Progress for Reporter {
     fn start(&mut self, total: u64, done: u64) {
-        (self.total, self.done) = (total, done);
+        (self.total, self.done, self.ran) = (total, done, 0);
         self.started = Instant::now();
         if std::io::stderr().is_terminal() {
             let bar = ProgressBar::new(total);
             bar.set_style(
-                ProgressStyle::with_template(
-                    "{prefix} [{bar:40}] {pos}/{len} trials, {per_sec}, ETA {eta}",
-                )
-                .expect("a valid template")
-                .progress_chars("=> "),
+                ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} trials, {msg}")
+                    .expect("a valid template")
+                    .progress_chars("=> "),
             );
             bar.set_prefix(self.name.clone());
             bar.set_position(done);
+            bar.set_message(self.pace().to_string());
             self.bar = Some(bar);
-        } else {
+        } else if self.lines {
             eprintln!("{}: {done}/{total} trials already stored", self.name);
         }
     }
 
     fn advance(&mut self, count: u64) {
         self.done += count;
+        self.ran += count;
         if let Some(bar) = &self.bar {
             bar.inc(count);
-        } else if self.last_line.elapsed() >= Duration::from_secs(5) || self.done == self.total {
-            let rate = self.done as f64 / self.started.elapsed().as_secs_f64().max(1e-9);
+            bar.set_message(self.pace().to_string());
+        } else if self.lines
+            && (self.last_line.elapsed() >= Duration::from_secs(10) || self.done == self.total)
+        {
             eprintln!(
-                "{}: {}/{} trials ({rate:.0}/s)",
-                self.name, self.done, self.total
+                "{}: {}/{} trials, {}",
+                self.name,
+                self.done,
+                self.total,
+                self.pace()
             );
             self.last_line = Instant::now();
         }

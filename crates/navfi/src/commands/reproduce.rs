@@ -28,6 +28,9 @@ pub struct Args {
     /// Worker threads (default: one per core).
     #[arg(long)]
     threads: Option<usize>,
+    /// Progress lines on stderr even when it is not a terminal.
+    #[arg(long)]
+    progress: bool,
 }
 
 /// Runs `navfi reproduce`.
@@ -69,7 +72,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
             ..navfi_lab::RunOptions::default()
         };
-        run_campaign(&campaign, &store, options, false)?;
+        run_campaign(&campaign, &store, options, false, args.progress)?;
         let report_dir = args.output.join(format!("{name}{suffix}"));
         let files = write_report(&store, &report_dir)?;
         writeln!(
