@@ -57,7 +57,8 @@ pub fn write_report(store: &Store, directory: &Path) -> Result<ReportFiles> {
     let comparisons = paired(&seeds, &records);
     let mut figures = Vec::new();
     heatmaps(&summaries, directory, &mut figures)?;
-    success_vs_ber(&summaries, directory, &mut figures)?;
+    let drone = matches!(campaign.system, StoredSystem::Drone(_));
+    success_vs_ber(&summaries, drone, directory, &mut figures)?;
     msf_vs_ber(&summaries, directory, &mut figures)?;
     convergence(&summaries, directory, &mut figures)?;
     reward_curves(&summaries, directory, &mut figures)?;
@@ -238,6 +239,27 @@ fn ber_chart(
     if series.is_empty() {
         return Ok(());
     }
+    // The fault-free points (BER 0 has no place on a log axis) as labelled reference lines
+    // across the BERs drawn, with their intervals at both ends.
+    let bers = series.values().flatten().map(|p| p.0);
+    let (low_ber, high_ber) = bers.fold((f64::INFINITY, 0.0f64), |(lo, hi), b| {
+        (lo.min(b), hi.max(b))
+    });
+    for s in summaries.iter().filter(|s| s.axes.model == "none") {
+        let mitigation = match s.axes.mitigation.as_str() {
+            "none" => String::new(),
+            other => format!(" {other}"),
+        };
+        for (suffix, interval) in value(s) {
+            series.insert(
+                format!("fault-free{mitigation}{suffix}"),
+                vec![
+                    (low_ber, interval, s.trials),
+                    (high_ber, interval, s.trials),
+                ],
+            );
+        }
+    }
     let mut csv = String::from("series,ber,trials,estimate,low,high\n");
     let lines: Vec<Series> = series
         .into_iter()
@@ -272,6 +294,7 @@ fn ber_chart(
 
 fn success_vs_ber(
     summaries: &[PointSummary],
+    drone: bool,
     directory: &Path,
     figures: &mut Vec<Figure>,
 ) -> Result<()> {
@@ -279,24 +302,29 @@ fn success_vs_ber(
         .iter()
         .filter(|s| s.axes.episode.is_none())
         .collect();
-    ber_chart(
-        &points,
-        directory,
-        figures,
+    // A flight has no goal: what its success counts is flying safely to the step cap.
+    let labels = if drone {
+        Labels {
+            file: "capped_vs_ber",
+            title: "Flights safe to the step cap against bit error rate",
+            y_label: "fraction of flights capped",
+            caption: "Fraction of a trial's flights that reached the step cap without a collision (95% Wilson intervals over trials, a trial counting when all its flights did). The fault-free line is the point without faults.",
+        }
+    } else {
         Labels {
             file: "success_vs_ber",
             title: "Success rate against bit error rate",
             y_label: "success rate",
-            caption: "Greedy success (95% Wilson intervals). With extra training episodes, \"before\" is the success before them.",
-        },
-        |s| {
-            let mut out = vec![(String::new(), s.success)];
-            if let Some(before) = s.success_before_extra {
-                out.push((" (before extra episodes)".into(), before));
-            }
-            out
-        },
-    )
+            caption: "Greedy success (95% Wilson intervals). With extra training episodes, \"before\" is the success before them. The fault-free line is the point without faults.",
+        }
+    };
+    ber_chart(&points, directory, figures, labels, |s| {
+        let mut out = vec![(String::new(), s.success)];
+        if let Some(before) = s.success_before_extra {
+            out.push((" (before extra episodes)".into(), before));
+        }
+        out
+    })
 }
 
 fn msf_vs_ber(
@@ -316,7 +344,7 @@ fn msf_vs_ber(
             file: "msf_vs_ber",
             title: "Mean Safe Flight against bit error rate",
             y_label: "Mean Safe Flight (m)",
-            caption: "Mean horizontal distance flown before a collision or the step cap (95% t intervals over trials).",
+            caption: "Mean horizontal distance flown before a collision or the step cap (95% BCa bootstrap intervals over trials: a distance is never negative and its trials are skewed, most flights short and a few to the cap; with few trials any interval is rough). The fault-free line is the point without faults.",
         },
         |s| {
             s.mean_distance
@@ -651,7 +679,7 @@ fn page(
         ("trials in store", trials.to_string()),
         (
             "confidence",
-            format!("{CONFIDENCE} (Wilson intervals for rates, Student t for means)"),
+            format!("{CONFIDENCE} (Wilson intervals for rates, BCa bootstrap for Mean Safe Flight, Student t for other means and paired differences)"),
         ),
         ("campaign digest", escape(&store.meta("campaign_digest")?)),
         ("navfi version", escape(&store.meta("navfi_version")?)),

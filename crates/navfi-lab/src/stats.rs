@@ -119,6 +119,100 @@ pub fn wilson(successes: u64, n: u64, confidence: f64) -> Interval {
     }
 }
 
+/// Resamples of [`bootstrap_mean_interval`]: enough that the interval's ends move by well
+/// under a hundredth of their width from one seed to another.
+pub const BOOTSTRAP_RESAMPLES: usize = 2000;
+
+/// The mean of `values` (non-negative and skewed, as Mean Safe Flight is: most flights
+/// short, a few to the cap) with a BCa bootstrap interval at `confidence` (Efron 1987:
+/// percentiles of the resampled means, corrected for their bias and for the skew by the
+/// jackknife's acceleration), from [`BOOTSTRAP_RESAMPLES`] resamples drawn from a stream
+/// seeded by the values themselves, so a report is reproducible. Its ends are resampled
+/// means, so never below the smallest value: a distance's interval never goes below 0.
+/// NaN values are left out; with fewer than 2 values, or all equal, the interval is the
+/// estimate itself.
+pub fn bootstrap_mean_interval(values: &[f64], confidence: f64) -> Interval {
+    let seed = values.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, v| {
+        (h ^ v.to_bits()).wrapping_mul(0x100_0000_01b3)
+    });
+    bootstrap_mean_interval_with(values, confidence, BOOTSTRAP_RESAMPLES, seed)
+}
+
+/// [`bootstrap_mean_interval`] with `resamples` resamples from the stream of `seed`.
+pub fn bootstrap_mean_interval_with(
+    values: &[f64],
+    confidence: f64,
+    resamples: usize,
+    seed: u64,
+) -> Interval {
+    use rand::RngExt;
+    let finite: Vec<f64> = values.iter().copied().filter(|v| !v.is_nan()).collect();
+    let n = finite.len();
+    let sum: f64 = finite.iter().sum();
+    let mean = sum / n as f64;
+    let point = |v| Interval {
+        estimate: v,
+        low: v,
+        high: v,
+        n: n as u64,
+    };
+    if n < 2 || finite.iter().all(|&v| v == finite[0]) || resamples == 0 {
+        return point(if n == 0 { f64::NAN } else { mean });
+    }
+    let mut rng = navfi_core::TrialSeed::from_value(seed).stream("bootstrap");
+    let mut means: Vec<f64> = (0..resamples)
+        .map(|_| (0..n).map(|_| finite[rng.random_range(0..n)]).sum::<f64>() / n as f64)
+        .collect();
+    means.sort_by(f64::total_cmp);
+    // Bias correction: where the estimate falls among the resampled means.
+    let below = means.iter().filter(|&&m| m < mean).count() as f64;
+    let equal = means.iter().filter(|&&m| m == mean).count() as f64;
+    let b = resamples as f64;
+    let share = ((below + equal / 2.0) / b).clamp(0.5 / b, 1.0 - 0.5 / b);
+    let z0 = normal_quantile(share);
+    // Acceleration: the skew of the jackknife means.
+    let (mut squares, mut cubes) = (0.0, 0.0);
+    for &v in &finite {
+        let jackknife = (sum - v) / (n - 1) as f64;
+        let d = mean - jackknife;
+        squares += d * d;
+        cubes += d * d * d;
+    }
+    let a = if squares > 0.0 {
+        cubes / (6.0 * squares.powf(1.5))
+    } else {
+        0.0
+    };
+    let end = |z: f64| {
+        let adjusted = normal_cdf(z0 + (z0 + z) / (1.0 - a * (z0 + z)));
+        let rank = (adjusted * (b - 1.0)).round().clamp(0.0, b - 1.0) as usize;
+        means[rank]
+    };
+    let z = normal_quantile(0.5 + confidence / 2.0);
+    Interval {
+        estimate: mean,
+        low: end(-z),
+        high: end(z),
+        n: n as u64,
+    }
+}
+
+/// The standard normal distribution function, to about 1e-7 (Abramowitz and Stegun 7.1.26
+/// for erf, on the absolute value, with its symmetry).
+pub fn normal_cdf(x: f64) -> f64 {
+    let t = 1.0 / (1.0 + 0.327_591_1 * x.abs() / std::f64::consts::SQRT_2);
+    let poly = t
+        * (0.254_829_592
+            + t * (-0.284_496_736
+                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+    let erf = 1.0 - poly * (-(x * x) / 2.0).exp();
+    if x >= 0.0 {
+        0.5 * (1.0 + erf)
+    } else {
+        0.5 * (1.0 - erf)
+    }
+}
+
 /// The mean of `values` with a Student-t interval at `confidence` (the t quantile by the
 /// Cornish-Fisher expansion in 1/df, good to about 1e-3 from df = 3). NaN values are left
 /// out; with fewer than 2 values the interval is the estimate itself.
@@ -238,6 +332,43 @@ mod tests {
         assert_eq!(i.estimate, 6.0);
         // sd = 3.3166, se = 1, t(0.975, 10) = 2.228
         assert!((i.half_width() - 2.228).abs() < 5e-3, "{i:?}");
+    }
+
+    #[test]
+    fn the_normal_cdf_inverts_the_quantile() {
+        for p in [0.001, 0.025, 0.2, 0.5, 0.8, 0.975, 0.999] {
+            assert!((normal_cdf(normal_quantile(p)) - p).abs() < 1e-6, "{p}");
+        }
+    }
+
+    #[test]
+    fn the_bootstrap_interval_covers_a_skewed_mean_and_stays_non_negative() {
+        use rand::RngExt;
+        // Exponential flights (skewness 2, mean 1, the shape of Mean Safe Flight): 2,000
+        // simulated campaigns of 100 trials each, each interval from its own resamples.
+        let (campaigns, trials, mean) = (2000, 100, 1.0);
+        let mut rng = navfi_core::TrialSeed::from_value(7).stream("coverage");
+        let mut covered = 0;
+        for c in 0..campaigns {
+            let sample: Vec<f64> = (0..trials)
+                .map(|_| -mean * (1.0 - rng.random::<f64>()).ln())
+                .collect();
+            let i = bootstrap_mean_interval_with(&sample, 0.95, 600, c);
+            assert!(i.low >= 0.0 && i.low <= i.estimate && i.estimate <= i.high);
+            covered += (i.low <= mean && mean <= i.high) as u32;
+        }
+        let coverage = covered as f64 / campaigns as f64;
+        // Measured 0.9305 (BCa under-covers a little at this n on so skewed a sample; a
+        // Student t interval does about the same, with ends below 0 at small n).
+        assert!((0.92..=0.97).contains(&coverage), "coverage {coverage}");
+        // Reproducible from the values alone; degenerate samples give the estimate.
+        let sample = [0.5, 3.0, 0.2, 12.0];
+        assert_eq!(
+            bootstrap_mean_interval(&sample, 0.95),
+            bootstrap_mean_interval(&sample, 0.95)
+        );
+        let flat = bootstrap_mean_interval(&[2.0, 2.0, 2.0], 0.95);
+        assert_eq!((flat.low, flat.estimate, flat.high), (2.0, 2.0, 2.0));
     }
 
     #[test]

@@ -2,7 +2,7 @@
 
 use crate::campaign::Axes;
 use crate::record::TrialRecord;
-use crate::stats::{Interval, mcnemar, mean_interval, wilson};
+use crate::stats::{Interval, bootstrap_mean_interval, mcnemar, mean_interval, wilson};
 use serde::Serialize;
 
 /// Confidence of every interval in summaries and reports.
@@ -220,7 +220,7 @@ fn summarize_point(key: &str, axes: &Axes, trials: &[&TrialRecord]) -> PointSumm
         mean_distance: trials[0]
             .metrics
             .distance
-            .map(|_| mean_interval(&values(&|r| r.metrics.distance), CONFIDENCE)),
+            .map(|_| bootstrap_mean_interval(&values(&|r| r.metrics.distance), CONFIDENCE)),
         detections: trials[0].metrics.detections.map(|_| {
             mean_interval(
                 &values(&|r| r.metrics.detections.map(f64::from)),

@@ -3,7 +3,7 @@
 //! guard for a network, and Mean Safe Flight with its interval.
 
 use crate::error::{Error, Result};
-use crate::stats::{Interval, mean_interval};
+use crate::stats::{Interval, bootstrap_mean_interval};
 use navfi_core::{FaultSpec, TrialSeed};
 use navfi_nn::c3f2::C3f2;
 use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
@@ -61,7 +61,7 @@ pub struct FlightReport {
     pub faults_applied: u64,
     /// Values the guard flagged over all flights (0 without a guard).
     pub alarms: u64,
-    /// Mean Safe Flight (metres) with its 95% Student t interval.
+    /// Mean Safe Flight (metres) with its 95% BCa bootstrap interval over the flights.
     pub msf: Interval,
     /// Flights that reached the cap without a collision.
     pub capped: usize,
@@ -151,7 +151,7 @@ pub fn fly_flights(request: FlightRequest) -> Result<FlightReport> {
     });
     let distances: Vec<f64> = flights.iter().map(|f| f.distance as f64).collect();
     Ok(FlightReport {
-        msf: mean_interval(&distances, 0.95),
+        msf: bootstrap_mean_interval(&distances, 0.95),
         capped: flights.iter().filter(|f| f.capped).count(),
         flights,
         faults_applied,
