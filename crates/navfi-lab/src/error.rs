@@ -48,6 +48,16 @@ pub enum Error {
         /// Why.
         reason: String,
     },
+    /// Another process holds the store (a run writing it, or creating it at this moment).
+    #[error(
+        "store {store} is locked by another process ({reason}); wait for it, or use another --store"
+    )]
+    StoreBusy {
+        /// The path.
+        store: String,
+        /// What SQLite said.
+        reason: String,
+    },
     /// The SQLite store failed.
     #[error("store: {0}")]
     Sqlite(#[from] rusqlite::Error),

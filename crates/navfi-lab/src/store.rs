@@ -47,10 +47,14 @@ impl Store {
             }
         }
         let existed = path.exists();
-        let connection = Connection::open(path)?;
-        connection.pragma_update(None, "journal_mode", "WAL")?;
-        connection.pragma_update(None, "synchronous", "NORMAL")?;
-        connection.busy_timeout(std::time::Duration::from_secs(10))?;
+        let opened = (|| {
+            let connection = Connection::open(path)?;
+            connection.busy_timeout(std::time::Duration::from_secs(10))?;
+            connection.pragma_update(None, "journal_mode", "WAL")?;
+            connection.pragma_update(None, "synchronous", "NORMAL")?;
+            Ok(connection)
+        })();
+        let connection = opened.map_err(|e| opening_error(&shown, e))?;
         let store = Self {
             connection,
             path: shown,
@@ -91,7 +95,8 @@ impl Store {
                 reason: "no such file".into(),
             });
         }
-        let connection = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY)?;
+        let connection = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY)
+            .map_err(|e| opening_error(&shown, e))?;
         let store = Self {
             connection,
             path: shown,
@@ -228,10 +233,7 @@ impl Store {
                 store: self.path.clone(),
                 reason: format!("store format {other}, this navfi reads {FORMAT}"),
             }),
-            Err(_) => Err(Error::NotAStore {
-                store: self.path.clone(),
-                reason: "no navfi metadata".into(),
-            }),
+            Err(error) => Err(opening_error(&self.path, error)),
         }
     }
 
@@ -349,5 +351,41 @@ impl Store {
             .query_row("SELECT COUNT(*) FROM trials", [], |row| {
                 row.get::<_, i64>(0)
             })? as u64)
+    }
+}
+
+/// What an SQLite error on opening the store at `path` says about it: the real cause,
+/// named (not a database, corrupt, locked by another process, not openable here, not a
+/// navfi store), rather than one message for all.
+fn opening_error(path: &str, error: rusqlite::Error) -> Error {
+    use rusqlite::ErrorCode;
+    let store = path.to_string();
+    let code = match &error {
+        rusqlite::Error::SqliteFailure(failure, _) => Some(failure.code),
+        _ => None,
+    };
+    match code {
+        Some(ErrorCode::NotADatabase) => Error::NotAStore {
+            store,
+            reason: "not an SQLite database (another kind of file, or a damaged store)".into(),
+        },
+        Some(ErrorCode::DatabaseCorrupt) => Error::NotAStore {
+            store,
+            reason: "the SQLite file is corrupt (cut short or overwritten?)".into(),
+        },
+        Some(ErrorCode::DatabaseBusy | ErrorCode::DatabaseLocked) => Error::StoreBusy {
+            store,
+            reason: error.to_string(),
+        },
+        Some(ErrorCode::CannotOpen | ErrorCode::ReadOnly | ErrorCode::PermissionDenied) => {
+            Error::Usage(format!(
+                "store {store}: cannot open it here ({error}): does its folder exist, and may navfi write there?"
+            ))
+        }
+        _ if error.to_string().contains("no such table") => Error::NotAStore {
+            store,
+            reason: "an SQLite database without navfi's tables (not a navfi store)".into(),
+        },
+        _ => Error::Sqlite(error),
     }
 }

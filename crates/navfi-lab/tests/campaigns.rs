@@ -85,6 +85,62 @@ fn a_stopped_run_resumed_equals_an_uninterrupted_one_on_any_thread_count() {
 }
 
 #[test]
+fn opening_a_store_names_the_real_cause() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = campaign(CAMPAIGN);
+    let reason = |path: &Path| {
+        let read = Store::open_read_only(path).err().unwrap().to_string();
+        let write = Store::open(path, &c, false).err().unwrap().to_string();
+        (read, write)
+    };
+    // Text is not a database; it is left as it was.
+    let text = dir.path().join("notes.txt");
+    std::fs::write(
+        &text,
+        "a long enough line of notes, not a database at all\n",
+    )
+    .unwrap();
+    let (read, write) = reason(&text);
+    assert!(read.contains("not an SQLite database"), "{read}");
+    assert!(write.contains("not an SQLite database"), "{write}");
+    assert!(
+        std::fs::read_to_string(&text)
+            .unwrap()
+            .starts_with("a long enough")
+    );
+    // Another program's SQLite database is not a navfi store.
+    let other = dir.path().join("other.sqlite");
+    rusqlite::Connection::open(&other)
+        .unwrap()
+        .execute_batch("CREATE TABLE t (x INTEGER); INSERT INTO t VALUES (1);")
+        .unwrap();
+    let (read, write) = reason(&other);
+    assert!(read.contains("without navfi's tables"), "{read}");
+    assert!(write.contains("without navfi's tables"), "{write}");
+    // A store cut short: its pages past the cut are gone.
+    let store = dir.path().join("cut.sqlite");
+    let mut full = Store::open(&store, &c, false).unwrap();
+    run(&c, &mut full, &options(1), &mut Silent).unwrap();
+    drop(full);
+    let bytes = std::fs::read(&store).unwrap();
+    std::fs::write(&store, &bytes[..bytes.len() / 2]).unwrap();
+    let error = Store::open_read_only(&store)
+        .and_then(|s| s.records())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        error.contains("corrupt") || error.contains("malformed"),
+        "{error}"
+    );
+    // A folder that is not there.
+    let nowhere = dir.path().join("no/such/folder/s.sqlite");
+    let error = Store::open(&nowhere, &c, false).err().unwrap();
+    assert!(error.is_input_error(), "{error}");
+    assert!(error.to_string().contains("cannot open it here"), "{error}");
+}
+
+#[test]
 fn a_store_refuses_another_campaign_unless_replaced() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("s.sqlite");
