@@ -1,0 +1,221 @@
+//! A stable-Rust fuzzer of every parser and file reader: the valid inputs navfi ships (fault
+//! specs, format names, maps, campaign files, policy files, stores), mutated byte by byte,
+//! must give a value or an error, never a panic or a hang.
+//!
+//! `cargo test -p navfi-lab --test fuzz` runs a short pass (`NAVFI_FUZZ_CASES` inputs a
+//! parser, default 2,000); `NAVFI_FUZZ_CASES=10000000 cargo test --release -p navfi-lab
+//! --test fuzz -- --nocapture` is a long run, printing each parser's count and slowest input.
+//! Every input derives from `NAVFI_FUZZ_SEED` (default 1), so a failure reproduces.
+
+use navfi_core::{FaultSpec, Format, TrialRng, TrialSeed};
+use navfi_lab::shipped::{CAMPAIGNS, POLICIES};
+use navfi_lab::{Campaign, RunOptions, Silent, Store, run};
+use navfi_nn::PolicyFile;
+use rand::RngExt;
+use std::time::{Duration, Instant};
+
+/// Inputs a parser, from the environment.
+fn cases() -> u64 {
+    std::env::var("NAVFI_FUZZ_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(2000)
+}
+
+/// The stream of one parser's inputs.
+fn stream(parser: &str) -> TrialRng {
+    let seed = std::env::var("NAVFI_FUZZ_SEED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1);
+    TrialSeed::derive(seed, parser, 0).stream("fuzz")
+}
+
+/// Bytes a grammar cares about, tried more often than chance would.
+const INTERESTING: &[u8] = b"\0\n\r\t =:;,.|*?[]{}()\"'#-+0123456789eEqQ\xff\x80";
+
+/// `seed` changed by 1 to 8 random edits: bit flips, bytes replaced, inserted or deleted,
+/// a run deleted or repeated, or a piece of `other` spliced in.
+fn mutate(seed: &[u8], other: &[u8], rng: &mut TrialRng) -> Vec<u8> {
+    let mut bytes = seed.to_vec();
+    for _ in 0..rng.random_range(1..=8u32) {
+        let len = bytes.len();
+        let at = if len == 0 {
+            0
+        } else {
+            rng.random_range(0..len)
+        };
+        match rng.random_range(0..7u32) {
+            0 if len > 0 => bytes[at] ^= 1 << rng.random_range(0..8u32),
+            1 if len > 0 => bytes[at] = INTERESTING[rng.random_range(0..INTERESTING.len())],
+            2 => bytes.insert(at, INTERESTING[rng.random_range(0..INTERESTING.len())]),
+            3 if len > 0 => {
+                let end = (at + rng.random_range(1..=16usize)).min(len);
+                bytes.drain(at..end);
+            }
+            4 if len > 0 => {
+                let end = (at + rng.random_range(1..=16usize)).min(len);
+                let run: Vec<u8> = bytes[at..end].to_vec();
+                let times = rng.random_range(1..=4usize);
+                for _ in 0..times {
+                    bytes.splice(at..at, run.iter().copied());
+                }
+            }
+            5 if !other.is_empty() => {
+                let from = rng.random_range(0..other.len());
+                let end = (from + rng.random_range(1..=32usize)).min(other.len());
+                bytes.splice(at..at, other[from..end].iter().copied());
+            }
+            6 if len > 0 => bytes.truncate(at),
+            _ => bytes.push(rng.random::<u8>()),
+        }
+    }
+    bytes
+}
+
+/// Runs `parse` on `cases()` mutations of `seeds`; returns the slowest input's time.
+fn fuzz(name: &str, seeds: &[Vec<u8>], mut parse: impl FnMut(&[u8])) -> Duration {
+    let mut rng = stream(name);
+    let mut slowest = Duration::ZERO;
+    let count = cases();
+    for _ in 0..count {
+        let seed = &seeds[rng.random_range(0..seeds.len())];
+        let other = &seeds[rng.random_range(0..seeds.len())];
+        let input = mutate(seed, other, &mut rng);
+        let start = Instant::now();
+        parse(&input);
+        slowest = slowest.max(start.elapsed());
+    }
+    eprintln!("fuzz {name}: {count} inputs, no panic, slowest {slowest:?}");
+    // A hang shows as an input far slower than any parse: a second is thousands of them.
+    assert!(
+        slowest < Duration::from_secs(2),
+        "{name}: an input took {slowest:?}"
+    );
+    slowest
+}
+
+fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}
+
+#[test]
+fn fault_specs_and_format_names() {
+    let mut specs: Vec<Vec<u8>> = navfi_core::fault::GRAMMAR_HELP
+        .lines()
+        .skip_while(|l| !l.starts_with("Examples:"))
+        .skip(1)
+        .map(|l| l.trim().as_bytes().to_vec())
+        .filter(|l| !l.is_empty())
+        .collect();
+    specs.push(b"stuck0:count=3:bits=0,3,7:site=fc?.weights|guard.*:mode=t1:episode=2".to_vec());
+    fuzz("fault spec", &specs, |bytes| {
+        if let Ok(spec) = text(bytes).parse::<FaultSpec>() {
+            // What parses displays as a spec that parses back to it.
+            assert_eq!(spec.to_string().parse::<FaultSpec>().unwrap(), spec);
+        }
+    });
+    let formats: Vec<Vec<u8>> = [
+        "Q(1,4,11)",
+        "q1.7.8",
+        "Q(1,10,5)",
+        "q0.0.8",
+        "fp16",
+        "bf16",
+        "fp32",
+    ]
+    .iter()
+    .map(|f| f.as_bytes().to_vec())
+    .collect();
+    fuzz("format name", &formats, |bytes| {
+        if let Ok(format) = text(bytes).parse::<Format>() {
+            assert_eq!(format.to_string().parse::<Format>().unwrap(), format);
+        }
+    });
+}
+
+#[test]
+fn grid_maps() {
+    let maps: Vec<Vec<u8>> = navfi_rl::gridworld::SHIPPED_MAPS
+        .iter()
+        .map(|(_, text)| text.as_bytes().to_vec())
+        .collect();
+    fuzz("grid map", &maps, |bytes| {
+        if let Ok(map) = navfi_rl::GridMap::parse(&text(bytes), "fuzz.txt") {
+            let _ = map.shortest_path_length();
+        }
+    });
+}
+
+#[test]
+fn campaign_files() {
+    let seeds: Vec<Vec<u8>> = CAMPAIGNS
+        .iter()
+        .map(|(_, t)| t.as_bytes().to_vec())
+        .collect();
+    let mut rng = stream("campaign policies");
+    fuzz("campaign file", &seeds, |bytes| {
+        // Most inputs read no policy (loading one, 0.2 s, is the slow part); a few the real one.
+        let load = rng.random_range(0..1024u32) == 0;
+        let _ = Campaign::parse(&text(bytes), "fuzz.toml", |path| {
+            match POLICIES.iter().find(|(name, _)| load && *name == path) {
+                Some((_, bytes)) => Ok(bytes.to_vec()),
+                None => Err(format!("no file {path}")),
+            }
+        });
+    });
+}
+
+#[test]
+fn policy_files() {
+    // A small policy file made here (a real one is 5 MB: its header is what a mutation
+    // reaches; the payload is under the checksum), and the real header with its payload cut.
+    let sites = [
+        navfi_core::Buffer::from_values("fc1.weights", Format::fixed(1, 4, 11), &[0.5, -1.25, 3.0])
+            .unwrap(),
+        navfi_core::Buffer::from_values("fc1.bias", Format::fixed(1, 4, 11), &[0.125]).unwrap(),
+    ];
+    let small =
+        PolicyFile::of("c3f2", "{\"seed\":1}", &sites.iter().collect::<Vec<_>>()).to_bytes();
+    let real = POLICIES[0].1;
+    let header_end = real.windows(2).position(|w| w == b"\n\n").unwrap() + 2;
+    let seeds = vec![small, real[..header_end + 64].to_vec()];
+    fuzz("policy file", &seeds, |bytes| {
+        if let Ok(file) = PolicyFile::from_bytes(bytes) {
+            let _ = file.profile();
+            let _ = navfi_rl::drone::agent::load_policy_and_profile(bytes);
+        }
+    });
+}
+
+#[test]
+fn stores() {
+    let dir = tempfile::tempdir().unwrap();
+    let campaign = Campaign::parse(
+        "[campaign]\nname = \"fuzz\"\nseed = 1\nrepetitions = 2\n[system]\nenv = \"gridworld\"\nmap = \"low\"\nepisodes = 120\n[[sweep]]\nmodel = \"none\"\n[[sweep]]\nmodel = \"flip\"\nber = 0.01\nepisode = 60\n",
+        "fuzz.toml",
+        |path| Err(format!("no file {path}")),
+    )
+    .unwrap();
+    let path = dir.path().join("seed.sqlite");
+    let mut store = Store::open(&path, &campaign, false).unwrap();
+    let options = RunOptions {
+        threads: 1,
+        ..RunOptions::default()
+    };
+    run(&campaign, &mut store, &options, &mut Silent).unwrap();
+    drop(store);
+    let seeds = vec![std::fs::read(&path).unwrap()];
+    let target = dir.path().join("fuzzed.sqlite");
+    fuzz("store", &seeds, |bytes| {
+        std::fs::write(&target, bytes).unwrap();
+        for suffix in ["-wal", "-shm"] {
+            let _ = std::fs::remove_file(format!("{}{suffix}", target.display()));
+        }
+        if let Ok(store) = Store::open_read_only(&target) {
+            let _ = store.records();
+            let _ = store.campaign();
+            let _ = store.count();
+        }
+    });
+}
