@@ -32,17 +32,36 @@ fn plot_error(name: &Path, error: impl std::fmt::Display) -> Error {
     }
 }
 
+/// How a line chart's axes are drawn.
+#[derive(Debug, Clone, Default)]
+pub struct Axes {
+    /// x on a log scale (bit error rates).
+    pub log_x: bool,
+    /// A tick at each of these x values (e.g. every BER a campaign has) instead of the
+    /// plotting library's choice.
+    pub x_ticks: Option<Vec<f64>>,
+    /// A fixed y range (rates: 0 to 1) instead of the data's.
+    pub y_range: Option<(f64, f64)>,
+}
+
+/// Text sizes: legible at the report's 760 px width (plotters writes 0.8 of these, so axis
+/// text comes out at least 12 px).
+const TICK_FONT: u32 = 15;
+const AXIS_FONT: u32 = 17;
+const LEGEND_FONT: u32 = 15;
+
 /// Estimates with interval bars (and, with `band`, a shaded band) against x, one line per
-/// series; x on a log scale when `log_x`.
+/// series, on `axes`.
 pub fn line_chart(
     path: &Path,
     title: &str,
     x_label: &str,
     y_label: &str,
     series: &[Series],
-    log_x: bool,
+    axes: &Axes,
     band: bool,
 ) -> Result<()> {
+    let log_x = axes.log_x;
     let all = series.iter().flat_map(|s| s.points.iter());
     let (mut x_min, mut x_max, mut y_min, mut y_max) = (
         f64::INFINITY,
@@ -70,12 +89,12 @@ pub fn line_chart(
         x_min /= 1.5;
         x_max *= 1.5;
     }
-    // Headroom above for the legend.
+    // Headroom above for the legend, unless the range is fixed.
     let span = (y_max - y_min).max(1e-3);
-    let (y_min, y_max) = (
+    let (y_min, y_max) = axes.y_range.unwrap_or((
         y_min - span * 0.05,
         y_max + span * 0.05 + span * 0.08 * series.len().min(6) as f64,
-    );
+    ));
     let root = SVGBackend::new(path, SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(|e| plot_error(path, e))?;
     let mut builder = ChartBuilder::on(&root);
@@ -91,6 +110,8 @@ pub fn line_chart(
                 .configure_mesh()
                 .x_desc(x_label)
                 .y_desc(y_label)
+                .label_style(("sans-serif", TICK_FONT))
+                .axis_desc_style(("sans-serif", AXIS_FONT))
                 .x_labels(8)
                 .x_label_formatter(&|v| compact(*v))
                 .light_line_style(WHITE.mix(0.0))
@@ -137,6 +158,7 @@ pub fn line_chart(
             }
             chart
                 .configure_series_labels()
+                .label_font(("sans-serif", LEGEND_FONT))
                 .background_style(WHITE.mix(0.85))
                 .border_style(BLACK)
                 .position(SeriesLabelPosition::UpperRight)
@@ -144,7 +166,16 @@ pub fn line_chart(
                 .map_err(|e| plot_error(path, e))?;
         }};
     }
-    if log_x {
+    if let (true, Some(ticks)) = (log_x, &axes.x_ticks) {
+        draw!(
+            builder
+                .build_cartesian_2d(
+                    (x_min..x_max).log_scale().with_key_points(ticks.clone()),
+                    y_min..y_max
+                )
+                .map_err(|e| plot_error(path, e))?
+        );
+    } else if log_x {
         draw!(
             builder
                 .build_cartesian_2d((x_min..x_max).log_scale(), y_min..y_max)
@@ -160,8 +191,9 @@ pub fn line_chart(
     root.present().map_err(|e| plot_error(path, e))
 }
 
-/// A number in at most 3 significant digits, without float noise (0.007, 1e-5, 900).
-fn compact(value: f64) -> String {
+/// A number in at most 3 significant digits, without float noise (0.007, 1e-5, 900): the
+/// one notation of bit error rates in figures.
+pub fn compact(value: f64) -> String {
     if value == 0.0 || !value.is_finite() {
         return format!("{value}");
     }
@@ -216,6 +248,8 @@ pub fn heatmap(
         .disable_mesh()
         .x_desc(x_label)
         .y_desc(y_label)
+        .label_style(("sans-serif", TICK_FONT))
+        .axis_desc_style(("sans-serif", AXIS_FONT))
         .x_labels(columns.len() + 1)
         .y_labels(rows.len() + 1)
         .x_label_formatter(&|v| label(columns, false, v))

@@ -167,7 +167,7 @@ fn heatmaps(summaries: &[PointSummary], directory: &Path, figures: &mut Vec<Figu
         let svg = format!("heatmap_{index}.svg");
         let csv_name = format!("heatmap_{index}.csv");
         let columns: Vec<String> = episodes.iter().map(u64::to_string).collect();
-        let rows: Vec<String> = bers.iter().map(|b| format!("{:.2}%", b * 100.0)).collect();
+        let rows: Vec<String> = bers.iter().map(|&b| plot::compact(b)).collect();
         let title = format!("Success rate, {name} in training");
         draw(directory, &svg, |path| {
             plot::heatmap(
@@ -211,6 +211,8 @@ struct Labels<'a> {
     title: &'a str,
     y_label: &'a str,
     caption: &'a str,
+    /// A rate, drawn on a fixed [0, 1].
+    rate: bool,
 }
 
 fn ber_chart(
@@ -225,6 +227,7 @@ fn ber_chart(
         title,
         y_label,
         caption,
+        rate,
     } = labels;
     let mut series: BTreeMap<String, Vec<(f64, Interval, u64)>> = BTreeMap::new();
     for s in summaries {
@@ -279,8 +282,21 @@ fn ber_chart(
         .collect();
     let svg = format!("{file}.svg");
     let csv_name = format!("{file}.csv");
+    // A tick at every BER drawn; rates on a fixed [0, 1].
+    let mut ticks: Vec<f64> = lines
+        .iter()
+        .flat_map(|l| l.points.iter().map(|p| p.0))
+        .collect();
+    ticks.sort_by(f64::total_cmp);
+    ticks.dedup();
+    let axes = plot::Axes {
+        log_x: true,
+        x_ticks: Some(ticks),
+        // A little above 1, so a line at 1 (the fault-free point, often) is not the frame.
+        y_range: rate.then_some((0.0, 1.04)),
+    };
     draw(directory, &svg, |path| {
-        plot::line_chart(path, title, "bit error rate", y_label, &lines, true, false)
+        plot::line_chart(path, title, "bit error rate", y_label, &lines, &axes, false)
     })?;
     write_file(&directory.join(&csv_name), csv.as_bytes())?;
     figures.push(Figure {
@@ -308,6 +324,7 @@ fn success_vs_ber(
             file: "capped_vs_ber",
             title: "Flights safe to the step cap against bit error rate",
             y_label: "fraction of flights capped",
+            rate: true,
             caption: "Fraction of a trial's flights that reached the step cap without a collision (95% Wilson intervals over trials, a trial counting when all its flights did). The fault-free line is the point without faults.",
         }
     } else {
@@ -315,6 +332,7 @@ fn success_vs_ber(
             file: "success_vs_ber",
             title: "Success rate against bit error rate",
             y_label: "success rate",
+            rate: true,
             caption: "Greedy success (95% Wilson intervals). With extra training episodes, \"before\" is the success before them. The fault-free line is the point without faults.",
         }
     };
@@ -344,6 +362,7 @@ fn msf_vs_ber(
             file: "msf_vs_ber",
             title: "Mean Safe Flight against bit error rate",
             y_label: "Mean Safe Flight (m)",
+            rate: false,
             caption: "Mean horizontal distance flown before a collision or the step cap (95% BCa bootstrap intervals over trials: a distance is never negative and its trials are skewed, most flights short and a few to the cap; with few trials any interval is rough). The fault-free line is the point without faults.",
         },
         |s| {
@@ -373,6 +392,7 @@ fn convergence(
             file: "convergence",
             title: "Episodes to converge again after the fault",
             y_label: "episodes",
+            rate: false,
             caption: "Mean episodes from the fault until the greedy policy reaches the goal for the rest of the run, over the trials that did (95% t intervals); the points table says how many did.",
         },
         |s| {
@@ -408,6 +428,7 @@ fn exploration(
             file: "exploration",
             title: "Exploration rate the adaptive scheme raised to",
             y_label: "exploration rate",
+            rate: false,
             caption: "Mean over trials of the largest exploration rate after the schedule's decay (adjustments), and of the mean rate over training (95% t intervals).",
         },
         |s| {
@@ -478,7 +499,7 @@ fn reward_curves(
             "episode",
             "cumulative reward",
             &series,
-            false,
+            &plot::Axes::default(),
             true,
         )
     })?;

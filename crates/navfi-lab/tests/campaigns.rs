@@ -246,6 +246,53 @@ fn the_report_has_every_figure_with_its_csv() {
         let csv_text = std::fs::read_to_string(csv).unwrap();
         assert!(csv_text.lines().count() > 1, "{}", csv.display());
     }
+    // The success chart: a tick at every BER, rates from 0 to 1, the fault-free line named,
+    // text at least 12 px.
+    let success = files
+        .figures
+        .iter()
+        .find(|f| f.0.starts_with("Success rate against"))
+        .unwrap();
+    let svg = std::fs::read_to_string(&success.1).unwrap();
+    // Text elements: their content and font size.
+    let texts: Vec<(f64, &str)> = svg
+        .split("<text ")
+        .skip(1)
+        .map(|t| {
+            let size = t
+                .split("font-size=\"")
+                .nth(1)
+                .unwrap()
+                .split('"')
+                .next()
+                .unwrap();
+            let content = t
+                .split('>')
+                .nth(1)
+                .unwrap()
+                .split('<')
+                .next()
+                .unwrap()
+                .trim();
+            (size.parse().unwrap(), content)
+        })
+        .collect();
+    // Every BER of the chart's data has its tick.
+    let csv = std::fs::read_to_string(&success.2).unwrap();
+    let mut bers: Vec<&str> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap())
+        .collect();
+    bers.dedup();
+    assert!(!bers.is_empty());
+    for tick in bers.iter().copied().chain(["0.0", "1.0", "fault-free"]) {
+        assert!(
+            texts.iter().any(|t| t.1 == tick),
+            "{tick} missing: {texts:?}"
+        );
+    }
+    assert!(texts.iter().all(|t| t.0 >= 12.0), "small text: {texts:?}");
     let html = std::fs::read_to_string(&files.index).unwrap();
     for needle in [
         "map low",
