@@ -64,14 +64,13 @@ pub fn write_report(store: &Store, directory: &Path) -> Result<ReportFiles> {
     reward_curves(&summaries, directory, &mut figures)?;
     histograms(&summaries, &campaign, directory, &mut figures)?;
     exploration(&summaries, directory, &mut figures)?;
-    let html = page(
-        &campaign,
-        store,
-        &summaries,
-        &comparisons,
-        &figures,
-        records.len(),
-    )?;
+    let rows = settings_rows(&campaign, store, records.len())?;
+    let mut settings = String::from("setting,value\n");
+    for (key, value) in &rows {
+        writeln!(settings, "{key},\"{}\"", value.replace('"', "\"\"")).ok();
+    }
+    write_file(&directory.join("settings.csv"), settings.as_bytes())?;
+    let html = page(&campaign, drone, &rows, &summaries, &comparisons, &figures)?;
     let index = directory.join("index.html");
     write_file(&index, html.as_bytes())?;
     Ok(ReportFiles {
@@ -236,7 +235,7 @@ fn ber_chart(
             series
                 .entry(format!("{}{suffix}", series_name(&s.axes)))
                 .or_default()
-                .push((ber, interval, s.trials));
+                .push((ber, interval, interval.n));
         }
     }
     if series.is_empty() {
@@ -257,12 +256,13 @@ fn ber_chart(
             series.insert(
                 format!("fault-free{mitigation}{suffix}"),
                 vec![
-                    (low_ber, interval, s.trials),
-                    (high_ber, interval, s.trials),
+                    (low_ber, interval, interval.n),
+                    (high_ber, interval, interval.n),
                 ],
             );
         }
     }
+    // `trials`: those behind the estimate (for convergence, the trials that converged).
     let mut csv = String::from("series,ber,trials,estimate,low,high\n");
     let lines: Vec<Series> = series
         .into_iter()
@@ -596,14 +596,13 @@ fn interval_cell(i: Option<Interval>, digits: usize) -> String {
     }
 }
 
-fn page(
+/// The settings table: each system's own settings, with units, as plain text (the page
+/// escapes them; `settings.csv` has them as they are).
+fn settings_rows(
     campaign: &StoredCampaign,
     store: &Store,
-    summaries: &[PointSummary],
-    comparisons: &[PairedComparison],
-    figures: &[Figure],
     trials: usize,
-) -> Result<String> {
+) -> Result<Vec<(&'static str, String)>> {
     let name = campaign.name.as_str();
     let repetitions = match campaign.repetitions {
         Repetitions::Fixed(n) => n.to_string(),
@@ -621,9 +620,9 @@ fn page(
         Stage::Training => "training (faults while the policy learns)",
         Stage::Inference => "inference (faults while the trained policy acts)",
     };
-    let mut rows: Vec<(&str, String)> = vec![
-        ("campaign", escape(name)),
-        ("description", escape(&campaign.description)),
+    let mut rows: Vec<(&'static str, String)> = vec![
+        ("campaign", name.to_string()),
+        ("description", campaign.description.clone()),
     ];
     // Each system's own settings, with units.
     match &campaign.system {
@@ -631,7 +630,7 @@ fn page(
             let (learning_rate, discount) = agent.learning_rate_and_discount();
             let epsilon = agent.epsilon();
             rows.extend([
-                ("environment", format!("Grid World, map {}", escape(map))),
+                ("environment", format!("Grid World, map {map}")),
                 ("agent", agent.name().to_string()),
                 ("stage", stage.to_string()),
                 (
@@ -653,7 +652,7 @@ fn page(
                         epsilon.start, epsilon.end, epsilon.decay_episodes
                     ),
                 ),
-                ("policy storage", escape(&campaign.system.storage())),
+                ("policy storage", campaign.system.storage()),
             ]);
             if evaluation.stage == Stage::Inference {
                 rows.push(("rollouts a trial", evaluation.rollouts.to_string()));
@@ -661,16 +660,12 @@ fn page(
         }
         StoredSystem::Drone(drone) => {
             rows.extend([
-                ("environment", format!("drone, map {}", escape(&drone.map))),
+                ("environment", format!("drone, map {}", drone.map)),
                 ("agent", "c3f2 (Double DQN)".to_string()),
                 ("stage", stage.to_string()),
                 (
                     "policy",
-                    format!(
-                        "{} (fnv1a64 {})",
-                        escape(&drone.policy),
-                        escape(&drone.policy_checksum)
-                    ),
+                    format!("{} (fnv1a64 {})", drone.policy, drone.policy_checksum),
                 ),
                 (
                     "formats",
@@ -691,7 +686,7 @@ fn page(
                     ),
                 ));
             }
-            rows.push(("policy storage", escape(&campaign.system.storage())));
+            rows.push(("policy storage", campaign.system.storage()));
         }
     }
     rows.extend([
@@ -702,9 +697,21 @@ fn page(
             "confidence",
             format!("{CONFIDENCE} (Wilson intervals for rates, BCa bootstrap for Mean Safe Flight, Student t for other means and paired differences)"),
         ),
-        ("campaign digest", escape(&store.meta("campaign_digest")?)),
-        ("navfi version", escape(&store.meta("navfi_version")?)),
+        ("campaign digest", store.meta("campaign_digest")?),
+        ("navfi version", store.meta("navfi_version")?),
     ]);
+    Ok(rows)
+}
+
+fn page(
+    campaign: &StoredCampaign,
+    drone: bool,
+    rows: &[(&str, String)],
+    summaries: &[PointSummary],
+    comparisons: &[PairedComparison],
+    figures: &[Figure],
+) -> Result<String> {
+    let name = campaign.name.as_str();
     let mut html = String::new();
     write!(
         html,
@@ -717,7 +724,7 @@ fn page(
     )
     .ok();
     for (key, value) in rows {
-        writeln!(html, "<tr><th>{key}</th><td>{value}</td></tr>").ok();
+        writeln!(html, "<tr><th>{key}</th><td>{}</td></tr>", escape(value)).ok();
     }
     html.push_str("</table>\n<h2>Figures</h2>\n");
     if figures.is_empty() {
@@ -733,21 +740,58 @@ fn page(
         )
         .ok();
     }
-    html.push_str("<h2>Points</h2>\n<table>\n<tr><th>point</th><th>trials</th><th>success rate [95%]</th><th>mean reward / episode</th><th>converged</th><th>episodes to converge</th><th>faults / trial</th><th>Mean Safe Flight (m)</th></tr>\n");
+    // Only the columns that apply: a column some point has a value in.
+    type Cell<'a> = (&'a str, Box<dyn Fn(&PointSummary) -> Option<String>>);
+    let columns: Vec<Cell> = vec![
+        (
+            "trials",
+            Box::new(|s: &PointSummary| Some(s.trials.to_string())),
+        ),
+        (
+            if drone {
+                "flights capped, all of a trial [95%]"
+            } else {
+                "success rate [95%]"
+            },
+            Box::new(|s: &PointSummary| Some(interval_cell(Some(s.success), 3))),
+        ),
+        (
+            "Mean Safe Flight, m [95%]",
+            Box::new(|s: &PointSummary| s.mean_distance.map(|i| interval_cell(Some(i), 2))),
+        ),
+        (
+            "mean reward / episode [95%]",
+            Box::new(|s: &PointSummary| s.mean_reward.map(|i| interval_cell(Some(i), 3))),
+        ),
+        (
+            "converged [95%]",
+            Box::new(|s: &PointSummary| s.converged.map(|i| interval_cell(Some(i), 3))),
+        ),
+        (
+            "episodes to converge [95%]",
+            Box::new(|s: &PointSummary| s.episodes_to_converge.map(|i| interval_cell(Some(i), 1))),
+        ),
+        (
+            "faults / trial",
+            Box::new(|s: &PointSummary| Some(format!("{:.1}", s.faults_applied.estimate))),
+        ),
+    ];
+    let shown: Vec<&Cell> = columns
+        .iter()
+        .filter(|(_, cell)| summaries.iter().any(|s| cell(s).is_some()))
+        .collect();
+    html.push_str("<h2>Points</h2>\n<table>\n<tr><th>point</th>");
+    for (title, _) in &shown {
+        write!(html, "<th>{title}</th>").ok();
+    }
+    html.push_str("</tr>\n");
     for s in summaries {
-        writeln!(
-            html,
-            "<tr><td><code>{}</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.1}</td><td>{}</td></tr>",
-            escape(&s.key),
-            s.trials,
-            interval_cell(Some(s.success), 3),
-            interval_cell(s.mean_reward, 3),
-            interval_cell(s.converged, 3),
-            interval_cell(s.episodes_to_converge, 1),
-            s.faults_applied.estimate,
-            interval_cell(s.mean_distance, 2)
-        )
-        .ok();
+        write!(html, "<tr><td><code>{}</code></td>", escape(&s.key)).ok();
+        for (_, cell) in &shown {
+            let value = cell(s).unwrap_or_else(|| "&ndash;".into());
+            write!(html, "<td>{value}</td>").ok();
+        }
+        html.push_str("</tr>\n");
     }
     html.push_str("</table>\n");
     if !comparisons.is_empty() {

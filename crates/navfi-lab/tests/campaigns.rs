@@ -294,6 +294,11 @@ fn the_report_has_every_figure_with_its_csv() {
     }
     assert!(texts.iter().all(|t| t.0 >= 12.0), "small text: {texts:?}");
     let html = std::fs::read_to_string(&files.index).unwrap();
+    // Only the columns that apply: a Grid World campaign has no Mean Safe Flight.
+    let points = &html[html.find("<h2>Points</h2>").unwrap()..];
+    assert!(!points.contains("Mean Safe Flight") && points.contains("episodes to converge"));
+    let settings = std::fs::read_to_string(out.join("settings.csv")).unwrap();
+    assert!(settings.starts_with("setting,value\n") && settings.contains("seed,\"7\""));
     for needle in [
         "map low",
         "Q(1,0,7)",
