@@ -114,6 +114,69 @@ fn draw(directory: &Path, name: &str, render: impl FnOnce(&Path) -> Result<()>) 
 }
 
 /// The series a point belongs to on a BER axis: model, mode, bits, site.
+/// The (up to) three points that differ most from the fault-free one, a sentence each with
+/// intervals: success for Grid World, Mean Safe Flight for the drone. Empty without a
+/// fault-free point to compare with.
+fn largest_effects(summaries: &[PointSummary], drone: bool) -> Vec<String> {
+    let Some(baseline) = summaries
+        .iter()
+        .find(|s| s.axes.model == "none" && s.axes.mitigation == "none")
+    else {
+        return Vec::new();
+    };
+    let measure = |s: &PointSummary| {
+        if drone {
+            s.mean_distance
+        } else {
+            Some(s.success)
+        }
+    };
+    let Some(base) = measure(baseline) else {
+        return Vec::new();
+    };
+    let mut effects: Vec<(f64, &PointSummary, Interval)> = summaries
+        .iter()
+        .filter(|s| s.axes.model != "none")
+        .filter_map(|s| measure(s).map(|m| ((m.estimate - base.estimate).abs(), s, m)))
+        .filter(|(effect, _, _)| effect.is_finite())
+        .collect();
+    effects.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let (what, digits) = if drone {
+        ("Mean Safe Flight", 2)
+    } else {
+        ("success", 2)
+    };
+    effects
+        .iter()
+        .take(3)
+        .map(|(_, s, m)| {
+            let ber = s
+                .axes
+                .ber
+                .map_or_else(|| format!("{} faults", s.axes.count.unwrap_or(0)), |b| {
+                    format!("BER {}", plot::compact(b))
+                });
+            let ber = match s.axes.episode {
+                Some(episode) => format!("{ber} in episode {episode}"),
+                None => ber,
+            };
+            let unit = if drone { " m" } else { "" };
+            format!(
+                "{} at {ber}: {what} {:.digits$}{unit} [{:.digits$}, {:.digits$}] against {:.digits$}{unit} [{:.digits$}, {:.digits$}] fault-free ({} and {} trials)",
+                series_name(&s.axes),
+                m.estimate,
+                m.low,
+                m.high,
+                base.estimate,
+                base.low,
+                base.high,
+                s.trials,
+                baseline.trials
+            )
+        })
+        .collect()
+}
+
 fn series_name(axes: &Axes) -> String {
     let mut name = format!("{} {}", axes.model, axes.mode);
     if axes.bits != "all" {
@@ -719,10 +782,19 @@ fn page(
          body{{font-family:sans-serif;margin:2em auto;max-width:1100px;color:#222}}\
          table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #ccc;padding:4px 8px;text-align:left;font-size:14px}}\
          th{{background:#f3f3f3}}figure{{margin:2em 0}}figcaption{{font-size:14px;color:#444;max-width:760px}}img{{border:1px solid #ddd}}\
-         </style></head><body>\n<h1>navfi report: {title}</h1>\n<h2>Settings</h2>\n<table>\n",
+         </style></head><body>\n<h1>navfi report: {title}</h1>\n",
         title = escape(name)
     )
     .ok();
+    let findings = largest_effects(summaries, drone);
+    if !findings.is_empty() {
+        html.push_str("<h2>Largest effects</h2>\n<ul>\n");
+        for finding in findings {
+            writeln!(html, "<li>{}</li>", escape(&finding)).ok();
+        }
+        html.push_str("</ul>\n");
+    }
+    html.push_str("<h2>Settings</h2>\n<table>\n");
     for (key, value) in rows {
         writeln!(html, "<tr><th>{key}</th><td>{}</td></tr>", escape(value)).ok();
     }

@@ -294,6 +294,13 @@ fn the_report_has_every_figure_with_its_csv() {
     }
     assert!(texts.iter().all(|t| t.0 >= 12.0), "small text: {texts:?}");
     let html = std::fs::read_to_string(&files.index).unwrap();
+    // The largest effects lead the page, each with its interval and the fault-free one.
+    let effects = &html
+        [html.find("<h2>Largest effects</h2>").unwrap()..html.find("<h2>Settings</h2>").unwrap()];
+    assert!(
+        effects.matches("<li>").count() >= 1 && effects.contains("fault-free"),
+        "{effects}"
+    );
     // Only the columns that apply: a Grid World campaign has no Mean Safe Flight.
     let points = &html[html.find("<h2>Points</h2>").unwrap()..];
     assert!(!points.contains("Mean Safe Flight") && points.contains("episodes to converge"));
