@@ -223,6 +223,28 @@ pub fn heatmap(
 ) -> Result<()> {
     let root = SVGBackend::new(path, SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(|e| plot_error(path, e))?;
+    // Colours span the data's range, so 0.95 and 1.00 differ where the data sit there; the
+    // bar on the right says which values the colours mean.
+    let present = values
+        .iter()
+        .flatten()
+        .flatten()
+        .copied()
+        .filter(|v| v.is_finite());
+    let (low, high) = present.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+        (lo.min(v), hi.max(v))
+    });
+    let (low, high) = if low.is_finite() && high > low {
+        (low, high)
+    } else if low.is_finite() {
+        (low - 0.5, low + 0.5)
+    } else {
+        (0.0, 1.0)
+    };
+    let scaled = |v: f64| (v - low) / (high - low);
+    let (plot_area, bar_area) = root.split_horizontally(SIZE.0 - 110);
+    colour_bar(&bar_area, low, high, path)?;
+    let root = plot_area;
     let (width, height) = (columns.len() as i32, rows.len() as i32);
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 20))
@@ -260,7 +282,7 @@ pub fn heatmap(
         for (c, value) in row.iter().enumerate() {
             let (x, y) = (c as i32, height - 1 - r as i32);
             let (fill, text) = match value {
-                Some(v) => (colour_of(*v), format!("{v:.2}")),
+                Some(v) => (colour_of(scaled(*v)), format!("{v:.2}")),
                 None => (RGBColor(230, 230, 230), "-".to_string()),
             };
             let corner =
@@ -271,7 +293,7 @@ pub fn heatmap(
                     fill.filled(),
                 )))
                 .map_err(|e| plot_error(path, e))?;
-            let ink = if value.is_some_and(|v| v < 0.5) {
+            let ink = if value.is_some_and(|v| scaled(v) < 0.5) {
                 WHITE
             } else {
                 BLACK
@@ -290,6 +312,53 @@ pub fn heatmap(
         }
     }
     root.present().map_err(|e| plot_error(path, e))
+}
+
+/// A vertical colour bar from `low` (bottom) to `high` (top) with its scale.
+fn colour_bar(
+    area: &DrawingArea<SVGBackend, plotters::coord::Shift>,
+    low: f64,
+    high: f64,
+    path: &Path,
+) -> Result<()> {
+    let (top, bottom, left, right) = (60, SIZE.1 as i32 - 70, 10, 34);
+    let steps = 40;
+    for k in 0..steps {
+        let (y0, y1) = (
+            bottom - (bottom - top) * (k + 1) / steps,
+            bottom - (bottom - top) * k / steps,
+        );
+        let colour = colour_of((k as f64 + 0.5) / steps as f64);
+        area.draw(&Rectangle::new([(left, y0), (right, y1)], colour.filled()))
+            .map_err(|e| plot_error(path, e))?;
+    }
+    let style = ("sans-serif", TICK_FONT)
+        .into_font()
+        .color(&BLACK)
+        .pos(Pos::new(HPos::Left, VPos::Center));
+    for k in 0..=4 {
+        let value = low + (high - low) * k as f64 / 4.0;
+        let y = bottom - (bottom - top) * k / 4;
+        area.draw(&Text::new(
+            format!("{value:.2}"),
+            (right + 6, y),
+            style.clone(),
+        ))
+        .map_err(|e| plot_error(path, e))?;
+    }
+    let note = ("sans-serif", LEGEND_FONT)
+        .into_font()
+        .color(&BLACK)
+        .pos(Pos::new(HPos::Left, VPos::Top));
+    for (line, text) in ["colours span", "the data's range"].iter().enumerate() {
+        area.draw(&Text::new(
+            text.to_string(),
+            (left - 4, bottom + 12 + 16 * line as i32),
+            note.clone(),
+        ))
+        .map_err(|e| plot_error(path, e))?;
+    }
+    Ok(())
 }
 
 /// Dark purple (0) through teal to yellow (1), like viridis.

@@ -293,6 +293,14 @@ fn the_report_has_every_figure_with_its_csv() {
         );
     }
     assert!(texts.iter().all(|t| t.0 >= 12.0), "small text: {texts:?}");
+    // Heatmaps carry their colour bar, its scale the data's range.
+    let heatmap = files
+        .figures
+        .iter()
+        .find(|f| f.0.contains("flip transient-m"))
+        .unwrap();
+    let svg = std::fs::read_to_string(&heatmap.1).unwrap();
+    assert!(svg.contains("colours span") && svg.contains("the data&apos;s range"));
     let html = std::fs::read_to_string(&files.index).unwrap();
     // The largest effects lead the page, each with its interval and the fault-free one.
     let effects = &html
