@@ -36,7 +36,7 @@ Examples:
   flip:ber=0.01:episode=900
   stuck1:ber=0.002
   stuck0:count=5:bits=sign:site=fc2.*
-  flip:ber=1e-4:site=conv*.activation|fc1.activation:mode=transient-1:step=every
+  flip:ber=0.0001:site=conv*.activation|fc1.activation:mode=transient-1:step=every
   flip:count=1:bits=0,7:site=qtable:step=40
 ";
 
