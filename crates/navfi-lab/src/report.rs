@@ -293,7 +293,10 @@ fn ber_chart(
     } = labels;
     let mut series: BTreeMap<String, Vec<(f64, Interval, u64)>> = BTreeMap::new();
     for s in summaries {
-        let Some(ber) = s.axes.ber else { continue };
+        // Only rates a BER can be (a crafted store's 1e308 would stall a log axis).
+        let Some(ber) = s.axes.ber.filter(|b| *b > 0.0 && *b <= 1.0) else {
+            continue;
+        };
         for (suffix, interval) in value(s) {
             series
                 .entry(format!("{}{suffix}", series_name(&s.axes)))
@@ -800,9 +803,11 @@ fn page(
     }
     html.push_str("</table>\n<h2>Figures</h2>\n");
     if figures.is_empty() {
-        html.push_str(
-            "<p>No figure: the points have no BER or episode axis to plot against.</p>\n",
-        );
+        html.push_str(if summaries.iter().all(|s| s.trials == 0) {
+            "<p>No figure: the store holds no trials yet (run the campaign into it).</p>\n"
+        } else {
+            "<p>No figure: the points have no BER or episode axis to plot against.</p>\n"
+        });
     }
     for f in figures {
         writeln!(

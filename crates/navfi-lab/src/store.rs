@@ -148,13 +148,19 @@ impl Store {
         for source in &sources[1..] {
             let other = source.meta("campaign_digest")?;
             if other != digest {
-                return Err(Error::StoreMismatch {
-                    store: source.path.clone(),
-                    stored: source.meta("campaign_name")?,
-                    stored_digest: other,
-                    given: sources[0].meta("campaign_name")?,
-                    given_digest: digest,
-                });
+                return Err(Error::Usage(format!(
+                    "merge: {} holds campaign `{}` (digest {other}) and {} campaign `{}` (digest {digest}): merge only shards of one campaign",
+                    source.path,
+                    source.meta("campaign_name")?,
+                    sources[0].path,
+                    sources[0].meta("campaign_name")?,
+                )));
+            }
+            if source.meta("campaign")? != sources[0].meta("campaign")? {
+                return Err(Error::Usage(format!(
+                    "merge: {} and {} were run with different repetitions; run both to the same count (navfi run FILE --repetitions N --store S) before merging, so the merged store says how many it holds",
+                    source.path, sources[0].path
+                )));
             }
         }
         drop(sources);
@@ -169,13 +175,12 @@ impl Store {
             store.check_format()?;
             let have = store.meta("campaign_digest")?;
             if have != digest {
-                return Err(Error::StoreMismatch {
-                    store: store.path.clone(),
-                    stored: store.meta("campaign_name")?,
-                    stored_digest: have,
-                    given: first.display().to_string(),
-                    given_digest: digest,
-                });
+                return Err(Error::Usage(format!(
+                    "merge: the output {} holds campaign `{}` (digest {have}), not the shards' (from {}, digest {digest}): give another output store",
+                    store.path,
+                    store.meta("campaign_name")?,
+                    first.display(),
+                )));
             }
         }
         for (i, input) in inputs.iter().enumerate() {

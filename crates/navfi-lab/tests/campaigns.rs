@@ -463,7 +463,36 @@ fn shards_merge_into_exactly_the_single_run() {
     let other = campaign(&CAMPAIGN.replace("seed = 7", "seed = 8"));
     let stranger = dir.path().join("stranger.sqlite");
     Store::open(&stranger, &other, false).unwrap();
-    assert!(Store::merge(&merged_path, &[stranger.as_path()]).is_err());
+    let error = Store::merge(&merged_path, &[stranger.as_path()]).unwrap_err();
+    assert!(
+        error.is_input_error() && !error.to_string().contains("--new-store"),
+        "{error}"
+    );
+    let error = Store::merge(
+        &dir.path().join("m2.sqlite"),
+        &[inputs[0], stranger.as_path()],
+    )
+    .unwrap_err();
+    assert!(
+        error
+            .to_string()
+            .contains("merge only shards of one campaign"),
+        "{error}"
+    );
+    // Shards of one campaign run to different repetitions would claim one count: refused.
+    let mut more = c.clone();
+    more.repetitions = navfi_lab::Repetitions::Fixed(9);
+    let longer = dir.path().join("longer.sqlite");
+    Store::open(&longer, &more, false).unwrap();
+    let error = Store::merge(
+        &dir.path().join("m3.sqlite"),
+        &[inputs[0], longer.as_path()],
+    )
+    .unwrap_err();
+    assert!(
+        error.to_string().contains("different repetitions"),
+        "{error}"
+    );
 }
 
 const DQN_CAMPAIGN: &str = r#"

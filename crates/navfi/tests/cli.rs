@@ -408,6 +408,23 @@ fn no_command_overwrites_its_input_or_a_file_that_is_not_a_store() {
 }
 
 #[test]
+fn bits_says_what_nan_becomes_in_fixed_point() {
+    let rows = json(&["bits", "q1.4.11", "--json", "--", "nan", "inf", "0.5"]);
+    assert_eq!(rows[0]["word"], "0x0000");
+    assert!(
+        rows[0]["note"]
+            .as_str()
+            .unwrap()
+            .contains("NaN has no fixed-point word")
+    );
+    assert_eq!(
+        (rows[1]["saturated"].clone(), rows[1]["word"].clone()),
+        (true.into(), "0x7FFF".into())
+    );
+    assert!(rows[2].get("note").is_none());
+}
+
+#[test]
 fn the_fault_grammar_is_one_command_away_and_errors_point_to_it() {
     let out = navfi(&["faults"]);
     assert!(out.status.success());
@@ -485,6 +502,19 @@ fn what_would_do_nothing_or_too_much_is_refused_before_any_work() {
             "--episodes",
         ),
         (vec!["bench", "render", "--threads", "0"], "--threads 0"),
+        (
+            vec![
+                "drone",
+                "render",
+                "--map",
+                "long",
+                "--scale",
+                "0",
+                "-o",
+                "/tmp/navfi-never.png",
+            ],
+            "--scale 0",
+        ),
     ] {
         let out = navfi(&args);
         assert_eq!(out.status.code(), Some(2), "{args:?}");

@@ -90,7 +90,10 @@ pub(super) struct SweepTable {
 
 /// A value or a list of them.
 #[derive(Deserialize, Clone)]
-#[serde(untagged)]
+#[serde(
+    untagged,
+    expecting = "one value of the key's type (a number, or a word in quotes) or a list of them"
+)]
 pub(super) enum OneOrMany<T> {
     One(T),
     Many(Vec<T>),
@@ -130,6 +133,28 @@ impl Source<'_> {
             }
             _ => Ok(()),
         }
+    }
+
+    /// The `table.key` whose value stands at byte `at` (a `key = value` line under a
+    /// `[table]` or `[[table]]` header), for errors the TOML reader gives without it.
+    pub(super) fn key_at(&self, at: usize) -> Option<String> {
+        let before = &self.text[..at.min(self.text.len())];
+        let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+        let (key, _) = before[line_start..].split_once('=')?;
+        let key = key.trim();
+        if key.is_empty() || key.starts_with('#') {
+            return None;
+        }
+        let table = before[..line_start]
+            .lines()
+            .rev()
+            .map(str::trim)
+            .find(|l| l.starts_with('['))
+            .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+        Some(match table {
+            Some(table) => format!("{table}.{key}"),
+            None => key.to_string(),
+        })
     }
 
     pub(super) fn error(&self, span: Range<usize>, message: impl Into<String>) -> Error {

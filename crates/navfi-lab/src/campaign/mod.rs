@@ -452,8 +452,16 @@ impl Campaign {
         read_file: impl Fn(&str) -> std::result::Result<Vec<u8>, String>,
     ) -> Result<Self> {
         let source = Source { file, text };
-        let parsed: File = toml::from_str(text)
-            .map_err(|e| source.error(e.span().unwrap_or(0..0), e.message().trim().to_string()))?;
+        let parsed: File = toml::from_str(text).map_err(|e| {
+            let span = e.span().unwrap_or(0..0);
+            let message = e.message().trim();
+            match source.key_at(span.start) {
+                Some(key) if !message.contains(&key) => {
+                    source.error(span, format!("{key}: {message}"))
+                }
+                _ => source.error(span, message.to_string()),
+            }
+        })?;
         let campaign = &parsed.campaign;
         if campaign.name.get_ref().trim().is_empty() {
             return Err(source.error(campaign.name.span(), "campaign.name: must not be empty"));

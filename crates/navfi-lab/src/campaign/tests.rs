@@ -150,6 +150,21 @@ fn a_training_flip_without_a_time_strikes_before_training_as_its_spec_does() {
 }
 
 #[test]
+fn a_value_of_the_wrong_type_is_named_by_its_key_in_words() {
+    let (line, message) = error_at(&with(
+        "[[sweep]]\nmodel = \"flip\"\nber = \"x\"\nepisode = 3\n",
+    ));
+    assert_eq!(line, 11);
+    assert!(
+        message.starts_with("sweep.ber: ") && !message.contains("untagged"),
+        "{message}"
+    );
+    let (line, message) = error_at(&with("episodes = \"many\"\n[[sweep]]\nmodel = \"none\"\n"));
+    assert_eq!(line, 9);
+    assert!(message.starts_with("system.episodes: "), "{message}");
+}
+
+#[test]
 fn sweeps_refuse_what_would_inject_nothing() {
     for (sweep, line, why) in [
         ("model = []", 10, "sweep.model: an empty list"),

@@ -41,6 +41,9 @@ struct Encoding {
     /// Whether the value lay outside the format's range and was saturated (fixed point) or
     /// overflowed to infinity (floats).
     saturated: bool,
+    /// What the encoding did that a reader may not expect (NaN in fixed point), if anything.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    note: Option<&'static str>,
 }
 
 /// Prints the encoding of every value.
@@ -92,6 +95,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             show(&row.decoded),
             if row.saturated { "  (saturated)" } else { "" },
         );
+        if let Some(note) = row.note {
+            println!("  note: {note}");
+        }
     }
     Ok(())
 }
@@ -103,9 +109,14 @@ fn describe(format: Format, value: Option<f32>, word: u32) -> Encoding {
         .map(|f| format!("{:0width$b}", f.extract(word), width = f.width as usize))
         .collect();
     let decoded = format.decode_f64(word);
+    let fixed = matches!(format, Format::Fixed(_));
     let saturated = value.is_some_and(|v| {
-        v.is_finite() && ((v as f64) > format.max_value() || (v as f64) < format.min_value())
+        (v.is_infinite() && fixed)
+            || (v.is_finite()
+                && ((v as f64) > format.max_value() || (v as f64) < format.min_value()))
     });
+    let note = (fixed && value.is_some_and(f32::is_nan))
+        .then_some("NaN has no fixed-point word: it is stored as 0");
     Encoding {
         format: format.to_string(),
         value: value.map_or(Value::Null, |v| number(shortest(v))),
@@ -121,6 +132,7 @@ fn describe(format: Format, value: Option<f32>, word: u32) -> Encoding {
             .collect(),
         decoded: number(decoded),
         saturated,
+        note,
     }
 }
 

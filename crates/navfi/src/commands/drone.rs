@@ -402,7 +402,10 @@ fn render_command(args: &RenderArgs) -> anyhow::Result<()> {
         .flat_map(|p| (0..3).map(move |c| (c, p)))
         .map(|(c, p)| (frame.rgb[c * plane + p] * 255.0).round() as u8)
         .collect();
-    let scale = args.scale.clamp(1, 16) as usize;
+    if !(1..=16).contains(&args.scale) {
+        return Err(input(format!("--scale {}: give 1 to 16", args.scale)));
+    }
+    let scale = args.scale as usize;
     let side = (SIDE * scale) as u32;
     write_png(&args.output, side, side, &scale_up(&rgb, SIDE, scale))
         .with_context(|| format!("writing {}", args.output.display()))?;
