@@ -11,6 +11,7 @@ use crate::stats::wilson;
 use crate::store::Store;
 use rayon::prelude::*;
 use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
@@ -25,6 +26,9 @@ pub struct RunOptions {
     pub commit_interval: Duration,
     /// Run only this shard of the trials (for job arrays: one store per shard, merged).
     pub shard: Option<Shard>,
+    /// How often the run looks for trials another run on the same store has finished, to
+    /// skip them.
+    pub share_check: Duration,
 }
 
 /// Shard `index` of `count`: the trials whose key hashes to `index` modulo `count`. Shards
@@ -59,6 +63,7 @@ impl Default for RunOptions {
             stop_after: None,
             commit_interval: Duration::from_millis(200),
             shard: None,
+            share_check: Duration::from_secs(2),
         }
     }
 }
@@ -263,6 +268,40 @@ fn success_counts(store: &Store) -> Result<HashMap<String, (u64, u64)>> {
     Ok(counts)
 }
 
+/// Where in `len` pending trials this run starts: apart from where another run started
+/// (trials are pure functions of their keys, so the order changes no result).
+fn start_offset(len: usize) -> usize {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos() as usize);
+    (nanos ^ (std::process::id() as usize).wrapping_mul(7919)) % len.max(1)
+}
+
+/// Marks the pending trials the store holds that this run has not started (another run
+/// finished them), when the store holds more than `expected`; returns how many.
+fn others_finished(
+    store: &Store,
+    pending: &[(&Point, u64)],
+    skip: &[AtomicBool],
+    expected: u64,
+) -> Result<u64> {
+    if store.count()? <= expected {
+        return Ok(0);
+    }
+    let finished = store.finished()?;
+    let mut newly = 0;
+    for (index, (point, repetition)) in pending.iter().enumerate() {
+        if finished
+            .get(&point.key)
+            .is_some_and(|done| done.contains(repetition))
+            && !skip[index].swap(true, Ordering::Relaxed)
+        {
+            newly += 1;
+        }
+    }
+    Ok(newly)
+}
+
 /// Why the workers stopped early.
 enum Stop {
     /// The writer hung up (it has written its budget).
@@ -284,19 +323,37 @@ fn run_round(
     if pending.is_empty() || budget == Some(0) {
         return Ok((0, budget == Some(0) && !pending.is_empty()));
     }
+    // Another run on the same store shares the work: each run starts at its own place in
+    // the list, and skips what the store shows the other has finished (checked every
+    // `options.share_check`), so two runs meet instead of each running everything.
+    let skip: Vec<AtomicBool> = pending.iter().map(|_| AtomicBool::new(false)).collect();
+    let offset = start_offset(pending.len());
+    let order: Vec<usize> = (0..pending.len())
+        .map(|k| (k + offset) % pending.len())
+        .collect();
+    let stored_at_start = store.count()?;
+    let mut last_check = Instant::now();
     let (sender, receiver) = mpsc::sync_channel::<TrialRecord>(4096);
     std::thread::scope(|scope| {
+        let (skip, order) = (&skip, &order);
         let workers = scope.spawn(move || {
             pool.install(|| {
-                pending
+                order
                     .par_iter()
-                    .try_for_each_with(sender, |sender, (point, repetition)| {
-                        let record = experiment.run(point, *repetition).map_err(Stop::Failed)?;
+                    .try_for_each_with(sender, |sender, &index| {
+                        // Taken: by this run (as it starts a trial) or, seen in the store, by
+                        // another.
+                        if skip[index].swap(true, Ordering::Relaxed) {
+                            return Ok(());
+                        }
+                        let (point, repetition) = pending[index];
+                        let record = experiment.run(point, repetition).map_err(Stop::Failed)?;
                         sender.send(record).map_err(|_| Stop::Hung)
                     })
             })
         });
         let mut written = 0u64;
+        let mut skipped = 0u64;
         let mut batch: Vec<TrialRecord> = Vec::with_capacity(1024);
         let mut last_commit = Instant::now();
         let mut stopped = false;
@@ -327,6 +384,19 @@ fn run_round(
             }
             if stopped || closed {
                 break;
+            }
+            if last_check.elapsed() >= options.share_check {
+                last_check = Instant::now();
+                match others_finished(store, pending, skip, stored_at_start + written + skipped) {
+                    Ok(newly) => {
+                        skipped += newly;
+                        progress.advance(newly);
+                    }
+                    Err(e) => {
+                        write_error = Some(e);
+                        break;
+                    }
+                }
             }
         }
         drop(receiver);

@@ -30,8 +30,21 @@ impl Store {
     /// [`Error::NotAStore`] and is left as it is, `replace` or not: a store replaces only a
     /// store.
     pub fn open(path: &Path, campaign: &Campaign, replace: bool) -> Result<Self> {
+        // Another run creating or writing the same store at this moment is waited for.
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+        loop {
+            match Self::open_once(path, campaign, replace) {
+                Err(Error::StoreBusy { .. }) if std::time::Instant::now() < deadline => {
+                    std::thread::sleep(std::time::Duration::from_millis(20));
+                }
+                other => return other,
+            }
+        }
+    }
+
+    fn open_once(path: &Path, campaign: &Campaign, replace: bool) -> Result<Self> {
         let shown = path.display().to_string();
-        if path.exists() {
+        if path.exists() && !being_created(path) {
             // Checked read-only first, so that nothing is written to (or deleted from) a
             // file that is not ours.
             Self::open_read_only(path)?;
@@ -46,7 +59,6 @@ impl Store {
                 }
             }
         }
-        let existed = path.exists();
         let opened = (|| {
             let connection = Connection::open(path)?;
             connection.busy_timeout(std::time::Duration::from_secs(10))?;
@@ -59,7 +71,9 @@ impl Store {
             connection,
             path: shown,
         };
-        if existed {
+        // Created here unless there is a store already, made before or by another process at
+        // this moment (the creation holds the write lock, so one of them makes it).
+        if !store.create_if_new(campaign)? {
             store.check_format()?;
             let (name, digest) = (store.meta("campaign_name")?, store.meta("campaign_digest")?);
             if digest != campaign.digest() {
@@ -80,8 +94,6 @@ impl Store {
                     params![campaign_json],
                 )?;
             }
-        } else {
-            store.create(campaign)?;
         }
         Ok(store)
     }
@@ -96,6 +108,11 @@ impl Store {
             });
         }
         let connection = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY)
+            .and_then(|c| {
+                // A store another process is creating or writing is waited for, not refused.
+                c.busy_timeout(std::time::Duration::from_secs(10))?;
+                Ok(c)
+            })
             .map_err(|e| opening_error(&shown, e))?;
         let store = Self {
             connection,
@@ -105,8 +122,18 @@ impl Store {
         Ok(store)
     }
 
-    fn create(&self, campaign: &Campaign) -> Result<()> {
-        self.connection.execute_batch("BEGIN;")?;
+    /// Creates the tables and metadata unless the file has them; whether it created them.
+    fn create_if_new(&self, campaign: &Campaign) -> Result<bool> {
+        self.connection.execute_batch("BEGIN IMMEDIATE;")?;
+        let exists: i64 = self.connection.query_row(
+            "SELECT COUNT(*) FROM sqlite_master WHERE type = 'table' AND name = 'meta'",
+            [],
+            |row| row.get(0),
+        )?;
+        if exists > 0 {
+            self.connection.execute_batch("ROLLBACK;")?;
+            return Ok(false);
+        }
         self.create_tables()?;
         let campaign_json = serde_json::to_string(campaign).expect("campaigns serialize");
         for (key, value) in [
@@ -129,7 +156,7 @@ impl Store {
             )?;
         }
         self.connection.execute_batch("COMMIT;")?;
-        Ok(())
+        Ok(true)
     }
 
     /// Merges the stores at `inputs` (shards of one campaign: the same digest) into a store
@@ -393,4 +420,21 @@ fn opening_error(path: &str, error: rusqlite::Error) -> Error {
         },
         _ => Error::Sqlite(error),
     }
+}
+
+/// Whether the file at `path` is a store another run is creating right now: empty, or an
+/// SQLite database without a single table yet (nothing in it to lose).
+fn being_created(path: &Path) -> bool {
+    if std::fs::metadata(path).is_ok_and(|m| m.len() == 0) {
+        return true;
+    }
+    let Ok(connection) = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY) else {
+        return false;
+    };
+    let _ = connection.busy_timeout(std::time::Duration::from_secs(10));
+    connection
+        .query_row("SELECT COUNT(*) FROM sqlite_master", [], |row| {
+            row.get::<_, i64>(0)
+        })
+        .is_ok_and(|tables| tables == 0)
 }

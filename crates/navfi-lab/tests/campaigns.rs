@@ -429,6 +429,45 @@ episode = 300
 }
 
 #[test]
+fn two_runs_on_one_store_share_the_work_and_store_each_trial_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = CAMPAIGN.replace("repetitions = 6", "repetitions = 60");
+    let c = campaign(&text);
+    let path = dir.path().join("shared.sqlite");
+    let sharing = RunOptions {
+        threads: 1,
+        share_check: std::time::Duration::from_millis(20),
+        commit_interval: std::time::Duration::from_millis(20),
+        ..RunOptions::default()
+    };
+    // Both open (one creates, the other finds it) and run at once.
+    let barrier = std::sync::Barrier::new(2);
+    let ran: Vec<u64> = std::thread::scope(|scope| {
+        let runs: Vec<_> = (0..2)
+            .map(|_| {
+                scope.spawn(|| {
+                    barrier.wait();
+                    let mut store = Store::open(&path, &c, false).unwrap();
+                    run(&c, &mut store, &sharing, &mut Silent).unwrap().ran
+                })
+            })
+            .collect();
+        runs.into_iter().map(|r| r.join().unwrap()).collect()
+    });
+    let total = c.max_trials();
+    let store = Store::open_read_only(&path).unwrap();
+    assert_eq!(store.count().unwrap(), total);
+    assert!(
+        ran[0] + ran[1] < 2 * total,
+        "{ran:?} of {total}: no work shared"
+    );
+    let alone_path = dir.path().join("alone.sqlite");
+    let mut alone = Store::open(&alone_path, &c, false).unwrap();
+    run(&c, &mut alone, &options(2), &mut Silent).unwrap();
+    assert_eq!(results(&store), results(&alone));
+}
+
+#[test]
 fn shards_merge_into_exactly_the_single_run() {
     let dir = tempfile::tempdir().unwrap();
     let c = campaign(CAMPAIGN);
