@@ -133,6 +133,17 @@ fn opening_a_store_names_the_real_cause() {
         error.contains("corrupt") || error.contains("malformed"),
         "{error}"
     );
+    // A closed store SQLite cannot make its WAL index beside (a folder stands where the
+    // index file would go, as in a read-only place) is still read.
+    let archived = dir.path().join("archived.sqlite");
+    let mut store = Store::open(&archived, &c, false).unwrap();
+    run(&c, &mut store, &options(1), &mut Silent).unwrap();
+    let expected = results(&store);
+    drop(store);
+    assert!(!dir.path().join("archived.sqlite-shm").exists());
+    std::fs::create_dir(dir.path().join("archived.sqlite-shm")).unwrap();
+    let read = Store::open_read_only(&archived).unwrap();
+    assert_eq!(results(&read), expected);
     // A folder that is not there.
     let nowhere = dir.path().join("no/such/folder/s.sqlite");
     let error = Store::open(&nowhere, &c, false).err().unwrap();
