@@ -210,8 +210,10 @@ pub fn compact(value: f64) -> String {
     }
 }
 
-/// A grid of cells coloured by value in [0, 1] (dark = low), rows top to bottom, with the
-/// value printed in each cell.
+/// A grid of cells coloured by value (dark = low, over the data's range, with a colour
+/// bar), rows top to bottom, with the value printed in each cell and `tips[row][column]`
+/// as the cell's tooltip (an SVG `<title>`: its interval, say).
+#[allow(clippy::too_many_arguments)]
 pub fn heatmap(
     path: &Path,
     title: &str,
@@ -220,7 +222,9 @@ pub fn heatmap(
     columns: &[String],
     rows: &[String],
     values: &[Vec<Option<f64>>],
+    tips: &[Vec<Option<String>>],
 ) -> Result<()> {
+    let mut corners = Vec::new();
     let root = SVGBackend::new(path, SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(|e| plot_error(path, e))?;
     // Colours span the data's range, so 0.95 and 1.00 differ where the data sit there; the
@@ -287,6 +291,13 @@ pub fn heatmap(
             };
             let corner =
                 |dx: i32, dy: i32| (SegmentValue::Exact(x + dx), SegmentValue::Exact(y + dy));
+            if let Some(tip) = tips.get(r).and_then(|row| row.get(c)).cloned().flatten() {
+                let (a, b) = (
+                    chart.backend_coord(&corner(0, 0)),
+                    chart.backend_coord(&corner(1, 1)),
+                );
+                corners.push(((a.0.min(b.0), a.1.min(b.1)), tip));
+            }
             chart
                 .draw_series(std::iter::once(Rectangle::new(
                     [corner(0, 0), corner(1, 1)],
@@ -311,7 +322,32 @@ pub fn heatmap(
                 .map_err(|e| plot_error(path, e))?;
         }
     }
-    root.present().map_err(|e| plot_error(path, e))
+    root.present().map_err(|e| plot_error(path, e))?;
+    drop(chart);
+    drop(root);
+    add_titles(path, &corners)
+}
+
+/// Gives the SVG's rectangles whose top-left corner is one of `tips`' a `<title>` (a
+/// tooltip): plotters draws no titles, so they are added to the written file.
+fn add_titles(path: &Path, tips: &[((i32, i32), String)]) -> Result<()> {
+    if tips.is_empty() {
+        return Ok(());
+    }
+    let mut svg = std::fs::read_to_string(path).map_err(|e| plot_error(path, e))?;
+    for ((x, y), tip) in tips {
+        let start = format!("<rect x=\"{x}\" y=\"{y}\" ");
+        let Some(at) = svg.find(&start) else { continue };
+        let Some(end) = svg[at..].find("/>").map(|e| at + e) else {
+            continue;
+        };
+        let escaped = tip
+            .replace('&', "&amp;")
+            .replace('<', "&lt;")
+            .replace('>', "&gt;");
+        svg.replace_range(end..end + 2, &format!("><title>{escaped}</title></rect>"));
+    }
+    std::fs::write(path, svg).map_err(|e| plot_error(path, e))
 }
 
 /// A vertical colour bar from `low` (bottom) to `high` (top) with its scale.

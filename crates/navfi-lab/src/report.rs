@@ -226,6 +226,27 @@ fn heatmaps(summaries: &[PointSummary], directory: &Path, figures: &mut Vec<Figu
                     .collect()
             })
             .collect();
+        // Each cell's tooltip: the success rate with its interval and trials.
+        let tips: Vec<Vec<Option<String>>> = bers
+            .iter()
+            .map(|&b| {
+                episodes
+                    .iter()
+                    .map(|&e| {
+                        cell(b, e).map(|s| {
+                            format!(
+                                "BER {}, episode {e}: success {:.3} [{:.3}, {:.3}], {} trials",
+                                plot::compact(b),
+                                s.success.estimate,
+                                s.success.low,
+                                s.success.high,
+                                s.trials
+                            )
+                        })
+                    })
+                    .collect()
+            })
+            .collect();
         let svg = format!("heatmap_{index}.svg");
         let csv_name = format!("heatmap_{index}.csv");
         let columns: Vec<String> = episodes.iter().map(u64::to_string).collect();
@@ -240,6 +261,7 @@ fn heatmaps(summaries: &[PointSummary], directory: &Path, figures: &mut Vec<Figu
                 &columns,
                 &rows,
                 &values,
+                &tips,
             )
         })?;
         let mut csv = String::from("ber,episode,trials,success,low,high\n");

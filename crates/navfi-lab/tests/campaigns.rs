@@ -312,6 +312,10 @@ fn the_report_has_every_figure_with_its_csv() {
         .unwrap();
     let svg = std::fs::read_to_string(&heatmap.1).unwrap();
     assert!(svg.contains("colours span") && svg.contains("the data&apos;s range"));
+    // Every cell has its interval as a tooltip.
+    let cells = std::fs::read_to_string(&heatmap.2).unwrap().lines().count() - 1;
+    assert_eq!(svg.matches("<title>").count(), cells);
+    assert!(svg.contains("success ") && svg.contains(" trials</title>"));
     let html = std::fs::read_to_string(&files.index).unwrap();
     // The largest effects lead the page, each with its interval and the fault-free one.
     let effects = &html
