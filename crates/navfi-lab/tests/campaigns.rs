@@ -254,6 +254,14 @@ fn the_report_has_every_figure_with_its_csv() {
     for (_, svg, csv) in &files.figures {
         let svg_text = std::fs::read_to_string(svg).unwrap();
         assert!(svg_text.starts_with("<svg"), "{}", svg.display());
+        // Every figure parses as XML, with a title and text in it.
+        let document = roxmltree::Document::parse(&svg_text)
+            .unwrap_or_else(|e| panic!("{}: {e}", svg.display()));
+        let texts = document
+            .descendants()
+            .filter(|n| n.has_tag_name("text"))
+            .count();
+        assert!(texts >= 3, "{}: {texts} text elements", svg.display());
         let csv_text = std::fs::read_to_string(csv).unwrap();
         assert!(csv_text.lines().count() > 1, "{}", csv.display());
     }
