@@ -278,16 +278,19 @@ fn start_offset(len: usize) -> usize {
 }
 
 /// Marks the pending trials the store holds that this run has not started (another run
-/// finished them), when the store holds more than `expected`; returns how many.
+/// finished them), when another connection has written the store since `seen` (SQLite's
+/// data version, so a run alone never scans); returns how many.
 fn others_finished(
     store: &Store,
     pending: &[(&Point, u64)],
     skip: &[AtomicBool],
-    expected: u64,
+    seen: &mut i64,
 ) -> Result<u64> {
-    if store.count()? <= expected {
+    let version = store.data_version()?;
+    if version == *seen {
         return Ok(0);
     }
+    *seen = version;
     let finished = store.finished()?;
     let mut newly = 0;
     for (index, (point, repetition)) in pending.iter().enumerate() {
@@ -331,8 +334,9 @@ fn run_round(
     let order: Vec<usize> = (0..pending.len())
         .map(|k| (k + offset) % pending.len())
         .collect();
-    let stored_at_start = store.count()?;
+    let mut seen = store.data_version()?;
     let mut last_check = Instant::now();
+    let mut check_every = options.share_check;
     let (sender, receiver) = mpsc::sync_channel::<TrialRecord>(4096);
     std::thread::scope(|scope| {
         let (skip, order) = (&skip, &order);
@@ -353,7 +357,6 @@ fn run_round(
             })
         });
         let mut written = 0u64;
-        let mut skipped = 0u64;
         let mut batch: Vec<TrialRecord> = Vec::with_capacity(1024);
         let mut last_commit = Instant::now();
         let mut stopped = false;
@@ -385,12 +388,14 @@ fn run_round(
             if stopped || closed {
                 break;
             }
-            if last_check.elapsed() >= options.share_check {
-                last_check = Instant::now();
-                match others_finished(store, pending, skip, stored_at_start + written + skipped) {
+            if last_check.elapsed() >= check_every {
+                let scan = Instant::now();
+                match others_finished(store, pending, skip, &mut seen) {
                     Ok(newly) => {
-                        skipped += newly;
                         progress.advance(newly);
+                        // A big store's scan stays a small part of the run's time.
+                        check_every = options.share_check.max(scan.elapsed() * 20);
+                        last_check = Instant::now();
                     }
                     Err(e) => {
                         write_error = Some(e);
