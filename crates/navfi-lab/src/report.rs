@@ -692,16 +692,10 @@ fn settings_rows(
     trials: usize,
 ) -> Result<Vec<(&'static str, String)>> {
     let name = campaign.name.as_str();
+    // The row says "per point": a fixed count alone, else the rule.
     let repetitions = match campaign.repetitions {
         Repetitions::Fixed(n) => n.to_string(),
-        Repetitions::TargetMargin {
-            margin,
-            confidence,
-            min,
-            max,
-        } => format!(
-            "until the success rate's {confidence} interval is within +-{margin} (from {min}, at most {max})"
-        ),
+        rule => rule.to_string(),
     };
     let evaluation = &campaign.evaluation;
     let stage = match evaluation.stage {

@@ -53,8 +53,8 @@ pub struct C3f2Report {
 /// guard's cost on one thread; and `train_steps` (at least 1) learning steps at `batch`
 /// (forward, Huber loss, backward, Adam) on one thread.
 pub fn bench_c3f2(passes: u64, batch: u64, train_steps: u64, threads: usize) -> Result<C3f2Report> {
-    // The passes run on threads of their own (one network copy each), checked as a pool's.
-    super::pool(threads)?;
+    // The passes run on threads of their own (one network copy each), counted as a pool's.
+    crate::runner::check_threads(threads)?;
     let formats = Formats {
         weights: Format::fixed(1, 4, 11),
         activations: Format::fixed(1, 7, 8),

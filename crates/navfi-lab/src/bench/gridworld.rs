@@ -1,8 +1,9 @@
 //! Tabular Grid World training trials a second, as a campaign runs them, and the range
 //! guard's cost on a trained table's rollouts.
 
-use super::{failed, median, pool};
+use super::{failed, median};
 use crate::error::Result;
+use crate::runner::thread_pool;
 use navfi_core::seed::fnv1a;
 use navfi_core::{FaultSpec, TrialSeed};
 use navfi_nn::guard::{GuardMode, RangeGuard};
@@ -66,7 +67,7 @@ pub fn bench_gridworld(
 ) -> Result<GridworldReport> {
     let world = GridWorld::new(shipped_map("middle").expect("shipped"));
     let settings = TabularSettings::default();
-    let pool = pool(threads)?;
+    let pool = thread_pool(threads)?;
     let trial = |index: u64| -> Result<(bool, u32, u64)> {
         let episode = 100 + (index * 7919) % 900;
         let fault: FaultSpec = format!("flip:ber=0.01:episode={episode}")

@@ -9,7 +9,6 @@ pub mod gridworld;
 pub mod render;
 
 use crate::error::Error;
-pub(crate) use crate::runner::thread_pool as pool;
 
 /// A failure inside a benchmark's workload, named after the benchmark.
 fn failed(bench: &str, source: navfi_rl::Error) -> Error {

@@ -1,7 +1,7 @@
 //! Camera frames a second, from poses along random flights on both drone maps.
 
-use super::pool;
 use crate::error::Result;
+use crate::runner::thread_pool;
 use navfi_core::TrialSeed;
 use navfi_rl::drone::maps::DroneMap;
 use navfi_rl::drone::{ACTIONS, camera, step};
@@ -52,7 +52,7 @@ pub fn bench_render(frames: u64, threads: usize) -> Result<RenderReport> {
             };
         }
     }
-    let pool = pool(threads)?;
+    let pool = thread_pool(threads)?;
     let threads = pool.current_num_threads();
     let start = Instant::now();
     let checksum: f64 = pool.install(|| {

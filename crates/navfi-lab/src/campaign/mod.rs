@@ -96,6 +96,34 @@ pub enum Repetitions {
     },
 }
 
+impl Repetitions {
+    /// The most repetitions a point gets: the fixed count, or the target-margin cap.
+    pub const fn per_point(&self) -> u64 {
+        match self {
+            Self::Fixed(n) => *n,
+            Self::TargetMargin { max, .. } => *max,
+        }
+    }
+}
+
+impl std::fmt::Display for Repetitions {
+    /// `N repetitions a point`, or the target-margin rule in words.
+    fn fmt(&self, out: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Fixed(n) => write!(out, "{n} repetitions a point"),
+            Self::TargetMargin {
+                margin,
+                confidence,
+                min,
+                max,
+            } => write!(
+                out,
+                "from {min} repetitions a point, doubling until the success rate's {confidence} interval is within +-{margin}, at most {max}"
+            ),
+        }
+    }
+}
+
 /// The system under test: an environment with its agent. Serialized as stores have always
 /// kept it (`env`, `map`, `map_text`, `agent`, then the agent's `settings`), so digests stay.
 #[derive(Debug, Clone, PartialEq)]
@@ -121,8 +149,9 @@ pub struct GridWorldSystem {
     pub agent: GridAgent,
 }
 
-/// A Grid World agent with its settings.
-#[derive(Debug, Clone, PartialEq)]
+/// A Grid World agent with its settings; serialized as its settings alone (what stores keep).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
 pub enum GridAgent {
     /// Tabular Q-learning.
     Tabular(TabularSettings),
@@ -224,6 +253,14 @@ impl GridAgent {
         }
     }
 
+    /// Step caps of a training episode and of an evaluation rollout on `world`.
+    pub fn caps(&self, world: &navfi_rl::GridWorld) -> (u32, u32) {
+        match self {
+            Self::Tabular(s) => (s.train_cap(world), s.eval_cap(world)),
+            Self::Dqn(s) => (s.train_cap(world), s.eval_cap(world)),
+        }
+    }
+
     /// Learning rate (tabular alpha; DQN Adam's initial step size) and discount.
     pub fn learning_rate_and_discount(&self) -> (f32, f32) {
         match self {
@@ -316,10 +353,7 @@ impl Serialize for System {
             Self::GridWorld(grid) => {
                 out.serialize_field("map_text", &grid.map_text)?;
                 out.serialize_field("agent", grid.agent.name())?;
-                match &grid.agent {
-                    GridAgent::Tabular(settings) => out.serialize_field("settings", settings)?,
-                    GridAgent::Dqn(settings) => out.serialize_field("settings", settings)?,
-                }
+                out.serialize_field("settings", &grid.agent)?;
             }
             Self::Drone(drone) => {
                 out.serialize_field("map_text", "")?;
@@ -526,26 +560,22 @@ impl Campaign {
     /// Checks the campaign's size against [`MAX_TRIALS`] ([`crate::Error::Usage`] past it),
     /// before any work or memory is spent on it.
     pub fn check_size(&self) -> Result<()> {
-        let per_point = match self.repetitions {
-            Repetitions::Fixed(n) => n,
-            Repetitions::TargetMargin { max, .. } => max,
-        };
-        match per_point.checked_mul(self.points.len() as u64) {
-            Some(trials) if trials <= MAX_TRIALS => Ok(()),
-            _ => Err(crate::Error::Usage(format!(
-                "{} points x {per_point} repetitions is more than the {MAX_TRIALS} trials a campaign may plan (navfi_lab::campaign::MAX_TRIALS): give fewer repetitions or points, or split the campaign",
-                self.points.len()
-            ))),
+        if self.max_trials() <= MAX_TRIALS {
+            return Ok(());
         }
+        Err(crate::Error::Usage(format!(
+            "{} points x {} repetitions is more than the {MAX_TRIALS} trials a campaign may plan (navfi_lab::campaign::MAX_TRIALS): give fewer repetitions or points, or split the campaign",
+            self.points.len(),
+            self.repetitions.per_point()
+        )))
     }
 
-    /// Total trials when repetitions are fixed (the cap in target-margin mode).
+    /// Total trials when repetitions are fixed (the cap in target-margin mode); `u64::MAX`
+    /// where that would overflow.
     pub fn max_trials(&self) -> u64 {
-        let per_point = match self.repetitions {
-            Repetitions::Fixed(n) => n,
-            Repetitions::TargetMargin { max, .. } => max,
-        };
-        per_point * self.points.len() as u64
+        self.repetitions
+            .per_point()
+            .saturating_mul(self.points.len() as u64)
     }
 }
 
@@ -559,10 +589,7 @@ fn run_length(system: &System, evaluation: &Evaluation) -> (Option<u64>, Option<
         System::GridWorld(grid) => {
             let world = navfi_rl::GridWorld::new(grid.map.clone());
             let episodes = grid.agent.episodes() as u64 + evaluation.extra_episodes as u64;
-            let cap = match &grid.agent {
-                GridAgent::Tabular(settings) => settings.train_cap(&world),
-                GridAgent::Dqn(settings) => settings.train_cap(&world),
-            };
+            let (cap, _) = grid.agent.caps(&world);
             (Some(episodes), Some(episodes * cap as u64))
         }
         System::Drone(drone) => (None, drone.fine_tuning.map(|f| f.iterations)),

@@ -38,6 +38,9 @@ pub(super) fn points(
         span(at(&table.site)),
         source,
     )?;
+    // The axes every fault model of the sweep shares, read once (only when one is not none:
+    // a fault-free sweep needs no amount).
+    let mut shared: Option<(Vec<FaultAmount>, Vec<BitSelector>)> = None;
     let mut points = Vec::new();
     for model_word in table.model.get_ref().to_vec() {
         if model_word == "none" {
@@ -50,33 +53,42 @@ pub(super) fn points(
                 format!("sweep.{e} (or none, for a fault-free point)"),
             )
         })?;
-        let amounts = amounts(table, sweep, source)?;
+        if shared.is_none() {
+            let bits = bits_words
+                .iter()
+                .map(|word| bits(word, &formats, span(at(&table.bits)), source))
+                .collect::<Result<_>>()?;
+            shared = Some((amounts(table, sweep, source)?, bits));
+        }
+        let (amounts, bits_list) = shared.as_ref().expect("read above");
         let persistences = persistences(table, model, span(at(&table.mode)), source)?;
         let times = injection_times(table, model, stage, source)?;
-        for &amount in &amounts {
-            for &persistence in &persistences {
-                for bits_word in &bits_words {
-                    let bits = bits(bits_word, &formats, span(at(&table.bits)), source)?;
-                    for site in &sites {
-                        for &time in &times {
-                            let fault = fault(model, amount, &bits, site, persistence, time)
-                                .map_err(|e| {
-                                    source.error(span(at(&table.mode)), format!("sweep.mode: {e}"))
-                                })?;
-                            FaultSchedule::new(vec![fault.clone()])
-                                .check_within(run.0, run.1)
-                                .map_err(|e| {
-                                    let (key, axis) = match fault.timing() {
-                                        Timing::AtEpisode(_) => ("episode", at(&table.episode)),
-                                        _ => ("step", at(&table.step)),
-                                    };
-                                    source.error(span(axis), format!("sweep.{key}: {e}"))
-                                })?;
-                            points.push(fault_point(fault));
-                        }
-                    }
-                }
-            }
+        // In axis order: amount, mode, bits, site, time.
+        let (persistences, sites, times) = (&persistences, &sites, &times);
+        let combinations = amounts.iter().flat_map(|&amount| {
+            persistences.iter().flat_map(move |&persistence| {
+                bits_list.iter().flat_map(move |bits| {
+                    sites.iter().flat_map(move |site| {
+                        times
+                            .iter()
+                            .map(move |&time| (amount, persistence, bits, site, time))
+                    })
+                })
+            })
+        });
+        for (amount, persistence, bits, site, time) in combinations {
+            let fault = fault(model, amount, bits, site, persistence, time)
+                .map_err(|e| source.error(span(at(&table.mode)), format!("sweep.mode: {e}")))?;
+            FaultSchedule::new(vec![fault.clone()])
+                .check_within(run.0, run.1)
+                .map_err(|e| {
+                    let (key, axis) = match fault.timing() {
+                        Timing::AtEpisode(_) => ("episode", at(&table.episode)),
+                        _ => ("step", at(&table.step)),
+                    };
+                    source.error(span(axis), format!("sweep.{key}: {e}"))
+                })?;
+            points.push(fault_point(fault));
         }
     }
     Ok(points)

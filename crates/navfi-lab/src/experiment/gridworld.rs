@@ -109,7 +109,17 @@ impl<'a> GridWorldExperiment<'a> {
         };
         let evaluation = self.evaluation;
         let episodes = self.system.agent.episodes();
-        let run = self.train(point, schedule, seed).map_err(fail)?;
+        let adaptive = point.mitigation == Mitigation::AdaptiveExploration;
+        let extra = evaluation.extra_episodes;
+        let run = train_agent(
+            &self.world,
+            &self.system.agent,
+            extra,
+            adaptive,
+            schedule,
+            seed,
+        )
+        .map_err(fail)?;
         let rollout = &run.rollout;
         // From the injection episode of a training transient, else from the start.
         let from = match point.fault.as_ref().map(|f| f.timing()) {
@@ -215,58 +225,6 @@ impl<'a> GridWorldExperiment<'a> {
         })
     }
 
-    /// Trains with `schedule`'s faults for the training stage.
-    fn train(
-        &self,
-        point: &Point,
-        schedule: &FaultSchedule,
-        seed: TrialSeed,
-    ) -> navfi_rl::Result<Trained> {
-        let extra = self.evaluation.extra_episodes;
-        let adaptive = point.mitigation == Mitigation::AdaptiveExploration;
-        let world = &self.world;
-        Ok(match &self.system.agent {
-            GridAgent::Tabular(base) => {
-                let settings = TabularSettings {
-                    episodes: base.episodes + extra,
-                    track_greedy: true,
-                    adaptive: adaptive.then(AdaptiveSettings::default),
-                    ..base.clone()
-                };
-                let run = train(world, &settings, schedule, seed)?;
-                Trained {
-                    rollout: greedy_rollout(world, &run.table, settings.eval_cap(world)),
-                    detections: adaptive.then_some(run.exploration_events.len() as u32),
-                    episode_rewards: run.episode_rewards,
-                    greedy_success: run.greedy_success,
-                    steps: run.steps,
-                    injections: run.injections,
-                    exploration_rates: run.exploration_rates,
-                    policy: Policy::Table(run.table),
-                }
-            }
-            GridAgent::Dqn(base) => {
-                let settings = DqnSettings {
-                    episodes: base.episodes + extra,
-                    track_greedy: true,
-                    adaptive: adaptive.then(AdaptiveSettings::neural),
-                    ..base.clone()
-                };
-                let mut run = train_dqn(world, &settings, schedule, seed)?;
-                Trained {
-                    rollout: greedy_rollout_dqn(world, &mut run.policy, settings.eval_cap(world)),
-                    detections: adaptive.then_some(run.exploration_events.len() as u32),
-                    episode_rewards: run.episode_rewards,
-                    greedy_success: run.greedy_success,
-                    steps: run.steps,
-                    injections: run.injections,
-                    exploration_rates: run.exploration_rates,
-                    policy: Policy::Network(Box::new(run.policy)),
-                }
-            }
-        })
-    }
-
     /// Evaluates the fault-free policy under `schedule`'s inference faults.
     fn evaluate(
         &self,
@@ -281,22 +239,96 @@ impl<'a> GridWorldExperiment<'a> {
             RangeGuard::new(profile.clone(), mode)
         });
         let rollouts = self.evaluation.rollouts;
-        let world = &self.world;
-        let result = match (&self.system.agent, policy) {
-            (GridAgent::Tabular(settings), Policy::Table(table)) => {
-                evaluate_guarded(world, table, settings, schedule, seed, rollouts, guard)
-            }
-            (GridAgent::Dqn(settings), Policy::Network(network)) => {
-                evaluate_dqn(world, network, settings, schedule, seed, rollouts, guard)
-            }
-            _ => unreachable!("the policy is trained from these settings"),
-        };
+        let result = evaluate_policy(
+            &self.world,
+            &self.system.agent,
+            policy,
+            schedule,
+            seed,
+            rollouts,
+            guard,
+        );
         let evaluation = result.map_err(|source| Error::Trial {
             point: point.key.clone(),
             repetition,
             source: Box::new(source),
         })?;
         Ok((evaluation, policy))
+    }
+}
+
+/// Trains `agent` on `world` with `schedule`'s faults from `seed`: `extra` episodes after
+/// its own, with adaptive exploration if `adaptive`, the greedy policy's success tracked
+/// after every episode and its greedy rollout at the end.
+fn train_agent(
+    world: &GridWorld,
+    agent: &GridAgent,
+    extra: u32,
+    adaptive: bool,
+    schedule: &FaultSchedule,
+    seed: TrialSeed,
+) -> navfi_rl::Result<Trained> {
+    Ok(match agent {
+        GridAgent::Tabular(base) => {
+            let settings = TabularSettings {
+                episodes: base.episodes + extra,
+                track_greedy: true,
+                adaptive: adaptive.then(AdaptiveSettings::default),
+                ..base.clone()
+            };
+            let run = train(world, &settings, schedule, seed)?;
+            Trained {
+                rollout: greedy_rollout(world, &run.table, settings.eval_cap(world)),
+                detections: adaptive.then_some(run.exploration_events.len() as u32),
+                episode_rewards: run.episode_rewards,
+                greedy_success: run.greedy_success,
+                steps: run.steps,
+                injections: run.injections,
+                exploration_rates: run.exploration_rates,
+                policy: Policy::Table(run.table),
+            }
+        }
+        GridAgent::Dqn(base) => {
+            let settings = DqnSettings {
+                episodes: base.episodes + extra,
+                track_greedy: true,
+                adaptive: adaptive.then(AdaptiveSettings::neural),
+                ..base.clone()
+            };
+            let mut run = train_dqn(world, &settings, schedule, seed)?;
+            Trained {
+                rollout: greedy_rollout_dqn(world, &mut run.policy, settings.eval_cap(world)),
+                detections: adaptive.then_some(run.exploration_events.len() as u32),
+                episode_rewards: run.episode_rewards,
+                greedy_success: run.greedy_success,
+                steps: run.steps,
+                injections: run.injections,
+                exploration_rates: run.exploration_rates,
+                policy: Policy::Network(Box::new(run.policy)),
+            }
+        }
+    })
+}
+
+/// `rollouts` greedy rollouts of `policy` (trained from `agent`) under `schedule`'s
+/// inference faults, with the range guard if given.
+fn evaluate_policy(
+    world: &GridWorld,
+    agent: &GridAgent,
+    policy: &Policy,
+    schedule: &FaultSchedule,
+    seed: TrialSeed,
+    rollouts: u32,
+    guard: Option<RangeGuard>,
+) -> navfi_rl::Result<Rollouts> {
+    match (agent, policy) {
+        (GridAgent::Tabular(settings), Policy::Table(table)) => {
+            evaluate_guarded(world, table, settings, schedule, seed, rollouts, guard)
+        }
+        (GridAgent::Dqn(settings), Policy::Network(network)) => {
+            evaluate_dqn(world, network, settings, schedule, seed, rollouts, guard)
+        }
+        _ => unreachable!("a policy is trained from its agent's settings"),
     }
 }
 
@@ -357,78 +389,37 @@ pub fn train_and_evaluate(
             reason: "must be at least 1",
         });
     }
-    // (evaluation, bits, caps) of either agent, and the training run's shared record.
-    let (evaluation, bits, caps, run) = match agent {
-        GridAgent::Tabular(settings) => {
-            let settings = TabularSettings {
-                track_greedy: true,
-                ..settings.clone()
-            };
-            let run = train(world, &settings, training, seed)?;
-            let evaluation = evaluate_guarded(
-                world, &run.table, &settings, evaluation, seed, rollouts, None,
-            )?;
-            let bits = BitStatistics::of(run.table.buffer(), 32);
-            let caps = (settings.train_cap(world), settings.eval_cap(world));
-            let record = (
-                run.episode_rewards,
-                run.greedy_success,
-                run.steps,
-                run.injections,
-            );
-            (evaluation, bits, caps, record)
-        }
-        GridAgent::Dqn(settings) => {
-            let settings = DqnSettings {
-                track_greedy: true,
-                ..settings.clone()
-            };
-            let run = train_dqn(world, &settings, training, seed)?;
-            let evaluation = evaluate_dqn(
-                world,
-                &run.policy,
-                &settings,
-                evaluation,
-                seed,
-                rollouts,
-                None,
-            )?;
-            let bits = run.policy.bit_statistics(32);
-            let caps = (settings.train_cap(world), settings.eval_cap(world));
-            let record = (
-                run.episode_rewards,
-                run.greedy_success,
-                run.steps,
-                run.injections,
-            );
-            (evaluation, bits, caps, record)
-        }
-    };
-    let (episode_rewards, greedy_success, steps, injections) = run;
-    let mut trained = TrainedAgent {
-        episode_rewards,
-        greedy_success,
-        steps,
-        injections,
+    let trained = train_agent(world, agent, 0, false, training, seed)?;
+    let evaluation = evaluate_policy(
+        world,
+        agent,
+        &trained.policy,
         evaluation,
-        bits,
-        caps,
-        converged_at: None,
-        first_fault_episode: None,
-        episodes_to_converge_after_fault: None,
-        goal_rate_last_100_episodes: 0.0,
-    };
-    trained.converged_at = converged_from(&trained.greedy_success, 0);
-    trained.first_fault_episode = trained
+        seed,
+        rollouts,
+        None,
+    )?;
+    let converged_at = converged_from(&trained.greedy_success, 0);
+    let first_fault_episode = trained
         .injections
         .events
         .first()
         .map(|e| e.clock.episode as usize);
-    trained.episodes_to_converge_after_fault = trained
-        .first_fault_episode
-        .and_then(|k| converged_from(&trained.greedy_success, k).map(|e| e - k));
+    let episodes_to_converge_after_fault =
+        first_fault_episode.and_then(|k| converged_from(&trained.greedy_success, k).map(|e| e - k));
     let last = &trained.episode_rewards[trained.episode_rewards.len().saturating_sub(100)..];
-    trained.goal_rate_last_100_episodes =
-        last.iter().filter(|&&r| r > 0.0).count() as f64 / last.len().max(1) as f64;
-    Ok(trained)
+    Ok(TrainedAgent {
+        bits: trained.policy.bit_statistics(),
+        caps: agent.caps(world),
+        goal_rate_last_100_episodes: last.iter().filter(|&&r| r > 0.0).count() as f64
+            / last.len().max(1) as f64,
+        episode_rewards: trained.episode_rewards,
+        greedy_success: trained.greedy_success,
+        steps: trained.steps,
+        injections: trained.injections,
+        evaluation,
+        converged_at,
+        first_fault_episode,
+        episodes_to_converge_after_fault,
+    })
 }

@@ -66,11 +66,6 @@ impl TrainingFaults {
         }
     }
 
-    /// Whether the plan has faults timed to steps.
-    pub fn has_step_faults(&self) -> bool {
-        self.schedule.has_step_faults()
-    }
-
     /// What was injected.
     pub fn log(&self) -> &InjectionLog {
         &self.log

@@ -114,18 +114,7 @@ pub fn plan(args: &PlanArgs) -> anyhow::Result<()> {
         println!("  {}", point.key);
     }
     let trials = campaign.max_trials();
-    let per_point = match campaign.repetitions {
-        navfi_lab::Repetitions::Fixed(n) => format!("{n} repetitions a point"),
-        navfi_lab::Repetitions::TargetMargin {
-            margin,
-            confidence,
-            min,
-            max,
-        } => format!(
-            "at most {max} repetitions a point: from {min}, doubling until the success rate's {confidence} interval is within +-{margin}"
-        ),
-    };
-    println!("trials: {trials} ({per_point})");
+    println!("trials: {trials} ({})", campaign.repetitions);
     // Time a few trials of the first points to estimate.
     let experiment = Experiment::new(&campaign);
     let start = Instant::now();

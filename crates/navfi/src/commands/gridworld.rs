@@ -107,6 +107,8 @@ fn agent(world: &GridWorld, args: &TrainArgs) -> anyhow::Result<(GridAgent, Stri
                 Some("nearest") => Rounding::Nearest,
                 _ => Rounding::Stochastic,
             },
+            // As trained (greedy success is tracked for convergence), so the JSON says so.
+            track_greedy: true,
             ..TabularSettings::default()
         };
         settings.validate().map_err(|e| input(e.to_string()))?;
@@ -130,6 +132,7 @@ fn agent(world: &GridWorld, args: &TrainArgs) -> anyhow::Result<(GridAgent, Stri
         learning_rate: args.learning_rate.unwrap_or(defaults.learning_rate),
         discount: args.discount,
         weight_format: args.format,
+        track_greedy: true,
         ..defaults
     };
     settings.validate().map_err(|e| input(e.to_string()))?;
@@ -199,16 +202,7 @@ fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
         "eval_faults": args.eval_faults,
         "navfi_version": env!("CARGO_PKG_VERSION"),
     });
-    let agent_settings = match &agent {
-        GridAgent::Tabular(settings) => serde_json::to_value(TabularSettings {
-            track_greedy: true,
-            ..settings.clone()
-        })?,
-        GridAgent::Dqn(settings) => serde_json::to_value(DqnSettings {
-            track_greedy: true,
-            ..settings.clone()
-        })?,
-    };
+    let agent_settings = serde_json::to_value(&agent)?;
     if let (Some(all), Some(agent)) = (settings.as_object_mut(), agent_settings.as_object()) {
         all.extend(agent.clone());
     }
