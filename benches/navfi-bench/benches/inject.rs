@@ -34,6 +34,28 @@ fn flips_ber_1e3(bencher: Bencher) {
     });
 }
 
+/// BER 1e-3 flips injected and then undone, as a campaign's pass-by-pass inference faults
+/// are: the counter is faults, so the time an item is inject plus undo a fault.
+#[divan::bench]
+fn flips_ber_1e3_inject_and_undo(bencher: Bencher) {
+    let mut buffer = drone_buffer();
+    let spec: FaultSpec = "flip:ber=0.001".parse().unwrap();
+    let prepared = spec.prepare(&[&buffer]).unwrap();
+    let mut rng = TrialSeed::derive(1, "bench", 4).stream("faults");
+    let mut list = FaultList::new();
+    // About 10,240 faults an injection: the expected count, for the counter.
+    bencher
+        .counter(ItemsCount::new(DRONE_WORDS * 8 / 1000))
+        .bench_local(|| {
+            list.clear();
+            prepared
+                .inject(&mut [&mut buffer], &mut rng, &mut list)
+                .unwrap();
+            list.undo([&mut buffer]).unwrap();
+            black_box(list.len())
+        });
+}
+
 /// The same amount of stuck-at-1 faults, placed on a fresh buffer each time (the cost of
 /// arming a permanent-fault trial).
 #[divan::bench]

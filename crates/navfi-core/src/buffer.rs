@@ -206,6 +206,43 @@ impl Buffer {
         self.after_bulk_write(start, end);
     }
 
+    /// Writes `values[k]` at `indices[k]` for each `k` with stochastic rounding, one `f64`
+    /// drawn a value in the order given, as that many [`set_stochastic`](Self::set_stochastic)
+    /// calls would (same words, same draws) with the format matched once. Stuck bits are
+    /// forced; a written word's one-read fault ends. Panics if the lengths differ or an index
+    /// is out of range.
+    pub fn write_stochastic_at<R: Rng + ?Sized>(
+        &mut self,
+        indices: &[u32],
+        values: &[f32],
+        rng: &mut R,
+    ) {
+        assert_eq!(indices.len(), values.len(), "a value for every index");
+        if !self.stuck.is_empty() || !self.read_faults.is_empty() {
+            for (&index, &x) in indices.iter().zip(values) {
+                self.set_stochastic(index as usize, x, rng);
+            }
+            return;
+        }
+        // No stuck bits and no read faults: encode and decode in one tight loop.
+        match self.format {
+            Format::Fixed(q) => {
+                for (&index, &x) in indices.iter().zip(values) {
+                    let word = q.encode_stochastic(x, rng);
+                    self.words[index as usize] = word;
+                    self.values[index as usize] = q.decode(word);
+                }
+            }
+            Format::Float(f) => {
+                for (&index, &x) in indices.iter().zip(values) {
+                    let word = f.encode_stochastic(x, rng);
+                    self.words[index as usize] = word;
+                    self.values[index as usize] = f.decode(word);
+                }
+            }
+        }
+    }
+
     /// Re-applies stuck bits, refreshes the view and ends one-read faults in `start..end`
     /// after its words were overwritten.
     fn after_bulk_write(&mut self, start: usize, end: usize) {
@@ -337,19 +374,54 @@ impl Buffer {
     }
 
     /// Memory faults with nothing stuck and no read fault armed: what
-    /// [`fault_memory`](Self::fault_memory) does, without its per-fault checks.
+    /// [`fault_memory`](Self::fault_memory) does, without its per-fault checks. Faults on
+    /// the same word must be adjacent (the injector's positions are sorted).
     #[inline]
     fn apply_plain(&mut self, faults: &mut [AppliedFault], decode: impl Fn(u32) -> f32) {
         let bits = self.format.bits();
+        debug_assert!(faults.windows(2).all(|w| w[0].index <= w[1].index));
+        // Loads first, in a loop of nothing else, so that many of the (scattered, often
+        // uncached) words are in flight at once; then the stores.
+        for fault in faults.iter_mut() {
+            fault.before = self.words[fault.index as usize];
+        }
+        // A word hit twice meets the first fault's word (the loads saw neither).
+        let mut last = (usize::MAX, 0);
         for fault in faults.iter_mut() {
             let (index, bit) = (fault.index as usize, fault.bit as u32);
             assert!(bit < bits, "bit {bit} outside format {}", self.format);
-            let before = self.words[index];
-            let after = fault.model.apply(before, bit);
+            if index == last.0 {
+                fault.before = last.1;
+            }
+            let after = fault.model.apply(fault.before, bit);
             self.words[index] = after;
             self.values[index] = decode(after);
-            (fault.before, fault.after) = (before, after);
+            fault.after = after;
+            last = (index, after);
         }
+    }
+
+    /// Undoes one memory fault: word `index` gets `before` back if it holds `after`, else
+    /// `Err` with the word found. Stuck bits are forced as in any write. Panics if `index`
+    /// is out of range.
+    #[inline]
+    pub(crate) fn restore_word(
+        &mut self,
+        index: usize,
+        before: u32,
+        after: u32,
+    ) -> std::result::Result<(), u32> {
+        let found = self.words[index];
+        if found != after {
+            return Err(found);
+        }
+        if self.stuck_filter.is_empty() && self.read_faults.is_empty() {
+            self.words[index] = before;
+            self.values[index] = self.format.decode(before);
+        } else {
+            self.set_word(index, before);
+        }
+        Ok(())
     }
 
     /// Makes reads of word `index` see `value` (encoded to the format, nearest) until the read
@@ -410,6 +482,7 @@ impl Buffer {
     }
 
     /// [`Error::WordOutOfRange`] unless `index < len`.
+    #[inline]
     pub fn check_index(&self, index: usize) -> Result<()> {
         if index < self.words.len() {
             Ok(())
@@ -569,6 +642,34 @@ mod tests {
         for _ in 0..100 {
             b.set_stochastic(0, 0.3, &mut rng);
             assert!(b.word(0) == 38 || b.word(0) == 39);
+        }
+    }
+
+    #[test]
+    fn scattered_stochastic_writes_are_single_writes_in_order() {
+        let values = [0.3, -0.71, 0.05, 0.9, -0.2];
+        let indices = [4u32, 0, 2, 1, 3];
+        for stuck in [false, true] {
+            let (mut scattered, mut single) = (q8(&[0.0; 5]), q8(&[0.0; 5]));
+            if stuck {
+                for b in [&mut scattered, &mut single] {
+                    b.fault_permanent(2, 6, FaultModel::StuckAt1);
+                    b.fault_read(4, 7, FaultModel::BitFlip);
+                }
+            }
+            let (mut a, mut b) = (
+                Xoshiro256PlusPlus::seed_from_u64(3),
+                Xoshiro256PlusPlus::seed_from_u64(3),
+            );
+            for _ in 0..50 {
+                scattered.write_stochastic_at(&indices, &values, &mut a);
+                for (&i, &x) in indices.iter().zip(&values) {
+                    single.set_stochastic(i as usize, x, &mut b);
+                }
+                assert_eq!(scattered, single);
+            }
+            assert_eq!(scattered.read_fault_count(), 0);
+            assert_eq!(scattered.word(2) >> 6 & 1, stuck as u32);
         }
     }
 

@@ -681,6 +681,38 @@ fn a_dqn_campaign_checks_sites_bits_and_settings() {
         .replace("SWEEP", "model = \"none\"");
     let error = Campaign::parse(&rounding, "dqn.toml", |_| Ok(b"S.\n.G\n".to_vec())).unwrap_err();
     assert!(error.to_string().contains("system.rounding"), "{error}");
+    // The optimizer is named by its word; an unknown one is refused at its line.
+    let with_optimizer = |word: &str| {
+        let text = DQN_CAMPAIGN
+            .replace("hidden = 16", &format!("optimizer = \"{word}\""))
+            .replace("STAGE", "training")
+            .replace("MITIGATION", "")
+            .replace("SWEEP", "model = \"none\"");
+        Campaign::parse(&text, "dqn.toml", |_| Ok(b"S.\n.G\n".to_vec()))
+    };
+    for (word, kind) in [
+        ("adam", navfi_rl::OptimizerKind::Adam),
+        ("lazy-adam", navfi_rl::OptimizerKind::LazyAdam),
+        ("sgd", navfi_rl::OptimizerKind::Sgd),
+    ] {
+        let campaign = with_optimizer(word).unwrap();
+        match &campaign.system {
+            navfi_lab::campaign::System::GridWorld(g) => match &g.agent {
+                navfi_lab::campaign::GridAgent::Dqn(settings) => {
+                    assert_eq!(settings.optimizer, kind)
+                }
+                other => panic!("{other:?}"),
+            },
+            other => panic!("{other:?}"),
+        }
+    }
+    let error = with_optimizer("adagrad").unwrap_err().to_string();
+    assert!(
+        error.contains("dqn.toml:12")
+            && error.contains("system.optimizer")
+            && error.contains("lazy-adam"),
+        "{error}"
+    );
     // A network too large to allocate is refused at its key, before any memory is taken.
     for hidden in ["0", "100000000"] {
         let huge = DQN_CAMPAIGN

@@ -26,5 +26,5 @@ pub mod policy_file;
 pub use error::{Error, Result};
 pub use mlp::{Cache, Formats, Gradients, Linear, Mlp, Shape};
 pub use network::Network;
-pub use optim::{Optimizer, OptimizerState};
+pub use optim::{Optimizer, OptimizerState, Touched};
 pub use policy_file::PolicyFile;

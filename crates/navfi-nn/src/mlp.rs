@@ -9,7 +9,7 @@
 
 use crate::error::{Error, Result};
 use crate::kernels::{affine, affine_backward, relu, relu_backward};
-use crate::optim::{Optimizer, OptimizerState};
+use crate::optim::{Optimizer, OptimizerState, Touched};
 use navfi_core::{Buffer, Format};
 use rand::{Rng, RngExt};
 
@@ -65,11 +65,14 @@ pub struct Mlp {
 }
 
 /// What a batch forward pass keeps for the backward pass: the values entering each layer,
-/// then the output.
+/// then the output. After a one-hot pass the input is kept as its hot indices only.
 #[derive(Debug, Clone, Default)]
 pub struct Cache {
     values: Vec<Vec<f32>>,
     batch: usize,
+    /// The hot input index of each row, after [`Mlp::forward_batch_one_hot`]; empty after
+    /// [`Mlp::forward_batch`].
+    hot: Vec<u32>,
 }
 
 impl Cache {
@@ -84,6 +87,26 @@ impl Cache {
 pub struct Gradients {
     layers: Vec<(Vec<f32>, Vec<f32>)>,
     scratch: Vec<Vec<f32>>,
+    /// After a backward pass of a one-hot batch: the first layer's input columns it touched
+    /// (sorted, distinct); the first layer's weight gradient is zero outside them.
+    touched: Vec<u32>,
+    /// Whether the first layer's weight gradient is known zero outside `touched` (so the
+    /// next one-hot pass clears those columns only, not the whole matrix).
+    first_layer_sparse: bool,
+}
+
+impl Gradients {
+    /// Where the gradient of parameter buffer `index` (weights, bias of each layer, in
+    /// order) may be non-zero.
+    pub fn touched(&self, index: usize) -> Touched<'_> {
+        match (index, self.first_layer_sparse, self.layers.first()) {
+            (0, true, Some((weights, bias))) => Touched::Columns {
+                row_length: weights.len() / bias.len(),
+                columns: &self.touched,
+            },
+            _ => Touched::All,
+        }
+    }
 }
 
 impl Mlp {
@@ -241,10 +264,47 @@ impl Mlp {
     pub fn forward_batch(&self, input: &[f32], batch: usize, cache: &mut Cache) {
         cache.values.resize(self.layers.len() + 1, Vec::new());
         cache.batch = batch;
+        cache.hot.clear();
         cache.values[0].clear();
         cache.values[0].extend_from_slice(&input[..batch * self.inputs()]);
+        self.forward_layers(0, cache);
+    }
+
+    /// As [`forward_batch`](Self::forward_batch) on one-hot inputs, row `b` all zeros but a
+    /// 1.0 at `hot[b]`, with the same results to the bit: the first layer gathers a weight
+    /// column a row (the input matrix is never built). Panics if an index is not below
+    /// [`inputs`](Self::inputs).
+    pub fn forward_batch_one_hot(&self, hot: &[u32], cache: &mut Cache) {
+        let batch = hot.len();
+        cache.values.resize(self.layers.len() + 1, Vec::new());
+        cache.batch = batch;
+        cache.hot.clear();
+        cache.hot.extend_from_slice(hot);
+        cache.values[0].clear();
+        let first = &self.layers[0];
+        let (inputs, outputs) = (first.inputs(), first.outputs());
+        let (weights, bias) = (first.weights.values(), first.bias.values());
+        let out = &mut cache.values[1];
+        out.resize(batch * outputs, 0.0);
+        for (y, &i) in out.chunks_exact_mut(outputs).zip(hot) {
+            let i = i as usize;
+            assert!(i < inputs, "hot index {i} of {inputs} inputs");
+            // `bias + weight * 1.0`, as the sparse path of `affine` computes it.
+            for (o, (y, &b)) in y.iter_mut().zip(bias).enumerate() {
+                *y = b + weights[o * inputs + i];
+            }
+        }
+        if self.layers.len() > 1 {
+            relu(out);
+        }
+        self.forward_layers(1, cache);
+    }
+
+    /// The batch pass from layer `from` on: `cache.values[from]` holds that layer's input.
+    fn forward_layers(&self, from: usize, cache: &mut Cache) {
+        let batch = cache.batch;
         let last = self.layers.len() - 1;
-        for (k, layer) in self.layers.iter().enumerate() {
+        for (k, layer) in self.layers.iter().enumerate().skip(from) {
             let (before, after) = cache.values.split_at_mut(k + 1);
             let out = &mut after[0];
             out.resize(batch * layer.outputs(), 0.0);
@@ -277,6 +337,19 @@ impl Mlp {
             gb.resize(layer.bias.len(), 0.0);
             let (below, above) = gradients.scratch.split_at_mut(k + 1);
             let grad_here = &above[0];
+            if k == 0 && !cache.hot.is_empty() {
+                one_hot_backward(
+                    &cache.hot,
+                    grad_here,
+                    layer.inputs(),
+                    gw,
+                    gb,
+                    &mut gradients.touched,
+                    gradients.first_layer_sparse,
+                );
+                gradients.first_layer_sparse = true;
+                continue;
+            }
             let grad_input = if k > 0 {
                 below[k].resize(batch * layer.inputs(), 0.0);
                 Some(&mut below[k][..])
@@ -294,6 +367,8 @@ impl Mlp {
             );
             if k > 0 {
                 relu_backward(&cache.values[k], &mut below[k]);
+            } else {
+                gradients.first_layer_sparse = false;
             }
         }
     }
@@ -309,25 +384,67 @@ impl Mlp {
     }
 
     /// Applies `gradients` with `state`'s optimizer, writing the new weights with stochastic
-    /// rounding from `rng`.
+    /// rounding from `rng` (buffers in [`parameters`](Self::parameters) order; after a
+    /// one-hot pass [`Optimizer::LazyAdam`] updates the first layer's touched columns only).
     pub fn apply<R: Rng + ?Sized>(
         &mut self,
         state: &mut OptimizerState,
         gradients: &Gradients,
         rng: &mut R,
     ) {
-        let grads: Vec<&[f32]> = gradients
-            .layers
-            .iter()
-            .flat_map(|(w, b)| [&w[..], &b[..]])
-            .collect();
-        let mut parameters = self.parameters_mut();
-        state.step(&mut parameters, &grads, rng);
+        state.begin_step();
+        for (k, layer) in self.layers.iter_mut().enumerate() {
+            let (w, b) = &gradients.layers[k];
+            state.update(2 * k, &mut layer.weights, w, gradients.touched(2 * k), rng);
+            state.update(
+                2 * k + 1,
+                &mut layer.bias,
+                b,
+                gradients.touched(2 * k + 1),
+                rng,
+            );
+        }
     }
 
-    /// The gradient of layer `k`'s weights and bias from the last backward pass.
+    /// The gradient of layer `k`'s weights and bias from the last backward pass (after a
+    /// one-hot pass the first layer's weight gradient is zero outside the touched columns).
     pub fn gradient(gradients: &Gradients, k: usize) -> (&[f32], &[f32]) {
         let (w, b) = &gradients.layers[k];
         (w, b)
     }
+}
+
+/// The first layer's gradients on one-hot inputs, as [`affine_backward`] computes them on the
+/// full input (each row adds its output gradient to its hot column, rows in order), writing
+/// only the columns the batch touches: the columns of the last such pass are cleared first
+/// (`was_sparse`; else the whole matrix). `touched` becomes the new sorted distinct columns.
+fn one_hot_backward(
+    hot: &[u32],
+    grad_output: &[f32],
+    inputs: usize,
+    grad_weights: &mut [f32],
+    grad_bias: &mut [f32],
+    touched: &mut Vec<u32>,
+    was_sparse: bool,
+) {
+    let outputs = grad_bias.len();
+    if was_sparse {
+        for o in 0..outputs {
+            let row = &mut grad_weights[o * inputs..(o + 1) * inputs];
+            touched.iter().for_each(|&i| row[i as usize] = 0.0);
+        }
+    } else {
+        grad_weights.fill(0.0);
+    }
+    grad_bias.fill(0.0);
+    for (&i, g) in hot.iter().zip(grad_output.chunks_exact(outputs)) {
+        grad_bias.iter_mut().zip(g).for_each(|(gb, &go)| *gb += go);
+        for (o, &go) in g.iter().enumerate() {
+            grad_weights[o * inputs + i as usize] += go;
+        }
+    }
+    touched.clear();
+    touched.extend_from_slice(hot);
+    touched.sort_unstable();
+    touched.dedup();
 }

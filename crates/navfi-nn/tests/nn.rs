@@ -323,3 +323,111 @@ fn the_range_guard_cuts_the_damage_of_weight_faults() {
     assert_eq!(error(&mut net, Some(&mut quiet)), 0.0);
     assert_eq!(quiet.alarms, 0);
 }
+
+/// `steps` Huber learning steps on batches of one-hot states, through the one-hot path or the
+/// dense one; states 0 to 9 for the first `every_state` steps, then only the even ones.
+/// Returns the network.
+fn learn_one_hot(one_hot: bool, optimizer: Optimizer, steps: usize, every_state: usize) -> Mlp {
+    use rand::RngExt;
+    let (inputs, batch) = (12, 6);
+    let shape = Shape {
+        inputs,
+        hidden: vec![9],
+        outputs: 3,
+    };
+    let formats = Formats {
+        weights: Format::fixed(1, 0, 7),
+        activations: Format::fixed(1, 3, 12),
+    };
+    let mut net = network(&shape, formats, 21);
+    let mut list = navfi_core::FaultList::new();
+    "stuck1:count=4:site=fc1.weights"
+        .parse::<navfi_core::FaultSpec>()
+        .unwrap()
+        .inject(
+            net.sites_mut(),
+            &mut TrialSeed::from_value(5).stream("faults"),
+            &mut list,
+        )
+        .unwrap();
+    let mut rng = TrialSeed::from_value(22).stream("train");
+    let mut state = net.optimizer(optimizer);
+    let (mut cache, mut gradients) = (Cache::default(), Gradients::default());
+    let mut grad = vec![0.0; batch * 3];
+    for step in 0..steps {
+        // Few distinct states, so rows repeat and many columns go untouched.
+        let hot: Vec<u32> = (0..batch)
+            .map(|_| match step < every_state {
+                true => rng.random_range(0..10u32),
+                false => rng.random_range(0..5u32) * 2,
+            })
+            .collect();
+        let target: Vec<f32> = hot
+            .iter()
+            .flat_map(|&h| [h as f32 / 10.0, -0.3, 0.2])
+            .collect();
+        if one_hot {
+            net.forward_batch_one_hot(&hot, &mut cache);
+        } else {
+            let mut dense = vec![0.0; batch * inputs];
+            hot.iter()
+                .enumerate()
+                .for_each(|(b, &h)| dense[b * inputs + h as usize] = 1.0);
+            net.forward_batch(&dense, batch, &mut cache);
+        }
+        loss::huber(cache.output(), &target, 1.0, &mut grad);
+        net.backward(&cache, &grad, &mut gradients);
+        net.apply(&mut state, &gradients, &mut rng);
+    }
+    for fault in &list.faults {
+        let word = net.layers()[0].weights.word(fault.index as usize);
+        assert_eq!(word >> fault.bit & 1, 1, "a stuck bit survives the updates");
+    }
+    net
+}
+
+#[test]
+fn one_hot_passes_learn_exactly_as_dense_ones() {
+    for optimizer in [Optimizer::adam(0.01), Optimizer::Sgd { learning_rate: 0.1 }] {
+        assert_eq!(
+            learn_one_hot(true, optimizer, 300, 100),
+            learn_one_hot(false, optimizer, 300, 100),
+            "{optimizer:?}"
+        );
+    }
+}
+
+#[test]
+fn lazy_adam_moves_only_the_columns_of_states_in_the_batch() {
+    // Odd states leave the batches after step 100.
+    let lazy_at = |steps| learn_one_hot(true, Optimizer::lazy_adam(0.01), steps, 100);
+    let (start, last_odd, lazy) = (lazy_at(0), lazy_at(100), lazy_at(300));
+    let eager = learn_one_hot(true, Optimizer::adam(0.01), 300, 100);
+    let eager_at_100 = learn_one_hot(true, Optimizer::adam(0.01), 100, 100);
+    let inputs = start.inputs();
+    let weights = |net: &Mlp| net.layers()[0].weights.words().to_vec();
+    let (start, last_odd, lazy) = (weights(&start), weights(&last_odd), weights(&lazy));
+    let (eager, eager_at_100) = (weights(&eager), weights(&eager_at_100));
+    let odd = |i: &usize| i % inputs % 2 == 1 && i % inputs < 10;
+    let even = |i: &usize| (i % inputs).is_multiple_of(2) && i % inputs < 10;
+    let changed = |a: &[u32], b: &[u32], which: &dyn Fn(&usize) -> bool| {
+        (0..a.len()).filter(|i| which(i) && a[*i] != b[*i]).count()
+    };
+    // Under LazyAdam the odd columns stop with their last batch; Adam's momentum moves them on.
+    assert_eq!(changed(&last_odd, &lazy, &odd), 0);
+    assert!(changed(&eager_at_100, &eager, &odd) > 0);
+    // Both learned in the columns they saw.
+    assert!(changed(&start, &last_odd, &odd) > 0 && changed(&last_odd, &lazy, &even) > 0);
+    let lazy = lazy_at(300);
+    // LazyAdam learns the targets: the Q-value of each visited state is near its target.
+    let mut net = lazy.clone();
+    for state in (0..10).step_by(2) {
+        let mut input = vec![0.0; inputs];
+        input[state] = 1.0;
+        let q = net.forward(&input, &mut |_| {}).to_vec();
+        assert!(
+            (q[0] - state as f32 / 10.0).abs() < 0.1,
+            "state {state}: {q:?}"
+        );
+    }
+}

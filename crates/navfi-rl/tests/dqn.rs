@@ -176,3 +176,57 @@ fn the_guard_recovers_success_lost_to_activation_upsets() {
         plain.success_rate()
     );
 }
+
+/// FNV-1a of every parameter word of `policy`, in site order.
+fn parameter_digest(policy: &DqnPolicy) -> u64 {
+    let mut bytes = Vec::new();
+    for buffer in policy.network().parameters() {
+        buffer
+            .words()
+            .iter()
+            .for_each(|w| bytes.extend(w.to_le_bytes()));
+    }
+    navfi_core::seed::fnv1a_bytes(&bytes)
+}
+
+#[test]
+fn each_optimizer_gives_its_pinned_run() {
+    // Pinned: Adam's run is navfi 0.1's (LazyAdam, the default since, is its own). A change
+    // of either number is a change of results, to be said and re-run, not re-pinned quietly.
+    let world =
+        GridWorld::new(navfi_rl::GridMap::parse("S...\n.H..\n...H\nH..G\n", "small").unwrap());
+    for (optimizer, steps, digest) in [
+        (
+            navfi_rl::OptimizerKind::Adam,
+            9272u64,
+            4993263592221546097u64,
+        ),
+        (
+            navfi_rl::OptimizerKind::LazyAdam,
+            9477,
+            10403665696917734870,
+        ),
+    ] {
+        let settings = DqnSettings {
+            episodes: 300,
+            hidden: 16,
+            warmup: 64,
+            optimizer,
+            ..DqnSettings::default()
+        };
+        let mut run = train_dqn(
+            &world,
+            &settings,
+            &FaultSchedule::default(),
+            TrialSeed::from_value(1),
+        )
+        .unwrap();
+        let rollout = greedy_rollout_dqn(&world, &mut run.policy, settings.eval_cap(&world));
+        assert!(rollout.success, "{optimizer:?}");
+        assert_eq!(
+            (run.steps, parameter_digest(&run.policy)),
+            (steps, digest),
+            "{optimizer:?}"
+        );
+    }
+}

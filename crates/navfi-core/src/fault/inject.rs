@@ -115,16 +115,15 @@ impl FaultList {
             let buffer = &mut *buffers[slots[fault.site as usize]];
             let index = fault.index as usize;
             buffer.check_index(index)?;
-            if buffer.word(index) != fault.after {
+            if let Err(found) = buffer.restore_word(index, fault.before, fault.after) {
                 return Err(Error::ReplayMismatch {
                     site: buffer.name().to_string(),
                     index,
                     bit: fault.bit,
                     expected: fault.after,
-                    found: buffer.word(index),
+                    found,
                 });
             }
-            buffer.set_word(index, fault.before);
         }
         Ok(())
     }

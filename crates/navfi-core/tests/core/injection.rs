@@ -352,3 +352,42 @@ fn undo_restores_the_buffer_bit_for_bit() {
     a.set_word(index, !again.faults[0].after);
     assert!(again.undo([&mut a]).is_err());
 }
+
+#[test]
+fn faults_on_bits_of_one_word_chain_their_words_and_undo_in_order() {
+    // Every bit of a 2-word buffer flipped: each word is hit 8 times in a row, and each
+    // fault's `before` is the word the previous fault left.
+    for (spec, words) in [
+        ("flip:count=16", 2),
+        ("flip:ber=1", 2),
+        ("flip:count=12", 3),
+    ] {
+        let values = [0.5, -0.25, 0.75];
+        let mut buffer =
+            Buffer::from_values("w", Format::fixed(1, 0, 7), &values[..words]).unwrap();
+        let original = buffer.words().to_vec();
+        let mut list = FaultList::new();
+        spec.parse::<FaultSpec>()
+            .unwrap()
+            .inject(
+                [&mut buffer],
+                &mut TrialSeed::from_value(1).stream("faults"),
+                &mut list,
+            )
+            .unwrap();
+        for pair in list.faults.windows(2) {
+            if pair[0].index == pair[1].index {
+                assert_eq!(pair[1].before, pair[0].after, "{spec}");
+            }
+        }
+        for fault in &list.faults {
+            assert_eq!(fault.after, fault.before ^ 1 << fault.bit, "{spec}");
+        }
+        if spec != "flip:count=12" {
+            let flipped: Vec<u32> = original.iter().map(|w| !w & 0xFF).collect();
+            assert_eq!(buffer.words(), &flipped[..], "{spec}");
+        }
+        list.undo([&mut buffer]).unwrap();
+        assert_eq!(buffer.words(), &original[..], "{spec}");
+    }
+}

@@ -1,10 +1,11 @@
 //! Whole-workload benchmarks behind `navfi bench`: trials as a campaign runs them
-//! ([`gridworld`]), forward passes and learning steps of the drone's network ([`c3f2`]), and
+//! ([`gridworld`], [`dqn`]), forward passes and learning steps of the drone's network ([`c3f2`]), and
 //! camera frames ([`render`]). Each returns a report whose fields are the figures (keys
 //! ending in `_per_second` are throughputs); timings vary run to run, the digests and
 //! checksums do not.
 
 pub mod c3f2;
+pub mod dqn;
 pub mod gridworld;
 pub mod render;
 

@@ -44,6 +44,7 @@ pub(super) struct SystemTable {
     pub(super) activation_format: Option<Spanned<String>>,
     pub(super) policy: Option<Spanned<String>>,
     pub(super) hidden: Option<Spanned<usize>>,
+    pub(super) optimizer: Option<Spanned<String>>,
     pub(super) rounding: Option<Spanned<String>>,
     pub(super) epsilon: Option<Spanned<EpsilonTable>>,
     pub(super) train_step_cap: Option<Spanned<u32>>,

@@ -104,6 +104,7 @@ fn drone_system(
             ("format", at(&table.format)),
             ("activation_format", at(&table.activation_format)),
             ("hidden", at(&table.hidden)),
+            ("optimizer", at(&table.optimizer)),
             ("rounding", at(&table.rounding)),
             ("epsilon", at(&table.epsilon)),
             ("train_step_cap", at(&table.train_step_cap)),
@@ -317,6 +318,7 @@ fn tabular_settings(table: &SystemTable, source: &Source) -> Result<TabularSetti
         &[
             ("activation_format", at(&table.activation_format)),
             ("hidden", at(&table.hidden)),
+            ("optimizer", at(&table.optimizer)),
         ],
         "a DQN setting; this agent is tabular",
     )?;
@@ -372,6 +374,11 @@ fn dqn_settings(table: &SystemTable, source: &Source) -> Result<DqnSettings> {
     }
     if let Some(hidden) = &table.hidden {
         settings.hidden = *hidden.get_ref();
+    }
+    if let Some(optimizer) = &table.optimizer {
+        settings.optimizer = optimizer.get_ref().parse().map_err(|reason: String| {
+            source.error(optimizer.span(), format!("system.optimizer: {reason}"))
+        })?;
     }
     settings
         .validate()

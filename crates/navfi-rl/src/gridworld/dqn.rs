@@ -54,7 +54,10 @@ pub struct DqnSettings {
     pub weight_format: Format,
     /// Format of the inference buffers (input, activations, output).
     pub activation_format: Format,
-    /// The optimizer that updates the online network.
+    /// The optimizer that updates the online network. The default, LazyAdam, moves only
+    /// the first layer's columns of the states in a batch (5x faster a learning step on the
+    /// shipped maps than Adam, whose results before navfi 0.2 it does not reproduce: a
+    /// campaign that names `optimizer = "adam"` does).
     pub optimizer: OptimizerKind,
     /// The optimizer's step size.
     pub learning_rate: f32,
@@ -93,7 +96,7 @@ impl Default for DqnSettings {
             hidden: 64,
             weight_format: Format::DEFAULT_8_BIT,
             activation_format: Format::fixed(1, 3, 12),
-            optimizer: OptimizerKind::Adam,
+            optimizer: OptimizerKind::LazyAdam,
             learning_rate: 2e-3,
             final_learning_rate: 3e-5,
             batch: 32,
@@ -196,20 +199,49 @@ impl DqnSettings {
 
 /// Which optimizer updates the network.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "kebab-case")]
 pub enum OptimizerKind {
     /// Plain stochastic gradient descent.
     Sgd,
-    /// Adam with the usual constants.
+    /// Adam with the usual constants, every parameter every step.
     Adam,
+    /// Adam that moves only the first-layer columns of the states in the batch (LazyAdam;
+    /// see [`navfi_nn::Optimizer::LazyAdam`]).
+    LazyAdam,
+}
+
+impl std::str::FromStr for OptimizerKind {
+    type Err = String;
+
+    /// `sgd`, `adam` or `lazy-adam`; `Err` says which words there are.
+    fn from_str(text: &str) -> std::result::Result<Self, String> {
+        match text {
+            "sgd" => Ok(Self::Sgd),
+            "adam" => Ok(Self::Adam),
+            "lazy-adam" => Ok(Self::LazyAdam),
+            other => Err(format!(
+                "`{other}` is not an optimizer navfi has (sgd, adam, lazy-adam)"
+            )),
+        }
+    }
 }
 
 impl OptimizerKind {
+    /// The word [`FromStr`](std::str::FromStr) reads.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Sgd => "sgd",
+            Self::Adam => "adam",
+            Self::LazyAdam => "lazy-adam",
+        }
+    }
+
     /// This optimizer with step size `learning_rate`.
     pub fn with_rate(self, learning_rate: f32) -> Optimizer {
         match self {
             Self::Sgd => Optimizer::Sgd { learning_rate },
             Self::Adam => Optimizer::adam(learning_rate),
+            Self::LazyAdam => Optimizer::lazy_adam(learning_rate),
         }
     }
 }
@@ -370,8 +402,8 @@ pub fn train_dqn(
     let mut replay: Vec<Transition> = Vec::with_capacity(settings.replay_capacity);
     let mut replay_next = 0;
     let (batch, gamma) = (settings.batch, settings.discount);
-    let mut inputs = vec![0.0f32; batch * states];
-    let mut next_inputs = vec![0.0f32; batch * states];
+    let mut hot = Vec::with_capacity(batch);
+    let mut next_hot = Vec::with_capacity(batch);
     let (mut cache, mut target_cache, mut gradients) =
         (Cache::default(), Cache::default(), Gradients::default());
     let mut grad = vec![0.0f32; batch * ACTIONS];
@@ -424,17 +456,15 @@ pub fn train_dqn(
             if replay.len() >= settings.warmup.max(batch)
                 && clock.step.is_multiple_of(settings.learn_every as u64)
             {
-                // A batch of transitions, one-hot encoded.
-                inputs.fill(0.0);
-                next_inputs.fill(0.0);
+                // A batch of transitions; the states are one-hot inputs, passed as indices.
                 picked.clear();
                 picked.extend((0..batch).map(|_| replay[agent_rng.random_range(0..replay.len())]));
-                for (b, t) in picked.iter().enumerate() {
-                    inputs[b * states + t.state as usize] = 1.0;
-                    next_inputs[b * states + t.next as usize] = 1.0;
-                }
-                target.forward_batch(&next_inputs, batch, &mut target_cache);
-                policy.network.forward_batch(&inputs, batch, &mut cache);
+                hot.clear();
+                hot.extend(picked.iter().map(|t| t.state));
+                next_hot.clear();
+                next_hot.extend(picked.iter().map(|t| t.next));
+                target.forward_batch_one_hot(&next_hot, &mut target_cache);
+                policy.network.forward_batch_one_hot(&hot, &mut cache);
                 targets.copy_from_slice(cache.output());
                 for (b, t) in picked.iter().enumerate() {
                     let next_q = target_cache.output().as_chunks::<ACTIONS>().0[b];

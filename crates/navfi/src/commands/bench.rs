@@ -2,7 +2,9 @@
 //! `navfi_lab::bench`'s; this prints their reports).
 
 use crate::commands::campaign::lab_error;
-use navfi_lab::bench::{c3f2::bench_c3f2, gridworld::bench_gridworld, render::bench_render};
+use navfi_lab::bench::{
+    c3f2::bench_c3f2, dqn::bench_dqn, gridworld::bench_gridworld, render::bench_render,
+};
 
 /// Arguments of `navfi bench`.
 #[derive(clap::Args)]
@@ -16,6 +18,9 @@ enum Command {
     /// Independent 1000-episode tabular training trials on the middle map, each with one
     /// transient fault (BER 1e-2 at an episode that varies by trial), then a greedy rollout.
     Gridworld(GridworldArgs),
+    /// One DQN Grid World training trial (default settings, 1000 episodes, middle map) on
+    /// one thread, timed in rounds with LazyAdam (the default) and with Adam.
+    Dqn(DqnArgs),
     /// Forward passes per second of the drone's C3F2 network (103x103x3 in, 25 out, random
     /// weights in Q(1,4,11), activations in Q(1,7,8)): fault-free, and with a fresh BER 1e-3
     /// flip fault in every weight buffer before each pass (injected, then undone).
@@ -23,6 +28,17 @@ enum Command {
     /// Rendered camera frames per second (103 x 103 colour and depth, one ray a pixel) from
     /// poses along random flights on both drone maps.
     Render(RenderArgs),
+}
+
+/// Arguments of `navfi bench dqn`.
+#[derive(clap::Args)]
+pub struct DqnArgs {
+    /// Timed rounds an optimizer (the order alternates by round, after a warm-up).
+    #[arg(long, default_value_t = 5)]
+    rounds: u32,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 /// Arguments of `navfi bench render`.
@@ -130,6 +146,29 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 report.train_steps_per_second,
                 report.batch
             );
+        }
+        Command::Dqn(a) => {
+            let report = bench_dqn(a.rounds).map_err(lab_error)?;
+            if a.json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+                return Ok(());
+            }
+            for t in &report.timings {
+                let (low, high) = t
+                    .rounds
+                    .iter()
+                    .fold((f64::MAX, 0.0f64), |(l, h), &s| (l.min(s), h.max(s)));
+                println!(
+                    "dqn ({}): {:.3} s a trial [{low:.3}, {high:.3}] over {} rounds, {:.0} learning steps/s, {} environment steps, goal reached: {}",
+                    t.optimizer,
+                    t.dqn_trial_seconds,
+                    t.rounds.len(),
+                    t.learning_steps_per_second,
+                    t.environment_steps,
+                    t.success
+                );
+            }
+            println!("lazy-adam is {:.2}x adam", report.speedup);
         }
         Command::Render(a) => {
             let threads = a.threads.unwrap_or_else(default_threads);

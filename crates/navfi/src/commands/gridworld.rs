@@ -52,6 +52,10 @@ pub struct TrainArgs {
     /// Discount gamma, in [0, 1].
     #[arg(long, default_value_t = 0.9)]
     discount: f32,
+    /// The DQN's optimizer: lazy-adam (default: only the first layer's columns of the states
+    /// in a batch move), adam (every weight every step, as navfi before 0.2) or sgd.
+    #[arg(long, value_parser = ["lazy-adam", "adam", "sgd"])]
+    optimizer: Option<String>,
     /// How table writes round (tabular only; DQN weights always round stochastically).
     #[arg(long, value_parser = ["stochastic", "nearest"])]
     rounding: Option<String>,
@@ -98,6 +102,11 @@ pub fn load_map(map: &str) -> anyhow::Result<GridMap> {
 /// The agent's settings from the arguments, checked, with one line saying what it is.
 fn agent(world: &GridWorld, args: &TrainArgs) -> anyhow::Result<(GridAgent, String)> {
     if args.agent == "tabular" {
+        if args.optimizer.is_some() {
+            return Err(input(
+                "--optimizer is a DQN setting: the tabular agent updates its table directly",
+            ));
+        }
         let settings = TabularSettings {
             episodes: args.episodes,
             learning_rate: args.learning_rate.unwrap_or(0.3),
@@ -133,16 +142,21 @@ fn agent(world: &GridWorld, args: &TrainArgs) -> anyhow::Result<(GridAgent, Stri
         discount: args.discount,
         weight_format: args.format,
         track_greedy: true,
+        optimizer: match &args.optimizer {
+            Some(word) => word.parse().map_err(input)?,
+            None => defaults.optimizer,
+        },
         ..defaults
     };
     settings.validate().map_err(|e| input(e.to_string()))?;
     let description = format!(
         "DQN: {} one-hot inputs, {} hidden ReLU, 4 outputs; weights {}, activations {}; \
-         Adam {} -> {}, batch {}, replay {}, target sync every {} updates, gamma {}",
+         {} {} -> {}, batch {}, replay {}, target sync every {} updates, gamma {}",
         world.states(),
         settings.hidden,
         settings.weight_format,
         settings.activation_format,
+        settings.optimizer.name(),
         settings.learning_rate,
         settings.final_learning_rate,
         settings.batch,
