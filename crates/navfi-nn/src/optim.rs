@@ -71,21 +71,23 @@ impl Optimizer {
         }
     }
 
-    /// [`Optimizer::LazyAdam`] with the usual constants and this step size.
+    /// [`Optimizer::LazyAdam`] with the usual constants (those of [`adam`](Self::adam)) and
+    /// this step size.
     pub fn lazy_adam(learning_rate: f32) -> Self {
-        match Self::adam(learning_rate) {
-            Self::Adam {
-                learning_rate,
-                beta1,
-                beta2,
-                epsilon,
-            } => Self::LazyAdam {
-                learning_rate,
-                beta1,
-                beta2,
-                epsilon,
-            },
-            _ => unreachable!("adam() is Adam"),
+        let Self::Adam {
+            beta1,
+            beta2,
+            epsilon,
+            ..
+        } = Self::adam(learning_rate)
+        else {
+            unreachable!("adam() is Adam")
+        };
+        Self::LazyAdam {
+            learning_rate,
+            beta1,
+            beta2,
+            epsilon,
         }
     }
 }

@@ -3,7 +3,8 @@
 //!
 //! The online network's buffers are the fault sites (`fc1.weights`, `fc1.bias`,
 //! `fc2.weights`, `fc2.bias`, `input`, `fc1.activation`, `output`; see `navfi_nn::mlp`).
-//! Weights default to 8 bits (Q(1,0,7)) and are updated by Adam with stochastic rounding
+//! Weights default to 8 bits (Q(1,0,7)) and are updated by LazyAdam (or Adam, as navfi 0.1
+//! did: [`DqnSettings::optimizer`]) with stochastic rounding
 //! (most updates are far below half a step); inference buffers default to Q(1,3,12), fine
 //! enough that Q-values a few hundredths apart stay apart. The target network is a separate
 //! memory and has no faults. Acting (in training and evaluation) goes through the fault
@@ -16,7 +17,7 @@
 //!   equal, and without this the greedy choice loops. Moves into hell (Q near -1) stay out.
 //! - a step size falling from 2e-3 to 3e-5 after exploration reaches its steady rate:
 //!   stochastic rounding turns Adam's late updates into whole 8-bit steps, which at a
-//!   constant rate keep shaking a converged policy. Measured on `high` with 8 seeds at a tie
+//!   constant rate keep shaking a converged policy. Measured (with Adam) on `high` with 8 seeds at a tie
 //!   tolerance of 0.3: greedy success over the last 100 episodes averaged about 43% at a
 //!   constant 3e-4, and about 82% with a fall from 1e-3 to 3e-5.
 
@@ -55,9 +56,9 @@ pub struct DqnSettings {
     /// Format of the inference buffers (input, activations, output).
     pub activation_format: Format,
     /// The optimizer that updates the online network. The default, LazyAdam, moves only
-    /// the first layer's columns of the states in a batch (5x faster a learning step on the
-    /// shipped maps than Adam, whose results before navfi 0.2 it does not reproduce: a
-    /// campaign that names `optimizer = "adam"` does).
+    /// the first layer's columns of the states in a batch (a trial on `middle` about 1.4x
+    /// faster than with Adam; see benches/README.md). It does not reproduce the results of
+    /// navfi 0.1, which used Adam: `optimizer = "adam"` in a campaign does.
     pub optimizer: OptimizerKind,
     /// The optimizer's step size.
     pub learning_rate: f32,
