@@ -415,12 +415,7 @@ impl Buffer {
         if found != after {
             return Err(found);
         }
-        if self.stuck_filter.is_empty() && self.read_faults.is_empty() {
-            self.words[index] = before;
-            self.values[index] = self.format.decode(before);
-        } else {
-            self.set_word(index, before);
-        }
+        self.set_word(index, before);
         Ok(())
     }
 

@@ -270,15 +270,16 @@ impl OptimizerState {
     }
 
     fn adam_constants(&self, learning_rate: f32, beta1: f32, beta2: f32, epsilon: f32) -> Adam {
+        let correction1 = 1.0 - beta1.powi(self.step);
+        let correction2 = 1.0 - beta2.powi(self.step);
         Adam {
             learning_rate,
             beta1,
             beta2,
             epsilon,
-            correction1: 1.0 - beta1.powi(self.step),
-            correction2: 1.0 - beta2.powi(self.step),
-            folded_step: learning_rate * (1.0 - beta2.powi(self.step)).sqrt()
-                / (1.0 - beta1.powi(self.step)),
+            correction1,
+            correction2,
+            folded_step: learning_rate * correction2.sqrt() / correction1,
         }
     }
 }

@@ -80,8 +80,11 @@ pub fn bench_dqn(rounds: u32) -> Result<DqnReport> {
     for (k, &optimizer) in optimizers.iter().enumerate() {
         let dqn_trial_seconds = median(&seconds[k]);
         let (environment_steps, success) = outcome[k];
-        let learning_steps =
-            environment_steps.saturating_sub(settings.warmup as u64) / settings.learn_every as u64;
+        // Training learns at every `learn_every`-th environment step once the replay holds
+        // `max(warmup, batch)` transitions (it holds one a step until it is full).
+        let every = settings.learn_every as u64;
+        let first = settings.warmup.max(settings.batch) as u64;
+        let learning_steps = (environment_steps / every).saturating_sub((first - 1) / every);
         timings.push(DqnTiming {
             optimizer: optimizer.name(),
             dqn_trial_seconds,
