@@ -58,6 +58,17 @@ pub enum Error {
         /// What SQLite said.
         reason: String,
     },
+    /// A store navfi may only read here (the file or its folder is not writable) with
+    /// trials still to run.
+    #[error(
+        "store {store}: {pending} trials still to run, but navfi may not write it here (the file or its folder is read-only); run it where it can be written, or copy it there"
+    )]
+    StoreReadOnly {
+        /// The path.
+        store: String,
+        /// Trials the campaign still lacks.
+        pending: u64,
+    },
     /// The SQLite store failed.
     #[error("store: {0}")]
     Sqlite(#[from] rusqlite::Error),
@@ -108,6 +119,7 @@ impl Error {
             Self::Campaign { .. }
                 | Self::StoreMismatch { .. }
                 | Self::NotAStore { .. }
+                | Self::StoreReadOnly { .. }
                 | Self::Usage(_)
         )
     }

@@ -4,6 +4,7 @@
 use navfi_core::seed::fnv1a;
 use navfi_rl::InjectionLog;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 
 /// What a trial measured. Fields a campaign did not ask for are `None`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -48,6 +49,18 @@ pub struct Metrics {
     /// Flight); `success` is then that every flight reached the step cap safely.
     #[serde(default)]
     pub distance: Option<f64>,
+    /// Faults that turned a finite word into NaN or an infinity, by site (float formats
+    /// only; see `navfi_rl::InjectionLog::non_finite`). Left out of the stored JSON when
+    /// empty, so fixed-point records are as before.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub non_finite: BTreeMap<String, u64>,
+}
+
+impl Metrics {
+    /// Faults that left a word NaN or infinite, over every site.
+    pub fn non_finite_faults(&self) -> u64 {
+        self.non_finite.values().sum()
+    }
 }
 
 /// One trial's record, as stored.
@@ -88,7 +101,7 @@ pub fn fault_digest(log: &InjectionLog) -> String {
 }
 
 /// The columns of [`csv_row`], one line with its newline: `navfi export --csv`'s header.
-pub const CSV_HEADER: &str = "point,repetition,seed,success,success_rate,steps_to_goal,mean_reward,episodes_to_converge,success_before_extra,faults_applied,faults_digest,steps,duration_us,detections,mean_exploration,max_late_exploration,alarms,distance\n";
+pub const CSV_HEADER: &str = "point,repetition,seed,success,success_rate,steps_to_goal,mean_reward,episodes_to_converge,success_before_extra,faults_applied,faults_digest,steps,duration_us,detections,mean_exploration,max_late_exploration,alarms,distance,non_finite_faults\n";
 
 /// One record as a CSV line (with its newline) under [`CSV_HEADER`]: the point quoted, booleans
 /// as 0/1, absent metrics empty.
@@ -96,7 +109,7 @@ pub fn csv_row(record: &TrialRecord) -> String {
     let optional = |value: Option<String>| value.unwrap_or_default();
     let metrics = &record.metrics;
     format!(
-        "\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+        "\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
         record.point.replace('"', "\"\""),
         record.repetition,
         record.seed,
@@ -115,5 +128,6 @@ pub fn csv_row(record: &TrialRecord) -> String {
         optional(metrics.max_late_exploration.map(|v| v.to_string())),
         optional(metrics.alarms.map(|v| v.to_string())),
         optional(metrics.distance.map(|v| v.to_string())),
+        metrics.non_finite_faults(),
     )
 }

@@ -868,6 +868,25 @@ fn page(
             "faults / trial",
             Box::new(|s: &PointSummary| Some(format!("{:.1}", s.faults_applied.estimate))),
         ),
+        (
+            "faults making NaN/inf words: trials with any, faults (sites)",
+            Box::new(|s: &PointSummary| {
+                s.non_finite.as_ref().map(|n| {
+                    let sites: Vec<String> = n
+                        .sites
+                        .iter()
+                        .map(|(site, count)| format!("{} {count}", escape(site)))
+                        .collect();
+                    format!(
+                        "{} of {}, {} ({})",
+                        n.trials,
+                        s.trials,
+                        n.faults,
+                        sites.join(", ")
+                    )
+                })
+            }),
+        ),
     ];
     let shown: Vec<&Cell> = columns
         .iter()

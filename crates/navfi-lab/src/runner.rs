@@ -211,6 +211,12 @@ pub fn run(
         if summary.ran == 0 {
             summary.skipped = done;
         }
+        if !pending.is_empty() && !store.is_writable() {
+            return Err(Error::StoreReadOnly {
+                store: store.path().to_string(),
+                pending: pending.len() as u64,
+            });
+        }
         progress.start(done + pending.len() as u64, done);
         let budget = options
             .stop_after

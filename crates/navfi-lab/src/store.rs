@@ -18,6 +18,8 @@ const FORMAT: &str = "navfi-store-1";
 pub struct Store {
     connection: Connection,
     path: String,
+    /// Whether trials may be written (false: opened read-only, see [`Store::open`]).
+    writable: bool,
 }
 
 impl Store {
@@ -29,6 +31,10 @@ impl Store {
     /// A file at `path` that is not a navfi store (a campaign file, a CSV, anything else) is
     /// [`Error::NotAStore`] and is left as it is, `replace` or not: a store replaces only a
     /// store.
+    ///
+    /// A store of this campaign that navfi may not write here (a read-only file or folder) is
+    /// opened read-only ([`is_writable`](Self::is_writable) false): a run whose trials are
+    /// all in needs no writing, and [`run`](crate::run) refuses to start trials on it.
     pub fn open(path: &Path, campaign: &Campaign, replace: bool) -> Result<Self> {
         // Another run creating or writing the same store at this moment is waited for.
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
@@ -66,25 +72,25 @@ impl Store {
             connection.pragma_update(None, "synchronous", "NORMAL")?;
             Ok(connection)
         })();
-        let connection = opened.map_err(|e| opening_error(&shown, e))?;
+        let connection = match opened {
+            Ok(connection) => connection,
+            Err(error) if !replace && cannot_write(&error) && path.exists() => {
+                let store = Self::open_read_only(path)?;
+                store.check_campaign(campaign)?;
+                return Ok(store);
+            }
+            Err(error) => return Err(opening_error(&shown, error)),
+        };
         let store = Self {
             connection,
             path: shown,
+            writable: true,
         };
         // Created here unless there is a store already, made before or by another process at
         // this moment (the creation holds the write lock, so one of them makes it).
         if !store.create_if_new(campaign)? {
             store.check_format()?;
-            let (name, digest) = (store.meta("campaign_name")?, store.meta("campaign_digest")?);
-            if digest != campaign.digest() {
-                return Err(Error::StoreMismatch {
-                    store: store.path.clone(),
-                    stored: name,
-                    stored_digest: digest,
-                    given: campaign.name.clone(),
-                    given_digest: campaign.digest(),
-                });
-            }
+            store.check_campaign(campaign)?;
             // The same campaign with other repetitions: the store keeps its trials and
             // records what was last asked (reports count the trials themselves).
             let campaign_json = serde_json::to_string(campaign).expect("campaigns serialize");
@@ -98,7 +104,25 @@ impl Store {
         Ok(store)
     }
 
-    /// Opens an existing store to read (reports, exports).
+    /// Errors unless the store was made from `campaign` ([`Error::StoreMismatch`]).
+    fn check_campaign(&self, campaign: &Campaign) -> Result<()> {
+        let (name, digest) = (self.meta("campaign_name")?, self.meta("campaign_digest")?);
+        if digest != campaign.digest() {
+            return Err(Error::StoreMismatch {
+                store: self.path.clone(),
+                stored: name,
+                stored_digest: digest,
+                given: campaign.name.clone(),
+                given_digest: campaign.digest(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Opens an existing store to read (reports, exports). A store in a folder navfi may
+    /// not write (where SQLite cannot make the shared-memory file a WAL store's readers
+    /// need) is read as an immutable file, provided no write-ahead log is left beside it
+    /// (its trials would be missed; then this is the error of the first attempt).
     pub fn open_read_only(path: &Path) -> Result<Self> {
         let shown = path.display().to_string();
         if !path.exists() {
@@ -107,19 +131,25 @@ impl Store {
                 reason: "no such file".into(),
             });
         }
-        let connection = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY)
-            .and_then(|c| {
-                // A store another process is creating or writing is waited for, not refused.
-                c.busy_timeout(std::time::Duration::from_secs(10))?;
-                Ok(c)
-            })
-            .map_err(|e| opening_error(&shown, e))?;
+        let connection = match connect_read_only(path, false) {
+            Err(error) if cannot_write(&error) && !has_write_ahead_log(path) => {
+                connect_read_only(path, true)
+            }
+            other => other,
+        }
+        .map_err(|e| opening_error(&shown, e))?;
         let store = Self {
             connection,
             path: shown,
+            writable: false,
         };
         store.check_format()?;
         Ok(store)
+    }
+
+    /// Whether trials may be written to the store (false when opened read-only).
+    pub fn is_writable(&self) -> bool {
+        self.writable
     }
 
     /// Creates the tables and metadata unless the file has them; whether it created them.
@@ -197,6 +227,7 @@ impl Store {
         let store = Self {
             connection,
             path: output.display().to_string(),
+            writable: true,
         };
         if existed {
             store.check_format()?;
@@ -396,6 +427,52 @@ impl Store {
 /// What an SQLite error on opening the store at `path` says about it: the real cause,
 /// named (not a database, corrupt, locked by another process, not openable here, not a
 /// navfi store), rather than one message for all.
+/// A read-only connection to the store at `path` that has read from it (a folder without
+/// write access fails at the first read of a WAL store, not at opening); `immutable`: as a
+/// file nothing changes (no locks, no shared memory), by SQLite's `immutable` URI flag.
+fn connect_read_only(path: &Path, immutable: bool) -> rusqlite::Result<Connection> {
+    let connection = if immutable {
+        let mut uri = String::from("file:");
+        for c in path.display().to_string().chars() {
+            match c {
+                '%' | '?' | '#' => uri.push_str(&format!("%{:02X}", c as u32)),
+                c => uri.push(c),
+            }
+        }
+        uri.push_str("?immutable=1");
+        Connection::open_with_flags(
+            uri,
+            OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_URI,
+        )?
+    } else {
+        Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY)?
+    };
+    // A store another process is creating or writing is waited for, not refused.
+    connection.busy_timeout(std::time::Duration::from_secs(10))?;
+    connection.query_row("SELECT COUNT(*) FROM sqlite_master", [], |row| {
+        row.get::<_, i64>(0)
+    })?;
+    Ok(connection)
+}
+
+/// Whether an SQLite error says navfi may not write the file or its folder here.
+fn cannot_write(error: &rusqlite::Error) -> bool {
+    use rusqlite::ErrorCode;
+    matches!(
+        error,
+        rusqlite::Error::SqliteFailure(failure, _)
+            if matches!(
+                failure.code,
+                ErrorCode::CannotOpen | ErrorCode::ReadOnly | ErrorCode::PermissionDenied
+            )
+    )
+}
+
+/// Whether a non-empty write-ahead log lies beside the store at `path`.
+fn has_write_ahead_log(path: &Path) -> bool {
+    std::fs::metadata(format!("{}-wal", path.display())).is_ok_and(|m| m.len() > 0)
+}
+
 fn opening_error(path: &str, error: rusqlite::Error) -> Error {
     use rusqlite::ErrorCode;
     let store = path.to_string();

@@ -4,6 +4,7 @@ use crate::campaign::Axes;
 use crate::record::TrialRecord;
 use crate::stats::{Interval, bootstrap_mean_interval, mcnemar, mean_interval, wilson};
 use serde::Serialize;
+use std::collections::BTreeMap;
 
 /// Confidence of every interval in summaries and reports.
 pub const CONFIDENCE: f64 = 0.95;
@@ -45,6 +46,20 @@ pub struct PointSummary {
     pub detections: Option<Interval>,
     /// Drone: Mean Safe Flight (metres), the t interval over trials.
     pub mean_distance: Option<Interval>,
+    /// Faults that left a word NaN or infinite (float formats), when any trial had one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub non_finite: Option<NonFiniteSummary>,
+}
+
+/// How often a point's faults made NaN or infinite words, and where.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct NonFiniteSummary {
+    /// Trials with at least one such fault.
+    pub trials: u64,
+    /// Such faults over all the point's trials.
+    pub faults: u64,
+    /// Such faults by site, over all the point's trials.
+    pub sites: BTreeMap<String, u64>,
 }
 
 /// A mitigation against no mitigation on the same faults: the trials of two points that
@@ -147,6 +162,24 @@ pub fn summarize(points: &[(String, Axes)], records: &[TrialRecord]) -> Vec<Poin
         .collect()
 }
 
+/// The point's NaN and infinity faults, `None` when no trial had one.
+fn non_finite_summary(trials: &[&TrialRecord]) -> Option<NonFiniteSummary> {
+    let mut summary = NonFiniteSummary {
+        trials: 0,
+        faults: 0,
+        sites: BTreeMap::new(),
+    };
+    for trial in trials {
+        let counts = &trial.metrics.non_finite;
+        summary.trials += !counts.is_empty() as u64;
+        for (site, &count) in counts {
+            summary.faults += count;
+            *summary.sites.entry(site.clone()).or_default() += count;
+        }
+    }
+    (summary.trials > 0).then_some(summary)
+}
+
 fn summarize_point(key: &str, axes: &Axes, trials: &[&TrialRecord]) -> PointSummary {
     let n = trials.len() as u64;
     let count = |f: &dyn Fn(&TrialRecord) -> bool| trials.iter().filter(|r| f(r)).count() as u64;
@@ -221,6 +254,7 @@ fn summarize_point(key: &str, axes: &Axes, trials: &[&TrialRecord]) -> PointSumm
             .metrics
             .distance
             .map(|_| bootstrap_mean_interval(&values(&|r| r.metrics.distance), CONFIDENCE)),
+        non_finite: non_finite_summary(trials),
         detections: trials[0].metrics.detections.map(|_| {
             mean_interval(
                 &values(&|r| r.metrics.detections.map(f64::from)),

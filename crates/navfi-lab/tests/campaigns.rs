@@ -224,6 +224,103 @@ fn the_trials_measure_what_the_faults_do() {
 }
 
 #[test]
+fn a_finished_store_in_a_read_only_folder_resumes_reports_and_exports() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let folder = dir.path().join("read-only");
+    std::fs::create_dir(&folder).unwrap();
+    let path = folder.join("s.sqlite");
+    let mut c = campaign(CAMPAIGN);
+    let mut store = Store::open(&path, &c, false).unwrap();
+    run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    let stored = results(&store);
+    drop(store);
+    let mode = |m| std::fs::set_permissions(&folder, std::fs::Permissions::from_mode(m));
+    mode(0o555).unwrap();
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o444)).unwrap();
+    if std::fs::write(folder.join("probe"), b"").is_ok() {
+        // Root writes through permissions: nothing here is read-only (CI runs as root).
+        eprintln!("skipped: this user may write a read-only folder");
+        mode(0o755).unwrap();
+        return;
+    }
+    // Resuming the finished run writes nothing: it opens, finds every trial, and succeeds.
+    let mut store = Store::open(&path, &c, false).unwrap();
+    assert!(!store.is_writable());
+    let summary = run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    assert_eq!((summary.ran, summary.skipped), (0, 42));
+    assert_eq!(results(&store), stored);
+    drop(store);
+    // Reports and exports read it.
+    let store = Store::open_read_only(&path).unwrap();
+    assert_eq!(results(&store), stored);
+    report::write_report(&store, &dir.path().join("report")).unwrap();
+    drop(store);
+    // More repetitions need writing: refused before any trial runs.
+    c.repetitions = navfi_lab::Repetitions::Fixed(7);
+    let mut store = Store::open(&path, &c, false).unwrap();
+    let error = run(&c, &mut store, &options(2), &mut Silent).unwrap_err();
+    assert!(error.to_string().contains("7 trials still to run"), "{error}");
+    assert!(error.is_input_error());
+    mode(0o755).unwrap();
+}
+
+#[test]
+fn faults_that_make_nan_or_infinite_words_are_recorded_and_reported() {
+    // Every exponent bit of every fp16 Q-table word stuck at 1: each of the 400 words turns
+    // NaN or infinite, counted once (by the last of its five faults), and the greedy
+    // rollouts act on rows of NaN without choosing one (action 0, as documented).
+    let text = r#"
+[campaign]
+name = "non-finite"
+seed = 3
+repetitions = 2
+
+[system]
+env = "gridworld"
+map = "low"
+episodes = 150
+format = "fp16"
+
+[[sweep]]
+model = "stuck1"
+ber = 1.0
+bits = "exponent"
+
+[[sweep]]
+model = "none"
+"#;
+    let dir = tempfile::tempdir().unwrap();
+    let c = campaign(text);
+    let path = dir.path().join("s.sqlite");
+    let mut store = Store::open(&path, &c, false).unwrap();
+    run(&c, &mut store, &options(1), &mut Silent).unwrap();
+    for r in store.records().unwrap() {
+        if r.point == "none" {
+            assert!(r.metrics.non_finite.is_empty(), "{r:?}");
+            assert!(
+                !serde_json::to_string(&r.metrics)
+                    .unwrap()
+                    .contains("non_finite")
+            );
+            continue;
+        }
+        assert_eq!(r.faults_applied, 400 * 5, "{r:?}");
+        assert_eq!(r.metrics.non_finite_faults(), 400, "{r:?}");
+        assert_eq!(r.metrics.non_finite.keys().collect::<Vec<_>>(), ["qtable"]);
+        assert!(navfi_lab::record::csv_row(&r).ends_with(",400\n"));
+        assert!(!r.metrics.success);
+    }
+    drop(store);
+    let store = Store::open_read_only(&path).unwrap();
+    let out = dir.path().join("report");
+    report::write_report(&store, &out).unwrap();
+    let html = std::fs::read_to_string(out.join("index.html")).unwrap();
+    assert!(html.contains("faults making NaN/inf words"), "{html}");
+    assert!(html.contains("2 of 2, 800 (qtable 800)"), "{html}");
+}
+
+#[test]
 fn the_report_has_every_figure_with_its_csv() {
     let dir = tempfile::tempdir().unwrap();
     let c = campaign(CAMPAIGN);

@@ -165,6 +165,21 @@ impl Format {
         }
     }
 
+    /// Whether some word of the format decodes to NaN or an infinity: the floats do, fixed
+    /// point never does.
+    pub const fn has_non_finite(&self) -> bool {
+        matches!(self, Self::Float(_))
+    }
+
+    /// Whether `word` decodes to a finite value (always, for fixed point).
+    #[inline]
+    pub fn is_finite_word(&self, word: u32) -> bool {
+        match self {
+            Self::Fixed(_) => true,
+            Self::Float(f) => f.decode(word).is_finite(),
+        }
+    }
+
     /// Decodes a word exactly, as f64.
     pub fn decode_f64(&self, word: u32) -> f64 {
         match self {

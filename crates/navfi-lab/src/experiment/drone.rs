@@ -163,5 +163,6 @@ fn flight_metrics(flights: &[Flight]) -> Metrics {
         distance: Some(
             flights.iter().map(|f| f.distance as f64).sum::<f64>() / flights.len() as f64,
         ),
+        non_finite: Default::default(),
     }
 }

@@ -158,6 +158,7 @@ impl<'a> GridWorldExperiment<'a> {
                 .map(|late| late.iter().copied().fold(0.0f32, f32::max) as f64),
             alarms: None,
             distance: None,
+            non_finite: Default::default(),
         };
         Ok((metrics, run.injections))
     }
@@ -195,6 +196,7 @@ impl<'a> GridWorldExperiment<'a> {
             max_late_exploration: None,
             alarms: guarded.then_some(result.alarms),
             distance: None,
+            non_finite: Default::default(),
         };
         Ok((metrics, result.injections))
     }

@@ -57,7 +57,7 @@ impl<'a> Experiment<'a> {
         let start = std::time::Instant::now();
         let seed = self.seed(point, repetition);
         let schedule = FaultSchedule::new(point.fault.iter().cloned().collect());
-        let (metrics, log) = match &self.system {
+        let (mut metrics, log) = match &self.system {
             SystemExperiment::GridWorld(grid) => grid.trial(point, repetition, &schedule, seed)?,
             SystemExperiment::Drone(drone) => drone
                 .trial(point, repetition, &schedule, seed)
@@ -67,6 +67,7 @@ impl<'a> Experiment<'a> {
                     source: Box::new(source),
                 })?,
         };
+        metrics.non_finite.clone_from(&log.non_finite);
         Ok(TrialRecord {
             point: point.key.clone(),
             repetition,

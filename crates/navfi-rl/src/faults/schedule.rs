@@ -6,6 +6,7 @@ use navfi_core::{Buffer, FaultList, FaultSpec, Moment, Persistence, PreparedFaul
 use navfi_nn::guard::{asks_for_profile, profile_part};
 use rand::Rng;
 use serde::Serialize;
+use std::collections::BTreeMap;
 
 /// Where a run is: episodes and steps count from 0; steps over the whole run.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
@@ -43,6 +44,11 @@ pub struct InjectionLog {
     pub applied: u64,
     /// Whether faults or events were left out because of the cap.
     pub truncated: bool,
+    /// Faults that turned a finite word into NaN or an infinity (possible in the float
+    /// formats only), counted by site name, cap or not. A word a later write recomputes
+    /// (a stuck exponent bit under training updates, say) is counted when the fault struck,
+    /// not again at each write.
+    pub non_finite: BTreeMap<String, u64>,
     #[serde(skip)]
     keep: usize,
     /// Where injections past the cap go, reused so that they allocate nothing.
@@ -52,8 +58,19 @@ pub struct InjectionLog {
 
 impl PartialEq for InjectionLog {
     fn eq(&self, other: &Self) -> bool {
-        (&self.faults, &self.events, self.applied, self.truncated)
-            == (&other.faults, &other.events, other.applied, other.truncated)
+        (
+            &self.faults,
+            &self.events,
+            self.applied,
+            self.truncated,
+            &self.non_finite,
+        ) == (
+            &other.faults,
+            &other.events,
+            other.applied,
+            other.truncated,
+            &other.non_finite,
+        )
     }
 }
 
@@ -263,7 +280,8 @@ impl PreparedSchedule {
                 continue;
             }
             let first = log.faults.len();
-            let count = if log.faults.len() < log.keep {
+            let kept = log.faults.len() < log.keep;
+            let count = if kept {
                 fault.inject(sites, rng, &mut log.faults)
             } else {
                 // Past the cap: inject into a scratch list and keep only the count.
@@ -276,6 +294,14 @@ impl PreparedSchedule {
                 spec: fault.spec().to_string(),
                 source,
             })? as u64;
+            if sites.iter().any(|site| site.format().has_non_finite()) {
+                let (list, from) = if kept {
+                    (&log.faults, first)
+                } else {
+                    (&log.scratch, 0)
+                };
+                count_non_finite(list, from, sites, &mut log.non_finite);
+            }
             if count > 0 && !log.truncated {
                 log.events.push(InjectionEvent {
                     spec: index,
@@ -300,10 +326,63 @@ impl PreparedSchedule {
     }
 }
 
+/// Adds to `counts` the faults of `list` from `from` on whose word went from finite to NaN
+/// or an infinity in its site's format (sites found by name among `sites`).
+fn count_non_finite(
+    list: &FaultList,
+    from: usize,
+    sites: &[&mut Buffer],
+    counts: &mut BTreeMap<String, u64>,
+) {
+    for fault in &list.faults[from..] {
+        let name = list.site_name(fault);
+        let Some(site) = sites.iter().find(|site| site.name() == name) else {
+            continue;
+        };
+        let format = site.format();
+        if format.is_finite_word(fault.before) && !format.is_finite_word(fault.after) {
+            *counts.entry(name.to_string()).or_default() += 1;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use navfi_core::{Format, TrialSeed};
+
+    #[test]
+    fn faults_that_make_a_word_nan_or_infinite_are_counted_once_by_site() {
+        // fp16 1.0 is 0x3c00 (exponent 01111): setting bit 14 makes exponent 11111, an
+        // infinity. A fixed-point site next to it never counts (15.0 with bit 14 set is
+        // still a number).
+        let mut half = Buffer::from_values(
+            "half",
+            Format::Float(navfi_core::FloatFormat::Fp16),
+            &[1.0, 1.0, 0.5],
+        )
+        .unwrap();
+        let mut fixed = Buffer::from_values("fixed", Format::fixed(1, 4, 11), &[15.0; 3]).unwrap();
+        let plan = FaultSchedule::new(vec!["stuck1:ber=1:bits=14".parse().unwrap()]);
+        let schedule = plan.prepare(&[&half, &fixed]).unwrap();
+        let mut rng = TrialSeed::from_value(1).stream("faults");
+        let mut log = InjectionLog::new(1);
+        let sites = &mut [&mut half, &mut fixed];
+        let applied = schedule
+            .inject_due(Moment::Start, Clock::default(), sites, &mut rng, &mut log)
+            .unwrap();
+        assert_eq!(applied, 6);
+        // 0.5 (0x3800, exponent 01110) becomes 0x7800 = 32768: finite.
+        assert_eq!(log.non_finite, BTreeMap::from([("half".to_string(), 2)]));
+        assert!(sites[0].values()[..2].iter().all(|v| v.is_infinite()));
+        // Past the log's cap (1 fault kept), the count still holds; a word already
+        // infinite is not counted again.
+        schedule
+            .inject_due(Moment::Start, Clock::default(), sites, &mut rng, &mut log)
+            .unwrap();
+        assert!(log.truncated);
+        assert_eq!(log.non_finite, BTreeMap::from([("half".to_string(), 2)]));
+    }
 
     #[test]
     fn only_due_faults_are_injected_and_logged_with_their_time() {

@@ -229,6 +229,7 @@ fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
         "training": {
             "steps": outcome.steps,
             "faults_applied": training_faults,
+            "non_finite": outcome.injections.non_finite,
             "injections": outcome.injections.events.len(),
             "converged_at_episode": converged_at,
             "first_fault_episode": first_fault_episode,
@@ -239,6 +240,7 @@ fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
             "rollouts": evaluation.rollouts.len(),
             "success_rate": evaluation.success_rate(),
             "faults_applied": evaluation.injections.applied,
+            "non_finite": evaluation.injections.non_finite,
         },
         "bit_statistics": bits,
         "settings": settings,
@@ -272,6 +274,14 @@ fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
         "  faults applied: {} in training, {} in evaluation",
         training_faults, evaluation.injections.applied
     );
+    for (stage, counts) in [
+        ("training", &outcome.injections.non_finite),
+        ("evaluation", &evaluation.injections.non_finite),
+    ] {
+        for (site, count) in counts {
+            println!("  words {stage} faults made NaN or infinite in {site}: {count}");
+        }
+    }
     match converged_at {
         Some(episode) => println!("  greedy policy reaches the goal from episode {episode} on"),
         None => println!("  greedy policy does not reach the goal at the end of training"),
