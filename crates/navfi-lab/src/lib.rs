@@ -9,16 +9,20 @@
 //! - [`shipped`]: the shipped campaigns and policies, compiled in; [`mod@bench`]: the workloads of
 //!   `navfi bench`.
 //! - [`report`]: HTML with SVG figures and their CSV; [`plot`] is the only plotters user.
+//! - [`plan`]: a campaign's cost, timed on a sample of its trials; [`slurm`]: job-array and
+//!   merge scripts for a cluster, and what the shards' stores hold.
 
 pub mod bench;
 pub mod campaign;
 pub mod error;
 pub mod experiment;
+pub mod plan;
 pub mod plot;
 pub mod record;
 pub mod report;
 pub mod runner;
 pub mod shipped;
+pub mod slurm;
 pub mod stats;
 pub mod store;
 pub mod summary;

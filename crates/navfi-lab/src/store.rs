@@ -508,7 +508,7 @@ fn opening_error(path: &str, error: rusqlite::Error) -> Error {
 
 /// Whether the file at `path` is a store another run is creating right now: empty, or an
 /// SQLite database without a single table yet (nothing in it to lose).
-fn being_created(path: &Path) -> bool {
+pub(crate) fn being_created(path: &Path) -> bool {
     if std::fs::metadata(path).is_ok_and(|m| m.len() == 0) {
         return true;
     }

@@ -260,7 +260,10 @@ fn a_finished_store_in_a_read_only_folder_resumes_reports_and_exports() {
     c.repetitions = navfi_lab::Repetitions::Fixed(7);
     let mut store = Store::open(&path, &c, false).unwrap();
     let error = run(&c, &mut store, &options(2), &mut Silent).unwrap_err();
-    assert!(error.to_string().contains("7 trials still to run"), "{error}");
+    assert!(
+        error.to_string().contains("7 trials still to run"),
+        "{error}"
+    );
     assert!(error.is_input_error());
     mode(0o755).unwrap();
 }

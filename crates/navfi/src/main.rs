@@ -39,6 +39,11 @@ enum Command {
     Reproduce(commands::reproduce::Args),
     /// Merge the stores of a sharded campaign into one.
     Merge(commands::campaign::MergeArgs),
+    /// Run a campaign on a Slurm cluster: write (and with --submit, submit) a job array of
+    /// shards and a merge job after it; again after a failure, only what is not complete.
+    Slurm(commands::slurm::SlurmArgs),
+    /// Where a `navfi slurm` folder stands: shards complete, partial, missing, queued.
+    Status(commands::slurm::StatusArgs),
     /// The drone: render what the camera sees, draw a map, train and fine-tune the C3F2
     /// policy, fly it (with faults, if given).
     Drone(commands::drone::Args),
@@ -58,6 +63,8 @@ fn main() -> ExitCode {
         Command::Report(args) => commands::campaign::report_command(&args),
         Command::Reproduce(args) => commands::reproduce::run(&args),
         Command::Merge(args) => commands::campaign::merge(&args),
+        Command::Slurm(args) => commands::slurm::slurm(&args),
+        Command::Status(args) => commands::slurm::status(&args),
         Command::Drone(args) => commands::drone::run(&args),
     };
     exit::report(result)

@@ -778,3 +778,101 @@ fn drone_train_resumes_from_its_checkpoint_and_fly_reads_the_policy() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn slurm_writes_the_jobs_of_a_sharded_campaign_and_status_reads_them() {
+    let dir = scratch("slurm");
+    let campaign = dir.join("c.toml");
+    std::fs::write(
+        &campaign,
+        "[campaign]\nname = \"c\"\nseed = 1\nrepetitions = 10\n[system]\nenv = \"gridworld\"\nmap = \"low\"\nepisodes = 50\n[[sweep]]\nmodel = \"flip\"\nber = [0.01, 0.02]\n",
+    )
+    .unwrap();
+    let campaign = campaign.to_str().unwrap();
+    let folder = dir.join("jobs");
+    let folder_text = folder.to_str().unwrap();
+    let args = |extra: &[&str]| -> Vec<String> {
+        let mut all = vec!["slurm", campaign, "--dir", folder_text];
+        all.extend_from_slice(extra);
+        if !extra.iter().any(|a| a.starts_with("--time")) {
+            all.extend_from_slice(&["--time", "00:20:00"]);
+        }
+        all.into_iter().map(String::from).collect()
+    };
+    let run = |args: Vec<String>| navfi(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let out = run(args(&["--shards", "3"]));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("20 trials in 3 shards (0 complete, 3 to run)"),
+        "{text}"
+    );
+    assert!(text.contains("sbatch --parsable"), "{text}");
+    let array = std::fs::read_to_string(folder.join("array.sh")).unwrap();
+    assert!(array.contains("#SBATCH --array=0-2\n") && array.contains("#SBATCH --time=00:20:00\n"));
+    assert!(folder.join("merge.sh").exists() && folder.join("logs").is_dir());
+    // Status from the stores alone: nothing run yet.
+    let status = navfi(&["status", folder_text, "--json"]);
+    let status: Value = serde_json::from_slice(&status.stdout).unwrap();
+    assert_eq!(status["trials"], 20);
+    assert_eq!(status["stored"], 0);
+    assert_eq!(status["shards"][1]["progress"], "missing");
+    // Shard 1 run by hand: it is complete, and the scripts then hold shards 0 and 2 only.
+    let store = folder.join("shard-1.sqlite");
+    let shard = navfi(&[
+        "run",
+        campaign,
+        "--shard",
+        "1/3",
+        "--store",
+        store.to_str().unwrap(),
+    ]);
+    assert!(
+        shard.status.success(),
+        "{}",
+        String::from_utf8_lossy(&shard.stderr)
+    );
+    let status: Value =
+        serde_json::from_slice(&navfi(&["status", folder_text, "--json"]).stdout).unwrap();
+    assert_eq!(status["shards"][1]["progress"], "complete");
+    assert_eq!(status["stored"], status["shards"][1]["expected"]);
+    let out = run(args(&["--shards", "3"]));
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout).contains("(1 complete, 2 to run)"));
+    let array = std::fs::read_to_string(folder.join("array.sh")).unwrap();
+    assert!(array.contains("#SBATCH --array=0,2\n"), "{array}");
+    // Input errors exit 2, naming what is wrong: another sharding of the folder, a bad time,
+    // a folder #SBATCH cannot hold, no shards.
+    for (extra, says) in [
+        (vec!["--shards", "4"], "in 3 shards"),
+        (
+            vec!["--shards", "3", "--mem", "1G", "--time=2h"],
+            "--time 2h",
+        ),
+        (vec!["--shards", "0"], "--shards 0"),
+    ] {
+        let out = run(args(&extra));
+        assert_eq!(out.status.code(), Some(2), "{extra:?}");
+        let error = String::from_utf8_lossy(&out.stderr);
+        assert!(error.contains(says), "{extra:?}: {error}");
+    }
+    let spaced = dir.join("a b");
+    let out = navfi(&[
+        "slurm",
+        campaign,
+        "--shards",
+        "2",
+        "--dir",
+        spaced.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(!spaced.exists());
+    let out = navfi(&["status", dir.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("navfi-slurm.json"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

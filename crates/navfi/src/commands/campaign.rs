@@ -5,7 +5,7 @@ use crate::output;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use navfi_lab::stats::leveugle_sample_size;
-use navfi_lab::{Campaign, Experiment, Progress, RunOptions, Shard, Store, report};
+use navfi_lab::{Campaign, Progress, RunOptions, Shard, Store, report};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -115,19 +115,12 @@ pub fn plan(args: &PlanArgs) -> anyhow::Result<()> {
     }
     let trials = campaign.max_trials();
     println!("trials: {trials} ({})", campaign.repetitions);
-    // Time a few trials of the first points to estimate.
-    let experiment = Experiment::new(&campaign);
-    let start = Instant::now();
-    let mut timed = 0;
-    for point in campaign.points.iter().take(4) {
-        experiment.run(point, 0).map_err(|e| input(e.to_string()))?;
-        timed += 1;
-    }
-    let per_trial = start.elapsed().as_secs_f64() / timed.max(1) as f64;
+    let timing = navfi_lab::plan::time_trials(&campaign, 4).map_err(|e| input(e.to_string()))?;
     println!(
-        "estimated run time: {:.0} s on {threads} threads ({:.2} ms a trial, timed on {timed} trials)",
-        per_trial * trials as f64 / threads as f64,
-        per_trial * 1e3
+        "estimated run time: {:.0} s on {threads} threads ({:.2} ms a trial, timed on {} trials spread over the points)",
+        timing.seconds_for(trials, threads),
+        timing.seconds_per_trial * 1e3,
+        timing.timed
     );
     Ok(())
 }

@@ -8,6 +8,7 @@ pub mod faults;
 pub mod formats;
 pub mod gridworld;
 pub mod reproduce;
+pub mod slurm;
 
 /// clap's parser of a number format argument.
 pub fn parse_format(text: &str) -> Result<navfi_core::Format, String> {
