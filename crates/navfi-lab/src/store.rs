@@ -147,6 +147,18 @@ impl Store {
         Ok(store)
     }
 
+    /// Every point's summary (estimates with intervals) from the stored trials, in the
+    /// campaign's order.
+    pub fn summaries(&self) -> Result<Vec<crate::summary::PointSummary>> {
+        let points: Vec<(String, crate::campaign::Axes)> = self
+            .campaign()?
+            .points
+            .into_iter()
+            .map(|p| (p.key, p.axes))
+            .collect();
+        Ok(crate::summary::summarize(&points, &self.records()?))
+    }
+
     /// Whether trials may be written to the store (false when opened read-only).
     pub fn is_writable(&self) -> bool {
         self.writable

@@ -477,6 +477,28 @@ fn no_mitigation() -> String {
 }
 
 impl Campaign {
+    /// Reads and parses the campaign file at `path`: maps and policies it names by relative
+    /// paths are read relative to the file's folder (or the current one, where they exist
+    /// there). A file that cannot be read is [`crate::Error::Usage`] naming it.
+    pub fn load(path: &std::path::Path) -> crate::Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| crate::Error::Usage(format!("{}: cannot read it: {e}", path.display())))?;
+        Self::parse_at(&text, &path.display().to_string(), path.parent())
+    }
+
+    /// Parses campaign text named `name` in errors; `base` resolves relative paths of maps
+    /// and policies (as [`load`](Self::load) does).
+    pub fn parse_at(text: &str, name: &str, base: Option<&std::path::Path>) -> crate::Result<Self> {
+        Self::parse(text, name, |file| {
+            let candidate = std::path::Path::new(file);
+            let path = match base {
+                Some(dir) if candidate.is_relative() && !candidate.exists() => dir.join(candidate),
+                _ => candidate.to_path_buf(),
+            };
+            std::fs::read(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))
+        })
+    }
+
     /// Parses and checks a campaign; `file` is what errors name. `read_file` reads a map or
     /// policy path
     /// (relative paths are the caller's to resolve), so this module does no I/O itself.

@@ -220,6 +220,38 @@ pub struct Flight {
     pub reward: f32,
 }
 
+/// One step of a flight: the move, the frame seen after it, and its reward.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Transition {
+    /// The move.
+    pub step: Step,
+    /// What the camera sees from the new pose.
+    pub frame: camera::Frame,
+    /// The step's reward (see [`reward`]).
+    pub reward: f32,
+    /// The depth-window crash rule fired (or the body collided).
+    pub crash: bool,
+}
+
+/// Moves by `action` (clamped to the 25 actions) from `pose` (see [`step`]), renders the new
+/// view and scores it: what every flight, and the Gymnasium environment, does each step.
+pub fn transition<R: Rng + ?Sized>(
+    world: &VoxelWorld,
+    pose: &Pose,
+    action: usize,
+    rng: &mut R,
+) -> Transition {
+    let step = step(world, pose, action.min(ACTIONS - 1), rng);
+    let frame = camera::render(world, &step.pose);
+    let (reward, crash) = reward(step.collided, obstacle_measure(&frame.depth));
+    Transition {
+        step,
+        frame,
+        reward,
+        crash,
+    }
+}
+
 /// Flies one episode from `spawn` choosing actions with `policy(frame)`, until a collision or
 /// crash, or `cap` steps. With `stop_on_crash` false (evaluation: "stop only on collision"),
 /// the crash rule only scores.
@@ -242,14 +274,13 @@ pub fn fly<R: Rng + ?Sized>(
     };
     let mut frame = camera::render(world, &pose);
     while flight.steps < cap {
-        let action = policy(&frame).min(ACTIONS - 1);
-        let s = step(world, &pose, action, rng);
+        let next = transition(world, &pose, policy(&frame), rng);
+        let (s, crash) = (next.step, next.crash);
         pose = s.pose;
+        frame = next.frame;
         flight.distance += s.distance;
         flight.steps += 1;
-        frame = camera::render(world, &pose);
-        let (r, crash) = reward(s.collided, obstacle_measure(&frame.depth));
-        flight.reward += r;
+        flight.reward += next.reward;
         if s.collided {
             flight.collided = true;
             return flight;

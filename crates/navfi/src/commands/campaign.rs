@@ -10,24 +10,9 @@ use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-/// Loads a campaign file: maps named by relative paths are read relative to the file.
+/// Loads a campaign file (see `Campaign::load`), its errors as input errors.
 pub fn load_campaign(path: &Path) -> anyhow::Result<Campaign> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| input(format!("{}: cannot read it: {e}", path.display())))?;
-    parse_campaign(&text, &path.display().to_string(), path.parent())
-}
-
-/// Parses campaign text; `base` resolves relative map paths.
-pub fn parse_campaign(text: &str, name: &str, base: Option<&Path>) -> anyhow::Result<Campaign> {
-    Campaign::parse(text, name, |file| {
-        let candidate = Path::new(file);
-        let path = match base {
-            Some(dir) if candidate.is_relative() && !candidate.exists() => dir.join(candidate),
-            _ => candidate.to_path_buf(),
-        };
-        std::fs::read(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))
-    })
-    .map_err(lab_error)
+    Campaign::load(path).map_err(lab_error)
 }
 
 /// A lab error, as an input error (exit 2) when the user's input is at fault.
