@@ -149,6 +149,8 @@ pub enum BitSelector {
     All,
     /// One named field of the format.
     Field(FieldKind),
+    /// Several named fields (two or more, sorted, distinct), e.g. `sign|integer`.
+    Fields(Vec<FieldKind>),
     /// These bit positions (0 is the least significant).
     Positions(Vec<u32>),
 }
@@ -160,6 +162,9 @@ impl BitSelector {
         match self {
             Self::All => Ok(format.word_mask()),
             Self::Field(kind) => Ok(format.field(*kind)?.mask()),
+            Self::Fields(kinds) => kinds
+                .iter()
+                .try_fold(0u32, |mask, kind| Ok(mask | format.field(*kind)?.mask())),
             Self::Positions(bits) => bits.iter().try_fold(0u32, |mask, &bit| {
                 if bit < format.bits() {
                     Ok(mask | 1 << bit)
@@ -417,6 +422,25 @@ mod tests {
             })
         ));
         assert!(BitSelector::Field(FieldKind::Exponent).mask(q).is_err());
+        let sign_integer: BitSelector = "Integer|sign".parse().unwrap();
+        assert_eq!(
+            sign_integer,
+            BitSelector::Fields(vec![FieldKind::Sign, FieldKind::Integer])
+        );
+        assert_eq!(sign_integer.to_string(), "sign|integer");
+        assert_eq!(sign_integer.mask(q).unwrap(), 0xF800);
+        assert_eq!(
+            "sign|sign".parse::<BitSelector>().unwrap(),
+            BitSelector::Field(FieldKind::Sign)
+        );
+        assert!("sign|3".parse::<BitSelector>().is_err());
+        assert!(
+            "sign|exponent"
+                .parse::<BitSelector>()
+                .unwrap()
+                .mask(q)
+                .is_err()
+        );
     }
 
     #[test]

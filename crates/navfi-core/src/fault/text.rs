@@ -19,7 +19,8 @@ MODEL        flip (also bitflip, bit-flip), stuck0 (stuck-at-0), stuck1 (stuck-a
 ber=P        each selected bit is faulty with probability P (0 < P <= 1), e.g. ber=1e-3
 count=N      exactly N distinct bits among the selected ones (give ber or count)
 bits=WHICH   all (default), sign, integer, fraction (fixed point), exponent, mantissa
-             (floats), or bit positions 0,3,7 (bit 0 is the least significant)
+             (floats), fields joined by | (sign|integer), or bit positions 0,3,7 (bit 0
+             is the least significant)
 site=PATTERN the buffers hit: names with * (any run), ? (one character), | (or);
              default * (every site of the policy). Sites: qtable; fc1.weights, fc1.bias,
              ..., input, fc1.activation, output; conv1.weights ... pool1.output ...;
@@ -36,6 +37,7 @@ Examples:
   flip:ber=0.01:episode=900
   stuck1:ber=0.002
   stuck0:count=5:bits=sign:site=fc2.*
+  flip:ber=0.001:bits=sign|integer:site=fc1.weights
   flip:ber=0.0001:site=conv*.activation|fc1.activation:mode=transient-1:step=every
   flip:count=1:bits=0,7:site=qtable:step=40
 ";
@@ -44,7 +46,8 @@ Examples:
 ///
 /// - `MODEL`: `flip`, `stuck0` or `stuck1`;
 /// - `ber=P` (0 to 1) or `count=N`, exactly one of them;
-/// - `bits=all|sign|integer|fraction|exponent|mantissa|N[,N]...` (default `all`);
+/// - `bits=`: `all` (the default), a field (`sign`, `integer`, `fraction`, `exponent`,
+///   `mantissa`), fields joined by `|` (`sign|integer`), or positions `N[,N]...`;
 /// - `site=PATTERN` (default `*`; see [`SitePattern`]);
 /// - `mode=transient-1|transient-m|permanent` (default: `transient-m` for a flip,
 ///   `permanent` for stuck-at);
@@ -197,13 +200,37 @@ impl FromStr for BitSelector {
             key: "bits",
             reason,
         };
-        Ok(match text.trim().to_ascii_lowercase().as_str() {
+        let field = |name: &str| match name {
+            "sign" => Some(FieldKind::Sign),
+            "integer" => Some(FieldKind::Integer),
+            "fraction" => Some(FieldKind::Fraction),
+            "exponent" => Some(FieldKind::Exponent),
+            "mantissa" => Some(FieldKind::Mantissa),
+            _ => None,
+        };
+        let lower = text.trim().to_ascii_lowercase();
+        if lower.contains('|') {
+            let mut kinds = lower
+                .split('|')
+                .map(|name| {
+                    field(name.trim()).ok_or_else(|| {
+                        bad(format!(
+                            "`{}` in `{lower}` is not a field (sign, integer, fraction, exponent, mantissa): | joins fields only",
+                            name.trim()
+                        ))
+                    })
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            kinds.sort_unstable();
+            kinds.dedup();
+            return Ok(match kinds[..] {
+                [one] => Self::Field(one),
+                _ => Self::Fields(kinds),
+            });
+        }
+        Ok(match lower.as_str() {
             "all" => Self::All,
-            "sign" => Self::Field(FieldKind::Sign),
-            "integer" => Self::Field(FieldKind::Integer),
-            "fraction" => Self::Field(FieldKind::Fraction),
-            "exponent" => Self::Field(FieldKind::Exponent),
-            "mantissa" => Self::Field(FieldKind::Mantissa),
+            name if field(name).is_some() => Self::Field(field(name).expect("checked")),
             list => {
                 let mut positions = list
                     .split(',')
@@ -211,7 +238,7 @@ impl FromStr for BitSelector {
                         let p = p.trim();
                         p.parse::<u32>().map_err(|_| {
                             bad(if list.contains(',') {
-                                format!("`{p}` in the list `{list}` is not a bit position (a list holds positions only; a field is given alone)")
+                                format!("`{p}` in the list `{list}` is not a bit position (a list holds positions only; fields are joined by |)")
                             } else {
                                 format!("`{p}` is not all, sign, integer, fraction, exponent, mantissa or a bit position")
                             })
@@ -233,6 +260,10 @@ impl fmt::Display for BitSelector {
         match self {
             Self::All => out.write_str("all"),
             Self::Field(kind) => out.write_str(kind.name()),
+            Self::Fields(kinds) => {
+                let names: Vec<&str> = kinds.iter().map(FieldKind::name).collect();
+                out.write_str(&names.join("|"))
+            }
             Self::Positions(list) => {
                 for (i, bit) in list.iter().enumerate() {
                     if i > 0 {
@@ -358,7 +389,7 @@ mod tests {
             .map(str::trim)
             .filter(|l| !l.is_empty())
             .collect();
-        assert_eq!(examples.len(), 5);
+        assert_eq!(examples.len(), 6);
         for example in examples {
             let spec: FaultSpec = example.parse().unwrap();
             assert_eq!(spec.to_string(), example);

@@ -29,8 +29,8 @@ pub enum Format {
     Float(FloatFormat),
 }
 
-/// The named fields of a word.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+/// The named fields of a word (ordered from the most significant, as [`Format::fields`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum FieldKind {
     /// The sign bit (the top bit of a signed format).

@@ -33,6 +33,11 @@ fn formats() -> impl Strategy<Value = Format> {
 fn selectors(format: Format) -> impl Strategy<Value = BitSelector> {
     let mut options = vec![BitSelector::All];
     options.extend(format.fields().iter().map(|f| BitSelector::Field(f.kind)));
+    let kinds: Vec<_> = format.fields().iter().map(|f| f.kind).collect();
+    if kinds.len() >= 2 {
+        // The two top fields together (sign|integer, sign|exponent).
+        options.push(BitSelector::Fields(kinds[..2].to_vec()));
+    }
     let bits = format.bits();
     (
         proptest::sample::select(options),

@@ -1,0 +1,108 @@
+"""Faults from Python: exact counts and bits, replay and undo, stuck bits kept by buffers."""
+
+import numpy as np
+import pytest
+
+import navfi
+
+
+def weights(n=4000, seed=0):
+    values = np.random.default_rng(seed).uniform(-2, 2, n).astype(np.float32)
+    return navfi.round(values, "q1.4.11")
+
+
+def test_an_exact_count_flips_exactly_that_many_bits_one_each():
+    w = weights()
+    before = navfi.encode(w, "q1.4.11")
+    faults = navfi.inject(w, "flip:count=37", format="q1.4.11", seed=3)
+    assert len(faults) == 37
+    after = navfi.encode(w, "q1.4.11")
+    rows = faults.rows()
+    for row in rows:
+        assert row["before"] ^ row["after"] == 1 << row["bit"]
+        assert row["site"] == "array" and row["model"] == "flip"
+    # Each changed word differs from before by exactly its faults' bits.
+    changed = np.flatnonzero(before != after)
+    expected = {}
+    for row in rows:
+        expected[row["index"]] = expected.get(row["index"], 0) ^ (1 << row["bit"])
+    assert {int(i): int(before[i] ^ after[i]) for i in changed} == {i: m for i, m in expected.items() if m}
+
+
+def test_the_same_seed_gives_the_same_faults_and_replay_reapplies_them():
+    a, b = weights(), weights()
+    fa = navfi.inject(a, "flip:ber=1e-3:bits=sign|integer", format="q1.4.11", seed=11)
+    fb = navfi.inject(b, "flip:ber=1e-3:bits=sign|integer", format="q1.4.11", seed=11)
+    assert fa.rows() == fb.rows() and len(fa) > 0
+    assert all(row["bit"] >= 11 for row in fa.rows())  # sign and integer bits only
+    fresh = weights()
+    fa.replay(fresh)
+    np.testing.assert_array_equal(fresh, a)
+    fa.undo(a)
+    np.testing.assert_array_equal(a, weights())
+    other = navfi.inject(weights(), "flip:ber=1e-3:bits=sign|integer", format="q1.4.11", seed=12)
+    assert other.rows() != fa.rows()
+
+
+def test_site_patterns_pick_named_arrays_and_untouched_entries_keep_their_values():
+    raw = np.random.default_rng(5).normal(0, 1, 500)  # float64, not on the format's grid
+    sites = {"fc1.weights": raw.copy(), "fc1.bias": raw[:50].copy(), "fc2.weights": raw.copy()}
+    faults = navfi.inject(sites, "stuck1:count=20:site=fc1.*", format="q1.4.11", seed=1)
+    assert len(faults) == 20
+    assert {row["site"] for row in faults.rows()} <= {"fc1.weights", "fc1.bias"}
+    np.testing.assert_array_equal(sites["fc2.weights"], raw)
+    touched = {row["index"] for row in faults.rows() if row["site"] == "fc1.weights"}
+    untouched = [i for i in range(500) if i not in touched]
+    np.testing.assert_array_equal(sites["fc1.weights"][untouched], raw[untouched])
+
+
+def test_stuck_bits_survive_writes_in_a_buffer():
+    buffer = navfi.Buffer("fc1.weights", navfi.Format("q1.4.11"), np.zeros(256, np.float32))
+    faults = navfi.inject(buffer, "stuck1:count=6:bits=14", seed=2)
+    assert len(faults) == 6 and buffer.stuck_bits == 6
+    stuck = sorted({row["index"] for row in faults.rows()})
+    for _ in range(3):  # a training loop writing new values
+        buffer.write(np.full(256, 0.25, np.float32))
+        values = buffer.values
+        assert values[stuck].tolist() == [8.25] * len(stuck)  # bit 14 is 8.0
+        assert np.count_nonzero(values != 0.25) == len(stuck)
+    buffer.clear_stuck()
+    buffer.write(np.full(256, 0.25, np.float32))
+    assert (buffer.values == 0.25).all()
+
+
+def test_memory_faults_in_buffers_undo_and_one_read_faults_end():
+    buffer = navfi.Buffer("out", navfi.Format("fp16"), np.linspace(-1, 1, 64, dtype=np.float32))
+    start = buffer.words.copy()
+    faults = navfi.inject([buffer], "flip:count=9", seed=4)
+    assert (buffer.words != start).sum() >= 1
+    faults.undo([buffer])
+    np.testing.assert_array_equal(buffer.words, start)
+    navfi.inject(buffer, "flip:count=3:mode=transient-1", seed=4)
+    assert (buffer.values != navfi.decode(start, "fp16")).sum() >= 1
+    assert buffer.clear_read_faults() == 3
+    np.testing.assert_array_equal(buffer.values, navfi.decode(start, "fp16"))
+
+
+def test_bad_input_raises_value_error_with_navfis_message():
+    with pytest.raises(ValueError, match="bogus"):
+        navfi.FaultSpec("bogus:ber=1")
+    with pytest.raises(ValueError, match="transient-1"):
+        navfi.inject(weights(), "flip:count=1:mode=transient-1", format="q1.4.11")
+    with pytest.raises(ValueError, match="format"):
+        navfi.inject(weights(), "flip:count=1")
+    with pytest.raises(ValueError):
+        navfi.inject(weights(10), "flip:count=1000", format="q1.4.11")
+    with pytest.raises(ValueError, match="exponent"):
+        navfi.inject(weights(), "flip:count=1:bits=exponent", format="q1.4.11")
+    with pytest.raises(ValueError, match="read-only"):
+        frozen = weights()
+        frozen.flags.writeable = False
+        navfi.inject(frozen, "flip:count=1", format="q1.4.11")
+
+
+def test_rows_load_into_pandas_when_it_is_there():
+    pd = pytest.importorskip("pandas")
+    faults = navfi.inject(weights(), "flip:count=5", format="q1.4.11", seed=9)
+    frame = faults.to_pandas()
+    assert isinstance(frame, pd.DataFrame) and len(frame) == 5
