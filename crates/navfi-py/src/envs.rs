@@ -157,11 +157,7 @@ impl DroneCore {
     }
 
     /// One step with `action` (0..24): (frame, reward, collided, crashed, distance flown).
-    fn step<'py>(
-        &mut self,
-        py: Python<'py>,
-        action: usize,
-    ) -> PyResult<DroneStep<'py>> {
+    fn step<'py>(&mut self, py: Python<'py>, action: usize) -> PyResult<DroneStep<'py>> {
         if action >= drone::ACTIONS {
             return Err(value_error(format!("action {action}: give 0 to 24")));
         }
