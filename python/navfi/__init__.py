@@ -319,3 +319,58 @@ try:  # Gymnasium environments, where gymnasium is installed.
     _envs.register()
 except ImportError:  # pragma: no cover - gymnasium is optional
     pass
+
+
+class Policy:
+    """Your own network (an ONNX model, opset 13+, feed-forward: Gemm, MatMul, Add, Conv,
+    Relu, LeakyRelu, Tanh, Sigmoid, MaxPool, AveragePool, Flatten, Reshape, Identity,
+    Softmax) as a policy whose weights (named as the model's initializers) and inference
+    buffers (named as the node outputs) are fault sites, in the formats given.
+
+    ``q_values(obs)`` runs one pass (any array of the input's size), ``act(obs)`` is the
+    greedy action, ``inject(spec, seed)`` faults the sites the spec's ``site=`` pattern
+    matches (stuck bits stay forced pass after pass), ``undo()`` ends every fault. A user's
+    own Gymnasium loop can drive it step by step::
+
+        policy = navfi.Policy.load("policy.onnx", weight_format="q1.4.11")
+        policy.inject("flip:ber=1e-4:site=*.weight", seed=1)
+        action = policy.act(observation)
+    """
+
+    def __init__(self, core: "_navfi.Policy"):
+        self._core = core
+
+    @classmethod
+    def load(cls, path: str, weight_format: FormatLike = "q1.4.11", activation_format: FormatLike = "q1.7.8") -> "Policy":
+        """Imports the ONNX model at ``path``; ValueError naming what navfi cannot run."""
+        return cls(_navfi.Policy.load(str(path), _format(weight_format), _format(activation_format)))
+
+    @property
+    def input_shape(self) -> List[int]:
+        """The input's shape (a named batch dimension is 1)."""
+        return self._core.input_shape
+
+    def sites(self) -> List[Dict[str, Any]]:
+        """Every site: name, kind (parameter or inference), shape, format, words."""
+        return [dict(zip(("name", "kind", "shape", "format", "words"), site)) for site in self._core.sites()]
+
+    def q_values(self, observation: Any) -> np.ndarray:
+        """The outputs of one pass of ``observation`` through the (faulted) sites."""
+        return self._core.q_values(_flat32(observation))
+
+    def act(self, observation: Any) -> int:
+        """The greedy action: the largest output, ties to the lowest index, NaN never."""
+        return self._core.act(_flat32(observation))
+
+    def inject(self, spec: SpecLike, seed: int = 0) -> FaultList:
+        """Injects ``spec`` into the matching sites now; returns what was applied."""
+        if seed < 0:
+            raise ValueError(f"seed {seed}: must be at least 0")
+        return FaultList(self._core.inject(_spec(spec), seed))
+
+    def undo(self) -> None:
+        """Ends every fault injected so far: the policy is fault-free again."""
+        self._core.undo()
+
+
+__all__.append("Policy")

@@ -106,3 +106,30 @@ def test_rows_load_into_pandas_when_it_is_there():
     faults = navfi.inject(weights(), "flip:count=5", format="q1.4.11", seed=9)
     frame = faults.to_pandas()
     assert isinstance(frame, pd.DataFrame) and len(frame) == 5
+
+
+def test_an_onnx_policy_is_driven_and_faulted_from_python():
+    import json
+    import pathlib
+
+    fixtures = pathlib.Path(__file__).resolve().parents[2] / "crates/navfi-nn/tests/onnx"
+    expected = json.loads((fixtures / "cnn.json").read_text())
+    policy = navfi.Policy.load(str(fixtures / "cnn.onnx"), weight_format="fp32", activation_format="fp32")
+    assert policy.input_shape == [1, 3, 20, 20]
+    names = [site["name"] for site in policy.sites()]
+    assert names[:2] == ["conv1.weight", "conv1.bias"] and names[-1] == "actions"
+    observation = np.array(expected["inputs"][0], dtype=np.float32).reshape(1, 3, 20, 20)
+    clean = policy.q_values(observation)
+    np.testing.assert_allclose(clean, expected["outputs"][0], rtol=1e-5, atol=1e-7)
+    assert policy.act(observation) == int(np.argmax(clean))
+    faults = policy.inject("stuck1:count=4:bits=30:site=fc*.weight", seed=3)
+    assert len(faults) == 4 and {r["site"] for r in faults.rows()} <= {"fc1.weight", "fc2.weight"}
+    faulted = policy.q_values(observation)
+    assert not np.array_equal(faulted, clean)
+    assert np.array_equal(policy.q_values(observation), faulted)  # stuck: pass after pass
+    policy.undo()
+    np.testing.assert_array_equal(policy.q_values(observation), clean)
+    with pytest.raises(ValueError, match="Erf"):
+        navfi.Policy.load(str(fixtures / "unsupported.onnx"))
+    with pytest.raises(ValueError, match="takes 1200"):
+        policy.q_values(np.zeros(5))

@@ -59,6 +59,21 @@ pub enum Error {
         /// What is wrong.
         reason: String,
     },
+    /// An ONNX model navfi cannot read or run (a malformed file, an opset before 13, an
+    /// attribute or shape outside what navfi supports).
+    #[error("ONNX model: {reason}")]
+    Onnx {
+        /// What is wrong, naming the node or tensor.
+        reason: String,
+    },
+    /// An ONNX model with operators navfi does not implement.
+    #[error(
+        "ONNX model: navfi does not implement the operators {operators:?} (it runs Gemm, MatMul, Add, Conv, Relu, LeakyRelu, Tanh, Sigmoid, MaxPool, AveragePool, Flatten, Reshape, Identity, Softmax)"
+    )]
+    UnsupportedOperators {
+        /// The model's operators navfi lacks, each once, in the model's order.
+        operators: Vec<String>,
+    },
     /// A buffer could not be made (navfi-core said why).
     #[error(transparent)]
     Core(#[from] navfi_core::Error),

@@ -10,6 +10,7 @@
 //! - [`network`]: [`Network`], the contract both networks keep (sites with names, parameters,
 //!   forward).
 //! - [`policy_file`]: a trained network's words in a versioned, checksummed file.
+//! - [`onnx`]: [`OnnxNetwork`], a user's feed-forward ONNX model as a network of sites.
 
 pub mod c3f2;
 pub mod conv;
@@ -20,11 +21,13 @@ pub mod kernels;
 pub mod loss;
 pub mod mlp;
 pub mod network;
+pub mod onnx;
 pub mod optim;
 pub mod policy_file;
 
 pub use error::{Error, Result};
 pub use mlp::{Cache, Formats, Gradients, Linear, Mlp, Shape};
 pub use network::Network;
+pub use onnx::OnnxNetwork;
 pub use optim::{Optimizer, OptimizerState, Touched};
 pub use policy_file::PolicyFile;

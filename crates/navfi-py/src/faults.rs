@@ -141,6 +141,14 @@ pub struct FaultList {
 type Writes<'py> = Vec<(String, Bound<'py, PyArray1<u64>>, Bound<'py, PyArray1<f32>>)>;
 
 impl FaultList {
+    /// The list of `list`, whose sites have `formats`.
+    pub(crate) fn new(
+        list: navfi_core::FaultList,
+        formats: BTreeMap<String, navfi_core::Format>,
+    ) -> Self {
+        Self { list, formats }
+    }
+
     /// The last value each touched word gets when `faults` are written in order, taking
     /// each fault's `word(fault)`, by site.
     fn writes_of<'py, 'a>(
@@ -230,7 +238,7 @@ impl FaultList {
 }
 
 /// The stream an injection draws from: seed `seed`, purpose "faults".
-fn fault_stream(seed: u64) -> navfi_core::TrialRng {
+pub(crate) fn fault_stream(seed: u64) -> navfi_core::TrialRng {
     TrialSeed::from_value(seed).stream("faults")
 }
 

@@ -11,6 +11,7 @@ mod campaign;
 mod envs;
 mod faults;
 mod format;
+mod policy;
 
 use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
@@ -43,6 +44,7 @@ fn _navfi(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_function(wrap_pyfunction!(campaign::run, module)?)?;
     module.add_function(wrap_pyfunction!(campaign::report, module)?)?;
     module.add_class::<campaign::Store>()?;
+    module.add_class::<policy::Policy>()?;
     module.add_class::<envs::GridWorldCore>()?;
     module.add_class::<envs::DroneCore>()?;
     Ok(())

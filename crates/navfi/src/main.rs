@@ -23,6 +23,8 @@ enum Command {
     Bits(commands::bits::Args),
     /// The fault grammar of --fault and campaign sweeps, with examples.
     Faults(commands::faults::Args),
+    /// The fault sites of an ONNX model or a navfi policy file: names, shapes, formats, words.
+    Sites(commands::sites::Args),
     /// Grid World: train and evaluate an agent under faults.
     Gridworld(commands::gridworld::Args),
     /// Benchmarks of whole trials.
@@ -55,6 +57,7 @@ fn main() -> ExitCode {
         Command::Formats(args) => commands::formats::run(&args),
         Command::Bits(args) => commands::bits::run(&args),
         Command::Faults(args) => commands::faults::run(&args),
+        Command::Sites(args) => commands::sites::run(&args),
         Command::Gridworld(args) => commands::gridworld::run(&args),
         Command::Bench(args) => commands::bench::run(&args),
         Command::Plan(args) => commands::campaign::plan(&args),

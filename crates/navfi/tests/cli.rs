@@ -876,3 +876,33 @@ fn slurm_writes_the_jobs_of_a_sharded_campaign_and_status_reads_them() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("navfi-slurm.json"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn sites_lists_an_onnx_models_tensors_and_refuses_unknown_operators() {
+    let fixtures = concat!(env!("CARGO_MANIFEST_DIR"), "/../navfi-nn/tests/onnx/");
+    let sites = json(&["sites", &format!("{fixtures}mlp.onnx"), "--json"]);
+    let sites = sites.as_array().unwrap();
+    let names: Vec<&str> = sites.iter().map(|s| s["name"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        [
+            "fc1.weight",
+            "fc1.bias",
+            "fc2.weight",
+            "fc2.bias",
+            "obs",
+            "fc1",
+            "relu1",
+            "q"
+        ]
+    );
+    assert_eq!(sites[0]["shape"], serde_json::json!([16, 6]));
+    assert_eq!(sites[0]["words"], 96);
+    assert_eq!(sites[0]["format"], "Q(1,4,11)");
+    assert_eq!(sites[4]["kind"], "inference");
+    assert_eq!(sites[4]["format"], "Q(1,7,8)");
+    let out = navfi(&["sites", &format!("{fixtures}unsupported.onnx")]);
+    assert_eq!(out.status.code(), Some(2));
+    let error = String::from_utf8_lossy(&out.stderr);
+    assert!(error.contains("\"Erf\", \"Selu\""), "{error}");
+}

@@ -8,6 +8,7 @@ pub mod faults;
 pub mod formats;
 pub mod gridworld;
 pub mod reproduce;
+pub mod sites;
 pub mod slurm;
 
 /// clap's parser of a number format argument.

@@ -1,0 +1,428 @@
+//! Feed-forward ONNX models (opset 13 and later) as navfi networks: every float initializer
+//! a parameter buffer named as in the model (`fc1.weight`, ...), in the weight format, and
+//! every node's output an inference buffer named as the node output (`relu1`, `q`, ...), in
+//! the activation format, so faults, `site=` patterns and the range guard work on them as on
+//! navfi's own networks.
+//!
+//! Operators: Gemm (transA 0), MatMul (2-D), Add (numpy broadcasting), Conv (2-D, any pads
+//! and strides, dilations 1, group 1), Relu, LeakyRelu, Tanh, Sigmoid, MaxPool and
+//! AveragePool (2-D, ceil_mode 0), Flatten, Reshape (to a constant shape), Identity,
+//! Softmax. A model with another operator is refused, naming every one it lacks
+//! ([`Error::UnsupportedOperators`]). Inference is of one sample: a batch dimension given by
+//! name (`batch`) is 1. Computation is in f32 from the buffers' decoded values, each layer's
+//! result rounded into its buffer's format.
+
+mod ops;
+pub mod proto;
+
+use crate::Formats;
+use crate::error::{Error, Result};
+use crate::network::Network;
+use navfi_core::Buffer;
+use ops::Op;
+use prost::Message;
+
+/// Where a node input comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Source {
+    /// The graph input.
+    Input,
+    /// A parameter buffer (a float initializer).
+    Parameter(usize),
+    /// The output buffer of an earlier node.
+    Activation(usize),
+    /// An integer constant (Reshape's shape): not a fault site.
+    Constant(usize),
+}
+
+/// One node, ready to run.
+#[derive(Debug, Clone)]
+struct Node {
+    op: Op,
+    inputs: Vec<(Source, Vec<usize>)>,
+    shape: Vec<usize>,
+}
+
+/// An imported ONNX model; see the [module docs](self).
+#[derive(Debug, Clone)]
+pub struct OnnxNetwork {
+    parameters: Vec<Buffer>,
+    parameter_shapes: Vec<Vec<usize>>,
+    input: Buffer,
+    input_shape: Vec<usize>,
+    activations: Vec<Buffer>,
+    nodes: Vec<Node>,
+    scratch: Vec<f32>,
+    columns: Vec<f32>,
+}
+
+/// An ONNX error naming `what`.
+fn bad(reason: impl Into<String>) -> Error {
+    Error::Onnx {
+        reason: reason.into(),
+    }
+}
+
+/// The operators navfi runs.
+const SUPPORTED: [&str; 14] = [
+    "Gemm",
+    "MatMul",
+    "Add",
+    "Conv",
+    "Relu",
+    "LeakyRelu",
+    "Tanh",
+    "Sigmoid",
+    "MaxPool",
+    "AveragePool",
+    "Flatten",
+    "Reshape",
+    "Identity",
+    "Softmax",
+];
+
+/// The values of a float or int64 tensor.
+enum TensorData {
+    Float(Vec<f32>),
+    Int(Vec<i64>),
+}
+
+fn tensor_data(tensor: &proto::TensorProto) -> Result<TensorData> {
+    let count: usize = tensor.dims.iter().map(|&d| d.max(0) as usize).product();
+    let name = &tensor.name;
+    let data = match tensor.data_type {
+        1 => TensorData::Float(if !tensor.raw_data.is_empty() {
+            tensor
+                .raw_data
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .collect()
+        } else {
+            tensor.float_data.clone()
+        }),
+        7 => TensorData::Int(if !tensor.raw_data.is_empty() {
+            tensor
+                .raw_data
+                .chunks_exact(8)
+                .map(|b| i64::from_le_bytes(b.try_into().expect("8 bytes")))
+                .collect()
+        } else {
+            tensor.int64_data.clone()
+        }),
+        other => {
+            return Err(bad(format!(
+                "initializer `{name}` has data type {other}; navfi reads float (1) and int64 (7)"
+            )));
+        }
+    };
+    let len = match &data {
+        TensorData::Float(v) => v.len(),
+        TensorData::Int(v) => v.len(),
+    };
+    if len != count {
+        return Err(bad(format!(
+            "initializer `{name}`: {len} values for dims {:?}",
+            tensor.dims
+        )));
+    }
+    Ok(data)
+}
+
+impl OnnxNetwork {
+    /// Imports the ONNX model in `bytes` with its buffers in `formats`. Errors: a file that
+    /// is not an ONNX model, an opset before 13, operators navfi lacks (all named), an
+    /// attribute or shape it does not support (naming the node).
+    pub fn from_bytes(bytes: &[u8], formats: Formats) -> Result<Self> {
+        let model = proto::ModelProto::decode(bytes)
+            .map_err(|e| bad(format!("not an ONNX model (protobuf: {e})")))?;
+        let opset = model
+            .opset_import
+            .iter()
+            .find(|o| o.domain.is_empty() || o.domain == "ai.onnx")
+            .map_or(0, |o| o.version);
+        if opset < 13 {
+            return Err(bad(format!(
+                "opset {opset}: navfi reads opset 13 and later (export with opset_version=13 or newer)"
+            )));
+        }
+        let graph = model.graph.ok_or_else(|| bad("the model has no graph"))?;
+        let mut missing: Vec<String> = Vec::new();
+        for node in &graph.node {
+            let op = &node.op_type;
+            if !(node.domain.is_empty() || node.domain == "ai.onnx")
+                || !SUPPORTED.contains(&op.as_str())
+            {
+                let name = if node.domain.is_empty() || node.domain == "ai.onnx" {
+                    op.clone()
+                } else {
+                    format!("{}.{op}", node.domain)
+                };
+                if !missing.contains(&name) {
+                    missing.push(name);
+                }
+            }
+        }
+        if !missing.is_empty() {
+            return Err(Error::UnsupportedOperators { operators: missing });
+        }
+        let mut names: std::collections::HashMap<String, (Source, Vec<usize>)> =
+            std::collections::HashMap::new();
+        let (mut parameters, mut parameter_shapes, mut constants) =
+            (Vec::new(), Vec::new(), Vec::new());
+        for tensor in &graph.initializer {
+            let shape: Vec<usize> = tensor.dims.iter().map(|&d| d.max(0) as usize).collect();
+            let source = match tensor_data(tensor)? {
+                TensorData::Float(values) => {
+                    parameters.push(Buffer::from_values(
+                        tensor.name.clone(),
+                        formats.weights,
+                        &values,
+                    )?);
+                    parameter_shapes.push(shape.clone());
+                    Source::Parameter(parameters.len() - 1)
+                }
+                TensorData::Int(values) => {
+                    constants.push(values);
+                    Source::Constant(constants.len() - 1)
+                }
+            };
+            names.insert(tensor.name.clone(), (source, shape));
+        }
+        let inputs: Vec<&proto::ValueInfoProto> = graph
+            .input
+            .iter()
+            .filter(|i| !names.contains_key(&i.name))
+            .collect();
+        let [input] = inputs[..] else {
+            return Err(bad(format!(
+                "{} graph inputs besides initializers; navfi runs models of one input",
+                inputs.len()
+            )));
+        };
+        let input_shape = value_shape(input)?;
+        names.insert(input.name.clone(), (Source::Input, input_shape.clone()));
+        let mut nodes = Vec::new();
+        let mut activations = Vec::new();
+        for node in &graph.node {
+            let what = if node.name.is_empty() {
+                format!("{} node", node.op_type)
+            } else {
+                format!("{} node `{}`", node.op_type, node.name)
+            };
+            let node_inputs = node
+                .input
+                .iter()
+                .filter(|name| !name.is_empty())
+                .map(|name| {
+                    names
+                        .get(name)
+                        .cloned()
+                        .ok_or_else(|| bad(format!("{what}: input `{name}` is not computed before it (nodes must be in topological order)")))
+                })
+                .collect::<Result<Vec<_>>>()?;
+            let [output] = &node.output[..] else {
+                return Err(bad(format!(
+                    "{what}: {} outputs; navfi's operators have one",
+                    node.output.len()
+                )));
+            };
+            let mut op = Op::parse(node, &what)?;
+            let shape = op.output_shape(&node_inputs, &constants, &what)?;
+            if shape.contains(&0) {
+                return Err(bad(format!("{what}: an empty output of shape {shape:?}")));
+            }
+            activations.push(Buffer::new(
+                output.clone(),
+                formats.activations,
+                shape.iter().product(),
+            )?);
+            names.insert(
+                output.clone(),
+                (Source::Activation(activations.len() - 1), shape.clone()),
+            );
+            nodes.push(Node {
+                op,
+                inputs: node_inputs,
+                shape,
+            });
+        }
+        let outputs: Vec<&str> = graph.output.iter().map(|o| o.name.as_str()).collect();
+        let [output] = outputs[..] else {
+            return Err(bad(format!(
+                "{} graph outputs; navfi runs models of one output",
+                outputs.len()
+            )));
+        };
+        if activations.last().is_none_or(|last| last.name() != output) {
+            return Err(bad(format!(
+                "the graph output `{output}` is not the last node's output"
+            )));
+        }
+        // Parameters no node reads are still sites (they are in the model), but a name must
+        // be unique across sites.
+        let mut seen = std::collections::HashSet::new();
+        let input_buffer = Buffer::new(
+            input.name.clone(),
+            formats.activations,
+            input_shape.iter().product(),
+        )?;
+        for name in parameters
+            .iter()
+            .chain(std::iter::once(&input_buffer))
+            .chain(&activations)
+            .map(Buffer::name)
+        {
+            if !seen.insert(name.to_string()) {
+                return Err(bad(format!("two tensors are named `{name}`")));
+            }
+        }
+        Ok(Self {
+            parameters,
+            parameter_shapes,
+            input: input_buffer,
+            input_shape,
+            activations,
+            nodes,
+            scratch: Vec::new(),
+            columns: Vec::new(),
+        })
+    }
+
+    /// The input's shape (a named batch dimension is 1).
+    pub fn input_shape(&self) -> &[usize] {
+        &self.input_shape
+    }
+
+    /// Number of input values.
+    pub fn inputs(&self) -> usize {
+        self.input.len()
+    }
+
+    /// Number of output values.
+    pub fn outputs(&self) -> usize {
+        self.activations.last().map_or(0, Buffer::len)
+    }
+
+    /// Every site with its tensor shape, in [`sites`](Self::sites) order.
+    pub fn site_shapes(&self) -> Vec<(&Buffer, Vec<usize>)> {
+        let parameters = self
+            .parameters
+            .iter()
+            .zip(self.parameter_shapes.iter().cloned());
+        let inference = std::iter::once((&self.input, self.input_shape.clone())).chain(
+            self.activations
+                .iter()
+                .zip(self.nodes.iter().map(|n| n.shape.clone())),
+        );
+        parameters.chain(inference).collect()
+    }
+
+    /// Every fault site: the parameters in the model's initializer order, then the input and
+    /// each node's output in graph order.
+    pub fn sites(&self) -> Vec<&Buffer> {
+        self.parameters
+            .iter()
+            .chain(std::iter::once(&self.input))
+            .chain(&self.activations)
+            .collect()
+    }
+
+    /// Every fault site, to write or inject into (the same order).
+    pub fn sites_mut(&mut self) -> Vec<&mut Buffer> {
+        self.parameters
+            .iter_mut()
+            .chain(std::iter::once(&mut self.input))
+            .chain(&mut self.activations)
+            .collect()
+    }
+
+    /// The parameter buffers.
+    pub fn parameters(&self) -> Vec<&Buffer> {
+        self.parameters.iter().collect()
+    }
+
+    /// The parameter buffers, to write or inject into.
+    pub fn parameters_mut(&mut self) -> Vec<&mut Buffer> {
+        self.parameters.iter_mut().collect()
+    }
+
+    /// One pass of `input` (its values in the input's row-major order; panics unless it
+    /// holds [`inputs`](Self::inputs) values): written into the input buffer, each node's
+    /// result into its buffer, `hook` given each right after it is written.
+    pub fn forward(&mut self, input: &[f32], hook: &mut dyn FnMut(&mut Buffer)) -> &[f32] {
+        assert_eq!(input.len(), self.input.len(), "ONNX network input length");
+        self.input.write(0, input);
+        hook(&mut self.input);
+        for k in 0..self.nodes.len() {
+            let node = &self.nodes[k];
+            let (done, rest) = self.activations.split_at_mut(k);
+            let values: Vec<&[f32]> = node
+                .inputs
+                .iter()
+                .map(|(source, _)| match *source {
+                    Source::Input => self.input.values(),
+                    Source::Parameter(p) => self.parameters[p].values(),
+                    Source::Activation(a) => done[a].values(),
+                    Source::Constant(_) => &[][..],
+                })
+                .collect();
+            let shapes: Vec<&[usize]> = node.inputs.iter().map(|(_, s)| &s[..]).collect();
+            self.scratch.resize(node.shape.iter().product(), 0.0);
+            node.op.run(
+                &values,
+                &shapes,
+                &node.shape,
+                &mut self.scratch,
+                &mut self.columns,
+            );
+            let target = &mut rest[0];
+            target.write(0, &self.scratch);
+            hook(target);
+        }
+        self.activations.last().map_or(&[][..], |b| b.values())
+    }
+}
+
+/// The static shape of a value; a dimension given by name (a batch) is 1.
+fn value_shape(value: &proto::ValueInfoProto) -> Result<Vec<usize>> {
+    let shape = value
+        .r#type
+        .as_ref()
+        .and_then(|t| match &t.value {
+            Some(proto::type_proto::Value::TensorType(tensor)) => tensor.shape.as_ref(),
+            _ => None,
+        })
+        .ok_or_else(|| bad(format!("input `{}` has no tensor shape", value.name)))?;
+    shape
+        .dim
+        .iter()
+        .map(|d| match &d.value {
+            Some(proto::tensor_shape_proto::dimension::Value::DimValue(v)) if *v > 0 => {
+                Ok(*v as usize)
+            }
+            Some(proto::tensor_shape_proto::dimension::Value::DimParam(_)) => Ok(1),
+            _ => Err(bad(format!(
+                "input `{}`: a dimension without a size",
+                value.name
+            ))),
+        })
+        .collect()
+}
+
+impl Network for OnnxNetwork {
+    fn sites(&self) -> Vec<&Buffer> {
+        OnnxNetwork::sites(self)
+    }
+    fn sites_mut(&mut self) -> Vec<&mut Buffer> {
+        OnnxNetwork::sites_mut(self)
+    }
+    fn parameters(&self) -> Vec<&Buffer> {
+        OnnxNetwork::parameters(self)
+    }
+    fn parameters_mut(&mut self) -> Vec<&mut Buffer> {
+        OnnxNetwork::parameters_mut(self)
+    }
+    fn forward(&mut self, input: &[f32], hook: &mut dyn FnMut(&mut Buffer)) -> &[f32] {
+        OnnxNetwork::forward(self, input, hook)
+    }
+}

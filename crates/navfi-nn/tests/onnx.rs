@@ -1,0 +1,200 @@
+//! ONNX import: fault-free outputs against onnxruntime's (fixtures made by
+//! tests/onnx/make_fixtures.py), sites named from the model, faults on them, refusals.
+
+use navfi_core::{FaultList, FaultSpec, Format, TrialSeed};
+use navfi_nn::onnx::proto;
+use navfi_nn::{Error, Formats, Mlp, OnnxNetwork, Shape};
+use prost::Message;
+
+const FP32: Formats = Formats {
+    weights: Format::Float(navfi_core::FloatFormat::Fp32),
+    activations: Format::Float(navfi_core::FloatFormat::Fp32),
+};
+
+fn fixture(name: &str) -> (Vec<u8>, Vec<Vec<f32>>, Vec<Vec<f32>>) {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/onnx/");
+    let model = std::fs::read(format!("{dir}{name}.onnx")).unwrap();
+    let expected: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{dir}{name}.json")).unwrap())
+            .unwrap();
+    let rows = |key: &str| -> Vec<Vec<f32>> {
+        expected[key]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|row| {
+                row.as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|v| v.as_f64().unwrap() as f32)
+                    .collect()
+            })
+            .collect()
+    };
+    (model, rows("inputs"), rows("outputs"))
+}
+
+/// The largest error against onnxruntime, relative where the reference is above 1e-3 and
+/// absolute below.
+fn largest_error(network: &mut OnnxNetwork, inputs: &[Vec<f32>], outputs: &[Vec<f32>]) -> f32 {
+    let mut worst = 0.0f32;
+    for (x, expected) in inputs.iter().zip(outputs) {
+        let y = network.forward(x, &mut |_| {});
+        assert_eq!(y.len(), expected.len());
+        for (&a, &b) in y.iter().zip(expected) {
+            let error = (a - b).abs() / b.abs().max(1e-3);
+            worst = worst.max(error);
+        }
+    }
+    worst
+}
+
+#[test]
+fn fp32_outputs_equal_onnxruntimes() {
+    for name in ["mlp", "cnn", "matmul"] {
+        let (model, inputs, outputs) = fixture(name);
+        let mut network = OnnxNetwork::from_bytes(&model, FP32).unwrap();
+        let error = largest_error(&mut network, &inputs, &outputs);
+        eprintln!("{name}: largest error against onnxruntime {error:.2e}");
+        assert!(error < 1e-5, "{name}: largest relative error {error}");
+    }
+}
+
+#[test]
+fn sites_are_named_from_the_model_with_their_shapes() {
+    let (model, ..) = fixture("cnn");
+    let network = OnnxNetwork::from_bytes(&model, FP32).unwrap();
+    let sites: Vec<(String, Vec<usize>)> = network
+        .site_shapes()
+        .into_iter()
+        .map(|(b, s)| (b.name().to_string(), s))
+        .collect();
+    let names: Vec<&str> = sites.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "conv1.weight",
+            "conv1.bias",
+            "conv2.weight",
+            "conv2.bias",
+            "fc1.weight",
+            "fc1.bias",
+            "fc2.weight",
+            "fc2.bias",
+            "image",
+            "conv1",
+            "relu1",
+            "pool1",
+            "conv2",
+            "leaky2",
+            "pool2",
+            "flat",
+            "fc1",
+            "tanh1",
+            "fc2",
+            "actions"
+        ]
+    );
+    let shape = |name: &str| sites.iter().find(|(n, _)| n == name).unwrap().1.clone();
+    assert_eq!(shape("conv2.weight"), [6, 4, 3, 3]);
+    assert_eq!(shape("pool1"), [1, 4, 10, 10]);
+    assert_eq!(shape("conv2"), [1, 6, 5, 5]);
+    assert_eq!(shape("flat"), [1, 96]);
+    assert_eq!(network.input_shape(), [1, 3, 20, 20]);
+    assert_eq!(network.outputs(), 5);
+}
+
+#[test]
+fn in_fixed_point_an_imported_mlp_is_navfis_own_mlp() {
+    // The MLP fixture's Gemm layers (transB: outputs x inputs, row major) are navfi's
+    // Linear layers; the same words in give the same words out, layer by layer.
+    let (model, inputs, _) = fixture("mlp");
+    let formats = Formats {
+        weights: Format::fixed(1, 4, 11),
+        activations: Format::fixed(1, 7, 8),
+    };
+    let mut imported = OnnxNetwork::from_bytes(&model, formats).unwrap();
+    let shape = Shape {
+        inputs: 6,
+        hidden: vec![16],
+        outputs: 4,
+    };
+    let mut own = Mlp::new(
+        &shape,
+        formats,
+        &mut TrialSeed::from_value(1).stream("init"),
+    )
+    .unwrap();
+    let values: Vec<Vec<f32>> = imported
+        .parameters()
+        .iter()
+        .map(|b| b.values().to_vec())
+        .collect();
+    for (buffer, values) in own.parameters_mut().into_iter().zip(&values) {
+        buffer.write(0, values);
+    }
+    for x in &inputs {
+        let a = imported.forward(x, &mut |_| {}).to_vec();
+        let b = own.forward(x, &mut |_| {}).to_vec();
+        assert_eq!(a, b);
+    }
+}
+
+#[test]
+fn faults_strike_the_named_sites() {
+    let (model, inputs, outputs) = fixture("mlp");
+    let mut network = OnnxNetwork::from_bytes(&model, FP32).unwrap();
+    let spec: FaultSpec = "stuck1:count=3:bits=30:site=*.weight".parse().unwrap();
+    let mut list = FaultList::new();
+    let applied = spec
+        .inject(
+            network.parameters_mut(),
+            &mut TrialSeed::from_value(5).stream("faults"),
+            &mut list,
+        )
+        .unwrap();
+    assert_eq!(applied, 3);
+    assert!(
+        list.sites.iter().all(|s| s.ends_with(".weight")),
+        "{:?}",
+        list.sites
+    );
+    // Bit 30 of an fp32 weight below 2 makes it about 2^128 times larger: the output moves.
+    let y = network.forward(&inputs[0], &mut |_| {}).to_vec();
+    assert_ne!(y, outputs[0]);
+    // A dynamic fault in a node's output, through the hook.
+    let mut hooked = Vec::new();
+    network.forward(&inputs[0], &mut |b| hooked.push(b.name().to_string()));
+    assert_eq!(hooked, ["obs", "fc1", "relu1", "q"]);
+}
+
+#[test]
+fn unsupported_operators_are_refused_by_name() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/onnx/");
+    let model = std::fs::read(format!("{dir}unsupported.onnx")).unwrap();
+    let error = OnnxNetwork::from_bytes(&model, FP32).unwrap_err();
+    assert_eq!(
+        error,
+        Error::UnsupportedOperators {
+            operators: vec!["Erf".into(), "Selu".into()]
+        }
+    );
+    assert!(error.to_string().contains("[\"Erf\", \"Selu\"]"), "{error}");
+}
+
+#[test]
+fn malformed_models_and_old_opsets_are_refused() {
+    let error = OnnxNetwork::from_bytes(b"not a model at all \xff\xff", FP32).unwrap_err();
+    assert!(matches!(error, Error::Onnx { .. }), "{error}");
+    let (model, ..) = fixture("mlp");
+    let mut decoded = proto::ModelProto::decode(&model[..]).unwrap();
+    decoded.opset_import[0].version = 11;
+    let error = OnnxNetwork::from_bytes(&decoded.encode_to_vec(), FP32).unwrap_err();
+    assert!(error.to_string().contains("opset 11"), "{error}");
+    // A node whose input comes later: not topological.
+    let mut decoded = proto::ModelProto::decode(&model[..]).unwrap();
+    let graph = decoded.graph.as_mut().unwrap();
+    graph.node.swap(0, 1);
+    let error = OnnxNetwork::from_bytes(&decoded.encode_to_vec(), FP32).unwrap_err();
+    assert!(error.to_string().contains("topological"), "{error}");
+}
