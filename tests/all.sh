@@ -15,7 +15,7 @@ if [ ! -x "$venv/bin/python" ]; then
   python3 -m venv "$venv"
 fi
 export PATH="$PWD/$venv/bin:$PATH"
-python -m pip install -q --disable-pip-version-check "maturin>=1.16,<2" "numpy>=1.21" "gymnasium>=1.0" "pytest>=7"
+python -m pip install -q --disable-pip-version-check "maturin>=1.16,<2" "numpy>=1.21" "gymnasium>=1.0" "pytest>=7" "pandas>=1.5"
 # The dev profile reuses what `cargo test` built (the numeric crates are optimised in it).
 MATURIN_PEP517_ARGS="--profile dev" \
   python -m pip install -q --disable-pip-version-check --no-build-isolation --force-reinstall --no-deps ./python

@@ -59,6 +59,15 @@ def test_run_from_python_equals_the_command_line(navfi_bin, tmp_path):
     points = store.points(frame=False)
     assert list(points["point"]) == ["flip:ber=0.01:episode=150", "flip:ber=0.05:episode=150", "none"]
     assert ((points["success_low"] <= points["success"]) & (points["success"] <= points["success_high"])).all()
+    try:
+        import pandas as pd
+    except ImportError:
+        pd = None
+    if pd is not None:  # tests/all.sh installs pandas: the default is then a DataFrame
+        frame = store.trials()
+        assert isinstance(frame, pd.DataFrame) and len(frame) == 24
+        assert list(frame["seed"]) == list(trials["seed"])
+        assert isinstance(store.points(), pd.DataFrame)
     index = navfi.report(str(tmp_path / "py.sqlite"), str(tmp_path / "report"))
     assert index.endswith("index.html") and "python" in open(index).read()
 
