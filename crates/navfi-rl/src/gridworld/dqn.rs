@@ -375,6 +375,54 @@ struct Transition {
     terminal: bool,
 }
 
+/// The target network with the largest of its Q-values for every state. It changes only
+/// at a sync, so those values are computed once a sync for all states instead of for the
+/// next states of every batch: the same numbers to the bit (a batch pass computes each
+/// row on its own), at a hundredth of the cost on `middle`.
+struct TargetNetwork {
+    network: Mlp,
+    cache: Cache,
+    states: Vec<u32>,
+    best: Vec<f32>,
+}
+
+impl TargetNetwork {
+    fn new(network: Mlp, states: usize) -> Self {
+        let mut target = Self {
+            network,
+            cache: Cache::default(),
+            states: (0..states as u32).collect(),
+            best: vec![0.0; states],
+        };
+        target.refresh();
+        target
+    }
+
+    /// Copies the online network's parameters (as a sync does) and recomputes the values.
+    fn sync(&mut self, online: &Mlp) {
+        self.network.copy_parameters_from(online);
+        self.refresh();
+    }
+
+    fn refresh(&mut self) {
+        self.network
+            .forward_batch_one_hot(&self.states, &mut self.cache);
+        for (best, row) in self
+            .best
+            .iter_mut()
+            .zip(self.cache.output().as_chunks::<ACTIONS>().0)
+        {
+            *best = max_value(row);
+        }
+    }
+
+    /// The largest target Q-value of `state`.
+    #[inline]
+    fn best(&self, state: u32) -> f32 {
+        self.best[state as usize]
+    }
+}
+
 /// Trains DQN on `world`, injecting `schedule`'s faults into the online network when due
 /// (as the tabular agent does). A pure function of its arguments; `seed` gives the
 /// `"init"`, `"exploration"` and `"faults"` streams.
@@ -387,7 +435,7 @@ pub fn train_dqn(
     settings.validate()?;
     let states = world.states();
     let mut policy = DqnPolicy::new(states, settings, seed)?;
-    let mut target = policy.network.clone();
+    let mut target = TargetNetwork::new(policy.network.clone(), states);
     let mut optimizer = policy
         .network
         .optimizer(settings.optimizer.with_rate(settings.learning_rate));
@@ -404,9 +452,7 @@ pub fn train_dqn(
     let mut replay_next = 0;
     let (batch, gamma) = (settings.batch, settings.discount);
     let mut hot = Vec::with_capacity(batch);
-    let mut next_hot = Vec::with_capacity(batch);
-    let (mut cache, mut target_cache, mut gradients) =
-        (Cache::default(), Cache::default(), Gradients::default());
+    let (mut cache, mut gradients) = (Cache::default(), Gradients::default());
     let mut grad = vec![0.0f32; batch * ACTIONS];
     let mut targets = vec![0.0f32; batch * ACTIONS];
     let mut learn_steps = 0u32;
@@ -462,17 +508,13 @@ pub fn train_dqn(
                 picked.extend((0..batch).map(|_| replay[agent_rng.random_range(0..replay.len())]));
                 hot.clear();
                 hot.extend(picked.iter().map(|t| t.state));
-                next_hot.clear();
-                next_hot.extend(picked.iter().map(|t| t.next));
-                target.forward_batch_one_hot(&next_hot, &mut target_cache);
                 policy.network.forward_batch_one_hot(&hot, &mut cache);
                 targets.copy_from_slice(cache.output());
                 for (b, t) in picked.iter().enumerate() {
-                    let next_q = target_cache.output().as_chunks::<ACTIONS>().0[b];
                     let future = if t.terminal {
                         0.0
                     } else {
-                        gamma * max_value(&next_q)
+                        gamma * target.best(t.next)
                     };
                     targets[b * ACTIONS + t.action as usize] = t.reward + future;
                 }
@@ -483,7 +525,7 @@ pub fn train_dqn(
                     .apply(&mut optimizer, &gradients, &mut agent_rng);
                 learn_steps += 1;
                 if learn_steps.is_multiple_of(settings.target_sync) {
-                    target.copy_parameters_from(&policy.network);
+                    target.sync(&policy.network);
                 }
             }
             faults.after_step(|| policy.sites_mut());
