@@ -906,3 +906,57 @@ fn sites_lists_an_onnx_models_tensors_and_refuses_unknown_operators() {
     let error = String::from_utf8_lossy(&out.stderr);
     assert!(error.contains("\"Erf\", \"Selu\""), "{error}");
 }
+
+#[test]
+fn an_onnx_policy_built_outside_navfi_flies_the_drone_under_faults() {
+    let model = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../navfi-nn/tests/onnx/drone.onnx"
+    );
+    let fly = |extra: &[&str]| {
+        let mut args = vec![
+            "drone",
+            "fly",
+            "--map",
+            "vanleer",
+            "--policy",
+            model,
+            "--episodes",
+            "2",
+            "--cap",
+            "60",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        json(&args)
+    };
+    let clean = fly(&[]);
+    assert_eq!(clean["faults_applied"], 0);
+    assert!(clean["mean_safe_flight"].as_f64().unwrap() > 0.0);
+    let faulted = fly(&["--fault", "flip:ber=1e-3:site=*.weight"]);
+    assert!(
+        faulted["faults_applied"].as_u64().unwrap() > 100,
+        "{faulted}"
+    );
+    assert_eq!(fly(&["--fault", "flip:ber=1e-3:site=*.weight"]), faulted);
+    // The formats pass through to the sites.
+    let wide = fly(&[
+        "--weight-format",
+        "q1.10.5",
+        "--fault",
+        "stuck1:count=5:site=fc2.weight",
+    ]);
+    assert_eq!(wide["faults_applied"], 10); // 5 into each episode's fresh copy
+    // No guard profile in an ONNX model; a model of another shape does not fly.
+    let out = navfi(&[
+        "drone", "fly", "--map", "long", "--policy", model, "--guard", "zero",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let mlp = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../navfi-nn/tests/onnx/mlp.onnx"
+    );
+    let out = navfi(&["drone", "fly", "--map", "long", "--policy", mlp]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("1 x 3 x 103 x 103"));
+}

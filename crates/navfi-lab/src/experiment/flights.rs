@@ -5,8 +5,9 @@
 use crate::error::{Error, Result};
 use crate::stats::{Interval, bootstrap_mean_interval};
 use navfi_core::{FaultSpec, TrialSeed};
-use navfi_nn::c3f2::C3f2;
+use navfi_nn::c3f2::{C3f2, INPUTS};
 use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
+use navfi_nn::{Network, OnnxNetwork};
 use navfi_rl::FaultSchedule;
 use navfi_rl::drone::agent::fly_under_faults;
 use navfi_rl::drone::maps::DroneMap;
@@ -31,6 +32,23 @@ pub enum FlyPolicy {
         /// The stored guard profile.
         profile: Option<RangeProfile>,
     },
+    /// A user's ONNX network taking the C3F2's observation (1 x 3 x 103 x 103, each channel
+    /// standardised as `navfi_rl::drone::agent::observe` does) to 25 action values.
+    Onnx {
+        /// The network.
+        network: Box<OnnxNetwork>,
+    },
+}
+
+impl FlyPolicy {
+    /// The network that flies, with its stored guard profile, if the policy has one.
+    fn network(&self) -> Option<(&dyn Network, Option<&RangeProfile>)> {
+        match self {
+            Self::Network { network, profile } => Some((network.as_ref(), profile.as_ref())),
+            Self::Onnx { network } => Some((network.as_ref(), None)),
+            Self::Random | Self::Straight => None,
+        }
+    }
 }
 
 /// A request for flights.
@@ -67,6 +85,15 @@ pub struct FlightReport {
     pub capped: usize,
 }
 
+/// A flight's failure, naming it.
+fn flight_error(episode: u32, source: navfi_rl::Error) -> Error {
+    Error::Trial {
+        point: "drone fly".into(),
+        repetition: episode as u64,
+        source: Box::new(source),
+    }
+}
+
 /// Flies `request`. Input errors ([`Error::Usage`], exit 2 at the command line): no flights
 /// or a zero cap, faults or a guard for a policy without a network, a guard for a file that
 /// stores no profile, a fault that does not fit the network.
@@ -81,14 +108,23 @@ pub fn fly_flights(request: FlightRequest) -> Result<FlightReport> {
         map, mut policy, ..
     } = request;
     let world = map.world();
-    let mut faults = match &policy {
-        FlyPolicy::Network { network, profile } => {
+    if let FlyPolicy::Onnx { network } = &policy
+        && (network.inputs() != INPUTS || network.outputs() != ACTIONS)
+    {
+        return Err(Error::Usage(format!(
+            "--policy: the ONNX model takes {:?} to {} values; the drone's takes 1 x 3 x 103 x 103 to {ACTIONS}",
+            network.input_shape(),
+            network.outputs()
+        )));
+    }
+    let mut faults = match policy.network() {
+        Some((network, profile)) => {
             let guard = match (request.guard, profile) {
                 (None, _) => None,
                 (Some(mode), Some(profile)) => Some(RangeGuard::new(profile.clone(), mode)),
                 (Some(_), None) => {
                     return Err(Error::Usage(
-                        "--guard: the policy file stores no guard profile (a version 1 file); add one with navfi drone convert".into(),
+                        "--guard: the policy stores no guard profile (an ONNX model, or a version 1 policy file: add one with navfi drone convert)".into(),
                     ));
                 }
             };
@@ -126,18 +162,24 @@ pub fn fly_flights(request: FlightRequest) -> Result<FlightReport> {
         let flight = match (&mut policy, faults.as_mut()) {
             (FlyPolicy::Network { network, .. }, Some(faults)) => fly_under_faults(
                 &world,
-                network,
+                network.as_ref(),
                 spawn,
                 request.cap,
                 faults,
                 episode as u64,
                 &mut noise,
             )
-            .map_err(|source| Error::Trial {
-                point: "drone fly".into(),
-                repetition: episode as u64,
-                source: Box::new(source),
-            })?,
+            .map_err(|source| flight_error(episode, source))?,
+            (FlyPolicy::Onnx { network }, Some(faults)) => fly_under_faults(
+                &world,
+                network.as_ref(),
+                spawn,
+                request.cap,
+                faults,
+                episode as u64,
+                &mut noise,
+            )
+            .map_err(|source| flight_error(episode, source))?,
             (FlyPolicy::Random, _) => fly(&world, spawn, request.cap, false, &mut noise, |_| {
                 choices.random_range(0..ACTIONS)
             }),

@@ -25,13 +25,13 @@ def weight(name, *shape, scale=0.5):
     return numpy_helper.from_array(RNG.uniform(-scale, scale, shape).astype(np.float32), name)
 
 
-def save(name, graph, input_shape, cases=5, check=True):
+def save(name, graph, input_shape, cases=5, check=True, outputs=True):
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)], producer_name="navfi fixtures")
     model.ir_version = 8
     if check:
         onnx.checker.check_model(model)
     onnx.save(model, HERE / f"{name}.onnx")
-    if not check:
+    if not check or not outputs:
         return
     session = onnxruntime.InferenceSession(str(HERE / f"{name}.onnx"), providers=["CPUExecutionProvider"])
     input_name = session.get_inputs()[0].name
@@ -107,6 +107,32 @@ def matmul():
     save("matmul", graph, (1, 5))
 
 
+def drone():
+    """A small policy of the drone's observation (1 x 3 x 103 x 103) to its 25 actions."""
+    nodes = [
+        helper.make_node("Conv", ["observation", "conv1.weight", "conv1.bias"], ["conv1"], strides=[4, 4], kernel_shape=[7, 7]),
+        helper.make_node("Relu", ["conv1"], ["relu1"]),
+        helper.make_node("MaxPool", ["relu1"], ["pool1"], kernel_shape=[3, 3], strides=[3, 3]),
+        helper.make_node("Flatten", ["pool1"], ["flat"]),
+        helper.make_node("Gemm", ["flat", "fc1.weight", "fc1.bias"], ["fc1"], transB=1),
+        helper.make_node("Relu", ["fc1"], ["relu2"]),
+        helper.make_node("Gemm", ["relu2", "fc2.weight", "fc2.bias"], ["actions"], transB=1),
+    ]
+    # 103 -> conv (7, stride 4) 25 -> pool (3, stride 3) 8: 4 * 8 * 8 = 256.
+    graph = helper.make_graph(
+        nodes, "drone",
+        [helper.make_tensor_value_info("observation", TensorProto.FLOAT, [1, 3, 103, 103])],
+        [helper.make_tensor_value_info("actions", TensorProto.FLOAT, [1, 25])],
+        [
+            weight("conv1.weight", 4, 3, 7, 7, scale=0.1), weight("conv1.bias", 4),
+            weight("fc1.weight", 32, 256, scale=0.1), weight("fc1.bias", 32),
+            weight("fc2.weight", 25, 32), weight("fc2.bias", 25),
+        ],
+    )
+    # Flown by the tests, not compared (its input alone is 32k values).
+    save("drone", graph, (1, 3, 103, 103), outputs=False)
+
+
 def unsupported():
     nodes = [
         helper.make_node("Gemm", ["x", "w", "b"], ["h"], transB=1),
@@ -127,4 +153,5 @@ if __name__ == "__main__":
     cnn()
     matmul()
     unsupported()
+    drone()
     print("wrote", sorted(p.name for p in HERE.iterdir() if p.suffix in (".onnx", ".json")))

@@ -126,9 +126,16 @@ pub struct FlyArgs {
     /// The map: long or vanleer.
     #[arg(long)]
     map: String,
-    /// The policy: a policy file, `straight` (action 12) or `random` (uniform actions).
+    /// The policy: a policy file, an ONNX model (.onnx: the observation, 1 x 3 x 103 x 103,
+    /// to 25 action values), `straight` (action 12) or `random` (uniform actions).
     #[arg(long, default_value = "random")]
     policy: String,
+    /// Format of an ONNX model's weights and biases.
+    #[arg(long, value_parser = super::parse_format, default_value = "q1.4.11")]
+    weight_format: navfi_core::Format,
+    /// Format of an ONNX model's input and node outputs.
+    #[arg(long, value_parser = super::parse_format, default_value = "q1.7.8")]
+    activation_format: navfi_core::Format,
     /// Episodes, cycling through the map's spawn poses.
     #[arg(long, default_value_t = 40)]
     episodes: u32,
@@ -489,6 +496,19 @@ fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
     let policy = match args.policy.as_str() {
         "random" => FlyPolicy::Random,
         "straight" => FlyPolicy::Straight,
+        file if file.ends_with(".onnx") => {
+            let bytes = std::fs::read(file)
+                .map_err(|e| input(format!("--policy {file}: cannot read it: {e}")))?;
+            let formats = navfi_nn::Formats {
+                weights: args.weight_format,
+                activations: args.activation_format,
+            };
+            let network = navfi_nn::OnnxNetwork::from_bytes(&bytes, formats)
+                .map_err(|e| input(format!("--policy {file}: {e}")))?;
+            FlyPolicy::Onnx {
+                network: Box::new(network),
+            }
+        }
         file => {
             let (network, _, profile) = read_policy(Path::new(file))?;
             FlyPolicy::Network {

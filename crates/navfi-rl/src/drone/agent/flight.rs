@@ -9,6 +9,7 @@ use crate::faults::Clock;
 use crate::faults::InferenceFaults;
 use crate::greedy::greedy_lowest_ties;
 use navfi_core::{TrialRng, TrialSeed};
+use navfi_nn::Network;
 use navfi_nn::c3f2::{C3f2, INPUTS};
 use navfi_nn::guard::RangeProfile;
 use rand::RngExt;
@@ -54,9 +55,9 @@ pub fn profile_poses(
 /// `cap` steps) under `faults` (see [`crate::faults::inference`]): a fresh copy of the network takes
 /// the episode's static faults, every step its step faults, every pass its dynamic ones.
 /// `noise` is the action noise's stream.
-pub fn fly_under_faults(
+pub fn fly_under_faults<N: Network + Clone>(
     world: &VoxelWorld,
-    network: &C3f2,
+    network: &N,
     spawn: Pose,
     cap: u32,
     faults: &mut InferenceFaults,
