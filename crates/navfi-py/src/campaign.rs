@@ -9,15 +9,11 @@ use std::time::Instant;
 
 /// Loads the campaign at `path`, with `repetitions` instead of the file's when given.
 fn load(path: &str, repetitions: Option<u64>) -> PyResult<Campaign> {
-    let mut campaign = Campaign::load(std::path::Path::new(path)).map_err(lab_error)?;
-    if let Some(repetitions) = repetitions {
-        if repetitions == 0 {
-            return Err(value_error("repetitions: must be at least 1"));
-        }
-        campaign.repetitions = navfi_lab::Repetitions::Fixed(repetitions);
-        campaign.check_size().map_err(lab_error)?;
+    let campaign = Campaign::load(std::path::Path::new(path)).map_err(lab_error)?;
+    match repetitions {
+        Some(repetitions) => campaign.with_repetitions(repetitions).map_err(lab_error),
+        None => Ok(campaign),
     }
-    Ok(campaign)
 }
 
 /// The campaign's points, trials and estimated run time (timed on a few trials spread over

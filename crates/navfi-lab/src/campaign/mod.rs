@@ -579,6 +579,20 @@ impl Campaign {
         format!("{:016x}", navfi_core::seed::fnv1a(&canonical.to_string()))
     }
 
+    /// The campaign with `repetitions` a point instead of its file's (a cheap look at a long
+    /// campaign, or a sharding's count): [`crate::Error::Usage`] for 0 or past
+    /// [`MAX_TRIALS`].
+    pub fn with_repetitions(mut self, repetitions: u64) -> Result<Self> {
+        if repetitions == 0 {
+            return Err(crate::Error::Usage(
+                "--repetitions: must be at least 1".into(),
+            ));
+        }
+        self.repetitions = Repetitions::Fixed(repetitions);
+        self.check_size()?;
+        Ok(self)
+    }
+
     /// Checks the campaign's size against [`MAX_TRIALS`] ([`crate::Error::Usage`] past it),
     /// before any work or memory is spent on it.
     pub fn check_size(&self) -> Result<()> {

@@ -165,11 +165,7 @@ pub fn default_store(campaign: &Path) -> PathBuf {
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     let mut campaign = load_campaign(&args.campaign)?;
     if let Some(repetitions) = args.repetitions {
-        if repetitions == 0 {
-            return Err(input("--repetitions: must be at least 1"));
-        }
-        campaign.repetitions = navfi_lab::Repetitions::Fixed(repetitions);
-        campaign.check_size().map_err(lab_error)?;
+        campaign = campaign.with_repetitions(repetitions).map_err(lab_error)?;
     }
     let store_path = args
         .store

@@ -63,10 +63,7 @@ pub struct StatusArgs {
 pub fn slurm(args: &SlurmArgs) -> anyhow::Result<()> {
     let mut campaign = load_campaign(&args.campaign)?;
     if let Some(repetitions) = args.repetitions {
-        if repetitions == 0 {
-            return Err(input("--repetitions: must be at least 1"));
-        }
-        campaign.repetitions = navfi_lab::Repetitions::Fixed(repetitions);
+        campaign = campaign.with_repetitions(repetitions).map_err(lab_error)?;
     }
     campaign.check_size().map_err(lab_error)?;
     if args.cpus_per_task == 0 {
