@@ -34,19 +34,22 @@ fn fixture(name: &str) -> (Vec<u8>, Vec<Vec<f32>>, Vec<Vec<f32>>) {
     (model, rows("inputs"), rows("outputs"))
 }
 
-/// The largest error against onnxruntime, relative where the reference is above 1e-3 and
-/// absolute below.
-fn largest_error(network: &mut OnnxNetwork, inputs: &[Vec<f32>], outputs: &[Vec<f32>]) -> f32 {
-    let mut worst = 0.0f32;
+/// How far the outputs are from onnxruntime's: the largest absolute error, and the largest
+/// relative error over the reference values of at least 1e-2 (nearer zero, relative error
+/// measures f32 rounding of a sum, not the model).
+fn errors(network: &mut OnnxNetwork, inputs: &[Vec<f32>], outputs: &[Vec<f32>]) -> (f32, f32) {
+    let (mut absolute, mut relative) = (0.0f32, 0.0f32);
     for (x, expected) in inputs.iter().zip(outputs) {
         let y = network.forward(x, &mut |_| {});
         assert_eq!(y.len(), expected.len());
         for (&a, &b) in y.iter().zip(expected) {
-            let error = (a - b).abs() / b.abs().max(1e-3);
-            worst = worst.max(error);
+            absolute = absolute.max((a - b).abs());
+            if b.abs() >= 1e-2 {
+                relative = relative.max((a - b).abs() / b.abs());
+            }
         }
     }
-    worst
+    (absolute, relative)
 }
 
 #[test]
@@ -54,9 +57,15 @@ fn fp32_outputs_equal_onnxruntimes() {
     for name in ["mlp", "cnn", "matmul"] {
         let (model, inputs, outputs) = fixture(name);
         let mut network = OnnxNetwork::from_bytes(&model, FP32).unwrap();
-        let error = largest_error(&mut network, &inputs, &outputs);
-        eprintln!("{name}: largest error against onnxruntime {error:.2e}");
-        assert!(error < 1e-5, "{name}: largest relative error {error}");
+        let (absolute, relative) = errors(&mut network, &inputs, &outputs);
+        eprintln!(
+            "{name}: against onnxruntime, largest error {absolute:.2e} absolute, {relative:.2e} relative"
+        );
+        // numpy's allclose with rtol 1e-5, atol 1e-6, and the relative bound on its own.
+        assert!(
+            relative < 1e-5 && absolute < 1e-6,
+            "{name}: {absolute} absolute, {relative} relative"
+        );
     }
 }
 
@@ -197,4 +206,53 @@ fn malformed_models_and_old_opsets_are_refused() {
     graph.node.swap(0, 1);
     let error = OnnxNetwork::from_bytes(&decoded.encode_to_vec(), FP32).unwrap_err();
     assert!(error.to_string().contains("topological"), "{error}");
+}
+
+#[test]
+fn c3f2_exported_to_onnx_and_imported_back_computes_the_same_words() {
+    use navfi_nn::c3f2::{C3f2, INPUTS};
+    use rand::RngExt;
+    let formats = Formats {
+        weights: Format::fixed(1, 4, 11),
+        activations: Format::fixed(1, 7, 8),
+    };
+    let mut rng = TrialSeed::from_value(8).stream("init");
+    let mut c3f2 = C3f2::new(formats, &mut rng).unwrap();
+    // Biases start at zero: give them values, so the round trip carries them too.
+    for site in c3f2.parameters_mut() {
+        if site.name().ends_with(".bias") {
+            let values: Vec<f32> = (0..site.len())
+                .map(|_| rng.random_range(-0.1..0.1))
+                .collect();
+            site.write(0, &values);
+        }
+    }
+    let mut imported = OnnxNetwork::from_bytes(&c3f2.to_onnx(), formats).unwrap();
+    let own: Vec<(String, Vec<u32>)> = c3f2
+        .parameters()
+        .iter()
+        .map(|b| (b.name().to_string(), b.words().to_vec()))
+        .collect();
+    let back: Vec<(String, Vec<u32>)> = imported
+        .parameters()
+        .iter()
+        .map(|b| (b.name().to_string(), b.words().to_vec()))
+        .collect();
+    assert_eq!(own, back);
+    for _ in 0..2 {
+        let x: Vec<f32> = (0..INPUTS).map(|_| rng.random_range(-1.5..1.5)).collect();
+        let a = c3f2.forward(&x, &mut |_| {}).to_vec();
+        let b = imported.forward(&x, &mut |_| {}).to_vec();
+        assert_eq!(a, b);
+        assert!(a.iter().any(|&v| v != 0.0));
+        // Every inference site of C3F2 is a site of the import, with the same words.
+        for site in c3f2.sites().into_iter().skip(c3f2.parameters().len()) {
+            let other = imported
+                .sites()
+                .into_iter()
+                .find(|b| b.name() == site.name())
+                .unwrap();
+            assert_eq!(site.words(), other.words(), "{}", site.name());
+        }
+    }
 }

@@ -51,7 +51,21 @@ enum Command {
     Drone(commands::drone::Args),
 }
 
+/// A closed pipe (`navfi sites f | head`) ends navfi quietly, as it ends Unix tools, instead
+/// of a panic in `println!` (Rust ignores SIGPIPE by default).
+#[cfg(unix)]
+#[allow(unsafe_code)]
+fn die_on_closed_pipes() {
+    // SAFETY: called first thing in main, before any thread exists; SIG_DFL is a valid
+    // disposition for SIGPIPE.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 fn main() -> ExitCode {
+    #[cfg(unix)]
+    die_on_closed_pipes();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Formats(args) => commands::formats::run(&args),

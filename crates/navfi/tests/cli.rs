@@ -960,3 +960,45 @@ fn an_onnx_policy_built_outside_navfi_flies_the_drone_under_faults() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("1 x 3 x 103 x 103"));
 }
+
+#[test]
+fn the_shipped_drone_policy_exports_to_onnx_and_flies_the_same() {
+    let dir = scratch("export-onnx");
+    let model = dir.join("c3f2.onnx");
+    let policy = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/drone-long.navfi");
+    let out = navfi(&[
+        "drone",
+        "export-onnx",
+        "--policy",
+        policy,
+        "-o",
+        model.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // In the policy's own formats the imported model flies exactly the same flights.
+    let fly = |p: &str| {
+        let mut v = json(&[
+            "drone",
+            "fly",
+            "--map",
+            "long",
+            "--policy",
+            p,
+            "--episodes",
+            "2",
+            "--cap",
+            "40",
+            "--json",
+        ]);
+        v.as_object_mut().unwrap().remove("policy");
+        v
+    };
+    assert_eq!(fly(policy), fly(model.to_str().unwrap()));
+    let out = navfi(&["drone", "export-onnx", "--policy", policy, "-o", policy]);
+    assert_eq!(out.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

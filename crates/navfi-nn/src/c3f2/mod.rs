@@ -267,6 +267,7 @@ impl C3f2 {
     }
 }
 
+mod onnx;
 #[cfg(test)]
 mod tests;
 mod training;

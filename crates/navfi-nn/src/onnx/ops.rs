@@ -4,6 +4,7 @@
 use super::{Source, bad, proto};
 use crate::error::Result;
 use crate::gemm::{View, gemm};
+use crate::kernels::affine;
 
 /// A 2-D window: kernel, strides and pads (top, left, bottom, right).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -422,6 +423,17 @@ impl Op {
                 let (a, b) = (inputs[0], inputs[1]);
                 let (m, k) = (shapes[0][0], shapes[0][1]);
                 let n = shape[1];
+                if m == 1
+                    && *trans_b
+                    && *alpha == 1.0
+                    && *beta == 1.0
+                    && shapes.get(2) == Some(&&[n][..])
+                {
+                    // One row by an outputs x inputs matrix plus a bias: navfi's own linear
+                    // layer (dot products beat packing the matrix for one row), to the bit.
+                    affine(a, b, inputs[2], out, 1);
+                    return;
+                }
                 let b_view = if *trans_b {
                     View::new(b, n, k).t()
                 } else {

@@ -48,6 +48,20 @@ enum Command {
     /// Rewrite a policy file: its weights rounded (to nearest) into other formats, if given,
     /// and the range guard's profile stored (train and finetune store it already).
     Convert(ConvertArgs),
+    /// Write a policy file's C3F2 network as an ONNX model (opset 13: Conv, Relu, MaxPool,
+    /// Flatten, Gemm; its weights as they decode, in fp32), named as navfi's sites.
+    ExportOnnx(ExportOnnxArgs),
+}
+
+/// Arguments of `navfi drone export-onnx`.
+#[derive(clap::Args)]
+pub struct ExportOnnxArgs {
+    /// The policy file.
+    #[arg(long)]
+    policy: PathBuf,
+    /// The ONNX file to write.
+    #[arg(short, long)]
+    output: PathBuf,
 }
 
 /// Arguments of `navfi drone convert`.
@@ -205,6 +219,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         Command::Train(a) => train_command(a, None, Trainable::All),
         Command::Finetune(a) => train_command(&a.train, Some(&a.policy), Trainable::Head),
         Command::Convert(a) => convert_command(a),
+        Command::ExportOnnx(a) => export_onnx_command(a),
     }
 }
 
@@ -214,6 +229,21 @@ fn read_policy(path: &Path) -> anyhow::Result<(C3f2, PolicyConfig, Option<RangeP
     let bytes = std::fs::read(path)
         .map_err(|e| input(format!("--policy {}: cannot read it: {e}", path.display())))?;
     load_policy_and_profile(&bytes).map_err(|e| input(format!("--policy {}: {e}", path.display())))
+}
+
+fn export_onnx_command(args: &ExportOnnxArgs) -> anyhow::Result<()> {
+    output::refuse_overwriting_inputs("-o", &args.output, &[("--policy", &args.policy)])?;
+    let (network, ..) = read_policy(&args.policy)?;
+    let bytes = network.to_onnx();
+    output::write_atomically(&args.output, &bytes)
+        .with_context(|| format!("writing {}", args.output.display()))?;
+    eprintln!(
+        "{}: the C3F2 network of {} as ONNX ({} bytes)",
+        args.output.display(),
+        args.policy.display(),
+        bytes.len()
+    );
+    Ok(())
 }
 
 fn convert_command(args: &ConvertArgs) -> anyhow::Result<()> {
