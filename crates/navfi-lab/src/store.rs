@@ -436,9 +436,6 @@ impl Store {
     }
 }
 
-/// What an SQLite error on opening the store at `path` says about it: the real cause,
-/// named (not a database, corrupt, locked by another process, not openable here, not a
-/// navfi store), rather than one message for all.
 /// A read-only connection to the store at `path` that has read from it (a folder without
 /// write access fails at the first read of a WAL store, not at opening); `immutable`: as a
 /// file nothing changes (no locks, no shared memory), by SQLite's `immutable` URI flag.
@@ -485,6 +482,9 @@ fn has_write_ahead_log(path: &Path) -> bool {
     std::fs::metadata(format!("{}-wal", path.display())).is_ok_and(|m| m.len() > 0)
 }
 
+/// What an SQLite error on opening the store at `path` says about it: the real cause,
+/// named (not a database, corrupt, locked by another process, not openable here, not a
+/// navfi store), rather than one message for all.
 fn opening_error(path: &str, error: rusqlite::Error) -> Error {
     use rusqlite::ErrorCode;
     let store = path.to_string();
