@@ -4,7 +4,9 @@
 //!
 //! `cargo test -p navfi-lab --test fuzz` runs a short pass (`NAVFI_FUZZ_CASES` inputs a
 //! parser, default 2,000); `NAVFI_FUZZ_CASES=10000000 cargo test --release -p navfi-lab
-//! --test fuzz -- --nocapture` is a long run, printing each parser's count and slowest input.
+//! --test fuzz -- --nocapture` is a long run, printing each parser's count and slowest input
+//! (with `TMPDIR=/dev/shm` the store fuzzer's file per input is 1.7x faster; 10 million each
+//! took 1 h 27 min at nice 19 on 2 shared cores).
 //! Every input derives from `NAVFI_FUZZ_SEED` (default 1), so a failure reproduces.
 
 use navfi_core::{FaultSpec, Format, TrialRng, TrialSeed};
