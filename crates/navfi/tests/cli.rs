@@ -947,11 +947,16 @@ fn an_onnx_policy_built_outside_navfi_flies_the_drone_under_faults() {
         "stuck1:count=5:site=fc2.weight",
     ]);
     assert_eq!(wide["faults_applied"], 10); // 5 into each episode's fresh copy
-    // No guard profile in an ONNX model; a model of another shape does not fly.
-    let out = navfi(&[
-        "drone", "fly", "--map", "long", "--policy", model, "--guard", "zero",
+    // The guard runs on a profile of the model's own fault-free passes and flags the values
+    // that stuck high integer bits push out of range.
+    let guarded = fly(&[
+        "--guard",
+        "zero",
+        "--fault",
+        "stuck1:ber=1e-2:bits=14:site=*.weight",
     ]);
-    assert_eq!(out.status.code(), Some(2));
+    assert!(guarded["alarms"].as_u64().unwrap() > 0, "{guarded}");
+    // A model of another shape does not fly.
     let mlp = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../navfi-nn/tests/onnx/mlp.onnx"

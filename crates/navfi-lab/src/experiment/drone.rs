@@ -29,7 +29,7 @@ impl<'a> DroneExperiment<'a> {
     pub(super) fn new(system: &'a DroneSystem, evaluation: &'a Evaluation, seed: u64) -> Self {
         let profile = match &system.stored_profile {
             Some(profile) => RangeProfile::clone(profile),
-            None => stored_profile(&system.network, &system.map, seed),
+            None => stored_profile(&*system.network, &system.map, seed),
         };
         Self {
             system,

@@ -9,7 +9,7 @@ use navfi_nn::c3f2::{C3f2, INPUTS};
 use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
 use navfi_nn::{Network, OnnxNetwork};
 use navfi_rl::FaultSchedule;
-use navfi_rl::drone::agent::fly_under_faults;
+use navfi_rl::drone::agent::{fly_under_faults, stored_profile};
 use navfi_rl::drone::maps::DroneMap;
 use navfi_rl::drone::{ACTIONS, Flight, fly};
 use navfi_rl::faults::InferenceFaults;
@@ -117,14 +117,22 @@ pub fn fly_flights(request: FlightRequest) -> Result<FlightReport> {
             network.outputs()
         )));
     }
+    // An ONNX model stores no profile: the guard's is taken from its own fault-free passes,
+    // as `navfi drone train` takes a policy file's (50 steps from each spawn, from the seed).
+    let computed_profile = match (&policy, request.guard) {
+        (FlyPolicy::Onnx { network }, Some(_)) => {
+            Some(stored_profile(network.as_ref(), &map, request.seed))
+        }
+        _ => None,
+    };
     let mut faults = match policy.network() {
         Some((network, profile)) => {
-            let guard = match (request.guard, profile) {
+            let guard = match (request.guard, profile.or(computed_profile.as_ref())) {
                 (None, _) => None,
                 (Some(mode), Some(profile)) => Some(RangeGuard::new(profile.clone(), mode)),
                 (Some(_), None) => {
                     return Err(Error::Usage(
-                        "--guard: the policy stores no guard profile (an ONNX model, or a version 1 policy file: add one with navfi drone convert)".into(),
+                        "--guard: the policy file stores no guard profile (a version 1 file); add one with navfi drone convert".into(),
                     ));
                 }
             };

@@ -5,6 +5,7 @@ use super::{DroneSettings, DroneTrainer, Snapshot, profile, profile_poses};
 use crate::drone::maps::DroneMap;
 use crate::error::{Error, Result};
 use navfi_core::{Format, TrialSeed};
+use navfi_nn::Network;
 use navfi_nn::PolicyFile;
 use navfi_nn::c3f2::C3f2;
 use navfi_nn::guard::RangeProfile;
@@ -54,7 +55,7 @@ pub fn load_policy_and_profile(bytes: &[u8]) -> Result<(C3f2, PolicyConfig, Opti
 
 /// The profile a policy file stores: [`profile`] over [`profile_poses`] (50 steps from each
 /// of `map`'s spawns, from `seed`'s `"profile"` point), the way `navfi drone train` makes it.
-pub fn stored_profile(network: &C3f2, map: &DroneMap, seed: u64) -> RangeProfile {
+pub fn stored_profile<N: Network + Clone>(network: &N, map: &DroneMap, seed: u64) -> RangeProfile {
     let world = map.world();
     let poses = profile_poses(
         &world,

@@ -10,13 +10,17 @@ use crate::faults::InferenceFaults;
 use crate::greedy::greedy_lowest_ties;
 use navfi_core::{TrialRng, TrialSeed};
 use navfi_nn::Network;
-use navfi_nn::c3f2::{C3f2, INPUTS};
+use navfi_nn::c3f2::INPUTS;
 use navfi_nn::guard::RangeProfile;
 use rand::RngExt;
 
 /// The fault-free value range of every site of `network`: the parameters as stored, and each
 /// inference buffer over passes on the frames seen from `poses`.
-pub fn profile(network: &C3f2, world: &VoxelWorld, poses: &[Pose]) -> RangeProfile {
+pub fn profile<N: Network + Clone>(
+    network: &N,
+    world: &VoxelWorld,
+    poses: &[Pose],
+) -> RangeProfile {
     let mut clean = network.clone();
     let mut profile = RangeProfile::default();
     for parameters in clean.parameters() {
