@@ -743,7 +743,14 @@ fn settings_rows(
         StoredSystem::Drone(drone) => {
             rows.extend([
                 ("environment", format!("drone, map {}", drone.map)),
-                ("agent", "c3f2 (Double DQN)".to_string()),
+                (
+                    "agent",
+                    if drone.onnx {
+                        "an ONNX model (flown, not trained by navfi)".to_string()
+                    } else {
+                        "c3f2 (Double DQN)".to_string()
+                    },
+                ),
                 ("stage", stage.to_string()),
                 (
                     "policy",

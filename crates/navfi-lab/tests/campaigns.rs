@@ -1145,3 +1145,64 @@ fn the_guard_profile_is_a_fault_site_of_a_campaign_only_where_named_and_guarded(
     .unwrap_err();
     assert!(error.contains("none of the guard's profile"), "{error}");
 }
+
+/// A drone campaign flying an ONNX model built outside navfi (the navfi-nn fixtures).
+fn onnx_drone_campaign(system: &str, model: &str) -> Result<Campaign, String> {
+    let path = format!(
+        "{}/../navfi-nn/tests/onnx/{model}",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let bytes = std::fs::read(path).unwrap();
+    let text = format!(
+        "[campaign]\nname = \"onnx drone\"\nseed = 5\nrepetitions = 3\n\n[system]\nenv = \"drone\"\nmap = \"vanleer\"\npolicy = \"{model}\"\neval_step_cap = 30\n{system}\n\n[evaluation]\nstage = \"inference\"\nmitigation = [\"none\", \"range-guard\"]\n\n[[sweep]]\nmodel = \"stuck1\"\nber = 0.01\nbits = \"14\"\nsite = \"*.weight\"\n\n[[sweep]]\nmodel = \"none\"\n"
+    );
+    Campaign::parse(&text, "onnx.toml", |_| Ok(bytes.clone())).map_err(|e| e.to_string())
+}
+
+#[test]
+fn a_drone_campaign_flies_an_onnx_policy_with_faults_and_the_guard() {
+    let c = onnx_drone_campaign(
+        "format = \"q1.4.11\"\nactivation_format = \"q1.7.8\"",
+        "drone.onnx",
+    )
+    .unwrap();
+    let sites: Vec<String> = c.system.sites().into_iter().map(|(n, _)| n).collect();
+    assert_eq!(sites[0], "conv1.weight");
+    assert!(
+        c.system.storage().starts_with("ONNX policy drone.onnx"),
+        "{}",
+        c.system.storage()
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let mut store = Store::open(&dir.path().join("s.sqlite"), &c, false).unwrap();
+    run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    let records = store.records().unwrap();
+    assert_eq!(records.len(), 12);
+    for r in &records {
+        let faulted = r.point.starts_with("stuck1");
+        assert_eq!(r.faults_applied > 0, faulted, "{r:?}");
+        assert!(r.metrics.distance.is_some());
+        if r.point.contains("range-guard") && faulted {
+            assert!(r.metrics.alarms.unwrap() > 0, "{r:?}");
+        }
+    }
+    report::write_report(&store, &dir.path().join("report")).unwrap();
+    let html = std::fs::read_to_string(dir.path().join("report/index.html")).unwrap();
+    assert!(html.contains("an ONNX model") && html.contains("ONNX policy drone.onnx"), "{html}");
+    // The same campaign on one thread: the same records.
+    let mut again = Store::open(&dir.path().join("t.sqlite"), &c, false).unwrap();
+    run(&c, &mut again, &options(1), &mut Silent).unwrap();
+    assert_eq!(results(&store), results(&again));
+    // Another format is another campaign; fine-tuning and other shapes are refused.
+    let other = onnx_drone_campaign("format = \"q1.10.5\"", "drone.onnx").unwrap();
+    assert_ne!(other.digest(), c.digest());
+    let error = onnx_drone_campaign("fine_tune_iterations = 100", "drone.onnx").unwrap_err();
+    assert!(
+        error.contains("system.fine_tune_iterations") && error.contains("ONNX"),
+        "{error}"
+    );
+    let error = onnx_drone_campaign("", "mlp.onnx").unwrap_err();
+    assert!(error.contains("1 x 3 x 103 x 103"), "{error}");
+    let error = onnx_drone_campaign("", "unsupported.onnx").unwrap_err();
+    assert!(error.contains("Erf"), "{error}");
+}

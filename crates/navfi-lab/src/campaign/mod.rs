@@ -181,12 +181,37 @@ pub struct DroneSystem {
     /// so their digests are what they were before training campaigns existed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fine_tuning: Option<FineTuning>,
+    /// The policy is a user's ONNX model (flown in `training`'s formats, which are the
+    /// campaign's `format` and `activation_format`; its other training settings do not
+    /// apply). Left out of the JSON when false, so C3F2 campaigns' digests are as before.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub onnx: bool,
     /// The policy's network, read from the file (checked whole, its profile too).
     #[serde(skip)]
-    pub network: Arc<C3f2>,
+    pub network: DroneNetwork,
     /// The guard profile the file stores, if it stores one.
     #[serde(skip)]
     pub stored_profile: Option<Arc<RangeProfile>>,
+}
+
+/// The network a drone campaign flies: navfi's C3F2 from a policy file, or a user's ONNX
+/// model of the same observation and actions.
+#[derive(Debug, Clone, PartialEq)]
+pub enum DroneNetwork {
+    /// A C3F2 policy file's network.
+    C3f2(Arc<C3f2>),
+    /// An imported ONNX model.
+    Onnx(Arc<navfi_nn::OnnxNetwork>),
+}
+
+impl DroneNetwork {
+    /// The network, as the `Network` contract.
+    pub fn as_network(&self) -> &dyn Network {
+        match self {
+            Self::C3f2(network) => network.as_ref(),
+            Self::Onnx(network) => network.as_ref(),
+        }
+    }
 }
 
 /// How a drone training trial fine-tunes the campaign's policy: fc1 and fc2 learn online,
@@ -212,6 +237,7 @@ impl DroneSystem {
             policy_seed: self.policy_seed,
             cap: self.cap,
             fine_tuning: self.fine_tuning,
+            onnx: self.onnx,
         }
     }
 
@@ -331,7 +357,7 @@ impl System {
                 agent: GridAgent::Dqn(s),
                 ..
             }) => DqnPolicy::site_formats(s).expect("settings checked when parsed"),
-            Self::Drone(drone) => drone.network.site_formats(),
+            Self::Drone(drone) => drone.network.as_network().site_formats(),
         }
     }
 

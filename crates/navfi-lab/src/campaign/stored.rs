@@ -82,6 +82,9 @@ pub struct StoredDrone {
     /// Training campaigns: how each trial fine-tunes the policy.
     #[serde(default)]
     pub fine_tuning: Option<FineTuning>,
+    /// The policy is an ONNX model (only `training`'s formats apply).
+    #[serde(default)]
+    pub onnx: bool,
 }
 
 /// The system's JSON as stores write it.
@@ -144,6 +147,16 @@ impl StoredDrone {
     /// One line on the policy, its formats and the trials' flights (and fine-tuning).
     pub fn storage(&self) -> String {
         let training = &self.training;
+        if self.onnx {
+            return format!(
+                "ONNX policy {} (fnv1a64 {}); weights {}, activations {}; evaluation flights of at most {} steps, stopping only on a collision",
+                self.policy,
+                self.policy_checksum,
+                training.weight_format,
+                training.activation_format,
+                self.cap
+            );
+        }
         let trial = self.fine_tuning.map_or(String::new(), |f| {
             format!(
                 "; each trial fine-tunes fc1 and fc2 (conv1-conv3 frozen) for {} iterations under the point's faults (warm-up {}, greedy probability 1 - e^-2 at iteration {}, capped at {}), then flies",

@@ -3,7 +3,8 @@
 
 use super::file::{EvaluationTable, Source, SystemTable, at};
 use super::{
-    DroneSystem, Evaluation, FineTuning, GridAgent, GridWorldSystem, Mitigation, Stage, System,
+    DroneNetwork, DroneSystem, Evaluation, FineTuning, GridAgent, GridWorldSystem, Mitigation,
+    Stage, System,
 };
 use crate::error::{Error, Result};
 use navfi_core::Format;
@@ -96,13 +97,23 @@ fn drone_system(
             ),
         ));
     }
+    // A user's ONNX model has no file of settings: its formats are the campaign's.
+    let onnx = table
+        .policy
+        .as_ref()
+        .is_some_and(|p| p.get_ref().ends_with(".onnx"));
+    let (format_key, activation_key) = if onnx {
+        (None, None)
+    } else {
+        (at(&table.format), at(&table.activation_format))
+    };
     source.refuse_keys(
         &[
             ("episodes", at(&table.episodes)),
             ("learning_rate", at(&table.learning_rate)),
             ("discount", at(&table.discount)),
-            ("format", at(&table.format)),
-            ("activation_format", at(&table.activation_format)),
+            ("format", format_key),
+            ("activation_format", activation_key),
             ("hidden", at(&table.hidden)),
             ("optimizer", at(&table.optimizer)),
             ("rounding", at(&table.rounding)),
@@ -119,9 +130,20 @@ fn drone_system(
     };
     let bytes = read_file(policy.get_ref())
         .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
-    // The profile too: trials rely on the file having been checked whole.
-    let (network, config, stored_profile) = navfi_rl::drone::agent::load_policy_and_profile(&bytes)
-        .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
+    let (network, training, policy_seed, stored_profile) = if onnx {
+        onnx_policy(table, source, policy, &bytes)?
+    } else {
+        // The profile too: trials rely on the file having been checked whole.
+        let (network, config, stored_profile) =
+            navfi_rl::drone::agent::load_policy_and_profile(&bytes)
+                .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
+        (
+            DroneNetwork::C3f2(Arc::new(network)),
+            config.settings,
+            config.seed,
+            stored_profile,
+        )
+    };
     let cap = table.eval_step_cap.as_ref().map_or(500, |c| *c.get_ref());
     if cap == 0 {
         let span = table.eval_step_cap.as_ref().map_or(0..0, |c| c.span());
@@ -132,11 +154,12 @@ fn drone_system(
         map: drone_map,
         policy: policy.get_ref().clone(),
         policy_checksum: format!("{:016x}", navfi_core::seed::fnv1a_bytes(&bytes)),
-        training: config.settings,
-        policy_seed: config.seed,
+        training,
+        policy_seed,
         cap,
         fine_tuning,
-        network: Arc::new(network),
+        onnx,
+        network,
         stored_profile: stored_profile.map(Arc::new),
     };
     if let Some(settings) = system.fine_tuning_settings() {
@@ -231,6 +254,55 @@ fn positive_episodes(table: &SystemTable, source: &Source) -> Result<Option<u32>
         Some(episodes) => Ok(Some(*episodes.get_ref())),
         None => Ok(None),
     }
+}
+
+/// A drone campaign's ONNX policy: the model in the campaign's formats (`format`, default
+/// Q(1,4,11), and `activation_format`, default Q(1,7,8)), which must take the drone's
+/// observation to its 25 actions; flights only (fine-tuning is C3F2's). Returns the network,
+/// the settings that carry its formats, seed 0 and no stored profile (the guard's is taken
+/// from the model's fault-free passes, as for a policy file without one).
+#[allow(clippy::type_complexity)]
+fn onnx_policy(
+    table: &SystemTable,
+    source: &Source,
+    policy: &Spanned<String>,
+    bytes: &[u8],
+) -> Result<(
+    DroneNetwork,
+    navfi_rl::drone::agent::DroneSettings,
+    u64,
+    Option<navfi_nn::guard::RangeProfile>,
+)> {
+    if let Some(key) = &table.fine_tune_iterations {
+        return Err(source.error(
+            key.span(),
+            "system.fine_tune_iterations: an ONNX policy flies only; fine-tuning is the C3F2 policy's",
+        ));
+    }
+    let formats = navfi_nn::Formats {
+        weights: parse_format_key(&table.format, "format", source)?
+            .unwrap_or(Format::fixed(1, 4, 11)),
+        activations: parse_format_key(&table.activation_format, "activation_format", source)?
+            .unwrap_or(Format::fixed(1, 7, 8)),
+    };
+    let network = navfi_nn::OnnxNetwork::from_bytes(bytes, formats)
+        .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
+    if network.inputs() != navfi_nn::c3f2::INPUTS || network.outputs() != navfi_rl::drone::ACTIONS {
+        return Err(source.error(
+            policy.span(),
+            format!(
+                "system.policy: the ONNX model takes {:?} to {} values; the drone's takes 1 x 3 x 103 x 103 to 25",
+                network.input_shape(),
+                network.outputs()
+            ),
+        ));
+    }
+    let training = navfi_rl::drone::agent::DroneSettings {
+        weight_format: formats.weights,
+        activation_format: formats.activations,
+        ..Default::default()
+    };
+    Ok((DroneNetwork::Onnx(Arc::new(network)), training, 0, None))
 }
 
 fn parse_format_key(

@@ -2,10 +2,10 @@
 //! fine-tuning under the faults and then flights.
 
 use super::guard_mode;
-use crate::campaign::{DroneSystem, Evaluation, Point, Stage};
+use crate::campaign::{DroneNetwork, DroneSystem, Evaluation, Point, Stage};
 use crate::record::Metrics;
 use navfi_core::TrialSeed;
-use navfi_nn::c3f2::C3f2;
+use navfi_nn::Network;
 use navfi_nn::guard::{RangeGuard, RangeProfile};
 use navfi_rl::drone::agent::{fly_under_faults, stored_profile, train_under_faults};
 use navfi_rl::drone::world::VoxelWorld;
@@ -27,9 +27,10 @@ pub(super) struct DroneExperiment<'a> {
 impl<'a> DroneExperiment<'a> {
     /// The experiment of a drone campaign with this system, evaluation and seed.
     pub(super) fn new(system: &'a DroneSystem, evaluation: &'a Evaluation, seed: u64) -> Self {
-        let profile = match &system.stored_profile {
-            Some(profile) => RangeProfile::clone(profile),
-            None => stored_profile(&*system.network, &system.map, seed),
+        let profile = match (&system.stored_profile, &system.network) {
+            (Some(profile), _) => RangeProfile::clone(profile),
+            (None, DroneNetwork::C3f2(network)) => stored_profile(&**network, &system.map, seed),
+            (None, DroneNetwork::Onnx(network)) => stored_profile(&**network, &system.map, seed),
         };
         Self {
             system,
@@ -66,7 +67,7 @@ impl<'a> DroneExperiment<'a> {
     ) -> navfi_rl::Result<(Metrics, InjectionLog)> {
         let guard_mode = guard_mode(point.mitigation);
         let guard = guard_mode.map(|mode| RangeGuard::new(self.profile.clone(), mode));
-        let network = &*self.system.network;
+        let network = self.system.network.as_network();
         let mut faults = InferenceFaults::new(
             schedule,
             &network.sites(),
@@ -74,7 +75,14 @@ impl<'a> DroneExperiment<'a> {
             guard,
             seed.stream("faults"),
         )?;
-        let flights = self.flights(network, repetition, &mut faults, seed)?;
+        let flights = match &self.system.network {
+            DroneNetwork::C3f2(network) => {
+                self.flights(&**network, repetition, &mut faults, seed)?
+            }
+            DroneNetwork::Onnx(network) => {
+                self.flights(&**network, repetition, &mut faults, seed)?
+            }
+        };
         let (log, alarms) = faults.finish();
         let mut metrics = flight_metrics(&flights);
         metrics.alarms = guard_mode.map(|_| alarms);
@@ -94,7 +102,10 @@ impl<'a> DroneExperiment<'a> {
             .system
             .fine_tuning_settings()
             .expect("training campaigns fine-tune (checked when parsed)");
-        let run = train_under_faults(settings, seed, Some(&self.system.network), schedule)?;
+        let DroneNetwork::C3f2(network) = &self.system.network else {
+            unreachable!("an ONNX policy's campaign cannot fine-tune (refused when parsed)");
+        };
+        let run = train_under_faults(settings, seed, Some(network), schedule)?;
         let none = FaultSchedule::default();
         let mut faults = InferenceFaults::new(
             &none,
@@ -115,9 +126,9 @@ impl<'a> DroneExperiment<'a> {
 
     /// The evaluation flights of a trial: `rollouts` of them, from spawns that rotate with
     /// the repetition, each with its own noise stream.
-    fn flights(
+    fn flights<N: Network + Clone>(
         &self,
-        network: &C3f2,
+        network: &N,
         repetition: u64,
         faults: &mut InferenceFaults,
         seed: TrialSeed,

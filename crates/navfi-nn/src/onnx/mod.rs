@@ -36,7 +36,7 @@ enum Source {
 }
 
 /// One node, ready to run.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 struct Node {
     op: Op,
     inputs: Vec<(Source, Vec<usize>)>,
@@ -44,7 +44,7 @@ struct Node {
 }
 
 /// An imported ONNX model; see the [module docs](self).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct OnnxNetwork {
     parameters: Vec<Buffer>,
     parameter_shapes: Vec<Vec<usize>>,
