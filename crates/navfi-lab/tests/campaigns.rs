@@ -1188,7 +1188,10 @@ fn a_drone_campaign_flies_an_onnx_policy_with_faults_and_the_guard() {
     }
     report::write_report(&store, &dir.path().join("report")).unwrap();
     let html = std::fs::read_to_string(dir.path().join("report/index.html")).unwrap();
-    assert!(html.contains("an ONNX model") && html.contains("ONNX policy drone.onnx"), "{html}");
+    assert!(
+        html.contains("an ONNX model") && html.contains("ONNX policy drone.onnx"),
+        "{html}"
+    );
     // The same campaign on one thread: the same records.
     let mut again = Store::open(&dir.path().join("t.sqlite"), &c, false).unwrap();
     run(&c, &mut again, &options(1), &mut Silent).unwrap();
