@@ -27,26 +27,29 @@ impl TrialTiming {
 /// underestimate). Errors as a trial does (a setting the system refuses).
 pub fn time_trials(campaign: &Campaign, samples: usize) -> Result<TrialTiming> {
     let experiment = Experiment::new(campaign);
-    let points = &campaign.points;
-    let samples = samples.clamp(1, points.len().max(1));
     let start = Instant::now();
     let mut timed = 0;
-    for k in 0..samples {
-        // Evenly spaced indices from the first point to the last.
-        let index = if samples == 1 {
-            0
-        } else {
-            k * (points.len() - 1) / (samples - 1)
-        };
-        if let Some(point) = points.get(index) {
-            experiment.run(point, 0)?;
-            timed += 1;
-        }
+    for index in sampled_points(campaign.points.len(), samples) {
+        experiment.run(&campaign.points[index], 0)?;
+        timed += 1;
     }
     Ok(TrialTiming {
         seconds_per_trial: start.elapsed().as_secs_f64() / timed.max(1) as f64,
         timed,
     })
+}
+
+/// Up to `samples` (at least 1) indices of `points` points, evenly spaced from the first
+/// to the last, each once.
+fn sampled_points(points: usize, samples: usize) -> Vec<usize> {
+    let samples = samples.clamp(1, points.max(1));
+    match (points, samples) {
+        (0, _) => Vec::new(),
+        (_, 1) => vec![0],
+        _ => (0..samples)
+            .map(|k| k * (points - 1) / (samples - 1))
+            .collect(),
+    }
 }
 
 #[cfg(test)]
@@ -62,6 +65,15 @@ mod tests {
         assert_eq!(timing.seconds_for(100, 1), 50.0);
         assert_eq!(timing.seconds_for(100, 4), 12.5);
         assert_eq!(timing.seconds_for(100, 0), 50.0);
+    }
+
+    #[test]
+    fn points_are_sampled_evenly_from_first_to_last() {
+        assert_eq!(sampled_points(5, 3), [0, 2, 4]);
+        assert_eq!(sampled_points(10, 4), [0, 3, 6, 9]);
+        assert_eq!(sampled_points(3, 50), [0, 1, 2]);
+        assert_eq!(sampled_points(7, 1), [0]);
+        assert!(sampled_points(0, 4).is_empty());
     }
 
     #[test]

@@ -52,7 +52,13 @@ impl Shard {
 
     /// Whether repetition `repetition` of the point keyed `key` is in this shard.
     pub fn contains(&self, key: &str, repetition: u64) -> bool {
-        navfi_core::seed::mix(navfi_core::seed::fnv1a(key) ^ repetition) % self.count == self.index
+        Self::of(key, repetition, self.count) == self.index
+    }
+
+    /// The index of the shard, of `count` (at least 1), that holds repetition `repetition`
+    /// of the point keyed `key`.
+    pub fn of(key: &str, repetition: u64, count: u64) -> u64 {
+        navfi_core::seed::mix(navfi_core::seed::fnv1a(key) ^ repetition) % count
     }
 }
 

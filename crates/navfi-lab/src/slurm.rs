@@ -105,16 +105,7 @@ impl Manifest {
         let mut shard_trials = vec![0u64; shards as usize];
         for point in &campaign.points {
             for repetition in 0..repetitions {
-                let shard = (0..shards)
-                    .find(|&index| {
-                        Shard {
-                            index,
-                            count: shards,
-                        }
-                        .contains(&point.key, repetition)
-                    })
-                    .expect("every trial is in one shard");
-                shard_trials[shard as usize] += 1;
+                shard_trials[Shard::of(&point.key, repetition, shards) as usize] += 1;
             }
         }
         Ok(Self {

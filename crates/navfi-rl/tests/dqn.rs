@@ -228,5 +228,21 @@ fn each_optimizer_gives_its_pinned_run() {
             (steps, digest),
             "{optimizer:?}"
         );
+        // The default optimizer learns the shortest path, with its weights on the 8-bit
+        // grid (this run was also the unit test of the default).
+        if optimizer == DqnSettings::default().optimizer {
+            assert_eq!(
+                rollout.steps as usize,
+                world.map().shortest_path_length().unwrap()
+            );
+            let weights = &run.policy.network().layers()[0].weights;
+            assert!(
+                weights
+                    .words()
+                    .iter()
+                    .zip(weights.values())
+                    .all(|(&w, &v)| navfi_core::Format::DEFAULT_8_BIT.decode(w) == v)
+            );
+        }
     }
 }

@@ -287,16 +287,8 @@ fn onnx_policy(
     };
     let network = navfi_nn::OnnxNetwork::from_bytes(bytes, formats)
         .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
-    if network.inputs() != navfi_nn::c3f2::INPUTS || network.outputs() != navfi_rl::drone::ACTIONS {
-        return Err(source.error(
-            policy.span(),
-            format!(
-                "system.policy: the ONNX model takes {:?} to {} values; the drone's takes 1 x 3 x 103 x 103 to 25",
-                network.input_shape(),
-                network.outputs()
-            ),
-        ));
-    }
+    navfi_rl::drone::agent::check_drone_network(&network)
+        .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
     let training = navfi_rl::drone::agent::DroneSettings {
         weight_format: formats.weights,
         activation_format: formats.activations,

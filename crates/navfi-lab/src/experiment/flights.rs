@@ -4,13 +4,16 @@
 
 use crate::error::{Error, Result};
 use crate::stats::{Interval, bootstrap_mean_interval};
+use navfi_core::TrialRng;
 use navfi_core::{FaultSpec, TrialSeed};
-use navfi_nn::c3f2::{C3f2, INPUTS};
+use navfi_nn::c3f2::C3f2;
 use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
 use navfi_nn::{Network, OnnxNetwork};
 use navfi_rl::FaultSchedule;
-use navfi_rl::drone::agent::{fly_under_faults, stored_profile};
+use navfi_rl::drone::Pose;
+use navfi_rl::drone::agent::{check_drone_network, fly_under_faults, stored_profile};
 use navfi_rl::drone::maps::DroneMap;
+use navfi_rl::drone::world::VoxelWorld;
 use navfi_rl::drone::{ACTIONS, Flight, fly};
 use navfi_rl::faults::InferenceFaults;
 use rand::RngExt;
@@ -49,6 +52,29 @@ impl FlyPolicy {
             Self::Random | Self::Straight => None,
         }
     }
+
+    /// Episode `episode`'s flight of the policy's network under `faults` (see
+    /// `navfi_rl::drone::agent::fly_under_faults`); panics for a policy without one.
+    fn fly_under_faults(
+        &self,
+        world: &VoxelWorld,
+        spawn: Pose,
+        cap: u32,
+        faults: &mut InferenceFaults,
+        episode: u32,
+        noise: &mut TrialRng,
+    ) -> navfi_rl::Result<Flight> {
+        let episode = episode as u64;
+        match self {
+            Self::Network { network, .. } => {
+                fly_under_faults(world, network.as_ref(), spawn, cap, faults, episode, noise)
+            }
+            Self::Onnx { network } => {
+                fly_under_faults(world, network.as_ref(), spawn, cap, faults, episode, noise)
+            }
+            Self::Random | Self::Straight => unreachable!("faults are only made for networks"),
+        }
+    }
 }
 
 /// A request for flights.
@@ -85,15 +111,6 @@ pub struct FlightReport {
     pub capped: usize,
 }
 
-/// A flight's failure, naming it.
-fn flight_error(episode: u32, source: navfi_rl::Error) -> Error {
-    Error::Trial {
-        point: "drone fly".into(),
-        repetition: episode as u64,
-        source: Box::new(source),
-    }
-}
-
 /// Flies `request`. Input errors ([`Error::Usage`], exit 2 at the command line): no flights
 /// or a zero cap, faults or a guard for a policy without a network, a guard for a file that
 /// stores no profile, a fault that does not fit the network.
@@ -108,14 +125,8 @@ pub fn fly_flights(request: FlightRequest) -> Result<FlightReport> {
         map, mut policy, ..
     } = request;
     let world = map.world();
-    if let FlyPolicy::Onnx { network } = &policy
-        && (network.inputs() != INPUTS || network.outputs() != ACTIONS)
-    {
-        return Err(Error::Usage(format!(
-            "--policy: the ONNX model takes {:?} to {} values; the drone's takes 1 x 3 x 103 x 103 to {ACTIONS}",
-            network.input_shape(),
-            network.outputs()
-        )));
+    if let FlyPolicy::Onnx { network } = &policy {
+        check_drone_network(network).map_err(|e| Error::Usage(format!("--policy: {e}")))?;
     }
     // An ONNX model stores no profile: the guard's is taken from its own fault-free passes,
     // as `navfi drone train` takes a policy file's (50 steps from each spawn, from the seed).
@@ -168,26 +179,13 @@ pub fn fly_flights(request: FlightRequest) -> Result<FlightReport> {
         let spawn = map.spawns[episode as usize % map.spawns.len()];
         // Evaluation: stop only on a collision, or at the cap.
         let flight = match (&mut policy, faults.as_mut()) {
-            (FlyPolicy::Network { network, .. }, Some(faults)) => fly_under_faults(
-                &world,
-                network.as_ref(),
-                spawn,
-                request.cap,
-                faults,
-                episode as u64,
-                &mut noise,
-            )
-            .map_err(|source| flight_error(episode, source))?,
-            (FlyPolicy::Onnx { network }, Some(faults)) => fly_under_faults(
-                &world,
-                network.as_ref(),
-                spawn,
-                request.cap,
-                faults,
-                episode as u64,
-                &mut noise,
-            )
-            .map_err(|source| flight_error(episode, source))?,
+            (FlyPolicy::Network { .. } | FlyPolicy::Onnx { .. }, Some(faults)) => policy
+                .fly_under_faults(&world, spawn, request.cap, faults, episode, &mut noise)
+                .map_err(|source| Error::Trial {
+                    point: "drone fly".into(),
+                    repetition: episode as u64,
+                    source: Box::new(source),
+                })?,
             (FlyPolicy::Random, _) => fly(&world, spawn, request.cap, false, &mut noise, |_| {
                 choices.random_range(0..ACTIONS)
             }),

@@ -356,21 +356,22 @@ impl OnnxNetwork {
         for k in 0..self.nodes.len() {
             let node = &self.nodes[k];
             let (done, rest) = self.activations.split_at_mut(k);
-            let values: Vec<&[f32]> = node
-                .inputs
-                .iter()
-                .map(|(source, _)| match *source {
+            // At most three inputs (checked when parsed): no allocation a node a pass.
+            let (mut values, mut shapes): ([&[f32]; 3], [&[usize]; 3]) = ([&[]; 3], [&[]; 3]);
+            for (k, (source, shape)) in node.inputs.iter().enumerate() {
+                values[k] = match *source {
                     Source::Input => self.input.values(),
                     Source::Parameter(p) => self.parameters[p].values(),
                     Source::Activation(a) => done[a].values(),
-                    Source::Constant(_) => &[][..],
-                })
-                .collect();
-            let shapes: Vec<&[usize]> = node.inputs.iter().map(|(_, s)| &s[..]).collect();
+                    Source::Constant(_) => &[],
+                };
+                shapes[k] = shape;
+            }
+            let n = node.inputs.len();
             self.scratch.resize(node.shape.iter().product(), 0.0);
             node.op.run(
-                &values,
-                &shapes,
+                &values[..n],
+                &shapes[..n],
                 &node.shape,
                 &mut self.scratch,
                 &mut self.columns,

@@ -378,7 +378,9 @@ struct Transition {
 /// The target network with the largest of its Q-values for every state. It changes only
 /// at a sync, so those values are computed once a sync for all states instead of for the
 /// next states of every batch: the same numbers to the bit (a batch pass computes each
-/// row on its own), at a hundredth of the cost on `middle`.
+/// row on its own), with the default 100 learning steps a sync and batch 32 a thirty-second
+/// of the rows on `middle` (100 states a sync instead of 3,200 next states); a trial 1.11x
+/// faster (benches/README.md).
 struct TargetNetwork {
     network: Mlp,
     cache: Cache,
@@ -617,39 +619,6 @@ pub fn evaluate_dqn(
 mod tests {
     use super::*;
     use crate::gridworld::GridMap;
-
-    #[test]
-    fn dqn_learns_a_small_map_with_8_bit_weights() {
-        let world = GridWorld::new(GridMap::parse("S...\n.H..\n...H\nH..G\n", "small").unwrap());
-        let settings = DqnSettings {
-            episodes: 300,
-            hidden: 16,
-            warmup: 64,
-            ..DqnSettings::default()
-        };
-        let mut run = train_dqn(
-            &world,
-            &settings,
-            &FaultSchedule::default(),
-            TrialSeed::from_value(1),
-        )
-        .unwrap();
-        let rollout = greedy_rollout_dqn(&world, &mut run.policy, settings.eval_cap(&world));
-        assert!(rollout.success, "{rollout:?}");
-        assert_eq!(
-            rollout.steps as usize,
-            world.map().shortest_path_length().unwrap()
-        );
-        // The weights are on the 8-bit grid.
-        let weights = &run.policy.network().layers()[0].weights;
-        assert!(
-            weights
-                .words()
-                .iter()
-                .zip(weights.values())
-                .all(|(&w, &v)| Format::DEFAULT_8_BIT.decode(w) == v)
-        );
-    }
 
     #[test]
     fn faults_land_in_the_online_network() {

@@ -31,6 +31,20 @@ pub use trainer::{
 
 use crate::drone::camera::Frame;
 
+/// Errors, saying why, unless `network` takes the drone's observation (1 x 3 x 103 x 103,
+/// as [`observe`] makes it) to one value an action: what an imported policy must do to fly.
+pub fn check_drone_network(network: &navfi_nn::OnnxNetwork) -> std::result::Result<(), String> {
+    if network.inputs() == navfi_nn::c3f2::INPUTS && network.outputs() == crate::drone::ACTIONS {
+        return Ok(());
+    }
+    Err(format!(
+        "the ONNX model takes {:?} to {} values; the drone's takes 1 x 3 x 103 x 103 to {}",
+        network.input_shape(),
+        network.outputs(),
+        crate::drone::ACTIONS
+    ))
+}
+
 /// The network input of `frame`: colour quantised to 8 bits, standardised per image.
 pub fn observe(frame: &Frame, out: &mut [f32]) {
     let quantised = frame
