@@ -1,7 +1,8 @@
 """navfi: hardware fault injection for learning-based navigation, from Python.
 
-Exact number formats (fixed point Q(s,i,f), fp32, fp16, bf16), exact fault models (bit flips,
-stuck-at-0/1, at a bit error rate or an exact count, into named sites), navfi's crash-safe
+Exact number formats (fixed point Q(s,i,f) in two's complement or sign-magnitude, fp32,
+fp16, bf16), exact fault models (bit flips, stuck-at-0/1, at a bit error rate or an exact
+count, into named sites), navfi's crash-safe
 campaigns and their SQLite stores, and Gymnasium environments (``navfi/GridWorld-v0``,
 ``navfi/Drone-v0``, registered on import when gymnasium is installed). Everything runs
 through the same Rust code as the ``navfi`` command line, so a fault here is bit for bit the

@@ -8,7 +8,7 @@ import pytest
 
 import navfi
 
-FORMATS = ["q1.0.7", "q1.4.11", "Q(1,7,8)", "q1.10.5", "fp16", "bf16", "fp32"]
+FORMATS = ["q1.0.7", "q1.4.11", "Q(1,7,8)", "q1.10.5", "sm1.0.7", "Q(1,4,11,sm)", "fp16", "bf16", "fp32"]
 
 
 @pytest.mark.parametrize("name", FORMATS)

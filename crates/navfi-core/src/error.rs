@@ -11,7 +11,8 @@ pub enum Error {
     /// A format name that is none of the accepted spellings.
     #[error(
         "unknown number format `{input}`: {reason} (expected Q(s,i,f) or qS.I.F with s in 0..=1 \
-         and 2 to 32 bits in all, or one of fp32, fp16, bf16)"
+         and 2 to 32 bits in all, Q(1,i,f,sm) or sm1.I.F for sign-magnitude, or one of fp32, \
+         fp16, bf16)"
     )]
     UnknownFormat {
         /// The text as given.

@@ -1,8 +1,8 @@
 //! navfi-core: the contracts every other part of navfi runs through. It knows nothing about
 //! reinforcement learning and does no I/O.
 //!
-//! - [`mod@format`]: number formats ([`Format`]: fixed point Q(s,i,f), fp32, fp16, bf16), their
-//!   bit fields and rounding.
+//! - [`mod@format`]: number formats ([`Format`]: fixed point Q(s,i,f) in two's complement or
+//!   sign-magnitude, fp32, fp16, bf16), their bit fields and rounding.
 //! - [`buffer`]: [`Buffer`], a named fault site holding words of one format, with an `f32`
 //!   view for computation, permanent (stuck-at) bits re-applied on every write, and one-read
 //!   faults that change only what reads see.
@@ -56,5 +56,5 @@ pub use fault::{
     AppliedFault, BitErrorRate, BitSelector, FaultAmount, FaultList, FaultModel, FaultSpec, Moment,
     Persistence, PreparedFault, SitePattern, Timing,
 };
-pub use format::{BitField, FieldKind, FixedPoint, FloatFormat, Format};
+pub use format::{BitField, Encoding, FieldKind, FixedPoint, FloatFormat, Format};
 pub use seed::{TrialRng, TrialSeed};

@@ -118,11 +118,11 @@ fn draw(directory: &Path, name: &str, render: impl FnOnce(&Path) -> Result<()>) 
 /// intervals: success for Grid World, Mean Safe Flight for the drone. Empty without a
 /// fault-free point to compare with.
 fn largest_effects(summaries: &[PointSummary], drone: bool) -> Vec<String> {
-    let Some(baseline) = summaries
-        .iter()
-        .find(|s| s.axes.model == "none" && s.axes.mitigation == "none")
-    else {
-        return Vec::new();
+    // Each point against the fault-free point of its own policy format.
+    let baseline_of = |s: &PointSummary| {
+        summaries.iter().find(|b| {
+            b.axes.model == "none" && b.axes.mitigation == "none" && b.axes.format == s.axes.format
+        })
     };
     let measure = |s: &PointSummary| {
         if drone {
@@ -131,14 +131,15 @@ fn largest_effects(summaries: &[PointSummary], drone: bool) -> Vec<String> {
             Some(s.success)
         }
     };
-    let Some(base) = measure(baseline) else {
-        return Vec::new();
-    };
-    let mut effects: Vec<(f64, &PointSummary, Interval)> = summaries
+    let mut effects: Vec<(f64, &PointSummary, Interval, &PointSummary, Interval)> = summaries
         .iter()
         .filter(|s| s.axes.model != "none")
-        .filter_map(|s| measure(s).map(|m| ((m.estimate - base.estimate).abs(), s, m)))
-        .filter(|(effect, _, _)| effect.is_finite())
+        .filter_map(|s| {
+            let baseline = baseline_of(s)?;
+            let (m, base) = (measure(s)?, measure(baseline)?);
+            Some(((m.estimate - base.estimate).abs(), s, m, baseline, base))
+        })
+        .filter(|(effect, ..)| effect.is_finite())
         .collect();
     effects.sort_by(|a, b| b.0.total_cmp(&a.0));
     let (what, digits) = if drone {
@@ -149,7 +150,7 @@ fn largest_effects(summaries: &[PointSummary], drone: bool) -> Vec<String> {
     effects
         .iter()
         .take(3)
-        .map(|(_, s, m)| {
+        .map(|(_, s, m, baseline, base)| {
             let ber = s
                 .axes
                 .ber
@@ -187,6 +188,9 @@ fn series_name(axes: &Axes) -> String {
     }
     if let Some(step) = axes.step {
         name.push_str(&format!(" at step {step}"));
+    }
+    if let Some(format) = &axes.format {
+        name.push_str(&format!(" {format}"));
     }
     if axes.mitigation != "none" {
         name.push_str(&format!(" + {}", axes.mitigation));
@@ -340,9 +344,14 @@ fn ber_chart(
             "none" => String::new(),
             other => format!(" {other}"),
         };
+        let format = s
+            .axes
+            .format
+            .as_ref()
+            .map_or_else(String::new, |f| format!(" {f}"));
         for (suffix, interval) in value(s) {
             series.insert(
-                format!("fault-free{mitigation}{suffix}"),
+                format!("fault-free{format}{mitigation}{suffix}"),
                 vec![
                     (low_ber, interval, interval.n),
                     (high_ber, interval, interval.n),
@@ -632,6 +641,13 @@ fn histograms(
     let mut csv = String::from("point,bin_low,bin_high,count,zero_to_one_ratio\n");
     for s in &with {
         let counts = s.histogram.as_ref().expect("filtered");
+        // A point of a format axis binned its own format's range.
+        let (low, high) = s
+            .axes
+            .format
+            .as_ref()
+            .and_then(|f| f.parse::<navfi_core::Format>().ok())
+            .map_or((low, high), |f| (f.min_value(), f.max_value()));
         let width = (high - low) / counts.len() as f64;
         for (i, c) in counts.iter().enumerate() {
             writeln!(

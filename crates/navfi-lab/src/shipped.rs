@@ -6,11 +6,19 @@ use crate::campaign::{Campaign, GridAgent, Stage, System};
 use crate::error::Result;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-pub const CAMPAIGNS: [(&str, &str); 28] = [
+pub const CAMPAIGNS: [(&str, &str); 30] = [
     ("fig4a", include_str!("../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../campaigns/fig4b.toml")),
+    (
+        "fig4b-encodings",
+        include_str!("../../../campaigns/fig4b-encodings.toml"),
+    ),
     ("fig4c", include_str!("../../../campaigns/fig4c.toml")),
     ("fig4d", include_str!("../../../campaigns/fig4d.toml")),
+    (
+        "fig4d-encodings",
+        include_str!("../../../campaigns/fig4d-encodings.toml"),
+    ),
     ("fig5a", include_str!("../../../campaigns/fig5a.toml")),
     ("fig5b", include_str!("../../../campaigns/fig5b.toml")),
     ("fig6a", include_str!("../../../campaigns/fig6a.toml")),

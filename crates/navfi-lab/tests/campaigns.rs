@@ -1209,3 +1209,104 @@ fn a_drone_campaign_flies_an_onnx_policy_with_faults_and_the_guard() {
     let error = onnx_drone_campaign("", "unsupported.onnx").unwrap_err();
     assert!(error.contains("Erf"), "{error}");
 }
+
+#[test]
+fn a_format_axis_trains_each_point_in_its_format_on_paired_seeds() {
+    use navfi_lab::campaign::{GridAgent, System};
+    let dir = tempfile::tempdir().unwrap();
+    let text = r#"
+[campaign]
+name = "encodings"
+seed = 5
+repetitions = 3
+
+[system]
+env = "gridworld"
+map = "low"
+episodes = 200
+
+[evaluation]
+bit_statistics = true
+mitigation = ["none", "adaptive-exploration"]
+
+[[sweep]]
+model = ["none", "stuck0"]
+ber = 0.01
+bits = "sign"
+format = ["q1.0.7", "sm1.0.7"]
+"#;
+    let c = campaign(text);
+    let keys: Vec<&str> = c.points.iter().map(|p| p.key.as_str()).collect();
+    assert_eq!(keys.len(), 8, "{keys:?}");
+    let sm: navfi_core::Format = "sm1.0.7".parse().unwrap();
+    for point in &c.points {
+        let format = point.format.expect("every point has the axis's format");
+        let suffix = format!("@{format}");
+        let base = point.key.split('|').next().unwrap();
+        assert!(base.ends_with(&suffix), "{}", point.key);
+        assert_eq!(
+            point.seed_key,
+            base.trim_end_matches(&suffix),
+            "paired seeds"
+        );
+        assert_eq!(point.axes.format.as_deref(), Some(&*format.to_string()));
+    }
+    assert!(keys.contains(&"none@Q(1,0,7,sm)|adaptive-exploration"));
+    let path = dir.path().join("f.sqlite");
+    let mut store = Store::open(&path, &c, false).unwrap();
+    run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    let records = store.records().unwrap();
+    let find = |key: &str, repetition: u64| {
+        records
+            .iter()
+            .find(|r| r.point == key && r.repetition == repetition)
+            .unwrap()
+    };
+    let System::GridWorld(grid) = &c.system else {
+        unreachable!()
+    };
+    let GridAgent::Tabular(settings) = grid.agent.with_format(Some(sm)) else {
+        unreachable!()
+    };
+    let settings = navfi_rl::TabularSettings {
+        track_greedy: true,
+        ..settings
+    };
+    let world = navfi_rl::GridWorld::new(grid.map.clone());
+    for repetition in 0..3 {
+        let (tc, sm_record) = (
+            find("none@Q(1,0,7)", repetition),
+            find("none@Q(1,0,7,sm)", repetition),
+        );
+        assert_eq!(tc.seed, sm_record.seed);
+        // The trial trained a sign-magnitude table: the same bits as training one directly.
+        let seed = navfi_core::TrialSeed::from_value(sm_record.seed);
+        let direct =
+            navfi_rl::train(&world, &settings, &navfi_rl::FaultSchedule::default(), seed).unwrap();
+        let statistics = navfi_rl::BitStatistics::of(direct.table.buffer(), 32);
+        assert_eq!(
+            sm_record.metrics.bits,
+            Some((statistics.zeros, statistics.ones))
+        );
+        assert_ne!(
+            tc.metrics.bits, sm_record.metrics.bits,
+            "the encodings store other bits"
+        );
+    }
+    drop(store);
+    let store = Store::open_read_only(&path).unwrap();
+    let files = report::write_report(&store, &dir.path().join("r")).unwrap();
+    let html = std::fs::read_to_string(files.index).unwrap();
+    assert!(html.contains("Q(1,0,7,sm)"));
+    // A drone policy's format is its file's; a bad format names its key.
+    let bad = Campaign::parse(&text.replace("sm1.0.7", "sm0.4.4"), "test.toml", |p| {
+        Err(format!("no {p}"))
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(
+        bad.contains("sweep.format") && bad.contains("sign bit"),
+        "{bad}"
+    );
+    assert!(bad.contains("test.toml:"), "{bad}");
+}

@@ -4,7 +4,8 @@ use crate::value_error;
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
 
-/// A number format (`q1.4.11`, `Q(1,7,8)`, `fp16`, ...), as the command line takes it.
+/// A number format (`q1.4.11`, `Q(1,7,8)`, sign-magnitude `sm1.4.11`, `fp16`, ...), as the
+/// command line takes it.
 #[pyclass(module = "navfi._navfi", frozen, eq, hash, str)]
 #[derive(Clone, Copy, PartialEq, Eq, Hash)]
 pub struct Format {

@@ -1,19 +1,36 @@
-//! Fixed point Q(s,i,f) in two's complement.
+//! Fixed point Q(s,i,f), in two's complement or sign-magnitude.
 
 use rand::{Rng, RngExt};
 
+/// How a signed fixed point word holds its integer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Encoding {
+    /// The integer `k` in two's complement: range `[-2^i, 2^i - 2^-f]`, one zero.
+    #[default]
+    TwosComplement,
+    /// The sign in the top bit and `|k|` in the bits below (the paper's "Q(sign, integer,
+    /// fraction)" with the sign its own field): range `[-(2^i - 2^-f), 2^i - 2^-f]`. Two
+    /// words mean zero: writes store +0 (word 0; a negative value that rounds to zero, and
+    /// `-0.0`, store +0 too), and -0 (the sign bit alone, which only a fault makes) decodes
+    /// to `+0.0`.
+    SignMagnitude,
+}
+
 /// A fixed point format Q(s,i,f): `s` sign bits (0 or 1), `i` integer bits and `f` fraction
-/// bits, `s + i + f` between 2 and 32. A word holds the two's complement integer `k` in its low
-/// `s + i + f` bits and means `k * 2^-f`.
+/// bits, `s + i + f` between 2 and 32. A word holds an integer `k` in its low `s + i + f`
+/// bits, in two's complement (the default) or, for signed formats, as sign and magnitude
+/// (see [`Encoding`]), and means `k * 2^-f`.
 ///
-/// Signed range: `[-2^i, 2^i - 2^-f]`; unsigned: `[0, 2^i - 2^-f]`; resolution `2^-f`.
-/// Both encoders saturate at the range ends (`+inf` to the largest value, `-inf` to the
-/// smallest) and encode NaN as 0, since fixed point has no NaN.
+/// Signed range: `[-2^i, 2^i - 2^-f]` (sign-magnitude: `[-(2^i - 2^-f), 2^i - 2^-f]`);
+/// unsigned: `[0, 2^i - 2^-f]`; resolution `2^-f`. Both encoders saturate at the range ends
+/// (`+inf` to the largest value, `-inf` to the smallest) and encode NaN as 0, since fixed
+/// point has no NaN.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct FixedPoint {
     signed: bool,
     integer_bits: u8,
     fraction_bits: u8,
+    encoding: Encoding,
     // Functions of the three above, computed once for the hot paths (so equality and
     // hashing are still those of Q(s,i,f)). Floats are kept as their bits to stay `Eq`.
     bits: u8,
@@ -32,20 +49,47 @@ pub const FIXED_BITS: std::ops::RangeInclusive<u32> = 2..=32;
 impl FixedPoint {
     /// Q(s,i,f), or `None` when `s > 1` or the width `s + i + f` is outside 2..=32.
     pub const fn new(sign_bits: u8, integer_bits: u8, fraction_bits: u8) -> Option<Self> {
+        Self::with_encoding(
+            sign_bits,
+            integer_bits,
+            fraction_bits,
+            Encoding::TwosComplement,
+        )
+    }
+
+    /// Q(1,i,f) in sign-magnitude, or `None` when the width `1 + i + f` is outside 2..=32.
+    pub const fn sign_magnitude(integer_bits: u8, fraction_bits: u8) -> Option<Self> {
+        Self::with_encoding(1, integer_bits, fraction_bits, Encoding::SignMagnitude)
+    }
+
+    /// Q(s,i,f) in `encoding`, or `None` when `s > 1`, the width is outside 2..=32, or the
+    /// encoding is sign-magnitude without a sign bit.
+    pub const fn with_encoding(
+        sign_bits: u8,
+        integer_bits: u8,
+        fraction_bits: u8,
+        encoding: Encoding,
+    ) -> Option<Self> {
         let total = sign_bits as u32 + integer_bits as u32 + fraction_bits as u32;
         if sign_bits > 1 || total < *FIXED_BITS.start() || total > *FIXED_BITS.end() {
             return None;
         }
         let signed = sign_bits == 1;
-        let (min_int, max_int) = if signed {
-            (-(1i64 << (total - 1)), (1i64 << (total - 1)) - 1)
-        } else {
-            (0, (1i64 << total) - 1)
+        if !signed && matches!(encoding, Encoding::SignMagnitude) {
+            return None;
+        }
+        let (min_int, max_int) = match (signed, encoding) {
+            (false, _) => (0, (1i64 << total) - 1),
+            (true, Encoding::TwosComplement) => (-(1i64 << (total - 1)), (1i64 << (total - 1)) - 1),
+            (true, Encoding::SignMagnitude) => {
+                (-((1i64 << (total - 1)) - 1), (1i64 << (total - 1)) - 1)
+            }
         };
         Some(Self {
             signed,
             integer_bits,
             fraction_bits,
+            encoding,
             bits: total as u8,
             word_mask: u32::MAX >> (32 - total),
             min_int,
@@ -57,9 +101,21 @@ impl FixedPoint {
         })
     }
 
-    /// Whether the format has a sign bit (two's complement).
+    /// Whether the format has a sign bit.
     pub const fn signed(&self) -> bool {
         self.signed
+    }
+
+    /// How a word holds its integer (unsigned formats report two's complement, which for
+    /// them is plain binary).
+    pub const fn encoding(&self) -> Encoding {
+        self.encoding
+    }
+
+    /// Whether words hold sign and magnitude.
+    #[inline]
+    const fn is_sign_magnitude(&self) -> bool {
+        matches!(self.encoding, Encoding::SignMagnitude)
     }
 
     /// Number of sign bits: 1 or 0.
@@ -112,10 +168,19 @@ impl FixedPoint {
     /// IEEE arithmetic, and leaves that integer in two's complement in the low bits of the
     /// sum: one add instead of a call to `rint`, which x86-64's baseline lacks. Clamping
     /// first is exact because the range ends are integers.
+    /// In sign-magnitude the integer is read back from the sum's low 52 bits (which hold
+    /// `2^51 + k`) and split into sign and magnitude; zero is always +0.
     #[inline]
     fn word_of_nearest(&self, scaled: f64) -> u32 {
         let clamped = self.clamp(scaled);
-        (clamped + ROUNDING_MAGIC).to_bits() as u32 & self.word_mask
+        let sum = (clamped + ROUNDING_MAGIC).to_bits();
+        if self.is_sign_magnitude() {
+            let k = (sum & ((1 << 52) - 1)) as i64 - (1 << 51);
+            let sign = ((k < 0) as u32) << (self.bits - 1);
+            sign | k.unsigned_abs() as u32
+        } else {
+            sum as u32 & self.word_mask
+        }
     }
 
     /// `scaled` limited to the integer range.
@@ -167,12 +232,19 @@ impl FixedPoint {
         self.word_of_nearest(floor + up as u8 as f64)
     }
 
-    /// The integer a word holds (sign-extended for signed formats); bits above `bits()` are
-    /// ignored.
+    /// The integer a word holds (sign-extended for signed formats; sign-magnitude's -0 is
+    /// 0); bits above `bits()` are ignored.
     #[inline]
     pub const fn int_of_word(&self, word: u32) -> i64 {
         let spare = 32 - self.bits as u32;
-        if self.signed {
+        if self.is_sign_magnitude() {
+            let magnitude = (word & (self.word_mask >> 1)) as i64;
+            if word & (1 << (self.bits - 1)) != 0 {
+                -magnitude
+            } else {
+                magnitude
+            }
+        } else if self.signed {
             ((word << spare) as i32 >> spare) as i64
         } else {
             (word & self.word_mask) as i64
@@ -230,6 +302,49 @@ mod tests {
     }
 
     #[test]
+    fn sign_magnitude_needs_a_sign_bit_and_is_symmetric() {
+        assert!(FixedPoint::with_encoding(0, 4, 4, Encoding::SignMagnitude).is_none());
+        assert!(FixedPoint::sign_magnitude(0, 0).is_none());
+        assert!(FixedPoint::sign_magnitude(0, 1).is_some());
+        assert!(FixedPoint::sign_magnitude(15, 16).is_some());
+        assert!(FixedPoint::sign_magnitude(16, 16).is_none());
+        let q = FixedPoint::sign_magnitude(4, 11).unwrap();
+        assert_eq!(q.bits(), 16);
+        assert_eq!(q.max_value(), 16.0 - 1.0 / 2048.0);
+        assert_eq!(q.min_value(), -q.max_value());
+        assert_ne!(q, FixedPoint::new(1, 4, 11).unwrap());
+    }
+
+    #[test]
+    fn sign_magnitude_words() {
+        let q = FixedPoint::sign_magnitude(4, 11).unwrap();
+        assert_eq!(q.encode(1.0), 0x0800);
+        assert_eq!(q.encode(-1.0), 0x8800);
+        assert_eq!(q.decode(0x8800), -1.0);
+        assert_eq!(q.encode(100.0), 0x7FFF);
+        assert_eq!(q.encode(-100.0), 0xFFFF);
+        assert_eq!(q.encode(f32::NEG_INFINITY), 0xFFFF);
+        assert_eq!(q.encode(f32::NAN), 0);
+        assert_eq!(q.encode(-0.0), 0);
+        assert_eq!(q.encode(-0.4 / 2048.0), 0, "rounds to zero: +0");
+        assert_eq!(
+            q.decode(0x8000).to_bits(),
+            0.0f32.to_bits(),
+            "-0 reads +0.0"
+        );
+        let byte = FixedPoint::sign_magnitude(0, 7).unwrap();
+        assert_eq!(byte.encode(-1.0 / 128.0), 0x81);
+        assert_eq!(byte.encode(-0.5), 0xC0);
+        assert_eq!(byte.encode(-1.0), 0xFF);
+        assert_eq!(byte.decode(0xFF), -127.0 / 128.0);
+        assert_eq!(
+            byte.int_of_word(0x180),
+            0,
+            "bits above the word are ignored"
+        );
+    }
+
+    #[test]
     fn ties_go_to_even() {
         let q = FixedPoint::new(1, 0, 7).unwrap();
         let step = 1.0 / 128.0;
@@ -238,6 +353,10 @@ mod tests {
         assert_eq!(q.encode(2.5 * step), 2);
         assert_eq!(q.encode(-0.5 * step), 0);
         assert_eq!(q.encode(-1.5 * step), 0xFE);
+        let sm = FixedPoint::sign_magnitude(0, 7).unwrap();
+        assert_eq!(sm.encode(-0.5 * step), 0);
+        assert_eq!(sm.encode(-1.5 * step), 0x82);
+        assert_eq!(sm.encode(-2.5 * step), 0x82);
     }
 
     #[test]

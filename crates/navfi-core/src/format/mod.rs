@@ -5,13 +5,14 @@
 //! [`BitField`]s (sign, integer, fraction for fixed point; sign, exponent, mantissa for
 //! floats) that fault selectors refer to.
 //!
-//! Formats parse from `Q(1,4,11)`, `q1.4.11`, `fp32`, `fp16` and `bf16` (case-insensitive) and
-//! display as `Q(1,4,11)`, `fp16`, ... so the text form round-trips.
+//! Formats parse from `Q(1,4,11)`, `q1.4.11`, `fp32`, `fp16` and `bf16` (case-insensitive),
+//! sign-magnitude fixed point from `Q(1,4,11,sm)` or `sm1.4.11`, and display as `Q(1,4,11)`,
+//! `Q(1,4,11,sm)`, `fp16`, ... so the text form round-trips.
 
 mod fixed;
 mod float;
 
-pub use fixed::{FIXED_BITS, FixedPoint};
+pub use fixed::{Encoding, FIXED_BITS, FixedPoint};
 pub use float::FloatFormat;
 
 use crate::error::{Error, Result};
@@ -23,7 +24,7 @@ use std::str::FromStr;
 /// A number format: fixed point or IEEE float. Small, `Copy`, and cheap to match on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Format {
-    /// Two's complement fixed point Q(s,i,f).
+    /// Fixed point Q(s,i,f), two's complement or sign-magnitude.
     Fixed(FixedPoint),
     /// IEEE-754 binary floating point.
     Float(FloatFormat),
@@ -82,7 +83,8 @@ impl BitField {
 }
 
 /// The built-in formats that `navfi formats` lists: the paper's 8-bit and 16-bit fixed point
-/// formats and the three IEEE formats. Any other Q(s,i,f) parses too.
+/// formats in two's complement and in sign-magnitude, and the three IEEE formats. Any other
+/// Q(s,i,f) parses too.
 pub const BUILTIN: &[Format] = &[
     Format::fixed(1, 0, 7),
     Format::fixed(1, 2, 5),
@@ -91,6 +93,10 @@ pub const BUILTIN: &[Format] = &[
     Format::fixed(1, 4, 11),
     Format::fixed(1, 7, 8),
     Format::fixed(1, 10, 5),
+    Format::sign_magnitude(0, 7),
+    Format::sign_magnitude(4, 11),
+    Format::sign_magnitude(7, 8),
+    Format::sign_magnitude(10, 5),
     Format::Float(FloatFormat::Fp32),
     Format::Float(FloatFormat::Fp16),
     Format::Float(FloatFormat::Bf16),
@@ -101,6 +107,15 @@ impl Format {
     /// [`FixedPoint::new`] or parsing for input.
     pub const fn fixed(sign_bits: u8, integer_bits: u8, fraction_bits: u8) -> Self {
         match FixedPoint::new(sign_bits, integer_bits, fraction_bits) {
+            Some(q) => Self::Fixed(q),
+            None => panic!("invalid fixed point format"),
+        }
+    }
+
+    /// Sign-magnitude Q(1,i,f) for constants; panics (at compile time in a const) on an
+    /// invalid width.
+    pub const fn sign_magnitude(integer_bits: u8, fraction_bits: u8) -> Self {
+        match FixedPoint::sign_magnitude(integer_bits, fraction_bits) {
             Some(q) => Self::Fixed(q),
             None => panic!("invalid fixed point format"),
         }
@@ -287,10 +302,14 @@ impl fmt::Display for Format {
         match self {
             Self::Fixed(q) => write!(
                 out,
-                "Q({},{},{})",
+                "Q({},{},{}{})",
                 q.sign_bits(),
                 q.integer_bits(),
-                q.fraction_bits()
+                q.fraction_bits(),
+                match q.encoding() {
+                    Encoding::TwosComplement => "",
+                    Encoding::SignMagnitude => ",sm",
+                }
             ),
             Self::Float(FloatFormat::Fp32) => out.write_str("fp32"),
             Self::Float(FloatFormat::Fp16) => out.write_str("fp16"),
@@ -314,15 +333,32 @@ impl FromStr for Format {
             "bf16" | "bfloat16" => return Ok(Self::Float(FloatFormat::Bf16)),
             _ => {}
         }
-        let body = text
-            .strip_prefix('q')
-            .ok_or_else(|| bad("not a known name and does not start with Q"))?;
-        let parts: Vec<&str> =
+        // `sm1.4.11` is sign-magnitude; `Q(...)` takes an optional fourth part, the encoding.
+        let (body, mut encoding) = match text.strip_prefix("sm") {
+            Some(body) => (body, Some(Encoding::SignMagnitude)),
+            None => (
+                text.strip_prefix('q')
+                    .ok_or_else(|| bad("not a known name and does not start with Q or sm"))?,
+                None,
+            ),
+        };
+        let mut parts: Vec<&str> =
             if let Some(inner) = body.strip_prefix('(').and_then(|b| b.strip_suffix(')')) {
-                inner.split(',').collect()
+                inner.split(',').map(str::trim).collect()
             } else {
                 body.split('.').collect()
             };
+        if parts.len() == 4 && encoding.is_none() && body.starts_with('(') {
+            encoding = Some(match parts.pop().expect("four parts") {
+                "sm" => Encoding::SignMagnitude,
+                "tc" | "2c" => Encoding::TwosComplement,
+                other => {
+                    return Err(bad(&format!(
+                        "`{other}` is not an encoding (sm: sign-magnitude, tc: two's complement)"
+                    )));
+                }
+            });
+        }
         if parts.len() != 3 {
             return Err(bad(
                 "a fixed point format has three numbers: sign, integer, fraction",
@@ -339,7 +375,13 @@ impl FromStr for Format {
         if s > 1 {
             return Err(bad("the sign part must be 0 or 1"));
         }
-        FixedPoint::new(s, i, f)
+        let encoding = encoding.unwrap_or_default();
+        if s == 0 && encoding == Encoding::SignMagnitude {
+            return Err(bad(
+                "sign-magnitude needs the sign bit: the sign part must be 1",
+            ));
+        }
+        FixedPoint::with_encoding(s, i, f, encoding)
             .map(Self::Fixed)
             .ok_or_else(|| bad(&format!("{} bits in all", s as u32 + i as u32 + f as u32)))
     }
@@ -375,12 +417,28 @@ mod tests {
             "fp32".parse::<Format>().unwrap(),
             Format::Float(FloatFormat::Fp32)
         );
+        let sm = Format::sign_magnitude(4, 11);
+        for text in [
+            "sm1.4.11",
+            "SM1.4.11",
+            "Q(1,4,11,sm)",
+            "q( 1, 4, 11, SM )",
+            "sm(1,4,11)",
+        ] {
+            assert_eq!(text.parse::<Format>().unwrap(), sm, "{text}");
+        }
+        assert_eq!("Q(1,4,11,tc)".parse::<Format>().unwrap(), q);
+        assert_eq!(sm.to_string(), "Q(1,4,11,sm)");
     }
 
     #[test]
     fn bad_spellings_say_what_is_wrong() {
         for (text, needle) in [
             ("fp8", "does not start with Q"),
+            ("sm0.4.4", "needs the sign bit"),
+            ("q(1,4,11,xy)", "`xy` is not an encoding"),
+            ("sm(1,4,11,sm)", "three numbers"),
+            ("q1.4.11.sm", "three numbers"),
             ("q1.4", "three numbers"),
             ("q2.3.3", "sign part"),
             ("q1.20.20", "41 bits"),
@@ -430,5 +488,7 @@ mod tests {
         assert_eq!(json, "\"Q(1,7,8)\"");
         let back: Format = serde_json::from_str("\"q1.10.5\"").unwrap();
         assert_eq!(back, Format::fixed(1, 10, 5));
+        let json = serde_json::to_string(&Format::sign_magnitude(7, 8)).unwrap();
+        assert_eq!(json, "\"Q(1,7,8,sm)\"");
     }
 }

@@ -1,13 +1,29 @@
 //! Formats against independent references: the `fixed` crate for the paper's fixed point
 //! formats, a table of every IEEE half word for fp16 and bf16, and first principles elsewhere.
 
-use navfi_core::{FixedPoint, FloatFormat, Format, TrialSeed};
+use navfi_core::{Encoding, FixedPoint, FloatFormat, Format, TrialSeed};
 use proptest::prelude::*;
 
-/// A fixed point format of any valid shape.
+/// A fixed point format of any valid shape and encoding.
 fn any_fixed() -> impl Strategy<Value = FixedPoint> {
-    (0u8..=1, 0u8..=31, 0u8..=31)
-        .prop_filter_map("width 2..=32", |(s, i, f)| FixedPoint::new(s, i, f))
+    (0u8..=1, 0u8..=31, 0u8..=31, any::<bool>()).prop_filter_map(
+        "width 2..=32, a sign bit for sign-magnitude",
+        |(s, i, f, sign_magnitude)| {
+            let encoding = if sign_magnitude {
+                Encoding::SignMagnitude
+            } else {
+                Encoding::TwosComplement
+            };
+            FixedPoint::with_encoding(s, i, f, encoding)
+        },
+    )
+}
+
+/// A sign-magnitude format and its two's complement twin of the same shape.
+fn sign_magnitude_and_twin() -> impl Strategy<Value = (FixedPoint, FixedPoint)> {
+    (0u8..=31, 0u8..=31).prop_filter_map("width 2..=32", |(i, f)| {
+        Some((FixedPoint::sign_magnitude(i, f)?, FixedPoint::new(1, i, f)?))
+    })
 }
 
 /// An f32 spread over (and a little past) the range of `q`, plus some exact ties.
@@ -74,6 +90,27 @@ proptest! {
         }
         let bound = 6.0 * (step / 2.0) / (draws as f64).sqrt();
         prop_assert!((sum / draws as f64 - x as f64).abs() <= bound);
+    }
+
+    /// A sign-magnitude word is its two's complement twin's value (the twin's range cut to
+    /// the symmetric one) as a sign bit and a magnitude: set sign exactly for a negative
+    /// value, magnitude `|k|`, never -0; and negating a value flips only the sign bit.
+    #[test]
+    fn sign_magnitude_words_are_sign_and_magnitude_of_the_twin(
+        ((sm, twin), x) in sign_magnitude_and_twin()
+            .prop_flat_map(|(sm, twin)| (Just((sm, twin)), value_near(twin)))
+    ) {
+        let top = 1u32 << (sm.bits() - 1);
+        let word = sm.encode(x);
+        prop_assert_eq!(word & !sm.word_mask(), 0);
+        // The twin rounds to its own range, one step wider below: cut it to sm's.
+        let reference = twin.int_of_word(twin.encode(x)).max(-((top - 1) as i64));
+        prop_assert_eq!(sm.int_of_word(word), reference, "{}", x);
+        prop_assert_eq!(word & top != 0, reference < 0, "sign of {}", x);
+        prop_assert_eq!((word & (top - 1)) as u64, reference.unsigned_abs());
+        if word != 0 {
+            prop_assert_eq!(sm.encode(-x), word ^ top, "-{}", x);
+        }
     }
 
     /// Q(1,0,7), Q(1,4,11), Q(1,7,8) and Q(1,10,5) give the words of the `fixed` crate's

@@ -24,6 +24,8 @@ fn formats() -> impl Strategy<Value = Format> {
         Just(Format::fixed(1, 4, 11)),
         Just(Format::fixed(1, 10, 5)),
         Just(Format::fixed(0, 3, 2)),
+        Just(Format::sign_magnitude(0, 7)),
+        Just(Format::sign_magnitude(4, 11)),
         Just("fp16".parse().unwrap()),
         Just("bf16".parse().unwrap()),
         Just("fp32".parse().unwrap()),
@@ -394,5 +396,40 @@ fn faults_on_bits_of_one_word_chain_their_words_and_undo_in_order() {
         }
         list.undo([&mut buffer]).unwrap();
         assert_eq!(buffer.words(), &original[..], "{spec}");
+    }
+}
+
+/// A stuck-at-0 sign bit on a small negative weight: sign-magnitude keeps its size (it reads
+/// as its mirror, +0.25), two's complement makes it large (-0.25 is 0xE0; without the sign
+/// 0x60, +0.75); a stuck-at-1 sign bit on zero is harmless in sign-magnitude (-0 reads 0) and
+/// the most negative value in two's complement. The asymmetry the paper's Fig. 4 reads.
+#[test]
+fn a_stuck_sign_bit_is_milder_in_sign_magnitude() {
+    let mut rng = rng(7);
+    let spec = |model| {
+        FaultSpec::new(model, FaultAmount::Count(1))
+            .with_bits(BitSelector::Field(navfi_core::FieldKind::Sign))
+    };
+    let cases = [
+        (
+            Format::sign_magnitude(0, 7),
+            -0.25,
+            FaultModel::StuckAt0,
+            0.25,
+        ),
+        (Format::fixed(1, 0, 7), -0.25, FaultModel::StuckAt0, 0.75),
+        (Format::sign_magnitude(0, 7), 0.0, FaultModel::StuckAt1, 0.0),
+        (Format::fixed(1, 0, 7), 0.0, FaultModel::StuckAt1, -1.0),
+    ];
+    for (format, value, model, read) in cases {
+        let mut buffer = Buffer::from_values("w", format, &[value]).unwrap();
+        let mut list = FaultList::new();
+        spec(model)
+            .inject([&mut buffer], &mut rng, &mut list)
+            .unwrap();
+        assert_eq!(buffer.get(0), read, "{format} {value} {model:?}");
+        // Stuck: a later write of the value reads the same.
+        buffer.write(0, &[value]);
+        assert_eq!(buffer.get(0), read, "{format} {value} {model:?} rewritten");
     }
 }

@@ -87,6 +87,7 @@ pub(super) struct SweepTable {
     pub(super) mode: Option<Spanned<OneOrMany<String>>>,
     pub(super) bits: Option<Spanned<OneOrMany<String>>>,
     pub(super) site: Option<Spanned<OneOrMany<String>>>,
+    pub(super) format: Option<Spanned<OneOrMany<String>>>,
 }
 
 /// A value or a list of them.

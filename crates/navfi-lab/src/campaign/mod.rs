@@ -263,6 +263,18 @@ impl GridAgent {
         }
     }
 
+    /// The agent with its policy in `format` (the Q-table's, or the DQN's weights'); itself
+    /// where `format` is `None`.
+    pub fn with_format(&self, format: Option<Format>) -> Self {
+        let mut agent = self.clone();
+        match (&mut agent, format) {
+            (Self::Tabular(s), Some(format)) => s.format = format,
+            (Self::Dqn(s), Some(format)) => s.weight_format = format,
+            (_, None) => {}
+        }
+        agent
+    }
+
     /// Training episodes (before any extra ones).
     pub fn episodes(&self) -> u32 {
         match self {
@@ -454,11 +466,12 @@ pub enum Stage {
 /// made it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Point {
-    /// The canonical key: the fault in its text form (or `none`), then `|mitigation` unless
-    /// the mitigation is none.
+    /// The canonical key: the fault in its text form (or `none`), then `@format` where a
+    /// sweep's format axis gave one, then `|mitigation` unless the mitigation is none.
     pub key: String,
     /// The key trial seeds derive from: the fault's alone, so that the points of one fault
-    /// under different mitigations are paired (identical seeds, identical fault lists).
+    /// under different mitigations or formats are paired (identical seeds, identical fault
+    /// lists).
     pub seed_key: String,
     /// The mitigation.
     pub mitigation: Mitigation,
@@ -466,6 +479,11 @@ pub struct Point {
     pub fault: Option<FaultSpec>,
     /// The axis values, for grouping in reports.
     pub axes: Axes,
+    /// The policy's format at this point (a sweep's `format` axis: the Q-table's, or a
+    /// DQN's weights'), in place of the system's; `None`: the system's. Not serialized
+    /// when absent, so campaigns without the axis keep their digests.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub format: Option<Format>,
 }
 
 /// The axis values of a point.
@@ -492,6 +510,9 @@ pub struct Axes {
     /// The mitigation's name.
     #[serde(default = "no_mitigation")]
     pub mitigation: String,
+    /// The policy's format, where a sweep's format axis set it (not serialized otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub format: Option<String>,
 }
 
 fn no_mitigations() -> Vec<Mitigation> {
@@ -668,7 +689,7 @@ fn under_mitigations(point: &Point, mitigations: &[Mitigation]) -> Vec<Point> {
             point.mitigation = mitigation;
             point.axes.mitigation = mitigation.name().to_string();
             if mitigation != Mitigation::None {
-                point.key = format!("{}|{}", point.seed_key, mitigation.name());
+                point.key = format!("{}|{}", point.key, mitigation.name());
             }
             point
         })

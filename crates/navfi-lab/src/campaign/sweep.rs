@@ -1,8 +1,8 @@
-//! A `[[sweep]]` table into points: the product of its axes (model, amount, mode, bits,
-//! site, injection time), each site pattern checked against the system's sites.
+//! A `[[sweep]]` table into points: the product of its axes (format, model, amount, mode,
+//! bits, site, injection time), each site pattern checked against the system's sites.
 
 use super::file::{OneOrMany, Source, SweepTable, at};
-use super::{Axes, Mitigation, Point, Stage, System, no_mitigation};
+use super::{Axes, GridWorldSystem, Mitigation, Point, Stage, System, no_mitigation};
 use crate::error::Result;
 use navfi_core::{
     BitErrorRate, BitSelector, FaultAmount, FaultModel, FaultSpec, Format, Persistence,
@@ -13,10 +13,12 @@ use navfi_rl::FaultSchedule;
 use std::ops::Range;
 use toml::Spanned;
 
-/// The points of one sweep, in axis order (model, amount, mode, bits, site, time), before
-/// the mitigation axis multiplies them.
+/// The points of one sweep, in axis order (format, model, amount, mode, bits, site, time),
+/// before the mitigation axis multiplies them.
 /// `run` is how long a training trial runs (episodes, steps; `None` where not known): a
-/// fault timed past it is refused.
+/// fault timed past it is refused. A `format` axis (Grid World only) repeats the other axes
+/// for the policy in each format, the points keyed `fault@format` and paired across formats
+/// (one seed key).
 pub(super) fn points(
     sweep: &Spanned<SweepTable>,
     stage: Stage,
@@ -26,8 +28,46 @@ pub(super) fn points(
     source: &Source,
 ) -> Result<Vec<Point>> {
     let table = sweep.get_ref();
-    let span = |axis: Option<Range<usize>>| axis.unwrap_or_else(|| sweep.span());
     refuse_empty_axes(table, source)?;
+    let Some(axis) = &table.format else {
+        return points_of(sweep, stage, guarded, system, run, source);
+    };
+    let System::GridWorld(grid) = system else {
+        return Err(source.error(
+            axis.span(),
+            "sweep.format: only Grid World campaigns take a format axis (a drone policy's formats are its file's)",
+        ));
+    };
+    let mut points = Vec::new();
+    for word in axis.get_ref().to_vec() {
+        let format: Format = word
+            .parse()
+            .map_err(|e| source.error(axis.span(), format!("sweep.format: {e}")))?;
+        let system = System::GridWorld(GridWorldSystem {
+            agent: grid.agent.with_format(Some(format)),
+            ..grid.clone()
+        });
+        for mut point in points_of(sweep, stage, guarded, &system, run, source)? {
+            point.key = format!("{}@{format}", point.key);
+            point.format = Some(format);
+            point.axes.format = Some(format.to_string());
+            points.push(point);
+        }
+    }
+    Ok(points)
+}
+
+/// The points of one sweep for `system` as it is (every axis but the format).
+fn points_of(
+    sweep: &Spanned<SweepTable>,
+    stage: Stage,
+    guarded: bool,
+    system: &System,
+    run: (Option<u64>, Option<u64>),
+    source: &Source,
+) -> Result<Vec<Point>> {
+    let table = sweep.get_ref();
+    let span = |axis: Option<Range<usize>>| axis.unwrap_or_else(|| sweep.span());
     let bits_words = words(&table.bits, "all");
     let sites = words(&table.site, "*");
     let formats = site_formats(
@@ -140,6 +180,11 @@ fn refuse_empty_axes(table: &SweepTable, source: &Source) -> Result<()> {
             "site",
             table.site.as_ref().map(|a| empty(a.get_ref())),
             at(&table.site),
+        ),
+        (
+            "format",
+            table.format.as_ref().map(|a| empty(a.get_ref())),
+            at(&table.format),
         ),
     ];
     match axes.into_iter().find(|(_, empty, _)| *empty == Some(true)) {
@@ -352,8 +397,10 @@ fn fault_point(fault: FaultSpec) -> Point {
             bits: fault.bits().to_string(),
             site: fault.sites().as_str().to_string(),
             mitigation: no_mitigation(),
+            format: None,
         },
         fault: Some(fault),
+        format: None,
     }
 }
 
@@ -374,7 +421,9 @@ fn fault_free() -> Point {
             bits: "all".into(),
             site: "*".into(),
             mitigation: no_mitigation(),
+            format: None,
         },
+        format: None,
     }
 }
 

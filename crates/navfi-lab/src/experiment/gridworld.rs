@@ -5,7 +5,7 @@ use super::guard_mode;
 use crate::campaign::{Evaluation, GridAgent, GridWorldSystem, Mitigation, Point, Stage};
 use crate::error::{Error, Result};
 use crate::record::Metrics;
-use navfi_core::TrialSeed;
+use navfi_core::{Format, TrialSeed};
 use navfi_nn::guard::{RangeGuard, RangeProfile};
 use navfi_rl::{
     AdaptiveSettings, BitStatistics, DqnPolicy, DqnSettings, Evaluation as Rollouts, FaultSchedule,
@@ -53,29 +53,60 @@ struct Trained {
     policy: Policy,
 }
 
-/// What a Grid World campaign's trials share: the world, and for inference the one
-/// fault-free policy (trained on first use) with its range-guard profile.
+/// What a Grid World campaign's trials share: the world, and for each policy format the
+/// campaign's points use (a sweep's format axis; else the system's alone) the agent in that
+/// format and, for inference, its one fault-free policy (trained on first use) with its
+/// range-guard profile.
 pub(super) struct GridWorldExperiment<'a> {
-    system: &'a GridWorldSystem,
     evaluation: &'a Evaluation,
     campaign_seed: u64,
     world: GridWorld,
+    slots: Vec<PolicySlot>,
+}
+
+/// The agent of one policy format and its fault-free policy.
+struct PolicySlot {
+    format: Option<Format>,
+    agent: GridAgent,
     policy: OnceLock<std::result::Result<Policy, String>>,
     /// The trained policy's range-guard profile, taken once after training and kept with it.
     profile: OnceLock<RangeProfile>,
 }
 
 impl<'a> GridWorldExperiment<'a> {
-    /// The experiment of a Grid World campaign with this system, evaluation and seed.
-    pub(super) fn new(system: &'a GridWorldSystem, evaluation: &'a Evaluation, seed: u64) -> Self {
+    /// The experiment of a Grid World campaign with this system, evaluation and seed, whose
+    /// points use these policy formats (`None`: the system's).
+    pub(super) fn new(
+        system: &'a GridWorldSystem,
+        evaluation: &'a Evaluation,
+        seed: u64,
+        formats: &[Option<Format>],
+    ) -> Self {
+        let mut slots: Vec<PolicySlot> = Vec::new();
+        for &format in formats {
+            if !slots.iter().any(|slot| slot.format == format) {
+                slots.push(PolicySlot {
+                    format,
+                    agent: system.agent.with_format(format),
+                    policy: OnceLock::new(),
+                    profile: OnceLock::new(),
+                });
+            }
+        }
         Self {
-            system,
             evaluation,
             campaign_seed: seed,
             world: GridWorld::new(system.map.clone()),
-            policy: OnceLock::new(),
-            profile: OnceLock::new(),
+            slots,
         }
+    }
+
+    /// The slot of `point`'s policy format (made in `new` from the campaign's points).
+    fn slot(&self, point: &Point) -> &PolicySlot {
+        self.slots
+            .iter()
+            .find(|slot| slot.format == point.format)
+            .expect("a slot for every point's format")
     }
 
     /// One trial: training under the point's faults, or inference of the fault-free policy
@@ -108,18 +139,11 @@ impl<'a> GridWorldExperiment<'a> {
             source: Box::new(source),
         };
         let evaluation = self.evaluation;
-        let episodes = self.system.agent.episodes();
+        let agent = &self.slot(point).agent;
+        let episodes = agent.episodes();
         let adaptive = point.mitigation == Mitigation::AdaptiveExploration;
         let extra = evaluation.extra_episodes;
-        let run = train_agent(
-            &self.world,
-            &self.system.agent,
-            extra,
-            adaptive,
-            schedule,
-            seed,
-        )
-        .map_err(fail)?;
+        let run = train_agent(&self.world, agent, extra, adaptive, schedule, seed).map_err(fail)?;
         let rollout = &run.rollout;
         // From the injection episode of a training transient, else from the start.
         let from = match point.fault.as_ref().map(|f| f.timing()) {
@@ -133,7 +157,7 @@ impl<'a> GridWorldExperiment<'a> {
         let mean_reward = run.episode_rewards.iter().map(|&r| r as f64).sum::<f64>()
             / run.episode_rewards.len().max(1) as f64;
         let (bits, histogram) = bit_statistics(evaluation.bit_statistics, &run.policy);
-        let steady = self.system.agent.epsilon().decay_episodes as usize;
+        let steady = agent.epsilon().decay_episodes as usize;
         let metrics = Metrics {
             success: rollout.success,
             success_rate: rollout.success as u8 as f64,
@@ -201,13 +225,13 @@ impl<'a> GridWorldExperiment<'a> {
         Ok((metrics, result.injections))
     }
 
-    /// The fault-free policy inference trials evaluate: trained once, from the campaign
-    /// seed's `"policy"` point.
-    fn policy(&self) -> Result<&Policy> {
-        let result = self.policy.get_or_init(|| {
+    /// The fault-free policy inference trials of `slot`'s format evaluate: trained once,
+    /// from the campaign seed's `"policy"` point (the same seed in every format).
+    fn policy<'s>(&self, slot: &'s PolicySlot) -> Result<&'s Policy> {
+        let result = slot.policy.get_or_init(|| {
             let seed = TrialSeed::derive(self.campaign_seed, "policy", 0);
             let none = FaultSchedule::default();
-            match &self.system.agent {
+            match &slot.agent {
                 GridAgent::Tabular(settings) => {
                     train(&self.world, settings, &none, seed).map(|run| Policy::Table(run.table))
                 }
@@ -235,15 +259,16 @@ impl<'a> GridWorldExperiment<'a> {
         schedule: &FaultSchedule,
         seed: TrialSeed,
     ) -> Result<(Rollouts, &Policy)> {
-        let policy = self.policy()?;
+        let slot = self.slot(point);
+        let policy = self.policy(slot)?;
         let guard = guard_mode(point.mitigation).map(|mode| {
-            let profile = self.profile.get_or_init(|| policy.profile());
+            let profile = slot.profile.get_or_init(|| policy.profile());
             RangeGuard::new(profile.clone(), mode)
         });
         let rollouts = self.evaluation.rollouts;
         let result = evaluate_policy(
             &self.world,
-            &self.system.agent,
+            &slot.agent,
             policy,
             schedule,
             seed,

@@ -37,9 +37,12 @@ impl<'a> Experiment<'a> {
     pub fn new(campaign: &'a Campaign) -> Self {
         let (evaluation, seed) = (&campaign.evaluation, campaign.seed);
         let system = match &campaign.system {
-            System::GridWorld(grid) => SystemExperiment::GridWorld(Box::new(
-                GridWorldExperiment::new(grid, evaluation, seed),
-            )),
+            System::GridWorld(grid) => {
+                let formats: Vec<_> = campaign.points.iter().map(|p| p.format).collect();
+                SystemExperiment::GridWorld(Box::new(GridWorldExperiment::new(
+                    grid, evaluation, seed, &formats,
+                )))
+            }
             System::Drone(drone) => {
                 SystemExperiment::Drone(DroneExperiment::new(drone, evaluation, seed))
             }

@@ -9,7 +9,8 @@ use serde_json::Value;
 /// Arguments of `navfi bits`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// The format: Q(s,i,f), qS.I.F, fp32, fp16 or bf16.
+    /// The format: Q(s,i,f), qS.I.F, sign-magnitude Q(1,i,f,sm) or sm1.I.F, fp32, fp16 or
+    /// bf16.
     #[arg(value_parser = parse_format)]
     format: Format,
     /// Values to encode (nearest, ties to even), e.g. 0.7 -3.25 1e-3 inf nan (put `--` before

@@ -43,7 +43,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         return Ok(());
     }
     println!(
-        "{:<11} {:>4}  {:<26} {:>14} {:>14} {:>12}",
+        "{:<13} {:>4}  {:<34} {:>14} {:>14} {:>14}",
         "format", "bits", "fields (high to low)", "min", "max", "resolution"
     );
     for info in &infos {
@@ -53,7 +53,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             .map(|f| format!("{} {}", f.kind.name(), f.width))
             .collect();
         println!(
-            "{:<11} {:>4}  {:<26} {:>14} {:>14} {:>12}",
+            "{:<13} {:>4}  {:<34} {:>14} {:>14} {:>14}",
             info.format,
             info.bits,
             fields.join(", "),
@@ -62,7 +62,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             number(info.resolution),
         );
     }
-    println!("Any Q(s,i,f) with s in 0..=1 and 2 to 32 bits parses too (e.g. q1.2.13).");
+    println!(
+        "Any Q(s,i,f) with s in 0..=1 and 2 to 32 bits parses too (e.g. q1.2.13), and any \
+         sign-magnitude Q(1,i,f,sm) (e.g. sm1.2.13): sign bit, then the magnitude; writes \
+         store +0 for zero, -0 reads as 0."
+    );
     Ok(())
 }
 
