@@ -296,6 +296,26 @@ mod tests {
     }
 
     #[test]
+    fn a_sign_magnitude_site_round_trips_and_refuses_its_twos_complement_twin() {
+        let sm = Format::sign_magnitude(4, 11);
+        let site = Buffer::from_values("fc1.weights", sm, &[-0.5, 0.0, -15.5]).unwrap();
+        let bytes = PolicyFile::of("test", "{}", &[&site]).to_bytes();
+        assert!(String::from_utf8_lossy(&bytes).contains("site fc1.weights Q(1,4,11,sm) 3"));
+        let file = PolicyFile::from_bytes(&bytes).unwrap();
+        let mut fresh = [Buffer::new("fc1.weights", sm, 3).unwrap()];
+        file.load_into("test", &mut fresh.iter_mut().collect::<Vec<_>>())
+            .unwrap();
+        assert_eq!(fresh[0].words(), [0x8400, 0, 0xFC00]);
+        assert_eq!(fresh[0].values(), [-0.5, 0.0, -15.5]);
+        let mut twin = [Buffer::new("fc1.weights", Format::fixed(1, 4, 11), 3).unwrap()];
+        assert!(
+            file.load_into("test", &mut twin.iter_mut().collect::<Vec<_>>())
+                .is_err(),
+            "words of one encoding never load as the other's"
+        );
+    }
+
+    #[test]
     fn corrupt_cut_foreign_and_future_files_are_refused() {
         let good = bytes();
         let mut corrupt = good.clone();
