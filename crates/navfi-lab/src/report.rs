@@ -366,6 +366,7 @@ fn ber_chart(
         .map(|(name, mut points)| {
             points.sort_by(|a, b| a.0.partial_cmp(&b.0).expect("finite"));
             for (ber, i, n) in &points {
+                let name = csv_text(&name);
                 writeln!(csv, "{name},{ber},{n},{},{},{}", i.estimate, i.low, i.high).ok();
             }
             Series {
@@ -562,7 +563,11 @@ fn reward_curves(
                 writeln!(
                     csv,
                     "{},{episode},{},{},{},{}",
-                    s.key, i.n, i.estimate, i.low, i.high
+                    csv_text(&s.key),
+                    i.n,
+                    i.estimate,
+                    i.low,
+                    i.high
                 )
                 .ok();
             }
@@ -653,7 +658,7 @@ fn histograms(
             writeln!(
                 csv,
                 "{},{},{},{c},{}",
-                s.key,
+                csv_text(&s.key),
                 low + width * i as f64,
                 low + width * (i + 1) as f64,
                 s.zero_to_one_ratio.unwrap_or(f64::NAN)
@@ -681,6 +686,16 @@ fn histograms(
         ),
     });
     Ok(())
+}
+
+/// A CSV field: as it is, or quoted (quotes doubled) where it holds a comma, a quote or a
+/// line break (a key of a format axis does: `none@Q(1,0,7,sm)`).
+fn csv_text(text: &str) -> std::borrow::Cow<'_, str> {
+    if text.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", text.replace('"', "\"\"")).into()
+    } else {
+        text.into()
+    }
 }
 
 fn escape(text: &str) -> String {

@@ -1298,6 +1298,18 @@ format = ["q1.0.7", "sm1.0.7"]
     let files = report::write_report(&store, &dir.path().join("r")).unwrap();
     let html = std::fs::read_to_string(files.index).unwrap();
     assert!(html.contains("Q(1,0,7,sm)"));
+    // Keys with commas are quoted in the report's CSV, so each row keeps its five fields.
+    let csv = std::fs::read_to_string(dir.path().join("r/histogram.csv")).unwrap();
+    let row = csv
+        .lines()
+        .find(|l| l.contains("none@Q(1,0,7,sm)"))
+        .unwrap();
+    assert!(row.starts_with("\"none@Q(1,0,7,sm)\","), "{row}");
+    assert_eq!(
+        row.rsplit("\",").next().unwrap().split(',').count(),
+        4,
+        "{row}"
+    );
     // A drone policy's format is its file's; a bad format names its key.
     let bad = Campaign::parse(&text.replace("sm1.0.7", "sm0.4.4"), "test.toml", |p| {
         Err(format!("no {p}"))
