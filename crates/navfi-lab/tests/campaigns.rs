@@ -950,6 +950,16 @@ fn a_drone_campaign_checks_its_policy_stage_and_sites() {
     let c = drone_campaign("model = \"none\"", "");
     assert_eq!(c.system.agent_name(), "c3f2");
     let error = try_drone_campaign(
+        "model = \"none\"\nformat = [\"q1.4.11\", \"sm1.4.11\"]",
+        "",
+        "inference",
+    )
+    .unwrap_err();
+    assert!(
+        error.contains("sweep.format") && error.contains("only Grid World"),
+        "{error}"
+    );
+    let error = try_drone_campaign(
         "model = \"flip\"\nber = 0.01\nsite = \"qtable\"",
         "",
         "inference",
