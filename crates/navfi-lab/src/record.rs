@@ -103,14 +103,19 @@ pub fn fault_digest(log: &InjectionLog) -> String {
 /// The columns of [`csv_row`], one line with its newline: `navfi export --csv`'s header.
 pub const CSV_HEADER: &str = "point,repetition,seed,success,success_rate,steps_to_goal,mean_reward,episodes_to_converge,success_before_extra,faults_applied,faults_digest,steps,duration_us,detections,mean_exploration,max_late_exploration,alarms,distance,non_finite_faults\n";
 
+/// `text` as a quoted CSV field (quotes doubled).
+pub(crate) fn csv_quoted(text: &str) -> String {
+    format!("\"{}\"", text.replace('"', "\"\""))
+}
+
 /// One record as a CSV line (with its newline) under [`CSV_HEADER`]: the point quoted, booleans
 /// as 0/1, absent metrics empty.
 pub fn csv_row(record: &TrialRecord) -> String {
     let optional = |value: Option<String>| value.unwrap_or_default();
     let metrics = &record.metrics;
     format!(
-        "\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
-        record.point.replace('"', "\"\""),
+        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+        csv_quoted(&record.point),
         record.repetition,
         record.seed,
         metrics.success as u8,

@@ -8,6 +8,7 @@
 use crate::campaign::{Axes, GridAgent, Repetitions, Stage, StoredCampaign, StoredSystem};
 use crate::error::{Error, Result};
 use crate::plot::{self, Series};
+use crate::record::csv_quoted;
 use crate::stats::Interval;
 use crate::store::Store;
 use crate::summary::{CONFIDENCE, PairedComparison, PointSummary, paired, summarize};
@@ -67,7 +68,7 @@ pub fn write_report(store: &Store, directory: &Path) -> Result<ReportFiles> {
     let rows = settings_rows(&campaign, store, records.len())?;
     let mut settings = String::from("setting,value\n");
     for (key, value) in &rows {
-        writeln!(settings, "{key},\"{}\"", value.replace('"', "\"\"")).ok();
+        writeln!(settings, "{key},{}", csv_quoted(value)).ok();
     }
     write_file(&directory.join("settings.csv"), settings.as_bytes())?;
     let html = page(&campaign, drone, &rows, &summaries, &comparisons, &figures)?;
@@ -625,8 +626,9 @@ fn histograms(
     if with.is_empty() {
         return Ok(());
     }
-    // The format of the stored policy's words: the table's, or the weights'.
-    let format = match &campaign.system {
+    // The format of the stored policy's words: the table's, or the weights' (a point of a
+    // format axis: its own).
+    let system_format = match &campaign.system {
         StoredSystem::GridWorld {
             agent: GridAgent::Tabular(settings),
             ..
@@ -637,7 +639,25 @@ fn histograms(
         } => settings.weight_format,
         StoredSystem::Drone(drone) => drone.training.weight_format,
     };
-    let (low, high) = (format.min_value(), format.max_value());
+    let format_of = |s: &PointSummary| {
+        s.axes
+            .format
+            .as_ref()
+            .and_then(|f| f.parse::<navfi_core::Format>().ok())
+            .unwrap_or(system_format)
+    };
+    let mut formats: Vec<navfi_core::Format> = Vec::new();
+    for format in with.iter().map(|s| format_of(s)) {
+        if !formats.contains(&format) {
+            formats.push(format);
+        }
+    }
+    // The chart spans every format's range; each point's CSV rows are its own format's bins.
+    let (low, high) = formats
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), f| {
+            (l.min(f.min_value()), h.max(f.max_value()))
+        });
     let series: Vec<(String, Vec<u64>)> = with
         .iter()
         .take(6)
@@ -646,13 +666,8 @@ fn histograms(
     let mut csv = String::from("point,bin_low,bin_high,count,zero_to_one_ratio\n");
     for s in &with {
         let counts = s.histogram.as_ref().expect("filtered");
-        // A point of a format axis binned its own format's range.
-        let (low, high) = s
-            .axes
-            .format
-            .as_ref()
-            .and_then(|f| f.parse::<navfi_core::Format>().ok())
-            .map_or((low, high), |f| (f.min_value(), f.max_value()));
+        let format = format_of(s);
+        let (low, high) = (format.min_value(), format.max_value());
         let width = (high - low) / counts.len() as f64;
         for (i, c) in counts.iter().enumerate() {
             writeln!(
@@ -667,7 +682,8 @@ fn histograms(
         }
     }
     let svg = "histogram.svg".to_string();
-    let title = format!("Stored values ({format})");
+    let names: Vec<String> = formats.iter().map(ToString::to_string).collect();
+    let title = format!("Stored values ({})", names.join(", "));
     draw(directory, &svg, |path| {
         plot::histogram(path, &title, "value", low, high, &series)
     })?;
@@ -692,7 +708,7 @@ fn histograms(
 /// line break (a key of a format axis does: `none@Q(1,0,7,sm)`).
 fn csv_text(text: &str) -> std::borrow::Cow<'_, str> {
     if text.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", text.replace('"', "\"\"")).into()
+        csv_quoted(text).into()
     } else {
         text.into()
     }

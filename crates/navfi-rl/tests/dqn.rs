@@ -5,8 +5,8 @@ use navfi_core::{Moment, TrialSeed};
 use navfi_nn::guard::{GuardMode, RangeGuard};
 use navfi_rl::gridworld::shipped_map;
 use navfi_rl::{
-    Clock, DqnPolicy, DqnSettings, FaultSchedule, GridWorld, InjectionLog, evaluate_dqn,
-    greedy_rollout_dqn, train_dqn,
+    Clock, DqnPolicy, DqnRun, DqnSettings, FaultSchedule, GridWorld, InjectionLog, Rollout,
+    evaluate_dqn, greedy_rollout_dqn, train_dqn,
 };
 use std::sync::OnceLock;
 
@@ -14,19 +14,24 @@ fn world(name: &str) -> GridWorld {
     GridWorld::new(shipped_map(name).unwrap())
 }
 
+/// `settings` trained fault-free on `world` with seed 1, and the greedy rollout of the
+/// result.
+fn trained(world: &GridWorld, settings: &DqnSettings) -> (DqnRun, Rollout) {
+    let mut run = train_dqn(
+        world,
+        settings,
+        &FaultSchedule::default(),
+        TrialSeed::from_value(1),
+    )
+    .unwrap();
+    let rollout = greedy_rollout_dqn(world, &mut run.policy, settings.eval_cap(world));
+    (run, rollout)
+}
+
 /// The default agent trained on `middle` with seed 1, once for the tests that need it.
 fn trained_middle() -> &'static DqnPolicy {
     static POLICY: OnceLock<DqnPolicy> = OnceLock::new();
-    POLICY.get_or_init(|| {
-        let run = train_dqn(
-            &world("middle"),
-            &DqnSettings::default(),
-            &FaultSchedule::default(),
-            TrialSeed::from_value(1),
-        )
-        .unwrap();
-        run.policy
-    })
+    POLICY.get_or_init(|| trained(&world("middle"), &DqnSettings::default()).0.policy)
 }
 
 fn schedule(specs: &[&str]) -> FaultSchedule {
@@ -38,14 +43,7 @@ fn dqn_learns_every_shipped_map_with_the_defaults() {
     let settings = DqnSettings::default();
     for name in ["low", "middle", "high"] {
         let world = world(name);
-        let mut run = train_dqn(
-            &world,
-            &settings,
-            &FaultSchedule::default(),
-            TrialSeed::from_value(1),
-        )
-        .unwrap();
-        let rollout = greedy_rollout_dqn(&world, &mut run.policy, settings.eval_cap(&world));
+        let (run, rollout) = trained(&world, &settings);
         assert!(rollout.success, "{name}: {rollout:?}");
         assert_eq!(
             rollout.steps as usize,
@@ -214,14 +212,7 @@ fn each_optimizer_gives_its_pinned_run() {
             optimizer,
             ..DqnSettings::default()
         };
-        let mut run = train_dqn(
-            &world,
-            &settings,
-            &FaultSchedule::default(),
-            TrialSeed::from_value(1),
-        )
-        .unwrap();
-        let rollout = greedy_rollout_dqn(&world, &mut run.policy, settings.eval_cap(&world));
+        let (run, rollout) = trained(&world, &settings);
         assert!(rollout.success, "{optimizer:?}");
         assert_eq!(
             (run.steps, parameter_digest(&run.policy)),

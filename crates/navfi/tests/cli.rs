@@ -10,14 +10,19 @@ fn navfi(args: &[&str]) -> Output {
         .expect("run navfi")
 }
 
-fn json(args: &[&str]) -> Value {
+/// Runs navfi, asserting it succeeded (its stderr in the failure message).
+fn succeeds(args: &[&str]) -> Output {
     let out = navfi(args);
     assert!(
         out.status.success(),
         "{args:?}: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    serde_json::from_slice(&out.stdout).expect("JSON on stdout")
+    out
+}
+
+fn json(args: &[&str]) -> Value {
+    serde_json::from_slice(&succeeds(args).stdout).expect("JSON on stdout")
 }
 
 #[test]
@@ -166,7 +171,7 @@ fn gridworld_curve_is_written_whole() {
     let dir = std::env::temp_dir().join(format!("navfi-curve-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let curve = dir.join("curve.csv");
-    let out = navfi(&[
+    succeeds(&[
         "gridworld",
         "train",
         "--map",
@@ -176,11 +181,6 @@ fn gridworld_curve_is_written_whole() {
         "--curve",
         curve.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let text = std::fs::read_to_string(&curve).unwrap();
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines[0], "episode,cumulative_reward,greedy_success");
@@ -317,14 +317,9 @@ fn run_export_and_report_a_campaign() {
         store.to_str().unwrap(),
         report.to_str().unwrap(),
     );
-    let out = navfi(&["plan", file_s]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = succeeds(&["plan", file_s]);
     assert!(String::from_utf8_lossy(&out.stdout).contains("trials: 8"));
-    let out = navfi(&[
+    succeeds(&[
         "run",
         file_s,
         "--store",
@@ -334,11 +329,6 @@ fn run_export_and_report_a_campaign() {
         "--report",
         report_s,
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let trials = json(&["export", store_s, "--json"]);
     assert_eq!(trials.as_array().unwrap().len(), 8);
     assert_eq!(trials[0]["point"], "flip:ber=0.02:episode=100");
@@ -564,7 +554,7 @@ fn drone_render_and_map_write_pngs_and_refuse_bad_poses() {
         dir.join("depth.png"),
         dir.join("map.png"),
     );
-    let out = navfi(&[
+    succeeds(&[
         "drone",
         "render",
         "--map",
@@ -578,11 +568,6 @@ fn drone_render_and_map_write_pngs_and_refuse_bad_poses() {
         "--depth",
         depth.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     for path in [&frame, &depth] {
         let bytes = std::fs::read(path).unwrap();
         assert_eq!(&bytes[1..4], b"PNG");
@@ -660,7 +645,7 @@ fn drone_train_resumes_from_its_checkpoint_and_fly_reads_the_policy() {
         ])
     };
     // The starting policy: a short offline run.
-    let start = navfi(&[
+    succeeds(&[
         "drone",
         "train",
         "--map",
@@ -676,11 +661,6 @@ fn drone_train_resumes_from_its_checkpoint_and_fly_reads_the_policy() {
         "-o",
         dir.join("start.navfi").to_str().unwrap(),
     ]);
-    assert!(
-        start.status.success(),
-        "{}",
-        String::from_utf8_lossy(&start.stderr)
-    );
     let first = train(&policy);
     assert!(
         first.status.success(),
@@ -823,7 +803,7 @@ fn slurm_writes_the_jobs_of_a_sharded_campaign_and_status_reads_them() {
     assert_eq!(status["shards"][1]["progress"], "missing");
     // Shard 1 run by hand: it is complete, and the scripts then hold shards 0 and 2 only.
     let store = folder.join("shard-1.sqlite");
-    let shard = navfi(&[
+    succeeds(&[
         "run",
         campaign,
         "--shard",
@@ -831,11 +811,6 @@ fn slurm_writes_the_jobs_of_a_sharded_campaign_and_status_reads_them() {
         "--store",
         store.to_str().unwrap(),
     ]);
-    assert!(
-        shard.status.success(),
-        "{}",
-        String::from_utf8_lossy(&shard.stderr)
-    );
     let status: Value =
         serde_json::from_slice(&navfi(&["status", folder_text, "--json"]).stdout).unwrap();
     assert_eq!(status["shards"][1]["progress"], "complete");
@@ -971,7 +946,7 @@ fn the_shipped_drone_policy_exports_to_onnx_and_flies_the_same() {
     let dir = scratch("export-onnx");
     let model = dir.join("c3f2.onnx");
     let policy = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/drone-long.navfi");
-    let out = navfi(&[
+    succeeds(&[
         "drone",
         "export-onnx",
         "--policy",
@@ -979,11 +954,6 @@ fn the_shipped_drone_policy_exports_to_onnx_and_flies_the_same() {
         "-o",
         model.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     // In the policy's own formats the imported model flies exactly the same flights.
     let fly = |p: &str| {
         let mut v = json(&[

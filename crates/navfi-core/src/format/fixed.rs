@@ -31,8 +31,8 @@ pub struct FixedPoint {
     integer_bits: u8,
     fraction_bits: u8,
     encoding: Encoding,
-    // Functions of the three above, computed once for the hot paths (so equality and
-    // hashing are still those of Q(s,i,f)). Floats are kept as their bits to stay `Eq`.
+    // Functions of the four above, computed once for the hot paths (so equality and
+    // hashing are still those of Q(s,i,f) and its encoding). Floats are kept as their bits to stay `Eq`.
     bits: u8,
     word_mask: u32,
     min_int: i64,

@@ -480,9 +480,9 @@ pub struct Point {
     /// The axis values, for grouping in reports.
     pub axes: Axes,
     /// The policy's format at this point (a sweep's `format` axis: the Q-table's, or a
-    /// DQN's weights'), in place of the system's; `None`: the system's. Not serialized
-    /// when absent, so campaigns without the axis keep their digests.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    /// DQN's weights'), in place of the system's; `None`: the system's. Not serialized:
+    /// the axes hold it as text (and stores read it back from there).
+    #[serde(skip)]
     pub format: Option<Format>,
 }
 

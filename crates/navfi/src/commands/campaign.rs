@@ -154,11 +154,7 @@ fn parse_shard(text: &str) -> Result<Shard, String> {
 
 /// The default store of a campaign file.
 pub fn default_store(campaign: &Path) -> PathBuf {
-    let stem = campaign
-        .file_stem()
-        .and_then(|s| s.to_str())
-        .unwrap_or("campaign");
-    PathBuf::from(format!("{stem}.sqlite"))
+    super::named_after(campaign, "campaign", ".sqlite")
 }
 
 /// Runs `navfi run`.
@@ -373,14 +369,10 @@ pub struct ReportArgs {
 
 /// Runs `navfi report`.
 pub fn report_command(args: &ReportArgs) -> anyhow::Result<()> {
-    let directory = args.output.clone().unwrap_or_else(|| {
-        let stem = args
-            .store
-            .file_stem()
-            .and_then(|s| s.to_str())
-            .unwrap_or("store");
-        PathBuf::from(format!("{stem}-report"))
-    });
+    let directory = args
+        .output
+        .clone()
+        .unwrap_or_else(|| super::named_after(&args.store, "store", "-report"));
     write_report(&args.store, &directory)?;
     Ok(())
 }

@@ -72,14 +72,12 @@ pub fn slurm(args: &SlurmArgs) -> anyhow::Result<()> {
     if let Some(time) = &args.time {
         check_time(time).map_err(lab_error)?;
     }
-    let folder = absolute(&args.dir.clone().unwrap_or_else(|| {
-        let stem = args
-            .campaign
-            .file_stem()
-            .and_then(|s| s.to_str())
-            .unwrap_or("campaign");
-        PathBuf::from(format!("{stem}-slurm"))
-    }))?;
+    let folder = absolute(
+        &args
+            .dir
+            .clone()
+            .unwrap_or_else(|| super::named_after(&args.campaign, "campaign", "-slurm")),
+    )?;
     check_folder(&folder).map_err(lab_error)?;
     let navfi = std::env::current_exe().context("finding this navfi executable")?;
     let manifest = Manifest::new(
