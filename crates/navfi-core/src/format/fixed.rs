@@ -27,12 +27,12 @@ pub enum Encoding {
 /// point has no NaN.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct FixedPoint {
-    signed: bool,
     integer_bits: u8,
     fraction_bits: u8,
     encoding: Encoding,
-    // Functions of the four above, computed once for the hot paths (so equality and
-    // hashing are still those of Q(s,i,f) and its encoding). Floats are kept as their bits to stay `Eq`.
+    // Functions of Q(s,i,f) and the encoding, computed once for the hot paths (so equality
+    // and hashing are still theirs); the sign bit is `min_int < 0`, which keeps the struct
+    // at 56 bytes. Floats are kept as their bits to stay `Eq`.
     bits: u8,
     word_mask: u32,
     min_int: i64,
@@ -86,7 +86,6 @@ impl FixedPoint {
             }
         };
         Some(Self {
-            signed,
             integer_bits,
             fraction_bits,
             encoding,
@@ -103,7 +102,7 @@ impl FixedPoint {
 
     /// Whether the format has a sign bit.
     pub const fn signed(&self) -> bool {
-        self.signed
+        self.min_int < 0
     }
 
     /// How a word holds its integer (unsigned formats report two's complement, which for
@@ -120,7 +119,7 @@ impl FixedPoint {
 
     /// Number of sign bits: 1 or 0.
     pub const fn sign_bits(&self) -> u8 {
-        self.signed as u8
+        self.signed() as u8
     }
 
     /// Number of integer bits `i`.
@@ -244,7 +243,7 @@ impl FixedPoint {
             } else {
                 magnitude
             }
-        } else if self.signed {
+        } else if self.signed() {
             ((word << spare) as i32 >> spare) as i64
         } else {
             (word & self.word_mask) as i64
@@ -276,6 +275,12 @@ const fn exp2_bits(e: i32) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_format_is_as_small_as_before_the_encoding() {
+        assert_eq!(std::mem::size_of::<FixedPoint>(), 56);
+        assert_eq!(std::mem::size_of::<crate::Format>(), 56);
+    }
 
     #[test]
     fn widths_outside_two_to_thirty_two_are_refused() {
