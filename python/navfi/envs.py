@@ -17,7 +17,7 @@ class GridWorldEnv(gym.Env):
     hell cell H (both end the episode), 0 otherwise; moving off the grid stays put.
 
     Observation: the state, ``row * cols + col`` (Discrete). Actions: 0 up, 1 down, 2 left,
-    3 right. ``map``: a shipped map (low, middle, high), a map's text or a file. An episode
+    3 right. ``map``: a shipped map (low, middle, high: 5 x 5; low10, middle10, high10: 10 x 10), a map's text or a file. An episode
     is truncated after ``max_steps`` steps (default: the Rust agents' evaluation cap, twice
     the cells). ``info``: ``outcome`` (goal, hell, continue) and ``position`` (row, col).
     """

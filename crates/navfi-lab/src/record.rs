@@ -21,6 +21,13 @@ pub struct Metrics {
     /// Episodes from the (first) fault until the greedy policy reached the goal for good
     /// (see `navfi_rl::converged_from`); `None` if it never did, or for inference.
     pub episodes_to_converge: Option<u64>,
+    /// Episodes from the (first) fault, or from the start without one, until the agent's
+    /// steady exploitation state: the first window of 50 greedy evaluations (one after each
+    /// episode) with a success rate above 95% starts there (the paper's Fig. 6 criterion;
+    /// `navfi_rl::SteadyCriterion`). Fault-free, it is the paper's T. `None` if no window
+    /// qualifies before the run ends, for inference, and in records made before it existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub episodes_to_steady: Option<u64>,
     /// With `extra_episodes`: whether the greedy policy reached the goal after the first
     /// `system.episodes` episodes (success is then after all of them).
     pub success_before_extra: Option<bool>,
@@ -101,7 +108,7 @@ pub fn fault_digest(log: &InjectionLog) -> String {
 }
 
 /// The columns of [`csv_row`], one line with its newline: `navfi export --csv`'s header.
-pub const CSV_HEADER: &str = "point,repetition,seed,success,success_rate,steps_to_goal,mean_reward,episodes_to_converge,success_before_extra,faults_applied,faults_digest,steps,duration_us,detections,mean_exploration,max_late_exploration,alarms,distance,non_finite_faults\n";
+pub const CSV_HEADER: &str = "point,repetition,seed,success,success_rate,steps_to_goal,mean_reward,episodes_to_converge,success_before_extra,faults_applied,faults_digest,steps,duration_us,detections,mean_exploration,max_late_exploration,alarms,distance,non_finite_faults,episodes_to_steady\n";
 
 /// `text` as a quoted CSV field (quotes doubled).
 pub(crate) fn csv_quoted(text: &str) -> String {
@@ -114,7 +121,7 @@ pub fn csv_row(record: &TrialRecord) -> String {
     let optional = |value: Option<String>| value.unwrap_or_default();
     let metrics = &record.metrics;
     format!(
-        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
         csv_quoted(&record.point),
         record.repetition,
         record.seed,
@@ -134,5 +141,6 @@ pub fn csv_row(record: &TrialRecord) -> String {
         optional(metrics.alarms.map(|v| v.to_string())),
         optional(metrics.distance.map(|v| v.to_string())),
         metrics.non_finite_faults(),
+        optional(metrics.episodes_to_steady.map(|v| v.to_string())),
     )
 }

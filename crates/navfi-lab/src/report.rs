@@ -478,31 +478,49 @@ fn convergence(
     directory: &Path,
     figures: &mut Vec<Figure>,
 ) -> Result<()> {
+    // The paper's criterion (>95% success) where the records have it; a store made before
+    // navfi measured it shows the older one (the goal reached for the rest of the run).
+    let steady = summaries.iter().any(|s| s.steady.is_some());
+    let measure = |s: &PointSummary| {
+        if steady {
+            s.episodes_to_steady
+        } else {
+            s.episodes_to_converge
+        }
+    };
     let points: Vec<&PointSummary> = summaries
         .iter()
-        .filter(|s| s.episodes_to_converge.is_some() && s.axes.model != "none")
+        .filter(|s| measure(s).is_some() && s.axes.model != "none")
         .collect();
     let by_episode = points.iter().any(|s| s.axes.episode.is_some());
+    let (title, caption) = if steady {
+        (
+            "Episodes to converge (>95% success) after the fault",
+            "Mean episodes from the fault until the greedy policy (evaluated after every episode) succeeds in more than 95% of the next 50, over the trials that did (95% t intervals); the points table says how many did (steady).",
+        )
+    } else {
+        (
+            "Episodes to converge again after the fault",
+            "Mean episodes from the fault until the greedy policy reaches the goal for the rest of the run, over the trials that did (95% t intervals); the points table says how many did.",
+        )
+    };
     ber_chart(
         &points,
         directory,
         figures,
         Labels {
             file: "convergence",
-            title: "Episodes to converge again after the fault",
+            title,
             y_label: "episodes",
             rate: false,
-            caption: "Mean episodes from the fault until the greedy policy reaches the goal for the rest of the run, over the trials that did (95% t intervals); the points table says how many did.",
+            caption,
         },
         |s| {
             let label = match (by_episode, s.axes.episode) {
                 (true, Some(e)) => format!(" at episode {e}"),
                 _ => String::new(),
             };
-            s.episodes_to_converge
-                .map(|i| (label, i))
-                .into_iter()
-                .collect()
+            measure(s).map(|i| (label, i)).into_iter().collect()
         },
     )
 }
@@ -783,6 +801,30 @@ fn settings_rows(
                 ),
                 ("policy storage", campaign.system.storage()),
             ]);
+            if evaluation
+                .mitigations
+                .contains(&crate::campaign::Mitigation::AdaptiveExploration)
+            {
+                let base = match agent {
+                    crate::campaign::GridAgent::Tabular(_) => navfi_rl::AdaptiveSettings::default(),
+                    crate::campaign::GridAgent::Dqn(_) => navfi_rl::AdaptiveSettings::neural(),
+                };
+                let a = evaluation.adaptive.over(base);
+                rows.push((
+                    "adaptive exploration",
+                    format!(
+                        "x = {}% (drop of a block's mean reward from the block before, of the maximum {}), \
+                         y = {} episodes a block, alpha = {}, T = {} episodes; permanent below {}% \
+                         of the maximum over the last y episodes, y episodes into the steady state",
+                        a.drop_fraction * 100.0,
+                        a.max_reward,
+                        a.window,
+                        a.alpha,
+                        a.steady_episodes,
+                        a.permanent_fraction * 100.0
+                    ),
+                ));
+            }
             if evaluation.stage == Stage::Inference {
                 rows.push(("rollouts a trial", evaluation.rollouts.to_string()));
             }
@@ -917,6 +959,14 @@ fn page(
         (
             "episodes to converge [95%]",
             Box::new(|s: &PointSummary| s.episodes_to_converge.map(|i| interval_cell(Some(i), 1))),
+        ),
+        (
+            "steady [95%]",
+            Box::new(|s: &PointSummary| s.steady.map(|i| interval_cell(Some(i), 3))),
+        ),
+        (
+            "episodes to steady [95%]",
+            Box::new(|s: &PointSummary| s.episodes_to_steady.map(|i| interval_cell(Some(i), 1))),
         ),
         (
             "faults / trial",

@@ -6,7 +6,7 @@ use crate::campaign::{Campaign, GridAgent, Stage, System};
 use crate::error::Result;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-pub const CAMPAIGNS: [(&str, &str); 30] = [
+pub const CAMPAIGNS: [(&str, &str); 36] = [
     ("fig4a", include_str!("../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../campaigns/fig4b.toml")),
     (
@@ -60,6 +60,30 @@ pub const CAMPAIGNS: [(&str, &str); 30] = [
     (
         "guard-profile",
         include_str!("../../../campaigns/guard-profile.toml"),
+    ),
+    (
+        "steady-tabular-low",
+        include_str!("../../../campaigns/steady-tabular-low.toml"),
+    ),
+    (
+        "steady-tabular-middle",
+        include_str!("../../../campaigns/steady-tabular-middle.toml"),
+    ),
+    (
+        "steady-tabular-high",
+        include_str!("../../../campaigns/steady-tabular-high.toml"),
+    ),
+    (
+        "steady-dqn-low",
+        include_str!("../../../campaigns/steady-dqn-low.toml"),
+    ),
+    (
+        "steady-dqn-middle",
+        include_str!("../../../campaigns/steady-dqn-middle.toml"),
+    ),
+    (
+        "steady-dqn-high",
+        include_str!("../../../campaigns/steady-dqn-high.toml"),
     ),
 ];
 
@@ -138,6 +162,9 @@ mod tests {
         let directory = concat!(env!("CARGO_MANIFEST_DIR"), "/../../campaigns");
         for entry in std::fs::read_dir(directory).unwrap() {
             let path = entry.unwrap().path();
+            if path.extension().is_none_or(|e| e != "toml") {
+                continue; // campaigns/README.md
+            }
             let stem = path.file_stem().unwrap().to_str().unwrap().to_string();
             if stem != "quickstart" {
                 assert!(

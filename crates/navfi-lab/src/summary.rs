@@ -28,6 +28,13 @@ pub struct PointSummary {
     pub converged: Option<Interval>,
     /// Episodes to converge after the fault, over the trials that did.
     pub episodes_to_converge: Option<Interval>,
+    /// Fraction of trials that reached the steady exploitation state (after the fault):
+    /// greedy success above 95% over 50 episodes (the paper's Fig. 6 criterion). `None` for
+    /// inference, and for records made before navfi measured it.
+    pub steady: Option<Interval>,
+    /// Episodes (from the fault, or from the start) to the steady exploitation state, over
+    /// the trials that reached it: fault-free, the paper's T.
+    pub episodes_to_steady: Option<Interval>,
     /// Faults applied per trial.
     pub faults_applied: Interval,
     /// Mean fraction of evaluation rollouts that reached the goal.
@@ -153,11 +160,16 @@ pub fn paired(
 /// Summaries of `records` grouped by point, in the order of `points` (keys with axes);
 /// points without trials are left out.
 pub fn summarize(points: &[(String, Axes)], records: &[TrialRecord]) -> Vec<PointSummary> {
+    // Records made before navfi measured the steady state have none at all; in a store
+    // where any trial has one, a point with none never got steady (a rate of 0).
+    let steady_measured = records
+        .iter()
+        .any(|r| r.metrics.episodes_to_steady.is_some());
     points
         .iter()
         .filter_map(|(key, axes)| {
             let trials: Vec<&TrialRecord> = records.iter().filter(|r| &r.point == key).collect();
-            (!trials.is_empty()).then(|| summarize_point(key, axes, &trials))
+            (!trials.is_empty()).then(|| summarize_point(key, axes, &trials, steady_measured))
         })
         .collect()
 }
@@ -180,7 +192,12 @@ fn non_finite_summary(trials: &[&TrialRecord]) -> Option<NonFiniteSummary> {
     (summary.trials > 0).then_some(summary)
 }
 
-fn summarize_point(key: &str, axes: &Axes, trials: &[&TrialRecord]) -> PointSummary {
+fn summarize_point(
+    key: &str,
+    axes: &Axes,
+    trials: &[&TrialRecord],
+    steady_measured: bool,
+) -> PointSummary {
     let n = trials.len() as u64;
     let count = |f: &dyn Fn(&TrialRecord) -> bool| trials.iter().filter(|r| f(r)).count() as u64;
     let values = |f: &dyn Fn(&TrialRecord) -> Option<f64>| -> Vec<f64> {
@@ -192,6 +209,8 @@ fn summarize_point(key: &str, axes: &Axes, trials: &[&TrialRecord]) -> PointSumm
         .filter_map(|r| r.metrics.success_before_extra)
         .collect();
     let converge_times = values(&|r| r.metrics.episodes_to_converge.map(|e| e as f64));
+    let steady_times = values(&|r| r.metrics.episodes_to_steady.map(|e| e as f64));
+    let steady_measured = training && steady_measured;
     let ratios = values(&|r| {
         r.metrics
             .bits
@@ -240,6 +259,9 @@ fn summarize_point(key: &str, axes: &Axes, trials: &[&TrialRecord]) -> PointSumm
         converged: training.then(|| wilson(converge_times.len() as u64, n, CONFIDENCE)),
         episodes_to_converge: (training && !converge_times.is_empty())
             .then(|| mean_interval(&converge_times, CONFIDENCE)),
+        steady: steady_measured.then(|| wilson(steady_times.len() as u64, n, CONFIDENCE)),
+        episodes_to_steady: (steady_measured && !steady_times.is_empty())
+            .then(|| mean_interval(&steady_times, CONFIDENCE)),
         faults_applied: mean_interval(&values(&|r| Some(r.faults_applied as f64)), CONFIDENCE),
         success_rate_mean: mean_interval(&values(&|r| Some(r.metrics.success_rate)), CONFIDENCE),
         zero_to_one_ratio: (!ratios.is_empty())

@@ -207,12 +207,15 @@ fn the_trials_measure_what_the_faults_do() {
     for r in &records {
         match r.point.as_str() {
             "none" => assert_eq!(r.faults_applied, 0),
-            "stuck1:ber=0.01" | "stuck0:ber=0.01" => assert!(r.faults_applied > 5, "{r:?}"),
+            // BER 0.01 of a 5 x 5 table's 800 bits: 8 faults expected.
+            "stuck1:ber=0.01" | "stuck0:ber=0.01" => {
+                assert!((1..=40).contains(&r.faults_applied), "{r:?}")
+            }
             _ => {}
         }
         assert_eq!(r.metrics.reward_curve.as_ref().map(Vec::len), Some(300));
         let (zeros, ones) = r.metrics.bits.unwrap();
-        assert_eq!(zeros + ones, 100 * 4 * 8);
+        assert_eq!(zeros + ones, 25 * 4 * 8, "a 5 x 5 table of 8-bit words");
         assert_eq!(r.metrics.success, r.metrics.steps_to_goal.is_some());
     }
     // Seeds are the documented hash of (campaign seed, point key, repetition).
@@ -270,7 +273,7 @@ fn a_finished_store_in_a_read_only_folder_resumes_reports_and_exports() {
 
 #[test]
 fn faults_that_make_nan_or_infinite_words_are_recorded_and_reported() {
-    // Every exponent bit of every fp16 Q-table word stuck at 1: each of the 400 words turns
+    // Every exponent bit of every fp16 Q-table word stuck at 1: each of the 100 words turns
     // NaN or infinite, counted once (by the last of its five faults), and the greedy
     // rollouts act on rows of NaN without choosing one (action 0, as documented).
     let text = r#"
@@ -308,10 +311,11 @@ model = "none"
             );
             continue;
         }
-        assert_eq!(r.faults_applied, 400 * 5, "{r:?}");
-        assert_eq!(r.metrics.non_finite_faults(), 400, "{r:?}");
+        assert_eq!(r.faults_applied, 100 * 5, "{r:?}");
+        assert_eq!(r.metrics.non_finite_faults(), 100, "{r:?}");
         assert_eq!(r.metrics.non_finite.keys().collect::<Vec<_>>(), ["qtable"]);
-        assert!(navfi_lab::record::csv_row(&r).ends_with(",400\n"));
+        // non_finite_faults, then episodes_to_steady (never steady: empty).
+        assert!(navfi_lab::record::csv_row(&r).ends_with(",100,\n"));
         assert!(!r.metrics.success);
     }
     drop(store);
@@ -320,7 +324,7 @@ model = "none"
     report::write_report(&store, &out).unwrap();
     let html = std::fs::read_to_string(out.join("index.html")).unwrap();
     assert!(html.contains("faults making NaN/inf words"), "{html}");
-    assert!(html.contains("2 of 2, 800 (qtable 800)"), "{html}");
+    assert!(html.contains("2 of 2, 200 (qtable 200)"), "{html}");
 }
 
 #[test]
@@ -505,7 +509,7 @@ ber = 0.001
 
 [[sweep]]
 model = "flip"
-ber = 0.1
+ber = 0.3
 episode = 300
 "#;
     let c = campaign(text);

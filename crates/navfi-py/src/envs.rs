@@ -8,7 +8,7 @@ use navfi_rl::gridworld::{GridMap, GridWorld, Outcome, shipped_map};
 use numpy::{IntoPyArray, PyArray3, PyArrayMethods};
 use pyo3::prelude::*;
 
-/// A Grid World: `map` is a shipped map's name (low, middle, high), a map's text (S source,
+/// A Grid World: `map` is a shipped map's name (low, middle, high, low10, middle10, high10), a map's text (S source,
 /// G goal, H hell, F or . free; rows on lines) or a map file's path.
 #[pyclass(module = "navfi._navfi", frozen)]
 pub struct GridWorldCore {
@@ -26,7 +26,7 @@ impl GridWorldCore {
         } else {
             let text = std::fs::read_to_string(map).map_err(|e| {
                 value_error(format!(
-                    "map `{map}`: not a shipped map (low, middle, high), map text or a readable file ({e})"
+                    "map `{map}`: not a shipped map (low, middle, high, low10, middle10, high10), map text or a readable file ({e})"
                 ))
             })?;
             GridMap::parse(&text, map).map_err(value_error)?

@@ -76,25 +76,35 @@ mod tests {
 
 /// The settings of adaptive exploration-rate adjustment (the paper's Sec. 5.1); the
 /// defaults are the paper's for the tabular agent: x = 25%, y = 50, alpha = 0.8, T = 100.
+///
+/// The paper's transient test, "the cumulative reward drop exceeds x% within y consecutive
+/// episodes", is read as: training runs in blocks of y consecutive episodes, and a transient
+/// is assumed when a block's cumulative reward falls below the previous block's by more than
+/// x% of the most a block can earn (y x the maximum reward). This is the reading that keeps
+/// fault-free alarms near zero: a moving mean tested every episode (10 episodes wide, over
+/// the peak of the last 50) raised about 10 false detections in a fault-free tabular run on
+/// middle, 0.5 when 50 wide; the blocks 0.05 (200 seeds; campaigns/README.md).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct AdaptiveSettings {
-    /// x: a transient is assumed when the smoothed reward falls by more than this fraction of
-    /// the maximum reward below its peak of the last `window` episodes.
+    /// x: a transient is assumed when a block's mean reward falls by more than this fraction
+    /// of the maximum reward below the previous block's.
     pub drop_fraction: f64,
-    /// y: the window of episodes, in which a drop counts and after which detection re-arms.
+    /// y: the block of consecutive episodes; also the episodes in the steady state, and the
+    /// mean reward's, before a permanent fault can be assumed.
     pub window: u32,
     /// alpha: the adjustment coefficient.
     pub alpha: f64,
-    /// T: episodes normal training takes to reach the steady rate.
+    /// T: episodes normal training takes to reach steady exploitation (measure it: the
+    /// shipped campaigns say theirs).
     pub steady_episodes: u32,
-    /// A permanent fault is assumed when, at the steady rate, the mean reward of the last
-    /// `window` episodes is below this fraction of the maximum.
+    /// A permanent fault is assumed when the agent has been in its steady state for `window`
+    /// episodes (the rate at its constant value, and at least `steady_episodes` episodes,
+    /// times 2^n after n permanent detections, since the schedule last started) and the mean
+    /// reward of the last `window` episodes is below this fraction of the maximum.
     pub permanent_fraction: f64,
     /// The maximum reward of an episode (Grid World: 1, the goal).
     pub max_reward: f64,
-    /// Episodes in the moving mean that smooths episode rewards (which are -1, 0 or 1).
-    pub smoothing: u32,
 }
 
 impl Default for AdaptiveSettings {
@@ -106,7 +116,6 @@ impl Default for AdaptiveSettings {
             steady_episodes: 100,
             permanent_fraction: 0.5,
             max_reward: 1.0,
-            smoothing: 10,
         }
     }
 }
@@ -138,7 +147,8 @@ pub struct ExplorationEvent {
     pub episode: u64,
     /// What was assumed.
     pub fault: DetectedFault,
-    /// The normalised reward drop f(r) (transient) or the mean reward (permanent).
+    /// The normalised reward drop f(r) from the previous block (transient) or the mean
+    /// reward of the last `window` episodes (permanent).
     pub signal: f64,
     /// The rate before.
     pub rate_before: f64,
@@ -147,7 +157,9 @@ pub struct ExplorationEvent {
 }
 
 /// Adaptive exploration: the base schedule's linear decay, raised on a detected transient
-/// by `alpha * min(f(r), f(r) f(t))` with `f(r) = drop / max reward` and `f(t) = t / T`, and
+/// (a block of `window` episodes earning less than the one before by more than x of the
+/// maximum; see [`AdaptiveSettings`]) by `alpha * min(f(r), f(r) f(t))` with
+/// `f(r) = drop / max reward` and `f(t) = t / T`, and
 /// on a detected permanent fault reset to the start rate with its decay slowed by `2^n`
 /// (n: permanent detections so far). Epsilon is the probability of a random action.
 #[derive(Debug, Clone, PartialEq)]
@@ -158,9 +170,12 @@ pub struct AdaptiveExploration {
     decay: f64,
     permanent_detections: u32,
     recent: std::collections::VecDeque<f64>,
-    smoothed: std::collections::VecDeque<f64>,
+    block_sum: f64,
+    block_episodes: u32,
+    previous_block: Option<f64>,
     quiet_until: u64,
     steady_since: Option<u64>,
+    schedule_start: u64,
     /// Every detection, in order.
     pub events: Vec<ExplorationEvent>,
 }
@@ -184,9 +199,12 @@ impl AdaptiveExploration {
             decay,
             permanent_detections: 0,
             recent: Default::default(),
-            smoothed: Default::default(),
+            block_sum: 0.0,
+            block_episodes: 0,
+            previous_block: None,
             quiet_until: 0,
             steady_since: None,
+            schedule_start: 0,
             events: Vec::new(),
         }
     }
@@ -199,70 +217,75 @@ impl AdaptiveExploration {
     /// Takes the reward of `episode`, detects, and sets the rate of the next episode.
     pub fn end_episode(&mut self, episode: u64, reward: f64) {
         let s = self.settings;
+        let window = s.window.max(1);
         self.recent.push_back(reward);
-        if self.recent.len() > s.smoothing.max(1) as usize {
+        if self.recent.len() > window as usize {
             self.recent.pop_front();
         }
         let mean = self.recent.iter().sum::<f64>() / self.recent.len() as f64;
-        self.smoothed.push_back(mean);
-        if self.smoothed.len() > s.window.max(1) as usize {
-            self.smoothed.pop_front();
-        }
+        self.block_sum += reward;
+        self.block_episodes += 1;
+        let block_mean = (self.block_episodes == window).then(|| {
+            let block = self.block_sum / window as f64;
+            (self.block_sum, self.block_episodes) = (0.0, 0);
+            block
+        });
         // Decay towards the steady rate first; detections then set the next episode's rate.
         self.rate = (self.rate - self.decay).max(self.base.end);
         if self.rate - self.base.end < 1e-12 {
             self.rate = self.base.end; // not a hair above it after many subtractions
         }
-        let steady = self.rate <= self.base.end;
+        // The steady state: the constant rate, and the episodes fault-free training takes to
+        // reach steady exploitation (T, as long again for each slowing) since the schedule
+        // (re)started.
+        let settle = s.steady_episodes as u64 * (1u64 << self.permanent_detections.min(32));
+        let steady = self.rate <= self.base.end && episode + 1 >= self.schedule_start + settle;
         match (steady, self.steady_since) {
             (true, None) => self.steady_since = Some(episode),
             (false, _) => self.steady_since = None,
             _ => {}
         }
-        if episode < self.quiet_until {
-            return;
+        if let Some(block) = block_mean {
+            let previous = self.previous_block.replace(block);
+            let drop = previous.map_or(0.0, |p| (p - block) / s.max_reward);
+            if drop > s.drop_fraction {
+                let f_t = episode as f64 / s.steady_episodes.max(1) as f64;
+                let before = self.rate;
+                self.rate = (self.rate + s.alpha * drop.min(drop * f_t)).min(1.0);
+                self.events.push(ExplorationEvent {
+                    episode,
+                    fault: DetectedFault::Transient,
+                    signal: drop,
+                    rate_before: before,
+                    rate_after: self.rate,
+                });
+                self.steady_since = None;
+                return;
+            }
         }
-        let peak = self
-            .smoothed
-            .iter()
-            .copied()
-            .fold(f64::NEG_INFINITY, f64::max);
-        let drop = (peak - mean) / s.max_reward;
-        if drop > s.drop_fraction {
-            let f_t = episode as f64 / s.steady_episodes.max(1) as f64;
-            let before = self.rate;
-            self.rate = (self.rate + s.alpha * drop.min(drop * f_t)).min(1.0);
-            self.events.push(ExplorationEvent {
-                episode,
-                fault: DetectedFault::Transient,
-                signal: drop,
-                rate_before: before,
-                rate_after: self.rate,
-            });
-            self.quiet_until = episode + s.window as u64;
-            self.steady_since = None;
+        if episode < self.quiet_until {
             return;
         }
         let steady_long = self
             .steady_since
-            .is_some_and(|since| episode >= since + s.window as u64);
-        let window_mean = self.smoothed.iter().sum::<f64>() / self.smoothed.len() as f64;
-        if steady_long && window_mean < s.permanent_fraction * s.max_reward {
+            .is_some_and(|since| episode >= since + window as u64);
+        if steady_long && mean < s.permanent_fraction * s.max_reward {
             self.permanent_detections += 1;
             let before = self.rate;
             self.rate = self.base.start;
             self.decay = (self.base.start - self.base.end)
                 / (self.base.decay_episodes.max(1) as f64
                     * 2f64.powi(self.permanent_detections as i32));
+            self.schedule_start = episode + 1;
             self.events.push(ExplorationEvent {
                 episode,
                 fault: DetectedFault::Permanent,
-                signal: window_mean,
+                signal: mean,
                 rate_before: before,
                 rate_after: self.rate,
             });
             self.steady_since = None;
-            self.quiet_until = episode + s.window as u64;
+            self.quiet_until = episode + window as u64;
         }
     }
 }
@@ -280,6 +303,17 @@ mod adaptive_tests {
         a
     }
 
+    /// Steady success until `from`, then one failure (-1) in every `every` episodes.
+    fn failing(from: u64, every: u64, episodes: u64) -> impl Iterator<Item = f64> {
+        (0..episodes).map(move |e| {
+            if e >= from && (e - from).is_multiple_of(every) {
+                -1.0
+            } else {
+                1.0
+            }
+        })
+    }
+
     #[test]
     fn without_detections_it_is_the_base_schedule() {
         let mut a =
@@ -295,39 +329,56 @@ mod adaptive_tests {
     }
 
     #[test]
-    fn a_drop_of_more_than_x_within_y_is_a_transient_and_raises_the_rate_by_the_formula() {
-        // Steady success, then from episode 500 every episode fails: the 10-episode mean falls
-        // by 0.2 per failing episode, so the drop passes 0.25 at the second failure (0.4).
-        let a = run((0..600).map(|e| if e < 500 { 1.0 } else { -1.0 }));
+    fn a_block_earning_x_less_than_the_one_before_is_a_transient_raised_by_the_formula() {
+        // From episode 500, one failure in five: the block 500-549 earns (40 - 10) / 50 = 0.6
+        // a episode against 1.0, a drop of 0.4 of the maximum, seen at the block's end.
+        let a = run(failing(500, 5, 600));
         let first = a.events[0];
         assert_eq!(first.fault, DetectedFault::Transient);
-        assert_eq!(first.episode, 501);
+        assert_eq!(first.episode, 549);
         assert!((first.signal - 0.4).abs() < 1e-9, "{first:?}");
-        // f(t) = 501 / 100 > 1, so the raise is alpha * f(r) = 0.32 on top of 0.05.
+        // f(t) = 549 / 100 > 1, so the raise is alpha * f(r) = 0.32 on top of 0.05.
         assert!(
             (first.rate_after - (0.05 + 0.8 * 0.4)).abs() < 1e-9,
             "{first:?}"
         );
-        // Early in training f(t) < 1 damps the raise: the same drop at episode 50 gives
-        // alpha * f(r) * 50/100.
-        let early = run((0..60).map(|e| if e < 50 { 1.0 } else { -1.0 }));
+        // The next block is as poor as this one: no second detection.
+        assert_eq!(a.events.len(), 1, "{:?}", a.events);
+        // Early in training f(t) < 1 damps the raise: the same drop in the block 50-99
+        // gives alpha * f(r) * 99/100.
+        let early = run(failing(50, 5, 100));
         let e = early.events[0];
-        assert_eq!(e.episode, 51);
+        assert_eq!(e.episode, 99);
         assert!(
-            (e.rate_after - e.rate_before - 0.8 * 0.4 * 0.51).abs() < 1e-9,
+            (e.rate_after - e.rate_before - 0.8 * 0.4 * 0.99).abs() < 1e-9,
             "{e:?}"
         );
     }
 
     #[test]
     fn a_smaller_drop_is_not_a_transient() {
-        // One failure in ten: the mean dips by 0.2 only.
-        let a = run((0..400).map(|e| if e % 10 == 0 && e > 200 { -1.0 } else { 1.0 }));
-        assert!(
-            a.events.iter().all(|e| e.fault != DetectedFault::Transient),
-            "{:?}",
-            a.events
-        );
+        // One failure in ten: a block earns 0.8, a drop of 0.2 only.
+        let a = run(failing(200, 10, 400));
+        assert!(a.events.is_empty(), "{:?}", a.events);
+    }
+
+    #[test]
+    fn a_healthy_agent_raises_no_detection() {
+        // Learning (success rising from 0 to 1 over 100 episodes), then the goal in 95% of
+        // episodes (the paper's converged agent) and hell in the rest, at random.
+        for seed in 0..20 {
+            let mut rng = navfi_core::TrialSeed::from_value(seed).stream("rewards");
+            let rewards = (0..1000u64).map(|e| {
+                let success = if e < 100 { e as f64 / 100.0 } else { 0.95 };
+                if rand::RngExt::random::<f64>(&mut rng) < success {
+                    1.0
+                } else {
+                    -1.0
+                }
+            });
+            let a = run(rewards.collect::<Vec<_>>().into_iter());
+            assert!(a.events.is_empty(), "seed {seed}: {:?}", a.events);
+        }
     }
 
     #[test]
@@ -348,5 +399,22 @@ mod adaptive_tests {
             a.end_episode(e + k, 1.0);
         }
         assert!((a.rate() - (1.0 - 0.95 / 2.0)).abs() < 1e-9, "{}", a.rate());
+    }
+
+    #[test]
+    fn a_permanent_fault_waits_for_the_measured_steady_state() {
+        // T = 150: a schedule at its steady rate from episode 100 is not yet the steady
+        // state; the first check is 50 episodes after episode 149.
+        let settings = AdaptiveSettings {
+            steady_episodes: 150,
+            ..AdaptiveSettings::default()
+        };
+        let mut a = AdaptiveExploration::new(EpsilonSchedule::default(), settings);
+        let mut e = 0;
+        while a.events.is_empty() {
+            a.end_episode(e, 0.0);
+            e += 1;
+        }
+        assert_eq!(a.events[0].episode, 199);
     }
 }

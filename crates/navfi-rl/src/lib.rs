@@ -38,4 +38,4 @@ pub use gridworld::tabular::{
     greedy_rollout, train,
 };
 pub use gridworld::{Action, Cell, GridMap, GridWorld, Outcome, StepCaps};
-pub use metrics::{BitStatistics, Histogram, converged_from};
+pub use metrics::{BitStatistics, Histogram, SteadyCriterion, converged_from};

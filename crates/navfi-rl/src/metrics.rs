@@ -20,6 +20,65 @@ pub fn converged_from(greedy_success: &[bool], from: usize) -> Option<usize> {
     })
 }
 
+/// The paper's convergence criterion (its Fig. 6: "episodes taken to converge (>95%
+/// success rate)"): the greedy policy's success rate over a window of consecutive
+/// episodes' greedy evaluations exceeds a rate. navfi's defaults: [`STEADY_WINDOW`] and
+/// [`STEADY_SUCCESS_RATE`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct SteadyCriterion {
+    /// Greedy evaluations (one after each training episode) the rate is taken over; at
+    /// least 1.
+    pub window: u32,
+    /// The success rate the window must exceed (strictly), in [0, 1).
+    pub success_rate: f64,
+}
+
+/// The default window of [`SteadyCriterion`]: 50 episodes, the paper's detection window y.
+pub const STEADY_WINDOW: u32 = 50;
+
+/// The default rate of [`SteadyCriterion`]: the paper's 95%.
+pub const STEADY_SUCCESS_RATE: f64 = 0.95;
+
+impl Default for SteadyCriterion {
+    fn default() -> Self {
+        Self {
+            window: STEADY_WINDOW,
+            success_rate: STEADY_SUCCESS_RATE,
+        }
+    }
+}
+
+impl SteadyCriterion {
+    /// The first episode `e >= from` such that the greedy evaluations after episodes
+    /// `e .. e + window` succeed more often than `success_rate`: where the agent reached its
+    /// steady exploitation state. `None` when no full window from `from` on qualifies (the
+    /// run ends first). O(length of the run).
+    pub fn steady_from(&self, greedy_success: &[bool], from: usize) -> Option<usize> {
+        let window = self.window.max(1) as usize;
+        if from + window > greedy_success.len() {
+            return None;
+        }
+        // More than rate x window successes, in integers: successes > floor(rate x window).
+        let needed = (self.success_rate * window as f64).floor() as usize + 1;
+        let mut successes = greedy_success[from..from + window]
+            .iter()
+            .filter(|&&ok| ok)
+            .count();
+        let mut start = from;
+        loop {
+            if successes >= needed {
+                return Some(start);
+            }
+            if start + window >= greedy_success.len() {
+                return None;
+            }
+            successes -= greedy_success[start] as usize;
+            successes += greedy_success[start + window] as usize;
+            start += 1;
+        }
+    }
+}
+
 /// A histogram of values over equal-width bins from `low` to `high` (the last bin includes
 /// `high`). Values that are not finite are counted apart.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -131,6 +190,38 @@ mod tests {
         assert_eq!(converged_from(&[true, true], 0), Some(0));
         assert_eq!(converged_from(&[true, false], 0), None);
         assert_eq!(converged_from(&[true], 1), None);
+    }
+
+    #[test]
+    fn steady_exploitation_starts_the_first_window_above_the_rate() {
+        let criterion = SteadyCriterion {
+            window: 4,
+            success_rate: 0.7,
+        };
+        // 0.7 x 4 = 2.8: a window needs 3 successes of 4.
+        let s = [false, true, false, true, true, false, true, true];
+        assert_eq!(criterion.steady_from(&s, 0), Some(1));
+        assert_eq!(criterion.steady_from(&s, 2), Some(3));
+        assert_eq!(criterion.steady_from(&s, 5), None);
+        assert_eq!(criterion.steady_from(&s, 4), Some(4));
+        // The paper's 95% over 50: 48 successes.
+        let mut run = vec![true; 100];
+        run[10] = false;
+        run[30] = false;
+        run[50] = false;
+        let paper = SteadyCriterion::default();
+        assert_eq!(paper.steady_from(&run, 0), Some(0));
+        run[20] = false;
+        // [0, 50) has 3 failures, [11, 61) too; [21, 71) has 2: 48 of 50.
+        assert_eq!(paper.steady_from(&run, 0), Some(21));
+        assert_eq!(paper.steady_from(&run[..60], 0), None);
+        // Never more than 95%: 2 failures in every window of 20.
+        let flicker: Vec<bool> = (0..200).map(|i| i % 10 != 0).collect();
+        let twenty = SteadyCriterion {
+            window: 20,
+            success_rate: 0.95,
+        };
+        assert_eq!(twenty.steady_from(&flicker, 0), None);
     }
 
     #[test]

@@ -38,9 +38,15 @@ fn schedule(specs: &[&str]) -> FaultSchedule {
     FaultSchedule::new(specs.iter().map(|s| s.parse().unwrap()).collect())
 }
 
+/// On the 5 x 5 maps the defaults meet the paper's premise: steady exploitation by about
+/// episode 100 (medians over 200 seeds 54, 104 and 141 on low, middle and high;
+/// campaigns/steady-dqn-*.toml), and every final greedy path of 200 a shortest one but one.
 #[test]
 fn dqn_learns_every_shipped_map_with_the_defaults() {
-    let settings = DqnSettings::default();
+    let settings = DqnSettings {
+        track_greedy: true,
+        ..DqnSettings::default()
+    };
     for name in ["low", "middle", "high"] {
         let world = world(name);
         let (run, rollout) = trained(&world, &settings);
@@ -52,6 +58,10 @@ fn dqn_learns_every_shipped_map_with_the_defaults() {
         );
         assert_eq!(run.episode_rewards.len(), 1000);
         assert_eq!(run.exploration_rates[0], 1.0);
+        let steady = navfi_rl::SteadyCriterion::default()
+            .steady_from(&run.greedy_success, 0)
+            .unwrap();
+        assert!(steady <= 250, "{name}: steady from {steady}");
     }
 }
 
@@ -127,7 +137,7 @@ fn stuck_bits_in_an_inference_buffer_survive_every_pass() {
         .unwrap();
     assert_eq!(log.applied, 16);
     // Passes from several states rewrite the output buffer; every stuck bit still reads 1.
-    for state in [0, 1, 11, 42] {
+    for state in [0, 1, 6, 18] {
         let _ = copy.greedy(state);
         let sites = copy.sites_mut();
         let output = sites.into_iter().find(|b| b.name() == "output").unwrap();
@@ -189,20 +199,30 @@ fn parameter_digest(policy: &DqnPolicy) -> u64 {
 
 #[test]
 fn each_optimizer_gives_its_pinned_run() {
-    // Pinned: Adam's run is navfi 0.1's (LazyAdam, the default since, is its own). A change
-    // of either number is a change of results, to be said and re-run, not re-pinned quietly.
+    // Pinned: Adam's run is navfi 0.1's, LazyAdam's that of the falling step size (the
+    // defaults on the 10 x 10 maps), and the last the present defaults'. A change of any
+    // number is a change of results, to be said and re-run, not re-pinned quietly.
     let world =
         GridWorld::new(navfi_rl::GridMap::parse("S...\n.H..\n...H\nH..G\n", "small").unwrap());
-    for (optimizer, steps, digest) in [
+    let falling = DqnSettings::falling_step_size();
+    for (optimizer, base, steps, digest) in [
         (
             navfi_rl::OptimizerKind::Adam,
+            &falling,
             9272u64,
             4993263592221546097u64,
         ),
         (
             navfi_rl::OptimizerKind::LazyAdam,
+            &falling,
             9477,
             10403665696917734870,
+        ),
+        (
+            navfi_rl::OptimizerKind::LazyAdam,
+            &DqnSettings::default(),
+            3727,
+            12552286424782541453,
         ),
     ] {
         let settings = DqnSettings {
@@ -210,7 +230,7 @@ fn each_optimizer_gives_its_pinned_run() {
             hidden: 16,
             warmup: 64,
             optimizer,
-            ..DqnSettings::default()
+            ..base.clone()
         };
         let (run, rollout) = trained(&world, &settings);
         assert!(rollout.success, "{optimizer:?}");

@@ -6,14 +6,24 @@ use navfi_rl::{
     greedy_rollout, train,
 };
 
-const MAPS: [(&str, &str, usize); 3] = [
-    ("low", include_str!("../../../maps/low.txt"), 8),
-    ("middle", include_str!("../../../maps/middle.txt"), 15),
-    ("high", include_str!("../../../maps/high.txt"), 25),
+/// Every shipped map: name, text, side, hell cells. The fault-semantics tests below run on
+/// the 10 x 10 maps (their fault counts and pins were taken there).
+const MAPS: [(&str, &str, usize, usize); 6] = [
+    ("low", include_str!("../../../maps/low.txt"), 5, 2),
+    ("middle", include_str!("../../../maps/middle.txt"), 5, 4),
+    ("high", include_str!("../../../maps/high.txt"), 5, 6),
+    ("low10", include_str!("../../../maps/low10.txt"), 10, 8),
+    (
+        "middle10",
+        include_str!("../../../maps/middle10.txt"),
+        10,
+        15,
+    ),
+    ("high10", include_str!("../../../maps/high10.txt"), 10, 25),
 ];
 
 fn world(name: &str) -> GridWorld {
-    let (_, text, _) = MAPS.iter().find(|(n, _, _)| *n == name).unwrap();
+    let (_, text, _, _) = MAPS.iter().find(|(n, _, _, _)| *n == name).unwrap();
     GridWorld::new(GridMap::parse(text, name).unwrap())
 }
 
@@ -27,25 +37,36 @@ fn plan(specs: &[&str]) -> FaultSchedule {
 }
 
 #[test]
-fn shipped_maps_are_ten_by_ten_with_their_hell_counts_and_a_path() {
-    for (name, text, hells) in MAPS {
-        let map = GridMap::parse(text, name).unwrap();
-        assert_eq!((map.rows(), map.cols()), (10, 10), "{name}");
+fn shipped_maps_have_their_sizes_hell_counts_and_a_path() {
+    for (name, text, side, hells) in MAPS {
+        let map = GridMap::parse(text, &format!("maps/{name}.txt")).unwrap();
+        assert_eq!((map.rows(), map.cols()), (side, side), "{name}");
         assert_eq!(map.hell_count(), hells, "{name}");
         assert_eq!(map.source(), 0, "{name}: source in the top-left corner");
-        assert_eq!(map.goal(), 99, "{name}: goal in the opposite corner");
-        assert_eq!(map.shortest_path_length(), Some(18), "{name}");
+        assert_eq!(
+            map.goal(),
+            side * side - 1,
+            "{name}: goal in the opposite corner"
+        );
+        assert_eq!(map.shortest_path_length(), Some(2 * side - 2), "{name}");
+        assert_eq!(navfi_rl::gridworld::shipped_map(name), Some(map), "{name}");
     }
 }
 
 /// Fault-free, the defaults (Q(1,0,7), stochastic rounding, alpha 0.3, gamma 0.9, 1000
-/// episodes) learn every map. Over 200 seeds (measured) every map was learned in at least
-/// 197, and the greedy path was a shortest one in about 97% (low, middle) and 83% (high) of
-/// them, so six seeds must all succeed and most be shortest.
+/// episodes) learn every map. Over 200 seeds (measured) every 10 x 10 map was learned in at
+/// least 197, and the greedy path was a shortest one in about 97% (low10, middle10) and 83%
+/// (high10) of them; every 5 x 5 map in all 200, always by a shortest path. So six seeds
+/// must all succeed and most be shortest. On the 5 x 5 maps the agent meets the paper's
+/// premise: steady exploitation by about episode 100 (over 200 seeds: at the latest 100,
+/// 124 and 138 on low, middle and high; campaigns/steady-tabular-*.toml).
 #[test]
 fn the_defaults_learn_every_shipped_map() {
-    let settings = TabularSettings::default();
-    for (name, _, _) in MAPS {
+    let settings = TabularSettings {
+        track_greedy: true,
+        ..TabularSettings::default()
+    };
+    for (name, _, side, _) in MAPS {
         let world = world(name);
         let shortest = world.map().shortest_path_length().unwrap() as u32;
         let mut shortest_runs = 0;
@@ -61,9 +82,15 @@ fn the_defaults_learn_every_shipped_map() {
             assert!(rollout.success, "{name} seed {seed}: {rollout:?}");
             assert!(rollout.steps >= shortest);
             for [row, col] in &rollout.path {
-                assert_ne!(world.map().cell(row * 10 + col), Cell::Hell);
+                assert_ne!(world.map().cell(row * side + col), Cell::Hell);
             }
             shortest_runs += (rollout.steps == shortest) as u32;
+            if side == 5 {
+                let steady = navfi_rl::SteadyCriterion::default()
+                    .steady_from(&run.greedy_success, 0)
+                    .unwrap();
+                assert!(steady <= 150, "{name} seed {seed}: steady from {steady}");
+            }
             // Late in training the agent mostly reaches the goal (5% exploration).
             let late = &run.episode_rewards[900..];
             assert!(
@@ -71,7 +98,11 @@ fn the_defaults_learn_every_shipped_map() {
                 "{name} seed {seed}"
             );
         }
-        let needed = if name == "high" { 3 } else { 5 };
+        let needed = match name {
+            "high10" => 3,
+            "low" | "middle" | "high" => 6,
+            _ => 5,
+        };
         assert!(
             shortest_runs >= needed,
             "{name}: {shortest_runs} of 6 shortest"
@@ -81,7 +112,7 @@ fn the_defaults_learn_every_shipped_map() {
 
 #[test]
 fn a_run_is_a_pure_function_of_its_seed() {
-    let world = world("middle");
+    let world = world("middle10");
     let settings = TabularSettings {
         episodes: 300,
         ..TabularSettings::default()
@@ -98,7 +129,7 @@ fn a_run_is_a_pure_function_of_its_seed() {
 
 #[test]
 fn stuck_bits_stay_stuck_through_learning() {
-    let world = world("middle");
+    let world = world("middle10");
     let settings = TabularSettings {
         episodes: 400,
         ..TabularSettings::default()
@@ -124,7 +155,7 @@ fn stuck_bits_stay_stuck_through_learning() {
 
 #[test]
 fn a_transient_flip_at_episode_k_lands_then_is_unlearned() {
-    let world = world("middle");
+    let world = world("middle10");
     let k = 500;
     // Flip the sign of 60 words at episode k: stop right after, and the flips are there.
     let schedule = plan(&["flip:count=60:bits=sign:episode=500"]);
@@ -160,7 +191,7 @@ fn a_transient_flip_at_episode_k_lands_then_is_unlearned() {
 
 #[test]
 fn inference_faults_act_on_a_copy_and_are_logged() {
-    let world = world("middle");
+    let world = world("middle10");
     let settings = TabularSettings::default();
     let trained = train(
         &world,
@@ -232,7 +263,7 @@ fn one_read_faults_in_training_leave_no_trace_in_memory() {
     // With alpha = 1, gamma = 0 and nearest rounding, a visited entry holds exactly its last
     // reward, whatever the reads saw: every stored value is 0, -1 or the top of the range,
     // and what reads see is the stored table again after every step.
-    let world = world("low");
+    let world = world("low10");
     let settings = TabularSettings {
         episodes: 50,
         learning_rate: 1.0,
@@ -269,7 +300,7 @@ fn one_read_faults_in_training_leave_no_trace_in_memory() {
 /// deliberate (the stream layout of a step, the rounding, the schedule order).
 #[test]
 fn a_training_trial_is_pinned() {
-    let world = world("middle");
+    let world = world("middle10");
     let settings = TabularSettings {
         episodes: 200,
         ..TabularSettings::default()
@@ -302,9 +333,10 @@ fn a_training_trial_is_pinned() {
     assert_eq!(faults, [(59, 1), (159, 4), (245, 2), (256, 1), (392, 2)]);
 }
 
-/// The fig12a policy the guard tests share: a Q(1,7,8) table trained on middle, seed 0.
+/// The policy the guard tests share: a Q(1,7,8) table trained on middle10, seed 0 (what
+/// fig12a trained while it ran on the 10 x 10 map).
 fn guarded_policy() -> (GridWorld, TabularSettings, navfi_rl::TrainingRun) {
-    let world = world("middle");
+    let world = world("middle10");
     let settings = TabularSettings {
         format: navfi_core::Format::fixed(1, 7, 8),
         ..TabularSettings::default()

@@ -124,17 +124,20 @@ fn gridworld_train_json_reports_the_run_and_its_settings() {
         "--json",
     ]);
     assert_eq!(report["success"], true);
-    assert_eq!(report["steps_to_goal"], 18);
+    assert_eq!(report["steps_to_goal"], 8);
     let path = report["path"].as_array().unwrap();
     assert_eq!(path.first().unwrap(), &serde_json::json!([0, 0]));
-    assert_eq!(path.last().unwrap(), &serde_json::json!([9, 9]));
-    assert_eq!(path.len(), 19);
+    assert_eq!(path.last().unwrap(), &serde_json::json!([4, 4]));
+    assert_eq!(path.len(), 9);
+    // Steady exploitation (the paper's T) starts no later than the policy converges for good.
+    let steady = report["training"]["steady_from_episode"].as_u64().unwrap();
+    assert!(steady <= report["training"]["converged_at_episode"].as_u64().unwrap());
     assert_eq!(report["faults_applied"], 0);
     let settings = &report["settings"];
     assert_eq!(settings["format"], "Q(1,0,7)");
     assert_eq!(settings["rounding"], "stochastic");
     assert_eq!(settings["episodes"], 1000);
-    assert_eq!(settings["hell_cells"], 15);
+    assert_eq!(settings["hell_cells"], 4);
     assert!(
         report["bit_statistics"]["zero_to_one_ratio"]
             .as_f64()

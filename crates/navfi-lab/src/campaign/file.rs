@@ -45,6 +45,12 @@ pub(super) struct SystemTable {
     pub(super) policy: Option<Spanned<String>>,
     pub(super) hidden: Option<Spanned<usize>>,
     pub(super) optimizer: Option<Spanned<String>>,
+    pub(super) final_learning_rate: Option<Spanned<f32>>,
+    pub(super) tie_tolerance: Option<Spanned<f32>>,
+    pub(super) final_tie_tolerance: Option<Spanned<f32>>,
+    pub(super) batch: Option<Spanned<usize>>,
+    pub(super) learn_every: Option<Spanned<u32>>,
+    pub(super) target_sync: Option<Spanned<u32>>,
     pub(super) rounding: Option<Spanned<String>>,
     pub(super) epsilon: Option<Spanned<EpsilonTable>>,
     pub(super) train_step_cap: Option<Spanned<u32>>,
@@ -74,6 +80,7 @@ pub(super) struct EvaluationTable {
     #[serde(default)]
     pub(super) bit_statistics: bool,
     pub(super) mitigation: Option<Spanned<OneOrMany<String>>>,
+    pub(super) adaptive: Option<Spanned<super::AdaptiveOverrides>>,
 }
 
 #[derive(Deserialize)]

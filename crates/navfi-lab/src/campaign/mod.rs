@@ -313,19 +313,22 @@ impl GridAgent {
             Self::Tabular(s) => format!("table {}, {} rounding", s.format, s.rounding.name()),
             Self::Dqn(s) => format!(
                 "DQN: one-hot state, {} hidden ReLU, 4 outputs; weights {} (stochastic rounding), \
-                 activations {}; Adam {} falling to {} after exploration settles; batch {}, \
-                 replay {}, a learning step every {} steps, target sync every {}; ties within {} \
-                 explored at random",
+                 activations {}; {} step size {} ({} at the last episode, falling after \
+                 exploration settles); batch {}, replay {}, a learning step every {} steps, \
+                 target sync every {}; ties within {} (at the start rate) to {} (at the steady \
+                 rate) explored at random",
                 s.hidden,
                 s.weight_format,
                 s.activation_format,
+                s.optimizer.name(),
                 s.learning_rate,
                 s.final_learning_rate,
                 s.batch,
                 s.replay_capacity,
                 s.learn_every,
                 s.target_sync,
-                s.tie_tolerance
+                s.tie_tolerance,
+                s.final_tie_tolerance
             ),
         }
     }
@@ -421,6 +424,79 @@ pub struct Evaluation {
     /// before mitigations existed have none, read as `[none]`).
     #[serde(default = "no_mitigations")]
     pub mitigations: Vec<Mitigation>,
+    /// The campaign's settings of adaptive exploration (`[evaluation] adaptive = {...}`),
+    /// over the paper's defaults for the agent; empty in stores made before they could be
+    /// set, and left out of the stored campaign when empty.
+    #[serde(default, skip_serializing_if = "AdaptiveOverrides::is_empty")]
+    pub adaptive: AdaptiveOverrides,
+}
+
+/// Settings of adaptive exploration a campaign gives, each over the agent's default (the
+/// paper's: x = 25%, y = 50, alpha 0.8 tabular and 0.4 DQN, T = 100;
+/// [`navfi_rl::AdaptiveSettings`]). Campaign files set them as `[evaluation] adaptive = {
+/// steady_episodes = 105 }`; the measured T belongs in `steady_episodes`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdaptiveOverrides {
+    /// x: the reward drop, as a fraction of the maximum reward, that signals a transient.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drop_fraction: Option<f64>,
+    /// y: the block of consecutive episodes a drop is measured over.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window: Option<u32>,
+    /// alpha: the adjustment coefficient.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alpha: Option<f64>,
+    /// T: episodes fault-free training takes to reach steady exploitation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub steady_episodes: Option<u32>,
+    /// The fraction of the maximum reward below which, in the steady state, a permanent
+    /// fault is assumed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub permanent_fraction: Option<f64>,
+}
+
+impl AdaptiveOverrides {
+    /// No setting given.
+    pub fn is_empty(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// `base` with the given settings in place of its own.
+    pub fn over(&self, base: navfi_rl::AdaptiveSettings) -> navfi_rl::AdaptiveSettings {
+        navfi_rl::AdaptiveSettings {
+            drop_fraction: self.drop_fraction.unwrap_or(base.drop_fraction),
+            window: self.window.unwrap_or(base.window),
+            alpha: self.alpha.unwrap_or(base.alpha),
+            steady_episodes: self.steady_episodes.unwrap_or(base.steady_episodes),
+            permanent_fraction: self.permanent_fraction.unwrap_or(base.permanent_fraction),
+            ..base
+        }
+    }
+
+    /// A reason for the first setting out of range, naming it.
+    fn invalid(&self) -> Option<String> {
+        for (name, value) in [
+            ("drop_fraction", self.drop_fraction),
+            ("alpha", self.alpha),
+            ("permanent_fraction", self.permanent_fraction),
+        ] {
+            if let Some(v) = value
+                && !(v.is_finite() && v > 0.0 && v <= 1.0)
+            {
+                return Some(format!("{name} = {v} must be in (0, 1]"));
+            }
+        }
+        for (name, value) in [
+            ("window", self.window),
+            ("steady_episodes", self.steady_episodes),
+        ] {
+            if value == Some(0) {
+                return Some(format!("{name} must be at least 1"));
+            }
+        }
+        None
+    }
 }
 
 /// A fault mitigation a campaign can switch on.
@@ -799,6 +875,21 @@ fn evaluation(table: Option<&EvaluationTable>, source: &Source) -> Result<Evalua
             out
         }
     };
+    let adaptive = match &table.adaptive {
+        None => AdaptiveOverrides::default(),
+        Some(adaptive) => {
+            if let Some(reason) = adaptive.get_ref().invalid() {
+                return Err(source.error(adaptive.span(), format!("evaluation.adaptive: {reason}")));
+            }
+            if !mitigations.contains(&Mitigation::AdaptiveExploration) {
+                return Err(source.error(
+                    adaptive.span(),
+                    "evaluation.adaptive: settings of adaptive exploration, but the mitigation axis does not have it",
+                ));
+            }
+            *adaptive.get_ref()
+        }
+    };
     Ok(Evaluation {
         stage,
         extra_episodes: table.extra_episodes,
@@ -806,5 +897,6 @@ fn evaluation(table: Option<&EvaluationTable>, source: &Source) -> Result<Evalua
         reward_curve: table.reward_curve,
         bit_statistics: table.bit_statistics,
         mitigations,
+        adaptive,
     })
 }

@@ -116,6 +116,12 @@ fn drone_system(
             ("activation_format", activation_key),
             ("hidden", at(&table.hidden)),
             ("optimizer", at(&table.optimizer)),
+            ("final_learning_rate", at(&table.final_learning_rate)),
+            ("tie_tolerance", at(&table.tie_tolerance)),
+            ("final_tie_tolerance", at(&table.final_tie_tolerance)),
+            ("batch", at(&table.batch)),
+            ("learn_every", at(&table.learn_every)),
+            ("target_sync", at(&table.target_sync)),
             ("rounding", at(&table.rounding)),
             ("epsilon", at(&table.epsilon)),
             ("train_step_cap", at(&table.train_step_cap)),
@@ -362,9 +368,10 @@ impl CommonKeys {
 /// A settings error at the key it names.
 fn setting_error(table: &SystemTable, source: &Source, error: navfi_rl::Error) -> Error {
     let span = match &error {
-        navfi_rl::Error::BadSetting { name, .. } if name.ends_with("learning_rate") => {
-            at(&table.learning_rate)
-        }
+        navfi_rl::Error::BadSetting {
+            name: "learning_rate",
+            ..
+        } => at(&table.learning_rate),
         navfi_rl::Error::BadSetting {
             name: "discount", ..
         } => at(&table.discount),
@@ -372,6 +379,23 @@ fn setting_error(table: &SystemTable, source: &Source, error: navfi_rl::Error) -
             at(&table.epsilon)
         }
         navfi_rl::Error::BadSetting { name: "hidden", .. } => at(&table.hidden),
+        navfi_rl::Error::BadSetting {
+            name: "final_learning_rate",
+            ..
+        } => at(&table.final_learning_rate),
+        navfi_rl::Error::BadSetting {
+            name: "tie_tolerance",
+            ..
+        } => at(&table.tie_tolerance),
+        navfi_rl::Error::BadSetting {
+            name: "final_tie_tolerance",
+            ..
+        } => at(&table.final_tie_tolerance),
+        navfi_rl::Error::BadSetting { name: "batch", .. } => at(&table.batch),
+        navfi_rl::Error::BadSetting {
+            name: "learn_every",
+            ..
+        } => at(&table.learn_every),
         _ => None,
     };
     source.error(span.unwrap_or(0..0), format!("system.{error}"))
@@ -383,6 +407,12 @@ fn tabular_settings(table: &SystemTable, source: &Source) -> Result<TabularSetti
             ("activation_format", at(&table.activation_format)),
             ("hidden", at(&table.hidden)),
             ("optimizer", at(&table.optimizer)),
+            ("final_learning_rate", at(&table.final_learning_rate)),
+            ("tie_tolerance", at(&table.tie_tolerance)),
+            ("final_tie_tolerance", at(&table.final_tie_tolerance)),
+            ("batch", at(&table.batch)),
+            ("learn_every", at(&table.learn_every)),
+            ("target_sync", at(&table.target_sync)),
         ],
         "a DQN setting; this agent is tabular",
     )?;
@@ -443,6 +473,24 @@ fn dqn_settings(table: &SystemTable, source: &Source) -> Result<DqnSettings> {
         settings.optimizer = optimizer.get_ref().parse().map_err(|reason: String| {
             source.error(optimizer.span(), format!("system.optimizer: {reason}"))
         })?;
+    }
+    if let Some(rate) = &table.final_learning_rate {
+        settings.final_learning_rate = *rate.get_ref();
+    }
+    if let Some(tolerance) = &table.tie_tolerance {
+        settings.tie_tolerance = *tolerance.get_ref();
+    }
+    if let Some(tolerance) = &table.final_tie_tolerance {
+        settings.final_tie_tolerance = *tolerance.get_ref();
+    }
+    if let Some(batch) = &table.batch {
+        settings.batch = *batch.get_ref();
+    }
+    if let Some(every) = &table.learn_every {
+        settings.learn_every = *every.get_ref();
+    }
+    if let Some(sync) = &table.target_sync {
+        settings.target_sync = *sync.get_ref();
     }
     settings
         .validate()

@@ -266,3 +266,72 @@ fn target_margin_mode_is_checked() {
             .contains("target_margin")
     );
 }
+
+#[test]
+fn adaptive_settings_are_checked_and_applied_over_the_agents_defaults() {
+    let sweep = "\n[[sweep]]\nmodel = \"none\"\n";
+    let campaign = parse(&with(&format!(
+        "[evaluation]\nmitigation = [\"none\", \"adaptive-exploration\"]\nadaptive = {{ steady_episodes = 104, alpha = 0.5 }}\n{sweep}"
+    )))
+    .unwrap();
+    let adaptive = campaign
+        .evaluation
+        .adaptive
+        .over(navfi_rl::AdaptiveSettings::default());
+    assert_eq!((adaptive.steady_episodes, adaptive.alpha), (104, 0.5));
+    assert_eq!(
+        adaptive.window, 50,
+        "the paper's y where the file is silent"
+    );
+    // Stored without the table when it is empty, as campaigns were before it existed.
+    let plain = parse(&with(sweep)).unwrap();
+    let json = serde_json::to_string(&plain.evaluation).unwrap();
+    assert!(!json.contains("adaptive"), "{json}");
+    for (table, needle) in [
+        (
+            "mitigation = [\"none\", \"adaptive-exploration\"]\nadaptive = { window = 0 }",
+            "window must be at least 1",
+        ),
+        (
+            "mitigation = [\"none\", \"adaptive-exploration\"]\nadaptive = { alpha = 1.5 }",
+            "alpha = 1.5 must be in (0, 1]",
+        ),
+        (
+            "mitigation = [\"none\", \"adaptive-exploration\"]\nadaptive = { smoothing = 10 }",
+            "smoothing",
+        ),
+        (
+            "adaptive = { steady_episodes = 100 }",
+            "the mitigation axis does not have it",
+        ),
+    ] {
+        let (line, message) = error_at(&with(&format!("[evaluation]\n{table}\n{sweep}")));
+        assert!(line >= 10, "{table}: line {line}");
+        assert!(message.contains(needle), "{table}: {message}");
+    }
+}
+
+#[test]
+fn dqn_keys_are_refused_for_the_tabular_agent() {
+    let (line, message) = error_at(&with(
+        "final_tie_tolerance = 0.1\n[[sweep]]\nmodel = \"none\"\n",
+    ));
+    assert_eq!(line, 9);
+    assert!(message.contains("final_tie_tolerance"), "{message}");
+    assert!(message.contains("a DQN setting"), "{message}");
+    let dqn = parse(&with(
+        "agent = \"dqn\"\nfinal_tie_tolerance = 0.2\nbatch = 16\n[[sweep]]\nmodel = \"none\"\n",
+    ))
+    .unwrap();
+    let System::GridWorld(grid) = &dqn.system else {
+        panic!("a Grid World")
+    };
+    let GridAgent::Dqn(settings) = &grid.agent else {
+        panic!("a DQN")
+    };
+    assert_eq!((settings.final_tie_tolerance, settings.batch), (0.2, 16));
+    let (_, message) = error_at(&with(
+        "agent = \"dqn\"\nfinal_tie_tolerance = -1.0\n[[sweep]]\nmodel = \"none\"\n",
+    ));
+    assert!(message.contains("final_tie_tolerance"), "{message}");
+}

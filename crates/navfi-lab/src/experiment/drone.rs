@@ -162,6 +162,7 @@ fn flight_metrics(flights: &[Flight]) -> Metrics {
         steps_to_goal: None,
         mean_reward: None,
         episodes_to_converge: None,
+        episodes_to_steady: None,
         success_before_extra: None,
         reward_curve: None,
         bits: None,

@@ -2,15 +2,17 @@
 //! the one fault-free policy of the campaign evaluated under them (inference).
 
 use super::guard_mode;
-use crate::campaign::{Evaluation, GridAgent, GridWorldSystem, Mitigation, Point, Stage};
+use crate::campaign::{
+    AdaptiveOverrides, Evaluation, GridAgent, GridWorldSystem, Mitigation, Point, Stage,
+};
 use crate::error::{Error, Result};
 use crate::record::Metrics;
 use navfi_core::{Format, TrialSeed};
 use navfi_nn::guard::{RangeGuard, RangeProfile};
 use navfi_rl::{
     AdaptiveSettings, BitStatistics, DqnPolicy, DqnSettings, Evaluation as Rollouts, FaultSchedule,
-    GridWorld, InjectionLog, QTable, Rollout, TabularSettings, converged_from, evaluate_dqn,
-    evaluate_guarded, greedy_rollout, greedy_rollout_dqn, train, train_dqn,
+    GridWorld, InjectionLog, QTable, Rollout, SteadyCriterion, TabularSettings, converged_from,
+    evaluate_dqn, evaluate_guarded, greedy_rollout, greedy_rollout_dqn, train, train_dqn,
 };
 use std::sync::OnceLock;
 
@@ -141,7 +143,8 @@ impl<'a> GridWorldExperiment<'a> {
         let evaluation = self.evaluation;
         let agent = &self.slot(point).agent;
         let episodes = agent.episodes();
-        let adaptive = point.mitigation == Mitigation::AdaptiveExploration;
+        let adaptive =
+            (point.mitigation == Mitigation::AdaptiveExploration).then_some(&evaluation.adaptive);
         let extra = evaluation.extra_episodes;
         let run = train_agent(&self.world, agent, extra, adaptive, schedule, seed).map_err(fail)?;
         let rollout = &run.rollout;
@@ -152,6 +155,9 @@ impl<'a> GridWorldExperiment<'a> {
         };
         let episodes_to_converge =
             converged_from(&run.greedy_success, from).map(|e| (e - from) as u64);
+        let episodes_to_steady = SteadyCriterion::default()
+            .steady_from(&run.greedy_success, from)
+            .map(|e| (e - from) as u64);
         let success_before_extra =
             (evaluation.extra_episodes > 0).then(|| run.greedy_success[episodes as usize - 1]);
         let mean_reward = run.episode_rewards.iter().map(|&r| r as f64).sum::<f64>()
@@ -164,6 +170,7 @@ impl<'a> GridWorldExperiment<'a> {
             steps_to_goal: rollout.success.then_some(rollout.steps),
             mean_reward: Some(mean_reward),
             episodes_to_converge,
+            episodes_to_steady,
             success_before_extra,
             reward_curve: evaluation
                 .reward_curve
@@ -210,6 +217,7 @@ impl<'a> GridWorldExperiment<'a> {
             steps_to_goal: first.success.then_some(first.steps),
             mean_reward: None,
             episodes_to_converge: None,
+            episodes_to_steady: None,
             success_before_extra: None,
             reward_curve: None,
             bits,
@@ -285,13 +293,14 @@ impl<'a> GridWorldExperiment<'a> {
 }
 
 /// Trains `agent` on `world` with `schedule`'s faults from `seed`: `extra` episodes after
-/// its own, with adaptive exploration if `adaptive`, the greedy policy's success tracked
+/// its own, with adaptive exploration if `adaptive` (the campaign's settings over the
+/// agent's defaults), the greedy policy's success tracked
 /// after every episode and its greedy rollout at the end.
 fn train_agent(
     world: &GridWorld,
     agent: &GridAgent,
     extra: u32,
-    adaptive: bool,
+    adaptive: Option<&AdaptiveOverrides>,
     schedule: &FaultSchedule,
     seed: TrialSeed,
 ) -> navfi_rl::Result<Trained> {
@@ -300,13 +309,13 @@ fn train_agent(
             let settings = TabularSettings {
                 episodes: base.episodes + extra,
                 track_greedy: true,
-                adaptive: adaptive.then(AdaptiveSettings::default),
+                adaptive: adaptive.map(|a| a.over(AdaptiveSettings::default())),
                 ..base.clone()
             };
             let run = train(world, &settings, schedule, seed)?;
             Trained {
                 rollout: greedy_rollout(world, &run.table, settings.eval_cap(world)),
-                detections: adaptive.then_some(run.exploration_events.len() as u32),
+                detections: adaptive.map(|_| run.exploration_events.len() as u32),
                 episode_rewards: run.episode_rewards,
                 greedy_success: run.greedy_success,
                 steps: run.steps,
@@ -319,13 +328,13 @@ fn train_agent(
             let settings = DqnSettings {
                 episodes: base.episodes + extra,
                 track_greedy: true,
-                adaptive: adaptive.then(AdaptiveSettings::neural),
+                adaptive: adaptive.map(|a| a.over(AdaptiveSettings::neural())),
                 ..base.clone()
             };
             let mut run = train_dqn(world, &settings, schedule, seed)?;
             Trained {
                 rollout: greedy_rollout_dqn(world, &mut run.policy, settings.eval_cap(world)),
-                detections: adaptive.then_some(run.exploration_events.len() as u32),
+                detections: adaptive.map(|_| run.exploration_events.len() as u32),
                 episode_rewards: run.episode_rewards,
                 greedy_success: run.greedy_success,
                 steps: run.steps,
@@ -390,6 +399,10 @@ pub struct TrainedAgent {
     pub caps: (u32, u32),
     /// The first episode from which the greedy policy reaches the goal for good.
     pub converged_at: Option<usize>,
+    /// The first episode of the steady exploitation state: the greedy policy succeeds in
+    /// more than 95% of the 50 evaluations from it ([`SteadyCriterion`]); fault-free, the
+    /// paper's T.
+    pub steady_at: Option<usize>,
     /// The episode of the first training injection, if any.
     pub first_fault_episode: Option<usize>,
     /// Episodes from that injection until the greedy policy reached the goal for good.
@@ -416,7 +429,7 @@ pub fn train_and_evaluate(
             reason: "must be at least 1",
         });
     }
-    let trained = train_agent(world, agent, 0, false, training, seed)?;
+    let trained = train_agent(world, agent, 0, None, training, seed)?;
     let evaluation = evaluate_policy(
         world,
         agent,
@@ -427,6 +440,7 @@ pub fn train_and_evaluate(
         None,
     )?;
     let converged_at = converged_from(&trained.greedy_success, 0);
+    let steady_at = SteadyCriterion::default().steady_from(&trained.greedy_success, 0);
     let first_fault_episode = trained
         .injections
         .events
@@ -446,6 +460,7 @@ pub fn train_and_evaluate(
         injections: trained.injections,
         evaluation,
         converged_at,
+        steady_at,
         first_fault_episode,
         episodes_to_converge_after_fault,
     })

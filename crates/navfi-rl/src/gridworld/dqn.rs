@@ -10,16 +10,27 @@
 //! memory and has no faults. Acting (in training and evaluation) goes through the fault
 //! sites, batch 1; learning computes on batches in f32 from the weights' values.
 //!
-//! What makes the defaults learn every shipped map (measured over seeds; see the NN issue):
-//! - near ties: in training, actions within [`DqnSettings::tie_tolerance`] (0.5) of the best
-//!   are chosen among at random. The tabular agent explores through exact ties between
-//!   unvisited actions (all 0) once epsilon is small; a network's values are never exactly
-//!   equal, and without this the greedy choice loops. Moves into hell (Q near -1) stay out.
-//! - a step size falling from 2e-3 to 3e-5 after exploration reaches its steady rate:
-//!   stochastic rounding turns Adam's late updates into whole 8-bit steps, which at a
-//!   constant rate keep shaking a converged policy. Measured (with Adam) on `high` with 8 seeds at a tie
-//!   tolerance of 0.3: greedy success over the last 100 episodes averaged about 43% at a
-//!   constant 3e-4, and about 82% with a fall from 1e-3 to 3e-5.
+//! What makes the defaults meet the paper's premise on the shipped 5 x 5 maps (steady
+//! exploitation by about episode 100; measured over 200 seeds in campaigns/README.md):
+//! - near ties: in training, actions within [`DqnSettings::tie_tolerance`] of the best are
+//!   chosen among at random. The tabular agent explores through exact ties between
+//!   unvisited actions (all 0); a network's values are never exactly equal, and without
+//!   this the greedy choice loops. The tolerance follows epsilon, from 0.5 at its start to
+//!   0.1 at its steady rate ([`DqnSettings::final_tie_tolerance`]). On middle a constant 0.5
+//!   reached steady exploitation at about episode 95 but its training episodes then wander
+//!   (a goal rate of 0.39 in the last 100, 18k steps in 400 episodes); 0.5 falling to 0.1
+//!   at 102, with a goal rate of 0.90 and 5.9k steps; a constant 0 or 0.1 only at about 209
+//!   or 134 (on an earlier candidate map; medians over 50 seeds, 400 episodes). Moves into
+//!   hell (Q near -1) stay out.
+//! - a constant step size (5e-4): the agent keeps learning to the end, so it can heal from a
+//!   late fault. A larger one shakes the converged 8-bit policy more (stochastic rounding
+//!   turns Adam's steps into whole 8-bit steps): 1e-3 left 47 of 50 final greedy policies
+//!   succeeding, 5e-4 all 50.
+//! - a learning step of 64 transitions every environment step: four times the learning of
+//!   32 every other step, which reached steady exploitation only at about episode 140.
+//!
+//! The 10 x 10 maps (`middle10`) were learned with a step size falling from 2e-3 to 3e-5,
+//! batch 32 every other step: [`DqnSettings::falling_step_size`].
 
 use crate::error::{Error, Result, bad_setting};
 use crate::exploration::{
@@ -63,8 +74,9 @@ pub struct DqnSettings {
     /// The optimizer's step size.
     pub learning_rate: f32,
     /// The step size at the last episode: it falls linearly from `learning_rate` over the
-    /// episodes after exploration reaches its steady rate, so late updates (which stochastic
-    /// rounding turns into whole steps of an 8-bit weight) shake a converged policy less.
+    /// episodes after exploration reaches its steady rate (equal to `learning_rate`, the
+    /// default: constant), so late updates, which stochastic rounding turns into whole steps
+    /// of an 8-bit weight, shake a converged policy less; but a small one freezes it.
     pub final_learning_rate: f32,
     /// Transitions per learning step.
     pub batch: usize,
@@ -83,6 +95,11 @@ pub struct DqnSettings {
     /// In training, actions whose Q-value is within this of the largest count as tied and
     /// are chosen among at random (evaluation is strictly greedy); at least 0.
     pub tie_tolerance: f32,
+    /// The tie tolerance at the schedule's steady exploration rate: between the two rates
+    /// the tolerance follows epsilon linearly, from `tie_tolerance` at `epsilon.start` to
+    /// this at `epsilon.end` (and up again when adaptive exploration raises epsilon); at
+    /// least 0.
+    pub final_tie_tolerance: f32,
     /// Adaptive exploration-rate adjustment around `epsilon` (the paper's training
     /// mitigation; its NN settings are [`AdaptiveSettings::neural`]); `None`: the schedule.
     pub adaptive: Option<AdaptiveSettings>,
@@ -98,17 +115,36 @@ impl Default for DqnSettings {
             weight_format: Format::DEFAULT_8_BIT,
             activation_format: Format::fixed(1, 3, 12),
             optimizer: OptimizerKind::LazyAdam,
-            learning_rate: 2e-3,
-            final_learning_rate: 3e-5,
-            batch: 32,
+            learning_rate: 5e-4,
+            final_learning_rate: 5e-4,
+            batch: 64,
             replay_capacity: 10_000,
             warmup: 200,
-            learn_every: 2,
+            learn_every: 1,
             target_sync: 100,
             caps: StepCaps::default(),
             track_greedy: false,
             tie_tolerance: 0.5,
+            final_tie_tolerance: 0.1,
             adaptive: None,
+        }
+    }
+}
+
+impl DqnSettings {
+    /// The settings that learned the 10 x 10 maps (navfi's defaults before the 5 x 5 maps):
+    /// the defaults with a step size falling from 2e-3 to 3e-5 after exploration settles, a
+    /// learning step of 32 transitions every other environment step, and a constant tie
+    /// tolerance of 0.5. Its greedy policy settles only as the step size falls (on
+    /// `middle10`, about episode 950).
+    pub fn falling_step_size() -> Self {
+        Self {
+            learning_rate: 2e-3,
+            final_learning_rate: 3e-5,
+            batch: 32,
+            learn_every: 2,
+            final_tie_tolerance: 0.5,
+            ..Self::default()
         }
     }
 }
@@ -138,12 +174,13 @@ impl DqnSettings {
                 return bad_setting(name, rate.to_string(), "must be positive");
             }
         }
-        if !(self.tie_tolerance.is_finite() && self.tie_tolerance >= 0.0) {
-            return bad_setting(
-                "tie_tolerance",
-                self.tie_tolerance.to_string(),
-                "must be at least 0",
-            );
+        for (name, tolerance) in [
+            ("tie_tolerance", self.tie_tolerance),
+            ("final_tie_tolerance", self.final_tie_tolerance),
+        ] {
+            if !(tolerance.is_finite() && tolerance >= 0.0) {
+                return bad_setting(name, tolerance.to_string(), "must be at least 0");
+            }
         }
         if self.hidden == 0 || self.hidden > MAX_HIDDEN {
             return bad_setting(
@@ -185,6 +222,17 @@ impl DqnSettings {
         }
         let progress = (episode - steady) as f32 / (self.episodes as u64 - 1 - steady) as f32;
         self.learning_rate + (self.final_learning_rate - self.learning_rate) * progress.min(1.0)
+    }
+
+    /// The tie tolerance at exploration rate `epsilon`: `tie_tolerance` at the schedule's
+    /// start rate (and above it), `final_tie_tolerance` at its end rate, linear between.
+    pub fn tie_tolerance_at(&self, epsilon: f64) -> f32 {
+        let (start, end) = (self.epsilon.start, self.epsilon.end);
+        if start <= end || self.tie_tolerance == self.final_tie_tolerance {
+            return self.tie_tolerance;
+        }
+        let progress = ((epsilon - end) / (start - end)).clamp(0.0, 1.0) as f32;
+        self.final_tie_tolerance + (self.tie_tolerance - self.final_tie_tolerance) * progress
     }
 
     /// The training step cap for `world`.
@@ -475,6 +523,7 @@ pub fn train_dqn(
             .map_or_else(|| settings.epsilon.rate(episode), |a| a.rate());
         exploration_rates.push(epsilon as f32);
         optimizer.set_learning_rate(settings.learning_rate_at(episode));
+        let tie_tolerance = settings.tie_tolerance_at(epsilon);
         let mut state = world.start();
         let mut reward = 0.0;
         for _ in 0..cap {
@@ -483,7 +532,7 @@ pub fn train_dqn(
                 agent_rng.random_range(0..ACTIONS)
             } else {
                 let q = policy.q_values(state, &mut |_| {});
-                greedy_near_ties(&q, settings.tie_tolerance, &mut agent_rng)
+                greedy_near_ties(&q, tie_tolerance, &mut agent_rng)
             };
             let step = world.step(state, action);
             let transition = Transition {

@@ -19,11 +19,17 @@ pub use map::{Cell, GridMap};
 use serde::{Deserialize, Serialize};
 
 /// The maps shipped in `maps/`, by name: `low`, `middle` (the paper's main layout) and
-/// `high` obstacle density, each 10 x 10 with the source and goal in opposite corners.
-pub const SHIPPED_MAPS: [(&str, &str); 3] = [
+/// `high` obstacle density, 5 x 5 with 2, 4 and 6 hell cells (chosen so that both agents
+/// reach steady exploitation by about episode 100, the paper's T), and the larger setting
+/// `low10`, `middle10`, `high10`, 10 x 10 with 8, 15 and 25. Source and goal lie in
+/// opposite corners.
+pub const SHIPPED_MAPS: [(&str, &str); 6] = [
     ("low", include_str!("../../../../maps/low.txt")),
     ("middle", include_str!("../../../../maps/middle.txt")),
     ("high", include_str!("../../../../maps/high.txt")),
+    ("low10", include_str!("../../../../maps/low10.txt")),
+    ("middle10", include_str!("../../../../maps/middle10.txt")),
+    ("high10", include_str!("../../../../maps/high10.txt")),
 ];
 
 /// The shipped map called `name`, parsed, or `None` for another name.

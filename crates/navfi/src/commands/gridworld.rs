@@ -232,6 +232,7 @@ fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
             "non_finite": outcome.injections.non_finite,
             "injections": outcome.injections.events.len(),
             "converged_at_episode": converged_at,
+            "steady_from_episode": outcome.steady_at,
             "first_fault_episode": first_fault_episode,
             "episodes_to_converge_after_fault": after_fault,
             "goal_rate_last_100_episodes": outcome.goal_rate_last_100_episodes,
@@ -285,6 +286,12 @@ fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
     match converged_at {
         Some(episode) => println!("  greedy policy reaches the goal from episode {episode} on"),
         None => println!("  greedy policy does not reach the goal at the end of training"),
+    }
+    if let Some(episode) = outcome.steady_at {
+        println!(
+            "  steady exploitation from episode {episode} (greedy success above 95% over the \
+             50 episodes from there)"
+        );
     }
     if let (Some(k), Some(n)) = (first_fault_episode, after_fault) {
         println!("  converged again {n} episodes after the fault at episode {k}");
