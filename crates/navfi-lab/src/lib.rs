@@ -16,6 +16,7 @@ pub mod bench;
 pub mod campaign;
 pub mod error;
 pub mod experiment;
+pub mod paper;
 pub mod plan;
 pub mod plot;
 pub mod record;

@@ -23,6 +23,11 @@ pub struct ReportFiles {
     pub index: PathBuf,
     /// Every figure: title, SVG, CSV.
     pub figures: Vec<(String, PathBuf, PathBuf)>,
+    /// What the store measured, a sentence each with intervals: the largest effects, the
+    /// fault-free points (with their steady exploitation and detections, where measured)
+    /// and the largest paired differences a mitigation made. The right column of the
+    /// "paper vs navfi" page.
+    pub findings: Vec<String>,
 }
 
 struct Figure {
@@ -74,8 +79,12 @@ pub fn write_report(store: &Store, directory: &Path) -> Result<ReportFiles> {
     let html = page(&campaign, drone, &rows, &summaries, &comparisons, &figures)?;
     let index = directory.join("index.html");
     write_file(&index, html.as_bytes())?;
+    let mut findings = largest_effects(&summaries, drone);
+    findings.extend(fault_free_findings(&summaries, drone));
+    findings.extend(mitigation_findings(&comparisons, drone));
     Ok(ReportFiles {
         index,
+        findings,
         figures: figures
             .iter()
             .map(|f| {
@@ -174,6 +183,82 @@ fn largest_effects(summaries: &[PointSummary], drone: bool) -> Vec<String> {
                 base.high,
                 s.trials,
                 baseline.trials
+            )
+        })
+        .collect()
+}
+
+/// A sentence on each fault-free point: its success (or Mean Safe Flight), and in training
+/// its steady exploitation (the paper's T) and adaptive exploration's detections.
+fn fault_free_findings(summaries: &[PointSummary], drone: bool) -> Vec<String> {
+    let interval = |i: Interval, digits: usize| {
+        format!(
+            "{:.digits$} [{:.digits$}, {:.digits$}]",
+            i.estimate, i.low, i.high
+        )
+    };
+    summaries
+        .iter()
+        .filter(|s| s.axes.model == "none")
+        .map(|s| {
+            let mut name = String::from("fault-free");
+            if let Some(format) = &s.axes.format {
+                name.push_str(&format!(" {format}"));
+            }
+            if s.axes.mitigation != "none" {
+                name.push_str(&format!(" + {}", s.axes.mitigation));
+            }
+            let mut text = match (drone, s.mean_distance) {
+                (true, Some(msf)) => format!("{name}: Mean Safe Flight {} m", interval(msf, 2)),
+                _ => format!("{name}: success {}", interval(s.success, 3)),
+            };
+            if let Some(steady) = s.episodes_to_steady {
+                text.push_str(&format!(
+                    ", steady exploitation from episode {}",
+                    interval(steady, 1)
+                ));
+            }
+            if let Some(detections) = s.detections {
+                text.push_str(&format!(", {} detections a trial", interval(detections, 2)));
+            }
+            if let Some(ratio) = s.zero_to_one_ratio {
+                text.push_str(&format!(", stored bits 0:1 = {ratio:.2}"));
+            }
+            format!("{text} ({} trials)", s.trials)
+        })
+        .collect()
+}
+
+/// The (up to) three mitigated points whose paired difference from their baseline is
+/// largest, a sentence each with its interval and McNemar p.
+fn mitigation_findings(comparisons: &[PairedComparison], drone: bool) -> Vec<String> {
+    let difference = |c: &PairedComparison| {
+        if drone {
+            c.distance_difference.unwrap_or(c.success_difference)
+        } else {
+            c.success_difference
+        }
+    };
+    let mut sorted: Vec<&PairedComparison> = comparisons.iter().collect();
+    sorted.sort_by(|a, b| {
+        difference(b)
+            .estimate
+            .abs()
+            .total_cmp(&difference(a).estimate.abs())
+    });
+    let (what, unit) = if drone && sorted.iter().any(|c| c.distance_difference.is_some()) {
+        ("Mean Safe Flight", " m")
+    } else {
+        ("success", "")
+    };
+    sorted
+        .iter()
+        .take(3)
+        .map(|c| {
+            let d = difference(c);
+            format!(
+                "{}: {what} {:+.3}{unit} [{:+.3}, {:+.3}] against no mitigation, McNemar p {:.2e} ({} pairs)",
+                c.mitigated, d.estimate, d.low, d.high, c.mcnemar_p, c.pairs
             )
         })
         .collect()
@@ -732,7 +817,8 @@ fn csv_text(text: &str) -> std::borrow::Cow<'_, str> {
     }
 }
 
-fn escape(text: &str) -> String {
+/// `text` with HTML's special characters (`&`, `<`, `>`, `"`) escaped.
+pub fn escape(text: &str) -> String {
     text.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")

@@ -224,6 +224,26 @@ fn the_trials_measure_what_the_faults_do() {
         r.seed,
         navfi_core::TrialSeed::derive(7, &r.point, r.repetition).value()
     );
+    // Fault-free, every trial reaches the steady state (the paper's T) within 300 episodes,
+    // and the report's findings say when, with the stored bits' ratio.
+    let clean: Vec<_> = records.iter().filter(|r| r.point == "none").collect();
+    assert!(
+        clean
+            .iter()
+            .all(|r| r.metrics.episodes_to_steady.is_some_and(|t| t < 250))
+    );
+    let files = report::write_report(&store, &dir.path().join("r")).unwrap();
+    let fault_free = files
+        .findings
+        .iter()
+        .find(|f| f.starts_with("fault-free: success"))
+        .unwrap();
+    assert!(
+        fault_free.contains("steady exploitation from episode"),
+        "{fault_free}"
+    );
+    assert!(fault_free.contains("stored bits 0:1 = "), "{fault_free}");
+    assert!(fault_free.ends_with("(6 trials)"), "{fault_free}");
 }
 
 #[test]
@@ -549,6 +569,15 @@ episode = 300
     drop(store);
     let store = Store::open_read_only(&path).unwrap();
     let files = report::write_report(&store, &dir.path().join("r")).unwrap();
+    // The findings (the "paper vs navfi" page's right column) pair the arms.
+    assert!(
+        files
+            .findings
+            .iter()
+            .any(|f| f.contains("|adaptive-exploration: success") && f.contains("McNemar p")),
+        "{:?}",
+        files.findings
+    );
     let html = std::fs::read_to_string(files.index).unwrap();
     assert!(html.contains("paired on seeds"));
     assert!(html.contains("McNemar"));

@@ -5,6 +5,7 @@ use crate::exit::input;
 use crate::output;
 use anyhow::Context;
 use navfi_lab::Repetitions;
+use navfi_lab::report::escape;
 use navfi_lab::shipped::{
     CAMPAIGNS, QUICK_DQN_TRAINING_REPETITIONS, QUICK_DRONE_REPETITIONS,
     QUICK_DRONE_TRAINING_REPETITIONS, QUICK_REPETITIONS, quick_repetitions, shipped_campaign,
@@ -56,6 +57,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if args.quick {
         writeln!(page, "<p><strong>Quick run: {QUICK_REPETITIONS} repetitions per point, {QUICK_DQN_TRAINING_REPETITIONS} for DQN training campaigns, {QUICK_DRONE_REPETITIONS} for drone flights, {QUICK_DRONE_TRAINING_REPETITIONS} for drone fine-tuning</strong> (the campaign files ask for 1000); intervals are wide.</p>").ok();
     }
+    // The paper's claim and what navfi measured, side by side, above the figures.
+    let mut side_by_side = String::new();
+    let mut figures_html = String::new();
     let selected = CAMPAIGNS
         .iter()
         .filter(|(name, _)| args.only.is_empty() || args.only.iter().any(|o| o == name));
@@ -75,8 +79,22 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         run_campaign(&campaign, &store, options, false, args.progress)?;
         let report_dir = args.output.join(format!("{name}{suffix}"));
         let files = write_report(&store, &report_dir)?;
+        if let Some(claim) = navfi_lab::paper::claim(name) {
+            let measured: String = files
+                .findings
+                .iter()
+                .map(|f| format!("<li>{}</li>", escape(f)))
+                .collect();
+            writeln!(
+                side_by_side,
+                "<tr><td><a href=\"{name}{suffix}/index.html\">{}</a> ({name})</td><td>{}</td><td><ul>{measured}</ul></td></tr>",
+                claim.figure,
+                escape(claim.says)
+            )
+            .ok();
+        }
         writeln!(
-            page,
+            figures_html,
             "<h2>{name}: {}</h2>\n<p><a href=\"{name}{suffix}/index.html\">Full report with settings and every point</a></p>",
             campaign.description
         )
@@ -84,12 +102,24 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         for (title, svg, _) in &files.figures {
             let file = svg.file_name().and_then(|f| f.to_str()).unwrap_or_default();
             writeln!(
-                page,
+                figures_html,
                 "<h3>{title}</h3><img src=\"{name}{suffix}/{file}\" width=\"760\" alt=\"{title}\">"
             )
             .ok();
         }
     }
+    if !side_by_side.is_empty() {
+        page.push_str(
+            "<h2>Paper vs navfi</h2>\n<p>What the paper says of each figure, and what navfi measured \
+             (95% intervals; the largest effects, the fault-free points and the largest paired \
+             differences a mitigation made). navfi's reading of agreements and differences, and \
+             the settings the paper leaves open: campaigns/README.md.</p>\n\
+             <table style=\"border-collapse:collapse\"><tr><th>figure</th><th>the paper</th><th>navfi measured</th></tr>\n",
+        );
+        page.push_str(&side_by_side);
+        page.push_str("</table>\n");
+    }
+    page.push_str(&figures_html);
     page.push_str("</body></html>\n");
     let index = args.output.join("index.html");
     output::write_atomically(&index, page.as_bytes())
