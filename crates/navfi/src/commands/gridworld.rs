@@ -45,8 +45,8 @@ pub struct TrainArgs {
     /// Format of the Q-table's words, or of the DQN's weights and biases.
     #[arg(long, default_value = "q1.0.7", value_parser = parse_format)]
     format: Format,
-    /// Learning rate: tabular alpha in (0, 1] (default 0.3); DQN Adam's initial step size
-    /// (default 2e-3, falling to 3e-5 by the last episode).
+    /// Learning rate: tabular alpha in (0, 1] (default 0.3); the DQN optimizer's step size,
+    /// constant through training (default 5e-4).
     #[arg(long)]
     learning_rate: Option<f32>,
     /// Discount gamma, in [0, 1].
@@ -139,6 +139,7 @@ fn agent(world: &GridWorld, args: &TrainArgs) -> anyhow::Result<(GridAgent, Stri
     let settings = DqnSettings {
         episodes: args.episodes,
         learning_rate: args.learning_rate.unwrap_or(defaults.learning_rate),
+        final_learning_rate: args.learning_rate.unwrap_or(defaults.final_learning_rate),
         discount: args.discount,
         weight_format: args.format,
         track_greedy: true,
