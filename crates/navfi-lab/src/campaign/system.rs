@@ -466,32 +466,30 @@ fn dqn_settings(table: &SystemTable, source: &Source) -> Result<DqnSettings> {
     if let Some(format) = parse_format_key(&table.activation_format, "activation_format", source)? {
         settings.activation_format = format;
     }
-    if let Some(hidden) = &table.hidden {
-        settings.hidden = *hidden.get_ref();
-    }
     if let Some(optimizer) = &table.optimizer {
         settings.optimizer = optimizer.get_ref().parse().map_err(|reason: String| {
             source.error(optimizer.span(), format!("system.optimizer: {reason}"))
         })?;
     }
-    if let Some(rate) = &table.final_learning_rate {
-        settings.final_learning_rate = *rate.get_ref();
+    // The plain numbers, each over its default where the file gives it.
+    fn set<T: Copy>(key: &Option<Spanned<T>>, field: &mut T) {
+        if let Some(value) = key {
+            *field = *value.get_ref();
+        }
     }
-    if let Some(tolerance) = &table.tie_tolerance {
-        settings.tie_tolerance = *tolerance.get_ref();
-    }
-    if let Some(tolerance) = &table.final_tie_tolerance {
-        settings.final_tie_tolerance = *tolerance.get_ref();
-    }
-    if let Some(batch) = &table.batch {
-        settings.batch = *batch.get_ref();
-    }
-    if let Some(every) = &table.learn_every {
-        settings.learn_every = *every.get_ref();
-    }
-    if let Some(sync) = &table.target_sync {
-        settings.target_sync = *sync.get_ref();
-    }
+    set(&table.hidden, &mut settings.hidden);
+    set(
+        &table.final_learning_rate,
+        &mut settings.final_learning_rate,
+    );
+    set(&table.tie_tolerance, &mut settings.tie_tolerance);
+    set(
+        &table.final_tie_tolerance,
+        &mut settings.final_tie_tolerance,
+    );
+    set(&table.batch, &mut settings.batch);
+    set(&table.learn_every, &mut settings.learn_every);
+    set(&table.target_sync, &mut settings.target_sync);
     settings
         .validate()
         .map_err(|e| setting_error(table, source, e))?;
