@@ -23,6 +23,13 @@
 //!                                   # (or step = [...]: the injection step)
 //! ```
 //!
+//! DQN agents (`agent = "dqn"`) take `hidden`, `optimizer`, `learning_rate`,
+//! `final_learning_rate`, `batch`, `learn_every`, `target_sync`, `tie_tolerance` and
+//! `final_tie_tolerance` over their defaults (`navfi_rl::DqnSettings`). With
+//! `mitigation = ["none", "adaptive-exploration"]`, `[evaluation] adaptive = {
+//! steady_episodes = 100 }` (and `drop_fraction`, `window`, `alpha`, `permanent_fraction`)
+//! sets adaptive exploration over the paper's values ([`AdaptiveOverrides`]).
+//!
 //! Drone campaigns (`env = "drone"`) name a trained C3F2 `policy` file instead of training
 //! one. In inference they fly it under the faults; with `stage = "training"` and
 //! `fine_tune_iterations = N` (optional `warmup`, `ramp_end`) each trial fine-tunes fc1 and
