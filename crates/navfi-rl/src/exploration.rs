@@ -80,7 +80,9 @@ mod tests {
 /// The paper's transient test, "the cumulative reward drop exceeds x% within y consecutive
 /// episodes", is read as: training runs in blocks of y consecutive episodes, and a transient
 /// is assumed when a block's cumulative reward falls below the previous block's by more than
-/// x% of the most a block can earn (y x the maximum reward). This is the reading that keeps
+/// x% of the most a block can earn (y x the maximum reward); the block after a detection,
+/// whose reward the raised exploration itself lowers, is the next reference, not a test.
+/// This is the reading that keeps
 /// fault-free alarms near zero: a moving mean tested every episode (10 episodes wide, over
 /// the peak of the last 50) raised about 10 false detections in a fault-free tabular run on
 /// middle, 0.5 when 50 wide; the blocks 0.05 (200 seeds; campaigns/README.md).
@@ -260,6 +262,9 @@ impl AdaptiveExploration {
                     rate_after: self.rate,
                 });
                 self.steady_since = None;
+                // The raised rate itself lowers the next block's reward: that block is
+                // the new reference, not a test.
+                self.previous_block = None;
                 return;
             }
         }
@@ -286,6 +291,10 @@ impl AdaptiveExploration {
             });
             self.steady_since = None;
             self.quiet_until = episode + window as u64;
+            // As after a transient: the reset rate's block is a reference, not a test.
+            self.previous_block = None;
+            self.block_sum = 0.0;
+            self.block_episodes = 0;
         }
     }
 }
@@ -344,6 +353,25 @@ mod adaptive_tests {
         );
         // The next block is as poor as this one: no second detection.
         assert_eq!(a.events.len(), 1, "{:?}", a.events);
+        // Nor after a raise that costs the next block more than x: it is the reference (the
+        // low reward that stays is then a permanent fault's).
+        let worse = run((0..700).map(|e| match e {
+            0..500 => 1.0,
+            500..550 => {
+                if (e - 500) % 5 == 0 {
+                    -1.0
+                } else {
+                    1.0
+                }
+            }
+            _ => -0.2,
+        }));
+        let transients = worse
+            .events
+            .iter()
+            .filter(|e| e.fault == DetectedFault::Transient)
+            .count();
+        assert_eq!(transients, 1, "{:?}", worse.events);
         // Early in training f(t) < 1 damps the raise: the same drop in the block 50-99
         // gives alpha * f(r) * 99/100.
         let early = run(failing(50, 5, 100));
