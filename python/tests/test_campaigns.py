@@ -59,6 +59,12 @@ def test_run_from_python_equals_the_command_line(navfi_bin, tmp_path):
     points = store.points(frame=False)
     assert list(points["point"]) == ["flip:ber=0.01:episode=150", "flip:ber=0.05:episode=150", "none"]
     assert ((points["success_low"] <= points["success"]) & (points["success"] <= points["success_high"])).all()
+    # The paper's T: fault-free, the low map's agent is steady (>95% greedy success over 50
+    # episodes) within the 200 episodes, in every trial.
+    clean = trials[trials["point"] == "none"]
+    assert (clean["episodes_to_steady"] < 150).all()
+    none = points[points["point"] == "none"]
+    assert none["steady"][0] == 1.0 and none["episodes_to_steady_low"][0] <= none["episodes_to_steady"][0]
     try:
         import pandas as pd
     except ImportError:
