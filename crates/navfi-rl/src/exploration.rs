@@ -82,10 +82,10 @@ mod tests {
 /// is assumed when a block's cumulative reward falls below the previous block's by more than
 /// x% of the most a block can earn (y x the maximum reward); the block after a detection,
 /// whose reward the raised exploration itself lowers, is the next reference, not a test.
-/// This is the reading that keeps
-/// fault-free alarms near zero: a moving mean tested every episode (10 episodes wide, over
-/// the peak of the last 50) raised about 10 false detections in a fault-free tabular run on
-/// middle, 0.5 when 50 wide; the blocks 0.05 (200 seeds; campaigns/README.md).
+/// This is the reading that keeps fault-free alarms near zero: a moving mean tested every
+/// episode (10 episodes wide, over the peak of the last 50) raised about 10 false detections
+/// in a fault-free tabular run on middle, 0.5 when 50 wide; the blocks 0.05 (200 seeds;
+/// campaigns/README.md).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct AdaptiveSettings {
@@ -241,7 +241,8 @@ impl AdaptiveExploration {
         // reach steady exploitation (T, as long again for each slowing) since the schedule
         // (re)started.
         let settle = s.steady_episodes as u64 * (1u64 << self.permanent_detections.min(32));
-        let steady = self.rate <= self.base.end && episode + 1 >= self.schedule_start + settle;
+        let steady =
+            self.rate <= self.base.end && episode + 1 >= self.schedule_start.saturating_add(settle);
         match (steady, self.steady_since) {
             (true, None) => self.steady_since = Some(episode),
             (false, _) => self.steady_since = None,
