@@ -294,8 +294,8 @@ impl<'a> GridWorldExperiment<'a> {
 
 /// Trains `agent` on `world` with `schedule`'s faults from `seed`: `extra` episodes after
 /// its own, with adaptive exploration if `adaptive` (the campaign's settings over the
-/// agent's defaults), the greedy policy's success tracked
-/// after every episode and its greedy rollout at the end.
+/// agent's defaults), the greedy policy's success tracked after every episode and its
+/// greedy rollout at the end.
 fn train_agent(
     world: &GridWorld,
     agent: &GridAgent,
