@@ -1,7 +1,8 @@
 //! What the paper says each figure shows, by the shipped campaign that makes it: the left
 //! column of the "paper vs navfi" page (`navfi reproduce`), whose right column is what the
 //! campaign's store measured ([`crate::report::ReportFiles::findings`]). The sentences are
-//! the paper's own words (lightly cut); campaigns/README.md has navfi's reading of the two.
+//! the paper's words, cut, and paraphrased where one sentence of the paper covers two
+//! figures (6c, 6d, 10b); campaigns/README.md has navfi's reading of the two.
 
 /// A figure's claim: the campaign that makes it, the figure, and the paper's words.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -191,12 +191,7 @@ fn largest_effects(summaries: &[PointSummary], drone: bool) -> Vec<String> {
 /// A sentence on each fault-free point: its success (or Mean Safe Flight), and in training
 /// its steady exploitation (the paper's T) and adaptive exploration's detections.
 fn fault_free_findings(summaries: &[PointSummary], drone: bool) -> Vec<String> {
-    let interval = |i: Interval, digits: usize| {
-        format!(
-            "{:.digits$} [{:.digits$}, {:.digits$}]",
-            i.estimate, i.low, i.high
-        )
-    };
+    let interval = interval_text;
     summaries
         .iter()
         .filter(|s| s.axes.model == "none")
@@ -827,12 +822,17 @@ pub fn escape(text: &str) -> String {
 
 fn interval_cell(i: Option<Interval>, digits: usize) -> String {
     match i {
-        Some(i) if i.estimate.is_finite() => format!(
-            "{:.digits$} [{:.digits$}, {:.digits$}]",
-            i.estimate, i.low, i.high
-        ),
+        Some(i) if i.estimate.is_finite() => interval_text(i, digits),
         _ => "&ndash;".into(),
     }
+}
+
+/// `estimate [low, high]` with `digits` decimals.
+fn interval_text(i: Interval, digits: usize) -> String {
+    format!(
+        "{:.digits$} [{:.digits$}, {:.digits$}]",
+        i.estimate, i.low, i.high
+    )
 }
 
 /// The settings table: each system's own settings, with units, as plain text (the page
@@ -891,11 +891,7 @@ fn settings_rows(
                 .mitigations
                 .contains(&crate::campaign::Mitigation::AdaptiveExploration)
             {
-                let base = match agent {
-                    crate::campaign::GridAgent::Tabular(_) => navfi_rl::AdaptiveSettings::default(),
-                    crate::campaign::GridAgent::Dqn(_) => navfi_rl::AdaptiveSettings::neural(),
-                };
-                let a = evaluation.adaptive.over(base);
+                let a = agent.adaptive_settings(&evaluation.adaptive);
                 rows.push((
                     "adaptive exploration",
                     format!(

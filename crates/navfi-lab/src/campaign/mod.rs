@@ -262,6 +262,15 @@ impl DroneSystem {
 }
 
 impl GridAgent {
+    /// Adaptive exploration's settings for this agent: `overrides` (a campaign's
+    /// `[evaluation] adaptive`) over the paper's defaults for it (alpha 0.8 tabular, 0.4 NN).
+    pub fn adaptive_settings(&self, overrides: &AdaptiveOverrides) -> navfi_rl::AdaptiveSettings {
+        overrides.over(match self {
+            Self::Tabular(_) => navfi_rl::AdaptiveSettings::default(),
+            Self::Dqn(_) => navfi_rl::AdaptiveSettings::neural(),
+        })
+    }
+
     /// `tabular` or `dqn`, as campaign files name it.
     pub const fn name(&self) -> &'static str {
         match self {
@@ -512,8 +521,9 @@ impl AdaptiveOverrides {
 pub enum Mitigation {
     /// None: the baseline.
     None,
-    /// Adaptive exploration-rate adjustment in training (the paper's Sec. 5.1), with its
-    /// defaults for the tabular agent (x = 25%, y = 50, alpha = 0.8, T = 100).
+    /// Adaptive exploration-rate adjustment in training (the paper's Sec. 5.1): its values
+    /// (x = 25%, y = 50, alpha = 0.8 tabular and 0.4 DQN, T = 100) under the campaign's
+    /// `adaptive` table ([`GridAgent::adaptive_settings`]).
     AdaptiveExploration,
     /// Range-based anomaly detection in inference (the paper's Sec. 5.2): flagged values are
     /// read as zero.

@@ -10,6 +10,7 @@ use crate::error::{Error, Result};
 use navfi_core::Format;
 use navfi_rl::drone::maps::DroneMap;
 use navfi_rl::{DqnPolicy, DqnSettings, EpsilonSchedule, Rounding, TabularSettings};
+use std::ops::Range;
 use std::sync::Arc;
 use toml::Spanned;
 
@@ -107,25 +108,21 @@ fn drone_system(
     } else {
         (at(&table.format), at(&table.activation_format))
     };
+    let mut grid_world_keys = vec![
+        ("episodes", at(&table.episodes)),
+        ("learning_rate", at(&table.learning_rate)),
+        ("discount", at(&table.discount)),
+        ("format", format_key),
+        ("activation_format", activation_key),
+    ];
+    grid_world_keys.extend(dqn_keys(table));
+    grid_world_keys.extend([
+        ("rounding", at(&table.rounding)),
+        ("epsilon", at(&table.epsilon)),
+        ("train_step_cap", at(&table.train_step_cap)),
+    ]);
     source.refuse_keys(
-        &[
-            ("episodes", at(&table.episodes)),
-            ("learning_rate", at(&table.learning_rate)),
-            ("discount", at(&table.discount)),
-            ("format", format_key),
-            ("activation_format", activation_key),
-            ("hidden", at(&table.hidden)),
-            ("optimizer", at(&table.optimizer)),
-            ("final_learning_rate", at(&table.final_learning_rate)),
-            ("tie_tolerance", at(&table.tie_tolerance)),
-            ("final_tie_tolerance", at(&table.final_tie_tolerance)),
-            ("batch", at(&table.batch)),
-            ("learn_every", at(&table.learn_every)),
-            ("target_sync", at(&table.target_sync)),
-            ("rounding", at(&table.rounding)),
-            ("epsilon", at(&table.epsilon)),
-            ("train_step_cap", at(&table.train_step_cap)),
-        ],
+        &grid_world_keys,
         "the drone's policy comes from its file; this key is for Grid World",
     )?;
     let Some(policy) = &table.policy else {
@@ -401,21 +398,25 @@ fn setting_error(table: &SystemTable, source: &Source, error: navfi_rl::Error) -
     source.error(span.unwrap_or(0..0), format!("system.{error}"))
 }
 
+/// The keys only the DQN agent takes, with where the file gives them (`activation_format`
+/// aside: an ONNX drone policy takes it too).
+fn dqn_keys(table: &SystemTable) -> [(&'static str, Option<Range<usize>>); 8] {
+    [
+        ("hidden", at(&table.hidden)),
+        ("optimizer", at(&table.optimizer)),
+        ("final_learning_rate", at(&table.final_learning_rate)),
+        ("tie_tolerance", at(&table.tie_tolerance)),
+        ("final_tie_tolerance", at(&table.final_tie_tolerance)),
+        ("batch", at(&table.batch)),
+        ("learn_every", at(&table.learn_every)),
+        ("target_sync", at(&table.target_sync)),
+    ]
+}
+
 fn tabular_settings(table: &SystemTable, source: &Source) -> Result<TabularSettings> {
-    source.refuse_keys(
-        &[
-            ("activation_format", at(&table.activation_format)),
-            ("hidden", at(&table.hidden)),
-            ("optimizer", at(&table.optimizer)),
-            ("final_learning_rate", at(&table.final_learning_rate)),
-            ("tie_tolerance", at(&table.tie_tolerance)),
-            ("final_tie_tolerance", at(&table.final_tie_tolerance)),
-            ("batch", at(&table.batch)),
-            ("learn_every", at(&table.learn_every)),
-            ("target_sync", at(&table.target_sync)),
-        ],
-        "a DQN setting; this agent is tabular",
-    )?;
+    let mut dqn_only = vec![("activation_format", at(&table.activation_format))];
+    dqn_only.extend(dqn_keys(table));
+    source.refuse_keys(&dqn_only, "a DQN setting; this agent is tabular")?;
     let common = CommonKeys::of(table, source)?;
     let mut settings = TabularSettings::default();
     common.apply(

@@ -10,9 +10,9 @@ use crate::record::Metrics;
 use navfi_core::{Format, TrialSeed};
 use navfi_nn::guard::{RangeGuard, RangeProfile};
 use navfi_rl::{
-    AdaptiveSettings, BitStatistics, DqnPolicy, DqnSettings, Evaluation as Rollouts, FaultSchedule,
-    GridWorld, InjectionLog, QTable, Rollout, SteadyCriterion, TabularSettings, converged_from,
-    evaluate_dqn, evaluate_guarded, greedy_rollout, greedy_rollout_dqn, train, train_dqn,
+    BitStatistics, DqnPolicy, DqnSettings, Evaluation as Rollouts, FaultSchedule, GridWorld,
+    InjectionLog, QTable, Rollout, SteadyCriterion, TabularSettings, converged_from, evaluate_dqn,
+    evaluate_guarded, greedy_rollout, greedy_rollout_dqn, train, train_dqn,
 };
 use std::sync::OnceLock;
 
@@ -309,7 +309,7 @@ fn train_agent(
             let settings = TabularSettings {
                 episodes: base.episodes + extra,
                 track_greedy: true,
-                adaptive: adaptive.map(|a| a.over(AdaptiveSettings::default())),
+                adaptive: adaptive.map(|a| agent.adaptive_settings(a)),
                 ..base.clone()
             };
             let run = train(world, &settings, schedule, seed)?;
@@ -328,7 +328,7 @@ fn train_agent(
             let settings = DqnSettings {
                 episodes: base.episodes + extra,
                 track_greedy: true,
-                adaptive: adaptive.map(|a| a.over(AdaptiveSettings::neural())),
+                adaptive: adaptive.map(|a| agent.adaptive_settings(a)),
                 ..base.clone()
             };
             let mut run = train_dqn(world, &settings, schedule, seed)?;

@@ -11,7 +11,8 @@
 //! sites, batch 1; learning computes on batches in f32 from the weights' values.
 //!
 //! What makes the defaults meet the paper's premise on the shipped 5 x 5 maps (steady
-//! exploitation by about episode 100; measured over 200 seeds in campaigns/README.md):
+//! exploitation by about episode 100: medians of 54, 104 and 141 on low, middle and high
+//! over 200 seeds, so not on high; campaigns/README.md):
 //! - near ties: in training, actions within [`DqnSettings::tie_tolerance`] of the best are
 //!   chosen among at random. The tabular agent explores through exact ties between
 //!   unvisited actions (all 0); a network's values are never exactly equal, and without
@@ -131,6 +132,16 @@ impl Default for DqnSettings {
     }
 }
 
+/// The widest hidden layer a DQN may have: a network's memory is checked before it is
+/// allocated (a Grid World of 10,000 states at this width is 655 M weights, 2.6 GB).
+pub const MAX_HIDDEN: usize = 65_536;
+
+/// The largest learning batch.
+pub const MAX_BATCH: usize = 65_536;
+
+/// The largest replay memory, in transitions (16 bytes each).
+pub const MAX_REPLAY: usize = 100_000_000;
+
 impl DqnSettings {
     /// The settings that learned the 10 x 10 maps (navfi's defaults before the 5 x 5 maps):
     /// the defaults with a step size falling from 2e-3 to 3e-5 after exploration settles, a
@@ -147,19 +158,7 @@ impl DqnSettings {
             ..Self::default()
         }
     }
-}
 
-/// The widest hidden layer a DQN may have: a network's memory is checked before it is
-/// allocated (a Grid World of 10,000 states at this width is 655 M weights, 2.6 GB).
-pub const MAX_HIDDEN: usize = 65_536;
-
-/// The largest learning batch.
-pub const MAX_BATCH: usize = 65_536;
-
-/// The largest replay memory, in transitions (16 bytes each).
-pub const MAX_REPLAY: usize = 100_000_000;
-
-impl DqnSettings {
     /// [`crate::Error::BadSetting`] for a setting out of range (sizes past [`MAX_HIDDEN`],
     /// [`MAX_BATCH`], [`MAX_REPLAY`] among them, so nothing huge is allocated).
     pub fn validate(&self) -> Result<()> {
