@@ -625,7 +625,7 @@ fn drone_render_and_map_write_pngs_and_refuse_bad_poses() {
 fn drone_train_resumes_from_its_checkpoint_and_fly_reads_the_policy() {
     let dir = scratch("drone-train");
     let (checkpoint, policy) = (dir.join("run"), dir.join("policy.navfi"));
-    let train = |policy: &std::path::Path| {
+    let train_in = |checkpoint: &std::path::Path, iterations: &str, policy: &std::path::Path| {
         navfi(&[
             "drone",
             "finetune",
@@ -634,7 +634,7 @@ fn drone_train_resumes_from_its_checkpoint_and_fly_reads_the_policy() {
             "--map",
             "vanleer",
             "--iterations",
-            "40",
+            iterations,
             "--checkpoint-every",
             "20",
             "--warmup",
@@ -647,6 +647,7 @@ fn drone_train_resumes_from_its_checkpoint_and_fly_reads_the_policy() {
             policy.to_str().unwrap(),
         ])
     };
+    let train = |policy: &std::path::Path| train_in(&checkpoint, "40", policy);
     // The starting policy: a short offline run.
     succeeds(&[
         "drone",
@@ -689,6 +690,31 @@ fn drone_train_resumes_from_its_checkpoint_and_fly_reads_the_policy() {
     assert_eq!(
         std::fs::read(&policy).unwrap(),
         std::fs::read(&again).unwrap()
+    );
+    // A run of 20 iterations extended to 40 is the run of 40; a length below the
+    // checkpoint's is refused.
+    let (short, extended) = (dir.join("short"), dir.join("extended.navfi"));
+    assert!(
+        train_in(&short, "20", &dir.join("twenty.navfi"))
+            .status
+            .success()
+    );
+    let longer = train_in(&short, "40", &extended);
+    assert!(
+        longer.status.success(),
+        "{}",
+        String::from_utf8_lossy(&longer.stderr)
+    );
+    assert_eq!(
+        std::fs::read(&policy).unwrap(),
+        std::fs::read(&extended).unwrap()
+    );
+    let below = train_in(&short, "30", &dir.join("thirty.navfi"));
+    assert_eq!(below.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&below.stderr).contains("below the iterations already done"),
+        "{}",
+        String::from_utf8_lossy(&below.stderr)
     );
     // Two short flights of the policy, with `extra` arguments.
     let fly = |extra: &[&str]| {

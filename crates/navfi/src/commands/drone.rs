@@ -95,7 +95,8 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 20_000)]
     iterations: u64,
     /// Directory of the run's checkpoint (`checkpoint.navfi`) and episode log
-    /// (`episodes.csv`); a run finds its checkpoint there and resumes from it.
+    /// (`episodes.csv`); a run finds its checkpoint there and resumes from it, with the same
+    /// settings but for `--iterations`, which may extend the run or end it at the checkpoint.
     #[arg(long)]
     checkpoint: PathBuf,
     /// Iterations between checkpoints.
@@ -314,12 +315,21 @@ fn train_command(
             .with_context(|| format!("reading {}", checkpoint.display()))?;
         let trainer = DroneTrainer::from_checkpoint(&bytes)
             .map_err(|e| input(format!("{}: {e}", checkpoint.display())))?;
-        if trainer.settings() != &settings || trainer.snapshot().seed != args.seed {
+        // --iterations may differ: a run is extended, or ended where its checkpoint is.
+        let same_run = DroneSettings {
+            iterations: trainer.settings().iterations,
+            ..settings.clone()
+        };
+        if trainer.settings() != &same_run || trainer.snapshot().seed != args.seed {
             return Err(input(format!(
                 "{}: a checkpoint of another run (settings or seed differ); give another --checkpoint directory or remove it",
                 checkpoint.display()
             )));
         }
+        let mut trainer = trainer;
+        trainer
+            .set_iterations(settings.iterations)
+            .map_err(|e| input(format!("--iterations: {e}")))?;
         eprintln!(
             "resuming from {} at iteration {}",
             checkpoint.display(),

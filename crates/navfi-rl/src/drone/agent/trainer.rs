@@ -201,6 +201,23 @@ impl DroneTrainer {
         &self.settings
     }
 
+    /// Sets the run's length to `iterations`, so a resumed run can be extended or ended at
+    /// the iterations done. Nothing a step does depends on the length (each iteration's
+    /// randomness comes from its index), so a run of N iterations extended to M equals a run
+    /// of M. [`Error::BadSetting`] if `iterations` is below the iterations already done.
+    pub fn set_iterations(&mut self, iterations: u64) -> Result<()> {
+        if iterations < self.state.iteration {
+            return crate::error::bad_setting(
+                "iterations",
+                format!("{iterations} (done: {})", self.state.iteration),
+                "is below the iterations already done",
+            );
+        }
+        self.settings.iterations = iterations;
+        self.state.settings.iterations = iterations;
+        Ok(())
+    }
+
     /// Iterations done.
     pub fn iteration(&self) -> u64 {
         self.state.iteration
