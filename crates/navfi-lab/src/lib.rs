@@ -8,7 +8,8 @@
 //! - [`stats`] and [`summary`]: intervals, paired tests, sample sizes; per-point summaries.
 //! - [`shipped`]: the shipped campaigns and policies, compiled in; [`mod@bench`]: the workloads of
 //!   `navfi bench`.
-//! - [`report`]: HTML with SVG figures and their CSV; [`plot`] is the only plotters user.
+//! - [`report`]: HTML with SVG figures and their CSV; [`plot`] is the only plotters user;
+//!   [`top_view`] draws a drone map from above with flown paths (PNG).
 //! - [`plan`]: a campaign's cost, timed on a sample of its trials; [`slurm`]: job-array and
 //!   merge scripts for a cluster, and what the shards' stores hold.
 
@@ -27,6 +28,7 @@ pub mod slurm;
 pub mod stats;
 pub mod store;
 pub mod summary;
+pub mod top_view;
 
 pub use campaign::{Campaign, Point, Repetitions, Stage};
 pub use error::{Error, Result};

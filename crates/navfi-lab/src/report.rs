@@ -5,7 +5,9 @@
 //! intervals for the other points (Figs. 4a permanent, 6b, 7a), episodes to converge
 //! (Fig. 6a), reward curves with bands (Fig. 5a) and value histograms (Fig. 4b).
 
-use crate::campaign::{Axes, GridAgent, Repetitions, Stage, StoredCampaign, StoredSystem};
+use crate::campaign::{
+    Axes, Campaign, GridAgent, Repetitions, Stage, StoredCampaign, StoredSystem,
+};
 use crate::error::{Error, Result};
 use crate::plot::{self, Series};
 use crate::record::csv_quoted;
@@ -16,6 +18,8 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+mod flights;
+
 /// What a report wrote.
 #[derive(Debug, Clone)]
 pub struct ReportFiles {
@@ -23,6 +27,8 @@ pub struct ReportFiles {
     pub index: PathBuf,
     /// Every figure: title, SVG, CSV.
     pub figures: Vec<(String, PathBuf, PathBuf)>,
+    /// Every picture (a drone report given its campaign: flights from above), title and PNG.
+    pub pictures: Vec<(String, PathBuf)>,
     /// What the store measured, a sentence each with intervals: the largest effects, the
     /// fault-free points (with their steady exploitation and detections, where measured)
     /// and the largest paired differences a mitigation made. The right column of the
@@ -40,6 +46,21 @@ struct Figure {
 /// Writes the report of the store at `store_path` into `directory`, which is created. Files
 /// are written to temporary names and renamed, so a report is never half there.
 pub fn write_report(store: &Store, directory: &Path) -> Result<ReportFiles> {
+    write_report_with(store, directory, None)
+}
+
+/// [`write_report`], and given the store's `campaign` (with its policy), a drone report's
+/// pictures too: one trial a fault location flown again from its seed beside its
+/// fault-free twin, seen from above (costs two trials a location). [`Error::Usage`] if
+/// `campaign` is not the store's.
+pub fn write_report_with(
+    store: &Store,
+    directory: &Path,
+    campaign_file: Option<&Campaign>,
+) -> Result<ReportFiles> {
+    if let Some(given) = campaign_file {
+        flights::check_campaign(given, &store.meta("campaign_digest")?)?;
+    }
     std::fs::create_dir_all(directory).map_err(|source| Error::Io {
         path: directory.display().to_string(),
         source,
@@ -76,7 +97,19 @@ pub fn write_report(store: &Store, directory: &Path) -> Result<ReportFiles> {
         writeln!(settings, "{key},{}", csv_quoted(value)).ok();
     }
     write_file(&directory.join("settings.csv"), settings.as_bytes())?;
-    let html = page(&campaign, drone, &rows, &summaries, &comparisons, &figures)?;
+    let pictures = match campaign_file {
+        Some(given) => flights::flight_pictures(given, &records, directory)?,
+        None => Vec::new(),
+    };
+    let html = page(
+        &campaign,
+        drone,
+        &rows,
+        &summaries,
+        &comparisons,
+        &figures,
+        &pictures,
+    )?;
     let index = directory.join("index.html");
     write_file(&index, html.as_bytes())?;
     let mut findings = largest_effects(&summaries, drone);
@@ -85,6 +118,10 @@ pub fn write_report(store: &Store, directory: &Path) -> Result<ReportFiles> {
     Ok(ReportFiles {
         index,
         findings,
+        pictures: pictures
+            .iter()
+            .map(|p| (p.title.clone(), directory.join(&p.png)))
+            .collect(),
         figures: figures
             .iter()
             .map(|f| {
@@ -970,6 +1007,7 @@ fn page(
     summaries: &[PointSummary],
     comparisons: &[PairedComparison],
     figures: &[Figure],
+    pictures: &[flights::Picture],
 ) -> Result<String> {
     let name = campaign.name.as_str();
     let mut html = String::new();
@@ -1011,6 +1049,7 @@ fn page(
         )
         .ok();
     }
+    flights::section(pictures, &mut html);
     // Only the columns that apply: a column some point has a value in.
     type Cell<'a> = (&'a str, Box<dyn Fn(&PointSummary) -> Option<String>>);
     let columns: Vec<Cell> = vec![

@@ -70,15 +70,5 @@ pub fn write_stdout(bytes: &[u8]) -> std::io::Result<()> {
 
 /// Writes an 8-bit RGB image (`width x height x 3` bytes, row major) as PNG, atomically.
 pub fn write_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> std::io::Result<()> {
-    let mut bytes = Vec::new();
-    {
-        let mut encoder = png::Encoder::new(&mut bytes, width, height);
-        encoder.set_color(png::ColorType::Rgb);
-        encoder.set_depth(png::BitDepth::Eight);
-        let mut writer = encoder.write_header().map_err(std::io::Error::other)?;
-        writer
-            .write_image_data(rgb)
-            .map_err(std::io::Error::other)?;
-    }
-    write_atomically(path, &bytes)
+    write_atomically(path, &navfi_lab::top_view::png_bytes(width, height, rgb))
 }

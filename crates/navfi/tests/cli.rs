@@ -584,7 +584,8 @@ fn drone_render_and_map_write_pngs_and_refuse_bad_poses() {
     );
     assert_eq!(
         u32::from_be_bytes(std::fs::read(&map).unwrap()[16..20].try_into().unwrap()),
-        400
+        800,
+        "40 m at 20 pixels a metre"
     );
     for (args, needle) in [
         (
@@ -1004,5 +1005,110 @@ fn the_shipped_drone_policy_exports_to_onnx_and_flies_the_same() {
     assert_eq!(fly(policy), fly(model.to_str().unwrap()));
     let out = navfi(&["drone", "export-onnx", "--policy", policy, "-o", policy]);
     assert_eq!(out.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn flights_are_drawn_from_above_by_drone_map_and_in_a_drone_report() {
+    let dir = scratch("flights-from-above");
+    let policy = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/drone-long.navfi");
+    let (plain, paths) = (dir.join("plain.png"), dir.join("paths.png"));
+    succeeds(&[
+        "drone",
+        "map",
+        "--map",
+        "long",
+        "-o",
+        plain.to_str().unwrap(),
+    ]);
+    let drawn = succeeds(&[
+        "drone",
+        "map",
+        "--map",
+        "long",
+        "--policy",
+        policy,
+        "--fault",
+        "flip:count=40:site=conv1.weights:bits=14",
+        "--episodes",
+        "2",
+        "--cap",
+        "60",
+        "-o",
+        paths.to_str().unwrap(),
+    ]);
+    let said = String::from_utf8_lossy(&drawn.stderr);
+    assert!(said.contains("fault-free (blue): 2 flights"), "{said}");
+    assert!(said.contains("faulty (red): 2 flights"), "{said}");
+    assert!(said.contains("80 faults applied"), "{said}");
+    let (plain, paths) = (
+        std::fs::read(&plain).unwrap(),
+        std::fs::read(&paths).unwrap(),
+    );
+    assert_eq!(plain[16..24], paths[16..24], "the same size");
+    assert_ne!(plain, paths, "paths drawn");
+    // A drone campaign's report, given its campaign, pictures each fault location once.
+    let campaign = dir.join("c.toml");
+    std::fs::write(
+        &campaign,
+        format!(
+            "[campaign]\nname = \"pictured\"\nseed = 3\nrepetitions = 1\n\n[system]\nenv = \"drone\"\nmap = \"long\"\npolicy = \"{policy}\"\neval_step_cap = 40\n\n[evaluation]\nstage = \"inference\"\nrollouts = 2\n\n[[sweep]]\nmodel = \"flip\"\nber = [0.0001, 0.001]\nmode = \"transient-1\"\nsite = [\"input\", \"fc1.activation\"]\n\n[[sweep]]\nmodel = \"none\"\n"
+        ),
+    )
+    .unwrap();
+    let (store, report) = (dir.join("c.sqlite"), dir.join("report"));
+    let ran = succeeds(&[
+        "run",
+        campaign.to_str().unwrap(),
+        "--store",
+        store.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    assert!(
+        String::from_utf8_lossy(&ran.stderr).contains("2 pictures of flights"),
+        "{}",
+        String::from_utf8_lossy(&ran.stderr)
+    );
+    let html = std::fs::read_to_string(report.join("index.html")).unwrap();
+    for location in ["site=input", "site=fc1.activation"] {
+        assert!(
+            html.contains(&format!("Flights from above: flip transient-1 {location}")),
+            "{location}"
+        );
+    }
+    // The re-flown trial is the stored one.
+    assert_eq!(html.matches("the stored trial's, as it must be").count(), 2);
+    for k in 0..2 {
+        let png = std::fs::read(report.join(format!("flights-{k}.png"))).unwrap();
+        assert_eq!(&png[1..4], b"PNG");
+    }
+    // Without the campaign the report has no pictures; with another campaign it is refused.
+    let bare = dir.join("bare");
+    succeeds(&[
+        "report",
+        store.to_str().unwrap(),
+        "-o",
+        bare.to_str().unwrap(),
+    ]);
+    assert!(!bare.join("flights-0.png").exists());
+    let other = dir.join("other.toml");
+    std::fs::write(
+        &other,
+        std::fs::read_to_string(&campaign)
+            .unwrap()
+            .replace("seed = 3", "seed = 4"),
+    )
+    .unwrap();
+    let refused = navfi(&[
+        "report",
+        store.to_str().unwrap(),
+        "--campaign",
+        other.to_str().unwrap(),
+        "-o",
+        dir.join("refused").to_str().unwrap(),
+    ]);
+    assert_eq!(refused.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("is not the store's"));
     std::fs::remove_dir_all(&dir).unwrap();
 }

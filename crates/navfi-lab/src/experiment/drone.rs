@@ -2,12 +2,13 @@
 //! fine-tuning under the faults and then flights.
 
 use super::guard_mode;
+use super::{TracedFlights, TracedTrial};
 use crate::campaign::{DroneNetwork, DroneSystem, Evaluation, Point, Stage};
 use crate::record::Metrics;
 use navfi_core::TrialSeed;
 use navfi_nn::Network;
 use navfi_nn::guard::{RangeGuard, RangeProfile};
-use navfi_rl::drone::agent::{fly_under_faults, stored_profile, train_under_faults};
+use navfi_rl::drone::agent::{fly_under_faults_traced, stored_profile, train_under_faults};
 use navfi_rl::drone::world::VoxelWorld;
 use navfi_rl::drone::{Flight, Pose};
 use navfi_rl::faults::InferenceFaults;
@@ -50,10 +51,40 @@ impl<'a> DroneExperiment<'a> {
         schedule: &FaultSchedule,
         seed: TrialSeed,
     ) -> navfi_rl::Result<(Metrics, InjectionLog)> {
-        match self.evaluation.stage {
-            Stage::Inference => self.inference_trial(point, repetition, schedule, seed),
-            Stage::Training => self.training_trial(repetition, schedule, seed),
-        }
+        let (metrics, log, _) = match self.evaluation.stage {
+            Stage::Inference => self.inference_trial(point, repetition, schedule, seed, None)?,
+            Stage::Training => self.training_trial(repetition, schedule, seed, None)?,
+        };
+        Ok((metrics, log))
+    }
+
+    /// The trial's evaluation flights with their poses, and those of its fault-free twin:
+    /// the same trial (seed, spawns, action noise, mitigation) without faults, so the two
+    /// fly the same path until a fault changes an action. Costs two trials.
+    pub(super) fn traced(
+        &self,
+        point: &Point,
+        repetition: u64,
+        schedule: &FaultSchedule,
+        seed: TrialSeed,
+    ) -> navfi_rl::Result<TracedTrial> {
+        let fly = |schedule: &FaultSchedule| -> navfi_rl::Result<TracedFlights> {
+            let mut paths = Vec::new();
+            let flights = match self.evaluation.stage {
+                Stage::Inference => {
+                    self.inference_trial(point, repetition, schedule, seed, Some(&mut paths))?
+                }
+                Stage::Training => {
+                    self.training_trial(repetition, schedule, seed, Some(&mut paths))?
+                }
+            }
+            .2;
+            Ok(TracedFlights { flights, paths })
+        };
+        Ok(TracedTrial {
+            faulty: fly(schedule)?,
+            fault_free: fly(&FaultSchedule::default())?,
+        })
     }
 
     /// `rollouts` flights of the policy, from spawns that rotate with the repetition, under
@@ -64,7 +95,8 @@ impl<'a> DroneExperiment<'a> {
         repetition: u64,
         schedule: &FaultSchedule,
         seed: TrialSeed,
-    ) -> navfi_rl::Result<(Metrics, InjectionLog)> {
+        paths: Option<&mut Vec<Vec<Pose>>>,
+    ) -> navfi_rl::Result<(Metrics, InjectionLog, Vec<Flight>)> {
         let guard_mode = guard_mode(point.mitigation);
         let guard = guard_mode.map(|mode| RangeGuard::new(self.profile.clone(), mode));
         let network = self.system.network.as_network();
@@ -77,16 +109,16 @@ impl<'a> DroneExperiment<'a> {
         )?;
         let flights = match &self.system.network {
             DroneNetwork::C3f2(network) => {
-                self.flights(&**network, repetition, &mut faults, seed)?
+                self.flights(&**network, repetition, &mut faults, seed, paths)?
             }
             DroneNetwork::Onnx(network) => {
-                self.flights(&**network, repetition, &mut faults, seed)?
+                self.flights(&**network, repetition, &mut faults, seed, paths)?
             }
         };
         let (log, alarms) = faults.finish();
         let mut metrics = flight_metrics(&flights);
         metrics.alarms = guard_mode.map(|_| alarms);
-        Ok((metrics, log))
+        Ok((metrics, log, flights))
     }
 
     /// The policy fine-tuned (fc1 and fc2; see [`crate::campaign::FineTuning`]) under the
@@ -97,7 +129,8 @@ impl<'a> DroneExperiment<'a> {
         repetition: u64,
         schedule: &FaultSchedule,
         seed: TrialSeed,
-    ) -> navfi_rl::Result<(Metrics, InjectionLog)> {
+        paths: Option<&mut Vec<Vec<Pose>>>,
+    ) -> navfi_rl::Result<(Metrics, InjectionLog, Vec<Flight>)> {
         let settings = self
             .system
             .fine_tuning_settings()
@@ -114,31 +147,34 @@ impl<'a> DroneExperiment<'a> {
             None,
             seed.stream("faults"),
         )?;
-        let flights = self.flights(&run.network, repetition, &mut faults, seed)?;
+        let flights = self.flights(&run.network, repetition, &mut faults, seed, paths)?;
         let mut metrics = flight_metrics(&flights);
         metrics.steps += run.iterations;
         metrics.mean_reward = Some(
             run.episodes.iter().map(|e| e.reward as f64).sum::<f64>()
                 / run.episodes.len().max(1) as f64,
         );
-        Ok((metrics, run.injections))
+        Ok((metrics, run.injections, flights))
     }
 
     /// The evaluation flights of a trial: `rollouts` of them, from spawns that rotate with
-    /// the repetition, each with its own noise stream.
+    /// the repetition, each with its own noise stream; each one's poses pushed onto
+    /// `paths`, if given.
     fn flights<N: Network + Clone>(
         &self,
         network: &N,
         repetition: u64,
         faults: &mut InferenceFaults,
         seed: TrialSeed,
+        mut paths: Option<&mut Vec<Vec<Pose>>>,
     ) -> navfi_rl::Result<Vec<Flight>> {
         let rollouts = self.evaluation.rollouts as usize;
         (0..rollouts)
             .map(|k| {
                 let spawn = self.spawns[(repetition as usize + k) % self.spawns.len()];
                 let mut noise = seed.stream(&format!("noise/{k}"));
-                fly_under_faults(
+                let mut path = Vec::new();
+                let flight = fly_under_faults_traced(
                     &self.world,
                     network,
                     spawn,
@@ -146,7 +182,12 @@ impl<'a> DroneExperiment<'a> {
                     faults,
                     k as u64,
                     &mut noise,
-                )
+                    paths.is_some().then_some(&mut path),
+                )?;
+                if let Some(paths) = paths.as_deref_mut() {
+                    paths.push(path);
+                }
+                Ok(flight)
             })
             .collect()
     }

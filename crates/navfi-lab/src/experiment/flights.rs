@@ -11,10 +11,10 @@ use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
 use navfi_nn::{Network, OnnxNetwork};
 use navfi_rl::FaultSchedule;
 use navfi_rl::drone::Pose;
-use navfi_rl::drone::agent::{check_drone_network, fly_under_faults, stored_profile};
+use navfi_rl::drone::agent::{check_drone_network, fly_under_faults_traced, stored_profile};
 use navfi_rl::drone::maps::DroneMap;
 use navfi_rl::drone::world::VoxelWorld;
-use navfi_rl::drone::{ACTIONS, Flight, fly};
+use navfi_rl::drone::{ACTIONS, Flight, fly_traced};
 use navfi_rl::faults::InferenceFaults;
 use rand::RngExt;
 
@@ -55,6 +55,7 @@ impl FlyPolicy {
 
     /// Episode `episode`'s flight of the policy's network under `faults` (see
     /// `navfi_rl::drone::agent::fly_under_faults`); panics for a policy without one.
+    #[allow(clippy::too_many_arguments)]
     fn fly_under_faults(
         &self,
         world: &VoxelWorld,
@@ -63,15 +64,30 @@ impl FlyPolicy {
         faults: &mut InferenceFaults,
         episode: u32,
         noise: &mut TrialRng,
+        path: Option<&mut Vec<Pose>>,
     ) -> navfi_rl::Result<Flight> {
         let episode = episode as u64;
         match self {
-            Self::Network { network, .. } => {
-                fly_under_faults(world, network.as_ref(), spawn, cap, faults, episode, noise)
-            }
-            Self::Onnx { network } => {
-                fly_under_faults(world, network.as_ref(), spawn, cap, faults, episode, noise)
-            }
+            Self::Network { network, .. } => fly_under_faults_traced(
+                world,
+                network.as_ref(),
+                spawn,
+                cap,
+                faults,
+                episode,
+                noise,
+                path,
+            ),
+            Self::Onnx { network } => fly_under_faults_traced(
+                world,
+                network.as_ref(),
+                spawn,
+                cap,
+                faults,
+                episode,
+                noise,
+                path,
+            ),
             Self::Random | Self::Straight => unreachable!("faults are only made for networks"),
         }
     }
@@ -94,6 +110,8 @@ pub struct FlightRequest {
     pub faults: Vec<FaultSpec>,
     /// The range guard on the network, with the profile its file stores.
     pub guard: Option<GuardMode>,
+    /// Keep every flight's poses ([`FlightReport::paths`]).
+    pub trace: bool,
 }
 
 /// What the flights gave.
@@ -109,6 +127,9 @@ pub struct FlightReport {
     pub msf: Interval,
     /// Flights that reached the cap without a collision.
     pub capped: usize,
+    /// Each flight's poses, the spawn first (see `navfi_rl::drone::fly_traced`), if the
+    /// request asked to trace; empty otherwise.
+    pub paths: Vec<Vec<Pose>>,
 }
 
 /// Flies `request`. Input errors ([`Error::Usage`], exit 2 at the command line): no flights
@@ -173,25 +194,53 @@ pub fn fly_flights(request: FlightRequest) -> Result<FlightReport> {
         _ => None,
     };
     let mut flights = Vec::with_capacity(request.episodes as usize);
+    let mut paths = Vec::new();
     for episode in 0..request.episodes {
+        let mut path = Vec::new();
+        let traced = request.trace.then_some(&mut path);
         let seed = TrialSeed::derive(request.seed, "drone/fly", episode as u64);
         let (mut noise, mut choices) = (seed.stream("flight"), seed.stream("policy"));
         let spawn = map.spawns[episode as usize % map.spawns.len()];
         // Evaluation: stop only on a collision, or at the cap.
         let flight = match (&mut policy, faults.as_mut()) {
             (FlyPolicy::Network { .. } | FlyPolicy::Onnx { .. }, Some(faults)) => policy
-                .fly_under_faults(&world, spawn, request.cap, faults, episode, &mut noise)
+                .fly_under_faults(
+                    &world,
+                    spawn,
+                    request.cap,
+                    faults,
+                    episode,
+                    &mut noise,
+                    traced,
+                )
                 .map_err(|source| Error::Trial {
                     point: "drone fly".into(),
                     repetition: episode as u64,
                     source: Box::new(source),
                 })?,
-            (FlyPolicy::Random, _) => fly(&world, spawn, request.cap, false, &mut noise, |_| {
-                choices.random_range(0..ACTIONS)
-            }),
-            _ => fly(&world, spawn, request.cap, false, &mut noise, |_| STRAIGHT),
+            (FlyPolicy::Random, _) => fly_traced(
+                &world,
+                spawn,
+                request.cap,
+                false,
+                &mut noise,
+                traced,
+                |_| choices.random_range(0..ACTIONS),
+            ),
+            _ => fly_traced(
+                &world,
+                spawn,
+                request.cap,
+                false,
+                &mut noise,
+                traced,
+                |_| STRAIGHT,
+            ),
         };
         flights.push(flight);
+        if request.trace {
+            paths.push(path);
+        }
     }
     let (faults_applied, alarms) = faults.map_or((0, 0), |f| {
         let (log, alarms) = f.finish();
@@ -204,6 +253,7 @@ pub fn fly_flights(request: FlightRequest) -> Result<FlightReport> {
         flights,
         faults_applied,
         alarms,
+        paths,
     })
 }
 
@@ -220,6 +270,7 @@ mod tests {
             seed: 5,
             faults: Vec::new(),
             guard: None,
+            trace: false,
         }
     }
 
@@ -237,6 +288,16 @@ mod tests {
             first.flights.iter().filter(|f| f.capped).count()
         );
         assert_eq!((first.faults_applied, first.alarms), (0, 0));
+        assert!(first.paths.is_empty());
+        let traced = fly_flights(FlightRequest {
+            trace: true,
+            ..request(FlyPolicy::Random)
+        })
+        .unwrap();
+        assert_eq!(traced.flights, first.flights, "tracing changes no flight");
+        for (path, flight) in traced.paths.iter().zip(&traced.flights) {
+            assert_eq!(path.len(), flight.steps as usize + 1);
+        }
     }
 
     #[test]

@@ -18,6 +18,7 @@ use gridworld::GridWorldExperiment;
 use navfi_core::TrialSeed;
 use navfi_nn::guard::GuardMode;
 use navfi_rl::FaultSchedule;
+use navfi_rl::drone::{Flight, Pose};
 
 /// Runs trials of one campaign; holds what trials share (the world, and for Grid World
 /// inference the one fault-free policy, trained on first use).
@@ -55,6 +56,24 @@ impl<'a> Experiment<'a> {
         TrialSeed::derive(self.campaign.seed, &point.seed_key, repetition)
     }
 
+    /// Repetition `repetition` of `point` flown again with every flight's poses, beside its
+    /// fault-free twin (the same seed without faults); `None` for a Grid World campaign.
+    /// A trial is a function of its seed, so the faulty flights are the stored trial's.
+    pub fn trace(&self, point: &Point, repetition: u64) -> Result<Option<TracedTrial>> {
+        let SystemExperiment::Drone(drone) = &self.system else {
+            return Ok(None);
+        };
+        let schedule = FaultSchedule::new(point.fault.iter().cloned().collect());
+        drone
+            .traced(point, repetition, &schedule, self.seed(point, repetition))
+            .map(Some)
+            .map_err(|source| Error::Trial {
+                point: point.key.clone(),
+                repetition,
+                source: Box::new(source),
+            })
+    }
+
     /// Runs repetition `repetition` of `point`.
     pub fn run(&self, point: &Point, repetition: u64) -> Result<TrialRecord> {
         let start = std::time::Instant::now();
@@ -81,6 +100,24 @@ impl<'a> Experiment<'a> {
             duration_us: start.elapsed().as_micros() as u64,
         })
     }
+}
+
+/// A trial's evaluation flights, each with its poses (the spawn first).
+#[derive(Debug, Clone)]
+pub struct TracedFlights {
+    /// The flights, in order.
+    pub flights: Vec<Flight>,
+    /// Each flight's poses (see `navfi_rl::drone::fly_traced`).
+    pub paths: Vec<Vec<Pose>>,
+}
+
+/// A drone trial's flights and its fault-free twin's (see [`Experiment::trace`]).
+#[derive(Debug, Clone)]
+pub struct TracedTrial {
+    /// The trial as run, with its faults.
+    pub faulty: TracedFlights,
+    /// The same trial without faults.
+    pub fault_free: TracedFlights,
 }
 
 /// The guard a mitigation switches on, if any.

@@ -261,9 +261,27 @@ pub fn fly<R: Rng + ?Sized>(
     cap: u32,
     stop_on_crash: bool,
     rng: &mut R,
+    policy: impl FnMut(&camera::Frame) -> usize,
+) -> Flight {
+    fly_traced(world, spawn, cap, stop_on_crash, rng, None, policy)
+}
+
+/// [`fly`], also pushing onto `path`, if given, the spawn and the pose after every step (so
+/// a flight of n steps adds n + 1 poses; the last is where it ended). The flight is the same
+/// with or without a path.
+pub fn fly_traced<R: Rng + ?Sized>(
+    world: &VoxelWorld,
+    spawn: Pose,
+    cap: u32,
+    stop_on_crash: bool,
+    rng: &mut R,
+    mut path: Option<&mut Vec<Pose>>,
     mut policy: impl FnMut(&camera::Frame) -> usize,
 ) -> Flight {
     let mut pose = spawn;
+    if let Some(path) = path.as_deref_mut() {
+        path.push(pose);
+    }
     let mut flight = Flight {
         distance: 0.0,
         steps: 0,
@@ -277,6 +295,9 @@ pub fn fly<R: Rng + ?Sized>(
         let next = transition(world, &pose, policy(&frame), rng);
         let (s, crash) = (next.step, next.crash);
         pose = s.pose;
+        if let Some(path) = path.as_deref_mut() {
+            path.push(pose);
+        }
         frame = next.frame;
         flight.distance += s.distance;
         flight.steps += 1;
@@ -331,5 +352,37 @@ mod flight_tests {
             })
         };
         assert_eq!(run(5), run(5));
+    }
+
+    #[test]
+    fn a_traced_flight_is_the_flight_with_its_poses() {
+        let map = maps::indoor_long();
+        let world = map.world();
+        let plain = fly(
+            &world,
+            map.spawns[0],
+            500,
+            false,
+            &mut TrialSeed::from_value(3).stream("flight"),
+            |_| 12,
+        );
+        let mut path = Vec::new();
+        let traced = fly_traced(
+            &world,
+            map.spawns[0],
+            500,
+            false,
+            &mut TrialSeed::from_value(3).stream("flight"),
+            Some(&mut path),
+            |_| 12,
+        );
+        assert_eq!(plain, traced);
+        assert_eq!(path.len(), traced.steps as usize + 1);
+        assert_eq!(path[0], map.spawns[0]);
+        let horizontal: f32 = path
+            .windows(2)
+            .map(|w| ((w[1].x - w[0].x).powi(2) + (w[1].y - w[0].y).powi(2)).sqrt())
+            .sum();
+        assert!((horizontal - traced.distance).abs() < 1e-3, "{horizontal}");
     }
 }

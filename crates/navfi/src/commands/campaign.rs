@@ -182,7 +182,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         args.progress,
     )?;
     if let Some(directory) = &args.report {
-        write_report(&store_path, directory)?;
+        write_report(&store_path, directory, Some(&campaign))?;
     }
     Ok(())
 }
@@ -219,14 +219,23 @@ pub fn run_campaign(
     Ok(())
 }
 
-/// Writes the report of a store and says where.
-pub fn write_report(store_path: &Path, directory: &Path) -> anyhow::Result<report::ReportFiles> {
+/// Writes the report of a store and says where; given the store's campaign, a drone
+/// report's pictures too (see `navfi_lab::report::write_report_with`).
+pub fn write_report(
+    store_path: &Path,
+    directory: &Path,
+    campaign: Option<&Campaign>,
+) -> anyhow::Result<report::ReportFiles> {
     let store = Store::open_read_only(store_path).map_err(lab_error)?;
-    let files = report::write_report(&store, directory).map_err(lab_error)?;
+    let files = report::write_report_with(&store, directory, campaign).map_err(lab_error)?;
     eprintln!(
-        "report: {} ({} figures)",
+        "report: {} ({} figures{})",
         files.index.display(),
-        files.figures.len()
+        files.figures.len(),
+        match files.pictures.len() {
+            0 => String::new(),
+            n => format!(", {n} pictures of flights"),
+        }
     );
     Ok(files)
 }
@@ -365,6 +374,11 @@ pub struct ReportArgs {
     /// The directory to write (default: the store's name with -report).
     #[arg(short, long)]
     output: Option<PathBuf>,
+    /// The campaign file the store was run from: a drone report then also pictures one
+    /// trial a fault location from above, flown again from its seed with the campaign's
+    /// policy (the store keeps metrics, not paths).
+    #[arg(long)]
+    campaign: Option<PathBuf>,
 }
 
 /// Runs `navfi report`.
@@ -373,7 +387,8 @@ pub fn report_command(args: &ReportArgs) -> anyhow::Result<()> {
         .output
         .clone()
         .unwrap_or_else(|| super::named_after(&args.store, "store", "-report"));
-    write_report(&args.store, &directory)?;
+    let campaign = args.campaign.as_deref().map(load_campaign).transpose()?;
+    write_report(&args.store, &directory, campaign.as_ref())?;
     Ok(())
 }
 

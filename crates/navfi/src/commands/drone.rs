@@ -9,6 +9,7 @@ use crate::output::write_png;
 use anyhow::Context;
 use navfi_core::{FaultSpec, Format, TrialSeed};
 use navfi_lab::experiment::{FlightRequest, FlyPolicy, fly_flights};
+use navfi_lab::top_view::{self, TopView};
 use navfi_nn::c3f2::C3f2;
 use navfi_nn::guard::{GuardMode, RangeProfile};
 use navfi_rl::drone::Pose;
@@ -18,7 +19,6 @@ use navfi_rl::drone::agent::{
 };
 use navfi_rl::drone::camera::{RANGE, SIDE, render};
 use navfi_rl::drone::maps::DroneMap;
-use navfi_rl::drone::world::material;
 use std::path::Path;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -135,25 +135,26 @@ pub struct FinetuneArgs {
     train: TrainArgs,
 }
 
-/// Arguments of `navfi drone fly`.
+/// What flies, where and under which faults: the arguments `fly` and `map` share.
 #[derive(clap::Args)]
-pub struct FlyArgs {
+pub struct FlightArgs {
     /// The map: long or vanleer.
     #[arg(long)]
     map: String,
     /// The policy: a policy file, an ONNX model (.onnx: the observation, 1 x 3 x 103 x 103,
-    /// to 25 action values), `straight` (action 12) or `random` (uniform actions).
-    #[arg(long, default_value = "random")]
-    policy: String,
+    /// to 25 action values), `straight` (action 12) or `random` (uniform actions). `fly`
+    /// flies `random` without one; `map` draws no flights without one.
+    #[arg(long)]
+    policy: Option<String>,
     /// Format of an ONNX model's weights and biases.
     #[arg(long, value_parser = super::parse_format, default_value = "q1.4.11")]
     weight_format: navfi_core::Format,
     /// Format of an ONNX model's input and node outputs.
     #[arg(long, value_parser = super::parse_format, default_value = "q1.7.8")]
     activation_format: navfi_core::Format,
-    /// Episodes, cycling through the map's spawn poses.
-    #[arg(long, default_value_t = 40)]
-    episodes: u32,
+    /// Episodes, cycling through the map's spawn poses (default: 40 for `fly`, 6 for `map`).
+    #[arg(long)]
+    episodes: Option<u32>,
     /// Step cap of an episode.
     #[arg(long, default_value_t = 500)]
     cap: u32,
@@ -169,6 +170,13 @@ pub struct FlyArgs {
     /// flagged values read as zero (`zero`, the paper's) or as the bound (`clip`, Ranger's).
     #[arg(long, value_parser = ["zero", "clip"])]
     guard: Option<String>,
+}
+
+/// Arguments of `navfi drone fly`.
+#[derive(clap::Args)]
+pub struct FlyArgs {
+    #[command(flatten)]
+    flight: FlightArgs,
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
@@ -200,9 +208,8 @@ pub struct RenderArgs {
 /// Arguments of `navfi drone map`.
 #[derive(clap::Args)]
 pub struct MapArgs {
-    /// The map: long or vanleer.
-    #[arg(long)]
-    map: String,
+    #[command(flatten)]
+    flight: FlightArgs,
     /// The PNG to write.
     #[arg(short, long)]
     output: PathBuf,
@@ -482,46 +489,59 @@ fn render_command(args: &RenderArgs) -> anyhow::Result<()> {
 }
 
 fn map_command(args: &MapArgs) -> anyhow::Result<()> {
-    let map = load(&args.map)?;
-    let world = map.world();
-    let cell = 0.1f32;
-    let (w, h) = ((map.size[0] / cell) as usize, (map.size[1] / cell) as usize);
-    let mut rgb = vec![0u8; w * h * 3];
-    for py in 0..h {
-        for px in 0..w {
-            // Image rows run north (high y) to south.
-            let (x, y) = (
-                (px as f32 + 0.5) * cell,
-                (h - 1 - py) as f32 * cell + 0.5 * cell,
-            );
-            let colour = match world.material_at([x, y, args.height]) {
-                material::EMPTY => [235, 235, 230],
-                material::WALL => [60, 60, 60],
-                material::BLOCK => [90, 110, 150],
-                material::CLUTTER => [190, 120, 60],
-                _ => [0, 0, 0],
-            };
-            rgb[3 * (py * w + px)..3 * (py * w + px) + 3].copy_from_slice(&colour);
+    let map = load(&args.flight.map)?;
+    let mut view = TopView::of(&map, args.height);
+    if let Some(policy) = &args.flight.policy {
+        let episodes = args.flight.episodes.unwrap_or(6);
+        let faulty = flight_request(&args.flight, policy, episodes, true)?;
+        let clean = FlightRequest {
+            faults: Vec::new(),
+            ..faulty.clone()
+        };
+        let has_faults = !faulty.faults.is_empty();
+        // Fault-free paths wide, faulty ones narrow on top: where they coincide (the same
+        // seed's noise, until a fault changes an action) the red runs inside the blue.
+        let mut flown = vec![("fault-free", fly_flights(clean).map_err(lab_error)?)];
+        if has_faults {
+            flown.push(("faulty", fly_flights(faulty).map_err(lab_error)?));
         }
-    }
-    for pose in &map.spawns {
-        // A red disc at the spawn and a short line along its heading.
-        let (cx, cy) = (pose.x / cell, (map.size[1] - pose.y) / cell);
-        for py in 0..h {
-            for px in 0..w {
-                let (dx, dy) = (px as f32 - cx, py as f32 - cy);
-                let along = dx * pose.yaw.cos() - dy * pose.yaw.sin();
-                let across = (dx * pose.yaw.sin() + dy * pose.yaw.cos()).abs();
-                if dx * dx + dy * dy <= 16.0 || (along > 0.0 && along < 14.0 && across < 1.0) {
-                    rgb[3 * (py * w + px)..3 * (py * w + px) + 3].copy_from_slice(&[220, 30, 30]);
-                }
+        for (name, result) in &flown {
+            let (width, colour, mark) = match *name {
+                "faulty" => (2.0, top_view::FAULTY, top_view::COLLISION),
+                _ => (5.0, top_view::FAULT_FREE, top_view::FAULT_FREE_COLLISION),
+            };
+            for (path, flight) in result.paths.iter().zip(&result.flights) {
+                view.draw_path(path, width, colour, flight.collided.then_some(mark));
             }
         }
+        for (name, result) in &flown {
+            eprintln!(
+                "{name} ({}): {} flights, Mean Safe Flight {:.2} m [{:.2}, {:.2}], {} collided, {} capped{}",
+                if *name == "faulty" { "red" } else { "blue" },
+                result.flights.len(),
+                result.msf.estimate,
+                result.msf.low,
+                result.msf.high,
+                result.flights.iter().filter(|f| f.collided).count(),
+                result.capped,
+                if *name == "faulty" {
+                    format!(", {} faults applied", result.faults_applied)
+                } else {
+                    String::new()
+                }
+            );
+        }
     }
-    write_png(&args.output, w as u32, h as u32, &rgb)
-        .with_context(|| format!("writing {}", args.output.display()))?;
+    view.draw_spawns(&map.spawns);
+    write_png(
+        &args.output,
+        view.width() as u32,
+        view.height() as u32,
+        view.rgb(),
+    )
+    .with_context(|| format!("writing {}", args.output.display()))?;
     eprintln!(
-        "{}: {} x {} m, {} spawns, slice at {} m",
+        "{}: {} x {} m, {} spawns (green), slice at {} m, collisions marked X (black: faulty, navy: fault-free)",
         map.name,
         map.size[0],
         map.size[1],
@@ -531,9 +551,15 @@ fn map_command(args: &MapArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
+/// The flights `args` ask for, of `policy`, `episodes` of them, traced or not.
+fn flight_request(
+    args: &FlightArgs,
+    policy: &str,
+    episodes: u32,
+    trace: bool,
+) -> anyhow::Result<FlightRequest> {
     let map = load(&args.map)?;
-    let policy = match args.policy.as_str() {
+    let policy = match policy {
         "random" => FlyPolicy::Random,
         "straight" => FlyPolicy::Straight,
         file if file.ends_with(".onnx") => {
@@ -557,10 +583,10 @@ fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
             }
         }
     };
-    let request = FlightRequest {
-        map: map.clone(),
+    Ok(FlightRequest {
+        map,
         policy,
-        episodes: args.episodes,
+        episodes,
         cap: args.cap,
         seed: args.seed,
         faults: args.faults.clone(),
@@ -568,19 +594,27 @@ fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
             "zero" => GuardMode::Zero,
             _ => GuardMode::Clip,
         }),
-    };
+        trace,
+    })
+}
+
+fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
+    let flight = &args.flight;
+    let policy = flight.policy.as_deref().unwrap_or("random");
+    let request = flight_request(flight, policy, flight.episodes.unwrap_or(40), false)?;
+    let map = request.map.clone();
     let result = fly_flights(request).map_err(lab_error)?;
     let (flights, interval, capped) = (&result.flights, &result.msf, result.capped);
     let (applied, alarms) = (result.faults_applied, result.alarms);
     let report = serde_json::json!({
         "map": map.name,
-        "policy": args.policy,
+        "policy": policy,
         "episodes": flights.len(),
-        "cap": args.cap,
-        "seed": args.seed,
-        "faults": args.faults.iter().map(|f| f.to_string()).collect::<Vec<_>>(),
+        "cap": flight.cap,
+        "seed": flight.seed,
+        "faults": flight.faults.iter().map(|f| f.to_string()).collect::<Vec<_>>(),
         "faults_applied": applied,
-        "guard": args.guard,
+        "guard": flight.guard,
         "alarms": alarms,
         "mean_safe_flight": navfi_rl::drone::mean_safe_flight(flights),
         "msf": interval.estimate,
@@ -597,9 +631,9 @@ fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
         println!(
             "{} ({} policy, {} episodes, cap {}, {applied} faults applied, {alarms} guard alarms): Mean Safe Flight {:.2} m [{:.2}, {:.2}], {capped} capped",
             map.name,
-            args.policy,
+            policy,
             flights.len(),
-            args.cap,
+            flight.cap,
             interval.estimate,
             interval.low,
             interval.high

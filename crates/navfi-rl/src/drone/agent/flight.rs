@@ -3,7 +3,7 @@
 use super::observe;
 use crate::drone::camera;
 use crate::drone::world::VoxelWorld;
-use crate::drone::{ACTIONS, Flight, Pose, fly, step};
+use crate::drone::{ACTIONS, Flight, Pose, fly_traced, step};
 use crate::error::Result;
 use crate::faults::Clock;
 use crate::faults::InferenceFaults;
@@ -68,12 +68,28 @@ pub fn fly_under_faults<N: Network + Clone>(
     episode: u64,
     noise: &mut TrialRng,
 ) -> Result<Flight> {
+    fly_under_faults_traced(world, network, spawn, cap, faults, episode, noise, None)
+}
+
+/// [`fly_under_faults`], also pushing the flight's poses onto `path`, if given (see
+/// [`crate::drone::fly_traced`]).
+#[allow(clippy::too_many_arguments)]
+pub fn fly_under_faults_traced<N: Network + Clone>(
+    world: &VoxelWorld,
+    network: &N,
+    spawn: Pose,
+    cap: u32,
+    faults: &mut InferenceFaults,
+    episode: u64,
+    noise: &mut TrialRng,
+    path: Option<&mut Vec<Pose>>,
+) -> Result<Flight> {
     let mut copy = network.clone();
     faults.start_episode(&mut copy.sites_mut(), episode)?;
     let mut observation = vec![0.0; INPUTS];
     let mut step = 0u64;
     let mut failure = Ok(());
-    let flight = fly(world, spawn, cap, false, noise, |frame| {
+    let flight = fly_traced(world, spawn, cap, false, noise, path, |frame| {
         let clock = Clock { episode, step };
         step += 1;
         if faults.has_step_faults()
