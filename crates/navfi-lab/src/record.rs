@@ -61,6 +61,10 @@ pub struct Metrics {
     /// empty, so fixed-point records are as before.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub non_finite: BTreeMap<String, u64>,
+    /// The step a `step=random` (or `step=A..B`) fault struck at, as the trial drew it
+    /// (drone fine-tuning); `None` without one, and left out of the stored JSON then.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub injection_step: Option<u64>,
 }
 
 impl Metrics {
@@ -108,7 +112,7 @@ pub fn fault_digest(log: &InjectionLog) -> String {
 }
 
 /// The columns of [`csv_row`], one line with its newline: `navfi export --csv`'s header.
-pub const CSV_HEADER: &str = "point,repetition,seed,success,success_rate,steps_to_goal,mean_reward,episodes_to_converge,success_before_extra,faults_applied,faults_digest,steps,duration_us,detections,mean_exploration,max_late_exploration,alarms,distance,non_finite_faults,episodes_to_steady\n";
+pub const CSV_HEADER: &str = "point,repetition,seed,success,success_rate,steps_to_goal,mean_reward,episodes_to_converge,success_before_extra,faults_applied,faults_digest,steps,duration_us,detections,mean_exploration,max_late_exploration,alarms,distance,non_finite_faults,episodes_to_steady,injection_step\n";
 
 /// `text` as a quoted CSV field (quotes doubled).
 pub(crate) fn csv_quoted(text: &str) -> String {
@@ -121,7 +125,7 @@ pub fn csv_row(record: &TrialRecord) -> String {
     let optional = |value: Option<String>| value.unwrap_or_default();
     let metrics = &record.metrics;
     format!(
-        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
         csv_quoted(&record.point),
         record.repetition,
         record.seed,
@@ -142,5 +146,6 @@ pub fn csv_row(record: &TrialRecord) -> String {
         optional(metrics.distance.map(|v| v.to_string())),
         metrics.non_finite_faults(),
         optional(metrics.episodes_to_steady.map(|v| v.to_string())),
+        optional(metrics.injection_step.map(|v| v.to_string())),
     )
 }

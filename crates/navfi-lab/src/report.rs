@@ -84,6 +84,7 @@ pub fn write_report_with(
     let comparisons = paired(&seeds, &records);
     let mut figures = Vec::new();
     heatmaps(&summaries, directory, &mut figures)?;
+    random_step_heatmaps(&campaign, &records, directory, &mut figures)?;
     let drone = matches!(campaign.system, StoredSystem::Drone(_));
     success_vs_ber(&summaries, drone, directory, &mut figures)?;
     msf_vs_ber(&summaries, directory, &mut figures)?;
@@ -158,6 +159,157 @@ fn draw(directory: &Path, name: &str, render: impl FnOnce(&Path) -> Result<()>) 
         path: final_path.display().to_string(),
         source,
     })
+}
+
+/// Steps of a random-step range are binned in this many bins of equal width.
+const STEP_BINS: u64 = 5;
+
+/// For drone fine-tuning points whose transient strikes at a random step: Mean Safe Flight
+/// over BER x the drawn step (binned, the paper's Fig. 9a: "a single random step"), each
+/// cell the mean of the trials whose draw fell in it, with its BCa interval in the tooltip
+/// and the CSV.
+fn random_step_heatmaps(
+    campaign: &StoredCampaign,
+    records: &[crate::TrialRecord],
+    directory: &Path,
+    figures: &mut Vec<Figure>,
+) -> Result<()> {
+    let StoredSystem::Drone(drone) = &campaign.system else {
+        return Ok(());
+    };
+    let Some(iterations) = drone.fine_tuning.map(|f| f.iterations) else {
+        return Ok(());
+    };
+    let mut groups: BTreeMap<String, Vec<&crate::campaign::StoredPoint>> = BTreeMap::new();
+    for point in campaign
+        .points
+        .iter()
+        .filter(|p| p.axes.random_step.is_some() && p.axes.ber.is_some())
+    {
+        groups
+            .entry(series_name(&point.axes))
+            .or_default()
+            .push(point);
+    }
+    for (index, (name, group)) in groups.iter().enumerate() {
+        let text = group[0].axes.random_step.as_deref().expect("filtered");
+        let (from, to) = match navfi_core::Timing::parse_step(text) {
+            Ok(navfi_core::Timing::AtRandomStep { from, to }) => (from, to.unwrap_or(iterations)),
+            _ => continue,
+        };
+        let width = (to - from).div_ceil(STEP_BINS).max(1);
+        let bins: Vec<(u64, u64)> = (0..STEP_BINS)
+            .map(|k| (from + k * width, (from + (k + 1) * width).min(to)))
+            .filter(|(a, b)| a < b)
+            .collect();
+        let mut bers: Vec<f64> = group.iter().filter_map(|p| p.axes.ber).collect();
+        bers.sort_by(|a, b| b.partial_cmp(a).expect("finite"));
+        bers.dedup();
+        // Per cell: the distances of the trials whose drawn step fell in the bin.
+        let cells: Vec<Vec<Vec<f64>>> = bers
+            .iter()
+            .map(|&ber| {
+                bins.iter()
+                    .map(|&(a, b)| {
+                        records
+                            .iter()
+                            .filter(|r| {
+                                group
+                                    .iter()
+                                    .any(|p| p.key == r.point && p.axes.ber == Some(ber))
+                                    && r.metrics.injection_step.is_some_and(|s| a <= s && s < b)
+                            })
+                            .filter_map(|r| r.metrics.distance)
+                            .collect()
+                    })
+                    .collect()
+            })
+            .collect();
+        if cells.iter().flatten().all(Vec::is_empty) {
+            continue;
+        }
+        let intervals: Vec<Vec<Option<Interval>>> = cells
+            .iter()
+            .map(|row| {
+                row.iter()
+                    .map(|d| {
+                        (!d.is_empty())
+                            .then(|| crate::stats::bootstrap_mean_interval(d, CONFIDENCE))
+                    })
+                    .collect()
+            })
+            .collect();
+        let values: Vec<Vec<Option<f64>>> = intervals
+            .iter()
+            .map(|row| row.iter().map(|i| i.map(|i| i.estimate)).collect())
+            .collect();
+        let tips: Vec<Vec<Option<String>>> = bers
+            .iter()
+            .enumerate()
+            .map(|(r, &ber)| {
+                bins.iter()
+                    .enumerate()
+                    .map(|(c, &(a, b))| {
+                        intervals[r][c].map(|i| {
+                            format!(
+                                "BER {}, step {a}-{}: Mean Safe Flight {:.2} m [{:.2}, {:.2}], {} trials",
+                                plot::compact(ber),
+                                b - 1,
+                                i.estimate,
+                                i.low,
+                                i.high,
+                                cells[r][c].len()
+                            )
+                        })
+                    })
+                    .collect()
+            })
+            .collect();
+        let columns: Vec<String> = bins.iter().map(|(a, b)| format!("{a}-{}", b - 1)).collect();
+        let rows: Vec<String> = bers.iter().map(|&b| plot::compact(b)).collect();
+        let title = format!("Mean Safe Flight, {name} in fine-tuning");
+        let svg = format!("random_step_{index}.svg");
+        let csv_name = format!("random_step_{index}.csv");
+        draw(directory, &svg, |path| {
+            plot::heatmap(
+                path,
+                &title,
+                "drawn injection step (binned)",
+                "bit error rate",
+                &columns,
+                &rows,
+                &values,
+                &tips,
+            )
+        })?;
+        let mut csv = String::from("ber,first_step,last_step,trials,msf,low,high\n");
+        for (r, &ber) in bers.iter().enumerate() {
+            for (c, &(a, b)) in bins.iter().enumerate() {
+                if let Some(i) = intervals[r][c] {
+                    writeln!(
+                        csv,
+                        "{ber},{a},{},{},{},{},{}",
+                        b - 1,
+                        cells[r][c].len(),
+                        i.estimate,
+                        i.low,
+                        i.high
+                    )
+                    .ok();
+                }
+            }
+        }
+        write_file(&directory.join(&csv_name), csv.as_bytes())?;
+        figures.push(Figure {
+            title,
+            svg,
+            csv: csv_name,
+            caption: format!(
+                "Each trial drew one fine-tuning step in {from}..{to} for its transient flips, uniformly; a cell is the mean Mean Safe Flight of the trials whose step fell in its bin ({STEP_BINS} bins; darker is worse). Intervals: BCa bootstrap, 95%, in the CSV and the tooltips."
+            ),
+        });
+    }
+    Ok(())
 }
 
 /// The series a point belongs to on a BER axis: model, mode, bits, site.
@@ -306,6 +458,11 @@ fn series_name(axes: &Axes) -> String {
     }
     if let Some(step) = axes.step {
         name.push_str(&format!(" at step {step}"));
+    }
+    match axes.random_step.as_deref() {
+        Some("random") => name.push_str(" at a random step"),
+        Some(range) => name.push_str(&format!(" at a random step in {range}")),
+        None => {}
     }
     if let Some(format) = &axes.format {
         name.push_str(&format!(" {format}"));

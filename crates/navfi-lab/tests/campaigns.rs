@@ -334,8 +334,9 @@ model = "none"
         assert_eq!(r.faults_applied, 100 * 5, "{r:?}");
         assert_eq!(r.metrics.non_finite_faults(), 100, "{r:?}");
         assert_eq!(r.metrics.non_finite.keys().collect::<Vec<_>>(), ["qtable"]);
-        // non_finite_faults, then episodes_to_steady (never steady: empty).
-        assert!(navfi_lab::record::csv_row(&r).ends_with(",100,\n"));
+        // non_finite_faults, then episodes_to_steady (never steady: empty) and
+        // injection_step (no random step: empty).
+        assert!(navfi_lab::record::csv_row(&r).ends_with(",100,,\n"));
         assert!(!r.metrics.success);
     }
     drop(store);
@@ -1093,6 +1094,94 @@ fn a_drone_training_campaign_fine_tunes_under_the_faults_reproducibly() {
     for grid_world in ["null", "epsilon", "training episodes", "learning rate"] {
         assert!(!settings.contains(grid_world), "{grid_world}: {settings}");
     }
+}
+
+#[test]
+fn a_random_step_is_drawn_by_each_trial_recorded_and_charted_by_step() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = try_drone_campaign_with(
+        "fine_tune_iterations = 50\nwarmup = 30\nramp_end = 40",
+        "model = \"flip\"\ncount = [10, 20]\nstep = \"random\"\nsite = \"fc1.weights\"\n\n[[sweep]]\nmodel = \"flip\"\nber = 0.001\nstep = \"30..50\"\nsite = \"fc2.weights\"",
+        "rollouts = 1",
+        "training",
+    )
+    .unwrap();
+    let keys: Vec<&str> = c.points.iter().map(|p| p.key.as_str()).collect();
+    assert_eq!(
+        keys,
+        [
+            "flip:count=10:site=fc1.weights:step=random",
+            "flip:count=20:site=fc1.weights:step=random",
+            "flip:ber=0.001:site=fc2.weights:step=30..50"
+        ]
+    );
+    assert_eq!(c.points[2].axes.random_step.as_deref(), Some("30..50"));
+    let c = c.with_repetitions(6).unwrap();
+    let mut one = Store::open(&dir.path().join("one.sqlite"), &c, false).unwrap();
+    run(&c, &mut one, &options(2), &mut Silent).unwrap();
+    let records = one.records().unwrap();
+    let mut steps = Vec::new();
+    for r in &records {
+        let step = r.metrics.injection_step.expect("a drawn step is recorded");
+        let range = if r.point.contains("30..50") {
+            30..50
+        } else {
+            0..50
+        };
+        assert!(range.contains(&step), "{r:?}");
+        if r.point.starts_with("flip:count=10") {
+            assert_eq!(r.faults_applied, 10);
+        }
+        assert!(navfi_lab::record::csv_row(r).ends_with(&format!(",{step}\n")));
+        steps.push(step);
+    }
+    assert!(
+        steps.iter().any(|&s| s != steps[0]),
+        "trials draw their own steps"
+    );
+    // The same trial again draws the same step (a pure function of its seed).
+    let again = navfi_lab::Experiment::new(&c).run(&c.points[0], 3).unwrap();
+    let stored = records
+        .iter()
+        .find(|r| r.point == c.points[0].key && r.repetition == 3)
+        .unwrap();
+    assert_eq!(again.metrics, stored.metrics);
+    // The report charts Mean Safe Flight by BER and the drawn step, binned.
+    let report_dir = dir.path().join("report");
+    report::write_report(&one, &report_dir).unwrap();
+    let csv = std::fs::read_to_string(report_dir.join("random_step_0.csv")).unwrap();
+    assert!(
+        csv.starts_with("ber,first_step,last_step,trials,msf,low,high\n"),
+        "{csv}"
+    );
+    let binned: usize = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(3).unwrap().parse::<usize>().unwrap())
+        .sum();
+    assert_eq!(binned, 6, "every trial of the BER point in one bin: {csv}");
+    // Grid World runs have no known length in steps, and `every` is no training time.
+    let grid = "[campaign]\nname = \"g\"\nseed = 1\nrepetitions = 1\n\n[system]\nenv = \"gridworld\"\nmap = \"middle\"\nagent = \"tabular\"\n\n[evaluation]\nstage = \"training\"\n\n[[sweep]]\nmodel = \"flip\"\nber = 0.01\nstep = \"random\"\n";
+    let e = Campaign::parse(grid, "g.toml", |_| unreachable!())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("g.toml:") && e.contains("known length"), "{e}");
+    let e = try_drone_campaign_with(
+        "fine_tune_iterations = 50",
+        "model = \"flip\"\ncount = 1\nstep = \"every\"",
+        "",
+        "training",
+    )
+    .unwrap_err();
+    assert!(e.contains("sweep.step") && e.contains("`every`"), "{e}");
+    let e = try_drone_campaign_with(
+        "fine_tune_iterations = 50",
+        "model = \"flip\"\ncount = 1\nstep = \"40..60\"",
+        "",
+        "training",
+    )
+    .unwrap_err();
+    assert!(e.contains("step 59 is past"), "{e}");
 }
 
 #[test]

@@ -57,6 +57,15 @@ pub enum Error {
         /// The run's last episode or step, as text (`episode N` or `step N`).
         last: String,
     },
+    /// A fault timed at a random step that no run drew (it would inject nothing, silently):
+    /// only a run of known length (drone fine-tuning) draws one.
+    #[error(
+        "fault `{spec}`: a random step is drawn by a trial of known length (a drone fine-tuning campaign); here give step=K"
+    )]
+    UndrawnStep {
+        /// The fault specification, as text.
+        spec: String,
+    },
     /// A fault whose site pattern matches none of the policy's sites (it would inject
     /// nothing, silently).
     #[error("fault `{spec}`: site `{pattern}` matches none of the policy's sites ({sites})")]

@@ -256,6 +256,15 @@ pub enum Timing {
     AtStep(u64),
     /// Before every step (dynamic injection, e.g. into activations or one-read faults).
     EveryStep,
+    /// Once, before one step drawn uniformly from `from..to` (`to` `None`: to the run's
+    /// end) by the trial, from its own stream (see [`Timing::drawn`]): the paper's "single
+    /// random step". Never due itself: a run draws it into [`Timing::AtStep`] first.
+    AtRandomStep {
+        /// The first step that may be drawn.
+        from: u64,
+        /// The step after the last that may be drawn (`None`: the run's length).
+        to: Option<u64>,
+    },
 }
 
 /// A point in a run at which a scheduler asks which faults are due.
@@ -270,6 +279,64 @@ pub enum Moment {
 }
 
 impl Timing {
+    /// The step text form: `N`, `every`, `random`, `A..B` (a random step in `A..B`, `A <
+    /// B`) or `A..` (from A to the run's end). `Err` with the reason for anything else.
+    pub fn parse_step(text: &str) -> std::result::Result<Self, String> {
+        let number = |t: &str| {
+            t.parse::<u64>()
+                .map_err(|_| format!("`{text}` is not a step number, `every`, `random` or A..B"))
+        };
+        match text {
+            "every" => Ok(Self::EveryStep),
+            "random" => Ok(Self::AtRandomStep { from: 0, to: None }),
+            _ => match text.split_once("..") {
+                Some((a, "")) => Ok(Self::AtRandomStep {
+                    from: number(a)?,
+                    to: None,
+                }),
+                Some((a, b)) => {
+                    let (from, to) = (number(a)?, number(b)?);
+                    if from >= to {
+                        return Err(format!("`{text}`: the range A..B needs A < B"));
+                    }
+                    Ok(Self::AtRandomStep { from, to: Some(to) })
+                }
+                None => number(text).map(Self::AtStep),
+            },
+        }
+    }
+
+    /// A random step's range in the text form (`random`, `A..B`, `A..`); `None` for the
+    /// other timings.
+    pub fn random_range_text(&self) -> Option<String> {
+        match *self {
+            Self::AtRandomStep { from: 0, to: None } => Some("random".into()),
+            Self::AtRandomStep { from, to } => Some(format!(
+                "{from}..{}",
+                to.map_or(String::new(), |t| t.to_string())
+            )),
+            _ => None,
+        }
+    }
+
+    /// A random step's timing drawn for a run of `steps` steps: `AtStep(k)` with `k`
+    /// uniform in its range (`random`: `0..steps`), from `rng`; every other timing as it
+    /// is. `Err` naming the range (`step A..B`) for one past the run or empty.
+    pub fn drawn<R: rand::Rng + ?Sized>(
+        self,
+        steps: u64,
+        rng: &mut R,
+    ) -> std::result::Result<Self, String> {
+        let Self::AtRandomStep { from, to } = self else {
+            return Ok(self);
+        };
+        let to = to.unwrap_or(steps);
+        if to > steps || from >= to {
+            return Err(format!("step {from}..{to}"));
+        }
+        Ok(Self::AtStep(rand::RngExt::random_range(rng, from..to)))
+    }
+
     /// Whether a fault with this timing is injected at `moment`.
     pub fn is_due(&self, moment: Moment) -> bool {
         match (self, moment) {

@@ -31,6 +31,8 @@ mode=M       transient-m (default for flip: the stored word, until next written)
 episode=K    strike when training episode K starts (from 0)
 step=K       strike before step K (training: of the run; inference: of each rollout)
 step=every   strike before every step (one-read faults in inference: dynamic faults)
+step=random  strike before one step drawn uniformly over the run by each trial (drone
+             fine-tuning: the paper's single random step); step=A..B draws in A..B
              no time: static, before training or before each rollout
 
 Examples:
@@ -124,8 +126,7 @@ impl FromStr for FaultSpec {
                     return Err(bad(key, "give either episode or step, not both".into()));
                 }
                 "episode" => timing = Some(Timing::AtEpisode(number("an episode number")?)),
-                "step" if value == "every" => timing = Some(Timing::EveryStep),
-                "step" => timing = Some(Timing::AtStep(number("a step number or `every`")?)),
+                "step" => timing = Some(Timing::parse_step(value).map_err(|e| bad(key, e))?),
                 _ => return Err(bad(key, format!("unknown key (known: {KEYS})"))),
             }
         }
@@ -298,6 +299,11 @@ impl fmt::Display for FaultSpec {
             Timing::AtEpisode(k) => write!(out, ":episode={k}")?,
             Timing::AtStep(k) => write!(out, ":step={k}")?,
             Timing::EveryStep => write!(out, ":step=every")?,
+            random @ Timing::AtRandomStep { .. } => write!(
+                out,
+                ":step={}",
+                random.random_range_text().expect("a random step")
+            )?,
         }
         Ok(())
     }
@@ -335,6 +341,60 @@ mod tests {
         let spec: FaultSpec = "stuck0:ber=1e-3:bits=integer:step=40".parse().unwrap();
         assert_eq!(spec.bits(), &BitSelector::Field(FieldKind::Integer));
         assert_eq!(spec.timing(), Timing::AtStep(40));
+    }
+
+    #[test]
+    fn a_random_step_parses_prints_and_draws_within_its_range() {
+        for (text, timing) in [
+            (
+                "flip:ber=0.0001:step=random",
+                Timing::AtRandomStep { from: 0, to: None },
+            ),
+            (
+                "flip:ber=0.0001:step=400..1900",
+                Timing::AtRandomStep {
+                    from: 400,
+                    to: Some(1900),
+                },
+            ),
+            (
+                "flip:ber=0.0001:step=7..",
+                Timing::AtRandomStep { from: 7, to: None },
+            ),
+        ] {
+            let spec: FaultSpec = text.parse().unwrap();
+            assert_eq!(spec.timing(), timing, "{text}");
+            assert_eq!(spec.to_string(), text);
+        }
+        for bad in ["step=5..5", "step=9..3", "step=a..4", "step=random2"] {
+            let text = format!("flip:ber=1e-4:{bad}");
+            assert!(text.parse::<FaultSpec>().is_err(), "{text}");
+        }
+        // Drawn: uniform over the range, every value reached, nothing outside.
+        let mut rng = crate::TrialSeed::from_value(1).stream("fault-steps");
+        let range = Timing::AtRandomStep {
+            from: 3,
+            to: Some(8),
+        };
+        let mut seen = [0u32; 8];
+        for _ in 0..5000 {
+            match range.drawn(100, &mut rng).unwrap() {
+                Timing::AtStep(k) => seen[k as usize] += 1,
+                other => panic!("{other:?}"),
+            }
+        }
+        assert_eq!(seen[..3], [0, 0, 0]);
+        // 1000 expected in each of 5 cells: a chi-square of 4 degrees of freedom stays
+        // below 18.5 with probability 0.999.
+        let chi: f64 = seen[3..]
+            .iter()
+            .map(|&n| (n as f64 - 1000.0).powi(2) / 1000.0)
+            .sum();
+        assert!(chi < 18.5, "{seen:?}");
+        let whole = Timing::AtRandomStep { from: 0, to: None };
+        assert!(matches!(whole.drawn(10, &mut rng), Ok(Timing::AtStep(k)) if k < 10));
+        assert!(range.drawn(7, &mut rng).is_err(), "past the run");
+        assert_eq!(Timing::AtStep(4).drawn(10, &mut rng), Ok(Timing::AtStep(4)));
     }
 
     #[test]

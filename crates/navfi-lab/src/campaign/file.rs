@@ -90,11 +90,20 @@ pub(super) struct SweepTable {
     pub(super) ber: Option<Spanned<OneOrMany<f64>>>,
     pub(super) count: Option<Spanned<OneOrMany<u64>>>,
     pub(super) episode: Option<Spanned<OneOrMany<u64>>>,
-    pub(super) step: Option<Spanned<OneOrMany<u64>>>,
+    pub(super) step: Option<Spanned<OneOrMany<StepValue>>>,
     pub(super) mode: Option<Spanned<OneOrMany<String>>>,
     pub(super) bits: Option<Spanned<OneOrMany<String>>>,
     pub(super) site: Option<Spanned<OneOrMany<String>>>,
     pub(super) format: Option<Spanned<OneOrMany<String>>>,
+}
+
+/// A step of a sweep's `step` axis: a number, or `"random"` / `"A..B"` (a step each trial
+/// draws).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub(super) enum StepValue {
+    Number(u64),
+    Text(String),
 }
 
 /// A value or a list of them.

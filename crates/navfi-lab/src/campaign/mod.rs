@@ -603,6 +603,11 @@ pub struct Axes {
     /// The mitigation's name.
     #[serde(default = "no_mitigation")]
     pub mitigation: String,
+    /// A random injection step's range as the fault's text gives it (`random`, `A..B`,
+    /// `A..`): each trial draws its step (recorded as `injection_step`). Not serialized
+    /// when absent, so older campaigns keep their digests.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub random_step: Option<String>,
     /// The policy's format, where a sweep's format axis set it (not serialized otherwise).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub format: Option<String>,

@@ -1,7 +1,7 @@
 //! A `[[sweep]]` table into points: the product of its axes (format, model, amount, mode,
 //! bits, site, injection time), each site pattern checked against the system's sites.
 
-use super::file::{OneOrMany, Source, SweepTable, at};
+use super::file::{OneOrMany, Source, StepValue, SweepTable, at};
 use super::{Axes, GridWorldSystem, Mitigation, Point, Stage, System, no_mitigation};
 use crate::error::Result;
 use navfi_core::{
@@ -102,7 +102,7 @@ fn points_of(
         }
         let (amounts, bits_list) = shared.as_ref().expect("read above");
         let persistences = persistences(table, model, span(at(&table.mode)), source)?;
-        let times = injection_times(table, model, stage, source)?;
+        let times = injection_times(table, model, stage, system, source)?;
         // In axis order: amount, mode, bits, site, time.
         let (persistences, sites, times) = (&persistences, &sites, &times);
         let combinations = amounts.iter().flat_map(|&amount| {
@@ -383,6 +383,7 @@ fn fault_point(fault: FaultSpec) -> Point {
         Timing::AtStep(k) => (None, Some(k)),
         _ => (None, None),
     };
+    let random_step = fault.timing().random_range_text();
     Point {
         key: fault.to_string(),
         seed_key: fault.to_string(),
@@ -397,6 +398,7 @@ fn fault_point(fault: FaultSpec) -> Point {
             bits: fault.bits().to_string(),
             site: fault.sites().as_str().to_string(),
             mitigation: no_mitigation(),
+            random_step,
             format: None,
         },
         fault: Some(fault),
@@ -421,10 +423,48 @@ fn fault_free() -> Point {
             bits: "all".into(),
             site: "*".into(),
             mitigation: no_mitigation(),
+            random_step: None,
             format: None,
         },
         format: None,
     }
+}
+
+/// The timings of a `step` axis: numbers, and `"random"` or `"A..B"` (a step each trial
+/// draws: drone fine-tuning only, whose length in steps is known).
+fn step_times(
+    axis: &Spanned<OneOrMany<StepValue>>,
+    system: &System,
+    source: &Source,
+) -> Result<Vec<Timing>> {
+    axis.get_ref()
+        .to_vec()
+        .into_iter()
+        .map(|value| {
+            let timing = match value {
+                StepValue::Number(k) => Timing::AtStep(k),
+                StepValue::Text(text) => match Timing::parse_step(&text) {
+                    Ok(Timing::EveryStep) | Err(_) => {
+                        return Err(source.error(
+                            axis.span(),
+                            format!(
+                                "sweep.step: `{text}` is not a step number, \"random\" or \"A..B\""
+                            ),
+                        ));
+                    }
+                    Ok(timing) => timing,
+                },
+            };
+            if matches!(timing, Timing::AtRandomStep { .. }) && !matches!(system, System::Drone(_))
+            {
+                return Err(source.error(
+                    axis.span(),
+                    "sweep.step: a random step is drawn over a run of known length, a drone fine-tuning's; Grid World's episodes end when they end: give steps",
+                ));
+            }
+            Ok(timing)
+        })
+        .collect()
 }
 
 /// When a sweep's training flips strike: at each of its `episode`s or `step`s (one of
@@ -433,6 +473,7 @@ fn injection_times(
     table: &SweepTable,
     model: FaultModel,
     stage: Stage,
+    system: &System,
     source: &Source,
 ) -> Result<Vec<Option<Timing>>> {
     let axis = match (&table.episode, &table.step) {
@@ -442,23 +483,23 @@ fn injection_times(
                 "sweep.step: give either episode or step, not both",
             ));
         }
-        (Some(e), None) => Some(("episode", e, Timing::AtEpisode as fn(u64) -> Timing)),
-        (None, Some(s)) => Some(("step", s, Timing::AtStep as fn(u64) -> Timing)),
+        (Some(e), None) => {
+            let times = e.get_ref().to_vec().into_iter().map(Timing::AtEpisode);
+            Some(("episode", e.span(), times.collect::<Vec<_>>()))
+        }
+        (None, Some(s)) => Some(("step", s.span(), step_times(s, system, source)?)),
         (None, None) => None,
     };
     match (axis, model, stage) {
-        (Some((_, values, timing)), FaultModel::BitFlip, Stage::Training) => Ok(values
-            .get_ref()
-            .to_vec()
-            .into_iter()
-            .map(|k| Some(timing(k)))
-            .collect()),
-        (Some((name, values, _)), _, Stage::Inference) => Err(source.error(
-            values.span(),
+        (Some((_, _, times)), FaultModel::BitFlip, Stage::Training) => {
+            Ok(times.into_iter().map(Some).collect())
+        }
+        (Some((name, span, _)), _, Stage::Inference) => Err(source.error(
+            span,
             format!("sweep.{name}: inference faults have no injection {name}"),
         )),
-        (Some((name, values, _)), _, Stage::Training) => Err(source.error(
-            values.span(),
+        (Some((name, span, _)), _, Stage::Training) => Err(source.error(
+            span,
             format!(
                 "sweep.{name}: a {model} fault lasts the whole run; give {name}s only for flip"
             ),

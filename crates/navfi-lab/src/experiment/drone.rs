@@ -150,6 +150,7 @@ impl<'a> DroneExperiment<'a> {
         let flights = self.flights(&run.network, repetition, &mut faults, seed, paths)?;
         let mut metrics = flight_metrics(&flights);
         metrics.steps += run.iterations;
+        metrics.injection_step = run.drawn_steps.first().copied();
         metrics.mean_reward = Some(
             run.episodes.iter().map(|e| e.reward as f64).sum::<f64>()
                 / run.episodes.len().max(1) as f64,
@@ -217,5 +218,6 @@ fn flight_metrics(flights: &[Flight]) -> Metrics {
             flights.iter().map(|f| f.distance as f64).sum::<f64>() / flights.len() as f64,
         ),
         non_finite: Default::default(),
+        injection_step: None,
     }
 }

@@ -190,6 +190,7 @@ impl<'a> GridWorldExperiment<'a> {
             alarms: None,
             distance: None,
             non_finite: Default::default(),
+            injection_step: None,
         };
         Ok((metrics, run.injections))
     }
@@ -229,6 +230,7 @@ impl<'a> GridWorldExperiment<'a> {
             alarms: guarded.then_some(result.alarms),
             distance: None,
             non_finite: Default::default(),
+            injection_step: None,
         };
         Ok((metrics, result.injections))
     }

@@ -126,6 +126,11 @@ impl FaultSchedule {
             let (when, limit, unit) = match spec.timing() {
                 Timing::AtEpisode(k) => (k, episodes, "episode"),
                 Timing::AtStep(k) => (k, steps, "step"),
+                // The last step it may draw.
+                Timing::AtRandomStep { from, to } => {
+                    let last = to.map_or(from, |t| t - 1);
+                    (last, steps, "step")
+                }
                 Timing::Static | Timing::EveryStep => continue,
             };
             if let Some(limit) = limit
@@ -139,6 +144,33 @@ impl FaultSchedule {
             }
         }
         Ok(())
+    }
+
+    /// The plan with each random-step fault's step drawn for a run of `steps` steps
+    /// (uniform over its range: see [`Timing::drawn`]) from `rng`, in plan order, and the
+    /// steps drawn, in that order. A plan without one is returned as it is and draws
+    /// nothing from `rng`. [`Error::PastTheRun`] for a range that does not fit.
+    pub fn drawn<R: Rng + ?Sized>(&self, steps: u64, rng: &mut R) -> Result<(Self, Vec<u64>)> {
+        let mut drawn = Vec::new();
+        let plan = self
+            .plan
+            .iter()
+            .map(|spec| {
+                let timing =
+                    spec.timing()
+                        .drawn(steps, rng)
+                        .map_err(|reason| Error::PastTheRun {
+                            spec: spec.to_string(),
+                            when: reason,
+                            last: format!("step {}", steps.saturating_sub(1)),
+                        })?;
+                if let (Timing::AtRandomStep { .. }, Timing::AtStep(k)) = (spec.timing(), timing) {
+                    drawn.push(k);
+                }
+                Ok(spec.clone().with_timing(timing))
+            })
+            .collect::<Result<_>>()?;
+        Ok((Self { plan }, drawn))
     }
 
     /// Checks that every fault's site pattern matches at least one of `sites` (names):
@@ -212,6 +244,15 @@ impl FaultSchedule {
         sites: &[&Buffer],
         keep: impl Fn(&FaultSpec) -> bool,
     ) -> Result<PreparedSchedule> {
+        if let Some(spec) = self
+            .plan
+            .iter()
+            .find(|spec| matches!(spec.timing(), Timing::AtRandomStep { .. }))
+        {
+            return Err(Error::UndrawnStep {
+                spec: spec.to_string(),
+            });
+        }
         let faults: Vec<(u32, PreparedFault)> = self
             .plan
             .iter()

@@ -173,3 +173,45 @@ fn stuck_bits_survive_fine_tuning_and_a_timed_flip_lands_at_its_step() {
     plain.train_until(24).unwrap();
     assert_ne!(fc2.words(), &before[8][..]);
 }
+
+#[test]
+fn a_random_step_flip_lands_at_the_step_its_trial_drew() {
+    let settings = tiny(Trainable::Head);
+    let random = |text: &str, seed: u64| {
+        let schedule = FaultSchedule::new(vec![text.parse().unwrap()]);
+        train_under_faults(
+            settings.clone(),
+            TrialSeed::from_value(seed),
+            None,
+            &schedule,
+        )
+        .unwrap()
+    };
+    let mut drawn = Vec::new();
+    for seed in 0..12 {
+        let run = random("flip:count=3:site=fc1.bias:step=10..20", seed);
+        assert_eq!(run.drawn_steps.len(), 1);
+        let step = run.drawn_steps[0];
+        assert!((10..20).contains(&step), "{step}");
+        let events: Vec<u64> = run.injections.events.iter().map(|e| e.clock.step).collect();
+        assert_eq!(events, [step], "injected once, at the drawn step");
+        // The same as the fault timed at that step by hand, the other streams untouched.
+        let timed = random(&format!("flip:count=3:site=fc1.bias:step={step}"), seed);
+        assert_eq!(words(&run.network), words(&timed.network));
+        assert!(timed.drawn_steps.is_empty());
+        drawn.push(step);
+    }
+    assert!(
+        drawn.iter().any(|&s| s != drawn[0]),
+        "trials draw different steps"
+    );
+    // A range past the run is refused, and so is an undrawn random step elsewhere.
+    let past = FaultSchedule::new(vec!["flip:count=1:step=20..30".parse().unwrap()]);
+    assert!(train_under_faults(settings.clone(), TrialSeed::from_value(1), None, &past).is_err());
+    let undrawn = FaultSchedule::new(vec!["flip:count=1:step=random".parse().unwrap()]);
+    let net = DroneTrainer::new(settings, TrialSeed::from_value(1), None).unwrap();
+    assert!(matches!(
+        undrawn.prepare(&net.network().sites()),
+        Err(crate::Error::UndrawnStep { .. })
+    ));
+}

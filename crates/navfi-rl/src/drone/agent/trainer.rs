@@ -528,12 +528,17 @@ pub struct FaultyTraining {
     pub iterations: u64,
     /// What was injected.
     pub injections: InjectionLog,
+    /// The steps drawn for the plan's random-step faults, in plan order (empty without).
+    pub drawn_steps: Vec<u64>,
 }
 
 /// A whole training run (from `start`'s parameters, if given) with `schedule`'s faults
 /// injected into the online network when due, drawn from `seed`'s `"faults"` stream:
 /// static ones before the first iteration, `episode=K` ones when episode K starts,
-/// `step=K` ones before iteration K (one-read ones last that iteration). Target networks
+/// `step=K` ones before iteration K (one-read ones last that iteration); a `step=random`
+/// or `step=A..B` one before a step drawn uniformly from its range (`random`: the whole
+/// run) from `seed`'s `"fault-steps"` stream, so the other streams draw as without it.
+/// Target networks
 /// copy what the online one holds. A pure function of its arguments; not resumable
 /// (snapshots do not hold faults), which a campaign trial does not need.
 pub fn train_under_faults(
@@ -544,7 +549,9 @@ pub fn train_under_faults(
 ) -> Result<FaultyTraining> {
     let mut run = DroneTrainer::new(settings, seed, start)?;
     schedule.check_within(None, Some(run.settings.iterations))?;
-    let mut faults = TrainingFaults::new(schedule, &run.online.sites(), seed)?;
+    let (schedule, drawn_steps) =
+        schedule.drawn(run.settings.iterations, &mut seed.stream("fault-steps"))?;
+    let mut faults = TrainingFaults::new(&schedule, &run.online.sites(), seed)?;
     faults.start(&mut run.online.sites_mut())?;
     run.faults = Some(faults);
     run.train_until(run.settings.iterations)?;
@@ -554,5 +561,6 @@ pub fn train_under_faults(
         episodes: run.state.episodes,
         iterations: run.state.iteration,
         injections: faults.finish(),
+        drawn_steps,
     })
 }
