@@ -9,7 +9,8 @@
 //! - [`shipped`]: the shipped campaigns and policies, compiled in; [`mod@bench`]: the workloads of
 //!   `navfi bench`.
 //! - [`report`]: HTML with SVG figures and their CSV; [`plot`] is the only plotters user;
-//!   [`top_view`] draws a drone map from above with flown paths (PNG).
+//!   [`top_view`] draws a drone map from above with flown paths (PNG); [`filters`] measures
+//!   what training did to a C3F2 policy's layers and pictures conv1's filters.
 //! - [`plan`]: a campaign's cost, timed on a sample of its trials; [`slurm`]: job-array and
 //!   merge scripts for a cluster, and what the shards' stores hold.
 
@@ -17,6 +18,7 @@ pub mod bench;
 pub mod campaign;
 pub mod error;
 pub mod experiment;
+pub mod filters;
 pub mod paper;
 pub mod plan;
 pub mod plot;

@@ -692,6 +692,68 @@ fn drone_train_resumes_from_its_checkpoint_and_fly_reads_the_policy() {
         std::fs::read(&policy).unwrap(),
         std::fs::read(&again).unwrap()
     );
+    // `filters` measures the offline run against its own initialisation, and the
+    // fine-tuned policy's frozen convolutions against the same one, given its seed.
+    let start = dir.join("start.navfi");
+    let filters = |policy: &std::path::Path, extra: &[&str]| {
+        let mut args = vec![
+            "drone",
+            "filters",
+            "--policy",
+            policy.to_str().unwrap(),
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        json(&args)
+    };
+    let offline = filters(&start, &[]);
+    let layer = |report: &Value, site: &str| {
+        report["layers"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|l| l["site"] == site)
+            .unwrap()
+            .clone()
+    };
+    let distance = |report: &Value| {
+        layer(report, "conv1.weights")["relative_distance"]
+            .as_f64()
+            .unwrap()
+    };
+    // 12 iterations make no learning step (fewer transitions than a batch): the policy is
+    // its initialisation, and another seed's draws are about sqrt(2) away.
+    assert_eq!(distance(&offline), 0.0);
+    let other = distance(&filters(&start, &["--init-seed", "1"]));
+    assert!((other - 2f64.sqrt()).abs() < 0.05, "{other}");
+    let pictures = (dir.join("conv1.png"), dir.join("change.png"));
+    let tuned = filters(
+        &policy,
+        &[
+            "--init-seed",
+            "0",
+            "-o",
+            pictures.0.to_str().unwrap(),
+            "--change",
+            pictures.1.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(
+        layer(&tuned, "conv2.weights"),
+        layer(&offline, "conv2.weights"),
+        "frozen"
+    );
+    assert_ne!(
+        layer(&tuned, "fc1.weights"),
+        layer(&offline, "fc1.weights"),
+        "fine-tuned"
+    );
+    for png in [&pictures.0, &pictures.1] {
+        assert_eq!(&std::fs::read(png).unwrap()[1..4], b"PNG");
+    }
+    let refused = navfi(&["drone", "filters", "--policy", policy.to_str().unwrap()]);
+    assert_eq!(refused.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("--init-seed"));
     // A run of 20 iterations extended to 40 is the run of 40; a length below the
     // checkpoint's is refused.
     let (short, extended) = (dir.join("short"), dir.join("extended.navfi"));

@@ -9,13 +9,14 @@ use crate::output::write_png;
 use anyhow::Context;
 use navfi_core::{FaultSpec, Format, TrialSeed};
 use navfi_lab::experiment::{FlightRequest, FlyPolicy, fly_flights};
+use navfi_lab::filters::{conv1_filters_picture, conv1_weights};
 use navfi_lab::top_view::{self, TopView};
 use navfi_nn::c3f2::C3f2;
 use navfi_nn::guard::{GuardMode, RangeProfile};
 use navfi_rl::drone::Pose;
 use navfi_rl::drone::agent::{
-    DroneSettings, DroneTrainer, PolicyConfig, Trainable, load_policy_and_profile, policy_bytes,
-    stored_profile,
+    DroneSettings, DroneTrainer, PolicyConfig, Trainable, initial_network, load_policy_and_profile,
+    policy_bytes, stored_profile,
 };
 use navfi_rl::drone::camera::{RANGE, SIDE, render};
 use navfi_rl::drone::maps::DroneMap;
@@ -48,9 +49,36 @@ enum Command {
     /// Rewrite a policy file: its weights rounded (to nearest) into other formats, if given,
     /// and the range guard's profile stored (train and finetune store it already).
     Convert(ConvertArgs),
+    /// What offline training did to a policy's layers: each parameter buffer's distance from
+    /// the initialisation its run started from (and, with -o, conv1's filters as a PNG).
+    Filters(FiltersArgs),
     /// Write a policy file's C3F2 network as an ONNX model (opset 13: Conv, Relu, MaxPool,
     /// Flatten, Gemm; its weights as they decode, in fp32), named as navfi's sites.
     ExportOnnx(ExportOnnxArgs),
+}
+
+/// Arguments of `navfi drone filters`.
+#[derive(clap::Args)]
+pub struct FiltersArgs {
+    /// The policy file.
+    #[arg(long)]
+    policy: PathBuf,
+    /// Seed of the run whose initialisation to measure against: by default the policy's own
+    /// (an offline `train` run); a fine-tuned policy's convolutions come from the offline
+    /// policy it started from, so give that run's seed.
+    #[arg(long)]
+    init_seed: Option<u64>,
+    /// Write conv1's filters here (PNG; 12 a row, each scaled to its largest magnitude,
+    /// grey 0, red/green/blue the weight on that input plane).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Write what training changed in conv1's filters here (PNG of now - start, drawn as
+    /// -o draws the filters): the learned part, which the start's noise hides.
+    #[arg(long)]
+    change: Option<PathBuf>,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
 }
 
 /// Arguments of `navfi drone export-onnx`.
@@ -228,7 +256,71 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         Command::Finetune(a) => train_command(&a.train, Some(&a.policy), Trainable::Head),
         Command::Convert(a) => convert_command(a),
         Command::ExportOnnx(a) => export_onnx_command(a),
+        Command::Filters(a) => filters_command(a),
     }
+}
+
+fn filters_command(args: &FiltersArgs) -> anyhow::Result<()> {
+    let (network, config, _) = read_policy(&args.policy)?;
+    let seed = match (args.init_seed, config.settings.trainable) {
+        (Some(seed), _) => seed,
+        (None, Trainable::All) => config.seed,
+        (None, Trainable::Head) => {
+            return Err(input(format!(
+                "--init-seed: {} was fine-tuned (its convolutions are the policy it started from): give the seed of the offline run that made that one",
+                args.policy.display()
+            )));
+        }
+    };
+    let initial = initial_network(&config.settings, TrialSeed::from_value(seed))
+        .map_err(|e| input(format!("--policy {}: {e}", args.policy.display())))?;
+    let changes = navfi_lab::filters::layer_changes(&network, &initial);
+    let (now, start) = (conv1_weights(&network), conv1_weights(&initial));
+    let change: Vec<f32> = now.iter().zip(&start).map(|(a, b)| a - b).collect();
+    for (path, weights) in [(&args.output, &now), (&args.change, &change)] {
+        if let Some(path) = path {
+            let (width, height, rgb) = conv1_filters_picture(weights);
+            write_png(path, width, height, &rgb)
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
+    }
+    if args.json {
+        let report = serde_json::json!({
+            "policy": args.policy.display().to_string(),
+            "init_seed": seed,
+            "iterations": config.iterations,
+            "layers": changes,
+        });
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    println!(
+        "{} ({} iterations; against the initialisation of seed {seed}):",
+        args.policy.display(),
+        config.iterations
+    );
+    println!(
+        "{:<14} {:>8} {:>9} {:>9} {:>9} {:>9} {:>8}",
+        "site", "words", "rms", "rms start", "rms move", "distance", "changed"
+    );
+    for c in &changes {
+        let distance = c
+            .relative_distance
+            .map_or("-".to_string(), |d| format!("{d:.4}"));
+        println!(
+            "{:<14} {:>8} {:>9.5} {:>9.5} {:>9.5} {distance:>9} {:>7.1}%",
+            c.site,
+            c.words,
+            c.rms,
+            c.initial_rms,
+            c.rms_change,
+            100.0 * c.changed_fraction
+        );
+    }
+    println!(
+        "rms move: of now - start; distance: |now - start| / |start| (- where the start is 0); changed: words whose value moved"
+    );
+    Ok(())
 }
 
 /// Reads a policy file and the guard profile it stores, with the file named in errors

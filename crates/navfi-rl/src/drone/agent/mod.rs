@@ -26,7 +26,8 @@ pub use files::{
 pub use flight::{fly_under_faults, fly_under_faults_traced, profile, profile_poses};
 pub use settings::{DroneSettings, Trainable};
 pub use trainer::{
-    DroneTrainer, Episode, FaultyTraining, Snapshot, Transition, train_under_faults,
+    DroneTrainer, Episode, FaultyTraining, Snapshot, Transition, initial_network,
+    train_under_faults,
 };
 
 use crate::drone::camera::Frame;

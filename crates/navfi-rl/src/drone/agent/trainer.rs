@@ -128,7 +128,7 @@ impl DroneTrainer {
     pub fn new(settings: DroneSettings, seed: TrialSeed, start: Option<&C3f2>) -> Result<Self> {
         settings.validate()?;
         let map = DroneMap::named(&settings.map).expect("validated");
-        let mut online = C3f2::new(settings.formats(), &mut seed.stream("init"))?;
+        let mut online = initial_network(&settings, seed)?;
         if let Some(start) = start {
             online.copy_parameters_from(start, false);
         }
@@ -516,6 +516,13 @@ impl DroneTrainer {
             self.target.copy_parameters_from(&self.online, head_only);
         }
     }
+}
+
+/// The network a fresh run of `settings` and `seed` starts from (before any start policy
+/// is copied in): weights and biases drawn from the seed's `"init"` stream, in the
+/// settings' formats. What `navfi drone filters` measures training against.
+pub fn initial_network(settings: &DroneSettings, seed: TrialSeed) -> Result<C3f2> {
+    Ok(C3f2::new(settings.formats(), &mut seed.stream("init"))?)
 }
 
 /// What [`train_under_faults`] produced.
