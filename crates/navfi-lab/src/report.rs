@@ -317,10 +317,13 @@ fn random_step_heatmaps(
 /// intervals: success for Grid World, Mean Safe Flight for the drone. Empty without a
 /// fault-free point to compare with.
 fn largest_effects(summaries: &[PointSummary], drone: bool) -> Vec<String> {
-    // Each point against the fault-free point of its own policy format.
+    // Each point against the fault-free point of its own policy (format, or policy file).
     let baseline_of = |s: &PointSummary| {
         summaries.iter().find(|b| {
-            b.axes.model == "none" && b.axes.mitigation == "none" && b.axes.format == s.axes.format
+            b.axes.model == "none"
+                && b.axes.mitigation == "none"
+                && b.axes.format == s.axes.format
+                && b.axes.policy == s.axes.policy
         })
     };
     let measure = |s: &PointSummary| {
@@ -388,6 +391,9 @@ fn fault_free_findings(summaries: &[PointSummary], drone: bool) -> Vec<String> {
             let mut name = String::from("fault-free");
             if let Some(format) = &s.axes.format {
                 name.push_str(&format!(" {format}"));
+            }
+            if let Some(policy) = &s.axes.policy {
+                name.push_str(&format!(" @{policy}"));
             }
             if s.axes.mitigation != "none" {
                 name.push_str(&format!(" + {}", s.axes.mitigation));
@@ -466,6 +472,9 @@ fn series_name(axes: &Axes) -> String {
     }
     if let Some(format) = &axes.format {
         name.push_str(&format!(" {format}"));
+    }
+    if let Some(policy) = &axes.policy {
+        name.push_str(&format!(" @{policy}"));
     }
     if axes.mitigation != "none" {
         name.push_str(&format!(" + {}", axes.mitigation));
@@ -624,9 +633,14 @@ fn ber_chart(
             .format
             .as_ref()
             .map_or_else(String::new, |f| format!(" {f}"));
+        let policy = s
+            .axes
+            .policy
+            .as_ref()
+            .map_or_else(String::new, |p| format!(" @{p}"));
         for (suffix, interval) in value(s) {
             series.insert(
-                format!("fault-free{format}{mitigation}{suffix}"),
+                format!("fault-free{format}{policy}{mitigation}{suffix}"),
                 vec![
                     (low_ber, interval, interval.n),
                     (high_ber, interval, interval.n),
@@ -1118,8 +1132,26 @@ fn settings_rows(
                 ),
                 ("stage", stage.to_string()),
                 (
-                    "policy",
-                    format!("{} (fnv1a64 {})", drone.policy, drone.policy_checksum),
+                    if drone.compared.is_empty() {
+                        "policy"
+                    } else {
+                        "policies (an axis: every point on each)"
+                    },
+                    std::iter::once((&drone.policy, &drone.policy_checksum, &drone.training))
+                        .chain(
+                            drone
+                                .compared
+                                .iter()
+                                .map(|c| (&c.policy, &c.policy_checksum, &c.training)),
+                        )
+                        .map(|(path, checksum, training)| {
+                            format!(
+                                "{path} (fnv1a64 {checksum}; weights {}, activations {})",
+                                training.weight_format, training.activation_format
+                            )
+                        })
+                        .collect::<Vec<_>>()
+                        .join("; "),
                 ),
                 (
                     "formats",

@@ -6,7 +6,7 @@ use crate::campaign::{Campaign, GridAgent, Stage, System};
 use crate::error::Result;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-pub const CAMPAIGNS: [(&str, &str); 36] = [
+pub const CAMPAIGNS: [(&str, &str); 34] = [
     ("fig4a", include_str!("../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../campaigns/fig4b.toml")),
     (
@@ -35,18 +35,7 @@ pub const CAMPAIGNS: [(&str, &str); 36] = [
     ),
     ("fig9c", include_str!("../../../campaigns/fig9c.toml")),
     ("fig9d", include_str!("../../../campaigns/fig9d.toml")),
-    (
-        "fig9e-q4-11",
-        include_str!("../../../campaigns/fig9e-q4-11.toml"),
-    ),
-    (
-        "fig9e-q7-8",
-        include_str!("../../../campaigns/fig9e-q7-8.toml"),
-    ),
-    (
-        "fig9e-q10-5",
-        include_str!("../../../campaigns/fig9e-q10-5.toml"),
-    ),
+    ("fig9e", include_str!("../../../campaigns/fig9e.toml")),
     ("fig10a", include_str!("../../../campaigns/fig10a.toml")),
     ("fig10b", include_str!("../../../campaigns/fig10b.toml")),
     ("fig11", include_str!("../../../campaigns/fig11.toml")),

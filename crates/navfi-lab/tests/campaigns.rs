@@ -956,6 +956,127 @@ fn a_drone_campaign_flies_the_policy_under_faults_reproducibly() {
     );
 }
 
+/// A policy file of random weights in `weights` (from init seed 3, as above).
+fn random_policy(weights: navfi_core::Format) -> Vec<u8> {
+    use navfi_rl::drone::agent::{DroneSettings, PolicyConfig, policy_bytes};
+    let settings = DroneSettings {
+        weight_format: weights,
+        ..DroneSettings::default()
+    };
+    let network = navfi_nn::c3f2::C3f2::new(
+        navfi_nn::Formats {
+            weights,
+            activations: settings.activation_format,
+        },
+        &mut navfi_core::TrialSeed::from_value(3).stream("init"),
+    )
+    .unwrap();
+    let config = PolicyConfig {
+        settings,
+        seed: 3,
+        iterations: 0,
+        navfi_version: "test".into(),
+    };
+    policy_bytes(&network, &config, None)
+}
+
+#[test]
+fn a_policies_axis_runs_every_point_on_each_policy_on_paired_seeds() {
+    let dir = tempfile::tempdir().unwrap();
+    let files = [
+        (
+            "q4-11.navfi",
+            random_policy(navfi_core::Format::fixed(1, 4, 11)),
+        ),
+        (
+            "q10-5.navfi",
+            random_policy(navfi_core::Format::fixed(1, 10, 5)),
+        ),
+    ];
+    let text = |policies: &str| {
+        format!(
+            "[campaign]\nname = \"formats\"\nseed = 5\nrepetitions = 2\n\n[system]\nenv = \"drone\"\nmap = \"vanleer\"\n{policies}\neval_step_cap = 6\n\n[evaluation]\nstage = \"inference\"\n\n[[sweep]]\nmodel = \"flip\"\ncount = 30\nbits = \"14\"\nsite = \"fc1.weights\"\n\n[[sweep]]\nmodel = \"none\"\n"
+        )
+    };
+    let parse = |policies: &str| {
+        Campaign::parse(&text(policies), "formats.toml", |path| {
+            files
+                .iter()
+                .find(|(name, _)| *name == path)
+                .map(|(_, bytes)| bytes.clone())
+                .ok_or_else(|| format!("no {path}"))
+        })
+        .map_err(|e| e.to_string())
+    };
+    let c = parse("policies = [\"q4-11.navfi\", \"q10-5.navfi\"]").unwrap();
+    let keys: Vec<&str> = c.points.iter().map(|p| p.key.as_str()).collect();
+    assert_eq!(
+        keys,
+        [
+            "flip:count=30:bits=14:site=fc1.weights@q4-11",
+            "flip:count=30:bits=14:site=fc1.weights@q10-5",
+            "none@q4-11",
+            "none@q10-5"
+        ]
+    );
+    assert_eq!(
+        c.points[0].seed_key, c.points[1].seed_key,
+        "paired on seeds"
+    );
+    let mut store = Store::open(&dir.path().join("s.sqlite"), &c, false).unwrap();
+    run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    let records = store.records().unwrap();
+    let of = |key: &str, repetition: u64| {
+        records
+            .iter()
+            .find(|r| r.point == key && r.repetition == repetition)
+            .unwrap()
+            .clone()
+    };
+    for repetition in 0..2 {
+        let (a, b) = (of(keys[0], repetition), of(keys[1], repetition));
+        assert_eq!((a.seed, a.faults_applied), (b.seed, b.faults_applied));
+        // Bit 14 is an integer bit in Q(1,4,11) and in Q(1,10,5): the same positions,
+        // other words (other formats), so other fault digests.
+        assert_ne!(a.faults_digest, b.faults_digest);
+    }
+    // A trial of the second policy is the trial of a campaign of that policy alone.
+    let alone = Campaign::parse(&text("policy = \"q10-5.navfi\""), "formats.toml", |_| {
+        Ok(files[1].1.clone())
+    })
+    .unwrap();
+    let single = navfi_lab::Experiment::new(&alone)
+        .run(&alone.points[0], 1)
+        .unwrap();
+    let paired = of(keys[1], 1);
+    assert_eq!(
+        (single.metrics, single.faults_digest),
+        (paired.metrics, paired.faults_digest)
+    );
+    // One report compares them: a series and a fault-free reference a policy.
+    let out = dir.path().join("report");
+    let files = report::write_report(&store, &out).unwrap();
+    let html = std::fs::read_to_string(out.join("index.html")).unwrap();
+    assert!(
+        html.contains("policies (an axis: every point on each)"),
+        "{html}"
+    );
+    for policy in ["@q4-11", "@q10-5"] {
+        let baseline = format!("fault-free {policy}: Mean Safe Flight");
+        assert!(
+            files.findings.iter().any(|f| f.starts_with(&baseline)),
+            "{policy}: {:?}",
+            files.findings
+        );
+    }
+    // Refused: both keys, a one-file axis.
+    let e = parse("policy = \"q4-11.navfi\"\npolicies = [\"q4-11.navfi\", \"q10-5.navfi\"]")
+        .unwrap_err();
+    assert!(e.contains("formats.toml:") && e.contains("not both"), "{e}");
+    let e = parse("policies = [\"q4-11.navfi\"]").unwrap_err();
+    assert!(e.contains("at least two"), "{e}");
+}
+
 #[test]
 fn a_drone_campaign_checks_its_policy_stage_and_sites() {
     let bad = |text: &str, bytes: Vec<u8>| {

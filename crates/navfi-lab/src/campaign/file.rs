@@ -43,6 +43,7 @@ pub(super) struct SystemTable {
     pub(super) format: Option<Spanned<String>>,
     pub(super) activation_format: Option<Spanned<String>>,
     pub(super) policy: Option<Spanned<String>>,
+    pub(super) policies: Option<Spanned<Vec<String>>>,
     pub(super) hidden: Option<Spanned<usize>>,
     pub(super) optimizer: Option<Spanned<String>>,
     pub(super) final_learning_rate: Option<Spanned<f32>>,

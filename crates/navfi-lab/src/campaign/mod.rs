@@ -199,6 +199,30 @@ pub struct DroneSystem {
     /// The guard profile the file stores, if it stores one.
     #[serde(skip)]
     pub stored_profile: Option<Arc<RangeProfile>>,
+    /// The `policies` axis past its first file (the one above): every point also runs on
+    /// each, keyed `fault@name` (see [`DroneSystem::policy_name`]) and paired on seeds.
+    /// Empty without the axis, and then not serialized, so digests stay what they were.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub compared: Vec<ComparedPolicy>,
+}
+
+/// One more policy file of a drone campaign's `policies` axis, read and checked whole.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ComparedPolicy {
+    /// The policy file as the campaign names it.
+    pub policy: String,
+    /// FNV-1a 64 of the file.
+    pub policy_checksum: String,
+    /// The settings it was trained with (its formats among them).
+    pub training: navfi_rl::drone::agent::DroneSettings,
+    /// The seed it was trained with.
+    pub policy_seed: u64,
+    /// Its network.
+    #[serde(skip)]
+    pub network: DroneNetwork,
+    /// The guard profile the file stores, if it stores one.
+    #[serde(skip)]
+    pub stored_profile: Option<Arc<RangeProfile>>,
 }
 
 /// The network a drone campaign flies: navfi's C3F2 from a policy file, or a user's ONNX
@@ -245,18 +269,73 @@ impl DroneSystem {
             cap: self.cap,
             fine_tuning: self.fine_tuning,
             onnx: self.onnx,
+            compared: self
+                .compared
+                .iter()
+                .map(|c| stored::StoredPolicy {
+                    policy: c.policy.clone(),
+                    policy_checksum: c.policy_checksum.clone(),
+                    training: c.training.clone(),
+                    policy_seed: c.policy_seed,
+                })
+                .collect(),
         }
     }
 
-    /// The settings a training trial fine-tunes with (`None` for inference campaigns).
-    pub fn fine_tuning_settings(&self) -> Option<navfi_rl::drone::agent::DroneSettings> {
+    /// Policies the campaign flies: the system's, then the `policies` axis' others.
+    pub fn policy_count(&self) -> usize {
+        1 + self.compared.len()
+    }
+
+    /// The network of policy `index` (0: the system's; see [`Point::policy`]). Panics past
+    /// [`policy_count`](Self::policy_count).
+    pub fn network_of(&self, index: usize) -> &DroneNetwork {
+        match index {
+            0 => &self.network,
+            k => &self.compared[k - 1].network,
+        }
+    }
+
+    /// The guard profile policy `index`'s file stores, if any.
+    pub fn stored_profile_of(&self, index: usize) -> Option<&Arc<RangeProfile>> {
+        match index {
+            0 => self.stored_profile.as_ref(),
+            k => self.compared[k - 1].stored_profile.as_ref(),
+        }
+    }
+
+    /// The settings policy `index` was trained with.
+    pub fn training_of(&self, index: usize) -> &navfi_rl::drone::agent::DroneSettings {
+        match index {
+            0 => &self.training,
+            k => &self.compared[k - 1].training,
+        }
+    }
+
+    /// The name points of policy `index` are keyed by (`fault@name`): its file's stem.
+    pub fn policy_name(&self, index: usize) -> String {
+        let path = match index {
+            0 => &self.policy,
+            k => &self.compared[k - 1].policy,
+        };
+        std::path::Path::new(path)
+            .file_stem()
+            .map_or(path.clone(), |stem| stem.to_string_lossy().into_owned())
+    }
+
+    /// The settings a training trial of policy `index` fine-tunes with (`None` for
+    /// inference campaigns).
+    pub fn fine_tuning_settings(
+        &self,
+        index: usize,
+    ) -> Option<navfi_rl::drone::agent::DroneSettings> {
         self.fine_tuning
             .map(|f| navfi_rl::drone::agent::DroneSettings {
                 iterations: f.iterations,
                 warmup: f.warmup,
                 ramp_end: f.ramp_end,
                 trainable: navfi_rl::drone::agent::Trainable::Head,
-                ..self.training.clone()
+                ..self.training_of(index).clone()
             })
     }
 }
@@ -377,7 +456,8 @@ impl System {
     }
 
     /// The fault sites of the system's policy with their formats, in injection order, as
-    /// the policy itself names them (the Q-table; the DQN's or C3F2's buffers).
+    /// the policy itself names them (the Q-table; the DQN's or C3F2's buffers); a drone's
+    /// `policies` axis adds its other policies' formats of the same sites.
     pub fn sites(&self) -> Vec<(String, Format)> {
         match self {
             Self::GridWorld(GridWorldSystem {
@@ -388,7 +468,18 @@ impl System {
                 agent: GridAgent::Dqn(s),
                 ..
             }) => DqnPolicy::site_formats(s).expect("settings checked when parsed"),
-            Self::Drone(drone) => drone.network.as_network().site_formats(),
+            // Every policy of a `policies` axis: the same sites, perhaps in other formats.
+            Self::Drone(drone) => {
+                let mut sites: Vec<(String, Format)> = Vec::new();
+                for k in 0..drone.policy_count() {
+                    for site in drone.network_of(k).as_network().site_formats() {
+                        if !sites.contains(&site) {
+                            sites.push(site);
+                        }
+                    }
+                }
+                sites
+            }
         }
     }
 
@@ -577,6 +668,11 @@ pub struct Point {
     /// the axes hold it as text (and stores read it back from there).
     #[serde(skip)]
     pub format: Option<Format>,
+    /// The drone policy this point flies (an index: 0 is `system.policy`, then the
+    /// `policies` axis' others; see [`DroneSystem::network_of`]). Not serialized: the axes
+    /// hold its name.
+    #[serde(skip)]
+    pub policy: usize,
 }
 
 /// The axis values of a point.
@@ -608,6 +704,9 @@ pub struct Axes {
     /// when absent, so older campaigns keep their digests.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub random_step: Option<String>,
+    /// The drone policy's name where a `policies` axis set it (not serialized otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub policy: Option<String>,
     /// The policy's format, where a sweep's format axis set it (not serialized otherwise).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub format: Option<String>,
@@ -691,9 +790,11 @@ impl Campaign {
         let mut points: Vec<Point> = Vec::new();
         for sweep in &parsed.sweeps {
             for point in sweep::points(sweep, evaluation.stage, guarded, &system, run, &source)? {
-                for point in under_mitigations(&point, &evaluation.mitigations) {
-                    if !points.iter().any(|p| p.key == point.key) {
-                        points.push(point);
+                for point in under_policies(&point, &system) {
+                    for point in under_mitigations(&point, &evaluation.mitigations) {
+                        if !points.iter().any(|p| p.key == point.key) {
+                            points.push(point);
+                        }
                     }
                 }
             }
@@ -775,6 +876,28 @@ fn run_length(system: &System, evaluation: &Evaluation) -> (Option<u64>, Option<
         }
         System::Drone(drone) => (None, drone.fine_tuning.map(|f| f.iterations)),
     }
+}
+
+/// A point on each policy of a drone campaign's `policies` axis (the point itself
+/// without one): the same fault and seed key, so the policies meet the same faults on the
+/// same seeds, the key suffixed `@name`.
+fn under_policies(point: &Point, system: &System) -> Vec<Point> {
+    let System::Drone(drone) = system else {
+        return vec![point.clone()];
+    };
+    if drone.compared.is_empty() {
+        return vec![point.clone()];
+    }
+    (0..drone.policy_count())
+        .map(|index| {
+            let mut point = point.clone();
+            let name = drone.policy_name(index);
+            point.key = format!("{}@{name}", point.key);
+            point.policy = index;
+            point.axes.policy = Some(name);
+            point
+        })
+        .collect()
 }
 
 /// A point under each mitigation: the same fault and seed key (so the points are paired),

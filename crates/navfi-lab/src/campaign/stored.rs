@@ -85,6 +85,22 @@ pub struct StoredDrone {
     /// The policy is an ONNX model (only `training`'s formats apply).
     #[serde(default)]
     pub onnx: bool,
+    /// The `policies` axis past `policy` (empty without one).
+    #[serde(default)]
+    pub compared: Vec<StoredPolicy>,
+}
+
+/// A policy file of a stored `policies` axis.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct StoredPolicy {
+    /// The file as the campaign named it.
+    pub policy: String,
+    /// FNV-1a 64 of the file.
+    pub policy_checksum: String,
+    /// The settings it was trained with.
+    pub training: DroneSettings,
+    /// The seed it was trained with.
+    pub policy_seed: u64,
 }
 
 /// The system's JSON as stores write it.
@@ -163,19 +179,36 @@ impl StoredDrone {
                 f.iterations, f.warmup, f.ramp_end, training.greedy_cap
             )
         });
-        format!(
-            "C3F2 Double DQN policy {} (fnv1a64 {}), {} trained on map {} for {} iterations with seed {}; weights {}, activations {}; evaluation flights of at most {} steps, stopping only on a collision{trial}",
-            self.policy,
-            self.policy_checksum,
-            match training.trainable {
-                Trainable::All => "every layer",
-                Trainable::Head => "fc1 and fc2",
-            },
-            training.map,
-            training.iterations,
+        let policy = |path: &str, checksum: &str, training: &DroneSettings, seed: u64| {
+            format!(
+                "C3F2 Double DQN policy {path} (fnv1a64 {checksum}), {} trained on map {} for {} iterations with seed {seed}; weights {}, activations {}",
+                match training.trainable {
+                    Trainable::All => "every layer",
+                    Trainable::Head => "fc1 and fc2",
+                },
+                training.map,
+                training.iterations,
+                training.weight_format,
+                training.activation_format,
+            )
+        };
+        let mut text = policy(
+            &self.policy,
+            &self.policy_checksum,
+            training,
             self.policy_seed,
-            training.weight_format,
-            training.activation_format,
+        );
+        for other in &self.compared {
+            text.push_str("; and on every point (the policies axis, keyed @name) ");
+            text.push_str(&policy(
+                &other.policy,
+                &other.policy_checksum,
+                &other.training,
+                other.policy_seed,
+            ));
+        }
+        format!(
+            "{text}; evaluation flights of at most {} steps, stopping only on a collision{trial}",
             self.cap
         )
     }

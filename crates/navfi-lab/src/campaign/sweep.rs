@@ -399,10 +399,12 @@ fn fault_point(fault: FaultSpec) -> Point {
             site: fault.sites().as_str().to_string(),
             mitigation: no_mitigation(),
             random_step,
+            policy: None,
             format: None,
         },
         fault: Some(fault),
         format: None,
+        policy: 0,
     }
 }
 
@@ -424,9 +426,11 @@ fn fault_free() -> Point {
             site: "*".into(),
             mitigation: no_mitigation(),
             random_step: None,
+            policy: None,
             format: None,
         },
         format: None,
+        policy: 0,
     }
 }
 

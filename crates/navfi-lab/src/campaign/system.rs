@@ -3,8 +3,8 @@
 
 use super::file::{EvaluationTable, Source, SystemTable, at};
 use super::{
-    DroneNetwork, DroneSystem, Evaluation, FineTuning, GridAgent, GridWorldSystem, Mitigation,
-    Stage, System,
+    ComparedPolicy, DroneNetwork, DroneSystem, Evaluation, FineTuning, GridAgent, GridWorldSystem,
+    Mitigation, Stage, System,
 };
 use crate::error::{Error, Result};
 use navfi_core::Format;
@@ -34,6 +34,7 @@ pub(super) fn system(
     source.refuse_keys(
         &[
             ("policy", at(&table.policy)),
+            ("policies", at(&table.policies)),
             ("fine_tune_iterations", at(&table.fine_tune_iterations)),
             ("warmup", at(&table.warmup)),
             ("ramp_end", at(&table.ramp_end)),
@@ -125,28 +126,79 @@ fn drone_system(
         &grid_world_keys,
         "the drone's policy comes from its file; this key is for Grid World",
     )?;
-    let Some(policy) = &table.policy else {
-        return Err(source.error(
-            table.env.span(),
-            "system.policy: a drone campaign needs the trained policy file (navfi drone train)",
-        ));
+    // `policies` (an axis: every point under each) names the system's policy first.
+    let listed = table.policies.as_ref().map(|list| {
+        let paths = list.get_ref();
+        (
+            paths
+                .iter()
+                .map(|p| Spanned::new(list.span(), p.clone()))
+                .collect::<Vec<_>>(),
+            list.span(),
+        )
+    });
+    let first = listed
+        .as_ref()
+        .and_then(|(paths, _)| paths.first().cloned());
+    let policy = match (&table.policy, &listed, &first) {
+        (Some(_), Some((_, span)), _) => {
+            return Err(source.error(
+                span.clone(),
+                "system.policies: give policy (one file) or policies (an axis of files), not both",
+            ));
+        }
+        (_, Some((paths, span)), _) if paths.len() < 2 => {
+            return Err(source.error(
+                span.clone(),
+                "system.policies: an axis of at least two policy files (one is system.policy)",
+            ));
+        }
+        (Some(policy), None, _) => policy,
+        (None, Some(_), Some(first)) => first,
+        _ => {
+            return Err(source.error(
+                table.env.span(),
+                "system.policy: a drone campaign needs the trained policy file (navfi drone train)",
+            ));
+        }
     };
+    if onnx && listed.is_some() {
+        return Err(source.error(
+            policy.span(),
+            "system.policies: the policy axis compares C3F2 policy files; fly one ONNX model a campaign",
+        ));
+    }
     let bytes = read_file(policy.get_ref())
         .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
-    let (network, training, policy_seed, stored_profile) = if onnx {
-        onnx_policy(table, source, policy, &bytes)?
+    let key = if listed.is_some() {
+        "policies"
     } else {
-        // The profile too: trials rely on the file having been checked whole.
-        let (network, config, stored_profile) =
-            navfi_rl::drone::agent::load_policy_and_profile(&bytes)
-                .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
+        "policy"
+    };
+    let (network, training, policy_seed, stored_profile) = if onnx {
+        let (network, training, seed, profile) = onnx_policy(table, source, policy, &bytes)?;
+        (network, training, seed, profile.map(Arc::new))
+    } else {
+        let compared = c3f2_policy(policy, &bytes, key, source)?;
         (
-            DroneNetwork::C3f2(Arc::new(network)),
-            config.settings,
-            config.seed,
-            stored_profile,
+            compared.network,
+            compared.training,
+            compared.policy_seed,
+            compared.stored_profile,
         )
     };
+    let mut compared = Vec::new();
+    for path in listed.iter().flat_map(|(paths, _)| &paths[1..]) {
+        if path.get_ref().ends_with(".onnx") {
+            return Err(source.error(
+                path.span(),
+                "system.policies: the policy axis compares C3F2 policy files",
+            ));
+        }
+        let bytes = read_file(path.get_ref())
+            .map_err(|e| source.error(path.span(), format!("system.policies: {e}")))?;
+        compared.push(c3f2_policy(path, &bytes, key, source)?);
+    }
     let cap = table.eval_step_cap.as_ref().map_or(500, |c| *c.get_ref());
     if cap == 0 {
         let span = table.eval_step_cap.as_ref().map_or(0..0, |c| c.span());
@@ -163,9 +215,10 @@ fn drone_system(
         fine_tuning,
         onnx,
         network,
-        stored_profile: stored_profile.map(Arc::new),
+        stored_profile,
+        compared,
     };
-    if let Some(settings) = system.fine_tuning_settings() {
+    for settings in (0..system.policy_count()).filter_map(|k| system.fine_tuning_settings(k)) {
         settings.validate().map_err(|e| {
             let span = table
                 .ramp_end
@@ -257,6 +310,31 @@ fn positive_episodes(table: &SystemTable, source: &Source) -> Result<Option<u32>
         Some(episodes) => Ok(Some(*episodes.get_ref())),
         None => Ok(None),
     }
+}
+
+/// A C3F2 policy file (`bytes`, read from `path`) checked whole, its profile too: trials rely
+/// on that. Errors name `system.KEY`.
+fn c3f2_policy(
+    path: &Spanned<String>,
+    bytes: &[u8],
+    key: &str,
+    source: &Source,
+) -> Result<ComparedPolicy> {
+    let (network, config, stored_profile) = navfi_rl::drone::agent::load_policy_and_profile(bytes)
+        .map_err(|e| {
+            source.error(
+                path.span(),
+                format!("system.{key}: {}: {e}", path.get_ref()),
+            )
+        })?;
+    Ok(ComparedPolicy {
+        policy: path.get_ref().clone(),
+        policy_checksum: format!("{:016x}", navfi_core::seed::fnv1a_bytes(bytes)),
+        training: config.settings,
+        policy_seed: config.seed,
+        network: DroneNetwork::C3f2(Arc::new(network)),
+        stored_profile: stored_profile.map(Arc::new),
+    })
 }
 
 /// A drone campaign's ONNX policy: the model in the campaign's formats (`format`, default

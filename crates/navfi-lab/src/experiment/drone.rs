@@ -14,31 +14,40 @@ use navfi_rl::drone::{Flight, Pose};
 use navfi_rl::faults::InferenceFaults;
 use navfi_rl::{FaultSchedule, InjectionLog};
 
-/// What a drone campaign's trials share: the world, the policy, and (for the guard) its
-/// fault-free profile: the one its file stores, or for a file without one, the one
+/// What a drone campaign's trials share: the world, the policies, and (for the guard) each
+/// one's fault-free profile: the one its file stores, or for a file without one, the one
 /// `navfi drone train` would store, from the campaign seed.
 pub(super) struct DroneExperiment<'a> {
     system: &'a DroneSystem,
     evaluation: &'a Evaluation,
     world: VoxelWorld,
     spawns: Vec<Pose>,
-    profile: RangeProfile,
+    /// A profile a policy, as `Point::policy` indexes them.
+    profiles: Vec<RangeProfile>,
 }
 
 impl<'a> DroneExperiment<'a> {
     /// The experiment of a drone campaign with this system, evaluation and seed.
     pub(super) fn new(system: &'a DroneSystem, evaluation: &'a Evaluation, seed: u64) -> Self {
-        let profile = match (&system.stored_profile, &system.network) {
-            (Some(profile), _) => RangeProfile::clone(profile),
-            (None, DroneNetwork::C3f2(network)) => stored_profile(&**network, &system.map, seed),
-            (None, DroneNetwork::Onnx(network)) => stored_profile(&**network, &system.map, seed),
-        };
+        let profiles = (0..system.policy_count())
+            .map(
+                |k| match (system.stored_profile_of(k), system.network_of(k)) {
+                    (Some(profile), _) => RangeProfile::clone(profile),
+                    (None, DroneNetwork::C3f2(network)) => {
+                        stored_profile(&**network, &system.map, seed)
+                    }
+                    (None, DroneNetwork::Onnx(network)) => {
+                        stored_profile(&**network, &system.map, seed)
+                    }
+                },
+            )
+            .collect();
         Self {
             system,
             evaluation,
             world: system.map.world(),
             spawns: system.map.spawns.clone(),
-            profile,
+            profiles,
         }
     }
 
@@ -53,7 +62,7 @@ impl<'a> DroneExperiment<'a> {
     ) -> navfi_rl::Result<(Metrics, InjectionLog)> {
         let (metrics, log, _) = match self.evaluation.stage {
             Stage::Inference => self.inference_trial(point, repetition, schedule, seed, None)?,
-            Stage::Training => self.training_trial(repetition, schedule, seed, None)?,
+            Stage::Training => self.training_trial(point, repetition, schedule, seed, None)?,
         };
         Ok((metrics, log))
     }
@@ -75,7 +84,7 @@ impl<'a> DroneExperiment<'a> {
                     self.inference_trial(point, repetition, schedule, seed, Some(&mut paths))?
                 }
                 Stage::Training => {
-                    self.training_trial(repetition, schedule, seed, Some(&mut paths))?
+                    self.training_trial(point, repetition, schedule, seed, Some(&mut paths))?
                 }
             }
             .2;
@@ -98,8 +107,9 @@ impl<'a> DroneExperiment<'a> {
         paths: Option<&mut Vec<Vec<Pose>>>,
     ) -> navfi_rl::Result<(Metrics, InjectionLog, Vec<Flight>)> {
         let guard_mode = guard_mode(point.mitigation);
-        let guard = guard_mode.map(|mode| RangeGuard::new(self.profile.clone(), mode));
-        let network = self.system.network.as_network();
+        let guard =
+            guard_mode.map(|mode| RangeGuard::new(self.profiles[point.policy].clone(), mode));
+        let network = self.system.network_of(point.policy).as_network();
         let mut faults = InferenceFaults::new(
             schedule,
             &network.sites(),
@@ -107,7 +117,7 @@ impl<'a> DroneExperiment<'a> {
             guard,
             seed.stream("faults"),
         )?;
-        let flights = match &self.system.network {
+        let flights = match self.system.network_of(point.policy) {
             DroneNetwork::C3f2(network) => {
                 self.flights(&**network, repetition, &mut faults, seed, paths)?
             }
@@ -126,6 +136,7 @@ impl<'a> DroneExperiment<'a> {
     /// flies.
     fn training_trial(
         &self,
+        point: &Point,
         repetition: u64,
         schedule: &FaultSchedule,
         seed: TrialSeed,
@@ -133,9 +144,9 @@ impl<'a> DroneExperiment<'a> {
     ) -> navfi_rl::Result<(Metrics, InjectionLog, Vec<Flight>)> {
         let settings = self
             .system
-            .fine_tuning_settings()
+            .fine_tuning_settings(point.policy)
             .expect("training campaigns fine-tune (checked when parsed)");
-        let DroneNetwork::C3f2(network) = &self.system.network else {
+        let DroneNetwork::C3f2(network) = self.system.network_of(point.policy) else {
             unreachable!("an ONNX policy's campaign cannot fine-tune (refused when parsed)");
         };
         let run = train_under_faults(settings, seed, Some(network), schedule)?;
