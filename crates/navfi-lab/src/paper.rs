@@ -110,12 +110,32 @@ pub const CLAIMS: &[PaperClaim] = &[
     PaperClaim {
         campaign: "fig9a",
         figure: "Fig. 9a",
-        says: "Drone training: stuck-at-1 faults (BER 1e-3) severely affect the drone's safe flight distance, while stuck-at-0's impact is moderate.",
+        says: "Drone training: with a transient fault injected in a single random step of online training, the flight quality degrades with higher BER and later fault occurrence; stuck-at-1 faults (BER 1e-3) severely affect the drone's safe flight distance, while stuck-at-0's impact is moderate.",
     },
     PaperClaim {
         campaign: "fig9b",
-        figure: "Fig. 9b",
-        says: "Drone inference: weights are more sensitive to transient faults than activations, a fault in a filter being multiplied across the whole feature map.",
+        figure: "Fig. 9b (indoor-long)",
+        says: "Transient faults injected in the trained policy's weights (100 repetitions a case) have similar impact trends on indoor-long and indoor-vanleer: more flight quality degradation with higher BER.",
+    },
+    PaperClaim {
+        campaign: "fig9b-vanleer",
+        figure: "Fig. 9b (indoor-vanleer)",
+        says: "Faults have similar impact trends on both indoor-long and indoor-vanleer, which brings more flight quality degradation with higher BER.",
+    },
+    PaperClaim {
+        campaign: "fig9c",
+        figure: "Fig. 9c",
+        says: "The input buffer is relatively immune to transient faults; transient faults in ReLU activations bring more flight distance drop than inputs; permanent faults in activations destroy the task; weights are more sensitive to transient faults than activations, a fault in a filter being multiplied across the whole feature map.",
+    },
+    PaperClaim {
+        campaign: "fig9d",
+        figure: "Fig. 9d",
+        says: "The first two convolutional layers exhibit higher resiliency to transient faults (max-pooling and ReLU discard faulty values); later layers are generally more vulnerable, and the second fully-connected layer is the most vulnerable.",
+    },
+    PaperClaim {
+        campaign: "fig9e",
+        figure: "Fig. 9e",
+        says: "With the same flight quality baseline, Q(1,4,11) consistently exhibits higher resilience than Q(1,7,8) and Q(1,10,5): its narrower range already captures the weights, while a flip in an MSB of Q(1,10,5) deviates further from zero.",
     },
     PaperClaim {
         campaign: "fig12b",
