@@ -161,6 +161,47 @@ fn draw(directory: &Path, name: &str, render: impl FnOnce(&Path) -> Result<()>) 
     })
 }
 
+/// A heatmap over BER (rows) and a time axis (columns), with its CSV.
+struct HeatmapFigure {
+    /// The file name of the SVG and CSV, without extension.
+    stem: String,
+    title: String,
+    x_label: &'static str,
+    columns: Vec<String>,
+    rows: Vec<String>,
+    values: Vec<Vec<Option<f64>>>,
+    tips: Vec<Vec<Option<String>>>,
+    csv: String,
+    caption: String,
+}
+
+impl HeatmapFigure {
+    /// Draws the SVG, writes the CSV and adds the figure.
+    fn write(self, directory: &Path, figures: &mut Vec<Figure>) -> Result<()> {
+        let (svg, csv_name) = (format!("{}.svg", self.stem), format!("{}.csv", self.stem));
+        draw(directory, &svg, |path| {
+            plot::heatmap(
+                path,
+                &self.title,
+                self.x_label,
+                "bit error rate",
+                &self.columns,
+                &self.rows,
+                &self.values,
+                &self.tips,
+            )
+        })?;
+        write_file(&directory.join(&csv_name), self.csv.as_bytes())?;
+        figures.push(Figure {
+            title: self.title,
+            svg,
+            csv: csv_name,
+            caption: self.caption,
+        });
+        Ok(())
+    }
+}
+
 /// Steps of a random-step range are binned in this many bins of equal width.
 const STEP_BINS: u64 = 5;
 
@@ -267,21 +308,6 @@ fn random_step_heatmaps(
             .collect();
         let columns: Vec<String> = bins.iter().map(|(a, b)| format!("{a}-{}", b - 1)).collect();
         let rows: Vec<String> = bers.iter().map(|&b| plot::compact(b)).collect();
-        let title = format!("Mean Safe Flight, {name} in fine-tuning");
-        let svg = format!("random_step_{index}.svg");
-        let csv_name = format!("random_step_{index}.csv");
-        draw(directory, &svg, |path| {
-            plot::heatmap(
-                path,
-                &title,
-                "drawn injection step (binned)",
-                "bit error rate",
-                &columns,
-                &rows,
-                &values,
-                &tips,
-            )
-        })?;
         let mut csv = String::from("ber,first_step,last_step,trials,msf,low,high\n");
         for (r, &ber) in bers.iter().enumerate() {
             for (c, &(a, b)) in bins.iter().enumerate() {
@@ -299,15 +325,20 @@ fn random_step_heatmaps(
                 }
             }
         }
-        write_file(&directory.join(&csv_name), csv.as_bytes())?;
-        figures.push(Figure {
-            title,
-            svg,
-            csv: csv_name,
+        HeatmapFigure {
+            stem: format!("random_step_{index}"),
+            title: format!("Mean Safe Flight, {name} in fine-tuning"),
+            x_label: "drawn injection step (binned)",
+            columns,
+            rows,
+            values,
+            tips,
+            csv,
             caption: format!(
                 "Each trial drew one fine-tuning step in {from}..{to} for its transient flips, uniformly; a cell is the mean Mean Safe Flight of the trials whose step fell in its bin ({STEP_BINS} bins; darker is worse). Intervals: BCa bootstrap, 95%, in the CSV and the tooltips."
             ),
-        });
+        }
+        .write(directory, figures)?;
     }
     Ok(())
 }
@@ -535,23 +566,8 @@ fn heatmaps(summaries: &[PointSummary], directory: &Path, figures: &mut Vec<Figu
                     .collect()
             })
             .collect();
-        let svg = format!("heatmap_{index}.svg");
-        let csv_name = format!("heatmap_{index}.csv");
         let columns: Vec<String> = episodes.iter().map(u64::to_string).collect();
         let rows: Vec<String> = bers.iter().map(|&b| plot::compact(b)).collect();
-        let title = format!("Success rate, {name} in training");
-        draw(directory, &svg, |path| {
-            plot::heatmap(
-                path,
-                &title,
-                "injection episode",
-                "bit error rate",
-                &columns,
-                &rows,
-                &values,
-                &tips,
-            )
-        })?;
         let mut csv = String::from("ber,episode,trials,success,low,high\n");
         for &b in &bers {
             for &e in &episodes {
@@ -565,13 +581,18 @@ fn heatmaps(summaries: &[PointSummary], directory: &Path, figures: &mut Vec<Figu
                 }
             }
         }
-        write_file(&directory.join(&csv_name), csv.as_bytes())?;
-        figures.push(Figure {
-            title,
-            svg,
-            csv: csv_name,
+        HeatmapFigure {
+            stem: format!("heatmap_{index}"),
+            title: format!("Success rate, {name} in training"),
+            x_label: "injection episode",
+            columns,
+            rows,
+            values,
+            tips,
+            csv,
             caption: "Greedy success after training with bit flips injected at one episode (colour: success rate; darker is worse). Intervals in the CSV.".into(),
-        });
+        }
+        .write(directory, figures)?;
     }
     Ok(())
 }
