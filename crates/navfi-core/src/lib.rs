@@ -9,6 +9,8 @@
 //! - [`fault`]: [`FaultSpec`] (model, amount, bits, sites, persistence, timing) and the
 //!   injector [`FaultSpec::inject`], which samples in O(faults) and returns a replayable
 //!   [`FaultList`].
+//! - [`protection`]: redundancy codes for stored words (SEC-DED (72, 64), parity, TMR),
+//!   decoding exactly as the hardware does, with their memory overhead.
 //! - [`seed`]: [`TrialSeed`], the documented hash of (campaign seed, point key, repetition)
 //!   into independent random streams.
 //!
@@ -48,6 +50,7 @@ pub mod buffer;
 pub mod error;
 pub mod fault;
 pub mod format;
+pub mod protection;
 pub mod seed;
 
 pub use buffer::{Buffer, StuckWord};

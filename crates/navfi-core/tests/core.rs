@@ -4,4 +4,5 @@ mod core {
     pub mod formats;
     pub mod golden;
     pub mod injection;
+    pub mod protection;
 }
