@@ -1075,6 +1075,11 @@ fn a_policies_axis_runs_every_point_on_each_policy_on_paired_seeds() {
     assert!(e.contains("formats.toml:") && e.contains("not both"), "{e}");
     let e = parse("policies = [\"q4-11.navfi\"]").unwrap_err();
     assert!(e.contains("at least two"), "{e}");
+    let e = parse("policies = [\"q4-11.navfi\", \"model.onnx\"]").unwrap_err();
+    assert!(
+        e.contains("`model.onnx`") && e.contains("C3F2 policy files"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -162,19 +162,26 @@ fn drone_system(
             ));
         }
     };
-    if onnx && listed.is_some() {
-        return Err(source.error(
-            policy.span(),
-            "system.policies: the policy axis compares C3F2 policy files; fly one ONNX model a campaign",
-        ));
-    }
-    let bytes = read_file(policy.get_ref())
-        .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
     let key = if listed.is_some() {
         "policies"
     } else {
         "policy"
     };
+    if let Some(model) = listed
+        .iter()
+        .flat_map(|(paths, _)| paths)
+        .find(|p| p.get_ref().ends_with(".onnx"))
+    {
+        return Err(source.error(
+            model.span(),
+            format!(
+                "system.policies: `{}`: the policy axis compares C3F2 policy files; fly one ONNX model a campaign (system.policy)",
+                model.get_ref()
+            ),
+        ));
+    }
+    let bytes = read_file(policy.get_ref())
+        .map_err(|e| source.error(policy.span(), format!("system.{key}: {e}")))?;
     let (network, training, policy_seed, stored_profile) = if onnx {
         let (network, training, seed, profile) = onnx_policy(table, source, policy, &bytes)?;
         (network, training, seed, profile.map(Arc::new))
@@ -189,12 +196,6 @@ fn drone_system(
     };
     let mut compared = Vec::new();
     for path in listed.iter().flat_map(|(paths, _)| &paths[1..]) {
-        if path.get_ref().ends_with(".onnx") {
-            return Err(source.error(
-                path.span(),
-                "system.policies: the policy axis compares C3F2 policy files",
-            ));
-        }
         let bytes = read_file(path.get_ref())
             .map_err(|e| source.error(path.span(), format!("system.policies: {e}")))?;
         compared.push(c3f2_policy(path, &bytes, key, source)?);
