@@ -754,6 +754,28 @@ fn drone_train_resumes_from_its_checkpoint_and_fly_reads_the_policy() {
     let refused = navfi(&["drone", "filters", "--policy", policy.to_str().unwrap()]);
     assert_eq!(refused.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&refused.stderr).contains("--init-seed"));
+    let p = policy.to_str().unwrap();
+    for args in [
+        vec![
+            "drone",
+            "filters",
+            "--policy",
+            p,
+            "--init-seed",
+            "0",
+            "-o",
+            p,
+        ],
+        vec!["drone", "map", "--map", "vanleer", "--policy", p, "-o", p],
+    ] {
+        let out = navfi(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains("write elsewhere"));
+    }
+    assert!(
+        std::fs::read(&policy).unwrap().starts_with(b"NAVFI-POLICY"),
+        "intact"
+    );
     // A run of 20 iterations extended to 40 is the run of 40; a length below the
     // checkpoint's is refused.
     let (short, extended) = (dir.join("short"), dir.join("extended.navfi"));

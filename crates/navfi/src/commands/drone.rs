@@ -261,6 +261,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 }
 
 fn filters_command(args: &FiltersArgs) -> anyhow::Result<()> {
+    for (flag, path) in [("-o", &args.output), ("--change", &args.change)] {
+        if let Some(path) = path {
+            output::refuse_overwriting_inputs(flag, path, &[("--policy", &args.policy)])?;
+        }
+    }
     let (network, config, _) = read_policy(&args.policy)?;
     let seed = match (args.init_seed, config.settings.trainable) {
         (Some(seed), _) => seed,
@@ -584,6 +589,7 @@ fn map_command(args: &MapArgs) -> anyhow::Result<()> {
     let map = load(&args.flight.map)?;
     let mut view = TopView::of(&map, args.height);
     if let Some(policy) = &args.flight.policy {
+        output::refuse_overwriting_inputs("-o", &args.output, &[("--policy", Path::new(policy))])?;
         let episodes = args.flight.episodes.unwrap_or(6);
         let faulty = flight_request(&args.flight, policy, episodes, true)?;
         let clean = FlightRequest {
