@@ -39,14 +39,31 @@ const fn data_positions() -> [u8; 64] {
     positions
 }
 
-/// XOR of the positions of the set data bits.
+/// For each check bit i, the data bits whose position has bit i set.
+const SYNDROME_MASKS: [u64; 7] = syndrome_masks();
+
+const fn syndrome_masks() -> [u64; 7] {
+    let mut masks = [0u64; 7];
+    let mut k = 0;
+    while k < 64 {
+        let mut i = 0;
+        while i < 7 {
+            if DATA_POSITIONS[k] & (1 << i) != 0 {
+                masks[i] |= 1 << k;
+            }
+            i += 1;
+        }
+        k += 1;
+    }
+    masks
+}
+
+/// XOR of the positions of the set data bits: bit i is the parity of the data under mask i
+/// (seven population counts, not a loop over the set bits).
 fn data_syndrome(data: u64) -> u32 {
     let mut syndrome = 0u32;
-    let mut bits = data;
-    while bits != 0 {
-        let k = bits.trailing_zeros();
-        syndrome ^= DATA_POSITIONS[k as usize] as u32;
-        bits &= bits - 1;
+    for (i, mask) in SYNDROME_MASKS.iter().enumerate() {
+        syndrome |= ((data & mask).count_ones() & 1) << i;
     }
     syndrome
 }
@@ -138,6 +155,13 @@ mod tests {
         // Both: 3 ^ 5 = 6 = 0b110: check bits 2 and 4; four ones, overall clear.
         assert_eq!(encode(3), 0b0000_0110);
         assert_eq!(DATA_POSITIONS[..4], [3, 5, 6, 7]);
+        // The masks' syndrome is the XOR of the set bits' positions, for any word.
+        for data in [0x0123_4567_89ab_cdefu64, u64::MAX, 1 << 63] {
+            let xor = (0..64)
+                .filter(|k| data >> k & 1 == 1)
+                .fold(0u32, |s, k| s ^ DATA_POSITIONS[k] as u32);
+            assert_eq!(data_syndrome(data), xor);
+        }
         assert_eq!(DATA_POSITIONS[63], 71);
         assert_eq!(OVERHEAD.fraction(), 0.125);
     }
