@@ -1165,12 +1165,16 @@ fn settings_rows(
                                 .iter()
                                 .map(|c| (&c.policy, &c.policy_checksum, &c.training)),
                         )
-                        .map(|(path, checksum, training)| {
-                            format!(
-                                "{path} (fnv1a64 {checksum}; weights {}, activations {})",
-                                training.weight_format, training.activation_format
-                            )
-                        })
+                        // One policy: its formats have their own row, as before the axis.
+                        .map(
+                            |(path, checksum, training)| match drone.compared.is_empty() {
+                                true => format!("{path} (fnv1a64 {checksum})"),
+                                false => format!(
+                                    "{path} (fnv1a64 {checksum}; weights {}, activations {})",
+                                    training.weight_format, training.activation_format
+                                ),
+                            },
+                        )
                         .collect::<Vec<_>>()
                         .join("; "),
                 ),

@@ -1,9 +1,9 @@
 //! A drone map seen from above, with flown paths drawn on it, as a PNG: what `navfi drone
 //! map` writes and what drone reports show for each fault location.
 
-use navfi_rl::drone::Pose;
 use navfi_rl::drone::maps::DroneMap;
 use navfi_rl::drone::world::material;
+use navfi_rl::drone::{Flight, Pose};
 
 /// Pixels a metre.
 const PIXELS_PER_METRE: f32 = 20.0;
@@ -159,6 +159,21 @@ impl TopView {
                     self.paint(x + thick, y, mark);
                 }
             }
+        }
+    }
+
+    /// Draws every flight of `paths` (one a flight, in `flights`' order) with
+    /// [`draw_path`](Self::draw_path), marking in `collision` those that ended on geometry.
+    pub fn draw_flights(
+        &mut self,
+        paths: &[Vec<Pose>],
+        flights: &[Flight],
+        width: f32,
+        colour: [u8; 3],
+        collision: [u8; 3],
+    ) {
+        for (path, flight) in paths.iter().zip(flights) {
+            self.draw_path(path, width, colour, flight.collided.then_some(collision));
         }
     }
 

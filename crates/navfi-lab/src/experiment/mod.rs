@@ -63,7 +63,7 @@ impl<'a> Experiment<'a> {
         let SystemExperiment::Drone(drone) = &self.system else {
             return Ok(None);
         };
-        let schedule = FaultSchedule::new(point.fault.iter().cloned().collect());
+        let schedule = schedule_of(point);
         drone
             .traced(point, repetition, &schedule, self.seed(point, repetition))
             .map(Some)
@@ -78,7 +78,7 @@ impl<'a> Experiment<'a> {
     pub fn run(&self, point: &Point, repetition: u64) -> Result<TrialRecord> {
         let start = std::time::Instant::now();
         let seed = self.seed(point, repetition);
-        let schedule = FaultSchedule::new(point.fault.iter().cloned().collect());
+        let schedule = schedule_of(point);
         let (mut metrics, log) = match &self.system {
             SystemExperiment::GridWorld(grid) => grid.trial(point, repetition, &schedule, seed)?,
             SystemExperiment::Drone(drone) => drone
@@ -118,6 +118,11 @@ pub struct TracedTrial {
     pub faulty: TracedFlights,
     /// The same trial without faults.
     pub fault_free: TracedFlights,
+}
+
+/// The fault plan of a point's trials: its fault, if any.
+fn schedule_of(point: &Point) -> FaultSchedule {
+    FaultSchedule::new(point.fault.iter().cloned().collect())
 }
 
 /// The guard a mitigation switches on, if any.

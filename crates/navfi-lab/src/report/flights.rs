@@ -114,10 +114,8 @@ pub(super) fn flight_pictures(
 }
 
 /// Draws every flight of `flown`, marking collisions in `mark`.
-pub fn draw(view: &mut TopView, flown: &TracedFlights, width: f32, colour: [u8; 3], mark: [u8; 3]) {
-    for (path, flight) in flown.paths.iter().zip(&flown.flights) {
-        view.draw_path(path, width, colour, flight.collided.then_some(mark));
-    }
+fn draw(view: &mut TopView, flown: &TracedFlights, width: f32, colour: [u8; 3], mark: [u8; 3]) {
+    view.draw_flights(&flown.paths, &flown.flights, width, colour, mark);
 }
 
 /// The trial's metric: the mean distance of its flights, as `f64` the way records hold it.

@@ -608,9 +608,7 @@ fn map_command(args: &MapArgs) -> anyhow::Result<()> {
                 "faulty" => (2.0, top_view::FAULTY, top_view::COLLISION),
                 _ => (5.0, top_view::FAULT_FREE, top_view::FAULT_FREE_COLLISION),
             };
-            for (path, flight) in result.paths.iter().zip(&result.flights) {
-                view.draw_path(path, width, colour, flight.collided.then_some(mark));
-            }
+            view.draw_flights(&result.paths, &result.flights, width, colour, mark);
         }
         for (name, result) in &flown {
             eprintln!(
