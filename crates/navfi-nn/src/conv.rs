@@ -65,33 +65,52 @@ impl ConvShape {
     }
 }
 
+/// The output columns `x` whose input column `x * stride + offset - pad` lies inside
+/// `[0, width)`: `x0..x1` (empty when none does).
+fn inside(
+    offset: usize,
+    pad: usize,
+    stride: usize,
+    width: usize,
+    outputs: usize,
+) -> (usize, usize) {
+    let end = if width + pad > offset {
+        ((width + pad - offset - 1) / stride + 1).min(outputs)
+    } else {
+        0
+    };
+    (pad.saturating_sub(offset).div_ceil(stride).min(end), end)
+}
+
 /// Fills `columns` (`patch x positions`, row major) with the input's patches.
 pub fn im2col(input: &[f32], shape: &ConvShape, columns: &mut [f32]) {
-    let (k, s, pad) = (shape.kernel, shape.stride, shape.pad() as isize);
+    let (k, s, pad) = (shape.kernel, shape.stride, shape.pad());
+    let (h, w) = (shape.height, shape.width);
     let (oh, ow) = (shape.out_height(), shape.out_width());
     let positions = oh * ow;
-    for c in 0..shape.channels {
-        let plane = &input[c * shape.height * shape.width..(c + 1) * shape.height * shape.width];
-        for ky in 0..k {
-            for kx in 0..k {
-                let row = (c * k + ky) * k + kx;
-                let out = &mut columns[row * positions..(row + 1) * positions];
-                for y in 0..oh {
-                    let iy = (y * s + ky) as isize - pad;
-                    let line = &mut out[y * ow..(y + 1) * ow];
-                    if iy < 0 || iy >= shape.height as isize {
-                        line.fill(0.0);
-                        continue;
-                    }
-                    let source = &plane[iy as usize * shape.width..(iy as usize + 1) * shape.width];
-                    for (x, v) in line.iter_mut().enumerate() {
-                        let ix = (x * s + kx) as isize - pad;
-                        *v = if ix < 0 || ix >= shape.width as isize {
-                            0.0
-                        } else {
-                            source[ix as usize]
-                        };
-                    }
+    let rows = columns[..shape.patch() * positions].chunks_exact_mut(positions);
+    for (row, out) in rows.enumerate() {
+        let (c, ky, kx) = (row / (k * k), row / k % k, row % k);
+        let plane = &input[c * h * w..(c + 1) * h * w];
+        // Padding is zero: only the columns in x0..x1 read the input.
+        let (x0, x1) = inside(kx, pad, s, w, ow);
+        for (y, line) in out.chunks_exact_mut(ow).enumerate() {
+            let Some(iy) = (y * s + ky).checked_sub(pad).filter(|&iy| iy < h) else {
+                line.fill(0.0);
+                continue;
+            };
+            line[..x0].fill(0.0);
+            line[x1..].fill(0.0);
+            if x0 == x1 {
+                continue;
+            }
+            let start = iy * w + x0 * s + kx - pad;
+            let source = &plane[start..start + (x1 - x0 - 1) * s + 1];
+            if s == 1 {
+                line[x0..x1].copy_from_slice(source);
+            } else {
+                for (v, &u) in line[x0..x1].iter_mut().zip(source.iter().step_by(s)) {
+                    *v = u;
                 }
             }
         }
@@ -99,29 +118,36 @@ pub fn im2col(input: &[f32], shape: &ConvShape, columns: &mut [f32]) {
 }
 
 /// Adds the columns' entries back onto the input positions they came from (im2col's
-/// transpose).
+/// transpose). Each input position sums its entries in the order of the columns' rows, then
+/// positions, whatever the shape.
 pub fn col2im(columns: &[f32], shape: &ConvShape, input: &mut [f32]) {
-    input.fill(0.0);
-    let (k, s, pad) = (shape.kernel, shape.stride, shape.pad() as isize);
+    let (k, s, pad) = (shape.kernel, shape.stride, shape.pad());
+    let (h, w) = (shape.height, shape.width);
     let (oh, ow) = (shape.out_height(), shape.out_width());
     let positions = oh * ow;
-    for c in 0..shape.channels {
-        for ky in 0..k {
-            for kx in 0..k {
-                let row = (c * k + ky) * k + kx;
-                let cols = &columns[row * positions..(row + 1) * positions];
-                for y in 0..oh {
-                    let iy = (y * s + ky) as isize - pad;
-                    if iy < 0 || iy >= shape.height as isize {
-                        continue;
-                    }
-                    for x in 0..ow {
-                        let ix = (x * s + kx) as isize - pad;
-                        if ix >= 0 && ix < shape.width as isize {
-                            input[(c * shape.height + iy as usize) * shape.width + ix as usize] +=
-                                cols[y * ow + x];
-                        }
-                    }
+    let input = &mut input[..shape.channels * h * w];
+    input.fill(0.0);
+    let rows = columns[..shape.patch() * positions].chunks_exact(positions);
+    for (row, cols) in rows.enumerate() {
+        let (c, ky, kx) = (row / (k * k), row / k % k, row % k);
+        let (x0, x1) = inside(kx, pad, s, w, ow);
+        if x0 == x1 {
+            continue;
+        }
+        for (y, line) in cols.chunks_exact(ow).enumerate() {
+            let Some(iy) = (y * s + ky).checked_sub(pad).filter(|&iy| iy < h) else {
+                continue;
+            };
+            let start = (c * h + iy) * w + x0 * s + kx - pad;
+            let target = &mut input[start..start + (x1 - x0 - 1) * s + 1];
+            if s == 1 {
+                target
+                    .iter_mut()
+                    .zip(&line[x0..x1])
+                    .for_each(|(t, v)| *t += v);
+            } else {
+                for (t, v) in target.iter_mut().step_by(s).zip(&line[x0..x1]) {
+                    *t += v;
                 }
             }
         }
@@ -268,6 +294,72 @@ mod tests {
     fn random(n: usize, seed: u64) -> Vec<f32> {
         let mut rng = TrialSeed::from_value(seed).stream("conv");
         (0..n).map(|_| rng.random_range(-1.0..1.0)).collect()
+    }
+
+    // The first, plainly written lowering: the fast one must equal it bit for bit.
+    /// Fills `columns` (`patch x positions`, row major) with the input's patches.
+    fn reference_im2col(input: &[f32], shape: &ConvShape, columns: &mut [f32]) {
+        let (k, s, pad) = (shape.kernel, shape.stride, shape.pad() as isize);
+        let (oh, ow) = (shape.out_height(), shape.out_width());
+        let positions = oh * ow;
+        for c in 0..shape.channels {
+            let plane =
+                &input[c * shape.height * shape.width..(c + 1) * shape.height * shape.width];
+            for ky in 0..k {
+                for kx in 0..k {
+                    let row = (c * k + ky) * k + kx;
+                    let out = &mut columns[row * positions..(row + 1) * positions];
+                    for y in 0..oh {
+                        let iy = (y * s + ky) as isize - pad;
+                        let line = &mut out[y * ow..(y + 1) * ow];
+                        if iy < 0 || iy >= shape.height as isize {
+                            line.fill(0.0);
+                            continue;
+                        }
+                        let source =
+                            &plane[iy as usize * shape.width..(iy as usize + 1) * shape.width];
+                        for (x, v) in line.iter_mut().enumerate() {
+                            let ix = (x * s + kx) as isize - pad;
+                            *v = if ix < 0 || ix >= shape.width as isize {
+                                0.0
+                            } else {
+                                source[ix as usize]
+                            };
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Adds the columns' entries back onto the input positions they came from (im2col's
+    /// transpose).
+    fn reference_col2im(columns: &[f32], shape: &ConvShape, input: &mut [f32]) {
+        input.fill(0.0);
+        let (k, s, pad) = (shape.kernel, shape.stride, shape.pad() as isize);
+        let (oh, ow) = (shape.out_height(), shape.out_width());
+        let positions = oh * ow;
+        for c in 0..shape.channels {
+            for ky in 0..k {
+                for kx in 0..k {
+                    let row = (c * k + ky) * k + kx;
+                    let cols = &columns[row * positions..(row + 1) * positions];
+                    for y in 0..oh {
+                        let iy = (y * s + ky) as isize - pad;
+                        if iy < 0 || iy >= shape.height as isize {
+                            continue;
+                        }
+                        for x in 0..ow {
+                            let ix = (x * s + kx) as isize - pad;
+                            if ix >= 0 && ix < shape.width as isize {
+                                input[(c * shape.height + iy as usize) * shape.width
+                                    + ix as usize] += cols[y * ow + x];
+                            }
+                        }
+                    }
+                }
+            }
+        }
     }
 
     /// Direct convolution, the definition.
@@ -447,6 +539,39 @@ mod tests {
             let mut gi = vec![0.0; input.len()];
             max_pool_backward(&grad, &arg, &mut gi);
             assert!((gi.iter().sum::<f32>() - grad.iter().sum::<f32>()).abs() < 1e-4);
+        }
+    }
+
+    fn bits(values: &[f32]) -> Vec<u32> {
+        values.iter().map(|v| v.to_bits()).collect()
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn lowering_equals_the_plain_loops_bit_for_bit(
+            channels in 1usize..4,
+            height in 1usize..14,
+            width in 1usize..14,
+            kernel in 1usize..6,
+            stride in 1usize..5,
+            same in proptest::bool::ANY,
+            seed in 0u64..1000,
+        ) {
+            let padding = if same { Padding::Same } else { Padding::Valid };
+            let s = ConvShape { channels, height, width, filters: 1, kernel, stride, padding };
+            proptest::prop_assume!(height + 2 * s.pad() >= kernel && width + 2 * s.pad() >= kernel);
+            let mut input = random(channels * height * width, seed);
+            input.iter_mut().skip(3).step_by(11).for_each(|v| *v = f32::NAN);
+            let n = s.patch() * s.positions();
+            let (mut fast, mut plain) = (vec![f32::NAN; n], vec![f32::NAN; n]);
+            im2col(&input, &s, &mut fast);
+            reference_im2col(&input, &s, &mut plain);
+            proptest::prop_assert_eq!(bits(&fast), bits(&plain));
+            let columns = random(n, seed + 1);
+            let (mut fast, mut plain) = (vec![f32::NAN; input.len()], vec![f32::NAN; input.len()]);
+            col2im(&columns, &s, &mut fast);
+            reference_col2im(&columns, &s, &mut plain);
+            proptest::prop_assert_eq!(bits(&fast), bits(&plain));
         }
     }
 }
