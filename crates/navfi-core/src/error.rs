@@ -130,6 +130,19 @@ pub enum Error {
         /// The word found in the buffer.
         found: u32,
     },
+
+    // --- redundancy codes ---
+    /// A fault or site a redundancy code's model does not cover (see
+    /// [`crate::fault::ProtectedMemory`]).
+    #[error("{code}: {what}: {reason}")]
+    Unprotectable {
+        /// The code's name.
+        code: &'static str,
+        /// The fault or site refused.
+        what: String,
+        /// Why, and what is covered.
+        reason: &'static str,
+    },
 }
 
 /// Shorthand for results of navfi-core.

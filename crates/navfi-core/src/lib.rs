@@ -57,7 +57,8 @@ pub use buffer::{Buffer, StuckWord};
 pub use error::{Error, Result};
 pub use fault::{
     AppliedFault, BitErrorRate, BitSelector, FaultAmount, FaultList, FaultModel, FaultSpec, Moment,
-    Persistence, PreparedFault, SitePattern, Timing,
+    Persistence, PreparedFault, ProtectedMemory, SitePattern, Timing,
 };
 pub use format::{BitField, Encoding, FieldKind, FixedPoint, FloatFormat, Format};
+pub use protection::Protection;
 pub use seed::{TrialRng, TrialSeed};

@@ -1200,6 +1200,17 @@ fn settings_rows(
             rows.push(("policy storage", campaign.system.storage()));
         }
     }
+    let codes: Vec<_> = evaluation
+        .mitigations
+        .iter()
+        .filter_map(|m| m.code())
+        .collect();
+    if !codes.is_empty() {
+        rows.push((
+            "redundancy codes (cost)",
+            code_costs(&codes, &campaign.system),
+        ));
+    }
     rows.extend([
         ("seed", campaign.seed.to_string()),
         ("repetitions per point", repetitions),
@@ -1212,6 +1223,45 @@ fn settings_rows(
         ("navfi version", store.meta("navfi_version")?),
     ]);
     Ok(rows)
+}
+
+/// Each code's memory overhead on the policy's word formats and what it adds to a write and
+/// a read: the cost column a reader weighs the codes' coverage against.
+fn code_costs(codes: &[navfi_core::Protection], system: &StoredSystem) -> String {
+    let formats = system.word_formats();
+    codes
+        .iter()
+        .map(|code| {
+            let memory = formats
+                .iter()
+                .map(|format| {
+                    let overhead = code.overhead(format.bits());
+                    format!(
+                        "{:.2}% more memory on {format} words ({} extra bit{} a {})",
+                        100.0 * overhead.fraction(),
+                        overhead.extra_bits,
+                        if overhead.extra_bits == 1 { "" } else { "s" },
+                        match overhead.data_bits {
+                            64 => "64-bit group".to_string(),
+                            bits => format!("{bits}-bit word"),
+                        }
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join(", ");
+            let (write, read) = code.operations();
+            format!(
+                "{}: {memory}; a write adds {write}, a read {read}",
+                code.name()
+            )
+        })
+        .chain(std::iter::once(
+            "decode times: benches/README.md (cargo bench -p navfi-bench --bench protection); \
+             for code points, faults / trial counts the bits reads see changed after decoding"
+                .to_string(),
+        ))
+        .collect::<Vec<_>>()
+        .join("; ")
 }
 
 fn page(

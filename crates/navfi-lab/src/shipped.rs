@@ -6,7 +6,7 @@ use crate::campaign::{Campaign, GridAgent, Stage, System};
 use crate::error::Result;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-pub const CAMPAIGNS: [(&str, &str); 34] = [
+pub const CAMPAIGNS: [(&str, &str); 36] = [
     ("fig4a", include_str!("../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../campaigns/fig4b.toml")),
     (
@@ -46,6 +46,14 @@ pub const CAMPAIGNS: [(&str, &str); 34] = [
         include_str!("../../../campaigns/fig12a-dqn.toml"),
     ),
     ("fig12b", include_str!("../../../campaigns/fig12b.toml")),
+    (
+        "fig12a-redundancy",
+        include_str!("../../../campaigns/fig12a-redundancy.toml"),
+    ),
+    (
+        "fig12b-redundancy",
+        include_str!("../../../campaigns/fig12b-redundancy.toml"),
+    ),
     (
         "guard-profile",
         include_str!("../../../campaigns/guard-profile.toml"),

@@ -1580,3 +1580,127 @@ format = ["q1.0.7", "sm1.0.7"]
     );
     assert!(bad.contains("test.toml:"), "{bad}");
 }
+
+const CODED: &str = r#"
+[campaign]
+name = "coded"
+seed = 11
+repetitions = 120
+
+[system]
+env = "gridworld"
+map = "low"
+episodes = 300
+format = "q1.7.8"
+
+[evaluation]
+stage = "inference"
+mitigation = MITIGATIONS
+
+[[sweep]]
+model = "flip"
+ber = 0.01
+"#;
+
+#[test]
+fn redundancy_codes_pair_with_the_unprotected_trials_and_tmr_masks_what_fails_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let records = |mitigations: &str, name: &str| {
+        let c = campaign(&CODED.replace("MITIGATIONS", mitigations));
+        let mut store = Store::open(&dir.path().join(name), &c, false).unwrap();
+        run(&c, &mut store, &options(2), &mut Silent).unwrap();
+        store.records().unwrap()
+    };
+    let plain = records("[\"none\"]", "plain.sqlite");
+    let coded = records(
+        "[\"none\", \"secded\", \"parity\", \"tmr\"]",
+        "coded.sqlite",
+    );
+    let arm = |suffix: &str| -> Vec<&navfi_lab::TrialRecord> {
+        coded
+            .iter()
+            .filter(|r| match suffix {
+                "" => !r.point.contains('|'),
+                s => r.point.ends_with(s),
+            })
+            .collect()
+    };
+    // The unprotected arm's records are those of a campaign without the codes.
+    let json = |r: &navfi_lab::TrialRecord| {
+        let mut r = r.clone();
+        r.duration_us = 0;
+        serde_json::to_string(&r).unwrap()
+    };
+    assert_eq!(
+        arm("").into_iter().map(json).collect::<Vec<_>>(),
+        plain.iter().map(json).collect::<Vec<_>>()
+    );
+    let successes =
+        |rs: &[&navfi_lab::TrialRecord]| rs.iter().filter(|r| r.metrics.success).count();
+    let none = arm("");
+    assert!(none.iter().all(|r| r.metrics.alarms.is_none()));
+    for code in ["|secded", "|parity", "|tmr"] {
+        let records = arm(code);
+        assert_eq!(records.len(), 120, "{code}");
+        assert!(records.iter().all(|r| r.metrics.alarms.is_some()), "{code}");
+        let seeds = |rs: &[&navfi_lab::TrialRecord]| rs.iter().map(|r| r.seed).collect::<Vec<_>>();
+        assert_eq!(seeds(&records), seeds(&none), "{code}: paired on seeds");
+    }
+    // 0.01 of a 16-bit table's bits: TMR leaves a bit wrong only where two of its three
+    // copies took a strike, SEC-DED a group only where two or more bits did; both detect or
+    // hide most of what fails an unprotected table.
+    let tmr = arm("|tmr");
+    assert!(
+        successes(&tmr) > successes(&none) + 30,
+        "{} vs {}",
+        successes(&tmr),
+        successes(&none)
+    );
+    assert!(successes(&arm("|secded")) > successes(&none));
+    let visible = |rs: &[&navfi_lab::TrialRecord]| rs.iter().map(|r| r.faults_applied).sum::<u64>();
+    assert!(
+        visible(&tmr) * 10 < visible(&none),
+        "{} vs {}",
+        visible(&tmr),
+        visible(&none)
+    );
+    assert!(arm("|secded").iter().any(|r| r.metrics.alarms.unwrap() > 0));
+}
+
+#[test]
+fn a_drone_campaign_decodes_activation_strikes_at_their_read_and_weight_strikes_each_flight() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = drone_campaign(
+        "model = \"flip\"\nber = 0.001\nmode = \"transient-1\"\nsite = \"conv1.activation\"\n\n[[sweep]]\nmodel = \"flip\"\nber = 0.0001\nsite = \"fc1.weights\"",
+        "mitigation = [\"none\", \"secded\", \"tmr\"]",
+    );
+    let mut one = Store::open(&dir.path().join("one.sqlite"), &c, false).unwrap();
+    run(&c, &mut one, &options(1), &mut Silent).unwrap();
+    let mut two = Store::open(&dir.path().join("two.sqlite"), &c, false).unwrap();
+    run(&c, &mut two, &options(2), &mut Silent).unwrap();
+    assert_eq!(results(&one), results(&two));
+    let records = one.records().unwrap();
+    let visible = |site: &str, suffix: &str| -> u64 {
+        records
+            .iter()
+            .filter(|r| r.point.contains(site))
+            .filter(|r| match suffix {
+                "" => !r.point.ends_with("|secded") && !r.point.ends_with("|tmr"),
+                s => r.point.ends_with(s),
+            })
+            .map(|r| r.faults_applied)
+            .sum()
+    };
+    for site in ["conv1.activation", "fc1.weights"] {
+        let (none, secded, tmr) = (
+            visible(site, ""),
+            visible(site, "|secded"),
+            visible(site, "|tmr"),
+        );
+        // A BER of 1e-3 or 1e-4 leaves two strikes in one 64-bit group (or one bit of two
+        // copies) rare: the codes hide nearly every strike the unprotected memory shows.
+        assert!(none > 20, "{site}: {none}");
+        assert!(secded * 5 < none, "{site}: secded {secded} vs {none}");
+        assert!(tmr * 20 < none, "{site}: tmr {tmr} vs {none}");
+    }
+}

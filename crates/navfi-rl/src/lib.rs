@@ -28,6 +28,7 @@ pub use exploration::{
 };
 pub use faults::{
     Clock, FaultSchedule, InferenceFaults, InjectionEvent, InjectionLog, PreparedSchedule,
+    Safeguard,
 };
 pub use gridworld::dqn::{
     DqnPolicy, DqnRun, DqnSettings, OptimizerKind, evaluate_dqn, greedy_rollout_dqn, train_dqn,

@@ -6,7 +6,7 @@ use navfi_nn::guard::{GuardMode, RangeGuard};
 use navfi_rl::gridworld::shipped_map;
 use navfi_rl::{
     Clock, DqnPolicy, DqnRun, DqnSettings, FaultSchedule, GridWorld, InjectionLog, Rollout,
-    evaluate_dqn, greedy_rollout_dqn, train_dqn,
+    Safeguard, evaluate_dqn, greedy_rollout_dqn, train_dqn,
 };
 use std::sync::OnceLock;
 
@@ -80,7 +80,7 @@ fn evaluation_without_faults_is_the_greedy_rollout_guarded_or_not() {
             &FaultSchedule::default(),
             TrialSeed::from_value(3),
             2,
-            guard.map(|mode| RangeGuard::new(policy.profile(), mode)),
+            guard.map(|mode| Safeguard::Guard(RangeGuard::new(policy.profile(), mode))),
         )
         .unwrap();
         assert_eq!(evaluation.alarms, 0, "{guard:?}");
@@ -166,7 +166,7 @@ fn the_guard_recovers_success_lost_to_activation_upsets() {
             &faults,
             TrialSeed::from_value(6),
             200,
-            guard.map(|mode| RangeGuard::new(policy.profile(), mode)),
+            guard.map(|mode| Safeguard::Guard(RangeGuard::new(policy.profile(), mode))),
         )
         .unwrap()
     };

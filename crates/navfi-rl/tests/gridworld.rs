@@ -2,8 +2,8 @@
 
 use navfi_core::{FaultSpec, Persistence, TrialSeed};
 use navfi_rl::{
-    Cell, FaultSchedule, GridMap, GridWorld, Outcome, TabularSettings, converged_from, evaluate,
-    greedy_rollout, train,
+    Cell, FaultSchedule, GridMap, GridWorld, Outcome, Safeguard, TabularSettings, converged_from,
+    evaluate, greedy_rollout, train,
 };
 
 /// Every shipped map: name, text, side, hell cells. The fault-semantics tests below run on
@@ -373,7 +373,10 @@ fn the_range_guard_changes_nothing_without_faults_and_helps_under_them() {
         &none,
         TrialSeed::from_value(1),
         3,
-        Some(RangeGuard::new(trained.table.profile(), GuardMode::Zero)),
+        Some(Safeguard::Guard(RangeGuard::new(
+            trained.table.profile(),
+            GuardMode::Zero,
+        ))),
     )
     .unwrap();
     assert_eq!(plain.rollouts, guarded.rollouts);
@@ -397,7 +400,10 @@ fn the_range_guard_changes_nothing_without_faults_and_helps_under_them() {
         &flips,
         TrialSeed::from_value(2),
         300,
-        Some(RangeGuard::new(trained.table.profile(), GuardMode::Zero)),
+        Some(Safeguard::Guard(RangeGuard::new(
+            trained.table.profile(),
+            GuardMode::Zero,
+        ))),
     )
     .unwrap();
     assert!(rescued.alarms > 0);
@@ -418,7 +424,8 @@ fn the_guard_profile_is_a_fault_site_only_when_a_pattern_names_it() {
     use navfi_nn::guard::{GuardMode, RangeGuard};
     let (world, settings, trained) = guarded_policy();
     let applied = |faults: &[&str], guarded: bool| {
-        let guard = guarded.then(|| RangeGuard::new(trained.table.profile(), GuardMode::Zero));
+        let guard = guarded
+            .then(|| Safeguard::Guard(RangeGuard::new(trained.table.profile(), GuardMode::Zero)));
         navfi_rl::evaluate_guarded(
             &world,
             &trained.table,
@@ -458,7 +465,10 @@ fn the_guard_profile_is_a_fault_site_only_when_a_pattern_names_it() {
         &plan(&["stuck1:count=2:site=guard.qtable:bits=sign"]),
         TrialSeed::from_value(3),
         4,
-        Some(RangeGuard::new(trained.table.profile(), GuardMode::Zero)),
+        Some(Safeguard::Guard(RangeGuard::new(
+            trained.table.profile(),
+            GuardMode::Zero,
+        ))),
     )
     .unwrap();
     assert_eq!(broken.injections.applied, 8);
@@ -472,7 +482,10 @@ fn the_guard_profile_is_a_fault_site_only_when_a_pattern_names_it() {
         &plan(&["flip:count=1:site=guard.nothing|*"]),
         TrialSeed::from_value(3),
         1,
-        Some(RangeGuard::new(trained.table.profile(), GuardMode::Zero)),
+        Some(Safeguard::Guard(RangeGuard::new(
+            trained.table.profile(),
+            GuardMode::Zero,
+        ))),
     )
     .unwrap_err();
     assert!(error.to_string().contains("guard.nothing"), "{error}");
@@ -483,7 +496,10 @@ fn the_guard_profile_is_a_fault_site_only_when_a_pattern_names_it() {
         &plan(&["flip:count=1:site=guard.fc1.*"]),
         TrialSeed::from_value(3),
         1,
-        Some(RangeGuard::new(trained.table.profile(), GuardMode::Zero)),
+        Some(Safeguard::Guard(RangeGuard::new(
+            trained.table.profile(),
+            GuardMode::Zero,
+        ))),
     )
     .unwrap_err();
     assert!(error.to_string().contains("guard.qtable"), "{error}");

@@ -65,7 +65,7 @@ impl FaultList {
     }
 
     /// The index of `name` in `sites`, adding it if new.
-    fn site_id(&mut self, name: &str) -> u32 {
+    pub(super) fn site_id(&mut self, name: &str) -> u32 {
         match self.sites.iter().position(|s| s == name) {
             Some(id) => id as u32,
             None => {
@@ -170,17 +170,17 @@ impl FaultList {
 
 /// The selected bits of one matching site, seen as `words * bits_per_word` positions.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Geometry {
+pub(super) struct Geometry {
     /// Index of the site in the list the fault was prepared for.
-    slot: usize,
+    pub(super) slot: usize,
     /// Words the site had when prepared.
-    words: usize,
+    pub(super) words: usize,
     /// Bit positions of the selected bits, lowest first.
     bit_of: [u8; 32],
     bits_per_word: u64,
     /// `log2(bits_per_word)` when it is a power of two, so the hot loop shifts.
     shift: Option<u32>,
-    positions: u64,
+    pub(super) positions: u64,
 }
 
 impl Geometry {
@@ -205,7 +205,7 @@ impl Geometry {
 
     /// The fault at position `local` of this site (its words not yet filled in).
     #[inline]
-    fn fault_at(
+    pub(super) fn fault_at(
         &self,
         site: u32,
         local: u64,
@@ -234,8 +234,8 @@ impl Geometry {
 /// names and lengths), or get [`Error::UnknownSite`] / [`Error::WordOutOfRange`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct PreparedFault {
-    spec: FaultSpec,
-    sites: Vec<(String, Geometry)>,
+    pub(super) spec: FaultSpec,
+    pub(super) sites: Vec<(String, Geometry)>,
     total: u64,
     /// Faults an injection is unlikely to exceed, to size the list once.
     capacity: usize,
@@ -247,14 +247,9 @@ impl PreparedFault {
         &self.spec
     }
 
-    /// Injects the fault into `sites` (the list it was prepared for), drawing from `rng`, and
-    /// appends what it applied to `out`; see [`FaultSpec::inject`].
-    pub fn inject<R: Rng + ?Sized>(
-        &self,
-        sites: &mut [&mut Buffer],
-        rng: &mut R,
-        out: &mut FaultList,
-    ) -> Result<usize> {
+    /// Checks that `sites` are the list the fault was prepared for: each site in its slot,
+    /// named and sized as then.
+    pub(super) fn check_sites(&self, sites: &[&mut Buffer]) -> Result<()> {
         for (name, geometry) in &self.sites {
             let buffer = sites
                 .get(geometry.slot)
@@ -270,6 +265,18 @@ impl PreparedFault {
                 });
             }
         }
+        Ok(())
+    }
+
+    /// Injects the fault into `sites` (the list it was prepared for), drawing from `rng`, and
+    /// appends what it applied to `out`; see [`FaultSpec::inject`].
+    pub fn inject<R: Rng + ?Sized>(
+        &self,
+        sites: &mut [&mut Buffer],
+        rng: &mut R,
+        out: &mut FaultList,
+    ) -> Result<usize> {
+        self.check_sites(sites)?;
         let first = out.faults.len();
         let (model, persistence) = (self.spec.model(), self.spec.persistence());
         // Each site in two tight loops: draw its positions into the list, then apply them.

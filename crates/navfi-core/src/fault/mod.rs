@@ -14,10 +14,12 @@
 //! `MODEL[:key=value]...`; see [`FaultSpec`]'s `FromStr`.
 
 mod inject;
+mod protected;
 mod sample;
 mod text;
 
 pub use inject::{AppliedFault, FaultList, PreparedFault};
+pub use protected::ProtectedMemory;
 pub use text::GRAMMAR_HELP;
 
 use crate::error::{Error, Result};

@@ -31,3 +31,56 @@ impl Overhead {
         self.extra_bits as f64 / self.data_bits as f64
     }
 }
+
+/// A redundancy code over a buffer's words, as a campaign names it: what
+/// [`crate::fault::ProtectedMemory`] applies when faults strike a coded memory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Protection {
+    /// SEC-DED (72, 64) over each 64-bit group of consecutive words (words of 8, 16 or 32
+    /// bits): 8 check bits a group, which faults strike too.
+    Secded,
+    /// One even-parity bit a word; a detected word reads as zero (a one-read fault: the
+    /// word is read again, clean).
+    Parity,
+    /// Three copies of every word, voted bit by bit; faults strike each copy on their own.
+    Tmr,
+}
+
+impl Protection {
+    /// The name in campaign files: `secded`, `parity`, `tmr`.
+    pub const fn name(&self) -> &'static str {
+        match self {
+            Self::Secded => "secded",
+            Self::Parity => "parity",
+            Self::Tmr => "tmr",
+        }
+    }
+
+    /// What the code adds to a write and to a read of its unit, in words: the operation
+    /// counts the cost column of a report states (their time is the benches' to measure).
+    pub const fn operations(&self) -> (&'static str, &'static str) {
+        match self {
+            Self::Secded => (
+                "8 check bits a 64-bit group (8 masked population counts)",
+                "the 8 check bits again, a syndrome, at most one bit corrected",
+            ),
+            Self::Parity => (
+                "1 population count a word",
+                "1 population count and a compare a word",
+            ),
+            Self::Tmr => (
+                "2 extra stores a word",
+                "2 extra loads and a bitwise vote (3 AND, 2 OR) a word",
+            ),
+        }
+    }
+
+    /// The extra memory for words of `bits` bits.
+    pub fn overhead(&self, bits: u32) -> Overhead {
+        match self {
+            Self::Secded => secded::OVERHEAD,
+            Self::Parity => parity::overhead(bits),
+            Self::Tmr => tmr::overhead(bits),
+        }
+    }
+}

@@ -9,7 +9,8 @@ use navfi_core::{FaultSpec, TrialSeed};
 use navfi_nn::guard::{GuardMode, RangeGuard};
 use navfi_rl::gridworld::shipped_map;
 use navfi_rl::{
-    FaultSchedule, GridWorld, QTable, TabularSettings, evaluate_guarded, greedy_rollout, train,
+    FaultSchedule, GridWorld, QTable, Safeguard, TabularSettings, evaluate_guarded, greedy_rollout,
+    train,
 };
 use rayon::prelude::*;
 use serde::Serialize;
@@ -153,7 +154,8 @@ fn guard_overhead(
     let seed = TrialSeed::derive(0, "bench/guard", 1);
     let profile = table.profile();
     let time = |guarded: bool| -> Result<f64> {
-        let guard = guarded.then(|| RangeGuard::new(profile.clone(), GuardMode::Zero));
+        let guard =
+            guarded.then(|| Safeguard::Guard(RangeGuard::new(profile.clone(), GuardMode::Zero)));
         let start = Instant::now();
         let evaluation = evaluate_guarded(world, table, settings, faults, seed, rollouts, guard)
             .map_err(|e| failed("gridworld", e))?;

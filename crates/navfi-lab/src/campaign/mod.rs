@@ -47,8 +47,8 @@ mod system;
 mod tests;
 
 use crate::error::Result;
-use file::{CampaignTable, EvaluationTable, File, Source};
-use navfi_core::{FaultSpec, Format};
+use file::{CampaignTable, EvaluationTable, File, Source, SweepTable};
+use navfi_core::{FaultSpec, Format, ProtectedMemory, Protection};
 use navfi_nn::Network;
 use navfi_nn::c3f2::C3f2;
 use navfi_nn::guard::RangeProfile;
@@ -57,6 +57,7 @@ use navfi_rl::{DqnPolicy, DqnSettings, EpsilonSchedule, GridMap, TabularSettings
 use serde::ser::SerializeStruct;
 use serde::{Deserialize, Serialize, Serializer};
 use std::sync::Arc;
+use toml::Spanned;
 
 pub use stored::{StoredCampaign, StoredDrone, StoredPoint, StoredSystem};
 
@@ -621,6 +622,13 @@ pub enum Mitigation {
     RangeGuard,
     /// The Ranger-style baseline: flagged values are read as the nearest bound.
     RangeClip,
+    /// Every site in a SEC-DED (72, 64) coded memory, its check bits struck too (not in the
+    /// paper: a redundancy baseline for the range guard; see `navfi_core::ProtectedMemory`).
+    Secded,
+    /// Every word with an even-parity bit; a detected word reads as zero.
+    Parity,
+    /// Every word in three copies, voted bit by bit.
+    Tmr,
 }
 
 impl Mitigation {
@@ -631,7 +639,26 @@ impl Mitigation {
             Self::AdaptiveExploration => "adaptive-exploration",
             Self::RangeGuard => "range-guard",
             Self::RangeClip => "range-clip",
+            Self::Secded => "secded",
+            Self::Parity => "parity",
+            Self::Tmr => "tmr",
         }
+    }
+
+    /// The redundancy code this mitigation puts the policy's memory under, if it is one.
+    pub const fn code(&self) -> Option<Protection> {
+        match self {
+            Self::Secded => Some(Protection::Secded),
+            Self::Parity => Some(Protection::Parity),
+            Self::Tmr => Some(Protection::Tmr),
+            Self::None | Self::AdaptiveExploration | Self::RangeGuard | Self::RangeClip => None,
+        }
+    }
+
+    /// Whether the mitigation raises alarms in inference (the guard's flagged values, the
+    /// code's detected reads), so that trials record them.
+    pub const fn raises_alarms(&self) -> bool {
+        !matches!(self, Self::None | Self::AdaptiveExploration)
     }
 }
 
@@ -792,6 +819,7 @@ impl Campaign {
             for point in sweep::points(sweep, evaluation.stage, guarded, &system, run, &source)? {
                 for point in under_policies(&point, &system) {
                     for point in under_mitigations(&point, &evaluation.mitigations) {
+                        check_coded(&point, sweep, &source)?;
                         if !points.iter().any(|p| p.key == point.key) {
                             points.push(point);
                         }
@@ -917,6 +945,28 @@ fn under_mitigations(point: &Point, mitigations: &[Mitigation]) -> Vec<Point> {
         .collect()
 }
 
+/// Refuses a point whose fault a redundancy code's model does not cover (stuck-at, exact
+/// counts), naming its sweep: a code's trials would otherwise fail at their first injection.
+fn check_coded(point: &Point, sweep: &Spanned<SweepTable>, source: &Source) -> Result<()> {
+    let Some(code) = point.mitigation.code() else {
+        return Ok(());
+    };
+    match point
+        .fault
+        .as_ref()
+        .and_then(|fault| Some((fault, ProtectedMemory::uncovered(fault)?)))
+    {
+        Some((fault, reason)) => Err(source.error(
+            sweep.span(),
+            format!(
+                "sweep: `{fault}` under evaluation.mitigation {}: {reason}",
+                code.name()
+            ),
+        )),
+        None => Ok(()),
+    }
+}
+
 fn repetitions(campaign: &CampaignTable, source: &Source) -> Result<Repetitions> {
     match (&campaign.repetitions, &campaign.target_margin) {
         (Some(_), Some(margin)) => Err(source.error(
@@ -1010,8 +1060,11 @@ fn evaluation(table: Option<&EvaluationTable>, source: &Source) -> Result<Evalua
                     "adaptive-exploration" => return Err(source.error(list.span(), "evaluation.mitigation: adaptive-exploration acts in training; this campaign's stage is inference")),
                     "range-guard" if stage == Stage::Inference => Mitigation::RangeGuard,
                     "range-clip" if stage == Stage::Inference => Mitigation::RangeClip,
-                    "range-guard" | "range-clip" => return Err(source.error(list.span(), format!("evaluation.mitigation: {name} acts in inference; this campaign's stage is training"))),
-                    other => return Err(source.error(list.span(), format!("evaluation.mitigation: `{other}` is not none, adaptive-exploration, range-guard or range-clip"))),
+                    "secded" if stage == Stage::Inference => Mitigation::Secded,
+                    "parity" if stage == Stage::Inference => Mitigation::Parity,
+                    "tmr" if stage == Stage::Inference => Mitigation::Tmr,
+                    "range-guard" | "range-clip" | "secded" | "parity" | "tmr" => return Err(source.error(list.span(), format!("evaluation.mitigation: {name} acts in inference; this campaign's stage is training"))),
+                    other => return Err(source.error(list.span(), format!("evaluation.mitigation: `{other}` is not none, adaptive-exploration, range-guard, range-clip, secded, parity or tmr"))),
                 };
                 if !out.contains(&mitigation) {
                     out.push(mitigation);

@@ -3,6 +3,7 @@
 //! for it.
 
 use super::{Axes, Evaluation, FineTuning, GridAgent, Repetitions};
+use navfi_core::Format;
 use navfi_rl::drone::agent::{DroneSettings, Trainable};
 use serde::Deserialize;
 
@@ -156,6 +157,30 @@ impl StoredSystem {
             Self::GridWorld { agent, .. } => agent.storage(),
             Self::Drone(drone) => drone.storage(),
         }
+    }
+
+    /// The formats the policy's memory stores its words in (weights or table first), each
+    /// once.
+    pub fn word_formats(&self) -> Vec<Format> {
+        let (weights, activations) = match self {
+            Self::GridWorld {
+                agent: GridAgent::Tabular(s),
+                ..
+            } => return vec![s.format],
+            Self::GridWorld {
+                agent: GridAgent::Dqn(s),
+                ..
+            } => (s.weight_format, s.activation_format),
+            Self::Drone(drone) => (
+                drone.training.weight_format,
+                drone.training.activation_format,
+            ),
+        };
+        let mut formats = vec![weights];
+        if activations != weights {
+            formats.push(activations);
+        }
+        formats
     }
 }
 

@@ -335,3 +335,55 @@ fn dqn_keys_are_refused_for_the_tabular_agent() {
     ));
     assert!(message.contains("final_tie_tolerance"), "{message}");
 }
+
+#[test]
+fn redundancy_codes_are_inference_mitigations_over_bit_flips_at_a_rate() {
+    let campaign = parse(&with(
+        "\n[evaluation]\nstage = \"inference\"\nmitigation = [\"none\", \"secded\", \"parity\", \"tmr\"]\n[[sweep]]\nmodel = \"flip\"\nber = 0.01\n",
+    ))
+    .unwrap();
+    let codes: Vec<_> = campaign
+        .points
+        .iter()
+        .map(|p| p.mitigation.code())
+        .collect();
+    assert_eq!(
+        codes,
+        [
+            None,
+            Some(navfi_core::Protection::Secded),
+            Some(navfi_core::Protection::Parity),
+            Some(navfi_core::Protection::Tmr)
+        ]
+    );
+    // Paired: every code point seeds from the unprotected point.
+    assert!(
+        campaign
+            .points
+            .iter()
+            .all(|p| p.seed_key == "flip:ber=0.01")
+    );
+    let (line, message) = error_at(&with(
+        "\n[evaluation]\nmitigation = [\"tmr\"]\n[[sweep]]\nmodel = \"flip\"\nber = 0.01\n",
+    ));
+    assert_eq!(line, 11);
+    assert!(message.contains("tmr acts in inference"), "{message}");
+    // Stuck-at faults and exact counts are outside the codes' model: refused at the sweep.
+    for (sweep, needle) in [
+        (
+            "model = \"stuck1\"\nber = 0.01",
+            "stuck-at faults under a code",
+        ),
+        ("model = \"flip\"\ncount = 3", "an exact count"),
+    ] {
+        let (line, message) = error_at(&with(&format!(
+            "\n[evaluation]\nstage = \"inference\"\nmitigation = [\"none\", \"secded\"]\n\n[[sweep]]\n{sweep}\n"
+        )));
+        assert_eq!(line, 14, "{message}");
+        assert!(message.contains(needle), "{message}");
+        assert!(
+            message.contains("under evaluation.mitigation secded"),
+            "{message}"
+        );
+    }
+}

@@ -1,13 +1,13 @@
 //! Drone trials: flights of the campaign's C3F2 policy under inference faults, or its
 //! fine-tuning under the faults and then flights.
 
-use super::guard_mode;
+use super::safeguard;
 use super::{TracedFlights, TracedTrial};
 use crate::campaign::{DroneNetwork, DroneSystem, Evaluation, Point, Stage};
 use crate::record::Metrics;
 use navfi_core::TrialSeed;
 use navfi_nn::Network;
-use navfi_nn::guard::{RangeGuard, RangeProfile};
+use navfi_nn::guard::RangeProfile;
 use navfi_rl::drone::agent::{fly_under_faults_traced, stored_profile, train_under_faults};
 use navfi_rl::drone::world::VoxelWorld;
 use navfi_rl::drone::{Flight, Pose};
@@ -106,16 +106,14 @@ impl<'a> DroneExperiment<'a> {
         seed: TrialSeed,
         paths: Option<&mut Vec<Vec<Pose>>>,
     ) -> navfi_rl::Result<(Metrics, InjectionLog, Vec<Flight>)> {
-        let guard_mode = guard_mode(point.mitigation);
-        let guard =
-            guard_mode.map(|mode| RangeGuard::new(self.profiles[point.policy].clone(), mode));
+        let safeguard = safeguard(point.mitigation, || self.profiles[point.policy].clone());
         let network = self.system.network_of(point.policy).as_network();
-        let mut faults = InferenceFaults::new(
+        let mut faults = InferenceFaults::safeguarded(
             schedule,
             &network.sites(),
             network.parameters().len(),
-            guard,
-            seed.stream("faults"),
+            safeguard,
+            seed,
         )?;
         let flights = match self.system.network_of(point.policy) {
             DroneNetwork::C3f2(network) => {
@@ -127,7 +125,7 @@ impl<'a> DroneExperiment<'a> {
         };
         let (log, alarms) = faults.finish();
         let mut metrics = flight_metrics(&flights);
-        metrics.alarms = guard_mode.map(|_| alarms);
+        metrics.alarms = point.mitigation.raises_alarms().then_some(alarms);
         Ok((metrics, log, flights))
     }
 

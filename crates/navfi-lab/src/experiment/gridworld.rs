@@ -1,18 +1,18 @@
 //! Grid World trials: a tabular or DQN agent trained under the point's faults (training), or
 //! the one fault-free policy of the campaign evaluated under them (inference).
 
-use super::guard_mode;
+use super::safeguard;
 use crate::campaign::{
     AdaptiveOverrides, Evaluation, GridAgent, GridWorldSystem, Mitigation, Point, Stage,
 };
 use crate::error::{Error, Result};
 use crate::record::Metrics;
 use navfi_core::{Format, TrialSeed};
-use navfi_nn::guard::{RangeGuard, RangeProfile};
+use navfi_nn::guard::RangeProfile;
 use navfi_rl::{
     BitStatistics, DqnPolicy, DqnSettings, Evaluation as Rollouts, FaultSchedule, GridWorld,
-    InjectionLog, QTable, Rollout, SteadyCriterion, TabularSettings, converged_from, evaluate_dqn,
-    evaluate_guarded, greedy_rollout, greedy_rollout_dqn, train, train_dqn,
+    InjectionLog, QTable, Rollout, Safeguard, SteadyCriterion, TabularSettings, converged_from,
+    evaluate_dqn, evaluate_guarded, greedy_rollout, greedy_rollout_dqn, train, train_dqn,
 };
 use std::sync::OnceLock;
 
@@ -208,10 +208,6 @@ impl<'a> GridWorldExperiment<'a> {
         let (result, policy) = self.evaluate(point, repetition, schedule, seed)?;
         let first = &result.rollouts[0];
         let (bits, histogram) = bit_statistics(evaluation.bit_statistics, policy);
-        let guarded = matches!(
-            point.mitigation,
-            Mitigation::RangeGuard | Mitigation::RangeClip
-        );
         let metrics = Metrics {
             success: result.success_rate() >= 0.5,
             success_rate: result.success_rate(),
@@ -227,7 +223,7 @@ impl<'a> GridWorldExperiment<'a> {
             detections: None,
             mean_exploration: None,
             max_late_exploration: None,
-            alarms: guarded.then_some(result.alarms),
+            alarms: point.mitigation.raises_alarms().then_some(result.alarms),
             distance: None,
             non_finite: Default::default(),
             injection_step: None,
@@ -271,9 +267,8 @@ impl<'a> GridWorldExperiment<'a> {
     ) -> Result<(Rollouts, &Policy)> {
         let slot = self.slot(point);
         let policy = self.policy(slot)?;
-        let guard = guard_mode(point.mitigation).map(|mode| {
-            let profile = slot.profile.get_or_init(|| policy.profile());
-            RangeGuard::new(profile.clone(), mode)
+        let safeguard = safeguard(point.mitigation, || {
+            slot.profile.get_or_init(|| policy.profile()).clone()
         });
         let rollouts = self.evaluation.rollouts;
         let result = evaluate_policy(
@@ -283,7 +278,7 @@ impl<'a> GridWorldExperiment<'a> {
             schedule,
             seed,
             rollouts,
-            guard,
+            safeguard,
         );
         let evaluation = result.map_err(|source| Error::Trial {
             point: point.key.clone(),
@@ -349,7 +344,7 @@ fn train_agent(
 }
 
 /// `rollouts` greedy rollouts of `policy` (trained from `agent`) under `schedule`'s
-/// inference faults, with the range guard if given.
+/// inference faults, with the safeguard if given.
 fn evaluate_policy(
     world: &GridWorld,
     agent: &GridAgent,
@@ -357,15 +352,15 @@ fn evaluate_policy(
     schedule: &FaultSchedule,
     seed: TrialSeed,
     rollouts: u32,
-    guard: Option<RangeGuard>,
+    safeguard: Option<Safeguard>,
 ) -> navfi_rl::Result<Rollouts> {
     match (agent, policy) {
         (GridAgent::Tabular(settings), Policy::Table(table)) => {
-            evaluate_guarded(world, table, settings, schedule, seed, rollouts, guard)
+            evaluate_guarded(world, table, settings, schedule, seed, rollouts, safeguard)
         }
-        (GridAgent::Dqn(settings), Policy::Network(network)) => {
-            evaluate_dqn(world, network, settings, schedule, seed, rollouts, guard)
-        }
+        (GridAgent::Dqn(settings), Policy::Network(network)) => evaluate_dqn(
+            world, network, settings, schedule, seed, rollouts, safeguard,
+        ),
         _ => unreachable!("a policy is trained from its agent's settings"),
     }
 }

@@ -16,9 +16,9 @@ use crate::record::{TrialRecord, fault_digest};
 use drone::DroneExperiment;
 use gridworld::GridWorldExperiment;
 use navfi_core::TrialSeed;
-use navfi_nn::guard::GuardMode;
-use navfi_rl::FaultSchedule;
+use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
 use navfi_rl::drone::{Flight, Pose};
+use navfi_rl::{FaultSchedule, Safeguard};
 
 /// Runs trials of one campaign; holds what trials share (the world, and for Grid World
 /// inference the one fault-free policy, trained on first use).
@@ -130,6 +130,19 @@ fn guard_mode(mitigation: Mitigation) -> Option<GuardMode> {
     match mitigation {
         Mitigation::RangeGuard => Some(GuardMode::Zero),
         Mitigation::RangeClip => Some(GuardMode::Clip),
-        Mitigation::None | Mitigation::AdaptiveExploration => None,
+        Mitigation::None
+        | Mitigation::AdaptiveExploration
+        | Mitigation::Secded
+        | Mitigation::Parity
+        | Mitigation::Tmr => None,
     }
+}
+
+/// What stands between the policy's memory and a point's inference faults under
+/// `mitigation`: the guard over `profile` (asked for only then), a code, or nothing.
+fn safeguard(mitigation: Mitigation, profile: impl FnOnce() -> RangeProfile) -> Option<Safeguard> {
+    if let Some(mode) = guard_mode(mitigation) {
+        return Some(Safeguard::Guard(RangeGuard::new(profile(), mode)));
+    }
+    mitigation.code().map(Safeguard::Code)
 }

@@ -18,12 +18,27 @@
 //! too: faults whose site pattern asks for it (`guard.*`; see `navfi_nn::guard`) strike a
 //! fresh copy of its bounds each episode (static ones) or before a step (step-timed ones).
 //! Without a guard they have nothing to strike.
+//!
+//! A redundancy code (optional, instead of the guard; see [`InferenceFaults::with_code`])
+//! puts every site in a coded memory: each injection goes through
+//! [`navfi_core::PreparedFault::inject_protected`], a fresh copy's memory starts clean, and a
+//! written inference buffer is re-encoded (its raw errors gone). Its alarms are the reads
+//! the code detected and could not correct.
 
 use crate::error::{Error, Result};
 use crate::faults::FAULT_LIST_CAP;
 use crate::faults::{Clock, FaultSchedule, InjectionLog, PreparedSchedule};
-use navfi_core::{Buffer, Moment, TrialRng};
+use navfi_core::{Buffer, Moment, ProtectedMemory, Protection, TrialRng, TrialSeed};
 use navfi_nn::guard::{RangeGuard, RangeProfile};
+
+/// What stands between a policy's memory and its inference faults.
+#[derive(Debug, Clone)]
+pub enum Safeguard {
+    /// The range guard (or clip) on every site.
+    Guard(RangeGuard),
+    /// Every site in a memory under a redundancy code.
+    Code(Protection),
+}
 
 /// A fault plan prepared for one network's inference, with its guard and fault stream.
 pub struct InferenceFaults {
@@ -35,8 +50,29 @@ pub struct InferenceFaults {
     /// The guard's profile as stored, and its faults.
     profile: Option<(RangeProfile, PreparedSchedule)>,
     rng: TrialRng,
+    /// The redundancy code's memory and the stream its own bits draw from.
+    coded: Option<(ProtectedMemory, TrialRng)>,
     log: InjectionLog,
     failure: Option<Error>,
+}
+
+/// Injects `$faults` due at `$moment` into `$sites`, through the code when there is one. A
+/// macro, not a method: the schedules are fields of `self`, borrowed beside its streams.
+macro_rules! inject {
+    ($self:ident, $faults:expr, $moment:expr, $clock:expr, $sites:expr) => {
+        match $self.coded.as_mut() {
+            None => $faults.inject_due($moment, $clock, $sites, &mut $self.rng, &mut $self.log),
+            Some((memory, code_rng)) => $faults.inject_due_protected(
+                $moment,
+                $clock,
+                $sites,
+                memory,
+                &mut $self.rng,
+                code_rng,
+                &mut $self.log,
+            ),
+        }
+    };
 }
 
 impl InferenceFaults {
@@ -71,9 +107,44 @@ impl InferenceFaults {
             dynamic,
             guard,
             rng,
+            coded: None,
             log: InjectionLog::new(FAULT_LIST_CAP),
             failure: None,
         })
+    }
+
+    /// [`new`](Self::new) with `safeguard`: the faults from `seed`'s `"faults"` stream, a
+    /// code's own bits from its `"faults/code"` stream.
+    pub fn safeguarded(
+        schedule: &FaultSchedule,
+        sites: &[&Buffer],
+        parameter_count: usize,
+        safeguard: Option<Safeguard>,
+        seed: TrialSeed,
+    ) -> Result<Self> {
+        let (guard, code) = match safeguard {
+            None => (None, None),
+            Some(Safeguard::Guard(guard)) => (Some(guard), None),
+            Some(Safeguard::Code(code)) => (None, Some(code)),
+        };
+        let faults = Self::new(
+            schedule,
+            sites,
+            parameter_count,
+            guard,
+            seed.stream("faults"),
+        )?;
+        Ok(match code {
+            Some(code) => faults.with_code(code, seed.stream("faults/code")),
+            None => faults,
+        })
+    }
+
+    /// Every site in a memory under `code`, its own bits struck from `code_rng` (a stream
+    /// apart from the faults', so that the data bits take the strikes an uncoded run takes).
+    pub fn with_code(mut self, code: Protection, code_rng: TrialRng) -> Self {
+        self.coded = Some((ProtectedMemory::new(code), code_rng));
+        self
     }
 
     /// Before episode `episode` on a fresh copy's `sites`: its static faults, then the guard
@@ -81,8 +152,10 @@ impl InferenceFaults {
     pub fn start_episode(&mut self, sites: &mut [&mut Buffer], episode: u64) -> Result<()> {
         let clock = Clock { episode, step: 0 };
         let before = self.log.applied;
-        self.every
-            .inject_due(Moment::Start, clock, sites, &mut self.rng, &mut self.log)?;
+        if let Some((memory, _)) = self.coded.as_mut() {
+            memory.reset();
+        }
+        inject!(self, self.every, Moment::Start, clock, sites)?;
         if let (Some((stored, faults)), Some(guard)) = (&self.profile, self.guard.as_mut()) {
             *guard.profile_mut() = stored.clone();
             faults.inject_due(
@@ -119,12 +192,13 @@ impl InferenceFaults {
             self.every.end_step(sites);
         }
         let before = self.log.applied;
-        self.parameters.inject_due(
+        let parameters = &mut sites[..self.parameter_count];
+        inject!(
+            self,
+            self.parameters,
             Moment::Step(clock.step),
             clock,
-            &mut sites[..self.parameter_count],
-            &mut self.rng,
-            &mut self.log,
+            parameters
         )?;
         if let (Some((_, faults)), Some(guard)) = (&self.profile, self.guard.as_mut())
             && faults.has_step_faults()
@@ -149,14 +223,12 @@ impl InferenceFaults {
     /// its dynamic faults, then the guard. An injection error is kept for
     /// [`take_failure`](Self::take_failure).
     pub fn on_write(&mut self, buffer: &mut Buffer, clock: Clock) {
+        if let Some((memory, _)) = self.coded.as_mut() {
+            memory.written(buffer.name());
+        }
         if let Some((_, faults)) = self.dynamic.iter().find(|(name, _)| name == buffer.name())
-            && let Err(error) = faults.inject_due(
-                Moment::Step(clock.step),
-                clock,
-                &mut [buffer],
-                &mut self.rng,
-                &mut self.log,
-            )
+            && let Err(error) =
+                inject!(self, faults, Moment::Step(clock.step), clock, &mut [buffer])
         {
             self.failure.get_or_insert(error);
         }
@@ -170,9 +242,11 @@ impl InferenceFaults {
         self.failure.take().map_or(Ok(()), Err)
     }
 
-    /// What was injected, and the guard's alarms (0 without a guard).
+    /// What was injected, and the alarms: the guard's, or the code's detected reads (0
+    /// without either).
     pub fn finish(self) -> (InjectionLog, u64) {
-        (self.log, self.guard.map_or(0, |g| g.alarms))
+        let code_alarms = self.coded.map_or(0, |(memory, _)| memory.detected());
+        (self.log, self.guard.map_or(0, |g| g.alarms) + code_alarms)
     }
 
     /// The guard over the parameters, unless nothing has struck them or the profile since

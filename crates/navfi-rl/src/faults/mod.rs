@@ -14,7 +14,7 @@ pub mod inference;
 pub mod schedule;
 pub mod training;
 
-pub use inference::InferenceFaults;
+pub use inference::{InferenceFaults, Safeguard};
 pub use schedule::{Clock, FaultSchedule, InjectionEvent, InjectionLog, PreparedSchedule};
 pub use training::TrainingFaults;
 

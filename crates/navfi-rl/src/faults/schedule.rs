@@ -2,7 +2,9 @@
 //! the log of what was injected at which episode and step.
 
 use crate::error::{Error, Result};
-use navfi_core::{Buffer, FaultList, FaultSpec, Moment, Persistence, PreparedFault, Timing};
+use navfi_core::{
+    Buffer, FaultList, FaultSpec, Moment, Persistence, PreparedFault, ProtectedMemory, Timing,
+};
 use navfi_nn::guard::{asks_for_profile, profile_part};
 use rand::Rng;
 use serde::Serialize;
@@ -315,6 +317,42 @@ impl PreparedSchedule {
         rng: &mut R,
         log: &mut InjectionLog,
     ) -> Result<u64> {
+        self.inject_due_with(moment, clock, sites, log, |fault, sites, out| {
+            fault.inject(sites, rng, out)
+        })
+    }
+
+    /// [`inject_due`](Self::inject_due) into a memory under a redundancy code: each fault
+    /// through [`PreparedFault::inject_protected`], the code's bits drawn from `code_rng`.
+    /// The log holds the flips reads see, after the code.
+    #[allow(clippy::too_many_arguments)]
+    pub fn inject_due_protected<R: Rng + ?Sized, C: Rng + ?Sized>(
+        &self,
+        moment: Moment,
+        clock: Clock,
+        sites: &mut [&mut Buffer],
+        memory: &mut ProtectedMemory,
+        rng: &mut R,
+        code_rng: &mut C,
+        log: &mut InjectionLog,
+    ) -> Result<u64> {
+        self.inject_due_with(moment, clock, sites, log, |fault, sites, out| {
+            fault.inject_protected(sites, memory, rng, code_rng, out)
+        })
+    }
+
+    fn inject_due_with(
+        &self,
+        moment: Moment,
+        clock: Clock,
+        sites: &mut [&mut Buffer],
+        log: &mut InjectionLog,
+        mut inject: impl FnMut(
+            &PreparedFault,
+            &mut [&mut Buffer],
+            &mut FaultList,
+        ) -> navfi_core::Result<usize>,
+    ) -> Result<u64> {
         let mut applied = 0;
         for &(index, ref fault) in &self.faults {
             if !fault.spec().timing().is_due(moment) {
@@ -323,11 +361,11 @@ impl PreparedSchedule {
             let first = log.faults.len();
             let kept = log.faults.len() < log.keep;
             let count = if kept {
-                fault.inject(sites, rng, &mut log.faults)
+                inject(fault, sites, &mut log.faults)
             } else {
                 // Past the cap: inject into a scratch list and keep only the count.
                 log.scratch.clear();
-                let count = fault.inject(sites, rng, &mut log.scratch);
+                let count = inject(fault, sites, &mut log.scratch);
                 log.truncated |= count.as_ref().is_ok_and(|&n| n > 0);
                 count
             }

@@ -38,6 +38,7 @@ use crate::exploration::{
     AdaptiveExploration, AdaptiveSettings, EpsilonSchedule, ExplorationEvent,
 };
 use crate::faults::InferenceFaults;
+use crate::faults::Safeguard;
 use crate::faults::TrainingFaults;
 use crate::faults::{Clock, FaultSchedule, InjectionLog};
 use crate::greedy::{greedy_lowest_ties, greedy_near_ties, max_value};
@@ -45,7 +46,7 @@ use crate::gridworld::rollout::{Evaluation, Rollout, rollout};
 use crate::gridworld::{ACTIONS, GridWorld, Outcome, StepCaps};
 use crate::metrics::BitStatistics;
 use navfi_core::{Buffer, Format, TrialSeed};
-use navfi_nn::guard::{RangeGuard, RangeProfile};
+use navfi_nn::guard::RangeProfile;
 use navfi_nn::{Cache, Formats, Gradients, Mlp, Network, Optimizer, Shape, loss};
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
@@ -616,11 +617,11 @@ pub fn greedy_rollout_dqn(world: &GridWorld, policy: &mut DqnPolicy, cap: u32) -
 ///   injected right after the pass writes it and before the next layer reads it (dynamic
 ///   injection). An exact count is drawn within the parameters, or within one buffer.
 ///
-/// With `guard`, the range guard of the paper's Sec. 5.2 (or the Ranger-style clip) checks
+/// With `safeguard` a guard, the range guard of the paper's Sec. 5.2 (or the Ranger-style clip) checks
 /// every parameter after injection and every inference buffer after each pass writes it,
 /// against its profile (e.g. [`DqnPolicy::profile`], made once after training) widened by
-/// 1.1 (fixed point: sign and integer bits only).
-/// `policy` itself is left as it was.
+/// 1.1 (fixed point: sign and integer bits only); with a code, every site sits in a memory
+/// under it (see [`Safeguard`]). `policy` itself is left as it was.
 pub fn evaluate_dqn(
     world: &GridWorld,
     policy: &DqnPolicy,
@@ -628,17 +629,12 @@ pub fn evaluate_dqn(
     schedule: &FaultSchedule,
     seed: TrialSeed,
     rollouts: u32,
-    guard: Option<RangeGuard>,
+    safeguard: Option<Safeguard>,
 ) -> Result<Evaluation> {
     let network = &policy.network;
     let parameter_count = network.parameters().len();
-    let mut faults = InferenceFaults::new(
-        schedule,
-        &network.sites(),
-        parameter_count,
-        guard,
-        seed.stream("faults"),
-    )?;
+    let mut faults =
+        InferenceFaults::safeguarded(schedule, &network.sites(), parameter_count, safeguard, seed)?;
     let cap = settings.eval_cap(world);
     let mut results = Vec::with_capacity(rollouts as usize);
     for episode in 0..rollouts as u64 {

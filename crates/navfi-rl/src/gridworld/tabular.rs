@@ -16,13 +16,14 @@ use crate::error::{Result, bad_setting};
 use crate::exploration::{
     AdaptiveExploration, AdaptiveSettings, EpsilonSchedule, ExplorationEvent,
 };
+use crate::faults::Safeguard;
 use crate::faults::TrainingFaults;
 use crate::faults::{Clock, FaultSchedule, InferenceFaults, InjectionLog};
 use crate::greedy::{greedy_lowest_ties, greedy_random_ties, max_value};
 use crate::gridworld::rollout::{Evaluation, Rollout, rollout};
 use crate::gridworld::{ACTIONS, GridWorld, Outcome, StepCaps};
 use navfi_core::{Buffer, Format, TrialSeed};
-use navfi_nn::guard::{RangeGuard, RangeProfile};
+use navfi_nn::guard::RangeProfile;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -313,10 +314,12 @@ pub fn evaluate(
     evaluate_guarded(world, table, settings, schedule, seed, rollouts, None)
 }
 
-/// [`evaluate`] with the range guard of the paper's Sec. 5.2 (or the Ranger-style clip) on
-/// the table, e.g. `RangeGuard::new(table.profile(), mode)` made once after training: after
-/// every injection the values reads would see outside its profile (widened by 1.1; for fixed
-/// point, sign and integer bits only) are read as zero or the bound. Alarms are counted.
+/// [`evaluate`] with a safeguard: the range guard of the paper's Sec. 5.2 (or the
+/// Ranger-style clip) on the table, e.g. `RangeGuard::new(table.profile(), mode)` made once
+/// after training: after every injection the values reads would see outside its profile
+/// (widened by 1.1; for fixed point, sign and integer bits only) are read as zero or the
+/// bound; or the table in a memory under a redundancy code (see [`Safeguard`]). Alarms are
+/// counted.
 pub fn evaluate_guarded(
     world: &GridWorld,
     table: &QTable,
@@ -324,10 +327,9 @@ pub fn evaluate_guarded(
     schedule: &FaultSchedule,
     seed: TrialSeed,
     rollouts: u32,
-    guard: Option<RangeGuard>,
+    safeguard: Option<Safeguard>,
 ) -> Result<Evaluation> {
-    let mut faults =
-        InferenceFaults::new(schedule, &[&table.buffer], 1, guard, seed.stream("faults"))?;
+    let mut faults = InferenceFaults::safeguarded(schedule, &[&table.buffer], 1, safeguard, seed)?;
     let cap = settings.eval_cap(world);
     let mut results = Vec::with_capacity(rollouts as usize);
     for episode in 0..rollouts as u64 {
