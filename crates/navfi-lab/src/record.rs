@@ -65,6 +65,67 @@ pub struct Metrics {
     /// (drone fine-tuning); `None` without one, and left out of the stored JSON then.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub injection_step: Option<u64>,
+    /// The trial against its fault-free twin (`[evaluation] golden = true`); `None` without
+    /// it, and left out of the stored JSON then.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub golden: Option<GoldenComparison>,
+}
+
+/// How a trial's outcome compares with its golden run: the same trial without faults (for
+/// a Grid World inference trial, the fault-free policy's greedy rollouts, which are the same
+/// for every repetition).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GoldenComparison {
+    /// The outcome class.
+    pub class: OutcomeClass,
+    /// The first step (from 0, over the trial's rollouts) whose action differs from the
+    /// fault-free policy's in the same state; `None` if none does.
+    pub first_divergence: Option<u32>,
+    /// Fraction of the trial's decisions whose action differs from the fault-free policy's
+    /// in the same state.
+    pub differing_fraction: f64,
+    /// The smallest margin (chosen Q-value less the best other) of the trial's decisions with
+    /// finite Q-values; `None` if none had.
+    pub min_margin: Option<f64>,
+}
+
+/// The class of a trial's outcome against its golden run, the first that applies in this
+/// order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OutcomeClass {
+    /// A NaN or infinite Q-value reached a decision.
+    Crashed,
+    /// A rollout failed (hell or the step cap) on another path than the golden run's.
+    Failed,
+    /// The guard or a code raised an alarm, and no rollout failed.
+    Detected,
+    /// Every rollout followed the golden run's path, without alarms.
+    Masked,
+    /// Every rollout reached what the golden run reached, on another path.
+    Degraded,
+}
+
+impl OutcomeClass {
+    /// Every class, mildest first (the order reports show them in).
+    pub const ALL: [OutcomeClass; 5] = [
+        Self::Masked,
+        Self::Degraded,
+        Self::Detected,
+        Self::Failed,
+        Self::Crashed,
+    ];
+
+    /// The name in records and reports.
+    pub const fn name(&self) -> &'static str {
+        match self {
+            Self::Crashed => "crashed",
+            Self::Failed => "failed",
+            Self::Detected => "detected",
+            Self::Masked => "masked",
+            Self::Degraded => "degraded",
+        }
+    }
 }
 
 impl Metrics {
@@ -112,7 +173,7 @@ pub fn fault_digest(log: &InjectionLog) -> String {
 }
 
 /// The columns of [`csv_row`], one line with its newline: `navfi export --csv`'s header.
-pub const CSV_HEADER: &str = "point,repetition,seed,success,success_rate,steps_to_goal,mean_reward,episodes_to_converge,success_before_extra,faults_applied,faults_digest,steps,duration_us,detections,mean_exploration,max_late_exploration,alarms,distance,non_finite_faults,episodes_to_steady,injection_step\n";
+pub const CSV_HEADER: &str = "point,repetition,seed,success,success_rate,steps_to_goal,mean_reward,episodes_to_converge,success_before_extra,faults_applied,faults_digest,steps,duration_us,detections,mean_exploration,max_late_exploration,alarms,distance,non_finite_faults,episodes_to_steady,injection_step,outcome,first_divergence,differing_fraction,min_margin\n";
 
 /// `text` as a quoted CSV field (quotes doubled).
 pub(crate) fn csv_quoted(text: &str) -> String {
@@ -124,8 +185,9 @@ pub(crate) fn csv_quoted(text: &str) -> String {
 pub fn csv_row(record: &TrialRecord) -> String {
     let optional = |value: Option<String>| value.unwrap_or_default();
     let metrics = &record.metrics;
+    let golden = metrics.golden.as_ref();
     format!(
-        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
         csv_quoted(&record.point),
         record.repetition,
         record.seed,
@@ -147,5 +209,13 @@ pub fn csv_row(record: &TrialRecord) -> String {
         metrics.non_finite_faults(),
         optional(metrics.episodes_to_steady.map(|v| v.to_string())),
         optional(metrics.injection_step.map(|v| v.to_string())),
+        optional(golden.map(|g| g.class.name().to_string())),
+        optional(
+            golden
+                .and_then(|g| g.first_divergence)
+                .map(|v| v.to_string())
+        ),
+        optional(golden.map(|g| g.differing_fraction.to_string())),
+        optional(golden.and_then(|g| g.min_margin).map(|v| v.to_string())),
     )
 }

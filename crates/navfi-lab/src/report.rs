@@ -19,6 +19,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 mod flights;
+mod outcomes;
 
 /// What a report wrote.
 #[derive(Debug, Clone)]
@@ -102,6 +103,9 @@ pub fn write_report_with(
         Some(given) => flights::flight_pictures(given, &records, directory)?,
         None => Vec::new(),
     };
+    let outcome_keys: Vec<String> = points.iter().map(|(key, _, _)| key.clone()).collect();
+    let outcomes =
+        outcomes::outcome_section(&outcomes::outcome_rows(&outcome_keys, &records), directory)?;
     let html = page(
         &campaign,
         drone,
@@ -110,6 +114,7 @@ pub fn write_report_with(
         &comparisons,
         &figures,
         &pictures,
+        &outcomes,
     )?;
     let index = directory.join("index.html");
     write_file(&index, html.as_bytes())?;
@@ -1264,6 +1269,8 @@ fn code_costs(codes: &[navfi_core::Protection], system: &StoredSystem) -> String
         .join("; ")
 }
 
+/// The page; `outcomes` is the outcome-class section (empty without golden runs).
+#[allow(clippy::too_many_arguments)]
 fn page(
     campaign: &StoredCampaign,
     drone: bool,
@@ -1272,6 +1279,7 @@ fn page(
     comparisons: &[PairedComparison],
     figures: &[Figure],
     pictures: &[flights::Picture],
+    outcomes: &str,
 ) -> Result<String> {
     let name = campaign.name.as_str();
     let mut html = String::new();
@@ -1395,6 +1403,7 @@ fn page(
         html.push_str("</tr>\n");
     }
     html.push_str("</table>\n");
+    html.push_str(outcomes);
     if !comparisons.is_empty() {
         html.push_str("<h2>Mitigation against none, paired on seeds</h2>\n<table>\n<tr><th>mitigated point</th><th>pairs</th><th>only baseline succeeded</th><th>only mitigated succeeded</th><th>success difference [95%]</th><th>McNemar p</th><th>mean reward difference [95%]</th><th>MSF difference, m [95%]</th></tr>\n");
         for c in comparisons {

@@ -1704,3 +1704,85 @@ fn a_drone_campaign_decodes_activation_strikes_at_their_read_and_weight_strikes_
         assert!(tmr * 20 < none, "{site}: tmr {tmr} vs {none}");
     }
 }
+
+#[test]
+fn golden_runs_class_every_inference_trial_and_change_no_other_metric() {
+    let dir = tempfile::tempdir().unwrap();
+    let records = |golden: &str, name: &str| {
+        let text = CODED
+            .replace("MITIGATIONS", "[\"none\", \"range-guard\"]")
+            .replace("[[sweep]]", &format!("{golden}\n[[sweep]]"))
+            .replacen("ber = 0.01", "ber = [0.001, 0.01]", 1)
+            + "\n[[sweep]]\nmodel = \"none\"\n";
+        let c = campaign(&text);
+        let mut store = Store::open(&dir.path().join(name), &c, false).unwrap();
+        run(&c, &mut store, &options(2), &mut Silent).unwrap();
+        store.records().unwrap()
+    };
+    let plain = records("", "plain.sqlite");
+    let golden = records("golden = true", "golden.sqlite");
+    assert_eq!(plain.len(), golden.len());
+    for (p, g) in plain.iter().zip(&golden) {
+        assert!(p.metrics.golden.is_none());
+        let class = g
+            .metrics
+            .golden
+            .expect("every inference trial compared")
+            .class;
+        let mut g = g.clone();
+        g.metrics.golden = None;
+        g.duration_us = 0;
+        let mut p = p.clone();
+        p.duration_us = 0;
+        assert_eq!(p, g, "golden runs change nothing else");
+        use navfi_lab::record::OutcomeClass::*;
+        match (p.point.as_str(), class) {
+            ("none", c) => assert_eq!(c, Masked),
+            ("none|range-guard", c) => assert_eq!(c, Masked, "fault-free: no alarm"),
+            (point, c) if !p.metrics.success => assert_eq!(c, Failed, "{point}"),
+            (point, c) if point.ends_with("|range-guard") && p.metrics.alarms > Some(0) => {
+                assert_eq!(c, Detected, "{point}")
+            }
+            (point, c) => assert!(matches!(c, Masked | Degraded), "{point}: {c:?}"),
+        }
+    }
+    let class_of = |point: &str, class| {
+        golden
+            .iter()
+            .filter(|r| r.point == point && r.metrics.golden.unwrap().class == class)
+            .count()
+    };
+    use navfi_lab::record::OutcomeClass::*;
+    // At 1% of the table's bits most trials leave the golden path; at 0.1% most do not.
+    assert!(class_of("flip:ber=0.01", Failed) > 60);
+    assert!(class_of("flip:ber=0.001", Masked) > 60);
+    assert!(class_of("flip:ber=0.01|range-guard", Detected) > 20);
+    // A masked trial took the fault-free action in every state it was in.
+    for r in &golden {
+        let g = r.metrics.golden.unwrap();
+        let quiet = r.metrics.alarms.unwrap_or(0) == 0;
+        assert_eq!(
+            g.class == Masked,
+            g.first_divergence.is_none() && quiet,
+            "{}",
+            r.point
+        );
+        if g.first_divergence.is_none() {
+            assert_eq!(g.differing_fraction, 0.0);
+        }
+    }
+}
+
+#[test]
+fn golden_runs_of_drone_flights_are_refused_naming_the_key() {
+    let error = try_drone_campaign(
+        "model = \"flip\"\nber = 0.001",
+        "golden = true",
+        "inference",
+    )
+    .unwrap_err();
+    assert!(
+        error.contains("evaluation.golden") && error.contains("drone.toml:"),
+        "{error}"
+    );
+}

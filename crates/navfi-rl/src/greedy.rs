@@ -18,6 +18,40 @@ pub fn greedy_lowest_ties(row: &[f32]) -> usize {
     best
 }
 
+/// A greedy decision ([`greedy_lowest_ties`]) and how close it was: what a golden-run
+/// comparison records of each step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    /// The action taken.
+    pub action: usize,
+    /// The chosen value less the best other one (0 for a tie); `None` when a value of the row
+    /// is NaN or infinite.
+    pub margin: Option<f32>,
+}
+
+impl Decision {
+    /// Whether a NaN or infinite Q-value reached the decision.
+    pub fn non_finite(&self) -> bool {
+        self.margin.is_none()
+    }
+}
+
+/// The greedy decision of a row: [`greedy_lowest_ties`]'s action and its margin.
+#[inline]
+pub fn decide(row: &[f32]) -> Decision {
+    let action = greedy_lowest_ties(row);
+    let finite = row.iter().all(|v| v.is_finite());
+    let margin = finite.then(|| {
+        let others = row
+            .iter()
+            .enumerate()
+            .filter(|&(a, _)| a != action)
+            .fold(f32::NEG_INFINITY, |best, (_, &v)| best.max(v));
+        row[action] - others
+    });
+    Decision { action, margin }
+}
+
 /// The largest value of a row, NaN ignored (a row of NaN gives -infinity).
 #[inline]
 pub fn max_value(row: &[f32]) -> f32 {
@@ -60,4 +94,21 @@ pub fn greedy_near_ties<const N: usize>(
         maxima &= maxima - 1;
     }
     maxima.trailing_zeros() as usize
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_decision_keeps_the_greedy_action_and_its_margin_and_flags_non_finite_rows() {
+        let decision = decide(&[0.5, 0.75, 0.25, 0.75]);
+        assert_eq!((decision.action, decision.margin), (1, Some(0.0)));
+        let decision = decide(&[0.5, 0.25, -1.0, 0.125]);
+        assert_eq!((decision.action, decision.margin), (0, Some(0.25)));
+        let decision = decide(&[f32::NAN, 0.25, 1.0, 0.125]);
+        assert_eq!(decision.action, 2);
+        assert!(decision.non_finite());
+        assert!(decide(&[f32::INFINITY, 0.0]).non_finite());
+    }
 }

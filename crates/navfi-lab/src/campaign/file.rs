@@ -82,6 +82,7 @@ pub(super) struct EvaluationTable {
     pub(super) bit_statistics: bool,
     pub(super) mitigation: Option<Spanned<OneOrMany<String>>>,
     pub(super) adaptive: Option<Spanned<super::AdaptiveOverrides>>,
+    pub(super) golden: Option<Spanned<bool>>,
 }
 
 #[derive(Deserialize)]

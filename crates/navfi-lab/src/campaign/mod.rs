@@ -537,6 +537,11 @@ pub struct Evaluation {
     /// set, and left out of the stored campaign when empty.
     #[serde(default, skip_serializing_if = "AdaptiveOverrides::is_empty")]
     pub adaptive: AdaptiveOverrides,
+    /// Compare every inference trial with its golden run (the fault-free twin) and record
+    /// its outcome class and divergence ([`crate::record::GoldenComparison`]); left out of
+    /// the stored campaign when off, so older stores' digests stand.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub golden: bool,
 }
 
 /// Settings of adaptive exploration a campaign gives, each over the agent's default (the
@@ -1088,6 +1093,16 @@ fn evaluation(table: Option<&EvaluationTable>, source: &Source) -> Result<Evalua
             *adaptive.get_ref()
         }
     };
+    let golden = match &table.golden {
+        Some(golden) if *golden.get_ref() && stage != Stage::Inference => {
+            return Err(source.error(
+                golden.span(),
+                "evaluation.golden: a golden run is the fault-free twin of an inference trial; this campaign's stage is training",
+            ));
+        }
+        Some(golden) => *golden.get_ref(),
+        None => false,
+    };
     Ok(Evaluation {
         stage,
         extra_episodes: table.extra_episodes,
@@ -1096,5 +1111,6 @@ fn evaluation(table: Option<&EvaluationTable>, source: &Source) -> Result<Evalua
         bit_statistics: table.bit_statistics,
         mitigations,
         adaptive,
+        golden,
     })
 }

@@ -228,5 +228,6 @@ fn flight_metrics(flights: &[Flight]) -> Metrics {
         ),
         non_finite: Default::default(),
         injection_step: None,
+        golden: None,
     }
 }

@@ -6,7 +6,7 @@ use crate::campaign::{
     AdaptiveOverrides, Evaluation, GridAgent, GridWorldSystem, Mitigation, Point, Stage,
 };
 use crate::error::{Error, Result};
-use crate::record::Metrics;
+use crate::record::{GoldenComparison, Metrics, OutcomeClass};
 use navfi_core::{Format, TrialSeed};
 use navfi_nn::guard::RangeProfile;
 use navfi_rl::{
@@ -31,6 +31,19 @@ impl Policy {
         match self {
             Self::Table(table) => table.profile(),
             Self::Network(network) => network.profile(),
+        }
+    }
+
+    /// The fault-free greedy action of every state.
+    fn actions(&self, world: &GridWorld) -> Vec<u8> {
+        match self {
+            Self::Table(table) => (0..world.states()).map(|s| table.greedy(s) as u8).collect(),
+            Self::Network(network) => {
+                let mut network = network.clone();
+                (0..world.states())
+                    .map(|s| network.greedy(s) as u8)
+                    .collect()
+            }
         }
     }
 
@@ -73,6 +86,80 @@ struct PolicySlot {
     policy: OnceLock<std::result::Result<Policy, String>>,
     /// The trained policy's range-guard profile, taken once after training and kept with it.
     profile: OnceLock<RangeProfile>,
+    /// The golden run, made on first use.
+    golden: OnceLock<Golden>,
+}
+
+/// A fault-free policy's golden run: its greedy rollout (the same for every repetition:
+/// Grid World's rollouts start at the source and are deterministic) and its action in every
+/// state.
+struct Golden {
+    rollout: Rollout,
+    actions: Vec<u8>,
+}
+
+impl Golden {
+    fn of(world: &GridWorld, agent: &GridAgent, policy: &Policy) -> Self {
+        let rollout = match (agent, policy) {
+            (GridAgent::Tabular(settings), Policy::Table(table)) => {
+                greedy_rollout(world, table, settings.eval_cap(world))
+            }
+            (GridAgent::Dqn(settings), Policy::Network(network)) => greedy_rollout_dqn(
+                world,
+                &mut network.as_ref().clone(),
+                settings.eval_cap(world),
+            ),
+            _ => unreachable!("a policy is trained from its agent's settings"),
+        };
+        Self {
+            rollout,
+            actions: policy.actions(world),
+        }
+    }
+
+    /// `result`'s rollouts (with `alarms` raised) against the golden run.
+    fn compare(&self, world: &GridWorld, result: &Rollouts) -> GoldenComparison {
+        let mut first_divergence: Option<u32> = None;
+        let (mut decisions, mut differing) = (0u64, 0u64);
+        let mut min_margin: Option<f32> = None;
+        let (mut crashed, mut failed, mut diverged) = (false, false, false);
+        for rollout in &result.rollouts {
+            for (step, (&action, position)) in rollout.actions.iter().zip(&rollout.path).enumerate()
+            {
+                let state = position[0] * world.map().cols() + position[1];
+                if action != self.actions[state] {
+                    differing += 1;
+                    first_divergence =
+                        Some(first_divergence.map_or(step as u32, |f| f.min(step as u32)));
+                }
+            }
+            decisions += rollout.actions.len() as u64;
+            if let Some(m) = rollout.min_margin {
+                min_margin = Some(min_margin.map_or(m, |least| least.min(m)));
+            }
+            crashed |= rollout.non_finite_decisions > 0;
+            let same_path = rollout.path == self.rollout.path;
+            diverged |= !same_path;
+            failed |= !rollout.success && !same_path;
+        }
+        let class = if crashed {
+            OutcomeClass::Crashed
+        } else if failed {
+            OutcomeClass::Failed
+        } else if result.alarms > 0 {
+            OutcomeClass::Detected
+        } else if !diverged {
+            OutcomeClass::Masked
+        } else {
+            OutcomeClass::Degraded
+        };
+        GoldenComparison {
+            class,
+            first_divergence,
+            differing_fraction: differing as f64 / decisions.max(1) as f64,
+            min_margin: min_margin.map(f64::from),
+        }
+    }
 }
 
 impl<'a> GridWorldExperiment<'a> {
@@ -92,6 +179,7 @@ impl<'a> GridWorldExperiment<'a> {
                     agent: system.agent.with_format(format),
                     policy: OnceLock::new(),
                     profile: OnceLock::new(),
+                    golden: OnceLock::new(),
                 });
             }
         }
@@ -191,6 +279,7 @@ impl<'a> GridWorldExperiment<'a> {
             distance: None,
             non_finite: Default::default(),
             injection_step: None,
+            golden: None,
         };
         Ok((metrics, run.injections))
     }
@@ -206,6 +295,13 @@ impl<'a> GridWorldExperiment<'a> {
     ) -> Result<(Metrics, InjectionLog)> {
         let evaluation = self.evaluation;
         let (result, policy) = self.evaluate(point, repetition, schedule, seed)?;
+        let golden = evaluation.golden.then(|| {
+            let slot = self.slot(point);
+            let golden = slot
+                .golden
+                .get_or_init(|| Golden::of(&self.world, &slot.agent, policy));
+            golden.compare(&self.world, &result)
+        });
         let first = &result.rollouts[0];
         let (bits, histogram) = bit_statistics(evaluation.bit_statistics, policy);
         let metrics = Metrics {
@@ -227,6 +323,7 @@ impl<'a> GridWorldExperiment<'a> {
             distance: None,
             non_finite: Default::default(),
             injection_step: None,
+            golden,
         };
         Ok((metrics, result.injections))
     }

@@ -41,7 +41,7 @@ use crate::faults::InferenceFaults;
 use crate::faults::Safeguard;
 use crate::faults::TrainingFaults;
 use crate::faults::{Clock, FaultSchedule, InjectionLog};
-use crate::greedy::{greedy_lowest_ties, greedy_near_ties, max_value};
+use crate::greedy::{Decision, decide, greedy_lowest_ties, greedy_near_ties, max_value};
 use crate::gridworld::rollout::{Evaluation, Rollout, rollout};
 use crate::gridworld::{ACTIONS, GridWorld, Outcome, StepCaps};
 use crate::metrics::BitStatistics;
@@ -369,6 +369,11 @@ impl DqnPolicy {
         greedy_lowest_ties(&self.q_values(state, hook))
     }
 
+    /// [`greedy_with`](Self::greedy_with)'s decision, with its margin.
+    pub fn decide_with(&mut self, state: usize, hook: &mut dyn FnMut(&mut Buffer)) -> Decision {
+        decide(&self.q_values(state, hook))
+    }
+
     /// The greedy action of `state`, no faults injected now.
     pub fn greedy(&mut self, state: usize) -> usize {
         self.greedy_with(state, &mut |_| {})
@@ -605,7 +610,10 @@ pub fn train_dqn(
 
 /// The greedy rollout of `policy` from the source, at most `cap` steps, no faults injected.
 pub fn greedy_rollout_dqn(world: &GridWorld, policy: &mut DqnPolicy, cap: u32) -> Rollout {
-    rollout(world, cap, |state, _| Ok(policy.greedy(state))).expect("no faults, no errors")
+    rollout(world, cap, |state, _| {
+        Ok(policy.decide_with(state, &mut |_| {}))
+    })
+    .expect("no faults, no errors")
 }
 
 /// Evaluates `policy` greedily in `rollouts` independent rollouts, each on a fresh copy of
@@ -645,9 +653,9 @@ pub fn evaluate_dqn(
             if faults.has_step_faults() {
                 faults.before_step(&mut copy.sites_mut(), clock)?;
             }
-            let action = copy.greedy_with(state, &mut |buffer| faults.on_write(buffer, clock));
+            let decision = copy.decide_with(state, &mut |buffer| faults.on_write(buffer, clock));
             faults.take_failure()?;
-            Ok(action)
+            Ok(decision)
         })?;
         results.push(result);
     }

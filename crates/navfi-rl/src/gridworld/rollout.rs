@@ -4,6 +4,7 @@
 use super::{GridWorld, Outcome};
 use crate::error::Result;
 use crate::faults::InjectionLog;
+use crate::greedy::Decision;
 use serde::Serialize;
 
 /// One rollout: where it went and how it ended.
@@ -17,22 +18,41 @@ pub struct Rollout {
     pub steps: u32,
     /// `[row, col]` of every state visited, from the source to where it stopped.
     pub path: Vec<[usize; 2]>,
+    /// The action of every step (a golden-run comparison reads them; not serialized).
+    #[serde(skip)]
+    pub actions: Vec<u8>,
+    /// The smallest decision margin of the rollout (`None` if every decision saw a
+    /// non-finite Q-value, or there was none; not serialized).
+    #[serde(skip)]
+    pub min_margin: Option<f32>,
+    /// Decisions that saw a NaN or infinite Q-value (not serialized).
+    #[serde(skip)]
+    pub non_finite_decisions: u32,
 }
 
-/// A rollout from the source, at most `cap` steps, choosing with `act(state, step)` (step
+/// A rollout from the source, at most `cap` steps, deciding with `act(state, step)` (step
 /// from 0); an error of `act` (a fault that cannot be injected) ends it.
 pub fn rollout(
     world: &GridWorld,
     cap: u32,
-    mut act: impl FnMut(usize, u64) -> Result<usize>,
+    mut act: impl FnMut(usize, u64) -> Result<Decision>,
 ) -> Result<Rollout> {
     let map = world.map();
     let mut state = world.start();
     let mut path = vec![position(map.position(state))];
+    let mut actions = Vec::new();
+    let mut min_margin: Option<f32> = None;
+    let mut non_finite_decisions = 0;
     let mut outcome = Outcome::Continue;
     let mut steps = 0;
     while steps < cap {
-        let step = world.step(state, act(state, steps as u64)?);
+        let decision = act(state, steps as u64)?;
+        actions.push(decision.action as u8);
+        match decision.margin {
+            Some(m) => min_margin = Some(min_margin.map_or(m, |least| least.min(m))),
+            None => non_finite_decisions += 1,
+        }
+        let step = world.step(state, decision.action);
         steps += 1;
         state = step.next as usize;
         path.push(position(map.position(state)));
@@ -46,6 +66,9 @@ pub fn rollout(
         outcome,
         steps,
         path,
+        actions,
+        min_margin,
+        non_finite_decisions,
     })
 }
 

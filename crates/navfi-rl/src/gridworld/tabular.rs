@@ -19,7 +19,7 @@ use crate::exploration::{
 use crate::faults::Safeguard;
 use crate::faults::TrainingFaults;
 use crate::faults::{Clock, FaultSchedule, InferenceFaults, InjectionLog};
-use crate::greedy::{greedy_lowest_ties, greedy_random_ties, max_value};
+use crate::greedy::{Decision, decide, greedy_lowest_ties, greedy_random_ties, max_value};
 use crate::gridworld::rollout::{Evaluation, Rollout, rollout};
 use crate::gridworld::{ACTIONS, GridWorld, Outcome, StepCaps};
 use navfi_core::{Buffer, Format, TrialSeed};
@@ -172,6 +172,12 @@ impl QTable {
     pub fn greedy(&self, state: usize) -> usize {
         greedy_lowest_ties(self.row(state))
     }
+
+    /// [`greedy`](Self::greedy)'s decision, with its margin.
+    #[inline]
+    pub fn decide(&self, state: usize) -> Decision {
+        decide(self.row(state))
+    }
 }
 
 /// What training produced.
@@ -295,7 +301,7 @@ const EXPLORE_MASK: u32 = (1 << 30) - 1;
 
 /// The greedy rollout of `table` from the source, at most `cap` steps, no faults.
 pub fn greedy_rollout(world: &GridWorld, table: &QTable, cap: u32) -> Rollout {
-    rollout(world, cap, |state, _| Ok(table.greedy(state))).expect("no faults, no errors")
+    rollout(world, cap, |state, _| Ok(table.decide(state))).expect("no faults, no errors")
 }
 
 /// Evaluates `table` greedily in `rollouts` independent rollouts, each on a fresh copy of the
@@ -339,7 +345,7 @@ pub fn evaluate_guarded(
             if faults.has_step_faults() {
                 faults.before_step(&mut [&mut copy.buffer], Clock { episode, step })?;
             }
-            Ok(copy.greedy(state))
+            Ok(copy.decide(state))
         })?;
         results.push(result);
     }
