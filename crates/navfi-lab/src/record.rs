@@ -73,16 +73,19 @@ pub struct Metrics {
 
 /// How a trial's outcome compares with its golden run: the same trial without faults (for
 /// a Grid World inference trial, the fault-free policy's greedy rollouts, which are the same
-/// for every repetition).
+/// for every repetition; for a drone trial, its twin flown in lockstep: the same seed,
+/// spawns, action noise and mitigation, without faults).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct GoldenComparison {
     /// The outcome class.
     pub class: OutcomeClass,
-    /// The first step (from 0, over the trial's rollouts) whose action differs from the
-    /// fault-free policy's in the same state; `None` if none does.
+    /// The first step (from 0, over the trial's rollouts or flights) whose action differs
+    /// from the fault-free policy's in the same state (drone: from the twin's action at the
+    /// same step); `None` if none does.
     pub first_divergence: Option<u32>,
     /// Fraction of the trial's decisions whose action differs from the fault-free policy's
-    /// in the same state.
+    /// in the same state (drone: from the twin's at the same step, a step past the twin's
+    /// end counted as differing).
     pub differing_fraction: f64,
     /// The smallest margin (chosen Q-value less the best other) of the trial's decisions with
     /// finite Q-values; `None` if none had.
@@ -96,13 +99,15 @@ pub struct GoldenComparison {
 pub enum OutcomeClass {
     /// A NaN or infinite Q-value reached a decision.
     Crashed,
-    /// A rollout failed (hell or the step cap) on another path than the golden run's.
+    /// A rollout failed (hell or the step cap) on another path than the golden run's; a
+    /// drone flight ended by a collision in fewer steps than its twin.
     Failed,
     /// The guard or a code raised an alarm, and no rollout failed.
     Detected,
     /// Every rollout followed the golden run's path, without alarms.
     Masked,
-    /// Every rollout reached what the golden run reached, on another path.
+    /// The rest: a rollout reached what the golden run reached on another path; a flight
+    /// parted from its twin's path and flew at least as many steps.
     Degraded,
 }
 
@@ -115,6 +120,23 @@ impl OutcomeClass {
         Self::Failed,
         Self::Crashed,
     ];
+
+    /// The class of a trial that `crashed` (a non-finite Q-value reached a decision),
+    /// `failed` (a rollout failed, or a flight ended early, where its twin did not),
+    /// raised an alarm (`alarmed`), or `diverged` from its twin: the first that applies.
+    pub const fn of(crashed: bool, failed: bool, alarmed: bool, diverged: bool) -> Self {
+        if crashed {
+            Self::Crashed
+        } else if failed {
+            Self::Failed
+        } else if alarmed {
+            Self::Detected
+        } else if diverged {
+            Self::Degraded
+        } else {
+            Self::Masked
+        }
+    }
 
     /// The name in records and reports.
     pub const fn name(&self) -> &'static str {

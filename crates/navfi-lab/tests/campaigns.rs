@@ -334,9 +334,9 @@ model = "none"
         assert_eq!(r.faults_applied, 100 * 5, "{r:?}");
         assert_eq!(r.metrics.non_finite_faults(), 100, "{r:?}");
         assert_eq!(r.metrics.non_finite.keys().collect::<Vec<_>>(), ["qtable"]);
-        // non_finite_faults, then episodes_to_steady (never steady: empty) and
-        // injection_step (no random step: empty).
-        assert!(navfi_lab::record::csv_row(&r).ends_with(",100,,\n"));
+        // non_finite_faults, then episodes_to_steady (never steady: empty), injection_step
+        // (no random step: empty) and the four golden-run columns (none asked for: empty).
+        assert!(navfi_lab::record::csv_row(&r).ends_with(",100,,,,,,\n"));
         assert!(!r.metrics.success);
     }
     drop(store);
@@ -1258,7 +1258,8 @@ fn a_random_step_is_drawn_by_each_trial_recorded_and_charted_by_step() {
         if r.point.starts_with("flip:count=10") {
             assert_eq!(r.faults_applied, 10);
         }
-        assert!(navfi_lab::record::csv_row(r).ends_with(&format!(",{step}\n")));
+        // injection_step, then the four golden-run columns (empty).
+        assert!(navfi_lab::record::csv_row(r).ends_with(&format!(",{step},,,,\n")));
         steps.push(step);
     }
     assert!(
@@ -1774,15 +1775,39 @@ fn golden_runs_class_every_inference_trial_and_change_no_other_metric() {
 }
 
 #[test]
-fn golden_runs_of_drone_flights_are_refused_naming_the_key() {
-    let error = try_drone_campaign(
-        "model = \"flip\"\nber = 0.001",
-        "golden = true",
-        "inference",
-    )
-    .unwrap_err();
+fn a_drone_trial_flies_its_twin_in_lockstep_and_changes_no_other_metric() {
+    let dir = tempfile::tempdir().unwrap();
+    let sweep = "model = \"flip\"\nber = 0.01\nmode = \"transient-1\"\nsite = \"fc1.activation|output\"\n\n[[sweep]]\nmodel = \"none\"";
+    let records = |golden: &str, name: &str| {
+        let c = drone_campaign(
+            sweep,
+            &format!("mitigation = [\"none\", \"range-guard\"]\n{golden}"),
+        );
+        let mut store = Store::open(&dir.path().join(name), &c, false).unwrap();
+        run(&c, &mut store, &options(2), &mut Silent).unwrap();
+        store.records().unwrap()
+    };
+    let plain = records("", "plain.sqlite");
+    let golden = records("golden = true", "golden.sqlite");
+    use navfi_lab::record::OutcomeClass::*;
+    let mut diverged = 0;
+    for (p, g) in plain.iter().zip(&golden) {
+        let comparison = g.metrics.golden.expect("every inference trial compared");
+        let (mut p, mut g) = (p.clone(), g.clone());
+        (p.duration_us, g.duration_us, g.metrics.golden) = (0, 0, None);
+        assert_eq!(p, g, "the twin changes nothing else");
+        if p.point == "none" {
+            assert_eq!(comparison.class, Masked);
+            assert_eq!(comparison.first_divergence, None);
+        }
+        if comparison.first_divergence.is_some() {
+            diverged += 1;
+            assert!(comparison.differing_fraction > 0.0);
+            assert_ne!(comparison.class, Masked);
+        }
+    }
     assert!(
-        error.contains("evaluation.golden") && error.contains("drone.toml:"),
-        "{error}"
+        diverged > 0,
+        "1% of the fc1 and output bits each step moves some flight"
     );
 }

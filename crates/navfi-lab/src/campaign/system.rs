@@ -261,15 +261,6 @@ pub(super) fn check_drone_evaluation(
         }
         _ => {}
     }
-    if evaluation.golden {
-        let span = evaluation_table
-            .and_then(|e| e.golden.as_ref())
-            .map_or(0..0, |g| g.span());
-        return Err(source.error(
-            span,
-            "evaluation.golden: golden runs are built for Grid World inference trials only, not yet for drone flights",
-        ));
-    }
     if evaluation
         .mitigations
         .contains(&Mitigation::AdaptiveExploration)

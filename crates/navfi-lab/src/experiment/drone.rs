@@ -4,14 +4,15 @@
 use super::safeguard;
 use super::{TracedFlights, TracedTrial};
 use crate::campaign::{DroneNetwork, DroneSystem, Evaluation, Point, Stage};
-use crate::record::Metrics;
+use crate::record::{GoldenComparison, Metrics, OutcomeClass};
 use navfi_core::TrialSeed;
 use navfi_nn::Network;
 use navfi_nn::guard::RangeProfile;
-use navfi_rl::drone::agent::{fly_under_faults_traced, stored_profile, train_under_faults};
+use navfi_rl::drone::agent::{fly_under_faults_recorded, stored_profile, train_under_faults};
 use navfi_rl::drone::world::VoxelWorld;
 use navfi_rl::drone::{Flight, Pose};
 use navfi_rl::faults::InferenceFaults;
+use navfi_rl::greedy::Decision;
 use navfi_rl::{FaultSchedule, InjectionLog};
 
 /// What a drone campaign's trials share: the world, the policies, and (for the guard) each
@@ -115,18 +116,74 @@ impl<'a> DroneExperiment<'a> {
             safeguard,
             seed,
         )?;
-        let flights = match self.system.network_of(point.policy) {
-            DroneNetwork::C3f2(network) => {
-                self.flights(&**network, repetition, &mut faults, seed, paths)?
-            }
-            DroneNetwork::Onnx(network) => {
-                self.flights(&**network, repetition, &mut faults, seed, paths)?
-            }
-        };
+        let golden = self.evaluation.golden;
+        let mut decisions = Vec::new();
+        let flights = self.network_flights(
+            point,
+            repetition,
+            &mut faults,
+            seed,
+            paths,
+            golden.then_some(&mut decisions),
+        )?;
         let (log, alarms) = faults.finish();
         let mut metrics = flight_metrics(&flights);
         metrics.alarms = point.mitigation.raises_alarms().then_some(alarms);
+        if golden {
+            let twin = self.twin(point, repetition, seed)?;
+            metrics.golden = Some(compare_flights(&flights, &decisions, &twin, alarms > 0));
+        }
         Ok((metrics, log, flights))
+    }
+
+    /// The flights of the point's policy network under `faults`, recording each flight's
+    /// decisions onto `decisions` if given.
+    fn network_flights(
+        &self,
+        point: &Point,
+        repetition: u64,
+        faults: &mut InferenceFaults,
+        seed: TrialSeed,
+        paths: Option<&mut Vec<Vec<Pose>>>,
+        decisions: Option<&mut Vec<Vec<Decision>>>,
+    ) -> navfi_rl::Result<Vec<Flight>> {
+        match self.system.network_of(point.policy) {
+            DroneNetwork::C3f2(network) => {
+                self.flights(&**network, repetition, faults, seed, paths, decisions)
+            }
+            DroneNetwork::Onnx(network) => {
+                self.flights(&**network, repetition, faults, seed, paths, decisions)
+            }
+        }
+    }
+
+    /// The trial's golden run: its flights without faults (the same seed, spawns, action
+    /// noise and mitigation), with their decisions.
+    fn twin(
+        &self,
+        point: &Point,
+        repetition: u64,
+        seed: TrialSeed,
+    ) -> navfi_rl::Result<Vec<(Flight, Vec<Decision>)>> {
+        let safeguard = safeguard(point.mitigation, || self.profiles[point.policy].clone());
+        let network = self.system.network_of(point.policy).as_network();
+        let mut faults = InferenceFaults::safeguarded(
+            &FaultSchedule::default(),
+            &network.sites(),
+            network.parameters().len(),
+            safeguard,
+            seed,
+        )?;
+        let mut decisions = Vec::new();
+        let flights = self.network_flights(
+            point,
+            repetition,
+            &mut faults,
+            seed,
+            None,
+            Some(&mut decisions),
+        )?;
+        Ok(flights.into_iter().zip(decisions).collect())
     }
 
     /// The policy fine-tuned (fc1 and fc2; see [`crate::campaign::FineTuning`]) under the
@@ -156,7 +213,7 @@ impl<'a> DroneExperiment<'a> {
             None,
             seed.stream("faults"),
         )?;
-        let flights = self.flights(&run.network, repetition, &mut faults, seed, paths)?;
+        let flights = self.flights(&run.network, repetition, &mut faults, seed, paths, None)?;
         let mut metrics = flight_metrics(&flights);
         metrics.steps += run.iterations;
         metrics.injection_step = run.drawn_steps.first().copied();
@@ -177,6 +234,7 @@ impl<'a> DroneExperiment<'a> {
         faults: &mut InferenceFaults,
         seed: TrialSeed,
         mut paths: Option<&mut Vec<Vec<Pose>>>,
+        mut decisions: Option<&mut Vec<Vec<Decision>>>,
     ) -> navfi_rl::Result<Vec<Flight>> {
         let rollouts = self.evaluation.rollouts as usize;
         (0..rollouts)
@@ -184,7 +242,8 @@ impl<'a> DroneExperiment<'a> {
                 let spawn = self.spawns[(repetition as usize + k) % self.spawns.len()];
                 let mut noise = seed.stream(&format!("noise/{k}"));
                 let mut path = Vec::new();
-                let flight = fly_under_faults_traced(
+                let mut flown = Vec::new();
+                let flight = fly_under_faults_recorded(
                     &self.world,
                     network,
                     spawn,
@@ -193,13 +252,59 @@ impl<'a> DroneExperiment<'a> {
                     k as u64,
                     &mut noise,
                     paths.is_some().then_some(&mut path),
+                    decisions.is_some().then_some(&mut flown),
                 )?;
                 if let Some(paths) = paths.as_deref_mut() {
                     paths.push(path);
                 }
+                if let Some(decisions) = decisions.as_deref_mut() {
+                    decisions.push(flown);
+                }
                 Ok(flight)
             })
             .collect()
+    }
+}
+
+/// A trial's flights (`flights`, with their `decisions`) against its twin's, in lockstep:
+/// step `j` of a flight against step `j` of its twin.
+fn compare_flights(
+    flights: &[Flight],
+    decisions: &[Vec<Decision>],
+    twin: &[(Flight, Vec<Decision>)],
+    alarmed: bool,
+) -> GoldenComparison {
+    let mut first_divergence: Option<u32> = None;
+    let (mut steps, mut differing) = (0u64, 0u64);
+    let mut min_margin: Option<f32> = None;
+    let (mut crashed, mut failed, mut diverged) = (false, false, false);
+    for ((flight, flown), (twin_flight, twin_flown)) in flights.iter().zip(decisions).zip(twin) {
+        for (j, decision) in flown.iter().enumerate() {
+            if twin_flown
+                .get(j)
+                .is_none_or(|t| t.action != decision.action)
+            {
+                differing += 1;
+                first_divergence = Some(first_divergence.map_or(j as u32, |f| f.min(j as u32)));
+            }
+            match decision.margin {
+                Some(m) => min_margin = Some(min_margin.map_or(m, |least| least.min(m))),
+                None => crashed = true,
+            }
+        }
+        steps += flown.len() as u64;
+        diverged |= flown.len() != twin_flown.len()
+            || flown
+                .iter()
+                .zip(twin_flown)
+                .any(|(a, b)| a.action != b.action);
+        failed |= flight.collided && flight.steps < twin_flight.steps;
+    }
+    GoldenComparison {
+        class: OutcomeClass::of(crashed, failed, alarmed, diverged),
+        first_divergence,
+        differing_fraction: differing as f64 / steps.max(1) as f64,
+        min_margin: min_margin.map(f64::from),
     }
 }
 

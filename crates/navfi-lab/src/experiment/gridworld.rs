@@ -142,19 +142,8 @@ impl Golden {
             diverged |= !same_path;
             failed |= !rollout.success && !same_path;
         }
-        let class = if crashed {
-            OutcomeClass::Crashed
-        } else if failed {
-            OutcomeClass::Failed
-        } else if result.alarms > 0 {
-            OutcomeClass::Detected
-        } else if !diverged {
-            OutcomeClass::Masked
-        } else {
-            OutcomeClass::Degraded
-        };
         GoldenComparison {
-            class,
+            class: OutcomeClass::of(crashed, failed, result.alarms > 0, diverged),
             first_divergence,
             differing_fraction: differing as f64 / decisions.max(1) as f64,
             min_margin: min_margin.map(f64::from),

@@ -7,7 +7,7 @@ use crate::drone::{ACTIONS, Flight, Pose, fly_traced, step};
 use crate::error::Result;
 use crate::faults::Clock;
 use crate::faults::InferenceFaults;
-use crate::greedy::greedy_lowest_ties;
+use crate::greedy::{Decision, decide};
 use navfi_core::{TrialRng, TrialSeed};
 use navfi_nn::Network;
 use navfi_nn::c3f2::INPUTS;
@@ -84,6 +84,25 @@ pub fn fly_under_faults_traced<N: Network + Clone>(
     noise: &mut TrialRng,
     path: Option<&mut Vec<Pose>>,
 ) -> Result<Flight> {
+    fly_under_faults_recorded(
+        world, network, spawn, cap, faults, episode, noise, path, None,
+    )
+}
+
+/// [`fly_under_faults_traced`], also pushing every step's decision (its action and margin)
+/// onto `decisions`, if given: what a golden-run comparison reads.
+#[allow(clippy::too_many_arguments)]
+pub fn fly_under_faults_recorded<N: Network + Clone>(
+    world: &VoxelWorld,
+    network: &N,
+    spawn: Pose,
+    cap: u32,
+    faults: &mut InferenceFaults,
+    episode: u64,
+    noise: &mut TrialRng,
+    path: Option<&mut Vec<Pose>>,
+    mut decisions: Option<&mut Vec<Decision>>,
+) -> Result<Flight> {
     let mut copy = network.clone();
     faults.start_episode(&mut copy.sites_mut(), episode)?;
     let mut observation = vec![0.0; INPUTS];
@@ -98,12 +117,14 @@ pub fn fly_under_faults_traced<N: Network + Clone>(
             failure = Err(error);
         }
         observe(frame, &mut observation);
-        let action =
-            greedy_lowest_ties(copy.forward(&observation, &mut |b| faults.on_write(b, clock)));
+        let decision = decide(copy.forward(&observation, &mut |b| faults.on_write(b, clock)));
         if let Err(error) = faults.take_failure() {
             failure = Err(error);
         }
-        action
+        if let Some(decisions) = decisions.as_deref_mut() {
+            decisions.push(decision);
+        }
+        decision.action
     });
     failure.map(|()| flight)
 }
