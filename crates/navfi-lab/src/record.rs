@@ -75,7 +75,7 @@ pub struct Metrics {
 /// a Grid World inference trial, the fault-free policy's greedy rollouts, which are the same
 /// for every repetition; for a drone trial, its twin flown in lockstep: the same seed,
 /// spawns, action noise and mitigation, without faults).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GoldenComparison {
     /// The outcome class.
     pub class: OutcomeClass,
@@ -90,6 +90,15 @@ pub struct GoldenComparison {
     /// The smallest margin (chosen Q-value less the best other) of the trial's decisions with
     /// finite Q-values; `None` if none had.
     pub min_margin: Option<f64>,
+    /// The bits the trial's faults changed, by `site:field` (`qtable:integer`,
+    /// `fc1.weights:fraction`; a site without a known format by its name alone), counted
+    /// from the kept fault list (see `truncated`): what the report's vulnerability table
+    /// reads.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub struck: BTreeMap<String, u64>,
+    /// The fault list was cut at its cap, so `struck` counts only its first faults.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub truncated: bool,
 }
 
 /// The class of a trial's outcome against its golden run, the first that applies in this

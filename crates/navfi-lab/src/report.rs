@@ -104,8 +104,13 @@ pub fn write_report_with(
         None => Vec::new(),
     };
     let outcome_keys: Vec<String> = points.iter().map(|(key, _, _)| key.clone()).collect();
+    let mitigation_of: BTreeMap<&str, &str> = points
+        .iter()
+        .map(|(key, _, axes)| (key.as_str(), axes.mitigation.as_str()))
+        .collect();
     let outcomes =
-        outcomes::outcome_section(&outcomes::outcome_rows(&outcome_keys, &records), directory)?;
+        outcomes::outcome_section(&outcomes::outcome_rows(&outcome_keys, &records), directory)?
+            + &outcomes::vulnerability_section(&mitigation_of, &records, directory)?;
     let html = page(
         &campaign,
         drone,

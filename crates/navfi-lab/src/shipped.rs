@@ -6,7 +6,7 @@ use crate::campaign::{Campaign, GridAgent, Stage, System};
 use crate::error::Result;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-pub const CAMPAIGNS: [(&str, &str); 36] = [
+pub const CAMPAIGNS: [(&str, &str); 37] = [
     ("fig4a", include_str!("../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../campaigns/fig4b.toml")),
     (
@@ -53,6 +53,10 @@ pub const CAMPAIGNS: [(&str, &str); 36] = [
     (
         "fig12b-redundancy",
         include_str!("../../../campaigns/fig12b-redundancy.toml"),
+    ),
+    (
+        "vulnerability",
+        include_str!("../../../campaigns/vulnerability.toml"),
     ),
     (
         "guard-profile",

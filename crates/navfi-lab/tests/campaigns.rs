@@ -1728,6 +1728,7 @@ fn golden_runs_class_every_inference_trial_and_change_no_other_metric() {
         let class = g
             .metrics
             .golden
+            .as_ref()
             .expect("every inference trial compared")
             .class;
         let mut g = g.clone();
@@ -1750,7 +1751,7 @@ fn golden_runs_class_every_inference_trial_and_change_no_other_metric() {
     let class_of = |point: &str, class| {
         golden
             .iter()
-            .filter(|r| r.point == point && r.metrics.golden.unwrap().class == class)
+            .filter(|r| r.point == point && r.metrics.golden.as_ref().unwrap().class == class)
             .count()
     };
     use navfi_lab::record::OutcomeClass::*;
@@ -1760,7 +1761,7 @@ fn golden_runs_class_every_inference_trial_and_change_no_other_metric() {
     assert!(class_of("flip:ber=0.01|range-guard", Detected) > 20);
     // A masked trial took the fault-free action in every state it was in.
     for r in &golden {
-        let g = r.metrics.golden.unwrap();
+        let g = r.metrics.golden.as_ref().unwrap();
         let quiet = r.metrics.alarms.unwrap_or(0) == 0;
         assert_eq!(
             g.class == Masked,
@@ -1792,7 +1793,11 @@ fn a_drone_trial_flies_its_twin_in_lockstep_and_changes_no_other_metric() {
     use navfi_lab::record::OutcomeClass::*;
     let mut diverged = 0;
     for (p, g) in plain.iter().zip(&golden) {
-        let comparison = g.metrics.golden.expect("every inference trial compared");
+        let comparison = g
+            .metrics
+            .golden
+            .clone()
+            .expect("every inference trial compared");
         let (mut p, mut g) = (p.clone(), g.clone());
         (p.duration_us, g.duration_us, g.metrics.golden) = (0, 0, None);
         assert_eq!(p, g, "the twin changes nothing else");
@@ -1810,4 +1815,47 @@ fn a_drone_trial_flies_its_twin_in_lockstep_and_changes_no_other_metric() {
         diverged > 0,
         "1% of the fc1 and output bits each step moves some flight"
     );
+}
+
+#[test]
+fn single_bit_golden_trials_fill_the_vulnerability_table_by_site_and_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = CODED
+        .replace("MITIGATIONS", "[\"none\"]\ngolden = true")
+        .replace("ber = 0.01", "count = 1\nbits = [\"sign\", \"fraction\"]");
+    let c = campaign(&text);
+    let mut store = Store::open(&dir.path().join("v.sqlite"), &c, false).unwrap();
+    run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    for record in store.records().unwrap() {
+        let golden = record.metrics.golden.unwrap();
+        let field = if record.point.contains("sign") {
+            "sign"
+        } else {
+            "fraction"
+        };
+        // One flip a trial, and a flip always changes its bit.
+        assert_eq!(
+            golden.struck.into_iter().collect::<Vec<_>>(),
+            [(format!("qtable:{field}"), 1)]
+        );
+    }
+    let out = dir.path().join("report");
+    report::write_report(&store, &out).unwrap();
+    let csv = std::fs::read_to_string(out.join("vulnerability.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(rows.len(), 2, "{csv}");
+    for (row, field) in rows.iter().zip(["fraction", "sign"]) {
+        assert_eq!(row[1], format!("\"qtable:{field}\""));
+        assert_eq!((row[2], row[9]), ("120", "120"), "{csv}");
+    }
+    let not_masked = |row: &[&str]| row[3].parse::<f64>().unwrap();
+    // A sign flip turns a Q-value around; a fraction flip moves it by at most 0.5.
+    assert!(not_masked(&rows[1]) > not_masked(&rows[0]), "{csv}");
+    let page = std::fs::read_to_string(out.join("index.html")).unwrap();
+    assert!(page.contains("Vulnerability by site and bit field"));
+    assert!(page.contains("Outcomes against the golden run"));
 }

@@ -1,8 +1,8 @@
 //! Drone trials: flights of the campaign's C3F2 policy under inference faults, or its
 //! fine-tuning under the faults and then flights.
 
-use super::safeguard;
 use super::{TracedFlights, TracedTrial};
+use super::{safeguard, struck_fields};
 use crate::campaign::{DroneNetwork, DroneSystem, Evaluation, Point, Stage};
 use crate::record::{GoldenComparison, Metrics, OutcomeClass};
 use navfi_core::TrialSeed;
@@ -131,7 +131,9 @@ impl<'a> DroneExperiment<'a> {
         metrics.alarms = point.mitigation.raises_alarms().then_some(alarms);
         if golden {
             let twin = self.twin(point, repetition, seed)?;
-            metrics.golden = Some(compare_flights(&flights, &decisions, &twin, alarms > 0));
+            let mut comparison = compare_flights(&flights, &decisions, &twin, alarms > 0);
+            (comparison.struck, comparison.truncated) = struck_fields(&log, &network.sites());
+            metrics.golden = Some(comparison);
         }
         Ok((metrics, log, flights))
     }
@@ -305,6 +307,8 @@ fn compare_flights(
         first_divergence,
         differing_fraction: differing as f64 / steps.max(1) as f64,
         min_margin: min_margin.map(f64::from),
+        struck: Default::default(),
+        truncated: false,
     }
 }
 

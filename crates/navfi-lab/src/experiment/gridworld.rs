@@ -1,7 +1,7 @@
 //! Grid World trials: a tabular or DQN agent trained under the point's faults (training), or
 //! the one fault-free policy of the campaign evaluated under them (inference).
 
-use super::safeguard;
+use super::{safeguard, struck_fields};
 use crate::campaign::{
     AdaptiveOverrides, Evaluation, GridAgent, GridWorldSystem, Mitigation, Point, Stage,
 };
@@ -31,6 +31,14 @@ impl Policy {
         match self {
             Self::Table(table) => table.profile(),
             Self::Network(network) => network.profile(),
+        }
+    }
+
+    /// The policy's fault sites (the table, or the network's buffers).
+    fn sites(&self) -> Vec<&navfi_core::Buffer> {
+        match self {
+            Self::Table(table) => vec![table.buffer()],
+            Self::Network(network) => network.network().sites(),
         }
     }
 
@@ -147,6 +155,8 @@ impl Golden {
             first_divergence,
             differing_fraction: differing as f64 / decisions.max(1) as f64,
             min_margin: min_margin.map(f64::from),
+            struck: Default::default(),
+            truncated: false,
         }
     }
 }
@@ -289,7 +299,10 @@ impl<'a> GridWorldExperiment<'a> {
             let golden = slot
                 .golden
                 .get_or_init(|| Golden::of(&self.world, &slot.agent, policy));
-            golden.compare(&self.world, &result)
+            let mut comparison = golden.compare(&self.world, &result);
+            (comparison.struck, comparison.truncated) =
+                struck_fields(&result.injections, &policy.sites());
+            comparison
         });
         let first = &result.rollouts[0];
         let (bits, histogram) = bit_statistics(evaluation.bit_statistics, policy);

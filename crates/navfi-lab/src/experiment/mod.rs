@@ -15,10 +15,12 @@ use crate::error::{Error, Result};
 use crate::record::{TrialRecord, fault_digest};
 use drone::DroneExperiment;
 use gridworld::GridWorldExperiment;
+use navfi_core::Buffer;
 use navfi_core::TrialSeed;
 use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
 use navfi_rl::drone::{Flight, Pose};
-use navfi_rl::{FaultSchedule, Safeguard};
+use navfi_rl::{FaultSchedule, InjectionLog, Safeguard};
+use std::collections::BTreeMap;
 
 /// Runs trials of one campaign; holds what trials share (the world, and for Grid World
 /// inference the one fault-free policy, trained on first use).
@@ -136,6 +138,27 @@ fn guard_mode(mitigation: Mitigation) -> Option<GuardMode> {
         | Mitigation::Parity
         | Mitigation::Tmr => None,
     }
+}
+
+/// The bits `log`'s kept faults changed, by `site:field` of the site's format among
+/// `sites` (a site not among them by its name alone), and whether the list was cut.
+fn struck_fields(log: &InjectionLog, sites: &[&Buffer]) -> (BTreeMap<String, u64>, bool) {
+    let mut struck = BTreeMap::new();
+    for fault in log.faults.faults.iter().filter(|f| f.before != f.after) {
+        let name = &log.faults.sites[fault.site as usize];
+        let field = sites.iter().find(|b| b.name() == name).and_then(|b| {
+            b.format()
+                .fields()
+                .into_iter()
+                .find(|f| f.mask() & (1 << fault.bit) != 0)
+        });
+        let key = match field {
+            Some(field) => format!("{name}:{}", field.kind.name()),
+            None => name.clone(),
+        };
+        *struck.entry(key).or_insert(0) += 1;
+    }
+    (struck, log.truncated)
 }
 
 /// What stands between the policy's memory and a point's inference faults under
