@@ -5,7 +5,7 @@
 use crate::error::{Error, Result};
 use crate::stats::{Interval, bootstrap_mean_interval};
 use navfi_core::TrialRng;
-use navfi_core::{FaultSpec, TrialSeed};
+use navfi_core::{FaultSpec, ProtectedMemory, Protection, TrialSeed};
 use navfi_nn::c3f2::C3f2;
 use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
 use navfi_nn::{Network, OnnxNetwork};
@@ -110,6 +110,8 @@ pub struct FlightRequest {
     pub faults: Vec<FaultSpec>,
     /// The range guard on the network, with the profile its file stores.
     pub guard: Option<GuardMode>,
+    /// The network's memory under a redundancy code instead (bit flips at a BER only).
+    pub code: Option<Protection>,
     /// Keep every flight's poses ([`FlightReport::paths`]).
     pub trace: bool,
 }
@@ -121,7 +123,8 @@ pub struct FlightReport {
     pub flights: Vec<Flight>,
     /// Faults applied over all flights.
     pub faults_applied: u64,
-    /// Values the guard flagged over all flights (0 without a guard).
+    /// Values the guard flagged, or reads the code detected, over all flights (0 without
+    /// either).
     pub alarms: u64,
     /// Mean Safe Flight (metres) with its 95% BCa bootstrap interval over the flights.
     pub msf: Interval,
@@ -133,14 +136,30 @@ pub struct FlightReport {
 }
 
 /// Flies `request`. Input errors ([`Error::Usage`], exit 2 at the command line): no flights
-/// or a zero cap, faults or a guard for a policy without a network, a guard for a file that
-/// stores no profile, a fault that does not fit the network.
+/// or a zero cap, faults, a guard or a code for a policy without a network, a guard and a
+/// code together, a guard for a file that stores no profile, a fault that does not fit the
+/// network or that the code's model does not cover.
 pub fn fly_flights(request: FlightRequest) -> Result<FlightReport> {
     if request.episodes == 0 {
         return Err(Error::Usage("--episodes: must be at least 1".into()));
     }
     if request.cap == 0 {
         return Err(Error::Usage("--cap: must be at least 1".into()));
+    }
+    if request.guard.is_some() && request.code.is_some() {
+        return Err(Error::Usage(
+            "--guard and --code: one safeguard at a time".into(),
+        ));
+    }
+    if let Some(code) = request.code {
+        for fault in &request.faults {
+            if let Some(reason) = ProtectedMemory::uncovered(fault) {
+                return Err(Error::Usage(format!(
+                    "--fault {fault} under --code {}: {reason}",
+                    code.name()
+                )));
+            }
+        }
     }
     let FlightRequest {
         map, mut policy, ..
@@ -169,17 +188,24 @@ pub fn fly_flights(request: FlightRequest) -> Result<FlightReport> {
                 }
             };
             let schedule = FaultSchedule::new(request.faults.clone());
-            let stream = TrialSeed::derive(request.seed, "drone/fly/faults", 0).stream("faults");
-            Some(
-                InferenceFaults::new(
-                    &schedule,
-                    &network.sites(),
-                    network.parameters().len(),
-                    guard,
-                    stream,
-                )
-                .map_err(|e| Error::Usage(format!("--fault: {e}")))?,
+            let seed = TrialSeed::derive(request.seed, "drone/fly/faults", 0);
+            let faults = InferenceFaults::new(
+                &schedule,
+                &network.sites(),
+                network.parameters().len(),
+                guard,
+                seed.stream("faults"),
             )
+            .map_err(|e| Error::Usage(format!("--fault: {e}")))?;
+            Some(match request.code {
+                Some(code) => faults.with_code(code, seed.stream("faults/code")),
+                None => faults,
+            })
+        }
+        _ if request.code.is_some() => {
+            return Err(Error::Usage(
+                "--code: this policy has no memory to protect; give a policy file".into(),
+            ));
         }
         _ if request.guard.is_some() => {
             return Err(Error::Usage(
@@ -270,6 +296,7 @@ mod tests {
             seed: 5,
             faults: Vec::new(),
             guard: None,
+            code: None,
             trace: false,
         }
     }
@@ -318,11 +345,28 @@ mod tests {
             faults: vec!["flip:count=1".parse().unwrap()],
             ..request(FlyPolicy::Straight)
         };
+        let coded = FlightRequest {
+            code: Some(Protection::Tmr),
+            ..request(FlyPolicy::Random)
+        };
+        let both = FlightRequest {
+            guard: Some(GuardMode::Zero),
+            code: Some(Protection::Secded),
+            ..request(FlyPolicy::Random)
+        };
+        let counted = FlightRequest {
+            faults: vec!["flip:count=1".parse().unwrap()],
+            code: Some(Protection::Secded),
+            ..request(FlyPolicy::Random)
+        };
         for (bad, why) in [
             (none, "--episodes"),
             (uncapped, "--cap"),
             (guarded, "no network to guard"),
             (faulty, "no memory"),
+            (coded, "no memory to protect"),
+            (both, "one safeguard at a time"),
+            (counted, "an exact count"),
         ] {
             match fly_flights(bad) {
                 Err(Error::Usage(message)) => assert!(message.contains(why), "{message}"),

@@ -7,7 +7,7 @@ use crate::exit::input;
 use crate::output;
 use crate::output::write_png;
 use anyhow::Context;
-use navfi_core::{FaultSpec, Format, TrialSeed};
+use navfi_core::{FaultSpec, Format, Protection, TrialSeed};
 use navfi_lab::experiment::{FlightRequest, FlyPolicy, fly_flights};
 use navfi_lab::filters::{conv1_filters_picture, conv1_weights};
 use navfi_lab::top_view::{self, TopView};
@@ -198,6 +198,12 @@ pub struct FlightArgs {
     /// flagged values read as zero (`zero`, the paper's) or as the bound (`clip`, Ranger's).
     #[arg(long, value_parser = ["zero", "clip"])]
     guard: Option<String>,
+    /// Put a policy file's network in a memory under a redundancy code instead (see the
+    /// campaigns' `secded`, `parity`, `tmr` mitigations): the code's own bits take strikes
+    /// at the faults' BER too, and alarms count the reads it detected. Bit flips at a BER
+    /// only.
+    #[arg(long, value_parser = ["secded", "parity", "tmr"])]
+    code: Option<String>,
 }
 
 /// Arguments of `navfi drone fly`.
@@ -690,6 +696,11 @@ fn flight_request(
             "zero" => GuardMode::Zero,
             _ => GuardMode::Clip,
         }),
+        code: args.code.as_deref().map(|code| match code {
+            "secded" => Protection::Secded,
+            "parity" => Protection::Parity,
+            _ => Protection::Tmr,
+        }),
         trace,
     })
 }
@@ -711,6 +722,7 @@ fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
         "faults": flight.faults.iter().map(|f| f.to_string()).collect::<Vec<_>>(),
         "faults_applied": applied,
         "guard": flight.guard,
+        "code": flight.code,
         "alarms": alarms,
         "mean_safe_flight": navfi_rl::drone::mean_safe_flight(flights),
         "msf": interval.estimate,
@@ -725,7 +737,7 @@ fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         println!(
-            "{} ({} policy, {} episodes, cap {}, {applied} faults applied, {alarms} guard alarms): Mean Safe Flight {:.2} m [{:.2}, {:.2}], {capped} capped",
+            "{} ({} policy, {} episodes, cap {}, {applied} faults applied, {alarms} alarms): Mean Safe Flight {:.2} m [{:.2}, {:.2}], {capped} capped",
             map.name,
             policy,
             flights.len(),
