@@ -71,6 +71,10 @@ pub struct Metrics {
     pub golden: Option<GoldenComparison>,
 }
 
+fn is_zero(n: &u64) -> bool {
+    *n == 0
+}
+
 /// How a trial's outcome compares with its golden run: the same trial without faults (for
 /// a Grid World inference trial, the fault-free policy's greedy rollouts, which are the same
 /// for every repetition; for a drone trial, its twin flown in lockstep: the same seed,
@@ -90,6 +94,9 @@ pub struct GoldenComparison {
     /// The smallest margin (chosen Q-value less the best other) of the trial's decisions with
     /// finite Q-values; `None` if none had.
     pub min_margin: Option<f64>,
+    /// Decisions that read a NaN or infinite Q-value (any makes the trial crashed).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub non_finite_decisions: u64,
     /// The bits the trial's faults changed, by `site:field` (`qtable:integer`,
     /// `fc1.weights:fraction`; a site without a known format by its name alone), counted
     /// from the kept fault list (see `truncated`): what the report's vulnerability table
@@ -204,7 +211,7 @@ pub fn fault_digest(log: &InjectionLog) -> String {
 }
 
 /// The columns of [`csv_row`], one line with its newline: `navfi export --csv`'s header.
-pub const CSV_HEADER: &str = "point,repetition,seed,success,success_rate,steps_to_goal,mean_reward,episodes_to_converge,success_before_extra,faults_applied,faults_digest,steps,duration_us,detections,mean_exploration,max_late_exploration,alarms,distance,non_finite_faults,episodes_to_steady,injection_step,outcome,first_divergence,differing_fraction,min_margin\n";
+pub const CSV_HEADER: &str = "point,repetition,seed,success,success_rate,steps_to_goal,mean_reward,episodes_to_converge,success_before_extra,faults_applied,faults_digest,steps,duration_us,detections,mean_exploration,max_late_exploration,alarms,distance,non_finite_faults,episodes_to_steady,injection_step,outcome,first_divergence,differing_fraction,min_margin,non_finite_decisions\n";
 
 /// `text` as a quoted CSV field (quotes doubled).
 pub(crate) fn csv_quoted(text: &str) -> String {
@@ -218,7 +225,7 @@ pub fn csv_row(record: &TrialRecord) -> String {
     let metrics = &record.metrics;
     let golden = metrics.golden.as_ref();
     format!(
-        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
         csv_quoted(&record.point),
         record.repetition,
         record.seed,
@@ -248,5 +255,6 @@ pub fn csv_row(record: &TrialRecord) -> String {
         ),
         optional(golden.map(|g| g.differing_fraction.to_string())),
         optional(golden.and_then(|g| g.min_margin).map(|v| v.to_string())),
+        optional(golden.map(|g| g.non_finite_decisions.to_string())),
     )
 }

@@ -335,8 +335,8 @@ model = "none"
         assert_eq!(r.metrics.non_finite_faults(), 100, "{r:?}");
         assert_eq!(r.metrics.non_finite.keys().collect::<Vec<_>>(), ["qtable"]);
         // non_finite_faults, then episodes_to_steady (never steady: empty), injection_step
-        // (no random step: empty) and the four golden-run columns (none asked for: empty).
-        assert!(navfi_lab::record::csv_row(&r).ends_with(",100,,,,,,\n"));
+        // (no random step: empty) and the five golden-run columns (none asked for: empty).
+        assert!(navfi_lab::record::csv_row(&r).ends_with(",100,,,,,,,\n"));
         assert!(!r.metrics.success);
     }
     drop(store);
@@ -1258,8 +1258,8 @@ fn a_random_step_is_drawn_by_each_trial_recorded_and_charted_by_step() {
         if r.point.starts_with("flip:count=10") {
             assert_eq!(r.faults_applied, 10);
         }
-        // injection_step, then the four golden-run columns (empty).
-        assert!(navfi_lab::record::csv_row(r).ends_with(&format!(",{step},,,,\n")));
+        // injection_step, then the five golden-run columns (empty).
+        assert!(navfi_lab::record::csv_row(r).ends_with(&format!(",{step},,,,,\n")));
         steps.push(step);
     }
     assert!(
@@ -1858,4 +1858,35 @@ fn single_bit_golden_trials_fill_the_vulnerability_table_by_site_and_field() {
     let page = std::fs::read_to_string(out.join("index.html")).unwrap();
     assert!(page.contains("Vulnerability by site and bit field"));
     assert!(page.contains("Outcomes against the golden run"));
+}
+
+#[test]
+fn a_decision_on_non_finite_q_values_makes_a_golden_trial_crashed() {
+    // Every exponent bit of the fp16 table stuck at 1: every Q-value NaN or infinite.
+    let text = CODED
+        .replace("format = \"q1.7.8\"", "format = \"fp16\"")
+        .replace("MITIGATIONS", "[\"none\"]\ngolden = true")
+        .replace(
+            "model = \"flip\"\nber = 0.01",
+            "model = \"stuck1\"\nber = 1.0\nbits = \"exponent\"\n\n[[sweep]]\nmodel = \"none\"",
+        )
+        .replace("repetitions = 120", "repetitions = 3");
+    let dir = tempfile::tempdir().unwrap();
+    let c = campaign(&text);
+    let mut store = Store::open(&dir.path().join("s.sqlite"), &c, false).unwrap();
+    run(&c, &mut store, &options(1), &mut Silent).unwrap();
+    use navfi_lab::record::OutcomeClass::*;
+    for r in store.records().unwrap() {
+        let golden = r.metrics.golden.as_ref().unwrap();
+        if r.point == "none" {
+            assert_eq!((golden.class, golden.non_finite_decisions), (Masked, 0));
+        } else {
+            assert_eq!(golden.class, Crashed, "{r:?}");
+            assert_eq!(
+                golden.non_finite_decisions, r.metrics.steps,
+                "every step decided on NaN"
+            );
+            assert!(navfi_lab::record::csv_row(&r).contains(",crashed,"));
+        }
+    }
 }

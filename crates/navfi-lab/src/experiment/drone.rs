@@ -279,7 +279,8 @@ fn compare_flights(
     let mut first_divergence: Option<u32> = None;
     let (mut steps, mut differing) = (0u64, 0u64);
     let mut min_margin: Option<f32> = None;
-    let (mut crashed, mut failed, mut diverged) = (false, false, false);
+    let (mut failed, mut diverged) = (false, false);
+    let mut non_finite_decisions = 0u64;
     for ((flight, flown), (twin_flight, twin_flown)) in flights.iter().zip(decisions).zip(twin) {
         for (j, decision) in flown.iter().enumerate() {
             if twin_flown
@@ -291,7 +292,7 @@ fn compare_flights(
             }
             match decision.margin {
                 Some(m) => min_margin = Some(min_margin.map_or(m, |least| least.min(m))),
-                None => crashed = true,
+                None => non_finite_decisions += 1,
             }
         }
         steps += flown.len() as u64;
@@ -303,10 +304,11 @@ fn compare_flights(
         failed |= flight.collided && flight.steps < twin_flight.steps;
     }
     GoldenComparison {
-        class: OutcomeClass::of(crashed, failed, alarmed, diverged),
+        class: OutcomeClass::of(non_finite_decisions > 0, failed, alarmed, diverged),
         first_divergence,
         differing_fraction: differing as f64 / steps.max(1) as f64,
         min_margin: min_margin.map(f64::from),
+        non_finite_decisions,
         struck: Default::default(),
         truncated: false,
     }

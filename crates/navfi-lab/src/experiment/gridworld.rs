@@ -130,7 +130,8 @@ impl Golden {
         let mut first_divergence: Option<u32> = None;
         let (mut decisions, mut differing) = (0u64, 0u64);
         let mut min_margin: Option<f32> = None;
-        let (mut crashed, mut failed, mut diverged) = (false, false, false);
+        let (mut failed, mut diverged) = (false, false);
+        let mut non_finite_decisions = 0u64;
         for rollout in &result.rollouts {
             for (step, (&action, position)) in rollout.actions.iter().zip(&rollout.path).enumerate()
             {
@@ -145,16 +146,22 @@ impl Golden {
             if let Some(m) = rollout.min_margin {
                 min_margin = Some(min_margin.map_or(m, |least| least.min(m)));
             }
-            crashed |= rollout.non_finite_decisions > 0;
+            non_finite_decisions += u64::from(rollout.non_finite_decisions);
             let same_path = rollout.path == self.rollout.path;
             diverged |= !same_path;
             failed |= !rollout.success && !same_path;
         }
         GoldenComparison {
-            class: OutcomeClass::of(crashed, failed, result.alarms > 0, diverged),
+            class: OutcomeClass::of(
+                non_finite_decisions > 0,
+                failed,
+                result.alarms > 0,
+                diverged,
+            ),
             first_divergence,
             differing_fraction: differing as f64 / decisions.max(1) as f64,
             min_margin: min_margin.map(f64::from),
+            non_finite_decisions,
             struck: Default::default(),
             truncated: false,
         }
