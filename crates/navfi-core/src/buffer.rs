@@ -65,6 +65,8 @@ pub struct Buffer {
     stuck_filter: Vec<u64>,
     /// Sorted by index, at most one entry per word.
     read_faults: Vec<ReadFault>,
+    /// Reached only by a site pattern that names it (see [`Buffer::set_apart`]).
+    apart: bool,
 }
 
 impl Buffer {
@@ -87,6 +89,7 @@ impl Buffer {
             stuck: Vec::new(),
             stuck_filter: Vec::new(),
             read_faults: Vec::new(),
+            apart: false,
         })
     }
 
@@ -100,6 +103,25 @@ impl Buffer {
     /// The site name that fault selectors match.
     pub fn name(&self) -> &str {
         &self.name
+    }
+
+    /// Renames the site (a copy of a network kept beside it, say: `target.fc1.weights`).
+    pub fn set_name(&mut self, name: impl Into<String>) {
+        self.name = name.into();
+    }
+
+    /// Makes the site one that only a pattern naming it reaches: an alternative that
+    /// matches and spells out the name's first part (up to its first `.`) before any
+    /// wildcard ([`SitePattern::names`]), so that `*` or `*.weights` leave it alone. For
+    /// memory beside a policy (a learner's target network, its exploration rate) that
+    /// campaigns written before it existed must not strike.
+    pub fn set_apart(&mut self) {
+        self.apart = true;
+    }
+
+    /// Whether only a pattern naming it reaches the site (see [`Buffer::set_apart`]).
+    pub fn is_apart(&self) -> bool {
+        self.apart
     }
 
     /// The format of every word.

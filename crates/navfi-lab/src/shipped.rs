@@ -6,7 +6,7 @@ use crate::campaign::{Campaign, GridAgent, Stage, System};
 use crate::error::Result;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-pub const CAMPAIGNS: [(&str, &str); 37] = [
+pub const CAMPAIGNS: [(&str, &str); 38] = [
     ("fig4a", include_str!("../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../campaigns/fig4b.toml")),
     (
@@ -53,6 +53,10 @@ pub const CAMPAIGNS: [(&str, &str); 37] = [
     (
         "fig12b-redundancy",
         include_str!("../../../campaigns/fig12b-redundancy.toml"),
+    ),
+    (
+        "learner-state",
+        include_str!("../../../campaigns/learner-state.toml"),
     ),
     (
         "vulnerability",

@@ -1890,3 +1890,50 @@ fn a_decision_on_non_finite_q_values_makes_a_golden_trial_crashed() {
         }
     }
 }
+
+#[test]
+fn a_dqn_training_campaign_strikes_the_target_network_and_epsilon_where_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = dqn_campaign(
+        "training",
+        "",
+        "model = \"stuck1\"\ncount = 3\nsite = [\"target.*\", \"epsilon\", \"*\"]",
+    )
+    .unwrap();
+    assert_eq!(c.points.len(), 3);
+    let mut store = Store::open(&dir.path().join("s.sqlite"), &c, false).unwrap();
+    run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    let records = store.records().unwrap();
+    assert_eq!(records.len(), 9);
+    // A stuck-at-1 on a bit already 1 changes nothing, so at most 3 change a word.
+    assert!(records.iter().all(|r| r.faults_applied <= 3));
+    let digests = |site: &str| -> Vec<&str> {
+        records
+            .iter()
+            .filter(|r| r.point.contains(&format!("site={site}")))
+            .map(|r| r.faults_digest.as_str())
+            .collect()
+    };
+    assert_ne!(digests("target.*"), digests("*"), "different sites struck");
+    // No such sites in inference: the target network and the rate are a learner's.
+    for site in ["target.*", "epsilon"] {
+        let error = dqn_campaign(
+            "inference",
+            "",
+            &format!("model = \"flip\"\ncount = 1\nsite = \"{site}\""),
+        )
+        .unwrap_err();
+        assert!(error.contains("matches no site"), "{error}");
+    }
+    // `*` never names them: a training campaign's `*` points are as before.
+    let error = dqn_campaign(
+        "training",
+        "",
+        "model = \"flip\"\ncount = 1\nsite = \"t*.weights\"",
+    )
+    .unwrap_err();
+    assert!(
+        error.contains("matches no site") && error.contains("target.fc1.weights"),
+        "{error}"
+    );
+}

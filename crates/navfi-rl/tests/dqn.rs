@@ -257,3 +257,67 @@ fn each_optimizer_gives_its_pinned_run() {
         }
     }
 }
+
+/// The learner's own memory: the target network's parameters (`target.*`) and the
+/// exploration rate (`epsilon`) take faults only from patterns that name them.
+#[test]
+fn the_target_network_and_epsilon_are_sites_only_patterns_naming_them_reach() {
+    let world = world("low");
+    let settings = DqnSettings {
+        episodes: 60,
+        ..DqnSettings::default()
+    };
+    let train = |specs: &[&str]| {
+        train_dqn(
+            &world,
+            &settings,
+            &schedule(specs),
+            TrialSeed::from_value(4),
+        )
+        .unwrap()
+    };
+    let sites_struck = |run: &DqnRun| -> Vec<String> {
+        let list = &run.injections.faults;
+        let mut names: Vec<String> = list
+            .faults
+            .iter()
+            .map(|f| list.sites[f.site as usize].clone())
+            .collect();
+        names.dedup();
+        names
+    };
+    // `*` is the online network's alone, as before these sites existed.
+    let everywhere = train(&["flip:count=40"]);
+    assert_eq!(everywhere.injections.applied, 40);
+    assert!(
+        sites_struck(&everywhere)
+            .iter()
+            .all(|s| !s.starts_with("target.") && s != "epsilon")
+    );
+    // Stuck bits in the target network stay through every sync (writes force them).
+    let target = train(&["stuck1:count=6:bits=sign:site=target.fc2.weights"]);
+    assert_eq!(target.injections.applied, 6);
+    assert_eq!(sites_struck(&target), ["target.fc2.weights"]);
+    assert_ne!(
+        target.episode_rewards,
+        train(&[]).episode_rewards,
+        "negative target Q-values change the learning"
+    );
+    // The exploration rate's top exponent bit stuck at 1: every episode's stored rate (written
+    // afresh each episode) reads above 1, so every action is random.
+    let epsilon = train(&["stuck1:count=1:bits=30:site=epsilon"]);
+    assert_eq!(sites_struck(&epsilon), ["epsilon"]);
+    assert!(
+        epsilon.exploration_rates.iter().all(|&rate| rate > 1.0),
+        "{:?}",
+        &epsilon.exploration_rates[..5]
+    );
+    // A transient flip of the rate at one episode lasts until the next write.
+    let once = train(&["flip:count=1:bits=30:episode=20:site=epsilon"]);
+    let rates = &once.exploration_rates;
+    assert!(
+        rates[20] > 1.0 && rates[19] <= 1.0 && rates[21] <= 1.0,
+        "{:?}",
+        &rates[18..23]
+    );
+}

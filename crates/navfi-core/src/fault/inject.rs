@@ -338,7 +338,7 @@ impl FaultSpec {
     pub fn prepare(&self, sites: &[&Buffer]) -> Result<PreparedFault> {
         let mut matching = Vec::new();
         for (slot, buffer) in sites.iter().enumerate() {
-            if self.sites().matches(buffer.name()) {
+            if self.sites().reaches(buffer) {
                 let mask = self.bits().mask(buffer.format())?;
                 matching.push((buffer.name().to_string(), Geometry::new(slot, buffer, mask)));
             }

@@ -203,6 +203,29 @@ impl SitePattern {
         &self.0
     }
 
+    /// Whether an alternative matches `name` and spells out its first part (up to the first
+    /// `.`, or all of it) before any wildcard: `target.*` and `target.fc1.weights` name
+    /// `target.fc1.weights`, `*` and `t*.weights` do not. What reaches an apart site
+    /// ([`crate::Buffer::set_apart`]).
+    pub fn names(&self, name: &str) -> bool {
+        let first = name.split('.').next().unwrap_or(name);
+        self.0.split('|').any(|alternative| {
+            let literal = alternative.split(['*', '?']).next().unwrap_or_default();
+            literal.len() >= first.len()
+                && literal.starts_with(first)
+                && glob(alternative.as_bytes(), name.as_bytes())
+        })
+    }
+
+    /// Whether `buffer` is reached: matched, and named if it is apart.
+    pub fn reaches(&self, buffer: &crate::Buffer) -> bool {
+        if buffer.is_apart() {
+            self.names(buffer.name())
+        } else {
+            self.matches(buffer.name())
+        }
+    }
+
     /// Whether `name` matches one of the alternatives.
     pub fn matches(&self, name: &str) -> bool {
         self.0

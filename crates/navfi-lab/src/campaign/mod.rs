@@ -484,6 +484,22 @@ impl System {
         }
     }
 
+    /// The learner's own memory that `stage`'s faults may strike beside the policy's sites,
+    /// reached only by patterns that name it: a DQN's target network (`target.*`) and
+    /// exploration rate (`epsilon`) in training; none elsewhere.
+    pub fn learner_sites(&self, stage: Stage) -> Vec<(String, Format)> {
+        match (self, stage) {
+            (
+                Self::GridWorld(GridWorldSystem {
+                    agent: GridAgent::Dqn(s),
+                    ..
+                }),
+                Stage::Training,
+            ) => DqnPolicy::learner_site_formats(s).expect("settings checked when parsed"),
+            _ => Vec::new(),
+        }
+    }
+
     /// One line on how the policy is stored and learned (or flown), for plans and reports.
     pub fn storage(&self) -> String {
         match self {

@@ -245,6 +245,9 @@ fn site_formats(
         }
         sites.extend(profile);
     }
+    // The learner's own memory (a DQN's target network and exploration rate, in training):
+    // only patterns that name it reach it.
+    let apart = system.learner_sites(stage);
     let mut formats = Vec::new();
     for site in patterns {
         let pattern = SitePattern::new(site.clone());
@@ -253,14 +256,17 @@ fn site_formats(
             sites
                 .iter()
                 .filter(|(name, _)| pattern.matches(name))
+                .chain(apart.iter().filter(|(name, _)| pattern.names(name)))
                 .map(|&(_, format)| format),
         );
         if formats.len() == matched {
+            let mut all = sites.clone();
+            all.extend(apart.iter().cloned());
             return Err(source.error(
                 span,
                 format!(
                     "sweep.site: `{site}` matches no site of this agent ({})",
-                    names(&sites)
+                    names(&all)
                 ),
             ));
         }

@@ -352,6 +352,27 @@ impl DqnPolicy {
         Ok(Network::site_formats(&policy.network))
     }
 
+    /// The learner's own memory that training faults may strike beside the online network,
+    /// with formats: the target network's parameters (`target.<site>`, in the weight format)
+    /// and the exploration rate (`epsilon`, one fp32 word written each episode). Apart sites:
+    /// only a pattern that names them reaches them ([`Buffer::set_apart`]).
+    pub fn learner_site_formats(settings: &DqnSettings) -> Result<Vec<(String, Format)>> {
+        let narrow = DqnSettings {
+            hidden: 1,
+            ..settings.clone()
+        };
+        let policy = Self::new(1, &narrow, TrialSeed::from_value(0))?;
+        let target = TargetNetwork::new(policy.network, 1);
+        let mut sites: Vec<(String, Format)> = target
+            .network
+            .parameters()
+            .iter()
+            .map(|b| (b.name().to_string(), b.format()))
+            .collect();
+        sites.push((EPSILON_SITE.to_string(), EPSILON_FORMAT));
+        Ok(sites)
+    }
+
     /// The network.
     pub fn network(&self) -> &Mlp {
         &self.network
@@ -441,8 +462,25 @@ struct TargetNetwork {
     best: Vec<f32>,
 }
 
+/// The prefix of the target network's sites (`target.fc1.weights`).
+pub const TARGET_PREFIX: &str = "target.";
+
+/// The exploration rate's site: one word, written at the start of every episode and read at
+/// every step.
+pub const EPSILON_SITE: &str = "epsilon";
+
+/// The exploration rate's stored format.
+pub const EPSILON_FORMAT: Format = Format::Float(navfi_core::FloatFormat::Fp32);
+
 impl TargetNetwork {
-    fn new(network: Mlp, states: usize) -> Self {
+    /// A target network from a copy of the online one: its parameters renamed
+    /// `target.<site>` and apart (reached only by patterns that name them).
+    fn new(mut network: Mlp, states: usize) -> Self {
+        for buffer in network.parameters_mut() {
+            let name = format!("{TARGET_PREFIX}{}", buffer.name());
+            buffer.set_name(name);
+            buffer.set_apart();
+        }
         let mut target = Self {
             network,
             cache: Cache::default(),
@@ -478,6 +516,31 @@ impl TargetNetwork {
     }
 }
 
+/// The sites training faults may strike, in slot order: the online network's, then the
+/// target network's parameters and the exploration rate (apart).
+fn learner_sites<'a>(
+    policy: &'a DqnPolicy,
+    target: &'a TargetNetwork,
+    epsilon: &'a Buffer,
+) -> Vec<&'a Buffer> {
+    let mut sites = policy.network.sites();
+    sites.extend(target.network.parameters());
+    sites.push(epsilon);
+    sites
+}
+
+/// [`learner_sites`], to write.
+fn learner_sites_mut<'a>(
+    policy: &'a mut DqnPolicy,
+    target: &'a mut TargetNetwork,
+    epsilon: &'a mut Buffer,
+) -> Vec<&'a mut Buffer> {
+    let mut sites = policy.network.sites_mut();
+    sites.extend(target.network.parameters_mut());
+    sites.push(epsilon);
+    sites
+}
+
 /// Trains DQN on `world`, injecting `schedule`'s faults into the online network when due
 /// (as the tabular agent does). A pure function of its arguments; `seed` gives the
 /// `"init"`, `"exploration"` and `"faults"` streams.
@@ -501,8 +564,34 @@ pub fn train_dqn(
         Some(episodes),
         Some(episodes * settings.train_cap(world) as u64),
     )?;
-    let mut faults = TrainingFaults::new(schedule, &policy.network.sites(), seed)?;
-    faults.start(&mut policy.sites_mut())?;
+    // The learner's own memory beside the online network (apart sites: only patterns that
+    // name them reach them, so every other fault draws as before they existed).
+    let mut epsilon_site =
+        Buffer::new(EPSILON_SITE, EPSILON_FORMAT, 1).expect("one word is below the limit");
+    epsilon_site.set_apart();
+    let (target_struck, epsilon_struck) = {
+        let sites = learner_sites(&policy, &target, &epsilon_site);
+        let reached = |name: &str| {
+            sites.iter().filter(|b| b.is_apart()).any(|b| {
+                b.name().starts_with(name) && schedule.plan().iter().any(|f| f.sites().reaches(b))
+            })
+        };
+        (reached(TARGET_PREFIX), reached(EPSILON_SITE))
+    };
+    let mut faults = TrainingFaults::new(
+        schedule,
+        &learner_sites(&policy, &target, &epsilon_site),
+        seed,
+    )?;
+    let applied = faults.log().applied;
+    faults.start(&mut learner_sites_mut(
+        &mut policy,
+        &mut target,
+        &mut epsilon_site,
+    ))?;
+    if target_struck && faults.log().applied != applied {
+        target.refresh();
+    }
     let mut replay: Vec<Transition> = Vec::with_capacity(settings.replay_capacity);
     let mut replay_next = 0;
     let (batch, gamma) = (settings.batch, settings.discount);
@@ -522,17 +611,47 @@ pub fn train_dqn(
     let mut exploration_rates = Vec::with_capacity(settings.episodes as usize);
     for episode in 0..settings.episodes as u64 {
         clock.episode = episode;
-        faults.episode_start(clock, &mut policy.sites_mut())?;
-        let epsilon = adaptive
+        let rate = adaptive
             .as_ref()
             .map_or_else(|| settings.epsilon.rate(episode), |a| a.rate());
+        // The stored rate is what acts only where faults strike it (fp32 would round the
+        // f64 rate every other run keeps).
+        epsilon_site.write(0, &[rate as f32]);
+        let applied = faults.log().applied;
+        faults.episode_start(
+            clock,
+            &mut learner_sites_mut(&mut policy, &mut target, &mut epsilon_site),
+        )?;
+        if target_struck && faults.log().applied != applied {
+            target.refresh();
+        }
+        let stored = |site: &Buffer| {
+            if epsilon_struck {
+                site.values()[0] as f64
+            } else {
+                rate
+            }
+        };
+        let mut epsilon = stored(&epsilon_site);
         exploration_rates.push(epsilon as f32);
         optimizer.set_learning_rate(settings.learning_rate_at(episode));
-        let tie_tolerance = settings.tie_tolerance_at(epsilon);
+        let mut tie_tolerance = settings.tie_tolerance_at(epsilon);
         let mut state = world.start();
         let mut reward = 0.0;
         for _ in 0..cap {
-            faults.before_step(clock, || policy.sites_mut())?;
+            let applied = faults.log().applied;
+            faults.before_step(clock, || {
+                learner_sites_mut(&mut policy, &mut target, &mut epsilon_site)
+            })?;
+            if faults.log().applied != applied {
+                if target_struck {
+                    target.refresh();
+                }
+                if epsilon_struck {
+                    epsilon = stored(&epsilon_site);
+                    tie_tolerance = settings.tie_tolerance_at(epsilon);
+                }
+            }
             let action = if agent_rng.random::<f64>() < epsilon {
                 agent_rng.random_range(0..ACTIONS)
             } else {
@@ -584,7 +703,15 @@ pub fn train_dqn(
                     target.sync(&policy.network);
                 }
             }
-            faults.after_step(|| policy.sites_mut());
+            faults.after_step(|| learner_sites_mut(&mut policy, &mut target, &mut epsilon_site));
+            if target_struck || epsilon_struck {
+                // A one-read fault ended with the step.
+                if target_struck {
+                    target.refresh();
+                }
+                epsilon = stored(&epsilon_site);
+                tie_tolerance = settings.tie_tolerance_at(epsilon);
+            }
             if step.outcome != Outcome::Continue {
                 break;
             }
