@@ -469,6 +469,38 @@ mod tests {
     use super::*;
 
     #[test]
+    fn an_apart_site_is_reached_only_by_a_pattern_that_names_it() {
+        let names = |pattern: &str, name: &str| SitePattern::new(pattern).names(name);
+        assert!(names("target.*", "target.fc1.weights"));
+        assert!(names("target.fc1.weights", "target.fc1.weights"));
+        assert!(names("fc*|target.fc?.bias", "target.fc2.bias"));
+        assert!(names("epsilon", "epsilon"));
+        assert!(!names("*", "target.fc1.weights"));
+        assert!(!names("*.weights", "target.fc1.weights"));
+        assert!(!names("t*", "target.fc1.weights"));
+        assert!(!names("target.*", "epsilon"));
+        assert!(
+            !names("target.*.bias", "target.fc1.weights"),
+            "named but not matched"
+        );
+        let mut buffer =
+            crate::Buffer::new("target.fc1.weights", Format::fixed(1, 0, 7), 4).unwrap();
+        assert!(SitePattern::any().reaches(&buffer));
+        buffer.set_apart();
+        assert!(!SitePattern::any().reaches(&buffer));
+        assert!(SitePattern::new("target.*").reaches(&buffer));
+        // Preparing a fault: `*` draws over the other sites alone.
+        let other = crate::Buffer::new("fc1.weights", Format::fixed(1, 0, 7), 4).unwrap();
+        let spec: FaultSpec = "flip:count=32".parse().unwrap();
+        assert!(spec.prepare(&[&other, &buffer]).is_ok());
+        let spec: FaultSpec = "flip:count=33".parse().unwrap();
+        assert!(
+            spec.prepare(&[&other, &buffer]).is_err(),
+            "the apart site's bits are not drawn"
+        );
+    }
+
+    #[test]
     fn models_change_the_right_bit() {
         assert_eq!(FaultModel::BitFlip.apply(0b1010, 1), 0b1000);
         assert_eq!(FaultModel::BitFlip.apply(0b1010, 0), 0b1011);
