@@ -1907,14 +1907,26 @@ fn a_dqn_training_campaign_strikes_the_target_network_and_epsilon_where_named() 
     assert_eq!(records.len(), 9);
     // A stuck-at-1 on a bit already 1 changes nothing, so at most 3 change a word.
     assert!(records.iter().all(|r| r.faults_applied <= 3));
-    let digests = |site: &str| -> Vec<&str> {
+    // `site = "*"` is the default, left out of its point's key.
+    let digests = |key: &str| -> Vec<&str> {
         records
             .iter()
-            .filter(|r| r.point.contains(&format!("site={site}")))
+            .filter(|r| r.point == key)
             .map(|r| r.faults_digest.as_str())
             .collect()
     };
-    assert_ne!(digests("target.*"), digests("*"), "different sites struck");
+    for key in [
+        "stuck1:count=3:site=target.*",
+        "stuck1:count=3:site=epsilon",
+        "stuck1:count=3",
+    ] {
+        assert_eq!(digests(key).len(), 3, "{key}");
+    }
+    assert_ne!(
+        digests("stuck1:count=3:site=target.*"),
+        digests("stuck1:count=3"),
+        "different sites struck"
+    );
     // No such sites in inference: the target network and the rate are a learner's.
     for site in ["target.*", "epsilon"] {
         let error = dqn_campaign(

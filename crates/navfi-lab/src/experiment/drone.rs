@@ -8,7 +8,7 @@ use crate::record::{GoldenComparison, Metrics, OutcomeClass};
 use navfi_core::TrialSeed;
 use navfi_nn::Network;
 use navfi_nn::guard::RangeProfile;
-use navfi_rl::drone::agent::{fly_under_faults_recorded, stored_profile, train_under_faults};
+use navfi_rl::drone::agent::{fly_under_faults_traced, stored_profile, train_under_faults};
 use navfi_rl::drone::world::VoxelWorld;
 use navfi_rl::drone::{Flight, Pose};
 use navfi_rl::faults::InferenceFaults;
@@ -107,15 +107,7 @@ impl<'a> DroneExperiment<'a> {
         seed: TrialSeed,
         paths: Option<&mut Vec<Vec<Pose>>>,
     ) -> navfi_rl::Result<(Metrics, InjectionLog, Vec<Flight>)> {
-        let safeguard = safeguard(point.mitigation, || self.profiles[point.policy].clone());
-        let network = self.system.network_of(point.policy).as_network();
-        let mut faults = InferenceFaults::safeguarded(
-            schedule,
-            &network.sites(),
-            network.parameters().len(),
-            safeguard,
-            seed,
-        )?;
+        let mut faults = self.inference_faults(point, schedule, seed)?;
         let golden = self.evaluation.golden;
         let mut decisions = Vec::new();
         let flights = self.network_flights(
@@ -132,10 +124,29 @@ impl<'a> DroneExperiment<'a> {
         if golden {
             let twin = self.twin(point, repetition, seed)?;
             let mut comparison = compare_flights(&flights, &decisions, &twin, alarms > 0);
+            let network = self.system.network_of(point.policy).as_network();
             (comparison.struck, comparison.truncated) = struck_fields(&log, &network.sites());
             metrics.golden = Some(comparison);
         }
         Ok((metrics, log, flights))
+    }
+
+    /// `schedule` prepared for the point's policy network, under the point's mitigation.
+    fn inference_faults(
+        &self,
+        point: &Point,
+        schedule: &FaultSchedule,
+        seed: TrialSeed,
+    ) -> navfi_rl::Result<InferenceFaults> {
+        let safeguard = safeguard(point.mitigation, || self.profiles[point.policy].clone());
+        let network = self.system.network_of(point.policy).as_network();
+        InferenceFaults::safeguarded(
+            schedule,
+            &network.sites(),
+            network.parameters().len(),
+            safeguard,
+            seed,
+        )
     }
 
     /// The flights of the point's policy network under `faults`, recording each flight's
@@ -167,15 +178,7 @@ impl<'a> DroneExperiment<'a> {
         repetition: u64,
         seed: TrialSeed,
     ) -> navfi_rl::Result<Vec<(Flight, Vec<Decision>)>> {
-        let safeguard = safeguard(point.mitigation, || self.profiles[point.policy].clone());
-        let network = self.system.network_of(point.policy).as_network();
-        let mut faults = InferenceFaults::safeguarded(
-            &FaultSchedule::default(),
-            &network.sites(),
-            network.parameters().len(),
-            safeguard,
-            seed,
-        )?;
+        let mut faults = self.inference_faults(point, &FaultSchedule::default(), seed)?;
         let mut decisions = Vec::new();
         let flights = self.network_flights(
             point,
@@ -245,7 +248,7 @@ impl<'a> DroneExperiment<'a> {
                 let mut noise = seed.stream(&format!("noise/{k}"));
                 let mut path = Vec::new();
                 let mut flown = Vec::new();
-                let flight = fly_under_faults_recorded(
+                let flight = fly_under_faults_traced(
                     &self.world,
                     network,
                     spawn,

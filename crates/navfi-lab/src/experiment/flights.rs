@@ -77,6 +77,7 @@ impl FlyPolicy {
                 episode,
                 noise,
                 path,
+                None,
             ),
             Self::Onnx { network } => fly_under_faults_traced(
                 world,
@@ -87,6 +88,7 @@ impl FlyPolicy {
                 episode,
                 noise,
                 path,
+                None,
             ),
             Self::Random | Self::Straight => unreachable!("faults are only made for networks"),
         }

@@ -569,15 +569,11 @@ pub fn train_dqn(
     let mut epsilon_site =
         Buffer::new(EPSILON_SITE, EPSILON_FORMAT, 1).expect("one word is below the limit");
     epsilon_site.set_apart();
-    let (target_struck, epsilon_struck) = {
-        let sites = learner_sites(&policy, &target, &epsilon_site);
-        let reached = |name: &str| {
-            sites.iter().filter(|b| b.is_apart()).any(|b| {
-                b.name().starts_with(name) && schedule.plan().iter().any(|f| f.sites().reaches(b))
-            })
-        };
-        (reached(TARGET_PREFIX), reached(EPSILON_SITE))
-    };
+    let struck = |buffer: &Buffer| schedule.plan().iter().any(|f| f.sites().reaches(buffer));
+    let target_struck = target.network.parameters().into_iter().any(struck);
+    let epsilon_struck = struck(&epsilon_site);
+    // Only a one-read fault's end changes these sites after a step.
+    let one_read = schedule.has_one_read_faults();
     let mut faults = TrainingFaults::new(
         schedule,
         &learner_sites(&policy, &target, &epsilon_site),
@@ -704,11 +700,10 @@ pub fn train_dqn(
                 }
             }
             faults.after_step(|| learner_sites_mut(&mut policy, &mut target, &mut epsilon_site));
-            if target_struck || epsilon_struck {
-                // A one-read fault ended with the step.
-                if target_struck {
-                    target.refresh();
-                }
+            if one_read && target_struck {
+                target.refresh();
+            }
+            if one_read && epsilon_struck {
                 epsilon = stored(&epsilon_site);
                 tie_tolerance = settings.tie_tolerance_at(epsilon);
             }

@@ -68,31 +68,16 @@ pub fn fly_under_faults<N: Network + Clone>(
     episode: u64,
     noise: &mut TrialRng,
 ) -> Result<Flight> {
-    fly_under_faults_traced(world, network, spawn, cap, faults, episode, noise, None)
-}
-
-/// [`fly_under_faults`], also pushing the flight's poses onto `path`, if given (see
-/// [`crate::drone::fly_traced`]).
-#[allow(clippy::too_many_arguments)]
-pub fn fly_under_faults_traced<N: Network + Clone>(
-    world: &VoxelWorld,
-    network: &N,
-    spawn: Pose,
-    cap: u32,
-    faults: &mut InferenceFaults,
-    episode: u64,
-    noise: &mut TrialRng,
-    path: Option<&mut Vec<Pose>>,
-) -> Result<Flight> {
-    fly_under_faults_recorded(
-        world, network, spawn, cap, faults, episode, noise, path, None,
+    fly_under_faults_traced(
+        world, network, spawn, cap, faults, episode, noise, None, None,
     )
 }
 
-/// [`fly_under_faults_traced`], also pushing every step's decision (its action and margin)
-/// onto `decisions`, if given: what a golden-run comparison reads.
+/// [`fly_under_faults`], also pushing the flight's poses onto `path` (see
+/// [`crate::drone::fly_traced`]) and every step's decision (its action and margin: what a
+/// golden-run comparison reads) onto `decisions`, each if given.
 #[allow(clippy::too_many_arguments)]
-pub fn fly_under_faults_recorded<N: Network + Clone>(
+pub fn fly_under_faults_traced<N: Network + Clone>(
     world: &VoxelWorld,
     network: &N,
     spawn: Pose,

@@ -23,9 +23,7 @@ mod trainer;
 pub use files::{
     NETWORK, PolicyConfig, load_policy, load_policy_and_profile, policy_bytes, stored_profile,
 };
-pub use flight::{
-    fly_under_faults, fly_under_faults_recorded, fly_under_faults_traced, profile, profile_poses,
-};
+pub use flight::{fly_under_faults, fly_under_faults_traced, profile, profile_poses};
 pub use settings::{DroneSettings, Trainable};
 pub use trainer::{
     DroneTrainer, Episode, FaultyTraining, Snapshot, Transition, initial_network,
