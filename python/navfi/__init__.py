@@ -343,7 +343,9 @@ class Policy:
 
     @classmethod
     def load(cls, path: str, weight_format: FormatLike = "q1.4.11", activation_format: FormatLike = "q1.7.8") -> "Policy":
-        """Imports the ONNX model at ``path``; ValueError naming what navfi cannot run."""
+        """Imports the ONNX model at ``path`` in the given formats, or reads a policy file of
+        an imported model (``navfi import``: its own formats, the arguments unused);
+        ValueError naming what navfi cannot run."""
         return cls(_navfi.Policy.load(str(path), _format(weight_format), _format(activation_format)))
 
     @property

@@ -133,3 +133,30 @@ def test_an_onnx_policy_is_driven_and_faulted_from_python():
         navfi.Policy.load(str(fixtures / "unsupported.onnx"))
     with pytest.raises(ValueError, match="takes 1200"):
         policy.q_values(np.zeros(5))
+
+
+def test_a_policy_file_of_navfi_import_loads_in_its_own_formats(navfi_bin, tmp_path):
+    import pathlib
+    import subprocess
+
+    fixtures = pathlib.Path(__file__).resolve().parents[2] / "crates/navfi-nn/tests/onnx"
+    states = tmp_path / "states.npy"
+    np.save(states, np.eye(25, dtype=np.float32))
+    policy_file = tmp_path / "grid.navfi"
+    subprocess.run(
+        [navfi_bin, "import", str(fixtures / "grid.onnx"), "--weight-format", "q1.4.11", "--activation-format", "q1.7.8",
+         "--guard-profile", str(states), "-o", str(policy_file)],
+        check=True, capture_output=True,
+    )
+    model = navfi.Policy.load(str(fixtures / "grid.onnx"), weight_format="q1.4.11", activation_format="q1.7.8")
+    # The formats given are not the file's: it keeps the ones navfi import chose.
+    imported = navfi.Policy.load(str(policy_file), weight_format="fp32", activation_format="fp32")
+    assert [s["format"] for s in imported.sites()] == [s["format"] for s in model.sites()]
+    for state in range(25):
+        one_hot = np.eye(25, dtype=np.float32)[state]
+        np.testing.assert_array_equal(imported.q_values(one_hot), model.q_values(one_hot))
+    # The shortest paths of the middle map start down or right from the source; three stuck
+    # sign bits in the output weights change Q-values, pass after pass.
+    assert imported.act(np.eye(25, dtype=np.float32)[0]) in (1, 3)
+    imported.inject("stuck1:count=3:bits=15:site=fc2.weight", seed=1)
+    assert any(not np.array_equal(imported.q_values(s), model.q_values(s)) for s in np.eye(25, dtype=np.float32))

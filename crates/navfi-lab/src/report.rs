@@ -5,9 +5,7 @@
 //! intervals for the other points (Figs. 4a permanent, 6b, 7a), episodes to converge
 //! (Fig. 6a), reward curves with bands (Fig. 5a) and value histograms (Fig. 4b).
 
-use crate::campaign::{
-    Axes, Campaign, GridAgent, Repetitions, Stage, StoredCampaign, StoredSystem,
-};
+use crate::campaign::{Axes, Campaign, Repetitions, Stage, StoredCampaign, StoredSystem};
 use crate::error::{Error, Result};
 use crate::plot::{self, Series};
 use crate::record::csv_quoted;
@@ -965,17 +963,7 @@ fn histograms(
     }
     // The format of the stored policy's words: the table's, or the weights' (a point of a
     // format axis: its own).
-    let system_format = match &campaign.system {
-        StoredSystem::GridWorld {
-            agent: GridAgent::Tabular(settings),
-            ..
-        } => settings.format,
-        StoredSystem::GridWorld {
-            agent: GridAgent::Dqn(settings),
-            ..
-        } => settings.weight_format,
-        StoredSystem::Drone(drone) => drone.training.weight_format,
-    };
+    let system_format = campaign.system.word_formats()[0];
     let format_of = |s: &PointSummary| {
         s.axes
             .format
@@ -1099,33 +1087,37 @@ fn settings_rows(
     // Each system's own settings, with units.
     match &campaign.system {
         StoredSystem::GridWorld { map, agent, .. } => {
-            let (learning_rate, discount) = agent.learning_rate_and_discount();
             let epsilon = agent.epsilon();
             rows.extend([
                 ("environment", format!("Grid World, map {map}")),
                 ("agent", agent.name().to_string()),
                 ("stage", stage.to_string()),
-                (
-                    "training episodes",
-                    format!(
-                        "{} (+{} extra)",
-                        agent.episodes(),
-                        evaluation.extra_episodes
-                    ),
-                ),
-                (
-                    "learning rate, discount",
-                    format!("{learning_rate}, {discount}"),
-                ),
-                (
-                    "epsilon",
-                    format!(
-                        "{} to {} over {} episodes (probability of a random action)",
-                        epsilon.start, epsilon.end, epsilon.decay_episodes
-                    ),
-                ),
-                ("policy storage", campaign.system.storage()),
             ]);
+            // A user's own network is evaluated only: no training rows.
+            if let Some((learning_rate, discount)) = agent.learning_rate_and_discount() {
+                rows.extend([
+                    (
+                        "training episodes",
+                        format!(
+                            "{} (+{} extra)",
+                            agent.episodes(),
+                            evaluation.extra_episodes
+                        ),
+                    ),
+                    (
+                        "learning rate, discount",
+                        format!("{learning_rate}, {discount}"),
+                    ),
+                    (
+                        "epsilon",
+                        format!(
+                            "{} to {} over {} episodes (probability of a random action)",
+                            epsilon.start, epsilon.end, epsilon.decay_episodes
+                        ),
+                    ),
+                ]);
+            }
+            rows.push(("policy storage", campaign.system.storage()));
             if evaluation
                 .mitigations
                 .contains(&crate::campaign::Mitigation::AdaptiveExploration)

@@ -1949,3 +1949,248 @@ fn a_dqn_training_campaign_strikes_the_target_network_and_epsilon_where_named() 
         "{error}"
     );
 }
+
+/// A fixture of navfi-nn's ONNX tests.
+fn onnx_fixture(model: &str) -> Vec<u8> {
+    std::fs::read(format!(
+        "{}/../navfi-nn/tests/onnx/{model}",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap()
+}
+
+#[test]
+fn a_drone_campaign_flies_an_imported_policy_file_as_its_model() {
+    use navfi_nn::{Formats, OnnxNetwork};
+    let formats = Formats {
+        weights: navfi_core::Format::fixed(1, 4, 11),
+        activations: navfi_core::Format::fixed(1, 7, 8),
+    };
+    let network = OnnxNetwork::from_bytes(&onnx_fixture("drone.onnx"), formats).unwrap();
+    let file = network.policy_file("drone.onnx", None).to_bytes();
+    let text = |policy: &str, formats: &str| {
+        format!(
+            "[campaign]\nname = \"imported\"\nseed = 5\nrepetitions = 2\n\n[system]\nenv = \"drone\"\nmap = \"vanleer\"\npolicy = \"{policy}\"\neval_step_cap = 30\n{formats}\n\n[evaluation]\nstage = \"inference\"\nmitigation = [\"none\", \"range-guard\"]\n\n[[sweep]]\nmodel = \"stuck1\"\nber = 0.01\nbits = \"14\"\nsite = \"*.weight\"\n"
+        )
+    };
+    let read = |path: &str| {
+        Ok(if path.ends_with(".onnx") {
+            onnx_fixture("drone.onnx")
+        } else {
+            file.clone()
+        })
+    };
+    let model = Campaign::parse(
+        &text(
+            "drone.onnx",
+            "format = \"q1.4.11\"\nactivation_format = \"q1.7.8\"",
+        ),
+        "a.toml",
+        read,
+    )
+    .unwrap();
+    let imported = Campaign::parse(&text("drone.navfi", ""), "b.toml", read).unwrap();
+    assert_eq!(imported.system.sites(), model.system.sites());
+    let dir = tempfile::tempdir().unwrap();
+    let stores = [(&model, "a.sqlite"), (&imported, "b.sqlite")].map(|(c, name)| {
+        let mut store = Store::open(&dir.path().join(name), c, false).unwrap();
+        run(c, &mut store, &options(2), &mut Silent).unwrap();
+        store
+    });
+    // Same words, same profile (taken from the model's passes: the file stores none).
+    assert_eq!(results(&stores[0]), results(&stores[1]));
+    assert!(
+        stores[1]
+            .records()
+            .unwrap()
+            .iter()
+            .all(|r| r.faults_applied > 0)
+    );
+    // The file's formats are its own: the campaign may not name others.
+    let error = Campaign::parse(&text("drone.navfi", "format = \"q1.7.8\""), "c.toml", read)
+        .unwrap_err()
+        .to_string();
+    assert!(error.contains("system.format"), "{error}");
+}
+
+/// A Grid World inference campaign on a user's network (`agent = "onnx"`, the default with a
+/// `policy`), `system` and `evaluation` lines added, each file read by `read`.
+fn own_network_campaign(
+    system: &str,
+    evaluation: &str,
+    read: impl Fn(&str) -> Result<Vec<u8>, String>,
+) -> Result<Campaign, String> {
+    let text = format!(
+        "[campaign]\nname = \"own network\"\nseed = 11\nrepetitions = 20\n\n[system]\nenv = \"gridworld\"\nmap = \"middle\"\n{system}\n\n[evaluation]\n{evaluation}\nmitigation = [\"none\", \"range-guard\"]\ngolden = true\n\n[[sweep]]\nmodel = \"none\"\n\n[[sweep]]\nmodel = \"flip\"\nber = 0.01\nsite = \"fc2.*\"\n"
+    );
+    Campaign::parse(&text, "own.toml", read).map_err(|e| e.to_string())
+}
+
+#[test]
+fn a_grid_world_campaign_evaluates_a_users_network_and_refuses_to_train_it() {
+    use navfi_lab::campaign::{GridAgent, System};
+    let read = |path: &str| Ok(onnx_fixture(path));
+    let c = own_network_campaign(
+        "policy = \"grid.onnx\"\nformat = \"q1.4.11\"\nactivation_format = \"q1.7.8\"",
+        "stage = \"inference\"",
+        read,
+    )
+    .unwrap();
+    let System::GridWorld(grid) = &c.system else {
+        panic!("a Grid World system")
+    };
+    let GridAgent::Imported(agent) = &grid.agent else {
+        panic!("agent onnx by default with a policy: {:?}", grid.agent)
+    };
+    assert_eq!(agent.input, navfi_rl::GridInput::OneHot);
+    let sites: Vec<String> = c.system.sites().into_iter().map(|(n, _)| n).collect();
+    assert_eq!(
+        sites,
+        [
+            "fc1.weight",
+            "fc1.bias",
+            "fc2.weight",
+            "fc2.bias",
+            "state",
+            "fc1",
+            "relu1",
+            "q"
+        ]
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let mut store = Store::open(&dir.path().join("s.sqlite"), &c, false).unwrap();
+    run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    let records = store.records().unwrap();
+    assert_eq!(records.len(), 80);
+    for r in &records {
+        let golden = r.metrics.golden.as_ref().unwrap();
+        if r.point.starts_with("none") {
+            // The model holds the map's Q-values: its greedy path is a shortest one, 8 moves.
+            assert!(r.metrics.success, "{r:?}");
+            assert_eq!(r.metrics.steps_to_goal, Some(8));
+            assert_eq!(golden.class, navfi_lab::record::OutcomeClass::Masked);
+            assert_eq!(r.faults_applied, 0);
+        } else {
+            // 104 words of 16 bits in fc2 at BER 1%: some flips, and only there.
+            assert!(r.faults_applied > 0, "{r:?}");
+            assert!(
+                golden.struck.keys().all(|k| k.starts_with("fc2.")),
+                "{golden:?}"
+            );
+        }
+    }
+    assert!(
+        records
+            .iter()
+            .any(|r| r.point.starts_with("flip") && !r.metrics.success),
+        "BER 1% in the output layer fails some rollouts"
+    );
+    // One thread gives the same records.
+    let mut again = Store::open(&dir.path().join("t.sqlite"), &c, false).unwrap();
+    run(&c, &mut again, &options(1), &mut Silent).unwrap();
+    assert_eq!(results(&store), results(&again));
+    report::write_report(&store, &dir.path().join("report")).unwrap();
+    let settings = std::fs::read_to_string(dir.path().join("report/settings.csv")).unwrap();
+    assert!(
+        settings.contains("a user's network grid.onnx") && !settings.contains("training episodes"),
+        "{settings}"
+    );
+
+    // The same network imported (navfi import) in the same formats: the same records.
+    let network = navfi_nn::OnnxNetwork::from_bytes(
+        &onnx_fixture("grid.onnx"),
+        navfi_nn::Formats {
+            weights: navfi_core::Format::fixed(1, 4, 11),
+            activations: navfi_core::Format::fixed(1, 7, 8),
+        },
+    )
+    .unwrap();
+    let file = network.policy_file("grid.onnx", None).to_bytes();
+    let imported = own_network_campaign("policy = \"grid.navfi\"", "stage = \"inference\"", |_| {
+        Ok(file.clone())
+    })
+    .unwrap();
+    let mut from_file = Store::open(&dir.path().join("f.sqlite"), &imported, false).unwrap();
+    run(&imported, &mut from_file, &options(2), &mut Silent).unwrap();
+    assert_eq!(results(&store), results(&from_file));
+
+    // Its stage defaults to inference.
+    let default = own_network_campaign("policy = \"grid.onnx\"", "", read).unwrap();
+    assert_eq!(default.evaluation.stage, navfi_lab::Stage::Inference);
+    // Refusals, each naming its key.
+    for (system, evaluation, says) in [
+        (
+            "policy = \"grid.onnx\"",
+            "stage = \"training\"",
+            "mitigation: range-guard acts in inference",
+        ),
+        (
+            "agent = \"tabular\"\npolicy = \"grid.onnx\"",
+            "stage = \"inference\"",
+            "system.policy",
+        ),
+        ("agent = \"onnx\"", "stage = \"inference\"", "system.policy"),
+        (
+            "policy = \"grid.onnx\"\nepisodes = 100",
+            "stage = \"inference\"",
+            "system.episodes",
+        ),
+        ("policy = \"mlp.onnx\"", "stage = \"inference\"", "6 inputs"),
+        (
+            "policy = \"unsupported.onnx\"",
+            "stage = \"inference\"",
+            "Erf",
+        ),
+    ] {
+        let Err(error) = own_network_campaign(system, evaluation, read) else {
+            panic!("{system} / {evaluation}: parsed")
+        };
+        assert!(error.contains(says), "{system} / {evaluation}: {error}");
+    }
+    let text = "[campaign]\nname = \"t\"\nseed = 1\nrepetitions = 1\n\n[system]\nenv = \"gridworld\"\nmap = \"middle\"\npolicy = \"grid.onnx\"\n\n[evaluation]\nstage = \"training\"\n\n[[sweep]]\nmodel = \"none\"\n";
+    let Err(error) = Campaign::parse(text, "t.toml", read) else {
+        panic!("a user's network is not trained")
+    };
+    let error = error.to_string();
+    assert!(
+        error.contains("evaluation.stage") && error.contains("not trained"),
+        "{error}"
+    );
+    let Err(error) = own_network_campaign(
+        "policy = \"grid.navfi\"\nformat = \"q1.7.8\"",
+        "stage = \"inference\"",
+        |_| Ok(file.clone()),
+    ) else {
+        panic!("a policy file's formats are its own")
+    };
+    assert!(error.contains("system.format"), "{error}");
+}
+
+#[test]
+fn a_coordinate_network_is_fed_row_and_column() {
+    let world = navfi_rl::GridWorld::new(navfi_rl::gridworld::shipped_map("low").unwrap());
+    let network = navfi_nn::OnnxNetwork::from_bytes(
+        &onnx_fixture("grid_coordinates.onnx"),
+        navfi_nn::Formats::uniform(navfi_core::Format::Float(navfi_core::FloatFormat::Fp32)),
+    )
+    .unwrap();
+    let mut policy = navfi_rl::ImportedGridPolicy::new(network, &world).unwrap();
+    assert_eq!(policy.input(), navfi_rl::GridInput::Coordinates);
+    // Q(down) = 4 - row, Q(right) = 0.5: down to row 4, then right along it.
+    let rollout = navfi_rl::greedy_rollout_network(&world, &mut policy, 50);
+    let expected: Vec<[usize; 2]> = (0..5)
+        .map(|r| [r, 0])
+        .chain((1..5).map(|c| [4, c]))
+        .collect();
+    assert_eq!(rollout.path, expected, "rows are fed first, then columns");
+    assert!(rollout.success);
+    assert_eq!(rollout.actions, [1, 1, 1, 1, 3, 3, 3, 3]);
+    // A model of another width is refused, naming it.
+    let mlp = navfi_nn::OnnxNetwork::from_bytes(
+        &onnx_fixture("mlp.onnx"),
+        navfi_nn::Formats::uniform(navfi_core::Format::fixed(1, 7, 8)),
+    )
+    .unwrap();
+    let error = navfi_rl::ImportedGridPolicy::new(mlp, &world).unwrap_err();
+    assert!(error.to_string().contains("6 inputs"), "{error}");
+}

@@ -181,11 +181,28 @@ fn policy_files() {
         PolicyFile::of("c3f2", "{\"seed\":1}", &sites.iter().collect::<Vec<_>>()).to_bytes();
     let real = POLICIES[0].1;
     let header_end = real.windows(2).position(|w| w == b"\n\n").unwrap() + 2;
-    let seeds = vec![small, real[..header_end + 64].to_vec()];
+    // An imported model's file (version 3: a graph after the words).
+    let model = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../navfi-nn/tests/onnx/mlp.onnx"
+    ))
+    .unwrap();
+    let imported = navfi_nn::OnnxNetwork::from_bytes(
+        &model,
+        navfi_nn::Formats::uniform(Format::fixed(1, 4, 11)),
+    )
+    .unwrap()
+    .policy_file("mlp.onnx", None)
+    .to_bytes();
+    let seeds = vec![small, real[..header_end + 64].to_vec(), imported];
     fuzz("policy file", &seeds, |bytes| {
         if let Ok(file) = PolicyFile::from_bytes(bytes) {
             let _ = file.profile();
             let _ = navfi_rl::drone::agent::load_policy_and_profile(bytes);
+            let _ = navfi_nn::onnx::imported::ImportedModel::read(
+                bytes,
+                navfi_nn::Formats::uniform(Format::fixed(1, 7, 8)),
+            );
         }
     });
 }

@@ -16,7 +16,7 @@ pub enum Error {
     #[error("not a navfi policy file (it does not start with `NAVFI-POLICY`)")]
     NotAPolicyFile,
     /// A policy file of a version this navfi cannot read.
-    #[error("policy file version {version}: this navfi reads versions 1 and 2")]
+    #[error("policy file version {version}: this navfi reads versions 1 to 3")]
     UnsupportedVersion {
         /// The file's version.
         version: String,

@@ -19,6 +19,7 @@
 //! [`PROFILE_PREFIX`] (`guard.*`, `guard.fc1.*`). `*` or `*.weights` never reach it.
 
 use crate::error::{Error, Result};
+use crate::network::Network;
 use navfi_core::{Buffer, Format, SitePattern};
 
 /// What every profile buffer's name starts with.
@@ -60,6 +61,25 @@ pub struct RangeProfile {
 }
 
 impl RangeProfile {
+    /// The fault-free value range of every site of `network`: the parameters as stored, and
+    /// each inference buffer over a pass of each of `inputs` (each as many values as the
+    /// network takes), in order. Passes run on a copy: `network` is not changed.
+    pub fn of_passes<N, I>(network: &N, inputs: impl IntoIterator<Item = I>) -> Self
+    where
+        N: Network + Clone,
+        I: AsRef<[f32]>,
+    {
+        let mut clean = network.clone();
+        let mut profile = Self::default();
+        for parameters in clean.parameters() {
+            profile.observe(parameters);
+        }
+        for input in inputs {
+            clean.forward(input.as_ref(), &mut |buffer| profile.observe(buffer));
+        }
+        profile
+    }
+
     /// Widens the range of `buffer`'s site to cover its current values (call from the hook of
     /// fault-free profiling passes). A buffer with no finite value leaves the profile as it is.
     pub fn observe(&mut self, buffer: &Buffer) {

@@ -33,6 +33,16 @@ pub struct Formats {
     pub activations: Format,
 }
 
+impl Formats {
+    /// One format for every buffer.
+    pub fn uniform(format: Format) -> Self {
+        Self {
+            weights: format,
+            activations: format,
+        }
+    }
+}
+
 /// One linear layer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Linear {

@@ -23,6 +23,10 @@
 //! Version 2 adds the range guard's profile (see [`crate::guard`]): sites named `guard.<site>`
 //! of two words each, after the network's. A file without them is written as version 1,
 //! byte for byte what earlier navfi wrote; both versions are read.
+//!
+//! Version 3 adds the network's graph (`graph BYTES` in the header, the bytes after the
+//! words, under the same checksum): a model imported from ONNX (`navfi import`) keeps its
+//! operators there, its initializers' values in the words (see [`crate::onnx::imported`]).
 
 use crate::error::{Error, Result};
 use crate::guard::{PROFILE_PREFIX, RangeProfile};
@@ -34,6 +38,8 @@ const MAGIC: &str = "NAVFI-POLICY";
 const VERSION: &str = "1";
 /// Files with the range guard's profile.
 const VERSION_WITH_PROFILE: &str = "2";
+/// Files with a graph (and perhaps a profile).
+const VERSION_WITH_GRAPH: &str = "3";
 
 /// A policy file's contents.
 #[derive(Debug, Clone, PartialEq)]
@@ -44,6 +50,9 @@ pub struct PolicyFile {
     pub config: String,
     /// Each site: name, format and stored words.
     pub sites: Vec<(String, Format, Vec<u32>)>,
+    /// The network's graph, for networks the file's kind does not define (an imported
+    /// ONNX model's operators); `None` for navfi's own networks (versions 1 and 2).
+    pub graph: Option<Vec<u8>>,
 }
 
 impl PolicyFile {
@@ -56,6 +65,7 @@ impl PolicyFile {
                 .iter()
                 .map(|b| (b.name().to_string(), b.format(), b.words().to_vec()))
                 .collect(),
+            graph: None,
         }
     }
 
@@ -107,7 +117,9 @@ impl PolicyFile {
                 payload.extend_from_slice(&word.to_le_bytes());
             }
         }
-        let version = if self.network_sites().count() < self.sites.len() {
+        let version = if self.graph.is_some() {
+            VERSION_WITH_GRAPH
+        } else if self.network_sites().count() < self.sites.len() {
             VERSION_WITH_PROFILE
         } else {
             VERSION
@@ -115,6 +127,10 @@ impl PolicyFile {
         let mut text = format!("{MAGIC} {version}\nnetwork {}\n", self.network);
         for (name, format, words) in &self.sites {
             text.push_str(&format!("site {name} {format} {}\n", words.len()));
+        }
+        if let Some(graph) = &self.graph {
+            text.push_str(&format!("graph {}\n", graph.len()));
+            payload.extend_from_slice(graph);
         }
         text.push_str(&format!(
             "config {}\nchecksum fnv1a64 {:016x}\npayload {}\n\n",
@@ -145,12 +161,13 @@ impl PolicyFile {
             .strip_prefix(MAGIC)
             .ok_or(Error::NotAPolicyFile)?
             .trim();
-        if version != VERSION && version != VERSION_WITH_PROFILE {
+        if ![VERSION, VERSION_WITH_PROFILE, VERSION_WITH_GRAPH].contains(&version) {
             return Err(Error::UnsupportedVersion {
                 version: version.to_string(),
             });
         }
         let (mut network, mut config, mut checksum, mut length) = (None, None, None, None);
+        let mut graph_length: Option<usize> = None;
         let mut declared = Vec::new();
         for (number, line) in lines {
             let (key, rest) = line.split_once(' ').unwrap_or((line, ""));
@@ -169,6 +186,12 @@ impl PolicyFile {
                         .parse()
                         .map_err(|_| bad(number, "the word count is not a number"))?;
                     declared.push((name.to_string(), format, words));
+                }
+                "graph" if version == VERSION_WITH_GRAPH => {
+                    graph_length = Some(
+                        rest.parse::<usize>()
+                            .map_err(|_| bad(number, "the graph length is not a number"))?,
+                    )
                 }
                 "checksum" => {
                     let hex = rest
@@ -192,7 +215,9 @@ impl PolicyFile {
         // Checked: the header is not under the checksum, so its counts may be anything.
         let bytes = declared
             .iter()
-            .try_fold(0usize, |sum, (_, _, n)| sum.checked_add(n.checked_mul(4)?));
+            .try_fold(graph_length.unwrap_or(0), |sum, (_, _, n)| {
+                sum.checked_add(n.checked_mul(4)?)
+            });
         let Some(bytes) = bytes.filter(|&b| b == length && b == payload.len()) else {
             return Err(Error::PayloadLength {
                 expected: bytes.unwrap_or(usize::MAX).max(length),
@@ -219,10 +244,12 @@ impl PolicyFile {
                 (name, format, words)
             })
             .collect();
+        let graph = graph_length.map(|_| payload[offset..].to_vec());
         Ok(Self {
             network,
             config: config.unwrap_or_default(),
             sites,
+            graph,
         })
     }
 
@@ -347,7 +374,7 @@ mod tests {
             PolicyFile::from_bytes(&bytes),
             Err(Error::PayloadLength { .. })
         ));
-        let text = String::from_utf8_lossy(&good).replace("NAVFI-POLICY 1", "NAVFI-POLICY 3");
+        let text = String::from_utf8_lossy(&good).replace("NAVFI-POLICY 1", "NAVFI-POLICY 4");
         assert!(matches!(
             PolicyFile::from_bytes(text.as_bytes()),
             Err(Error::UnsupportedVersion { .. })

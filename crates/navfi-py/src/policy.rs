@@ -3,6 +3,7 @@
 use crate::faults::{FaultList, FaultSpec, fault_stream};
 use crate::format::Format;
 use crate::value_error;
+use navfi_nn::onnx::imported::ImportedModel;
 use navfi_nn::{Formats, OnnxNetwork};
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
@@ -33,7 +34,8 @@ impl Policy {
 
 #[pymethods]
 impl Policy {
-    /// Loads the ONNX model at `path` with its buffers in the given formats.
+    /// Loads the ONNX model at `path` with its buffers in the given formats, or a policy file
+    /// of an imported model (`navfi import`) in its own formats.
     #[staticmethod]
     fn load(
         py: Python<'_>,
@@ -48,8 +50,9 @@ impl Policy {
             activations: activation_format.format,
         };
         let network = py
-            .detach(|| OnnxNetwork::from_bytes(&bytes, formats))
-            .map_err(|e| value_error(format!("{path}: {e}")))?;
+            .detach(|| ImportedModel::read(&bytes, formats))
+            .map_err(|e| value_error(format!("{path}: {e}")))?
+            .network;
         Ok(Self {
             network,
             injected: Vec::new(),

@@ -33,7 +33,10 @@ pub use faults::{
 pub use gridworld::dqn::{
     DqnPolicy, DqnRun, DqnSettings, OptimizerKind, evaluate_dqn, greedy_rollout_dqn, train_dqn,
 };
-pub use gridworld::rollout::{Evaluation, Rollout};
+pub use gridworld::imported::{GridInput, ImportedGridPolicy};
+pub use gridworld::rollout::{
+    Evaluation, NetworkPolicy, Rollout, evaluate_network, greedy_rollout_network,
+};
 pub use gridworld::tabular::{
     QTABLE_SITE, QTable, Rounding, TabularSettings, TrainingRun, evaluate, evaluate_guarded,
     greedy_rollout, train,

@@ -2,6 +2,7 @@
 
 mod commands;
 mod exit;
+mod npy;
 mod output;
 
 use clap::{Parser, Subcommand};
@@ -25,6 +26,9 @@ enum Command {
     Faults(commands::faults::Args),
     /// The fault sites of an ONNX model or a navfi policy file: names, shapes, formats, words.
     Sites(commands::sites::Args),
+    /// Import an ONNX model as a navfi policy file, in chosen formats, with the range
+    /// guard's profile taken over given inputs.
+    Import(commands::import::Args),
     /// Grid World: train and evaluate an agent under faults.
     Gridworld(commands::gridworld::Args),
     /// Benchmarks of whole trials.
@@ -72,6 +76,7 @@ fn main() -> ExitCode {
         Command::Bits(args) => commands::bits::run(&args),
         Command::Faults(args) => commands::faults::run(&args),
         Command::Sites(args) => commands::sites::run(&args),
+        Command::Import(args) => commands::import::run(&args),
         Command::Gridworld(args) => commands::gridworld::run(&args),
         Command::Bench(args) => commands::bench::run(&args),
         Command::Plan(args) => commands::campaign::plan(&args),

@@ -1055,6 +1055,134 @@ fn an_onnx_policy_built_outside_navfi_flies_the_drone_under_faults() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("1 x 3 x 103 x 103"));
 }
 
+/// An .npy file of float32 values in `shape` (version 1, as NumPy writes it).
+fn npy_f32(shape: &[usize], values: &[f32]) -> Vec<u8> {
+    let dims: Vec<String> = shape.iter().map(usize::to_string).collect();
+    let tuple = if dims.len() == 1 {
+        format!("({},)", dims[0])
+    } else {
+        format!("({})", dims.join(", "))
+    };
+    let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {tuple}, }}");
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+    bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
+    bytes.extend_from_slice(header.as_bytes());
+    bytes.extend(values.iter().flat_map(|v| v.to_le_bytes()));
+    bytes
+}
+
+#[test]
+fn an_imported_model_is_a_policy_file_that_flies_as_its_model_with_its_profile() {
+    let dir = scratch("import");
+    let model = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../navfi-nn/tests/onnx/drone.onnx"
+    );
+    let size = 3 * 103 * 103;
+    let observations: Vec<f32> = (0..2 * size).map(|k| (k as f32 * 0.013).sin()).collect();
+    let inputs = dir.join("observations.npy");
+    std::fs::write(&inputs, npy_f32(&[2, 1, 3, 103, 103], &observations)).unwrap();
+    let policy = dir.join("drone.navfi");
+    let out = succeeds(&[
+        "import",
+        model,
+        "--weight-format",
+        "q1.4.11",
+        "--activation-format",
+        "q1.7.8",
+        "--guard-profile",
+        inputs.to_str().unwrap(),
+        "-o",
+        policy.to_str().unwrap(),
+    ]);
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        said.contains("guard profile of 14 sites over 2 inputs"),
+        "{said}"
+    );
+    // Its sites: the model's, with shapes and formats, and the profile's.
+    let sites = json(&["sites", policy.to_str().unwrap(), "--json"]);
+    let sites = sites.as_array().unwrap();
+    assert_eq!(sites[0]["name"], "conv1.weight");
+    assert_eq!(sites[0]["shape"], serde_json::json!([4, 3, 7, 7]));
+    assert!(
+        sites
+            .iter()
+            .any(|s| s["name"] == "relu2" && s["kind"] == "inference" && s["format"] == "Q(1,7,8)")
+    );
+    assert_eq!(sites.iter().filter(|s| s["kind"] == "guard").count(), 14);
+    // It flies as the model does, faults and all.
+    let fly = |policy: &str, extra: &[&str]| {
+        let mut args = vec![
+            "drone",
+            "fly",
+            "--map",
+            "vanleer",
+            "--policy",
+            policy,
+            "--episodes",
+            "2",
+            "--cap",
+            "60",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        json(&args)
+    };
+    let file = policy.to_str().unwrap();
+    for faults in [&[][..], &["--fault", "flip:ber=1e-3:site=*.weight"][..]] {
+        let (mut from_file, mut from_model) = (fly(file, faults), fly(model, faults));
+        from_file["policy"] = Value::Null;
+        from_model["policy"] = Value::Null;
+        assert_eq!(from_file, from_model, "{faults:?}");
+    }
+    // The guard reads the stored profile: it flags the stuck high bits.
+    let guarded = fly(
+        file,
+        &[
+            "--guard",
+            "zero",
+            "--fault",
+            "stuck1:ber=1e-2:bits=14:site=*.weight",
+        ],
+    );
+    assert!(guarded["alarms"].as_u64().unwrap() > 0, "{guarded}");
+    // Refusals exit 2 and write nothing: inputs of another size, not an .npy, a model with
+    // operators navfi lacks.
+    let wrong = dir.join("wrong.npy");
+    std::fs::write(&wrong, npy_f32(&[2, 5], &[0.0; 10])).unwrap();
+    let unsupported = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../navfi-nn/tests/onnx/unsupported.onnx"
+    );
+    let output = dir.join("never.navfi");
+    for (args, says) in [
+        (
+            vec![model, "--guard-profile", wrong.to_str().unwrap()],
+            "N x 1 x 3 x 103 x 103",
+        ),
+        (
+            vec![model, "--guard-profile", model],
+            "not a NumPy .npy file",
+        ),
+        (vec![unsupported], "Erf"),
+    ] {
+        let mut all = vec!["import"];
+        all.extend(args);
+        all.extend(["-o", output.to_str().unwrap()]);
+        let out = navfi(&all);
+        assert_eq!(out.status.code(), Some(2), "{all:?}");
+        let said = String::from_utf8_lossy(&out.stderr);
+        assert!(said.contains(says), "{said}");
+        assert!(!output.exists());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn the_shipped_drone_policy_exports_to_onnx_and_flies_the_same() {
     let dir = scratch("export-onnx");

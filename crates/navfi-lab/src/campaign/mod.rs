@@ -30,6 +30,10 @@
 //! steady_episodes = 100 }` (and `drop_fraction`, `window`, `alpha`, `permanent_fraction`)
 //! sets adaptive exploration over the paper's values ([`AdaptiveOverrides`]).
 //!
+//! A Grid World `policy = "model.onnx"` (or a policy file of `navfi import`) is a user's own
+//! network, `agent = "onnx"` ([`ImportedAgent`]): evaluated in inference (the default stage
+//! then), never trained, so training keys are refused.
+//!
 //! Drone campaigns (`env = "drone"`) name a trained C3F2 `policy` file instead of training
 //! one. In inference they fly it under the faults; with `stage = "training"` and
 //! `fine_tune_iterations = N` (optional `warmup`, `ramp_end`) each trial fine-tunes fc1 and
@@ -165,6 +169,69 @@ pub enum GridAgent {
     Tabular(TabularSettings),
     /// DQN.
     Dqn(DqnSettings),
+    /// A user's own network (an ONNX model or an imported policy file), evaluated only.
+    Imported(ImportedAgent),
+}
+
+/// A Grid World campaign's own network (`policy = "model.onnx"` or an imported policy file,
+/// `agent = "onnx"`): evaluated in inference, never trained. Its 4 outputs are the Q-values
+/// of up, down, left, right; the state is fed as `input` says
+/// ([`navfi_rl::gridworld::imported`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ImportedAgent {
+    /// The model or policy file as the campaign names it.
+    pub policy: String,
+    /// FNV-1a 64 of the file: a store refuses a campaign whose model changed.
+    pub policy_checksum: String,
+    /// Format of the weights and biases (a policy file's own).
+    pub weight_format: Format,
+    /// Format of the input and node outputs.
+    pub activation_format: Format,
+    /// How the state is fed.
+    pub input: navfi_rl::GridInput,
+    /// Steps of an evaluation rollout (default 2 x cells).
+    pub caps: navfi_rl::StepCaps,
+    /// The file's bytes (not stored: the checksum stands for them).
+    #[serde(skip)]
+    pub bytes: ModelBytes,
+}
+
+/// A model file's bytes, shared by the campaign's copies; `Debug` gives only their count.
+#[derive(Clone, Default, PartialEq)]
+pub struct ModelBytes(pub Arc<Vec<u8>>);
+
+impl std::fmt::Debug for ModelBytes {
+    fn fmt(&self, out: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(out, "<{} bytes>", self.0.len())
+    }
+}
+
+impl ImportedAgent {
+    /// The network in the agent's formats (a policy file: its own, which are the agent's).
+    pub fn network(&self) -> navfi_nn::Result<navfi_nn::OnnxNetwork> {
+        navfi_nn::onnx::imported::ImportedModel::read(&self.bytes.0, self.formats())
+            .map(|m| m.network)
+    }
+
+    /// The formats of its buffers.
+    pub fn formats(&self) -> navfi_nn::Formats {
+        navfi_nn::Formats {
+            weights: self.weight_format,
+            activations: self.activation_format,
+        }
+    }
+
+    /// The network as a policy of `world`, with the profile its file stores (if any).
+    pub fn policy(
+        &self,
+        world: &navfi_rl::GridWorld,
+    ) -> navfi_rl::Result<(navfi_rl::ImportedGridPolicy, Option<RangeProfile>)> {
+        let model = navfi_nn::onnx::imported::ImportedModel::read(&self.bytes.0, self.formats())?;
+        Ok((
+            navfi_rl::ImportedGridPolicy::new(model.network, world)?,
+            model.profile,
+        ))
+    }
 }
 
 /// A drone campaign's map and policy: a trained C3F2 file (loaded once, its checksum and
@@ -347,16 +414,22 @@ impl GridAgent {
     pub fn adaptive_settings(&self, overrides: &AdaptiveOverrides) -> navfi_rl::AdaptiveSettings {
         overrides.over(match self {
             Self::Tabular(_) => navfi_rl::AdaptiveSettings::default(),
-            Self::Dqn(_) => navfi_rl::AdaptiveSettings::neural(),
+            Self::Dqn(_) | Self::Imported(_) => navfi_rl::AdaptiveSettings::neural(),
         })
     }
 
-    /// `tabular` or `dqn`, as campaign files name it.
+    /// `tabular`, `dqn` or `onnx`, as campaign files name it.
     pub const fn name(&self) -> &'static str {
         match self {
             Self::Tabular(_) => "tabular",
             Self::Dqn(_) => "dqn",
+            Self::Imported(_) => "onnx",
         }
+    }
+
+    /// Whether the agent learns (a user's own network is only evaluated).
+    pub const fn learns(&self) -> bool {
+        !matches!(self, Self::Imported(_))
     }
 
     /// The agent with its policy in `format` (the Q-table's, or the DQN's weights'); itself
@@ -366,24 +439,27 @@ impl GridAgent {
         match (&mut agent, format) {
             (Self::Tabular(s), Some(format)) => s.format = format,
             (Self::Dqn(s), Some(format)) => s.weight_format = format,
+            (Self::Imported(s), Some(format)) => s.weight_format = format,
             (_, None) => {}
         }
         agent
     }
 
-    /// Training episodes (before any extra ones).
+    /// Training episodes (before any extra ones; 0 for a network that does not learn).
     pub fn episodes(&self) -> u32 {
         match self {
             Self::Tabular(s) => s.episodes,
             Self::Dqn(s) => s.episodes,
+            Self::Imported(_) => 0,
         }
     }
 
-    /// The exploration schedule.
+    /// The exploration schedule (a network that does not learn: the default, unused).
     pub fn epsilon(&self) -> EpsilonSchedule {
         match self {
             Self::Tabular(s) => s.epsilon,
             Self::Dqn(s) => s.epsilon,
+            Self::Imported(_) => EpsilonSchedule::default(),
         }
     }
 
@@ -392,14 +468,17 @@ impl GridAgent {
         match self {
             Self::Tabular(s) => (s.train_cap(world), s.eval_cap(world)),
             Self::Dqn(s) => (s.train_cap(world), s.eval_cap(world)),
+            Self::Imported(s) => (s.caps.train(world), s.caps.eval(world)),
         }
     }
 
-    /// Learning rate (tabular alpha; DQN Adam's initial step size) and discount.
-    pub fn learning_rate_and_discount(&self) -> (f32, f32) {
+    /// Learning rate (tabular alpha; DQN Adam's initial step size) and discount (`None` for
+    /// a network that does not learn).
+    pub fn learning_rate_and_discount(&self) -> Option<(f32, f32)> {
         match self {
-            Self::Tabular(s) => (s.learning_rate, s.discount),
-            Self::Dqn(s) => (s.learning_rate, s.discount),
+            Self::Tabular(s) => Some((s.learning_rate, s.discount)),
+            Self::Dqn(s) => Some((s.learning_rate, s.discount)),
+            Self::Imported(_) => None,
         }
     }
 
@@ -425,6 +504,18 @@ impl GridAgent {
                 s.target_sync,
                 s.tie_tolerance,
                 s.final_tie_tolerance
+            ),
+            Self::Imported(s) => format!(
+                "a user's network {} (fnv1a64 {}), the state fed {}, 4 outputs as the Q-values \
+                 of up, down, left, right; weights {}, activations {}; evaluated, not trained",
+                s.policy,
+                s.policy_checksum,
+                match s.input {
+                    navfi_rl::GridInput::OneHot => "one-hot (one input a cell)",
+                    navfi_rl::GridInput::Coordinates => "as (row, col)",
+                },
+                s.weight_format,
+                s.activation_format
             ),
         }
     }
@@ -469,6 +560,13 @@ impl System {
                 agent: GridAgent::Dqn(s),
                 ..
             }) => DqnPolicy::site_formats(s).expect("settings checked when parsed"),
+            Self::GridWorld(GridWorldSystem {
+                agent: GridAgent::Imported(s),
+                ..
+            }) => s
+                .network()
+                .expect("the model was checked when parsed")
+                .site_formats(),
             // Every policy of a `policies` axis: the same sites, perhaps in other formats.
             Self::Drone(drone) => {
                 let mut sites: Vec<(String, Format)> = Vec::new();
@@ -817,7 +915,25 @@ impl Campaign {
         let repetitions = repetitions(campaign, &source)?;
         let system = system::system(&parsed.system, &source, read_file)?;
         let evaluation_table = parsed.evaluation.as_ref().map(|e| e.get_ref());
-        let evaluation = evaluation(evaluation_table, &source)?;
+        let default_stage = match &system {
+            System::GridWorld(grid) if !grid.agent.learns() => Stage::Inference,
+            _ => Stage::Training,
+        };
+        let evaluation = evaluation(evaluation_table, default_stage, &source)?;
+        if let System::GridWorld(GridWorldSystem {
+            agent: GridAgent::Imported(_),
+            ..
+        }) = &system
+            && evaluation.stage == Stage::Training
+        {
+            let span = evaluation_table
+                .and_then(|e| e.stage.as_ref())
+                .map_or(0..0, |s| s.span());
+            return Err(source.error(
+                span,
+                "evaluation.stage: a user's network (agent onnx) is evaluated, not trained: give stage = \"inference\"",
+            ));
+        }
         if let System::Drone(drone) = &system {
             system::check_drone_evaluation(
                 drone,
@@ -1047,11 +1163,17 @@ fn repetitions(campaign: &CampaignTable, source: &Source) -> Result<Repetitions>
     }
 }
 
-fn evaluation(table: Option<&EvaluationTable>, source: &Source) -> Result<Evaluation> {
+/// The `[evaluation]` table; `default_stage` where it names none (training, but inference
+/// for a system that only acts: a user's own network).
+fn evaluation(
+    table: Option<&EvaluationTable>,
+    default_stage: Stage,
+    source: &Source,
+) -> Result<Evaluation> {
     let default = EvaluationTable::default();
     let table = table.unwrap_or(&default);
     let stage = match &table.stage {
-        None => Stage::Training,
+        None => default_stage,
         Some(stage) => match stage.get_ref().as_str() {
             "training" => Stage::Training,
             "inference" => Stage::Inference,

@@ -137,6 +137,14 @@ impl TryFrom<RawSystem> for StoredSystem {
                 map: raw.map,
                 map_text: raw.map_text,
             }),
+            ("gridworld", "onnx") => Ok(Self::GridWorld {
+                agent: GridAgent::Imported(
+                    serde_json::from_value(raw.settings)
+                        .map_err(|e| format!("{}: {e}", settings("user's network")))?,
+                ),
+                map: raw.map,
+                map_text: raw.map_text,
+            }),
             ("drone", _) => {
                 let mut drone: StoredDrone = serde_json::from_value(raw.settings)
                     .map_err(|e| format!("{}: {e}", settings("drone")))?;
@@ -169,6 +177,10 @@ impl StoredSystem {
             } => return vec![s.format],
             Self::GridWorld {
                 agent: GridAgent::Dqn(s),
+                ..
+            } => (s.weight_format, s.activation_format),
+            Self::GridWorld {
+                agent: GridAgent::Imported(s),
                 ..
             } => (s.weight_format, s.activation_format),
             Self::Drone(drone) => (

@@ -2,7 +2,7 @@
 //! bits, site, injection time), each site pattern checked against the system's sites.
 
 use super::file::{OneOrMany, Source, StepValue, SweepTable, at};
-use super::{Axes, GridWorldSystem, Mitigation, Point, Stage, System, no_mitigation};
+use super::{Axes, GridAgent, GridWorldSystem, Mitigation, Point, Stage, System, no_mitigation};
 use crate::error::Result;
 use navfi_core::{
     BitErrorRate, BitSelector, FaultAmount, FaultModel, FaultSpec, Format, Persistence,
@@ -38,6 +38,14 @@ pub(super) fn points(
             "sweep.format: only Grid World campaigns take a format axis (a drone policy's formats are its file's)",
         ));
     };
+    if let GridAgent::Imported(imported) = &grid.agent
+        && !imported.policy.ends_with(".onnx")
+    {
+        return Err(source.error(
+            axis.span(),
+            "sweep.format: a policy file keeps the formats navfi import chose; give the .onnx model for a format axis",
+        ));
+    }
     let mut points = Vec::new();
     for word in axis.get_ref().to_vec() {
         let format: Format = word

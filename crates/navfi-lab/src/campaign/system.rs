@@ -4,7 +4,7 @@
 use super::file::{EvaluationTable, Source, SystemTable, at};
 use super::{
     ComparedPolicy, DroneNetwork, DroneSystem, Evaluation, FineTuning, GridAgent, GridWorldSystem,
-    Mitigation, Stage, System,
+    ImportedAgent, Mitigation, Stage, System,
 };
 use crate::error::{Error, Result};
 use navfi_core::Format;
@@ -33,7 +33,6 @@ pub(super) fn system(
     }
     source.refuse_keys(
         &[
-            ("policy", at(&table.policy)),
             ("policies", at(&table.policies)),
             ("fine_tune_iterations", at(&table.fine_tune_iterations)),
             ("warmup", at(&table.warmup)),
@@ -52,19 +51,35 @@ pub(super) fn system(
     };
     let grid_map = navfi_rl::GridMap::parse(&map_text, map)
         .map_err(|e| source.error(table.map.span(), format!("system.map: {e}")))?;
-    let agent = table
-        .agent
-        .as_ref()
-        .map_or("tabular", |a| a.get_ref().as_str());
+    // A `policy` is a user's own network (agent `onnx`, the default with one).
+    let agent = table.agent.as_ref().map_or(
+        if table.policy.is_some() {
+            "onnx"
+        } else {
+            "tabular"
+        },
+        |a| a.get_ref().as_str(),
+    );
     let agent_span = table.agent.as_ref().map_or(0..0, |a| a.span());
+    if let Some(policy) = table.policy.as_ref().filter(|_| agent != "onnx") {
+        return Err(source.error(
+            policy.span(),
+            format!(
+                "system.policy: a Grid World policy is a user's network (agent = \"onnx\"); the {agent} agent trains its own"
+            ),
+        ));
+    }
     let agent = match agent {
         "tabular" => GridAgent::Tabular(tabular_settings(table, source)?),
         "dqn" => GridAgent::Dqn(dqn_settings(table, source)?),
+        "onnx" => GridAgent::Imported(imported_agent(
+            table, source, &grid_map, agent_span, &read_file,
+        )?),
         other => {
             return Err(source.error(
                 agent_span,
                 format!(
-                    "system.agent: `{other}` is not a Grid World agent navfi has (tabular, dqn)"
+                    "system.agent: `{other}` is not a Grid World agent navfi has (tabular, dqn, onnx)"
                 ),
             ));
         }
@@ -75,6 +90,71 @@ pub(super) fn system(
         map: grid_map,
         agent,
     }))
+}
+
+/// A Grid World campaign's own network (`agent = "onnx"`): `policy` names an ONNX model (in
+/// `format` and `activation_format`, defaults the DQN's) or an imported policy file (its own
+/// formats), which must take the state one-hot or as (row, col) to 4 Q-values. Training keys
+/// are refused: it is evaluated, not trained.
+fn imported_agent(
+    table: &SystemTable,
+    source: &Source,
+    map: &navfi_rl::GridMap,
+    agent_span: Range<usize>,
+    read_file: &impl Fn(&str) -> std::result::Result<Vec<u8>, String>,
+) -> Result<ImportedAgent> {
+    let Some(policy) = &table.policy else {
+        return Err(source.error(
+            agent_span,
+            "system.policy: agent onnx evaluates a user's network: give policy = \"model.onnx\" (or a policy file of navfi import)",
+        ));
+    };
+    source.refuse_keys(
+        &training_keys(table),
+        "a training setting; a user's network (agent onnx) is evaluated, not trained",
+    )?;
+    let model_file = policy.get_ref().ends_with(".onnx");
+    if !model_file {
+        source.refuse_keys(
+            &[
+                ("format", at(&table.format)),
+                ("activation_format", at(&table.activation_format)),
+            ],
+            "a policy file keeps its own formats (navfi import chose them); give the .onnx model to choose here",
+        )?;
+    }
+    let defaults = DqnSettings::default();
+    let formats = navfi_nn::Formats {
+        weights: parse_format_key(&table.format, "format", source)?
+            .unwrap_or(defaults.weight_format),
+        activations: parse_format_key(&table.activation_format, "activation_format", source)?
+            .unwrap_or(defaults.activation_format),
+    };
+    let bytes = read_file(policy.get_ref())
+        .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
+    let model = navfi_nn::onnx::imported::ImportedModel::read(&bytes, formats)
+        .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
+    let formats = model.network.formats();
+    let world = navfi_rl::GridWorld::new(map.clone());
+    let checked = navfi_rl::ImportedGridPolicy::new(model.network, &world)
+        .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
+    let caps = navfi_rl::StepCaps {
+        train: None,
+        eval: table.eval_step_cap.as_ref().map(|c| *c.get_ref()),
+    };
+    caps.validate().map_err(|e| {
+        let span = at(&table.eval_step_cap).unwrap_or(0..0);
+        source.error(span, format!("system.eval_step_cap: {e}"))
+    })?;
+    Ok(ImportedAgent {
+        policy: policy.get_ref().clone(),
+        policy_checksum: format!("{:016x}", navfi_core::seed::fnv1a_bytes(&bytes)),
+        weight_format: formats.weights,
+        activation_format: formats.activations,
+        input: checked.input(),
+        caps,
+        bytes: super::ModelBytes(Arc::new(bytes)),
+    })
 }
 
 /// A drone campaign's system: a map and a trained C3F2 policy file, flown in inference.
@@ -109,19 +189,15 @@ fn drone_system(
     } else {
         (at(&table.format), at(&table.activation_format))
     };
-    let mut grid_world_keys = vec![
-        ("episodes", at(&table.episodes)),
-        ("learning_rate", at(&table.learning_rate)),
-        ("discount", at(&table.discount)),
-        ("format", format_key),
-        ("activation_format", activation_key),
-    ];
-    grid_world_keys.extend(dqn_keys(table));
-    grid_world_keys.extend([
-        ("rounding", at(&table.rounding)),
-        ("epsilon", at(&table.epsilon)),
-        ("train_step_cap", at(&table.train_step_cap)),
-    ]);
+    // The formats sit after the discount: the key an error names is the one it named before.
+    let mut grid_world_keys = training_keys(table);
+    grid_world_keys.splice(
+        3..3,
+        [
+            ("format", format_key),
+            ("activation_format", activation_key),
+        ],
+    );
     source.refuse_keys(
         &grid_world_keys,
         "the drone's policy comes from its file; this key is for Grid World",
@@ -182,7 +258,10 @@ fn drone_system(
     }
     let bytes = read_file(policy.get_ref())
         .map_err(|e| source.error(policy.span(), format!("system.{key}: {e}")))?;
-    let (network, training, policy_seed, stored_profile) = if onnx {
+    // A policy file of an imported model (`navfi import`) flies as its ONNX model does, in
+    // the file's formats.
+    let imported = !onnx && is_imported(&bytes);
+    let (network, training, policy_seed, stored_profile) = if onnx || imported {
         let (network, training, seed, profile) = onnx_policy(table, source, policy, &bytes)?;
         (network, training, seed, profile.map(Arc::new))
     } else {
@@ -214,7 +293,7 @@ fn drone_system(
         policy_seed,
         cap,
         fine_tuning,
-        onnx,
+        onnx: onnx || imported,
         network,
         stored_profile,
         compared,
@@ -338,11 +417,20 @@ fn c3f2_policy(
     })
 }
 
+/// Whether `bytes` are a policy file of an imported model (its second line names the kind).
+fn is_imported(bytes: &[u8]) -> bool {
+    let head = String::from_utf8_lossy(&bytes[..bytes.len().min(64)]);
+    head.starts_with("NAVFI-POLICY")
+        && head.lines().nth(1)
+            == Some(format!("network {}", navfi_nn::onnx::imported::NETWORK).as_str())
+}
+
 /// A drone campaign's ONNX policy: the model in the campaign's formats (`format`, default
-/// Q(1,4,11), and `activation_format`, default Q(1,7,8)), which must take the drone's
-/// observation to its 25 actions; flights only (fine-tuning is C3F2's). Returns the network,
-/// the settings that carry its formats, seed 0 and no stored profile (the guard's is taken
-/// from the model's fault-free passes, as for a policy file without one).
+/// Q(1,4,11), and `activation_format`, default Q(1,7,8)), or an imported model's policy file
+/// in its own, which must take the drone's observation to its 25 actions; flights only
+/// (fine-tuning is C3F2's). Returns the network, the settings that carry its formats, seed 0
+/// and the profile an imported file stores (else the guard's is taken from the model's
+/// fault-free passes, as for a policy file without one).
 #[allow(clippy::type_complexity)]
 fn onnx_policy(
     table: &SystemTable,
@@ -367,16 +455,22 @@ fn onnx_policy(
         activations: parse_format_key(&table.activation_format, "activation_format", source)?
             .unwrap_or(Format::fixed(1, 7, 8)),
     };
-    let network = navfi_nn::OnnxNetwork::from_bytes(bytes, formats)
+    let model = navfi_nn::onnx::imported::ImportedModel::read(bytes, formats)
         .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
-    navfi_rl::drone::agent::check_drone_network(&network)
+    navfi_rl::drone::agent::check_drone_network(&model.network)
         .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
+    let formats = model.network.formats();
     let training = navfi_rl::drone::agent::DroneSettings {
         weight_format: formats.weights,
         activation_format: formats.activations,
         ..Default::default()
     };
-    Ok((DroneNetwork::Onnx(Arc::new(network)), training, 0, None))
+    Ok((
+        DroneNetwork::Onnx(Arc::new(model.network)),
+        training,
+        0,
+        model.profile,
+    ))
 }
 
 fn parse_format_key(
@@ -479,6 +573,22 @@ fn setting_error(table: &SystemTable, source: &Source, error: navfi_rl::Error) -
 
 /// The keys only the DQN agent takes, with where the file gives them (`activation_format`
 /// aside: an ONNX drone policy takes it too).
+/// The keys of a Grid World agent's training, in the order errors look for them.
+fn training_keys(table: &SystemTable) -> Vec<(&'static str, Option<Range<usize>>)> {
+    let mut keys = vec![
+        ("episodes", at(&table.episodes)),
+        ("learning_rate", at(&table.learning_rate)),
+        ("discount", at(&table.discount)),
+    ];
+    keys.extend(dqn_keys(table));
+    keys.extend([
+        ("rounding", at(&table.rounding)),
+        ("epsilon", at(&table.epsilon)),
+        ("train_step_cap", at(&table.train_step_cap)),
+    ]);
+    keys
+}
+
 fn dqn_keys(table: &SystemTable) -> [(&'static str, Option<Range<usize>>); 8] {
     [
         ("hidden", at(&table.hidden)),

@@ -36,10 +36,13 @@ pub enum FlyPolicy {
         profile: Option<RangeProfile>,
     },
     /// A user's ONNX network taking the C3F2's observation (1 x 3 x 103 x 103, each channel
-    /// standardised as `navfi_rl::drone::agent::observe` does) to 25 action values.
+    /// standardised as `navfi_rl::drone::agent::observe` does) to 25 action values, with the
+    /// guard profile its imported policy file stores (if any; `navfi import`).
     Onnx {
         /// The network.
         network: Box<OnnxNetwork>,
+        /// The stored guard profile.
+        profile: Option<RangeProfile>,
     },
 }
 
@@ -48,7 +51,7 @@ impl FlyPolicy {
     fn network(&self) -> Option<(&dyn Network, Option<&RangeProfile>)> {
         match self {
             Self::Network { network, profile } => Some((network.as_ref(), profile.as_ref())),
-            Self::Onnx { network } => Some((network.as_ref(), None)),
+            Self::Onnx { network, profile } => Some((network.as_ref(), profile.as_ref())),
             Self::Random | Self::Straight => None,
         }
     }
@@ -79,7 +82,7 @@ impl FlyPolicy {
                 path,
                 None,
             ),
-            Self::Onnx { network } => fly_under_faults_traced(
+            Self::Onnx { network, .. } => fly_under_faults_traced(
                 world,
                 network.as_ref(),
                 spawn,
@@ -167,15 +170,20 @@ pub fn fly_flights(request: FlightRequest) -> Result<FlightReport> {
         map, mut policy, ..
     } = request;
     let world = map.world();
-    if let FlyPolicy::Onnx { network } = &policy {
+    if let FlyPolicy::Onnx { network, .. } = &policy {
         check_drone_network(network).map_err(|e| Error::Usage(format!("--policy: {e}")))?;
     }
-    // An ONNX model stores no profile: the guard's is taken from its own fault-free passes,
-    // as `navfi drone train` takes a policy file's (50 steps from each spawn, from the seed).
+    // An ONNX model (or an imported one stored without a profile) has none: the guard's is
+    // taken from its own fault-free passes, as `navfi drone train` takes a policy file's (50
+    // steps from each spawn, from the seed).
     let computed_profile = match (&policy, request.guard) {
-        (FlyPolicy::Onnx { network }, Some(_)) => {
-            Some(stored_profile(network.as_ref(), &map, request.seed))
-        }
+        (
+            FlyPolicy::Onnx {
+                network,
+                profile: None,
+            },
+            Some(_),
+        ) => Some(stored_profile(network.as_ref(), &map, request.seed)),
         _ => None,
     };
     let mut faults = match policy.network() {

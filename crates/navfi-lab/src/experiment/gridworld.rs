@@ -11,8 +11,9 @@ use navfi_core::{Format, TrialSeed};
 use navfi_nn::guard::RangeProfile;
 use navfi_rl::{
     BitStatistics, DqnPolicy, DqnSettings, Evaluation as Rollouts, FaultSchedule, GridWorld,
-    InjectionLog, QTable, Rollout, Safeguard, SteadyCriterion, TabularSettings, converged_from,
-    evaluate_dqn, evaluate_guarded, greedy_rollout, greedy_rollout_dqn, train, train_dqn,
+    ImportedGridPolicy, InjectionLog, QTable, Rollout, Safeguard, SteadyCriterion, TabularSettings,
+    converged_from, evaluate_dqn, evaluate_guarded, evaluate_network, greedy_rollout,
+    greedy_rollout_dqn, greedy_rollout_network, train, train_dqn,
 };
 use std::sync::OnceLock;
 
@@ -23,6 +24,8 @@ pub enum Policy {
     Table(QTable),
     /// A DQN's online network (boxed: it is much larger than a table handle).
     Network(Box<DqnPolicy>),
+    /// A user's own network, with the guard profile its file stores (if any).
+    Imported(Box<ImportedGridPolicy>, Option<RangeProfile>),
 }
 
 impl Policy {
@@ -31,6 +34,8 @@ impl Policy {
         match self {
             Self::Table(table) => table.profile(),
             Self::Network(network) => network.profile(),
+            Self::Imported(_, Some(stored)) => stored.clone(),
+            Self::Imported(network, None) => network.profile(),
         }
     }
 
@@ -39,6 +44,7 @@ impl Policy {
         match self {
             Self::Table(table) => vec![table.buffer()],
             Self::Network(network) => network.network().sites(),
+            Self::Imported(network, _) => network.network().sites(),
         }
     }
 
@@ -52,6 +58,12 @@ impl Policy {
                     .map(|s| network.greedy(s) as u8)
                     .collect()
             }
+            Self::Imported(network, _) => {
+                let mut network = network.clone();
+                (0..world.states())
+                    .map(|s| network.greedy(s) as u8)
+                    .collect()
+            }
         }
     }
 
@@ -60,6 +72,7 @@ impl Policy {
         match self {
             Self::Table(table) => BitStatistics::of(table.buffer(), 32),
             Self::Network(network) => network.bit_statistics(32),
+            Self::Imported(network, _) => network.bit_statistics(32),
         }
     }
 }
@@ -117,6 +130,13 @@ impl Golden {
                 &mut network.as_ref().clone(),
                 settings.eval_cap(world),
             ),
+            (GridAgent::Imported(settings), Policy::Imported(network, _)) => {
+                greedy_rollout_network(
+                    world,
+                    &mut network.as_ref().clone(),
+                    settings.caps.eval(world),
+                )
+            }
             _ => unreachable!("a policy is trained from its agent's settings"),
         };
         Self {
@@ -349,6 +369,9 @@ impl<'a> GridWorldExperiment<'a> {
                 }
                 GridAgent::Dqn(settings) => train_dqn(&self.world, settings, &none, seed)
                     .map(|run| Policy::Network(Box::new(run.policy))),
+                GridAgent::Imported(settings) => settings
+                    .policy(&self.world)
+                    .map(|(network, profile)| Policy::Imported(Box::new(network), profile)),
             }
             .map_err(|e| e.to_string())
         });
@@ -358,7 +381,7 @@ impl<'a> GridWorldExperiment<'a> {
             source: Box::new(navfi_rl::Error::BadSetting {
                 name: "policy",
                 value: message.clone(),
-                reason: "training the policy failed",
+                reason: "the fault-free policy could not be trained or loaded",
             }),
         })
     }
@@ -446,6 +469,13 @@ fn train_agent(
                 policy: Policy::Network(Box::new(run.policy)),
             }
         }
+        GridAgent::Imported(_) => {
+            return Err(navfi_rl::Error::BadSetting {
+                name: "agent",
+                value: "onnx".into(),
+                reason: "a user's network is evaluated, not trained (stage = \"inference\")",
+            });
+        }
     })
 }
 
@@ -466,6 +496,15 @@ fn evaluate_policy(
         }
         (GridAgent::Dqn(settings), Policy::Network(network)) => evaluate_dqn(
             world, network, settings, schedule, seed, rollouts, safeguard,
+        ),
+        (GridAgent::Imported(settings), Policy::Imported(network, _)) => evaluate_network(
+            world,
+            network.as_ref(),
+            settings.caps.eval(world),
+            schedule,
+            seed,
+            rollouts,
+            safeguard,
         ),
         _ => unreachable!("a policy is trained from its agent's settings"),
     }

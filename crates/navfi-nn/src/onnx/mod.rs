@@ -12,6 +12,7 @@
 //! name (`batch`) is 1. Computation is in f32 from the buffers' decoded values, each layer's
 //! result rounded into its buffer's format.
 
+pub mod imported;
 mod ops;
 pub mod proto;
 
@@ -54,6 +55,9 @@ pub struct OnnxNetwork {
     nodes: Vec<Node>,
     scratch: Vec<f32>,
     columns: Vec<f32>,
+    /// The model without its float initializers' values (they are the parameters' words):
+    /// what an imported policy file stores as its graph.
+    graph: std::sync::Arc<[u8]>,
 }
 
 /// An ONNX error naming `what`.
@@ -135,6 +139,12 @@ impl OnnxNetwork {
     pub fn from_bytes(bytes: &[u8], formats: Formats) -> Result<Self> {
         let model = proto::ModelProto::decode(bytes)
             .map_err(|e| bad(format!("not an ONNX model (protobuf: {e})")))?;
+        Self::from_model(model, formats)
+    }
+
+    /// [`from_bytes`](Self::from_bytes) of a decoded model.
+    fn from_model(model: proto::ModelProto, formats: Formats) -> Result<Self> {
+        let graph_bytes = imported::stripped(&model);
         let opset = model
             .opset_import
             .iter()
@@ -285,7 +295,18 @@ impl OnnxNetwork {
             nodes,
             scratch: Vec::new(),
             columns: Vec::new(),
+            graph: graph_bytes.into(),
         })
+    }
+
+    /// The formats of the parameters and of the inference buffers (the input's format; the
+    /// weights' is the input's too for a model without parameters).
+    pub fn formats(&self) -> Formats {
+        let activations = self.input.format();
+        Formats {
+            weights: self.parameters.first().map_or(activations, Buffer::format),
+            activations,
+        }
     }
 
     /// The input's shape (a named batch dimension is 1).

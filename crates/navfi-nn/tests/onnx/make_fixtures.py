@@ -133,6 +133,75 @@ def drone():
     save("drone", graph, (1, 3, 103, 103), outputs=False)
 
 
+def grid_map(name):
+    """A shipped Grid World map's cells (rows of S, G, H, .), comments dropped."""
+    text = (HERE.parents[3] / "maps" / f"{name}.txt").read_text()
+    return [line.strip() for line in text.splitlines() if line.strip() and not line.startswith("#")]
+
+
+def grid_q_values(rows, discount=0.9, sweeps=100):
+    """Q(s, a) of a Grid World map by value iteration: +1 into the goal, -1 into hell (both
+    end the episode), 0 elsewhere, a move off the grid stays; actions up, down, left, right
+    (navfi's order). Terminal states' values are 0."""
+    n, m = len(rows), len(rows[0])
+    moves = [(-1, 0), (1, 0), (0, -1), (0, 1)]
+    value = np.zeros((n, m))
+    q = np.zeros((n * m, 4))
+    for _ in range(sweeps):
+        for r in range(n):
+            for c in range(m):
+                if rows[r][c] in "GH":
+                    continue
+                for a, (dr, dc) in enumerate(moves):
+                    rr, cc = r + dr, c + dc
+                    if not (0 <= rr < n and 0 <= cc < m):
+                        rr, cc = r, c
+                    cell = rows[rr][cc]
+                    q[r * m + c, a] = 1.0 if cell == "G" else -1.0 if cell == "H" else discount * value[rr, cc]
+                value[r, c] = q[r * m + c].max()
+    return q
+
+
+def grid():
+    """A Grid World policy of the middle map taking the state one-hot (25 inputs): a hidden
+    layer that passes the state through (identity weights, ReLU) and an output layer holding
+    the map's Q-values by value iteration, so its greedy rollout is a shortest safe path."""
+    q = grid_q_values(grid_map("middle"))
+    cells = q.shape[0]
+    nodes = [
+        helper.make_node("Gemm", ["state", "fc1.weight", "fc1.bias"], ["fc1"], transB=1),
+        helper.make_node("Relu", ["fc1"], ["relu1"]),
+        helper.make_node("Gemm", ["relu1", "fc2.weight", "fc2.bias"], ["q"], transB=1),
+    ]
+    graph = helper.make_graph(
+        nodes, "grid",
+        [helper.make_tensor_value_info("state", TensorProto.FLOAT, ["batch", cells])],
+        [helper.make_tensor_value_info("q", TensorProto.FLOAT, ["batch", 4])],
+        [
+            numpy_helper.from_array(np.eye(cells, dtype=np.float32), "fc1.weight"),
+            numpy_helper.from_array(np.zeros(cells, dtype=np.float32), "fc1.bias"),
+            numpy_helper.from_array(q.T.astype(np.float32), "fc2.weight"),
+            numpy_helper.from_array(np.zeros(4, dtype=np.float32), "fc2.bias"),
+        ],
+    )
+    save("grid", graph, (1, cells), outputs=False)
+
+
+def grid_coordinates():
+    """A Grid World policy taking (row, col): Q = W (row, col) + b with Q(down) = 4 - row and
+    Q(right) = 0.5, up and left -10, so it goes down to row 4, then right."""
+    w = np.array([[0, 0], [-1, 0], [0, 0], [0, 0]], dtype=np.float32)
+    b = np.array([-10, 4, -10, 0.5], dtype=np.float32)
+    nodes = [helper.make_node("Gemm", ["position", "w", "b"], ["q"], transB=1)]
+    graph = helper.make_graph(
+        nodes, "grid_coordinates",
+        [helper.make_tensor_value_info("position", TensorProto.FLOAT, [1, 2])],
+        [helper.make_tensor_value_info("q", TensorProto.FLOAT, [1, 4])],
+        [numpy_helper.from_array(w, "w"), numpy_helper.from_array(b, "b")],
+    )
+    save("grid_coordinates", graph, (1, 2), outputs=False)
+
+
 def unsupported():
     nodes = [
         helper.make_node("Gemm", ["x", "w", "b"], ["h"], transB=1),
@@ -154,4 +223,6 @@ if __name__ == "__main__":
     matmul()
     unsupported()
     drone()
+    grid()
+    grid_coordinates()
     print("wrote", sorted(p.name for p in HERE.iterdir() if p.suffix in (".onnx", ".json")))

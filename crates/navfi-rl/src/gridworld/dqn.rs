@@ -37,12 +37,13 @@ use crate::error::{Error, Result, bad_setting};
 use crate::exploration::{
     AdaptiveExploration, AdaptiveSettings, EpsilonSchedule, ExplorationEvent,
 };
-use crate::faults::InferenceFaults;
 use crate::faults::Safeguard;
 use crate::faults::TrainingFaults;
 use crate::faults::{Clock, FaultSchedule, InjectionLog};
 use crate::greedy::{Decision, decide, greedy_lowest_ties, greedy_near_ties, max_value};
-use crate::gridworld::rollout::{Evaluation, Rollout, rollout};
+use crate::gridworld::rollout::{
+    Evaluation, NetworkPolicy, Rollout, evaluate_network, greedy_rollout_network,
+};
 use crate::gridworld::{ACTIONS, GridWorld, Outcome, StepCaps};
 use crate::metrics::BitStatistics;
 use navfi_core::{Buffer, Format, TrialSeed};
@@ -732,10 +733,7 @@ pub fn train_dqn(
 
 /// The greedy rollout of `policy` from the source, at most `cap` steps, no faults injected.
 pub fn greedy_rollout_dqn(world: &GridWorld, policy: &mut DqnPolicy, cap: u32) -> Rollout {
-    rollout(world, cap, |state, _| {
-        Ok(policy.decide_with(state, &mut |_| {}))
-    })
-    .expect("no faults, no errors")
+    greedy_rollout_network(world, policy, cap)
 }
 
 /// Evaluates `policy` greedily in `rollouts` independent rollouts, each on a fresh copy of
@@ -761,32 +759,30 @@ pub fn evaluate_dqn(
     rollouts: u32,
     safeguard: Option<Safeguard>,
 ) -> Result<Evaluation> {
-    let network = &policy.network;
-    let parameter_count = network.parameters().len();
-    let mut faults =
-        InferenceFaults::safeguarded(schedule, &network.sites(), parameter_count, safeguard, seed)?;
-    let cap = settings.eval_cap(world);
-    let mut results = Vec::with_capacity(rollouts as usize);
-    for episode in 0..rollouts as u64 {
-        let mut copy = policy.clone();
-        faults.start_episode(&mut copy.sites_mut(), episode)?;
-        let result = rollout(world, cap, |state, step| {
-            let clock = Clock { episode, step };
-            if faults.has_step_faults() {
-                faults.before_step(&mut copy.sites_mut(), clock)?;
-            }
-            let decision = copy.decide_with(state, &mut |buffer| faults.on_write(buffer, clock));
-            faults.take_failure()?;
-            Ok(decision)
-        })?;
-        results.push(result);
+    evaluate_network(
+        world,
+        policy,
+        settings.eval_cap(world),
+        schedule,
+        seed,
+        rollouts,
+        safeguard,
+    )
+}
+
+impl NetworkPolicy for DqnPolicy {
+    fn sites(&self) -> Vec<&Buffer> {
+        self.network.sites()
     }
-    let (injections, alarms) = faults.finish();
-    Ok(Evaluation {
-        rollouts: results,
-        injections,
-        alarms,
-    })
+    fn sites_mut(&mut self) -> Vec<&mut Buffer> {
+        DqnPolicy::sites_mut(self)
+    }
+    fn parameter_count(&self) -> usize {
+        self.network.parameters().len()
+    }
+    fn decide_with(&mut self, state: usize, hook: &mut dyn FnMut(&mut Buffer)) -> Decision {
+        DqnPolicy::decide_with(self, state, hook)
+    }
 }
 
 #[cfg(test)]

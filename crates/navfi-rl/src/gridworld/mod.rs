@@ -7,9 +7,11 @@
 
 //!
 //! Its agents live here too: [`tabular`] Q-learning on a Q-table buffer, [`dqn`] on a network
-//! of buffers, both evaluated through the one loop of [`rollout`].
+//! of buffers, and a user's own network ([`imported`], inference only), all evaluated
+//! through the one loop of [`rollout`].
 
 pub mod dqn;
+pub mod imported;
 mod map;
 pub mod rollout;
 pub mod tabular;

@@ -3,9 +3,78 @@
 
 use super::{GridWorld, Outcome};
 use crate::error::Result;
-use crate::faults::InjectionLog;
+use crate::faults::{Clock, FaultSchedule, InferenceFaults, InjectionLog, Safeguard};
 use crate::greedy::Decision;
+use navfi_core::{Buffer, TrialSeed};
 use serde::Serialize;
+
+/// A Grid World policy held in a network of fault sites (the DQN's, or an imported model's):
+/// what its evaluation under faults needs of it.
+pub trait NetworkPolicy: Clone {
+    /// Every fault site, parameters first.
+    fn sites(&self) -> Vec<&Buffer>;
+    /// Every fault site, to inject into (the same order).
+    fn sites_mut(&mut self) -> Vec<&mut Buffer>;
+    /// How many of the sites are parameters.
+    fn parameter_count(&self) -> usize;
+    /// The greedy decision in `state` through the sites; `hook` sees each inference buffer
+    /// right after a pass writes it (dynamic faults).
+    fn decide_with(&mut self, state: usize, hook: &mut dyn FnMut(&mut Buffer)) -> Decision;
+}
+
+/// The greedy rollout of `policy` from the source, at most `cap` steps, no faults injected.
+pub fn greedy_rollout_network<P: NetworkPolicy>(
+    world: &GridWorld,
+    policy: &mut P,
+    cap: u32,
+) -> Rollout {
+    rollout(world, cap, |state, _| {
+        Ok(policy.decide_with(state, &mut |_| {}))
+    })
+    .expect("no faults, no errors")
+}
+
+/// `rollouts` greedy rollouts of a network policy, at most `cap` steps each, under
+/// `schedule`'s inference faults (see [`crate::gridworld::dqn::evaluate_dqn`], which is this
+/// for the DQN), each on a fresh copy of `policy`, which is left as it was.
+pub fn evaluate_network<P: NetworkPolicy>(
+    world: &GridWorld,
+    policy: &P,
+    cap: u32,
+    schedule: &FaultSchedule,
+    seed: TrialSeed,
+    rollouts: u32,
+    safeguard: Option<Safeguard>,
+) -> Result<Evaluation> {
+    let mut faults = InferenceFaults::safeguarded(
+        schedule,
+        &policy.sites(),
+        policy.parameter_count(),
+        safeguard,
+        seed,
+    )?;
+    let mut results = Vec::with_capacity(rollouts as usize);
+    for episode in 0..rollouts as u64 {
+        let mut copy = policy.clone();
+        faults.start_episode(&mut copy.sites_mut(), episode)?;
+        let result = rollout(world, cap, |state, step| {
+            let clock = Clock { episode, step };
+            if faults.has_step_faults() {
+                faults.before_step(&mut copy.sites_mut(), clock)?;
+            }
+            let decision = copy.decide_with(state, &mut |buffer| faults.on_write(buffer, clock));
+            faults.take_failure()?;
+            Ok(decision)
+        })?;
+        results.push(result);
+    }
+    let (injections, alarms) = faults.finish();
+    Ok(Evaluation {
+        rollouts: results,
+        injections,
+        alarms,
+    })
+}
 
 /// One rollout: where it went and how it ended.
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -78,9 +78,10 @@ pub fn plan(args: &PlanArgs) -> anyhow::Result<()> {
         campaign.digest()
     );
     let episodes = match &campaign.system {
-        navfi_lab::campaign::System::GridWorld(grid) => {
+        navfi_lab::campaign::System::GridWorld(grid) if grid.agent.learns() => {
             format!("{} training episodes, ", grid.agent.episodes())
         }
+        navfi_lab::campaign::System::GridWorld(_) => String::new(),
         navfi_lab::campaign::System::Drone(_) => String::new(),
     };
     println!(

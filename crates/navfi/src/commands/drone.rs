@@ -13,6 +13,7 @@ use navfi_lab::filters::{conv1_filters_picture, conv1_weights};
 use navfi_lab::top_view::{self, TopView};
 use navfi_nn::c3f2::C3f2;
 use navfi_nn::guard::{GuardMode, RangeProfile};
+use navfi_nn::onnx::imported::{self, ImportedModel};
 use navfi_rl::drone::Pose;
 use navfi_rl::drone::agent::{
     DroneSettings, DroneTrainer, PolicyConfig, Trainable, initial_network, load_policy_and_profile,
@@ -332,6 +333,21 @@ fn filters_command(args: &FiltersArgs) -> anyhow::Result<()> {
         "rms move: of now - start; distance: |now - start| / |start| (- where the start is 0); changed: words whose value moved"
     );
     Ok(())
+}
+
+/// Whether the policy file at `path` holds an imported model (`navfi import`) rather than a
+/// C3F2 network; errors (exit 2) where it cannot be read.
+fn is_imported(path: &str) -> anyhow::Result<bool> {
+    let mut head = [0u8; 64];
+    let read = std::fs::File::open(path)
+        .and_then(|mut f| std::io::Read::read(&mut f, &mut head))
+        .map_err(|e| input(format!("--policy {path}: cannot read it: {e}")))?;
+    let text = String::from_utf8_lossy(&head[..read]);
+    Ok(text.starts_with("NAVFI-POLICY")
+        && text
+            .lines()
+            .nth(1)
+            .is_some_and(|line| line == format!("network {}", imported::NETWORK)))
 }
 
 /// Reads a policy file and the guard profile it stores, with the file named in errors
@@ -664,17 +680,18 @@ fn flight_request(
     let policy = match policy {
         "random" => FlyPolicy::Random,
         "straight" => FlyPolicy::Straight,
-        file if file.ends_with(".onnx") => {
+        file if file.ends_with(".onnx") || is_imported(file)? => {
             let bytes = std::fs::read(file)
                 .map_err(|e| input(format!("--policy {file}: cannot read it: {e}")))?;
             let formats = navfi_nn::Formats {
                 weights: args.weight_format,
                 activations: args.activation_format,
             };
-            let network = navfi_nn::OnnxNetwork::from_bytes(&bytes, formats)
+            let model = ImportedModel::read(&bytes, formats)
                 .map_err(|e| input(format!("--policy {file}: {e}")))?;
             FlyPolicy::Onnx {
-                network: Box::new(network),
+                network: Box::new(model.network),
+                profile: model.profile,
             }
         }
         file => {

@@ -7,6 +7,7 @@ pub mod drone;
 pub mod faults;
 pub mod formats;
 pub mod gridworld;
+pub mod import;
 pub mod reproduce;
 pub mod sites;
 pub mod slurm;

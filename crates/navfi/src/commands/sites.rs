@@ -3,7 +3,9 @@
 use super::parse_format;
 use crate::exit::input;
 use navfi_core::Format;
-use navfi_nn::{Formats, OnnxNetwork, PolicyFile};
+use navfi_nn::guard::PROFILE_PREFIX;
+use navfi_nn::onnx::imported::{self, ImportedModel};
+use navfi_nn::{Formats, PolicyFile};
 use serde::Serialize;
 use std::path::PathBuf;
 
@@ -12,7 +14,7 @@ use std::path::PathBuf;
 pub struct Args {
     /// An ONNX model (.onnx) or a navfi policy file (.navfi).
     file: PathBuf,
-    /// Format of an ONNX model's weights and biases.
+    /// Format of an ONNX model's weights and biases (a policy file has its own).
     #[arg(long, value_parser = parse_format, default_value = "q1.4.11")]
     weight_format: Format,
     /// Format of an ONNX model's input and node outputs.
@@ -37,13 +39,22 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let bytes = std::fs::read(&args.file)
         .map_err(|e| input(format!("{}: cannot read it: {e}", args.file.display())))?;
     let shown = args.file.display();
-    let sites: Vec<Site> = if bytes.starts_with(b"NAVFI-POLICY") {
-        let file = PolicyFile::from_bytes(&bytes).map_err(|e| input(format!("{shown}: {e}")))?;
-        file.sites
+    let formats = Formats {
+        weights: args.weight_format,
+        activations: args.activation_format,
+    };
+    let file = bytes
+        .starts_with(b"NAVFI-POLICY")
+        .then(|| PolicyFile::from_bytes(&bytes))
+        .transpose()
+        .map_err(|e| input(format!("{shown}: {e}")))?;
+    let sites: Vec<Site> = match file {
+        Some(file) if file.network != imported::NETWORK => file
+            .sites
             .iter()
             .map(|(name, format, words)| Site {
                 name: name.clone(),
-                kind: if name.starts_with("guard.") {
+                kind: if name.starts_with(PROFILE_PREFIX) {
                     "guard"
                 } else {
                     "parameter"
@@ -52,31 +63,41 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 format: format.to_string(),
                 words: words.len(),
             })
-            .collect()
-    } else {
-        let formats = Formats {
-            weights: args.weight_format,
-            activations: args.activation_format,
-        };
-        let network =
-            OnnxNetwork::from_bytes(&bytes, formats).map_err(|e| input(format!("{shown}: {e}")))?;
-        let parameters = network.parameters().len();
-        network
-            .site_shapes()
-            .into_iter()
-            .enumerate()
-            .map(|(k, (buffer, shape))| Site {
-                name: buffer.name().to_string(),
-                kind: if k < parameters {
-                    "parameter"
-                } else {
-                    "inference"
-                },
-                shape: Some(shape),
-                format: buffer.format().to_string(),
-                words: buffer.len(),
-            })
-            .collect()
+            .collect(),
+        _ => {
+            // An ONNX model, or a policy file imported from one: the network knows shapes
+            // and inference buffers; an imported file's stored profile follows.
+            let model =
+                ImportedModel::read(&bytes, formats).map_err(|e| input(format!("{shown}: {e}")))?;
+            let parameters = model.network.parameters().len();
+            let mut sites: Vec<Site> = model
+                .network
+                .site_shapes()
+                .into_iter()
+                .enumerate()
+                .map(|(k, (buffer, shape))| Site {
+                    name: buffer.name().to_string(),
+                    kind: if k < parameters {
+                        "parameter"
+                    } else {
+                        "inference"
+                    },
+                    shape: Some(shape),
+                    format: buffer.format().to_string(),
+                    words: buffer.len(),
+                })
+                .collect();
+            for bounds in model.profile.iter().flat_map(|p| p.buffers()) {
+                sites.push(Site {
+                    name: bounds.name().to_string(),
+                    kind: "guard",
+                    shape: None,
+                    format: bounds.format().to_string(),
+                    words: bounds.len(),
+                });
+            }
+            sites
+        }
     };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&sites)?);

@@ -138,6 +138,7 @@ impl DroneTrainer {
             network: NETWORK.into(),
             config: String::new(),
             sites: file.sites[range].to_vec(),
+            graph: None,
         };
         part(0..count).load_into(NETWORK, &mut online.parameters_mut())?;
         part(count..2 * count).load_into(NETWORK, &mut target.parameters_mut())?;

@@ -21,17 +21,12 @@ pub fn profile<N: Network + Clone>(
     world: &VoxelWorld,
     poses: &[Pose],
 ) -> RangeProfile {
-    let mut clean = network.clone();
-    let mut profile = RangeProfile::default();
-    for parameters in clean.parameters() {
-        profile.observe(parameters);
-    }
     let mut observation = vec![0.0; INPUTS];
-    for pose in poses {
+    let frames = poses.iter().map(|pose| {
         observe(&camera::render(world, pose), &mut observation);
-        clean.forward(&observation, &mut |buffer| profile.observe(buffer));
-    }
-    profile
+        observation.clone()
+    });
+    RangeProfile::of_passes(network, frames)
 }
 
 /// Poses for a profile: `count` steps of a seeded random flight from each spawn (restarting
