@@ -78,7 +78,13 @@ fn is_zero(n: &u64) -> bool {
 /// How a trial's outcome compares with its golden run: the same trial without faults (for
 /// a Grid World inference trial, the fault-free policy's greedy rollouts, which are the same
 /// for every repetition; for a drone trial, its twin flown in lockstep: the same seed,
-/// spawns, action noise and mitigation, without faults).
+/// spawns, action noise and mitigation, without faults; for a training trial, the same
+/// training without faults, its final policy against the trial's).
+///
+/// Training trials: Grid World compares the final greedy policies (the action of every
+/// state, the greedy rollout's path; `first_divergence` is the first training *episode*
+/// whose reward or greedy success differs, alarms are detections beyond the twin's); the
+/// drone compares the flights of the two fine-tuned policies as an inference trial does.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GoldenComparison {
     /// The outcome class.

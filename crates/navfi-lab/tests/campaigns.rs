@@ -2194,3 +2194,86 @@ fn a_coordinate_network_is_fed_row_and_column() {
     let error = navfi_rl::ImportedGridPolicy::new(mlp, &world).unwrap_err();
     assert!(error.to_string().contains("6 inputs"), "{error}");
 }
+
+#[test]
+fn a_training_trial_is_compared_with_the_same_training_without_faults() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = |golden: &str| {
+        format!(
+            "[campaign]\nname = \"golden training\"\nseed = 3\nrepetitions = 30\n\n[system]\nenv = \"gridworld\"\nmap = \"low\"\nepisodes = 150\nformat = \"q1.7.8\"\n\n[evaluation]\n{golden}\n\n[[sweep]]\nmodel = \"none\"\n\n[[sweep]]\nmodel = \"flip\"\nber = 0.2\nepisode = 100\n\n[[sweep]]\nmodel = \"stuck1\"\nber = 0.01\n"
+        )
+    };
+    let records = |golden: &str, name: &str| {
+        let c = campaign(&text(golden));
+        let mut store = Store::open(&dir.path().join(name), &c, false).unwrap();
+        run(&c, &mut store, &options(2), &mut Silent).unwrap();
+        store.records().unwrap()
+    };
+    let plain = records("", "plain.sqlite");
+    let golden = records("golden = true", "golden.sqlite");
+    use navfi_lab::record::OutcomeClass::*;
+    let mut stuck_not_masked = 0;
+    for (p, g) in plain.iter().zip(&golden) {
+        let comparison = g
+            .metrics
+            .golden
+            .clone()
+            .expect("every training trial compared");
+        let (mut p, mut g) = (p.clone(), g.clone());
+        g.metrics.golden = None;
+        (p.duration_us, g.duration_us) = (0, 0);
+        assert_eq!(p, g, "golden runs change nothing else");
+        match p.point.as_str() {
+            "none" => {
+                assert_eq!(comparison.class, Masked);
+                assert_eq!(comparison.first_divergence, None);
+                assert_eq!(comparison.differing_fraction, 0.0);
+            }
+            // Learning is its twin's until the flips land at episode 100.
+            point if point.starts_with("flip") => {
+                assert!(
+                    comparison.first_divergence.is_none_or(|e| e >= 100),
+                    "{comparison:?}"
+                );
+                assert!(comparison.struck.keys().all(|k| k.starts_with("qtable:")));
+            }
+            _ => {
+                stuck_not_masked += u32::from(comparison.class != Masked);
+                if !p.metrics.success {
+                    assert_eq!(comparison.class, Failed);
+                }
+            }
+        }
+    }
+    assert!(
+        stuck_not_masked > 0,
+        "stuck-at-1 bits at 1% change some final policies"
+    );
+}
+
+#[test]
+fn a_fine_tuned_drone_trial_flies_beside_its_fault_free_fine_tuning() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = try_drone_campaign_with(
+        "fine_tune_iterations = 60\nwarmup = 40\nramp_end = 50",
+        "model = \"stuck1\"\ncount = 5\nbits = \"14\"\nsite = \"fc2.weights\"\n\n[[sweep]]\nmodel = \"none\"",
+        "rollouts = 2\ngolden = true",
+        "training",
+    )
+    .unwrap();
+    let mut store = Store::open(&dir.path().join("s.sqlite"), &c, false).unwrap();
+    run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    use navfi_lab::record::OutcomeClass::*;
+    for r in store.records().unwrap() {
+        let comparison = r.metrics.golden.expect("compared");
+        if r.point == "none" {
+            assert_eq!(comparison.class, Masked, "the twin is the same fine-tuning");
+            assert_eq!(comparison.first_divergence, None);
+        } else {
+            // Five stuck bits, of which those that were 0 changed a word.
+            let changed: u64 = comparison.struck.values().sum();
+            assert!((1..=5).contains(&changed), "{comparison:?}");
+            assert!(comparison.struck.keys().all(|k| k == "fc2.weights:integer"));
+        }
+    }
+}

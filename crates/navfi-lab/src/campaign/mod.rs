@@ -651,9 +651,10 @@ pub struct Evaluation {
     /// set, and left out of the stored campaign when empty.
     #[serde(default, skip_serializing_if = "AdaptiveOverrides::is_empty")]
     pub adaptive: AdaptiveOverrides,
-    /// Compare every inference trial with its golden run (the fault-free twin) and record
-    /// its outcome class and divergence ([`crate::record::GoldenComparison`]); left out of
-    /// the stored campaign when off, so older stores' digests stand.
+    /// Compare every trial with its golden run (the fault-free twin: the same inference,
+    /// or the same training, without faults) and record its outcome class and divergence
+    /// ([`crate::record::GoldenComparison`]); a training trial then costs two trainings.
+    /// Left out of the stored campaign when off, so older stores' digests stand.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub golden: bool,
 }
@@ -1231,16 +1232,7 @@ fn evaluation(
             *adaptive.get_ref()
         }
     };
-    let golden = match &table.golden {
-        Some(golden) if *golden.get_ref() && stage != Stage::Inference => {
-            return Err(source.error(
-                golden.span(),
-                "evaluation.golden: a golden run is the fault-free twin of an inference trial; this campaign's stage is training",
-            ));
-        }
-        Some(golden) => *golden.get_ref(),
-        None => false,
-    };
+    let golden = table.golden.as_ref().is_some_and(|g| *g.get_ref());
     Ok(Evaluation {
         stage,
         extra_episodes: table.extra_episodes,

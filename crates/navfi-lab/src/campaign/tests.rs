@@ -389,7 +389,7 @@ fn redundancy_codes_are_inference_mitigations_over_bit_flips_at_a_rate() {
 }
 
 #[test]
-fn golden_runs_are_of_inference_trials_and_stay_out_of_the_digest_when_off() {
+fn golden_runs_stay_out_of_the_digest_when_off() {
     let inference =
         "\n[evaluation]\nstage = \"inference\"\nGOLDEN\n[[sweep]]\nmodel = \"flip\"\nber = 0.01\n";
     let on = parse(&with(&inference.replace("GOLDEN", "golden = true"))).unwrap();
@@ -403,9 +403,10 @@ fn golden_runs_are_of_inference_trials_and_stay_out_of_the_digest_when_off() {
         "off is as before golden runs existed"
     );
     assert_ne!(json(&on), json(&absent));
-    let (line, message) = error_at(&with(
-        "\n[evaluation]\ngolden = true\n[[sweep]]\nmodel = \"flip\"\nber = 0.01\n",
-    ));
-    assert_eq!(line, 11);
-    assert!(message.contains("evaluation.golden"), "{message}");
+    // Training trials have golden runs too (the same training without faults).
+    let training = parse(&with(
+        "\n[evaluation]\ngolden = true\n[[sweep]]\nmodel = \"flip\"\nber = 0.01\nepisode = 5\n",
+    ))
+    .unwrap();
+    assert!(training.evaluation.golden);
 }

@@ -8,7 +8,9 @@ use crate::record::{GoldenComparison, Metrics, OutcomeClass};
 use navfi_core::TrialSeed;
 use navfi_nn::Network;
 use navfi_nn::guard::RangeProfile;
-use navfi_rl::drone::agent::{fly_under_faults_traced, stored_profile, train_under_faults};
+use navfi_rl::drone::agent::{
+    FaultyTraining, fly_under_faults_traced, stored_profile, train_under_faults,
+};
 use navfi_rl::drone::world::VoxelWorld;
 use navfi_rl::drone::{Flight, Pose};
 use navfi_rl::faults::InferenceFaults;
@@ -209,17 +211,44 @@ impl<'a> DroneExperiment<'a> {
         let DroneNetwork::C3f2(network) = self.system.network_of(point.policy) else {
             unreachable!("an ONNX policy's campaign cannot fine-tune (refused when parsed)");
         };
-        let run = train_under_faults(settings, seed, Some(network), schedule)?;
-        let none = FaultSchedule::default();
-        let mut faults = InferenceFaults::new(
-            &none,
-            &run.network.sites(),
-            run.network.parameters().len(),
-            None,
-            seed.stream("faults"),
-        )?;
-        let flights = self.flights(&run.network, repetition, &mut faults, seed, paths, None)?;
+        let golden = self.evaluation.golden;
+        let mut decisions = Vec::new();
+        let fine_tune_and_fly = |schedule: &FaultSchedule,
+                                 paths: Option<&mut Vec<Vec<Pose>>>,
+                                 decisions: Option<&mut Vec<Vec<Decision>>>|
+         -> navfi_rl::Result<(FaultyTraining, Vec<Flight>)> {
+            let run = train_under_faults(settings.clone(), seed, Some(network), schedule)?;
+            let none = FaultSchedule::default();
+            let mut faults = InferenceFaults::new(
+                &none,
+                &run.network.sites(),
+                run.network.parameters().len(),
+                None,
+                seed.stream("faults"),
+            )?;
+            let flights = self.flights(
+                &run.network,
+                repetition,
+                &mut faults,
+                seed,
+                paths,
+                decisions,
+            )?;
+            Ok((run, flights))
+        };
+        let (run, flights) = fine_tune_and_fly(schedule, paths, golden.then_some(&mut decisions))?;
         let mut metrics = flight_metrics(&flights);
+        if golden {
+            // The golden run: the same fine-tuning without faults, flown the same way.
+            let mut twin_decisions = Vec::new();
+            let (_, twin) =
+                fine_tune_and_fly(&FaultSchedule::default(), None, Some(&mut twin_decisions))?;
+            let twin: Vec<_> = twin.into_iter().zip(twin_decisions).collect();
+            let mut comparison = compare_flights(&flights, &decisions, &twin, false);
+            (comparison.struck, comparison.truncated) =
+                struck_fields(&run.injections, &run.network.sites());
+            metrics.golden = Some(comparison);
+        }
         metrics.steps += run.iterations;
         metrics.injection_step = run.drawn_steps.first().copied();
         metrics.mean_reward = Some(

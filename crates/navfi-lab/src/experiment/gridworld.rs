@@ -261,6 +261,18 @@ impl<'a> GridWorldExperiment<'a> {
             (point.mitigation == Mitigation::AdaptiveExploration).then_some(&evaluation.adaptive);
         let extra = evaluation.extra_episodes;
         let run = train_agent(&self.world, agent, extra, adaptive, schedule, seed).map_err(fail)?;
+        // The golden run: the same training (seed, settings, mitigation) without faults.
+        let golden = if evaluation.golden {
+            let none = FaultSchedule::default();
+            let twin =
+                train_agent(&self.world, agent, extra, adaptive, &none, seed).map_err(fail)?;
+            let mut comparison = compare_training(&self.world, &run, &twin);
+            (comparison.struck, comparison.truncated) =
+                struck_fields(&run.injections, &run.policy.sites());
+            Some(comparison)
+        } else {
+            None
+        };
         let rollout = &run.rollout;
         // From the injection episode of a training transient, else from the start.
         let from = match point.fault.as_ref().map(|f| f.timing()) {
@@ -305,7 +317,7 @@ impl<'a> GridWorldExperiment<'a> {
             distance: None,
             non_finite: Default::default(),
             injection_step: None,
-            golden: None,
+            golden,
         };
         Ok((metrics, run.injections))
     }
@@ -477,6 +489,38 @@ fn train_agent(
             });
         }
     })
+}
+
+/// A training trial's run against its golden twin (the same training without faults): the
+/// final greedy policies compared state by state and by their rollouts; the first training
+/// episode whose reward or greedy success differs; detections beyond the twin's as alarms.
+fn compare_training(world: &GridWorld, run: &Trained, twin: &Trained) -> GoldenComparison {
+    let (actions, golden) = (run.policy.actions(world), twin.policy.actions(world));
+    let differing = actions.iter().zip(&golden).filter(|(a, b)| a != b).count();
+    let first_divergence = run
+        .episode_rewards
+        .iter()
+        .zip(&twin.episode_rewards)
+        .zip(run.greedy_success.iter().zip(&twin.greedy_success))
+        .position(|((a, b), (c, d))| a != b || c != d)
+        .map(|episode| episode as u32);
+    let rollout = &run.rollout;
+    let same_path = rollout.path == twin.rollout.path;
+    let alarmed = run.detections.unwrap_or(0) > twin.detections.unwrap_or(0);
+    GoldenComparison {
+        class: OutcomeClass::of(
+            rollout.non_finite_decisions > 0,
+            !rollout.success && !same_path,
+            alarmed,
+            !same_path || differing > 0,
+        ),
+        first_divergence,
+        differing_fraction: differing as f64 / actions.len().max(1) as f64,
+        min_margin: rollout.min_margin.map(f64::from),
+        non_finite_decisions: u64::from(rollout.non_finite_decisions),
+        struck: Default::default(),
+        truncated: false,
+    }
 }
 
 /// `rollouts` greedy rollouts of `policy` (trained from `agent`) under `schedule`'s
