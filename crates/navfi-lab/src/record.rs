@@ -65,6 +65,11 @@ pub struct Metrics {
     /// (drone fine-tuning); `None` without one, and left out of the stored JSON then.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub injection_step: Option<u64>,
+    /// Learning samples a DQN rejected because its replay memory read back no transition
+    /// (faults in `replay.*`: a state or action index past the map's; `navfi_rl`'s
+    /// `gridworld::replay`). Left out of the stored JSON when 0, so records are as before.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub replay_rejected: u64,
     /// The trial against its fault-free twin (`[evaluation] golden = true`); `None` without
     /// it, and left out of the stored JSON then.
     #[serde(default, skip_serializing_if = "Option::is_none")]

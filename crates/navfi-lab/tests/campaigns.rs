@@ -1897,14 +1897,14 @@ fn a_dqn_training_campaign_strikes_the_target_network_and_epsilon_where_named() 
     let c = dqn_campaign(
         "training",
         "",
-        "model = \"stuck1\"\ncount = 3\nsite = [\"target.*\", \"epsilon\", \"*\"]",
+        "model = \"stuck1\"\ncount = 3\nsite = [\"target.*\", \"epsilon\", \"replay.states\", \"*\"]",
     )
     .unwrap();
-    assert_eq!(c.points.len(), 3);
+    assert_eq!(c.points.len(), 4);
     let mut store = Store::open(&dir.path().join("s.sqlite"), &c, false).unwrap();
     run(&c, &mut store, &options(2), &mut Silent).unwrap();
     let records = store.records().unwrap();
-    assert_eq!(records.len(), 9);
+    assert_eq!(records.len(), 12);
     // A stuck-at-1 on a bit already 1 changes nothing, so at most 3 change a word.
     assert!(records.iter().all(|r| r.faults_applied <= 3));
     // `site = "*"` is the default, left out of its point's key.
@@ -1918,9 +1918,18 @@ fn a_dqn_training_campaign_strikes_the_target_network_and_epsilon_where_named() 
     for key in [
         "stuck1:count=3:site=target.*",
         "stuck1:count=3:site=epsilon",
+        "stuck1:count=3:site=replay.states",
         "stuck1:count=3",
     ] {
         assert_eq!(digests(key).len(), 3, "{key}");
+    }
+    // Three stuck bits of the replay's state indices (on 0 bits mostly, so they change
+    // words): the record says what they did to learning's reads, when any was read bad.
+    for r in records.iter().filter(|r| r.point.contains("replay")) {
+        assert!(r.faults_applied >= 1, "{r:?}");
+    }
+    for r in records.iter().filter(|r| !r.point.contains("replay")) {
+        assert_eq!(r.metrics.replay_rejected, 0, "{r:?}");
     }
     assert_ne!(
         digests("stuck1:count=3:site=target.*"),
@@ -1928,7 +1937,7 @@ fn a_dqn_training_campaign_strikes_the_target_network_and_epsilon_where_named() 
         "different sites struck"
     );
     // No such sites in inference: the target network and the rate are a learner's.
-    for site in ["target.*", "epsilon"] {
+    for site in ["target.*", "epsilon", "replay.*"] {
         let error = dqn_campaign(
             "inference",
             "",

@@ -292,7 +292,7 @@ fn the_target_network_and_epsilon_are_sites_only_patterns_naming_them_reach() {
     assert!(
         sites_struck(&everywhere)
             .iter()
-            .all(|s| !s.starts_with("target.") && s != "epsilon")
+            .all(|s| !s.starts_with("target.") && !s.starts_with("replay.") && s != "epsilon")
     );
     // Stuck bits in the target network stay through every sync (writes force them).
     let target = train(&["stuck1:count=6:bits=sign:site=target.fc2.weights"]);
@@ -320,4 +320,59 @@ fn the_target_network_and_epsilon_are_sites_only_patterns_naming_them_reach() {
         "{:?}",
         &rates[18..23]
     );
+}
+
+/// The replay memory's five fields are sites: stuck bits stay as slots are rewritten, flips
+/// last until their slot is, and a read that is no transition is rejected and counted.
+#[test]
+fn stuck_bits_in_the_replay_memory_survive_its_writes() {
+    let world = world("low");
+    let settings = DqnSettings {
+        episodes: 80,
+        replay_capacity: 500,
+        ..DqnSettings::default()
+    };
+    let train = |specs: &[&str]| {
+        train_dqn(
+            &world,
+            &settings,
+            &schedule(specs),
+            TrialSeed::from_value(9),
+        )
+        .unwrap()
+    };
+    let clean = train(&[]);
+    assert_eq!(clean.replay_rejected, 0);
+    // Bit 31 of 5 state slots: those slots read a state past the map whatever is written.
+    let stuck = train(&["stuck1:count=5:bits=31:site=replay.states"]);
+    assert_eq!(stuck.injections.applied, 5);
+    let list = &stuck.injections.faults;
+    assert!(
+        list.faults
+            .iter()
+            .all(|f| list.sites[f.site as usize] == "replay.states")
+    );
+    // Reads: a batch every learn_every steps once the memory holds the warm-up; 5 of 500
+    // slots always rejected. Were the bits overwritten at the slots' first rewrite (after
+    // 500 steps), the count would stop far below this.
+    let learning_steps =
+        (stuck.steps - settings.warmup.max(settings.batch) as u64) / settings.learn_every as u64;
+    let expected = learning_steps as f64 * settings.batch as f64 * 5.0 / 500.0;
+    assert!(
+        stuck.steps > 1_500,
+        "the memory is rewritten three times: {}",
+        stuck.steps
+    );
+    let rejected = stuck.replay_rejected as f64;
+    assert!(
+        rejected > 0.7 * expected && rejected < 1.3 * expected,
+        "{rejected} rejected reads, about {expected} expected"
+    );
+    // A flip of a reward's exponent at episode 30: those slots read 2.0 (or more) until
+    // rewritten; learning changes, nothing is rejected.
+    let flipped = train(&["flip:count=20:bits=30:episode=30:site=replay.rewards"]);
+    assert_eq!(flipped.injections.applied, 20);
+    assert_eq!(flipped.replay_rejected, 0);
+    assert_eq!(flipped.episode_rewards[..30], clean.episode_rewards[..30]);
+    assert_ne!(flipped.episode_rewards, clean.episode_rewards);
 }

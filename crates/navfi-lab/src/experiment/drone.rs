@@ -371,6 +371,7 @@ fn flight_metrics(flights: &[Flight]) -> Metrics {
         ),
         non_finite: Default::default(),
         injection_step: None,
+        replay_rejected: 0,
         golden: None,
     }
 }

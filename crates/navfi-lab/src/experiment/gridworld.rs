@@ -87,6 +87,7 @@ struct Trained {
     detections: Option<u32>,
     rollout: Rollout,
     policy: Policy,
+    replay_rejected: u64,
 }
 
 /// What a Grid World campaign's trials share: the world, and for each policy format the
@@ -317,6 +318,7 @@ impl<'a> GridWorldExperiment<'a> {
             distance: None,
             non_finite: Default::default(),
             injection_step: None,
+            replay_rejected: run.replay_rejected,
             golden,
         };
         Ok((metrics, run.injections))
@@ -364,6 +366,7 @@ impl<'a> GridWorldExperiment<'a> {
             distance: None,
             non_finite: Default::default(),
             injection_step: None,
+            replay_rejected: 0,
             golden,
         };
         Ok((metrics, result.injections))
@@ -460,6 +463,7 @@ fn train_agent(
                 injections: run.injections,
                 exploration_rates: run.exploration_rates,
                 policy: Policy::Table(run.table),
+                replay_rejected: 0,
             }
         }
         GridAgent::Dqn(base) => {
@@ -479,6 +483,7 @@ fn train_agent(
                 injections: run.injections,
                 exploration_rates: run.exploration_rates,
                 policy: Policy::Network(Box::new(run.policy)),
+                replay_rejected: run.replay_rejected,
             }
         }
         GridAgent::Imported(_) => {

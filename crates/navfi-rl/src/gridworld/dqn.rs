@@ -41,6 +41,7 @@ use crate::faults::Safeguard;
 use crate::faults::TrainingFaults;
 use crate::faults::{Clock, FaultSchedule, InjectionLog};
 use crate::greedy::{Decision, decide, greedy_lowest_ties, greedy_near_ties, max_value};
+use crate::gridworld::replay::{REPLAY_FORMATS, REPLAY_SITES, ReplayMemory, Transition};
 use crate::gridworld::rollout::{
     Evaluation, NetworkPolicy, Rollout, evaluate_network, greedy_rollout_network,
 };
@@ -354,9 +355,10 @@ impl DqnPolicy {
     }
 
     /// The learner's own memory that training faults may strike beside the online network,
-    /// with formats: the target network's parameters (`target.<site>`, in the weight format)
-    /// and the exploration rate (`epsilon`, one fp32 word written each episode). Apart sites:
-    /// only a pattern that names them reaches them ([`Buffer::set_apart`]).
+    /// with formats: the target network's parameters (`target.<site>`, in the weight format),
+    /// the exploration rate (`epsilon`, one fp32 word written each episode) and the replay
+    /// memory (`replay.*`, [`crate::gridworld::replay`]). Apart sites: only a pattern that
+    /// names them reaches them ([`Buffer::set_apart`]).
     pub fn learner_site_formats(settings: &DqnSettings) -> Result<Vec<(String, Format)>> {
         let narrow = DqnSettings {
             hidden: 1,
@@ -371,6 +373,12 @@ impl DqnPolicy {
             .map(|b| (b.name().to_string(), b.format()))
             .collect();
         sites.push((EPSILON_SITE.to_string(), EPSILON_FORMAT));
+        sites.extend(
+            REPLAY_SITES
+                .iter()
+                .zip(REPLAY_FORMATS)
+                .map(|(name, format)| (name.to_string(), format)),
+        );
         Ok(sites)
     }
 
@@ -438,16 +446,9 @@ pub struct DqnRun {
     pub exploration_rates: Vec<f32>,
     /// Adaptive exploration's detections (empty without it).
     pub exploration_events: Vec<ExplorationEvent>,
-}
-
-/// One stored transition.
-#[derive(Debug, Clone, Copy)]
-struct Transition {
-    state: u32,
-    action: u8,
-    reward: f32,
-    next: u32,
-    terminal: bool,
+    /// Samples the learning steps rejected because the replay memory read back no
+    /// transition (faults in `replay.*`; see [`crate::gridworld::replay`]).
+    pub replay_rejected: u64,
 }
 
 /// The target network with the largest of its Q-values for every state. It changes only
@@ -523,10 +524,12 @@ fn learner_sites<'a>(
     policy: &'a DqnPolicy,
     target: &'a TargetNetwork,
     epsilon: &'a Buffer,
+    replay: &'a ReplayMemory,
 ) -> Vec<&'a Buffer> {
     let mut sites = policy.network.sites();
     sites.extend(target.network.parameters());
     sites.push(epsilon);
+    sites.extend(replay.sites());
     sites
 }
 
@@ -535,10 +538,12 @@ fn learner_sites_mut<'a>(
     policy: &'a mut DqnPolicy,
     target: &'a mut TargetNetwork,
     epsilon: &'a mut Buffer,
+    replay: &'a mut ReplayMemory,
 ) -> Vec<&'a mut Buffer> {
     let mut sites = policy.network.sites_mut();
     sites.extend(target.network.parameters_mut());
     sites.push(epsilon);
+    sites.extend(replay.sites_mut());
     sites
 }
 
@@ -575,9 +580,10 @@ pub fn train_dqn(
     let epsilon_struck = struck(&epsilon_site);
     // Only a one-read fault's end changes these sites after a step.
     let one_read = schedule.has_one_read_faults();
+    let mut replay = ReplayMemory::new(settings.replay_capacity);
     let mut faults = TrainingFaults::new(
         schedule,
-        &learner_sites(&policy, &target, &epsilon_site),
+        &learner_sites(&policy, &target, &epsilon_site, &replay),
         seed,
     )?;
     let applied = faults.log().applied;
@@ -585,19 +591,18 @@ pub fn train_dqn(
         &mut policy,
         &mut target,
         &mut epsilon_site,
+        &mut replay,
     ))?;
     if target_struck && faults.log().applied != applied {
         target.refresh();
     }
-    let mut replay: Vec<Transition> = Vec::with_capacity(settings.replay_capacity);
-    let mut replay_next = 0;
     let (batch, gamma) = (settings.batch, settings.discount);
     let mut hot = Vec::with_capacity(batch);
     let (mut cache, mut gradients) = (Cache::default(), Gradients::default());
     let mut grad = vec![0.0f32; batch * ACTIONS];
     let mut targets = vec![0.0f32; batch * ACTIONS];
     let mut learn_steps = 0u32;
-    let mut picked: Vec<Transition> = Vec::with_capacity(batch);
+    let mut picked: Vec<Option<Transition>> = Vec::with_capacity(batch);
     let cap = settings.train_cap(world);
     let eval_cap = settings.eval_cap(world);
     let mut episode_rewards = Vec::with_capacity(settings.episodes as usize);
@@ -617,7 +622,7 @@ pub fn train_dqn(
         let applied = faults.log().applied;
         faults.episode_start(
             clock,
-            &mut learner_sites_mut(&mut policy, &mut target, &mut epsilon_site),
+            &mut learner_sites_mut(&mut policy, &mut target, &mut epsilon_site, &mut replay),
         )?;
         if target_struck && faults.log().applied != applied {
             target.refresh();
@@ -638,7 +643,7 @@ pub fn train_dqn(
         for _ in 0..cap {
             let applied = faults.log().applied;
             faults.before_step(clock, || {
-                learner_sites_mut(&mut policy, &mut target, &mut epsilon_site)
+                learner_sites_mut(&mut policy, &mut target, &mut epsilon_site, &mut replay)
             })?;
             if faults.log().applied != applied {
                 if target_struck {
@@ -656,33 +661,32 @@ pub fn train_dqn(
                 greedy_near_ties(&q, tie_tolerance, &mut agent_rng)
             };
             let step = world.step(state, action);
-            let transition = Transition {
+            replay.push(Transition {
                 state: state as u32,
                 action: action as u8,
                 reward: step.reward,
                 next: step.next,
                 terminal: step.outcome != Outcome::Continue,
-            };
-            if replay.len() < settings.replay_capacity {
-                replay.push(transition);
-            } else {
-                replay[replay_next] = transition;
-            }
-            replay_next = (replay_next + 1) % settings.replay_capacity;
+            });
             clock.step += 1;
             reward += step.reward;
             state = step.next as usize;
             if replay.len() >= settings.warmup.max(batch)
                 && clock.step.is_multiple_of(settings.learn_every as u64)
             {
-                // A batch of transitions; the states are one-hot inputs, passed as indices.
+                // A batch of transitions; the states are one-hot inputs, passed as indices. A
+                // rejected read keeps its row's outputs as targets: no gradient from it.
                 picked.clear();
-                picked.extend((0..batch).map(|_| replay[agent_rng.random_range(0..replay.len())]));
+                for _ in 0..batch {
+                    let slot = agent_rng.random_range(0..replay.len());
+                    picked.push(replay.read(slot, states));
+                }
                 hot.clear();
-                hot.extend(picked.iter().map(|t| t.state));
+                hot.extend(picked.iter().map(|t| t.map_or(0, |t| t.state)));
                 policy.network.forward_batch_one_hot(&hot, &mut cache);
                 targets.copy_from_slice(cache.output());
                 for (b, t) in picked.iter().enumerate() {
+                    let Some(t) = t else { continue };
                     let future = if t.terminal {
                         0.0
                     } else {
@@ -700,7 +704,9 @@ pub fn train_dqn(
                     target.sync(&policy.network);
                 }
             }
-            faults.after_step(|| learner_sites_mut(&mut policy, &mut target, &mut epsilon_site));
+            faults.after_step(|| {
+                learner_sites_mut(&mut policy, &mut target, &mut epsilon_site, &mut replay)
+            });
             if one_read && target_struck {
                 target.refresh();
             }
@@ -728,6 +734,7 @@ pub fn train_dqn(
         injections: faults.finish(),
         exploration_rates,
         exploration_events: adaptive.map(|a| a.events).unwrap_or_default(),
+        replay_rejected: replay.rejected(),
     })
 }
 
