@@ -375,4 +375,11 @@ fn stuck_bits_in_the_replay_memory_survive_its_writes() {
     assert_eq!(flipped.replay_rejected, 0);
     assert_eq!(flipped.episode_rewards[..30], clean.episode_rewards[..30]);
     assert_ne!(flipped.episode_rewards, clean.episode_rewards);
+    // Rewards stored in Q(1,0,7), which holds +1 as 127/128: another learner.
+    let narrow = DqnSettings {
+        replay_reward_format: Some(navfi_core::Format::fixed(1, 0, 7)),
+        ..settings.clone()
+    };
+    let run = train_dqn(&world, &narrow, &schedule(&[]), TrialSeed::from_value(9)).unwrap();
+    assert_ne!(run.episode_rewards, clean.episode_rewards);
 }

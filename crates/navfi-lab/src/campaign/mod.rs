@@ -24,8 +24,8 @@
 //! ```
 //!
 //! DQN agents (`agent = "dqn"`) take `hidden`, `optimizer`, `learning_rate`,
-//! `final_learning_rate`, `batch`, `learn_every`, `target_sync`, `tie_tolerance` and
-//! `final_tie_tolerance` over their defaults (`navfi_rl::DqnSettings`). With
+//! `final_learning_rate`, `batch`, `learn_every`, `target_sync`, `tie_tolerance`,
+//! `final_tie_tolerance` and `replay_reward_format` over their defaults (`navfi_rl::DqnSettings`). With
 //! `mitigation = ["none", "adaptive-exploration"]`, `[evaluation] adaptive = {
 //! steady_episodes = 100 }` (and `drop_fraction`, `window`, `alpha`, `permanent_fraction`)
 //! sets adaptive exploration over the paper's values ([`AdaptiveOverrides`]).
@@ -499,7 +499,10 @@ impl GridAgent {
                 s.learning_rate,
                 s.final_learning_rate,
                 s.batch,
-                s.replay_capacity,
+                match s.replay_reward_format {
+                    Some(format) => format!("{} (rewards in {format})", s.replay_capacity),
+                    None => s.replay_capacity.to_string(),
+                },
                 s.learn_every,
                 s.target_sync,
                 s.tie_tolerance,

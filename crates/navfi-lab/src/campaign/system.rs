@@ -589,7 +589,7 @@ fn training_keys(table: &SystemTable) -> Vec<(&'static str, Option<Range<usize>>
     keys
 }
 
-fn dqn_keys(table: &SystemTable) -> [(&'static str, Option<Range<usize>>); 8] {
+fn dqn_keys(table: &SystemTable) -> [(&'static str, Option<Range<usize>>); 9] {
     [
         ("hidden", at(&table.hidden)),
         ("optimizer", at(&table.optimizer)),
@@ -599,6 +599,7 @@ fn dqn_keys(table: &SystemTable) -> [(&'static str, Option<Range<usize>>); 8] {
         ("batch", at(&table.batch)),
         ("learn_every", at(&table.learn_every)),
         ("target_sync", at(&table.target_sync)),
+        ("replay_reward_format", at(&table.replay_reward_format)),
     ]
 }
 
@@ -680,6 +681,8 @@ fn dqn_settings(table: &SystemTable, source: &Source) -> Result<DqnSettings> {
     set(&table.batch, &mut settings.batch);
     set(&table.learn_every, &mut settings.learn_every);
     set(&table.target_sync, &mut settings.target_sync);
+    settings.replay_reward_format =
+        parse_format_key(&table.replay_reward_format, "replay_reward_format", source)?;
     settings
         .validate()
         .map_err(|e| setting_error(table, source, e))?;

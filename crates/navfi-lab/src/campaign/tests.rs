@@ -337,6 +337,35 @@ fn dqn_keys_are_refused_for_the_tabular_agent() {
 }
 
 #[test]
+fn the_replay_memory_stores_rewards_in_the_format_a_campaign_names() {
+    let sweep = "[[sweep]]\nmodel = \"flip\"\nber = 0.01\nepisode = 5\nsite = \"replay.rewards\"\n";
+    let reward_format = |extra: &str| {
+        let c = parse(&with(&format!("agent = \"dqn\"\n{extra}\n{sweep}"))).unwrap();
+        let sites = c.system.learner_sites(Stage::Training);
+        let format = sites
+            .iter()
+            .find(|(name, _)| name == "replay.rewards")
+            .map(|(_, f)| *f)
+            .unwrap();
+        (format, c.digest())
+    };
+    let (default, plain) = reward_format("");
+    assert_eq!(default, Format::Float(navfi_core::FloatFormat::Fp32));
+    let (named, digest) = reward_format("replay_reward_format = \"q1.3.4\"");
+    assert_eq!(named, Format::fixed(1, 3, 4));
+    assert_ne!(digest, plain, "another memory, another campaign");
+    let (line, message) = error_at(&with(&format!(
+        "replay_reward_format = \"q1.3.4\"\n{sweep}"
+    )));
+    assert_eq!(line, 9);
+    assert!(message.contains("a DQN setting"), "{message}");
+    let (_, message) = error_at(&with(&format!(
+        "agent = \"dqn\"\nreplay_reward_format = \"q9\"\n{sweep}"
+    )));
+    assert!(message.contains("system.replay_reward_format"), "{message}");
+}
+
+#[test]
 fn redundancy_codes_are_inference_mitigations_over_bit_flips_at_a_rate() {
     let campaign = parse(&with(
         "\n[evaluation]\nstage = \"inference\"\nmitigation = [\"none\", \"secded\", \"parity\", \"tmr\"]\n[[sweep]]\nmodel = \"flip\"\nber = 0.01\n",

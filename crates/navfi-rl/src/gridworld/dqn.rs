@@ -86,6 +86,12 @@ pub struct DqnSettings {
     pub batch: usize,
     /// Replay memory, in transitions.
     pub replay_capacity: usize,
+    /// Format the replay memory stores rewards in (its `replay.rewards` site); `None`:
+    /// fp32, as before the memory was a site. Rewards are rounded into it (nearest even),
+    /// so a format that cannot hold +1 or -1 changes learning. Left out of the stored
+    /// settings when `None`, so older campaigns' digests stand.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replay_reward_format: Option<Format>,
     /// Transitions stored before learning starts.
     pub warmup: usize,
     /// Environment steps between learning steps.
@@ -123,6 +129,7 @@ impl Default for DqnSettings {
             final_learning_rate: 5e-4,
             batch: 64,
             replay_capacity: 10_000,
+            replay_reward_format: None,
             warmup: 200,
             learn_every: 1,
             target_sync: 100,
@@ -373,10 +380,12 @@ impl DqnPolicy {
             .map(|b| (b.name().to_string(), b.format()))
             .collect();
         sites.push((EPSILON_SITE.to_string(), EPSILON_FORMAT));
+        let mut formats = REPLAY_FORMATS;
+        formats[2] = settings.replay_reward_format.unwrap_or(formats[2]);
         sites.extend(
             REPLAY_SITES
                 .iter()
-                .zip(REPLAY_FORMATS)
+                .zip(formats)
                 .map(|(name, format)| (name.to_string(), format)),
         );
         Ok(sites)
@@ -580,7 +589,7 @@ pub fn train_dqn(
     let epsilon_struck = struck(&epsilon_site);
     // Only a one-read fault's end changes these sites after a step.
     let one_read = schedule.has_one_read_faults();
-    let mut replay = ReplayMemory::new(settings.replay_capacity);
+    let mut replay = ReplayMemory::new(settings.replay_capacity, settings.replay_reward_format);
     let mut faults = TrainingFaults::new(
         schedule,
         &learner_sites(&policy, &target, &epsilon_site, &replay),

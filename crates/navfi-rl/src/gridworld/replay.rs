@@ -2,7 +2,8 @@
 //! (`replay.states`, `replay.actions`, `replay.rewards`, `replay.next_states`,
 //! `replay.done`), in the widths the memory held before it was a site: state indices as
 //! unsigned 32-bit integers (Q(0,32,0)), actions and the done flag as bytes (Q(0,8,0)),
-//! rewards as fp32. Every write goes through the buffers, so a stuck bit stays stuck as a
+//! rewards as fp32 (or the format a campaign names, `replay_reward_format`). Every write
+//! goes through the buffers, so a stuck bit stays stuck as a
 //! slot is rewritten, and a flip lasts until its slot is.
 //!
 //! A read that is not a transition (a state index past the map's states, an action past
@@ -54,10 +55,13 @@ pub(super) struct ReplayMemory {
 }
 
 impl ReplayMemory {
-    /// An empty memory of `capacity` transitions (at least 1; checked by the settings).
-    pub fn new(capacity: usize) -> Self {
+    /// An empty memory of `capacity` transitions (at least 1; checked by the settings),
+    /// its rewards in `reward_format` (`None`: fp32).
+    pub fn new(capacity: usize, reward_format: Option<Format>) -> Self {
+        let mut formats = REPLAY_FORMATS;
+        formats[2] = reward_format.unwrap_or(formats[2]);
         let fields = std::array::from_fn(|k| {
-            let mut buffer = Buffer::new(REPLAY_SITES[k], REPLAY_FORMATS[k], capacity)
+            let mut buffer = Buffer::new(REPLAY_SITES[k], formats[k], capacity)
                 .expect("the settings bound the replay capacity");
             buffer.set_apart();
             buffer
@@ -144,7 +148,7 @@ mod tests {
 
     #[test]
     fn transitions_read_back_exactly_and_the_ring_overwrites_the_oldest() {
-        let mut memory = ReplayMemory::new(4);
+        let mut memory = ReplayMemory::new(4, None);
         for k in 0..6 {
             memory.push(transition(k));
         }
@@ -159,7 +163,7 @@ mod tests {
 
     #[test]
     fn a_read_past_the_states_or_actions_is_rejected_and_counted() {
-        let mut memory = ReplayMemory::new(2);
+        let mut memory = ReplayMemory::new(2, None);
         memory.push(transition(7));
         assert!(memory.read(0, 8).is_none(), "next state 8 of 8 states");
         assert_eq!(memory.read(0, 9), Some(transition(7)));
@@ -170,5 +174,21 @@ mod tests {
         memory.sites_mut().nth(1).unwrap().set_word(0, 4);
         assert!(memory.read(0, 9).is_none(), "action 4 of 4");
         assert_eq!(memory.rejected(), 3);
+    }
+
+    #[test]
+    fn rewards_are_stored_in_the_named_format() {
+        let mut memory = ReplayMemory::new(1, Some(Format::fixed(1, 0, 7)));
+        memory.push(transition(2));
+        memory.push(Transition {
+            reward: 1.0,
+            ..transition(2)
+        });
+        let read = memory.read(0, 10).unwrap();
+        assert_eq!(read.reward, 127.0 / 128.0, "+1 saturates in Q(1,0,7)");
+        assert_eq!(
+            memory.sites().nth(2).unwrap().format(),
+            Format::fixed(1, 0, 7)
+        );
     }
 }
