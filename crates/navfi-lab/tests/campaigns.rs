@@ -2286,3 +2286,31 @@ fn a_fine_tuned_drone_trial_flies_beside_its_fault_free_fine_tuning() {
         }
     }
 }
+
+#[test]
+fn a_drone_fine_tuning_campaign_strikes_its_learners_memory_where_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = try_drone_campaign_with(
+        "fine_tune_iterations = 30\nwarmup = 10\nramp_end = 20",
+        "model = \"stuck1\"\ncount = 2\nsite = [\"target.fc1.weights\", \"epsilon\"]",
+        "rollouts = 1",
+        "training",
+    )
+    .unwrap();
+    assert_eq!(c.points.len(), 2);
+    let mut store = Store::open(&dir.path().join("s.sqlite"), &c, false).unwrap();
+    run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    let records = store.records().unwrap();
+    assert_eq!(records.len(), 6);
+    assert!(records.iter().all(|r| (1..=2).contains(&r.faults_applied)));
+    // Flights have no learner: inference campaigns do not know these sites.
+    for site in ["target.*", "epsilon"] {
+        let error = try_drone_campaign(
+            &format!("model = \"flip\"\ncount = 1\nsite = \"{site}\""),
+            "",
+            "inference",
+        )
+        .unwrap_err();
+        assert!(error.contains("matches no site"), "{error}");
+    }
+}

@@ -586,8 +586,10 @@ impl System {
     }
 
     /// The learner's own memory that `stage`'s faults may strike beside the policy's sites,
-    /// reached only by patterns that name it: a DQN's target network (`target.*`) and
-    /// exploration rate (`epsilon`) in training; none elsewhere.
+    /// reached only by patterns that name it, in training: a DQN's target network
+    /// (`target.*`), exploration rate (`epsilon`) and replay memory (`replay.*`); the drone
+    /// fine-tuning's target network and exploration rate (every policy of a `policies`
+    /// axis: the same names). None in inference.
     pub fn learner_sites(&self, stage: Stage) -> Vec<(String, Format)> {
         match (self, stage) {
             (
@@ -597,6 +599,22 @@ impl System {
                 }),
                 Stage::Training,
             ) => DqnPolicy::learner_site_formats(s).expect("settings checked when parsed"),
+            (Self::Drone(drone), Stage::Training) => {
+                let mut sites: Vec<(String, Format)> = Vec::new();
+                for k in 0..drone.policy_count() {
+                    let Some(settings) = drone.fine_tuning_settings(k) else {
+                        continue;
+                    };
+                    let formats = navfi_rl::drone::agent::learner_site_formats(&settings)
+                        .expect("settings checked when parsed");
+                    for site in formats {
+                        if !sites.contains(&site) {
+                            sites.push(site);
+                        }
+                    }
+                }
+                sites
+            }
             _ => Vec::new(),
         }
     }

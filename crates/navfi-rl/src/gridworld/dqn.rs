@@ -473,15 +473,9 @@ struct TargetNetwork {
     best: Vec<f32>,
 }
 
-/// The prefix of the target network's sites (`target.fc1.weights`).
-pub const TARGET_PREFIX: &str = "target.";
-
-/// The exploration rate's site: one word, written at the start of every episode and read at
-/// every step.
-pub const EPSILON_SITE: &str = "epsilon";
-
-/// The exploration rate's stored format.
-pub const EPSILON_FORMAT: Format = Format::Float(navfi_core::FloatFormat::Fp32);
+// The DQN's exploration rate is written at the start of every episode and read at every
+// step; its target network's sites carry the shared prefix.
+pub use crate::faults::{EPSILON_FORMAT, EPSILON_SITE, TARGET_PREFIX};
 
 impl TargetNetwork {
     /// A target network from a copy of the online one: its parameters renamed

@@ -27,7 +27,7 @@ pub use flight::{fly_under_faults, fly_under_faults_traced, profile, profile_pos
 pub use settings::{DroneSettings, Trainable};
 pub use trainer::{
     DroneTrainer, Episode, FaultyTraining, Snapshot, Transition, initial_network,
-    train_under_faults,
+    learner_site_formats, train_under_faults,
 };
 
 use crate::drone::camera::Frame;

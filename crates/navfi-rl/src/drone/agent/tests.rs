@@ -215,3 +215,65 @@ fn a_random_step_flip_lands_at_the_step_its_trial_drew() {
         Err(crate::Error::UndrawnStep { .. })
     ));
 }
+
+#[test]
+fn fine_tuning_faults_reach_the_target_network_and_epsilon_only_where_named() {
+    let settings = tiny(Trainable::Head);
+    let seed = TrialSeed::from_value(5);
+    let run = |specs: &[&str]| {
+        let plan = specs.iter().map(|s| s.parse().unwrap()).collect();
+        train_under_faults(settings.clone(), seed, None, &FaultSchedule::new(plan)).unwrap()
+    };
+    let struck = |run: &FaultyTraining| -> Vec<String> {
+        let list = &run.injections.faults;
+        let mut names: Vec<String> = list
+            .faults
+            .iter()
+            .map(|f| list.sites[f.site as usize].clone())
+            .collect();
+        names.sort();
+        names.dedup();
+        names
+    };
+    // `*` is the online network alone, as before the learner's memory was a site.
+    let everywhere = run(&["flip:count=30"]);
+    assert!(
+        struck(&everywhere)
+            .iter()
+            .all(|s| !s.starts_with("target.") && s != "epsilon")
+    );
+    // Stuck bits in the target's head survive its syncs (every 3 learning steps) and change
+    // what the online network learns.
+    let target = run(&["stuck1:ber=0.05:bits=14:site=target.fc2.weights"]);
+    assert_eq!(struck(&target), ["target.fc2.weights"]);
+    assert!(
+        target.injections.applied > 10,
+        "{}",
+        target.injections.applied
+    );
+    let clean = run(&[]);
+    assert!(
+        words(&target.network) != words(&clean.network),
+        "targets of 8 and more change what the online network learns"
+    );
+    // The exploration rate's top exponent bit stuck: it reads 2 or more, so no action is
+    // greedy, exactly a run whose greedy probability is capped at 0.
+    let epsilon = run(&["stuck1:count=1:bits=30:site=epsilon"]);
+    assert_eq!(struck(&epsilon), ["epsilon"]);
+    let random = train_under_faults(
+        DroneSettings {
+            greedy_cap: 0.0,
+            ..settings.clone()
+        },
+        seed,
+        None,
+        &FaultSchedule::default(),
+    )
+    .unwrap();
+    assert_eq!(epsilon.episodes, random.episodes);
+    assert!(words(&epsilon.network) == words(&random.network));
+    assert!(
+        clean.episodes != random.episodes,
+        "the greedy actions mattered"
+    );
+}

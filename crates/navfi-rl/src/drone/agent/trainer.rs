@@ -8,9 +8,11 @@ use crate::drone::world::VoxelWorld;
 use crate::drone::{ACTIONS, Pose, obstacle_measure, reward, step};
 use crate::error::{Error, Result};
 use crate::faults::TrainingFaults;
-use crate::faults::{Clock, FaultSchedule, InjectionLog};
+use crate::faults::{
+    Clock, EPSILON_FORMAT, EPSILON_SITE, FaultSchedule, InjectionLog, TARGET_PREFIX,
+};
 use crate::greedy::greedy_lowest_ties;
-use navfi_core::{TrialRng, TrialSeed};
+use navfi_core::{Buffer, TrialRng, TrialSeed};
 use navfi_nn::c3f2::{C3f2, C3f2Cache, C3f2Gradients, INPUTS, OUTPUTS};
 use navfi_nn::{Optimizer, OptimizerState, loss};
 use rand::RngExt;
@@ -100,6 +102,10 @@ pub struct DroneTrainer {
     /// Faults injected into the online network as it trains (see [`train_under_faults`]);
     /// not part of snapshots.
     faults: Option<TrainingFaults>,
+    /// The exploration rate as a fault site (`epsilon`, in faulty runs only), and whether a
+    /// fault reaches it: only then does its stored value act (fp32 would round the f64
+    /// rate every other run keeps).
+    epsilon: Option<(Buffer, bool)>,
     settings: DroneSettings,
     seed: TrialSeed,
     world: VoxelWorld,
@@ -159,6 +165,7 @@ impl DroneTrainer {
         Ok(Self {
             carried: None,
             faults: None,
+            epsilon: None,
             world: map.world(),
             spawns: map.spawns,
             settings,
@@ -317,7 +324,10 @@ impl DroneTrainer {
                 self.state.episodes_started += 1;
                 let clock = self.clock();
                 if let Some(faults) = self.faults.as_mut() {
-                    faults.episode_start(clock, &mut self.online.sites_mut())?;
+                    faults.episode_start(
+                        clock,
+                        &mut fault_sites(&mut self.online, &mut self.target, &mut self.epsilon),
+                    )?;
                 }
                 self.state.episode_steps = 0;
                 self.state.episode_distance = 0.0;
@@ -326,15 +336,27 @@ impl DroneTrainer {
             }
         };
         let clock = self.clock();
+        let probability = self.settings.greedy_probability(t);
+        // The rate is written every iteration (it ramps every iteration): a flip lasts the
+        // step it lands in, a stuck bit stays.
+        if let Some((site, _)) = self.epsilon.as_mut() {
+            site.write(0, &[(1.0 - probability) as f32]);
+        }
         if let Some(faults) = self.faults.as_mut() {
-            faults.before_step(clock, || self.online.sites_mut())?;
+            faults.before_step(clock, || {
+                fault_sites(&mut self.online, &mut self.target, &mut self.epsilon)
+            })?;
         }
         // The last step's next frame (and features) are this step's: reuse them.
         let (frame, known) = match self.carried.take().filter(|c| c.pose == pose) {
             Some(carried) => (carried.frame, carried.features),
             None => (camera::render(&self.world, &pose), None),
         };
-        let greedy = rng.random::<f64>() < self.settings.greedy_probability(t);
+        let draw = rng.random::<f64>();
+        let greedy = match &self.epsilon {
+            Some((site, true)) => draw < 1.0 - f64::from(site.get(0)),
+            _ => draw < probability,
+        };
         let action = if greedy {
             observe(&frame, &mut self.observation);
             let q = self.online.forward(&self.observation, &mut |_| {});
@@ -385,7 +407,8 @@ impl DroneTrainer {
             self.learn(&mut rng);
         }
         if let Some(faults) = self.faults.as_mut() {
-            faults.after_step(|| self.online.sites_mut());
+            faults
+                .after_step(|| fault_sites(&mut self.online, &mut self.target, &mut self.epsilon));
         }
         Ok(())
     }
@@ -518,6 +541,36 @@ impl DroneTrainer {
     }
 }
 
+/// The sites a faulty run's faults may strike: the online network's, then the learner's own
+/// memory beside it (apart: the target network's parameters, `target.*`, and the
+/// exploration rate, `epsilon`), in the order [`train_under_faults`] prepared them.
+fn fault_sites<'a>(
+    online: &'a mut C3f2,
+    target: &'a mut C3f2,
+    epsilon: &'a mut Option<(Buffer, bool)>,
+) -> Vec<&'a mut Buffer> {
+    let mut sites = online.sites_mut();
+    sites.extend(target.parameters_mut());
+    sites.extend(epsilon.as_mut().map(|(site, _)| site));
+    sites
+}
+
+/// The learner's own memory a fine-tuning campaign may strike beside the online network,
+/// with formats: the target network's parameters (`target.<site>`, in the weights'
+/// format; fine-tuning reads only `target.fc1.*` and `target.fc2.*`, the frozen
+/// convolutions' features being cached) and the exploration rate (`epsilon`, fp32, 1 less
+/// the greedy probability, written every iteration).
+pub fn learner_site_formats(settings: &DroneSettings) -> Result<Vec<(String, navfi_core::Format)>> {
+    let network = initial_network(settings, TrialSeed::from_value(0))?;
+    let mut sites: Vec<(String, navfi_core::Format)> = network
+        .parameters()
+        .iter()
+        .map(|b| (format!("{TARGET_PREFIX}{}", b.name()), b.format()))
+        .collect();
+    sites.push((EPSILON_SITE.to_string(), EPSILON_FORMAT));
+    Ok(sites)
+}
+
 /// The network a fresh run of `settings` and `seed` starts from (before any start policy
 /// is copied in): weights and biases drawn from the seed's `"init"` stream, in the
 /// settings' formats. What `navfi drone filters` measures training against.
@@ -558,8 +611,28 @@ pub fn train_under_faults(
     schedule.check_within(None, Some(run.settings.iterations))?;
     let (schedule, drawn_steps) =
         schedule.drawn(run.settings.iterations, &mut seed.stream("fault-steps"))?;
-    let mut faults = TrainingFaults::new(&schedule, &run.online.sites(), seed)?;
-    faults.start(&mut run.online.sites_mut())?;
+    // The learner's own memory, apart: only patterns naming it reach it, so every other
+    // plan draws as before it existed. (Named here, not in `new`: checkpoints keep the
+    // target network under the online network's names.)
+    for buffer in run.target.parameters_mut() {
+        let name = format!("{TARGET_PREFIX}{}", buffer.name());
+        buffer.set_name(name);
+        buffer.set_apart();
+    }
+    let mut epsilon =
+        Buffer::new(EPSILON_SITE, EPSILON_FORMAT, 1).expect("one word is below the limit");
+    epsilon.set_apart();
+    let struck = schedule.plan().iter().any(|f| f.sites().reaches(&epsilon));
+    run.epsilon = Some((epsilon, struck));
+    let mut sites = run.online.sites();
+    sites.extend(run.target.parameters());
+    sites.extend(run.epsilon.as_ref().map(|(site, _)| site));
+    let mut faults = TrainingFaults::new(&schedule, &sites, seed)?;
+    faults.start(&mut fault_sites(
+        &mut run.online,
+        &mut run.target,
+        &mut run.epsilon,
+    ))?;
     run.faults = Some(faults);
     run.train_until(run.settings.iterations)?;
     let faults = run.faults.take().expect("set above");
