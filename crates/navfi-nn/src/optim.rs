@@ -133,6 +133,13 @@ impl OptimizerState {
         (self.step, &self.first, &self.second)
     }
 
+    /// The moments (first, second) of every parameter buffer, to change in place: a
+    /// learner whose moments are fault sites keeps them in buffers and copies them here
+    /// before each step (lengths are fixed: a slice of the state's own vectors).
+    pub fn moments_mut(&mut self) -> (&mut [Vec<f32>], &mut [Vec<f32>]) {
+        (&mut self.first, &mut self.second)
+    }
+
     /// Restores [`moments`](Self::moments); `Err` (nothing changed) when their shapes are not
     /// this state's.
     pub fn restore_moments(

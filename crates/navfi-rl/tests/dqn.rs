@@ -383,3 +383,66 @@ fn stuck_bits_in_the_replay_memory_survive_its_writes() {
     let run = train_dqn(&world, &narrow, &schedule(&[]), TrialSeed::from_value(9)).unwrap();
     assert_ne!(run.episode_rewards, clean.episode_rewards);
 }
+
+/// The optimizer's moments are sites: a stuck top exponent bit in every first moment of the
+/// output weights survives every update. A moment of 1 or more then reads NaN (exponent all
+/// ones), every step's update of those weights is NaN, which fixed point stores as 0: the
+/// output layer ends all zeros. Were the bits lost at the first update, it would learn.
+#[test]
+fn stuck_bits_in_adams_moments_survive_every_update() {
+    let world = world("low");
+    let settings = DqnSettings {
+        episodes: 60,
+        ..DqnSettings::default()
+    };
+    let train = |specs: &[&str]| {
+        train_dqn(
+            &world,
+            &settings,
+            &schedule(specs),
+            TrialSeed::from_value(3),
+        )
+        .unwrap()
+    };
+    let zeros = |run: &DqnRun| {
+        let fc2 = &run.policy.network().layers()[1].weights;
+        fc2.values().iter().filter(|&&v| v == 0.0).count()
+    };
+    let clean = train(&[]);
+    // 256 words of fc2.weights: count 256 on bit 30 strikes each word's bit 30 once.
+    let stuck = train(&["stuck1:count=256:bits=30:site=adam.m.fc2.weights"]);
+    let list = &stuck.injections.faults;
+    assert!(
+        list.faults
+            .iter()
+            .all(|f| list.sites[f.site as usize] == "adam.m.fc2.weights")
+    );
+    assert_eq!(stuck.injections.applied, 256);
+    assert_eq!(zeros(&stuck), 256);
+    assert!(zeros(&clean) < 128, "{} of 256", zeros(&clean));
+    assert_eq!(
+        stuck.episode_rewards[0], clean.episode_rewards[0],
+        "before any update"
+    );
+    // `*` is the online network's alone; SGD keeps no moments, so has no such sites.
+    let everywhere = train(&["flip:count=40"]);
+    let list = &everywhere.injections.faults;
+    assert!(
+        list.faults
+            .iter()
+            .all(|f| !list.sites[f.site as usize].starts_with("adam."))
+    );
+    let names = |settings: &DqnSettings| -> Vec<String> {
+        navfi_rl::DqnPolicy::learner_site_formats(settings)
+            .unwrap()
+            .into_iter()
+            .map(|(n, _)| n)
+            .collect()
+    };
+    let sgd = DqnSettings {
+        optimizer: navfi_rl::OptimizerKind::Sgd,
+        ..settings.clone()
+    };
+    assert!(names(&sgd).iter().all(|n| !n.starts_with("adam.")));
+    assert!(names(&settings).contains(&"adam.v.fc1.weights".to_string()));
+}

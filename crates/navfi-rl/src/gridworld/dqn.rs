@@ -41,6 +41,9 @@ use crate::faults::Safeguard;
 use crate::faults::TrainingFaults;
 use crate::faults::{Clock, FaultSchedule, InjectionLog};
 use crate::greedy::{Decision, decide, greedy_lowest_ties, greedy_near_ties, max_value};
+use crate::gridworld::moments::{
+    FIRST_MOMENT_PREFIX, MOMENT_FORMAT, MomentSites, SECOND_MOMENT_PREFIX,
+};
 use crate::gridworld::replay::{REPLAY_FORMATS, REPLAY_SITES, ReplayMemory, Transition};
 use crate::gridworld::rollout::{
     Evaluation, NetworkPolicy, Rollout, evaluate_network, greedy_rollout_network,
@@ -363,8 +366,9 @@ impl DqnPolicy {
 
     /// The learner's own memory that training faults may strike beside the online network,
     /// with formats: the target network's parameters (`target.<site>`, in the weight format),
-    /// the exploration rate (`epsilon`, one fp32 word written each episode) and the replay
-    /// memory (`replay.*`, [`crate::gridworld::replay`]). Apart sites: only a pattern that
+    /// the exploration rate (`epsilon`, one fp32 word written each episode), the replay
+    /// memory (`replay.*`, [`crate::gridworld::replay`]) and, but for SGD, the optimizer's
+    /// moments (`adam.m.*`, `adam.v.*`, [`crate::gridworld::moments`]). Apart sites: only a pattern that
     /// names them reaches them ([`Buffer::set_apart`]).
     pub fn learner_site_formats(settings: &DqnSettings) -> Result<Vec<(String, Format)>> {
         let narrow = DqnSettings {
@@ -372,6 +376,12 @@ impl DqnPolicy {
             ..settings.clone()
         };
         let policy = Self::new(1, &narrow, TrialSeed::from_value(0))?;
+        let parameters: Vec<String> = policy
+            .network
+            .parameters()
+            .iter()
+            .map(|b| b.name().to_string())
+            .collect();
         let target = TargetNetwork::new(policy.network, 1);
         let mut sites: Vec<(String, Format)> = target
             .network
@@ -388,6 +398,15 @@ impl DqnPolicy {
                 .zip(formats)
                 .map(|(name, format)| (name.to_string(), format)),
         );
+        if settings.optimizer != OptimizerKind::Sgd {
+            for prefix in [FIRST_MOMENT_PREFIX, SECOND_MOMENT_PREFIX] {
+                sites.extend(
+                    parameters
+                        .iter()
+                        .map(|name| (format!("{prefix}{name}"), MOMENT_FORMAT)),
+                );
+            }
+        }
         Ok(sites)
     }
 
@@ -528,11 +547,13 @@ fn learner_sites<'a>(
     target: &'a TargetNetwork,
     epsilon: &'a Buffer,
     replay: &'a ReplayMemory,
+    moments: &'a MomentSites,
 ) -> Vec<&'a Buffer> {
     let mut sites = policy.network.sites();
     sites.extend(target.network.parameters());
     sites.push(epsilon);
     sites.extend(replay.sites());
+    sites.extend(moments.sites());
     sites
 }
 
@@ -542,12 +563,29 @@ fn learner_sites_mut<'a>(
     target: &'a mut TargetNetwork,
     epsilon: &'a mut Buffer,
     replay: &'a mut ReplayMemory,
+    moments: &'a mut MomentSites,
 ) -> Vec<&'a mut Buffer> {
     let mut sites = policy.network.sites_mut();
     sites.extend(target.network.parameters_mut());
     sites.push(epsilon);
     sites.extend(replay.sites_mut());
+    sites.extend(moments.sites_mut());
     sites
+}
+
+/// The optimizer's moments as sites, named after the online network's parameters (none for
+/// SGD, which keeps no moments).
+fn moment_sites(policy: &DqnPolicy, optimizer: OptimizerKind) -> MomentSites {
+    if optimizer == OptimizerKind::Sgd {
+        return MomentSites::none();
+    }
+    MomentSites::new(
+        policy
+            .network
+            .parameters()
+            .into_iter()
+            .map(|b| (b.name(), b.len())),
+    )
 }
 
 /// Trains DQN on `world`, injecting `schedule`'s faults into the online network when due
@@ -584,9 +622,11 @@ pub fn train_dqn(
     // Only a one-read fault's end changes these sites after a step.
     let one_read = schedule.has_one_read_faults();
     let mut replay = ReplayMemory::new(settings.replay_capacity, settings.replay_reward_format);
+    let mut moments = moment_sites(&policy, settings.optimizer);
+    let moments_struck = moments.sites().any(struck);
     let mut faults = TrainingFaults::new(
         schedule,
-        &learner_sites(&policy, &target, &epsilon_site, &replay),
+        &learner_sites(&policy, &target, &epsilon_site, &replay, &moments),
         seed,
     )?;
     let applied = faults.log().applied;
@@ -595,9 +635,13 @@ pub fn train_dqn(
         &mut target,
         &mut epsilon_site,
         &mut replay,
+        &mut moments,
     ))?;
     if target_struck && faults.log().applied != applied {
         target.refresh();
+    }
+    if moments_struck {
+        moments.load_into(&mut optimizer);
     }
     let (batch, gamma) = (settings.batch, settings.discount);
     let mut hot = Vec::with_capacity(batch);
@@ -625,10 +669,19 @@ pub fn train_dqn(
         let applied = faults.log().applied;
         faults.episode_start(
             clock,
-            &mut learner_sites_mut(&mut policy, &mut target, &mut epsilon_site, &mut replay),
+            &mut learner_sites_mut(
+                &mut policy,
+                &mut target,
+                &mut epsilon_site,
+                &mut replay,
+                &mut moments,
+            ),
         )?;
         if target_struck && faults.log().applied != applied {
             target.refresh();
+        }
+        if moments_struck && faults.log().applied != applied {
+            moments.load_into(&mut optimizer);
         }
         let stored = |site: &Buffer| {
             if epsilon_struck {
@@ -646,7 +699,13 @@ pub fn train_dqn(
         for _ in 0..cap {
             let applied = faults.log().applied;
             faults.before_step(clock, || {
-                learner_sites_mut(&mut policy, &mut target, &mut epsilon_site, &mut replay)
+                learner_sites_mut(
+                    &mut policy,
+                    &mut target,
+                    &mut epsilon_site,
+                    &mut replay,
+                    &mut moments,
+                )
             })?;
             if faults.log().applied != applied {
                 if target_struck {
@@ -655,6 +714,9 @@ pub fn train_dqn(
                 if epsilon_struck {
                     epsilon = stored(&epsilon_site);
                     tie_tolerance = settings.tie_tolerance_at(epsilon);
+                }
+                if moments_struck {
+                    moments.load_into(&mut optimizer);
                 }
             }
             let action = if agent_rng.random::<f64>() < epsilon {
@@ -702,13 +764,22 @@ pub fn train_dqn(
                 policy
                     .network
                     .apply(&mut optimizer, &gradients, &mut agent_rng);
+                if moments_struck {
+                    moments.store_from(&mut optimizer);
+                }
                 learn_steps += 1;
                 if learn_steps.is_multiple_of(settings.target_sync) {
                     target.sync(&policy.network);
                 }
             }
             faults.after_step(|| {
-                learner_sites_mut(&mut policy, &mut target, &mut epsilon_site, &mut replay)
+                learner_sites_mut(
+                    &mut policy,
+                    &mut target,
+                    &mut epsilon_site,
+                    &mut replay,
+                    &mut moments,
+                )
             });
             if one_read && target_struck {
                 target.refresh();
@@ -716,6 +787,9 @@ pub fn train_dqn(
             if one_read && epsilon_struck {
                 epsilon = stored(&epsilon_site);
                 tie_tolerance = settings.tie_tolerance_at(epsilon);
+            }
+            if one_read && moments_struck {
+                moments.load_into(&mut optimizer);
             }
             if step.outcome != Outcome::Continue {
                 break;

@@ -13,6 +13,7 @@
 pub mod dqn;
 pub mod imported;
 mod map;
+pub mod moments;
 pub mod replay;
 pub mod rollout;
 pub mod tabular;
