@@ -1194,8 +1194,11 @@ fn settings_rows(
                 rows.push((
                     "fine-tuning a trial",
                     format!(
-                        "{} iterations (warm-up {}, ramp end {})",
-                        fine_tuning.iterations, fine_tuning.warmup, fine_tuning.ramp_end
+                        "{} iterations (warm-up {}, ramp end {}){}",
+                        fine_tuning.iterations,
+                        fine_tuning.warmup,
+                        fine_tuning.ramp_end,
+                        fine_tuning.replay_storage()
                     ),
                 ));
             }

@@ -1361,6 +1361,82 @@ fn a_drone_training_campaign_checks_its_fine_tuning_keys() {
 }
 
 #[test]
+fn a_drone_fine_tuning_campaign_strikes_its_replay_and_moments_in_the_formats_it_names() {
+    let dir = tempfile::tempdir().unwrap();
+    let sweep = "model = \"stuck1\"\ncount = 6\nsite = [\"replay.actions\", \"replay.states\", \"adam.v.fc1.weights\"]\n\n[[sweep]]\nmodel = \"none\"";
+    let tuned = "fine_tune_iterations = 60\nwarmup = 40\nramp_end = 50";
+    let c = try_drone_campaign_with(tuned, sweep, "rollouts = 1", "training").unwrap();
+    let mut store = Store::open(&dir.path().join("s.sqlite"), &c, false).unwrap();
+    run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    let records = store.records().unwrap();
+    assert_eq!(records.len(), 12);
+    for record in &records {
+        let expected = if record.point.starts_with("none") {
+            0
+        } else {
+            6
+        };
+        assert_eq!(record.faults_applied, expected, "{}", record.point);
+    }
+    // Formats named for the replay are its sites' formats, and change the digest.
+    let sites = |system: &str| {
+        let c = try_drone_campaign_with(system, sweep, "", "training").unwrap();
+        let format_of = |name: &str| {
+            c.system
+                .learner_sites(navfi_lab::campaign::Stage::Training)
+                .into_iter()
+                .find(|(n, _)| n == name)
+                .map(|(_, f)| f)
+                .unwrap()
+        };
+        (
+            format_of("replay.states"),
+            format_of("replay.rewards"),
+            c.digest(),
+        )
+    };
+    use navfi_core::Format;
+    let fp32 = Format::Float(navfi_core::FloatFormat::Fp32);
+    let (states, rewards, plain) = sites(tuned);
+    assert_eq!((states, rewards), (fp32, fp32));
+    let (states, rewards, named) = sites(&format!(
+        "{tuned}\nreplay_state_format = \"q1.7.8\"\nreplay_reward_format = \"q1.3.4\""
+    ));
+    assert_eq!(
+        (states, rewards),
+        (Format::fixed(1, 7, 8), Format::fixed(1, 3, 4))
+    );
+    assert_ne!(plain, named);
+    // Fine-tuning settings without fine-tuning, and the drone's key in Grid World, refused.
+    let e = try_drone_campaign_with(
+        "replay_state_format = \"q1.7.8\"",
+        "model = \"none\"",
+        "",
+        "inference",
+    )
+    .unwrap_err();
+    assert!(
+        e.contains("system.replay_state_format") && e.contains("fine_tune_iterations"),
+        "{e}"
+    );
+    let text = DQN_CAMPAIGN
+        .replace(
+            "hidden = 16",
+            "hidden = 16\nreplay_state_format = \"q1.7.8\"",
+        )
+        .replace("STAGE", "training")
+        .replace("MITIGATION", "")
+        .replace("SWEEP", "model = \"none\"");
+    let e = Campaign::parse(&text, "dqn.toml", |_| Ok(b"S.\n.G\n".to_vec()))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("system.replay_state_format") && e.contains("a drone setting"),
+        "{e}"
+    );
+}
+
+#[test]
 fn the_guard_profile_is_a_fault_site_of_a_campaign_only_where_named_and_guarded() {
     let dir = tempfile::tempdir().unwrap();
     let c = drone_campaign(

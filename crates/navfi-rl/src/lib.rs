@@ -10,6 +10,8 @@
 //! - [`exploration`]: the [`EpsilonSchedule`] of epsilon-greedy agents.
 //! - [`faults`]: [`FaultSchedule`] injects a plan's faults when due and logs them;
 //!   [`InferenceFaults`] is the inference-fault sequence every agent shares.
+//! - [`learner`]: the learner's own memory as fault sites (target network, exploration
+//!   rate, replay memory, optimizer moments), shared by the DQN and the drone.
 //! - [`metrics`]: convergence after a fault, bit statistics of a stored policy.
 //!
 //! Every run is a pure function of its settings, fault plan and [`navfi_core::TrialSeed`].
@@ -20,6 +22,7 @@ pub mod exploration;
 pub mod faults;
 pub mod greedy;
 pub mod gridworld;
+pub mod learner;
 pub mod metrics;
 
 pub use error::{Error, Result};

@@ -53,6 +53,7 @@ pub(super) struct SystemTable {
     pub(super) learn_every: Option<Spanned<u32>>,
     pub(super) target_sync: Option<Spanned<u32>>,
     pub(super) replay_reward_format: Option<Spanned<String>>,
+    pub(super) replay_state_format: Option<Spanned<String>>,
     pub(super) rounding: Option<Spanned<String>>,
     pub(super) epsilon: Option<Spanned<EpsilonTable>>,
     pub(super) train_step_cap: Option<Spanned<u32>>,

@@ -323,6 +323,30 @@ pub struct FineTuning {
     pub warmup: u64,
     /// The iteration by which the greedy probability reaches 1 - e^-2 (then capped).
     pub ramp_end: u64,
+    /// The replay's feature format where faults reach it (`None`: fp32); see
+    /// `navfi_rl::drone::agent::DroneSettings::replay_state_format`. Left out of stored
+    /// campaigns when `None`, so older digests stand.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replay_state_format: Option<Format>,
+    /// The replay's reward format where faults reach it (`None`: fp32).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replay_reward_format: Option<Format>,
+}
+
+impl FineTuning {
+    /// The replay's formats where a campaign names them, for reports: `""` when it names
+    /// none (fp32 features and rewards), else `; replay features in F, rewards in G`.
+    pub fn replay_storage(&self) -> String {
+        if self.replay_state_format.is_none() && self.replay_reward_format.is_none() {
+            return String::new();
+        }
+        let fp32 = Format::Float(navfi_core::FloatFormat::Fp32);
+        format!(
+            "; replay features in {}, rewards in {}",
+            self.replay_state_format.unwrap_or(fp32),
+            self.replay_reward_format.unwrap_or(fp32)
+        )
+    }
 }
 
 impl DroneSystem {
@@ -402,6 +426,8 @@ impl DroneSystem {
                 iterations: f.iterations,
                 warmup: f.warmup,
                 ramp_end: f.ramp_end,
+                replay_state_format: f.replay_state_format,
+                replay_reward_format: f.replay_reward_format,
                 trainable: navfi_rl::drone::agent::Trainable::Head,
                 ..self.training_of(index).clone()
             })
@@ -587,8 +613,8 @@ impl System {
 
     /// The learner's own memory that `stage`'s faults may strike beside the policy's sites,
     /// reached only by patterns that name it, in training: a DQN's target network
-    /// (`target.*`), exploration rate (`epsilon`) and replay memory (`replay.*`); the drone
-    /// fine-tuning's target network and exploration rate (every policy of a `policies`
+    /// (`target.*`), exploration rate (`epsilon`), replay memory (`replay.*`) and optimizer
+    /// moments (`adam.*`); the drone fine-tuning's, the same (every policy of a `policies`
     /// axis: the same names). None in inference.
     pub fn learner_sites(&self, stage: Stage) -> Vec<(String, Format)> {
         match (self, stage) {

@@ -37,6 +37,7 @@ pub(super) fn system(
             ("fine_tune_iterations", at(&table.fine_tune_iterations)),
             ("warmup", at(&table.warmup)),
             ("ramp_end", at(&table.ramp_end)),
+            ("replay_state_format", at(&table.replay_state_format)),
         ],
         "a drone setting; Grid World campaigns train their policies",
     )?;
@@ -198,6 +199,8 @@ fn drone_system(
             ("activation_format", activation_key),
         ],
     );
+    // The replay's reward format is the fine-tuning's too.
+    grid_world_keys.retain(|(key, _)| *key != "replay_reward_format");
     source.refuse_keys(
         &grid_world_keys,
         "the drone's policy comes from its file; this key is for Grid World",
@@ -363,6 +366,8 @@ fn fine_tuning(table: &SystemTable, source: &Source) -> Result<Option<FineTuning
             &[
                 ("warmup", at(&table.warmup)),
                 ("ramp_end", at(&table.ramp_end)),
+                ("replay_state_format", at(&table.replay_state_format)),
+                ("replay_reward_format", at(&table.replay_reward_format)),
             ],
             "a fine-tuning setting; give fine_tune_iterations too",
         )?;
@@ -379,6 +384,16 @@ fn fine_tuning(table: &SystemTable, source: &Source) -> Result<Option<FineTuning
         iterations: count,
         warmup: table.warmup.as_ref().map_or(count / 10, |w| *w.get_ref()),
         ramp_end: table.ramp_end.as_ref().map_or(count / 2, |r| *r.get_ref()),
+        replay_state_format: parse_format_key(
+            &table.replay_state_format,
+            "replay_state_format",
+            source,
+        )?,
+        replay_reward_format: parse_format_key(
+            &table.replay_reward_format,
+            "replay_reward_format",
+            source,
+        )?,
     }))
 }
 

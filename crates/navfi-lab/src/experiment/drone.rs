@@ -251,6 +251,7 @@ impl<'a> DroneExperiment<'a> {
         }
         metrics.steps += run.iterations;
         metrics.injection_step = run.drawn_steps.first().copied();
+        metrics.replay_rejected = run.replay_rejected;
         metrics.mean_reward = Some(
             run.episodes.iter().map(|e| e.reward as f64).sum::<f64>()
                 / run.episodes.len().max(1) as f64,

@@ -20,6 +20,8 @@ pub const INPUT_SIDE: usize = 103;
 pub const INPUTS: usize = 3 * INPUT_SIDE * INPUT_SIDE;
 /// Output Q-values (the 25 perception-based actions).
 pub const OUTPUTS: usize = 25;
+/// Features: conv3's outputs after ReLU, fc1's inputs (what fine-tuning caches).
+pub const FEATURES: usize = FCS[0].0;
 
 const CONVS: [ConvShape; 3] = [
     ConvShape {

@@ -18,16 +18,5 @@ pub use inference::{InferenceFaults, Safeguard};
 pub use schedule::{Clock, FaultSchedule, InjectionEvent, InjectionLog, PreparedSchedule};
 pub use training::TrainingFaults;
 
-/// The prefix of a learner's target-network sites (`target.fc1.weights`): the DQN's and
-/// the drone's, apart sites beside the online network.
-pub const TARGET_PREFIX: &str = "target.";
-
-/// A learner's exploration rate as a site: one word, the probability of a random action.
-pub const EPSILON_SITE: &str = "epsilon";
-
-/// The exploration rate's stored format.
-pub const EPSILON_FORMAT: navfi_core::Format =
-    navfi_core::Format::Float(navfi_core::FloatFormat::Fp32);
-
 /// Faults kept in a run's list (counts stay exact past it).
 pub const FAULT_LIST_CAP: usize = 100_000;

@@ -41,18 +41,18 @@ use crate::faults::Safeguard;
 use crate::faults::TrainingFaults;
 use crate::faults::{Clock, FaultSchedule, InjectionLog};
 use crate::greedy::{Decision, decide, greedy_lowest_ties, greedy_near_ties, max_value};
-use crate::gridworld::moments::{
-    FIRST_MOMENT_PREFIX, MOMENT_FORMAT, MomentSites, SECOND_MOMENT_PREFIX,
-};
-use crate::gridworld::replay::{REPLAY_FORMATS, REPLAY_SITES, ReplayMemory, Transition};
 use crate::gridworld::rollout::{
     Evaluation, NetworkPolicy, Rollout, evaluate_network, greedy_rollout_network,
 };
 use crate::gridworld::{ACTIONS, GridWorld, Outcome, StepCaps};
+use crate::learner::{
+    EPSILON_FORMAT, EPSILON_SITE, FIRST_MOMENT_PREFIX, MOMENT_FORMAT, MomentSites, ReplayFormats,
+    ReplayMemory, SECOND_MOMENT_PREFIX, TARGET_PREFIX, epsilon_site,
+};
 use crate::metrics::BitStatistics;
 use navfi_core::{Buffer, Format, TrialSeed};
 use navfi_nn::guard::RangeProfile;
-use navfi_nn::{Cache, Formats, Gradients, Mlp, Network, Optimizer, Shape, loss};
+use navfi_nn::{Cache, Formats, Gradients, Mlp, Network, Optimizer, OptimizerState, Shape, loss};
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
@@ -367,9 +367,9 @@ impl DqnPolicy {
     /// The learner's own memory that training faults may strike beside the online network,
     /// with formats: the target network's parameters (`target.<site>`, in the weight format),
     /// the exploration rate (`epsilon`, one fp32 word written each episode), the replay
-    /// memory (`replay.*`, [`crate::gridworld::replay`]) and, but for SGD, the optimizer's
-    /// moments (`adam.m.*`, `adam.v.*`, [`crate::gridworld::moments`]). Apart sites: only a pattern that
-    /// names them reaches them ([`Buffer::set_apart`]).
+    /// memory (`replay.*`, [`crate::learner::replay`]) and, but for SGD, the optimizer's
+    /// moments (`adam.m.*`, `adam.v.*`, [`crate::learner::moments`]). Apart sites: only a
+    /// pattern that names them reaches them ([`Buffer::set_apart`]).
     pub fn learner_site_formats(settings: &DqnSettings) -> Result<Vec<(String, Format)>> {
         let narrow = DqnSettings {
             hidden: 1,
@@ -390,12 +390,9 @@ impl DqnPolicy {
             .map(|b| (b.name().to_string(), b.format()))
             .collect();
         sites.push((EPSILON_SITE.to_string(), EPSILON_FORMAT));
-        let mut formats = REPLAY_FORMATS;
-        formats[2] = settings.replay_reward_format.unwrap_or(formats[2]);
         sites.extend(
-            REPLAY_SITES
-                .iter()
-                .zip(formats)
+            ReplayFormats::indices(settings.replay_reward_format)
+                .sites()
                 .map(|(name, format)| (name.to_string(), format)),
         );
         if settings.optimizer != OptimizerKind::Sgd {
@@ -475,7 +472,7 @@ pub struct DqnRun {
     /// Adaptive exploration's detections (empty without it).
     pub exploration_events: Vec<ExplorationEvent>,
     /// Samples the learning steps rejected because the replay memory read back no
-    /// transition (faults in `replay.*`; see [`crate::gridworld::replay`]).
+    /// transition (faults in `replay.*`; see [`crate::learner::replay`]).
     pub replay_rejected: u64,
 }
 
@@ -491,10 +488,6 @@ struct TargetNetwork {
     states: Vec<u32>,
     best: Vec<f32>,
 }
-
-// The DQN's exploration rate is written at the start of every episode and read at every
-// step; its target network's sites carry the shared prefix.
-pub use crate::faults::{EPSILON_FORMAT, EPSILON_SITE, TARGET_PREFIX};
 
 impl TargetNetwork {
     /// A target network from a copy of the online one: its parameters renamed
@@ -540,37 +533,100 @@ impl TargetNetwork {
     }
 }
 
-/// The sites training faults may strike, in slot order: the online network's, then the
-/// target network's parameters and the exploration rate (apart).
-fn learner_sites<'a>(
-    policy: &'a DqnPolicy,
-    target: &'a TargetNetwork,
-    epsilon: &'a Buffer,
-    replay: &'a ReplayMemory,
-    moments: &'a MomentSites,
-) -> Vec<&'a Buffer> {
-    let mut sites = policy.network.sites();
-    sites.extend(target.network.parameters());
-    sites.push(epsilon);
-    sites.extend(replay.sites());
-    sites.extend(moments.sites());
-    sites
+/// The DQN learner's own memory beside the online network, as apart fault sites (see
+/// [`crate::learner`]): the target network, the exploration rate, the replay memory and
+/// the optimizer's moments, with which of them a run's faults reach: only those are
+/// brought back into the learner after an injection.
+struct LearnerMemory {
+    target: TargetNetwork,
+    epsilon: Buffer,
+    replay: ReplayMemory,
+    moments: MomentSites,
+    target_struck: bool,
+    epsilon_struck: bool,
+    moments_struck: bool,
 }
 
-/// [`learner_sites`], to write.
-fn learner_sites_mut<'a>(
-    policy: &'a mut DqnPolicy,
-    target: &'a mut TargetNetwork,
-    epsilon: &'a mut Buffer,
-    replay: &'a mut ReplayMemory,
-    moments: &'a mut MomentSites,
-) -> Vec<&'a mut Buffer> {
-    let mut sites = policy.network.sites_mut();
-    sites.extend(target.network.parameters_mut());
-    sites.push(epsilon);
-    sites.extend(replay.sites_mut());
-    sites.extend(moments.sites_mut());
-    sites
+impl LearnerMemory {
+    fn new(
+        policy: &DqnPolicy,
+        states: usize,
+        settings: &DqnSettings,
+        schedule: &FaultSchedule,
+    ) -> Self {
+        let struck = |buffer: &Buffer| schedule.plan().iter().any(|f| f.sites().reaches(buffer));
+        let target = TargetNetwork::new(policy.network.clone(), states);
+        let epsilon = epsilon_site();
+        let replay = ReplayMemory::new(
+            settings.replay_capacity,
+            ReplayFormats::indices(settings.replay_reward_format),
+        )
+        .expect("the settings bound the replay capacity");
+        let moments = moment_sites(policy, settings.optimizer);
+        let moments_struck = moments.sites().any(struck);
+        Self {
+            target_struck: target.network.parameters().into_iter().any(struck),
+            epsilon_struck: struck(&epsilon),
+            moments_struck,
+            target,
+            epsilon,
+            replay,
+            moments,
+        }
+    }
+
+    /// The sites training faults may strike, in slot order: the online network's, then the
+    /// target network's parameters, the exploration rate, the replay memory and the moments.
+    fn sites<'a>(&'a self, policy: &'a DqnPolicy) -> Vec<&'a Buffer> {
+        let mut sites = policy.network.sites();
+        sites.extend(self.target.network.parameters());
+        sites.push(&self.epsilon);
+        sites.extend(self.replay.sites());
+        sites.extend(self.moments.sites());
+        sites
+    }
+
+    /// [`sites`](Self::sites), to write.
+    fn sites_mut<'a>(&'a mut self, policy: &'a mut DqnPolicy) -> Vec<&'a mut Buffer> {
+        let mut sites = policy.network.sites_mut();
+        sites.extend(self.target.network.parameters_mut());
+        sites.push(&mut self.epsilon);
+        sites.extend(self.replay.sites_mut());
+        sites.extend(self.moments.sites_mut());
+        sites
+    }
+
+    /// After faults changed the sites: the target values recomputed from the struck target
+    /// network, the struck moments copied into `optimizer` (both exact no-ops where nothing
+    /// changed them).
+    fn refresh(&mut self, optimizer: &mut OptimizerState) {
+        if self.target_struck {
+            self.target.refresh();
+        }
+        if self.moments_struck {
+            self.moments.load_into(optimizer);
+        }
+    }
+
+    /// The exploration rate a step acts with: the stored word where faults reach it, else
+    /// `rate` itself (fp32 would round the f64 rate every other run keeps).
+    fn epsilon(&self, rate: f64) -> f64 {
+        if self.epsilon_struck {
+            f64::from(self.epsilon.values()[0])
+        } else {
+            rate
+        }
+    }
+}
+
+/// A transition as the replay memory reads it back, states as indices.
+#[derive(Debug, Clone, Copy)]
+struct Sampled {
+    state: u32,
+    action: u8,
+    reward: f32,
+    next: u32,
+    terminal: bool,
 }
 
 /// The optimizer's moments as sites, named after the online network's parameters (none for
@@ -600,7 +656,6 @@ pub fn train_dqn(
     settings.validate()?;
     let states = world.states();
     let mut policy = DqnPolicy::new(states, settings, seed)?;
-    let mut target = TargetNetwork::new(policy.network.clone(), states);
     let mut optimizer = policy
         .network
         .optimizer(settings.optimizer.with_rate(settings.learning_rate));
@@ -613,35 +668,14 @@ pub fn train_dqn(
     )?;
     // The learner's own memory beside the online network (apart sites: only patterns that
     // name them reach them, so every other fault draws as before they existed).
-    let mut epsilon_site =
-        Buffer::new(EPSILON_SITE, EPSILON_FORMAT, 1).expect("one word is below the limit");
-    epsilon_site.set_apart();
-    let struck = |buffer: &Buffer| schedule.plan().iter().any(|f| f.sites().reaches(buffer));
-    let target_struck = target.network.parameters().into_iter().any(struck);
-    let epsilon_struck = struck(&epsilon_site);
+    let mut memory = LearnerMemory::new(&policy, states, settings, schedule);
     // Only a one-read fault's end changes these sites after a step.
     let one_read = schedule.has_one_read_faults();
-    let mut replay = ReplayMemory::new(settings.replay_capacity, settings.replay_reward_format);
-    let mut moments = moment_sites(&policy, settings.optimizer);
-    let moments_struck = moments.sites().any(struck);
-    let mut faults = TrainingFaults::new(
-        schedule,
-        &learner_sites(&policy, &target, &epsilon_site, &replay, &moments),
-        seed,
-    )?;
+    let mut faults = TrainingFaults::new(schedule, &memory.sites(&policy), seed)?;
     let applied = faults.log().applied;
-    faults.start(&mut learner_sites_mut(
-        &mut policy,
-        &mut target,
-        &mut epsilon_site,
-        &mut replay,
-        &mut moments,
-    ))?;
-    if target_struck && faults.log().applied != applied {
-        target.refresh();
-    }
-    if moments_struck {
-        moments.load_into(&mut optimizer);
+    faults.start(&mut memory.sites_mut(&mut policy))?;
+    if faults.log().applied != applied {
+        memory.refresh(&mut optimizer);
     }
     let (batch, gamma) = (settings.batch, settings.discount);
     let mut hot = Vec::with_capacity(batch);
@@ -649,7 +683,7 @@ pub fn train_dqn(
     let mut grad = vec![0.0f32; batch * ACTIONS];
     let mut targets = vec![0.0f32; batch * ACTIONS];
     let mut learn_steps = 0u32;
-    let mut picked: Vec<Option<Transition>> = Vec::with_capacity(batch);
+    let mut picked: Vec<Option<Sampled>> = Vec::with_capacity(batch);
     let cap = settings.train_cap(world);
     let eval_cap = settings.eval_cap(world);
     let mut episode_rewards = Vec::with_capacity(settings.episodes as usize);
@@ -658,39 +692,19 @@ pub fn train_dqn(
         .adaptive
         .map(|a| AdaptiveExploration::new(settings.epsilon, a));
     let mut exploration_rates = Vec::with_capacity(settings.episodes as usize);
+    let is_state = |s: &[f32]| s[0] >= 0.0 && s[0] < states as f32;
     for episode in 0..settings.episodes as u64 {
         clock.episode = episode;
         let rate = adaptive
             .as_ref()
             .map_or_else(|| settings.epsilon.rate(episode), |a| a.rate());
-        // The stored rate is what acts only where faults strike it (fp32 would round the
-        // f64 rate every other run keeps).
-        epsilon_site.write(0, &[rate as f32]);
+        memory.epsilon.write(0, &[rate as f32]);
         let applied = faults.log().applied;
-        faults.episode_start(
-            clock,
-            &mut learner_sites_mut(
-                &mut policy,
-                &mut target,
-                &mut epsilon_site,
-                &mut replay,
-                &mut moments,
-            ),
-        )?;
-        if target_struck && faults.log().applied != applied {
-            target.refresh();
+        faults.episode_start(clock, &mut memory.sites_mut(&mut policy))?;
+        if faults.log().applied != applied {
+            memory.refresh(&mut optimizer);
         }
-        if moments_struck && faults.log().applied != applied {
-            moments.load_into(&mut optimizer);
-        }
-        let stored = |site: &Buffer| {
-            if epsilon_struck {
-                site.values()[0] as f64
-            } else {
-                rate
-            }
-        };
-        let mut epsilon = stored(&epsilon_site);
+        let mut epsilon = memory.epsilon(rate);
         exploration_rates.push(epsilon as f32);
         optimizer.set_learning_rate(settings.learning_rate_at(episode));
         let mut tie_tolerance = settings.tie_tolerance_at(epsilon);
@@ -698,26 +712,11 @@ pub fn train_dqn(
         let mut reward = 0.0;
         for _ in 0..cap {
             let applied = faults.log().applied;
-            faults.before_step(clock, || {
-                learner_sites_mut(
-                    &mut policy,
-                    &mut target,
-                    &mut epsilon_site,
-                    &mut replay,
-                    &mut moments,
-                )
-            })?;
+            faults.before_step(clock, || memory.sites_mut(&mut policy))?;
             if faults.log().applied != applied {
-                if target_struck {
-                    target.refresh();
-                }
-                if epsilon_struck {
-                    epsilon = stored(&epsilon_site);
-                    tie_tolerance = settings.tie_tolerance_at(epsilon);
-                }
-                if moments_struck {
-                    moments.load_into(&mut optimizer);
-                }
+                memory.refresh(&mut optimizer);
+                epsilon = memory.epsilon(rate);
+                tie_tolerance = settings.tie_tolerance_at(epsilon);
             }
             let action = if agent_rng.random::<f64>() < epsilon {
                 agent_rng.random_range(0..ACTIONS)
@@ -726,25 +725,36 @@ pub fn train_dqn(
                 greedy_near_ties(&q, tie_tolerance, &mut agent_rng)
             };
             let step = world.step(state, action);
-            replay.push(Transition {
-                state: state as u32,
-                action: action as u8,
-                reward: step.reward,
-                next: step.next,
-                terminal: step.outcome != Outcome::Continue,
-            });
+            memory.replay.push(
+                &[state as f32],
+                action as u8,
+                step.reward,
+                &[step.next as f32],
+                step.outcome != Outcome::Continue,
+            );
             clock.step += 1;
             reward += step.reward;
             state = step.next as usize;
-            if replay.len() >= settings.warmup.max(batch)
+            if memory.replay.len() >= settings.warmup.max(batch)
                 && clock.step.is_multiple_of(settings.learn_every as u64)
             {
                 // A batch of transitions; the states are one-hot inputs, passed as indices. A
                 // rejected read keeps its row's outputs as targets: no gradient from it.
                 picked.clear();
                 for _ in 0..batch {
-                    let slot = agent_rng.random_range(0..replay.len());
-                    picked.push(replay.read(slot, states));
+                    let slot = agent_rng.random_range(0..memory.replay.len());
+                    picked.push(
+                        memory
+                            .replay
+                            .read(slot, ACTIONS, is_state)
+                            .map(|t| Sampled {
+                                state: t.state[0] as u32,
+                                action: t.action,
+                                reward: t.reward,
+                                next: t.next[0] as u32,
+                                terminal: t.terminal,
+                            }),
+                    );
                 }
                 hot.clear();
                 hot.extend(picked.iter().map(|t| t.map_or(0, |t| t.state)));
@@ -755,7 +765,7 @@ pub fn train_dqn(
                     let future = if t.terminal {
                         0.0
                     } else {
-                        gamma * target.best(t.next)
+                        gamma * memory.target.best(t.next)
                     };
                     targets[b * ACTIONS + t.action as usize] = t.reward + future;
                 }
@@ -764,32 +774,19 @@ pub fn train_dqn(
                 policy
                     .network
                     .apply(&mut optimizer, &gradients, &mut agent_rng);
-                if moments_struck {
-                    moments.store_from(&mut optimizer);
+                if memory.moments_struck {
+                    memory.moments.store_from(&mut optimizer);
                 }
                 learn_steps += 1;
                 if learn_steps.is_multiple_of(settings.target_sync) {
-                    target.sync(&policy.network);
+                    memory.target.sync(&policy.network);
                 }
             }
-            faults.after_step(|| {
-                learner_sites_mut(
-                    &mut policy,
-                    &mut target,
-                    &mut epsilon_site,
-                    &mut replay,
-                    &mut moments,
-                )
-            });
-            if one_read && target_struck {
-                target.refresh();
-            }
-            if one_read && epsilon_struck {
-                epsilon = stored(&epsilon_site);
+            faults.after_step(|| memory.sites_mut(&mut policy));
+            if one_read {
+                memory.refresh(&mut optimizer);
+                epsilon = memory.epsilon(rate);
                 tie_tolerance = settings.tie_tolerance_at(epsilon);
-            }
-            if one_read && moments_struck {
-                moments.load_into(&mut optimizer);
             }
             if step.outcome != Outcome::Continue {
                 break;
@@ -811,7 +808,7 @@ pub fn train_dqn(
         injections: faults.finish(),
         exploration_rates,
         exploration_events: adaptive.map(|a| a.events).unwrap_or_default(),
-        replay_rejected: replay.rejected(),
+        replay_rejected: memory.replay.rejected(),
     })
 }
 

@@ -13,8 +13,6 @@
 pub mod dqn;
 pub mod imported;
 mod map;
-pub mod moments;
-pub mod replay;
 pub mod rollout;
 pub mod tabular;
 

@@ -49,6 +49,14 @@ pub struct DroneSettings {
     pub weight_format: Format,
     /// Format of the inference buffers.
     pub activation_format: Format,
+    /// Format the fine-tuning's replay memory stores its cached features in, where faults
+    /// reach it (its `replay.states` and `replay.next_states` sites); `None`: fp32, as the
+    /// memory keeps them otherwise. Left out of stored settings when `None`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replay_state_format: Option<Format>,
+    /// Format of the replay's rewards (`replay.rewards`), as `replay_state_format`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replay_reward_format: Option<Format>,
 }
 
 impl Default for DroneSettings {
@@ -69,6 +77,8 @@ impl Default for DroneSettings {
             episode_cap: 500,
             weight_format: Format::fixed(1, 4, 11),
             activation_format: Format::fixed(1, 7, 8),
+            replay_state_format: None,
+            replay_reward_format: None,
         }
     }
 }

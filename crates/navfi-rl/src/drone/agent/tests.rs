@@ -237,11 +237,10 @@ fn fine_tuning_faults_reach_the_target_network_and_epsilon_only_where_named() {
     };
     // `*` is the online network alone, as before the learner's memory was a site.
     let everywhere = run(&["flip:count=30"]);
-    assert!(
-        struck(&everywhere)
-            .iter()
-            .all(|s| !s.starts_with("target.") && s != "epsilon")
-    );
+    assert!(struck(&everywhere).iter().all(|s| !s.starts_with("target.")
+        && s != "epsilon"
+        && !s.starts_with("replay.")
+        && !s.starts_with("adam.")));
     // Stuck bits in the target's head survive its syncs (every 3 learning steps) and change
     // what the online network learns.
     let target = run(&["stuck1:ber=0.05:bits=14:site=target.fc2.weights"]);
@@ -276,4 +275,81 @@ fn fine_tuning_faults_reach_the_target_network_and_epsilon_only_where_named() {
         clean.episodes != random.episodes,
         "the greedy actions mattered"
     );
+}
+
+#[test]
+fn fine_tuning_faults_reach_the_replay_and_the_moments_where_named_and_count_rejected_reads() {
+    let settings = tiny(Trainable::Head);
+    let seed = TrialSeed::from_value(6);
+    let run = |specs: &[&str]| {
+        let plan = specs.iter().map(|s| s.parse().unwrap()).collect();
+        train_under_faults(settings.clone(), seed, None, &FaultSchedule::new(plan)).unwrap()
+    };
+    let clean = run(&[]);
+    // Faults that change no value (a done flag's bit 7 and a second moment's sign are 0 in
+    // every write) put the run on the buffers as its memory: the same run to the bit.
+    for harmless in [
+        "stuck0:ber=0.5:bits=7:site=replay.done",
+        "stuck0:ber=0.5:bits=31:site=adam.v.*",
+    ] {
+        let through = run(&[harmless]);
+        assert!(through.injections.applied > 0, "{harmless}");
+        assert_eq!(words(&through.network), words(&clean.network), "{harmless}");
+        assert_eq!(through.episodes, clean.episodes, "{harmless}");
+        assert_eq!(through.replay_rejected, 0);
+    }
+    // Exact counts land in the named sites only.
+    let counted = run(&[
+        "flip:count=5:site=replay.*",
+        "flip:count=3:site=adam.m.fc2.bias",
+    ]);
+    assert_eq!(counted.injections.applied, 8);
+    let list = &counted.injections.faults;
+    let mut sites: Vec<&str> = list
+        .faults
+        .iter()
+        .map(|f| &*list.sites[f.site as usize])
+        .collect();
+    sites.sort();
+    assert!(
+        sites[..3].iter().all(|s| *s == "adam.m.fc2.bias"),
+        "{sites:?}"
+    );
+    assert!(
+        sites[3..].iter().all(|s| s.starts_with("replay.")),
+        "{sites:?}"
+    );
+    // Actions stuck past the 25 are rejected reads, counted, and change what is learned.
+    let actions = run(&["stuck1:ber=0.5:bits=7:site=replay.actions"]);
+    assert!(actions.replay_rejected > 0);
+    assert!(words(&actions.network) != words(&clean.network));
+    // A struck first moment changes the updates.
+    let moments = run(&["stuck1:count=4:bits=30:site=adam.m.fc1.weights"]);
+    assert!(words(&moments.network) != words(&clean.network));
+    // Offline training keeps frames, not features: its replay is no site.
+    let offline = FaultSchedule::new(vec!["flip:count=1:site=replay.states".parse().unwrap()]);
+    assert!(matches!(
+        train_under_faults(tiny(Trainable::All), seed, None, &offline),
+        Err(crate::Error::NoSuchSite { .. })
+    ));
+}
+
+#[test]
+fn the_learner_sites_of_fine_tuning_name_the_replay_and_the_head_moments() {
+    let sites = learner_site_formats(&tiny(Trainable::Head)).unwrap();
+    let names: Vec<&str> = sites.iter().map(|(n, _)| n.as_str()).collect();
+    for name in [
+        "target.conv1.weights",
+        "epsilon",
+        "replay.states",
+        "replay.done",
+        "adam.m.fc1.weights",
+        "adam.v.fc2.bias",
+    ] {
+        assert!(names.contains(&name), "{name} in {names:?}");
+    }
+    assert!(!names.contains(&"adam.m.conv1.weights"), "conv1 is frozen");
+    let offline = learner_site_formats(&tiny(Trainable::All)).unwrap();
+    assert!(offline.iter().all(|(n, _)| !n.starts_with("replay.")));
+    assert!(offline.iter().any(|(n, _)| n == "adam.m.conv1.weights"));
 }

@@ -8,12 +8,14 @@ use crate::drone::world::VoxelWorld;
 use crate::drone::{ACTIONS, Pose, obstacle_measure, reward, step};
 use crate::error::{Error, Result};
 use crate::faults::TrainingFaults;
-use crate::faults::{
-    Clock, EPSILON_FORMAT, EPSILON_SITE, FaultSchedule, InjectionLog, TARGET_PREFIX,
-};
+use crate::faults::{Clock, FaultSchedule, InjectionLog};
 use crate::greedy::greedy_lowest_ties;
-use navfi_core::{Buffer, TrialRng, TrialSeed};
-use navfi_nn::c3f2::{C3f2, C3f2Cache, C3f2Gradients, INPUTS, OUTPUTS};
+use crate::learner::{
+    EPSILON_FORMAT, EPSILON_SITE, FIRST_MOMENT_PREFIX, MOMENT_FORMAT, MomentSites, ReplayFormats,
+    ReplayMemory, SECOND_MOMENT_PREFIX, TARGET_PREFIX, epsilon_site,
+};
+use navfi_core::{Buffer, FloatFormat, Format, TrialRng, TrialSeed};
+use navfi_nn::c3f2::{C3f2, C3f2Cache, C3f2Gradients, FEATURES, INPUTS, OUTPUTS};
 use navfi_nn::{Optimizer, OptimizerState, loss};
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
@@ -102,10 +104,8 @@ pub struct DroneTrainer {
     /// Faults injected into the online network as it trains (see [`train_under_faults`]);
     /// not part of snapshots.
     faults: Option<TrainingFaults>,
-    /// The exploration rate as a fault site (`epsilon`, in faulty runs only), and whether a
-    /// fault reaches it: only then does its stored value act (fp32 would round the f64
-    /// rate every other run keeps).
-    epsilon: Option<(Buffer, bool)>,
+    /// The learner's own memory as fault sites (faulty runs only).
+    learner: Option<LearnerSites>,
     settings: DroneSettings,
     seed: TrialSeed,
     world: VoxelWorld,
@@ -126,6 +126,8 @@ pub struct DroneTrainer {
     grad: Vec<f32>,
     targets: Vec<f32>,
     picked: Vec<usize>,
+    /// The picked transitions' action, reward and end as read (`None`: rejected).
+    sampled: Vec<Option<(u8, f32, bool)>>,
 }
 
 impl DroneTrainer {
@@ -165,7 +167,7 @@ impl DroneTrainer {
         Ok(Self {
             carried: None,
             faults: None,
-            epsilon: None,
+            learner: None,
             world: map.world(),
             spawns: map.spawns,
             settings,
@@ -185,6 +187,7 @@ impl DroneTrainer {
             grad: Vec::new(),
             targets: Vec::new(),
             picked: Vec::new(),
+            sampled: Vec::new(),
         })
     }
 
@@ -324,10 +327,14 @@ impl DroneTrainer {
                 self.state.episodes_started += 1;
                 let clock = self.clock();
                 if let Some(faults) = self.faults.as_mut() {
+                    let applied = faults.log().applied;
                     faults.episode_start(
                         clock,
-                        &mut fault_sites(&mut self.online, &mut self.target, &mut self.epsilon),
+                        &mut fault_sites(&mut self.online, &mut self.target, &mut self.learner),
                     )?;
+                    if faults.log().applied != applied {
+                        refresh_moments(&self.learner, &mut self.optimizer);
+                    }
                 }
                 self.state.episode_steps = 0;
                 self.state.episode_distance = 0.0;
@@ -339,13 +346,17 @@ impl DroneTrainer {
         let probability = self.settings.greedy_probability(t);
         // The rate is written every iteration (it ramps every iteration): a flip lasts the
         // step it lands in, a stuck bit stays.
-        if let Some((site, _)) = self.epsilon.as_mut() {
-            site.write(0, &[(1.0 - probability) as f32]);
+        if let Some(learner) = self.learner.as_mut() {
+            learner.epsilon.write(0, &[(1.0 - probability) as f32]);
         }
         if let Some(faults) = self.faults.as_mut() {
+            let applied = faults.log().applied;
             faults.before_step(clock, || {
-                fault_sites(&mut self.online, &mut self.target, &mut self.epsilon)
+                fault_sites(&mut self.online, &mut self.target, &mut self.learner)
             })?;
+            if faults.log().applied != applied {
+                refresh_moments(&self.learner, &mut self.optimizer);
+            }
         }
         // The last step's next frame (and features) are this step's: reuse them.
         let (frame, known) = match self.carried.take().filter(|c| c.pose == pose) {
@@ -353,8 +364,10 @@ impl DroneTrainer {
             None => (camera::render(&self.world, &pose), None),
         };
         let draw = rng.random::<f64>();
-        let greedy = match &self.epsilon {
-            Some((site, true)) => draw < 1.0 - f64::from(site.get(0)),
+        let greedy = match &self.learner {
+            Some(learner) if learner.epsilon_struck => {
+                draw < 1.0 - f64::from(learner.epsilon.get(0))
+            }
             _ => draw < probability,
         };
         let action = if greedy {
@@ -408,7 +421,10 @@ impl DroneTrainer {
         }
         if let Some(faults) = self.faults.as_mut() {
             faults
-                .after_step(|| fault_sites(&mut self.online, &mut self.target, &mut self.epsilon));
+                .after_step(|| fault_sites(&mut self.online, &mut self.target, &mut self.learner));
+            if self.learner.as_ref().is_some_and(|l| l.one_read) {
+                refresh_moments(&self.learner, &mut self.optimizer);
+            }
         }
         Ok(())
     }
@@ -428,6 +444,19 @@ impl DroneTrainer {
             self.state.replay.push(transition);
         } else {
             self.state.replay[slot] = transition;
+        }
+        // Where faults reach the replay, its buffers are the memory (the same ring slots).
+        if let Some(replay) = self.learner.as_mut().and_then(|l| l.replay.as_mut()) {
+            let [state, next] = stored.1.as_ref().expect("replay sites hold features");
+            let Transition {
+                action,
+                reward,
+                terminal,
+                ..
+            } = transition;
+            replay.push(state, action, reward, next, terminal);
+            self.state.replay_next = (slot + 1) % capacity;
+            return;
         }
         match &mut self.payload {
             Payload::Frames(frames) => {
@@ -457,8 +486,37 @@ impl DroneTrainer {
         let mut picked = std::mem::take(&mut self.picked);
         picked.clear();
         picked.extend((0..batch).map(|_| rng.random_range(0..self.state.replay.len())));
-        match &self.payload {
-            Payload::Frames(frames) => {
+        self.sampled.clear();
+        let replay_sites = self.learner.as_ref().and_then(|l| l.replay.as_ref());
+        match (&self.payload, replay_sites) {
+            (_, Some(replay)) => {
+                // A rejected read (an action past the 25) learns nothing: zero features in
+                // its row, its outputs as its targets.
+                self.inputs.resize(batch * FEATURES, 0.0);
+                self.next_inputs.resize(batch * FEATURES, 0.0);
+                for (b, &i) in picked.iter().enumerate() {
+                    let row = b * FEATURES..(b + 1) * FEATURES;
+                    let read = replay.read(i, ACTIONS, |_| true);
+                    match read {
+                        Some(t) => {
+                            self.inputs[row.clone()].copy_from_slice(t.state);
+                            self.next_inputs[row].copy_from_slice(t.next);
+                        }
+                        None => {
+                            self.inputs[row.clone()].fill(0.0);
+                            self.next_inputs[row].fill(0.0);
+                        }
+                    }
+                    self.sampled
+                        .push(read.map(|t| (t.action, t.reward, t.terminal)));
+                }
+                self.online.head_batch(&self.inputs, batch, &mut self.cache);
+                self.online
+                    .head_batch(&self.next_inputs, batch, &mut self.next_cache);
+                self.target
+                    .head_batch(&self.next_inputs, batch, &mut self.target_cache);
+            }
+            (Payload::Frames(frames), None) => {
                 self.inputs.resize(batch * INPUTS, 0.0);
                 self.next_inputs.resize(batch * INPUTS, 0.0);
                 for (b, &i) in picked.iter().enumerate() {
@@ -480,7 +538,7 @@ impl DroneTrainer {
                 self.target
                     .forward_batch(&self.next_inputs, batch, &mut self.target_cache);
             }
-            Payload::Features(features) => {
+            (Payload::Features(features), None) => {
                 let width = features.first().map_or(0, |f| f[0].len());
                 self.inputs.resize(batch * width, 0.0);
                 self.next_inputs.resize(batch * width, 0.0);
@@ -495,23 +553,33 @@ impl DroneTrainer {
                     .head_batch(&self.next_inputs, batch, &mut self.target_cache);
             }
         }
+        if replay_sites.is_none() {
+            let replay = &self.state.replay;
+            self.sampled.extend(
+                picked
+                    .iter()
+                    .map(|&i| Some((replay[i].action, replay[i].reward, replay[i].terminal))),
+            );
+        }
         self.targets.clear();
         self.targets.extend_from_slice(self.cache.output());
         let gamma = self.settings.discount;
-        for (b, &i) in picked.iter().enumerate() {
-            let t = self.state.replay[i];
+        for (b, sampled) in self.sampled.iter().enumerate() {
+            let Some((action, reward, terminal)) = *sampled else {
+                continue;
+            };
             let row = |values: &[f32]| -> [f32; OUTPUTS] {
                 values[b * OUTPUTS..(b + 1) * OUTPUTS]
                     .try_into()
                     .expect("25")
             };
             let best = greedy_lowest_ties(&row(self.next_cache.output()));
-            let future = if t.terminal {
+            let future = if terminal {
                 0.0
             } else {
                 gamma * row(self.target_cache.output())[best]
             };
-            self.targets[b * OUTPUTS + t.action as usize] = t.reward + future;
+            self.targets[b * OUTPUTS + action as usize] = reward + future;
         }
         self.grad.resize(batch * OUTPUTS, 0.0);
         loss::huber(self.cache.output(), &self.targets, 1.0, &mut self.grad);
@@ -528,6 +596,9 @@ impl DroneTrainer {
                     .apply_head(&mut self.optimizer, &self.gradients, rng);
             }
         }
+        if let Some(moments) = self.learner.as_mut().and_then(|l| l.moments.as_mut()) {
+            moments.store_from(&mut self.optimizer);
+        }
         self.picked = picked;
         self.state.learn_steps += 1;
         if self
@@ -541,33 +612,101 @@ impl DroneTrainer {
     }
 }
 
+/// A faulty run's own memory as fault sites beside the online network and the target
+/// network (whose parameters are sites where they are): the exploration rate, and, only
+/// where the run's faults reach them, the replay memory (fine-tuning: its cached features;
+/// then the memory itself, see [`crate::learner::replay`]) and the optimizer's moments
+/// (see [`crate::learner::moments`]).
+struct LearnerSites {
+    /// `epsilon`: 1 less the greedy probability, written every iteration.
+    epsilon: Buffer,
+    /// Whether a fault reaches it: only then does its stored value act (fp32 would round
+    /// the f64 rate every other run keeps).
+    epsilon_struck: bool,
+    replay: Option<ReplayMemory>,
+    moments: Option<MomentSites>,
+    /// The plan has one-read faults, whose end after a step changes the sites.
+    one_read: bool,
+}
+
+/// The struck moments (faults included) into the optimizer, after an injection.
+fn refresh_moments(learner: &Option<LearnerSites>, optimizer: &mut OptimizerState) {
+    if let Some(moments) = learner.as_ref().and_then(|l| l.moments.as_ref()) {
+        moments.load_into(optimizer);
+    }
+}
+
 /// The sites a faulty run's faults may strike: the online network's, then the learner's own
-/// memory beside it (apart: the target network's parameters, `target.*`, and the
-/// exploration rate, `epsilon`), in the order [`train_under_faults`] prepared them.
+/// memory beside it (apart: the target network's parameters, `target.*`, the exploration
+/// rate, `epsilon`, and where struck the replay, `replay.*`, and the moments, `adam.*`), in
+/// the order [`train_under_faults`] prepared them.
 fn fault_sites<'a>(
     online: &'a mut C3f2,
     target: &'a mut C3f2,
-    epsilon: &'a mut Option<(Buffer, bool)>,
+    learner: &'a mut Option<LearnerSites>,
 ) -> Vec<&'a mut Buffer> {
     let mut sites = online.sites_mut();
     sites.extend(target.parameters_mut());
-    sites.extend(epsilon.as_mut().map(|(site, _)| site));
+    if let Some(learner) = learner.as_mut() {
+        sites.push(&mut learner.epsilon);
+        sites.extend(learner.replay.iter_mut().flat_map(|r| r.sites_mut()));
+        sites.extend(learner.moments.iter_mut().flat_map(|m| m.sites_mut()));
+    }
     sites
 }
 
-/// The learner's own memory a fine-tuning campaign may strike beside the online network,
+/// How the fine-tuning's replay stores a transition: conv features (the frozen layers'
+/// [`FEATURES`] outputs) in `replay_state_format` (default fp32, as the memory kept them
+/// before it was a site), rewards in `replay_reward_format` (default fp32).
+fn replay_formats(settings: &DroneSettings) -> ReplayFormats {
+    let fp32 = Format::Float(FloatFormat::Fp32);
+    ReplayFormats {
+        state_width: FEATURES,
+        states: settings.replay_state_format.unwrap_or(fp32),
+        rewards: settings.replay_reward_format.unwrap_or(fp32),
+    }
+}
+
+/// The parameters a run's optimizer updates, with their words: fc1's and fc2's when
+/// fine-tuning, every layer's offline.
+fn learned_parameters<'a>(network: &'a C3f2, settings: &DroneSettings) -> Vec<(&'a str, usize)> {
+    let skip = match settings.trainable {
+        Trainable::All => 0,
+        Trainable::Head => 6,
+    };
+    let parameters = network.parameters();
+    parameters[skip..]
+        .iter()
+        .map(|b| (b.name(), b.len()))
+        .collect()
+}
+
+/// The learner's own memory a training campaign may strike beside the online network,
 /// with formats: the target network's parameters (`target.<site>`, in the weights'
 /// format; fine-tuning reads only `target.fc1.*` and `target.fc2.*`, the frozen
-/// convolutions' features being cached) and the exploration rate (`epsilon`, fp32, 1 less
-/// the greedy probability, written every iteration).
-pub fn learner_site_formats(settings: &DroneSettings) -> Result<Vec<(String, navfi_core::Format)>> {
+/// convolutions' features being cached), the exploration rate (`epsilon`, fp32, 1 less
+/// the greedy probability, written every iteration), when fine-tuning the replay memory
+/// (`replay.*`: [`FEATURES`] words a state, see [`replay_formats`]) and the optimizer's
+/// moments (`adam.m.<site>`, `adam.v.<site>`, fp32, of every parameter it updates).
+pub fn learner_site_formats(settings: &DroneSettings) -> Result<Vec<(String, Format)>> {
     let network = initial_network(settings, TrialSeed::from_value(0))?;
-    let mut sites: Vec<(String, navfi_core::Format)> = network
+    let mut sites: Vec<(String, Format)> = network
         .parameters()
         .iter()
         .map(|b| (format!("{TARGET_PREFIX}{}", b.name()), b.format()))
         .collect();
     sites.push((EPSILON_SITE.to_string(), EPSILON_FORMAT));
+    if settings.trainable == Trainable::Head {
+        let replay = replay_formats(settings).sites();
+        sites.extend(replay.map(|(name, format)| (name.to_string(), format)));
+    }
+    for prefix in [FIRST_MOMENT_PREFIX, SECOND_MOMENT_PREFIX] {
+        sites.extend(
+            learned_parameters(&network, settings)
+                .into_iter()
+                .map(|(name, _)| (format!("{prefix}{name}"), MOMENT_FORMAT)),
+        );
+    }
     Ok(sites)
 }
 
@@ -590,6 +729,9 @@ pub struct FaultyTraining {
     pub injections: InjectionLog,
     /// The steps drawn for the plan's random-step faults, in plan order (empty without).
     pub drawn_steps: Vec<u64>,
+    /// Samples the learning steps rejected because the replay memory read back no
+    /// transition (faults in `replay.*`; see [`crate::learner::replay`]).
+    pub replay_rejected: u64,
 }
 
 /// A whole training run (from `start`'s parameters, if given) with `schedule`'s faults
@@ -619,28 +761,50 @@ pub fn train_under_faults(
         buffer.set_name(name);
         buffer.set_apart();
     }
-    let mut epsilon =
-        Buffer::new(EPSILON_SITE, EPSILON_FORMAT, 1).expect("one word is below the limit");
-    epsilon.set_apart();
-    let struck = schedule.plan().iter().any(|f| f.sites().reaches(&epsilon));
-    run.epsilon = Some((epsilon, struck));
+    // The replay and the moments are sites only where a fault reaches them: the replay's
+    // states alone are 2 x 10,000 x 1,024 words, which a run that does not strike them
+    // keeps as plain features.
+    let struck = |buffer: &Buffer| schedule.plan().iter().any(|f| f.sites().reaches(buffer));
+    let replay = match run.settings.trainable {
+        Trainable::Head => Some(ReplayMemory::new(
+            run.settings.replay_capacity,
+            replay_formats(&run.settings),
+        )?),
+        Trainable::All => None,
+    };
+    let moments = MomentSites::new(learned_parameters(&run.online, &run.settings).into_iter());
+    let epsilon = epsilon_site();
+    run.learner = Some(LearnerSites {
+        epsilon_struck: struck(&epsilon),
+        epsilon,
+        replay: replay.filter(|r| r.sites().any(struck)),
+        moments: Some(moments).filter(|m| m.sites().any(struck)),
+        one_read: schedule.has_one_read_faults(),
+    });
     let mut sites = run.online.sites();
     sites.extend(run.target.parameters());
-    sites.extend(run.epsilon.as_ref().map(|(site, _)| site));
+    if let Some(learner) = run.learner.as_ref() {
+        sites.push(&learner.epsilon);
+        sites.extend(learner.replay.iter().flat_map(|r| r.sites()));
+        sites.extend(learner.moments.iter().flat_map(|m| m.sites()));
+    }
     let mut faults = TrainingFaults::new(&schedule, &sites, seed)?;
     faults.start(&mut fault_sites(
         &mut run.online,
         &mut run.target,
-        &mut run.epsilon,
+        &mut run.learner,
     ))?;
+    refresh_moments(&run.learner, &mut run.optimizer);
     run.faults = Some(faults);
     run.train_until(run.settings.iterations)?;
     let faults = run.faults.take().expect("set above");
+    let learner = run.learner.take().expect("set above");
     Ok(FaultyTraining {
         network: run.online,
         episodes: run.state.episodes,
         iterations: run.state.iteration,
         injections: faults.finish(),
         drawn_steps,
+        replay_rejected: learner.replay.map_or(0, |r| r.rejected()),
     })
 }

@@ -1,6 +1,7 @@
-//! The DQN optimizer's moments as fault sites: `adam.m.<site>` and `adam.v.<site>` (Adam's
-//! and LazyAdam's first and second moment of each online-network parameter buffer, fp32 as
-//! the optimizer keeps them), apart buffers. The optimizer computes in its own vectors; in a
+//! The optimizer's moments as fault sites: `adam.m.<site>` and `adam.v.<site>` (Adam's
+//! and LazyAdam's first and second moment of each parameter buffer it updates, fp32 as the
+//! optimizer keeps them: every online parameter of the Grid World DQN, fc1's and fc2's of
+//! the drone fine-tuning), apart buffers. The optimizer computes in its own vectors; in a
 //! run whose faults reach these sites the buffers are the memory: copied into the optimizer
 //! after every injection, and each step's result written back through them (so stuck bits
 //! survive every update) and read again. A run no fault reaches never touches them.
@@ -18,12 +19,12 @@ pub const MOMENT_FORMAT: Format = Format::Float(FloatFormat::Fp32);
 /// The moments of a network's parameters (`names` and `lengths`, in parameter order) as
 /// buffers: every first moment, then every second.
 #[derive(Debug, Clone)]
-pub(super) struct MomentSites {
+pub struct MomentSites {
     buffers: Vec<Buffer>,
 }
 
 impl MomentSites {
-    /// Zeroed moments of parameters named `names` with `lengths` words each.
+    /// Zeroed moments of `parameters` (name and words of each, in the optimizer's order).
     pub fn new<'a>(parameters: impl Iterator<Item = (&'a str, usize)> + Clone) -> Self {
         let buffers = [FIRST_MOMENT_PREFIX, SECOND_MOMENT_PREFIX]
             .iter()
