@@ -18,6 +18,7 @@ use std::path::{Path, PathBuf};
 
 mod flights;
 mod outcomes;
+mod sites;
 
 /// What a report wrote.
 #[derive(Debug, Clone)]
@@ -106,9 +107,9 @@ pub fn write_report_with(
         .iter()
         .map(|(key, _, axes)| (key.as_str(), axes.mitigation.as_str()))
         .collect();
-    let outcomes =
-        outcomes::outcome_section(&outcomes::outcome_rows(&outcome_keys, &records), directory)?
-            + &outcomes::vulnerability_section(&mitigation_of, &records, directory)?;
+    let sections = sites::site_section(&summaries, drone, directory)?
+        + &outcomes::outcome_section(&outcomes::outcome_rows(&outcome_keys, &records), directory)?
+        + &outcomes::vulnerability_section(&mitigation_of, &records, directory)?;
     let html = page(
         &campaign,
         drone,
@@ -117,7 +118,7 @@ pub fn write_report_with(
         &comparisons,
         &figures,
         &pictures,
-        &outcomes,
+        &sections,
     )?;
     let index = directory.join("index.html");
     write_file(&index, html.as_bytes())?;
@@ -1269,7 +1270,8 @@ fn code_costs(codes: &[navfi_core::Protection], system: &StoredSystem) -> String
         .join("; ")
 }
 
-/// The page; `outcomes` is the outcome-class section (empty without golden runs).
+/// The page; `sections` are the sites side by side and the outcome classes (each empty
+/// where the campaign has none).
 #[allow(clippy::too_many_arguments)]
 fn page(
     campaign: &StoredCampaign,
@@ -1279,7 +1281,7 @@ fn page(
     comparisons: &[PairedComparison],
     figures: &[Figure],
     pictures: &[flights::Picture],
-    outcomes: &str,
+    sections: &str,
 ) -> Result<String> {
     let name = campaign.name.as_str();
     let mut html = String::new();
@@ -1403,7 +1405,7 @@ fn page(
         html.push_str("</tr>\n");
     }
     html.push_str("</table>\n");
-    html.push_str(outcomes);
+    html.push_str(sections);
     if !comparisons.is_empty() {
         html.push_str("<h2>Mitigation against none, paired on seeds</h2>\n<table>\n<tr><th>mitigated point</th><th>pairs</th><th>only baseline succeeded</th><th>only mitigated succeeded</th><th>success difference [95%]</th><th>McNemar p</th><th>mean reward difference [95%]</th><th>MSF difference, m [95%]</th></tr>\n");
         for c in comparisons {

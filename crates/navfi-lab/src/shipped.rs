@@ -6,7 +6,7 @@ use crate::campaign::{Campaign, GridAgent, Stage, System};
 use crate::error::Result;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-pub const CAMPAIGNS: [(&str, &str); 38] = [
+pub const CAMPAIGNS: [(&str, &str); 39] = [
     ("fig4a", include_str!("../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../campaigns/fig4b.toml")),
     (
@@ -57,6 +57,10 @@ pub const CAMPAIGNS: [(&str, &str); 38] = [
     (
         "learner-state",
         include_str!("../../../campaigns/learner-state.toml"),
+    ),
+    (
+        "learner-state-drone",
+        include_str!("../../../campaigns/learner-state-drone.toml"),
     ),
     (
         "vulnerability",

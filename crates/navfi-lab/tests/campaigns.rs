@@ -1378,6 +1378,18 @@ fn a_drone_fine_tuning_campaign_strikes_its_replay_and_moments_in_the_formats_it
         };
         assert_eq!(record.faults_applied, expected, "{}", record.point);
     }
+    // The report sets the three sites side by side, one row for the one fault.
+    report::write_report(&store, &dir.path().join("report")).unwrap();
+    let html = std::fs::read_to_string(dir.path().join("report/index.html")).unwrap();
+    assert!(html.contains("<h2>Fault sites side by side</h2>"));
+    let csv = std::fs::read_to_string(dir.path().join("report/sites.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(rows.len(), 3, "{csv}");
+    assert!(
+        rows.iter()
+            .all(|r| r.starts_with("\"stuck1 permanent, 6 faults\",") && r.contains(",6,")),
+        "{csv}"
+    );
     // Formats named for the replay are its sites' formats, and change the digest.
     let sites = |system: &str| {
         let c = try_drone_campaign_with(system, sweep, "", "training").unwrap();
