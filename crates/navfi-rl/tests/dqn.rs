@@ -277,11 +277,11 @@ fn the_target_network_and_epsilon_are_sites_only_patterns_naming_them_reach() {
         .unwrap()
     };
     let sites_struck = |run: &DqnRun| -> Vec<String> {
-        let list = &run.injections.faults;
-        let mut names: Vec<String> = list
+        let mut names: Vec<String> = run
+            .injections
             .faults
-            .iter()
-            .map(|f| list.sites[f.site as usize].clone())
+            .fault_sites()
+            .map(String::from)
             .collect();
         names.dedup();
         names
@@ -346,11 +346,12 @@ fn stuck_bits_in_the_replay_memory_survive_its_writes() {
     // Bit 31 of 5 state slots: those slots read a state past the map whatever is written.
     let stuck = train(&["stuck1:count=5:bits=31:site=replay.states"]);
     assert_eq!(stuck.injections.applied, 5);
-    let list = &stuck.injections.faults;
     assert!(
-        list.faults
-            .iter()
-            .all(|f| list.sites[f.site as usize] == "replay.states")
+        stuck
+            .injections
+            .faults
+            .fault_sites()
+            .all(|s| s == "replay.states")
     );
     // Reads: a batch every learn_every steps once the memory holds the warm-up; 5 of 500
     // slots always rejected. Were the bits overwritten at the slots' first rewrite (after
@@ -411,11 +412,12 @@ fn stuck_bits_in_adams_moments_survive_every_update() {
     let clean = train(&[]);
     // 256 words of fc2.weights: count 256 on bit 30 strikes each word's bit 30 once.
     let stuck = train(&["stuck1:count=256:bits=30:site=adam.m.fc2.weights"]);
-    let list = &stuck.injections.faults;
     assert!(
-        list.faults
-            .iter()
-            .all(|f| list.sites[f.site as usize] == "adam.m.fc2.weights")
+        stuck
+            .injections
+            .faults
+            .fault_sites()
+            .all(|s| s == "adam.m.fc2.weights")
     );
     assert_eq!(stuck.injections.applied, 256);
     assert_eq!(zeros(&stuck), 256);
@@ -426,11 +428,12 @@ fn stuck_bits_in_adams_moments_survive_every_update() {
     );
     // `*` is the online network's alone; SGD keeps no moments, so has no such sites.
     let everywhere = train(&["flip:count=40"]);
-    let list = &everywhere.injections.faults;
     assert!(
-        list.faults
-            .iter()
-            .all(|f| !list.sites[f.site as usize].starts_with("adam."))
+        everywhere
+            .injections
+            .faults
+            .fault_sites()
+            .all(|s| !s.starts_with("adam."))
     );
     let names = |settings: &DqnSettings| -> Vec<String> {
         navfi_rl::DqnPolicy::learner_site_formats(settings)

@@ -53,6 +53,11 @@ impl FaultList {
         self.faults.is_empty()
     }
 
+    /// The site name of each fault, in list order.
+    pub fn fault_sites(&self) -> impl Iterator<Item = &str> {
+        self.faults.iter().map(|f| self.site_name(f))
+    }
+
     /// Empties the list, keeping its allocations.
     pub fn clear(&mut self) {
         self.sites.clear();

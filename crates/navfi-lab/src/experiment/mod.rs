@@ -145,7 +145,7 @@ fn guard_mode(mitigation: Mitigation) -> Option<GuardMode> {
 fn struck_fields(log: &InjectionLog, sites: &[&Buffer]) -> (BTreeMap<String, u64>, bool) {
     let mut struck = BTreeMap::new();
     for fault in log.faults.faults.iter().filter(|f| f.before != f.after) {
-        let name = &log.faults.sites[fault.site as usize];
+        let name = log.faults.site_name(fault);
         let field = sites.iter().find(|b| b.name() == name).and_then(|b| {
             b.format()
                 .fields()
@@ -154,7 +154,7 @@ fn struck_fields(log: &InjectionLog, sites: &[&Buffer]) -> (BTreeMap<String, u64
         });
         let key = match field {
             Some(field) => format!("{name}:{}", field.kind.name()),
-            None => name.clone(),
+            None => name.to_string(),
         };
         *struck.entry(key).or_insert(0) += 1;
     }

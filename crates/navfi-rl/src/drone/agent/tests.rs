@@ -225,11 +225,11 @@ fn fine_tuning_faults_reach_the_target_network_and_epsilon_only_where_named() {
         train_under_faults(settings.clone(), seed, None, &FaultSchedule::new(plan)).unwrap()
     };
     let struck = |run: &FaultyTraining| -> Vec<String> {
-        let list = &run.injections.faults;
-        let mut names: Vec<String> = list
+        let mut names: Vec<String> = run
+            .injections
             .faults
-            .iter()
-            .map(|f| list.sites[f.site as usize].clone())
+            .fault_sites()
+            .map(String::from)
             .collect();
         names.sort();
         names.dedup();
@@ -304,12 +304,7 @@ fn fine_tuning_faults_reach_the_replay_and_the_moments_where_named_and_count_rej
         "flip:count=3:site=adam.m.fc2.bias",
     ]);
     assert_eq!(counted.injections.applied, 8);
-    let list = &counted.injections.faults;
-    let mut sites: Vec<&str> = list
-        .faults
-        .iter()
-        .map(|f| &*list.sites[f.site as usize])
-        .collect();
+    let mut sites: Vec<&str> = counted.injections.faults.fault_sites().collect();
     sites.sort();
     assert!(
         sites[..3].iter().all(|s| *s == "adam.m.fc2.bias"),
