@@ -1127,10 +1127,17 @@ fn settings_rows(
                 rows.push((
                     "adaptive exploration",
                     format!(
-                        "x = {}% (drop of a block's mean reward from the block before, of the maximum {}), \
+                        "x = {}% (drop of a block's mean reward from {}, of the maximum {}), \
                          y = {} episodes a block, alpha = {}, T = {} episodes; permanent below {}% \
                          of the maximum over the last y episodes, y episodes into the steady state",
                         a.drop_fraction * 100.0,
+                        match a.reference_blocks {
+                            0 => "the mean of every block since the last detection".to_string(),
+                            1 => "the block before".to_string(),
+                            k => format!(
+                                "the mean of up to {k} blocks before since the last detection"
+                            ),
+                        },
                         a.max_reward,
                         a.window,
                         a.alpha,

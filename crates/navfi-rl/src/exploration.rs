@@ -107,6 +107,18 @@ pub struct AdaptiveSettings {
     pub permanent_fraction: f64,
     /// The maximum reward of an episode (Grid World: 1, the goal).
     pub max_reward: f64,
+    /// The blocks a block's drop is measured from: the mean of up to this many blocks
+    /// before it since the last detection (1, the default: the block just before, the
+    /// paper's "within y consecutive episodes"; 0: every block since the last detection).
+    /// A longer reference averages out the binomial noise of two single blocks, which
+    /// raises most of the fault-free false alarms (campaigns/README.md). Left out of stored
+    /// settings at 1, so older campaigns' digests stand.
+    #[serde(skip_serializing_if = "is_one")]
+    pub reference_blocks: u32,
+}
+
+fn is_one(value: &u32) -> bool {
+    *value == 1
 }
 
 impl Default for AdaptiveSettings {
@@ -118,6 +130,7 @@ impl Default for AdaptiveSettings {
             steady_episodes: 100,
             permanent_fraction: 0.5,
             max_reward: 1.0,
+            reference_blocks: 1,
         }
     }
 }
@@ -174,7 +187,9 @@ pub struct AdaptiveExploration {
     recent: std::collections::VecDeque<f64>,
     block_sum: f64,
     block_episodes: u32,
-    previous_block: Option<f64>,
+    /// The blocks since the last detection a drop is measured from, oldest first (at most
+    /// `reference_blocks` of them, but for 0).
+    previous_blocks: std::collections::VecDeque<f64>,
     quiet_until: u64,
     steady_since: Option<u64>,
     schedule_start: u64,
@@ -203,7 +218,7 @@ impl AdaptiveExploration {
             recent: Default::default(),
             block_sum: 0.0,
             block_episodes: 0,
-            previous_block: None,
+            previous_blocks: Default::default(),
             quiet_until: 0,
             steady_since: None,
             schedule_start: 0,
@@ -249,8 +264,14 @@ impl AdaptiveExploration {
             _ => {}
         }
         if let Some(block) = block_mean {
-            let previous = self.previous_block.replace(block);
-            let drop = previous.map_or(0.0, |p| (p - block) / s.max_reward);
+            let reference = (!self.previous_blocks.is_empty()).then(|| {
+                self.previous_blocks.iter().sum::<f64>() / self.previous_blocks.len() as f64
+            });
+            self.previous_blocks.push_back(block);
+            if s.reference_blocks > 0 && self.previous_blocks.len() > s.reference_blocks as usize {
+                self.previous_blocks.pop_front();
+            }
+            let drop = reference.map_or(0.0, |p| (p - block) / s.max_reward);
             if drop > s.drop_fraction {
                 let f_t = episode as f64 / s.steady_episodes.max(1) as f64;
                 let before = self.rate;
@@ -265,7 +286,7 @@ impl AdaptiveExploration {
                 self.steady_since = None;
                 // The raised rate itself lowers the next block's reward: that block is
                 // the new reference, not a test.
-                self.previous_block = None;
+                self.previous_blocks.clear();
                 return;
             }
         }
@@ -293,7 +314,7 @@ impl AdaptiveExploration {
             self.steady_since = None;
             self.quiet_until = episode + window as u64;
             // As after a transient: the reset rate's block is a reference, not a test.
-            self.previous_block = None;
+            self.previous_blocks.clear();
             self.block_sum = 0.0;
             self.block_episodes = 0;
         }
@@ -445,5 +466,48 @@ mod adaptive_tests {
             e += 1;
         }
         assert_eq!(a.events[0].episode, 199);
+    }
+
+    /// Blocks of 50 episodes with these mean rewards (successes 1, the rest 0).
+    fn blocks(means: &[f64]) -> impl Iterator<Item = f64> + '_ {
+        means.iter().flat_map(|&m| {
+            let wins = (m * 50.0).round() as usize;
+            (0..50).map(move |k| if k < wins { 1.0 } else { 0.0 })
+        })
+    }
+
+    fn transients(reference_blocks: u32, means: &[f64]) -> Vec<u64> {
+        // T past the run: no steady state, so no permanent test.
+        let settings = AdaptiveSettings {
+            reference_blocks,
+            steady_episodes: 1000,
+            ..AdaptiveSettings::default()
+        };
+        let mut a = AdaptiveExploration::new(EpsilonSchedule::default(), settings);
+        for (e, r) in blocks(means).enumerate() {
+            a.end_episode(e as u64, r);
+        }
+        a.events
+            .iter()
+            .filter(|e| e.fault == DetectedFault::Transient)
+            .map(|e| e.episode)
+            .collect()
+    }
+
+    #[test]
+    fn a_longer_reference_sees_a_lucky_block_as_noise_and_a_real_drop_as_a_drop() {
+        // 0.96 then 0.68: 0.28 below the block before, 0.24 below the three blocks' mean.
+        let lucky = [0.9, 0.9, 0.96, 0.68];
+        assert_eq!(transients(1, &lucky), [199]);
+        assert!(transients(3, &lucky).is_empty());
+        assert!(transients(0, &lucky).is_empty());
+        let real = [0.9, 0.9, 0.96, 0.3];
+        for reference in [0, 1, 3] {
+            assert_eq!(transients(reference, &real), [199], "{reference}");
+        }
+        // After a detection the reference starts again: the next block (0.3 below) is not
+        // tested, the one after is measured from it alone.
+        assert_eq!(transients(3, &[0.9, 0.9, 0.96, 0.3, 0.0, 0.0]), [199]);
+        assert_eq!(transients(3, &[0.9, 0.9, 0.96, 0.3, 0.6, 0.3]), [199, 299]);
     }
 }

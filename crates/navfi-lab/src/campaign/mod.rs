@@ -27,7 +27,8 @@
 //! `final_learning_rate`, `batch`, `learn_every`, `target_sync`, `tie_tolerance`,
 //! `final_tie_tolerance` and `replay_reward_format` over their defaults (`navfi_rl::DqnSettings`). With
 //! `mitigation = ["none", "adaptive-exploration"]`, `[evaluation] adaptive = {
-//! steady_episodes = 100 }` (and `drop_fraction`, `window`, `alpha`, `permanent_fraction`)
+//! steady_episodes = 100 }` (and `drop_fraction`, `window`, `alpha`, `permanent_fraction`,
+//! `reference_blocks`)
 //! sets adaptive exploration over the paper's values ([`AdaptiveOverrides`]).
 //!
 //! A Grid World `policy = "model.onnx"` (or a policy file of `navfi import`) is a user's own
@@ -729,6 +730,10 @@ pub struct AdaptiveOverrides {
     /// fault is assumed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub permanent_fraction: Option<f64>,
+    /// The blocks a drop is measured from (1: the block before; 0: every block since the
+    /// last detection); see `navfi_rl::AdaptiveSettings::reference_blocks`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_blocks: Option<u32>,
 }
 
 impl AdaptiveOverrides {
@@ -745,6 +750,7 @@ impl AdaptiveOverrides {
             alpha: self.alpha.unwrap_or(base.alpha),
             steady_episodes: self.steady_episodes.unwrap_or(base.steady_episodes),
             permanent_fraction: self.permanent_fraction.unwrap_or(base.permanent_fraction),
+            reference_blocks: self.reference_blocks.unwrap_or(base.reference_blocks),
             ..base
         }
     }
