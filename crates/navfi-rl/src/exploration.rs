@@ -79,13 +79,14 @@ mod tests {
 ///
 /// The paper's transient test, "the cumulative reward drop exceeds x% within y consecutive
 /// episodes", is read as: training runs in blocks of y consecutive episodes, and a transient
-/// is assumed when a block's cumulative reward falls below the previous block's by more than
-/// x% of the most a block can earn (y x the maximum reward); the block after a detection,
-/// whose reward the raised exploration itself lowers, is the next reference, not a test.
-/// This is the reading that keeps fault-free alarms near zero: a moving mean tested every
-/// episode (10 episodes wide, over the peak of the last 50) raised about 10 false detections
-/// in a fault-free tabular run on middle, 0.5 when 50 wide; the blocks 0.05 (200 seeds;
-/// campaigns/README.md).
+/// is assumed when a block's cumulative reward falls below the mean of the blocks before it
+/// since the last detection ([`AdaptiveSettings::reference_blocks`]) by more than x% of the
+/// most a block can earn (y x the maximum reward); the block after a detection, whose
+/// reward the raised exploration itself lowers, is the next reference, not a test. This is
+/// the reading that keeps fault-free alarms near zero: a moving mean tested every episode
+/// (10 episodes wide, over the peak of the last 50) raised about 10 false detections in a
+/// fault-free tabular run on middle, 0.5 when 50 wide; blocks against the block before
+/// 0.09, against every block since the last detection 0.007 (campaigns/README.md).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct AdaptiveSettings {
@@ -108,17 +109,13 @@ pub struct AdaptiveSettings {
     /// The maximum reward of an episode (Grid World: 1, the goal).
     pub max_reward: f64,
     /// The blocks a block's drop is measured from: the mean of up to this many blocks
-    /// before it since the last detection (1, the default: the block just before, the
-    /// paper's "within y consecutive episodes"; 0: every block since the last detection).
-    /// A longer reference averages out the binomial noise of two single blocks, which
-    /// raises most of the fault-free false alarms (campaigns/README.md). Left out of stored
-    /// settings at 1, so older campaigns' digests stand.
-    #[serde(skip_serializing_if = "is_one")]
+    /// before it since the last detection, or with 0 (the default) of every block since
+    /// then; 1 is the block just before (navfi's reading until December 2026). A longer
+    /// reference averages out the binomial noise of two single blocks, which raised most of
+    /// the fault-free false alarms: fault-free detections a trial on middle, 1 / 4 / 0
+    /// blocks, tabular 0.086 / 0.044 / 0.007 (1000 seeds), DQN 0.38 / 0.22 / 0.17 (100
+    /// seeds), with real faults still detected (campaigns/README.md).
     pub reference_blocks: u32,
-}
-
-fn is_one(value: &u32) -> bool {
-    *value == 1
 }
 
 impl Default for AdaptiveSettings {
@@ -130,7 +127,7 @@ impl Default for AdaptiveSettings {
             steady_episodes: 100,
             permanent_fraction: 0.5,
             max_reward: 1.0,
-            reference_blocks: 1,
+            reference_blocks: 0,
         }
     }
 }

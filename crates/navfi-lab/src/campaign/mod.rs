@@ -730,8 +730,10 @@ pub struct AdaptiveOverrides {
     /// fault is assumed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub permanent_fraction: Option<f64>,
-    /// The blocks a drop is measured from (1: the block before; 0: every block since the
-    /// last detection); see `navfi_rl::AdaptiveSettings::reference_blocks`.
+    /// The blocks a drop is measured from (0: every block since the last detection; 1: the
+    /// block before); see `navfi_rl::AdaptiveSettings::reference_blocks`. A parsed campaign
+    /// with adaptive exploration always carries it (its digest then says the reading);
+    /// `None` is a campaign stored before the key existed, which ran with 1.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference_blocks: Option<u32>,
 }
@@ -750,7 +752,7 @@ impl AdaptiveOverrides {
             alpha: self.alpha.unwrap_or(base.alpha),
             steady_episodes: self.steady_episodes.unwrap_or(base.steady_episodes),
             permanent_fraction: self.permanent_fraction.unwrap_or(base.permanent_fraction),
-            reference_blocks: self.reference_blocks.unwrap_or(base.reference_blocks),
+            reference_blocks: self.reference_blocks.unwrap_or(1),
             ..base
         }
     }
@@ -1284,6 +1286,19 @@ fn evaluation(
             }
             *adaptive.get_ref()
         }
+    };
+    // The reading in the stored campaign, so a change of the default changes the digest.
+    let adaptive = if mitigations.contains(&Mitigation::AdaptiveExploration) {
+        AdaptiveOverrides {
+            reference_blocks: Some(
+                adaptive
+                    .reference_blocks
+                    .unwrap_or(navfi_rl::AdaptiveSettings::default().reference_blocks),
+            ),
+            ..adaptive
+        }
+    } else {
+        adaptive
     };
     let golden = table.golden.as_ref().is_some_and(|g| *g.get_ref());
     Ok(Evaluation {

@@ -283,6 +283,26 @@ fn adaptive_settings_are_checked_and_applied_over_the_agents_defaults() {
         adaptive.window, 50,
         "the paper's y where the file is silent"
     );
+    // The reference reading is stored with every adaptive campaign: the default (every
+    // block since the last detection) and the older reading are two campaigns; a stored
+    // campaign from before the key ran the block before.
+    assert_eq!(campaign.evaluation.adaptive.reference_blocks, Some(0));
+    assert_eq!(adaptive.reference_blocks, 0);
+    let older = parse(&with(&format!(
+        "[evaluation]\nmitigation = [\"none\", \"adaptive-exploration\"]\nadaptive = {{ steady_episodes = 104, alpha = 0.5, reference_blocks = 1 }}\n{sweep}"
+    )))
+    .unwrap();
+    assert_ne!(older.digest(), campaign.digest());
+    let before_the_key = crate::campaign::AdaptiveOverrides {
+        reference_blocks: None,
+        ..campaign.evaluation.adaptive
+    };
+    assert_eq!(
+        before_the_key
+            .over(navfi_rl::AdaptiveSettings::default())
+            .reference_blocks,
+        1
+    );
     // Stored without the table when it is empty, as campaigns were before it existed.
     let plain = parse(&with(sweep)).unwrap();
     let json = serde_json::to_string(&plain.evaluation).unwrap();
