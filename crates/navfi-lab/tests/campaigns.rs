@@ -2293,6 +2293,32 @@ fn a_coordinate_network_is_fed_row_and_column() {
 }
 
 #[test]
+fn a_golden_training_trial_names_the_bit_fields_struck_in_the_learners_memory() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = dqn_campaign(
+        "training",
+        "golden = true",
+        "model = \"stuck1\"\ncount = 3\nsite = [\"replay.states\", \"adam.m.fc2.weights\"]",
+    )
+    .unwrap();
+    let mut store = Store::open(&dir.path().join("s.sqlite"), &c, false).unwrap();
+    run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    for record in store.records().unwrap() {
+        let struck = record.metrics.golden.expect("compared").struck;
+        let (site, fields): (&str, &[&str]) = if record.point.contains("replay") {
+            ("replay.states", &["integer"])
+        } else {
+            ("adam.m.fc2.weights", &["sign", "exponent", "mantissa"])
+        };
+        assert!(!struck.is_empty(), "{}", record.point);
+        for key in struck.keys() {
+            let (name, field) = key.split_once(':').expect("site:field");
+            assert!(name == site && fields.contains(&field), "{key}");
+        }
+    }
+}
+
+#[test]
 fn a_training_trial_is_compared_with_the_same_training_without_faults() {
     let dir = tempfile::tempdir().unwrap();
     let text = |golden: &str| {

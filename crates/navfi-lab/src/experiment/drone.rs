@@ -127,7 +127,7 @@ impl<'a> DroneExperiment<'a> {
             let twin = self.twin(point, repetition, seed)?;
             let mut comparison = compare_flights(&flights, &decisions, &twin, alarms > 0);
             let network = self.system.network_of(point.policy).as_network();
-            (comparison.struck, comparison.truncated) = struck_fields(&log, &network.sites());
+            (comparison.struck, comparison.truncated) = struck_fields(&log, &network.sites(), &[]);
             metrics.golden = Some(comparison);
         }
         Ok((metrics, log, flights))
@@ -245,8 +245,9 @@ impl<'a> DroneExperiment<'a> {
                 fine_tune_and_fly(&FaultSchedule::default(), None, Some(&mut twin_decisions))?;
             let twin: Vec<_> = twin.into_iter().zip(twin_decisions).collect();
             let mut comparison = compare_flights(&flights, &decisions, &twin, false);
+            let learner = navfi_rl::drone::agent::learner_site_formats(&settings)?;
             (comparison.struck, comparison.truncated) =
-                struck_fields(&run.injections, &run.network.sites());
+                struck_fields(&run.injections, &run.network.sites(), &learner);
             metrics.golden = Some(comparison);
         }
         metrics.steps += run.iterations;

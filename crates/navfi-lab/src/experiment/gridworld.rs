@@ -268,8 +268,14 @@ impl<'a> GridWorldExperiment<'a> {
             let twin =
                 train_agent(&self.world, agent, extra, adaptive, &none, seed).map_err(fail)?;
             let mut comparison = compare_training(&self.world, &run, &twin);
+            let learner = match agent {
+                GridAgent::Dqn(settings) => {
+                    DqnPolicy::learner_site_formats(settings).map_err(fail)?
+                }
+                _ => Vec::new(),
+            };
             (comparison.struck, comparison.truncated) =
-                struck_fields(&run.injections, &run.policy.sites());
+                struck_fields(&run.injections, &run.policy.sites(), &learner);
             Some(comparison)
         } else {
             None
@@ -342,7 +348,7 @@ impl<'a> GridWorldExperiment<'a> {
                 .get_or_init(|| Golden::of(&self.world, &slot.agent, policy));
             let mut comparison = golden.compare(&self.world, &result);
             (comparison.struck, comparison.truncated) =
-                struck_fields(&result.injections, &policy.sites());
+                struck_fields(&result.injections, &policy.sites(), &[]);
             comparison
         });
         let first = &result.rollouts[0];

@@ -15,8 +15,8 @@ use crate::error::{Error, Result};
 use crate::record::{TrialRecord, fault_digest};
 use drone::DroneExperiment;
 use gridworld::GridWorldExperiment;
-use navfi_core::Buffer;
 use navfi_core::TrialSeed;
+use navfi_core::{Buffer, Format};
 use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
 use navfi_rl::drone::{Flight, Pose};
 use navfi_rl::{FaultSchedule, InjectionLog, Safeguard};
@@ -141,13 +141,23 @@ fn guard_mode(mitigation: Mitigation) -> Option<GuardMode> {
 }
 
 /// The bits `log`'s kept faults changed, by `site:field` of the site's format among
-/// `sites` (a site not among them by its name alone), and whether the list was cut.
-fn struck_fields(log: &InjectionLog, sites: &[&Buffer]) -> (BTreeMap<String, u64>, bool) {
+/// `sites` or, for the learner's own memory in training, `learner` (a site among neither by
+/// its name alone), and whether the list was cut.
+fn struck_fields(
+    log: &InjectionLog,
+    sites: &[&Buffer],
+    learner: &[(String, Format)],
+) -> (BTreeMap<String, u64>, bool) {
     let mut struck = BTreeMap::new();
     for fault in log.faults.faults.iter().filter(|f| f.before != f.after) {
         let name = log.faults.site_name(fault);
-        let field = sites.iter().find(|b| b.name() == name).and_then(|b| {
-            b.format()
+        let format = sites
+            .iter()
+            .find(|b| b.name() == name)
+            .map(|b| b.format())
+            .or_else(|| learner.iter().find(|(n, _)| n == name).map(|(_, f)| *f));
+        let field = format.and_then(|format| {
+            format
                 .fields()
                 .into_iter()
                 .find(|f| f.mask() & (1 << fault.bit) != 0)
