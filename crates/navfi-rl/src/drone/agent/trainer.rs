@@ -11,8 +11,8 @@ use crate::faults::TrainingFaults;
 use crate::faults::{Clock, FaultSchedule, InjectionLog};
 use crate::greedy::greedy_lowest_ties;
 use crate::learner::{
-    EPSILON_FORMAT, EPSILON_SITE, FIRST_MOMENT_PREFIX, MOMENT_FORMAT, MomentSites, ReplayFormats,
-    ReplayMemory, SECOND_MOMENT_PREFIX, TARGET_PREFIX, epsilon_site,
+    EPSILON_FORMAT, EPSILON_SITE, FIRST_MOMENT_PREFIX, MOMENT_FORMAT, MomentSites, REPLAY_SITES,
+    ReplayFormats, ReplayMemory, SECOND_MOMENT_PREFIX, TARGET_PREFIX, epsilon_site,
 };
 use navfi_core::{Buffer, FloatFormat, Format, TrialRng, TrialSeed};
 use navfi_nn::c3f2::{C3f2, C3f2Cache, C3f2Gradients, FEATURES, INPUTS, OUTPUTS};
@@ -765,19 +765,24 @@ pub fn train_under_faults(
     // states alone are 2 x 10,000 x 1,024 words, which a run that does not strike them
     // keeps as plain features.
     let struck = |buffer: &Buffer| schedule.plan().iter().any(|f| f.sites().reaches(buffer));
+    // Apart sites are reached only by a pattern naming them: asked by name, so a trial that
+    // does not strike the replay never allocates its buffers.
+    let replay_struck = REPLAY_SITES
+        .iter()
+        .any(|name| schedule.plan().iter().any(|f| f.sites().names(name)));
     let replay = match run.settings.trainable {
-        Trainable::Head => Some(ReplayMemory::new(
+        Trainable::Head if replay_struck => Some(ReplayMemory::new(
             run.settings.replay_capacity,
             replay_formats(&run.settings),
         )?),
-        Trainable::All => None,
+        _ => None,
     };
     let moments = MomentSites::new(learned_parameters(&run.online, &run.settings).into_iter());
     let epsilon = epsilon_site();
     run.learner = Some(LearnerSites {
         epsilon_struck: struck(&epsilon),
         epsilon,
-        replay: replay.filter(|r| r.sites().any(struck)),
+        replay,
         moments: Some(moments).filter(|m| m.sites().any(struck)),
         one_read: schedule.has_one_read_faults(),
     });
