@@ -116,6 +116,13 @@ pub struct AdaptiveSettings {
     /// blocks, tabular 0.086 / 0.044 / 0.007 (1000 seeds), DQN 0.38 / 0.22 / 0.17 (100
     /// seeds), with real faults still detected (campaigns/README.md).
     pub reference_blocks: u32,
+    /// T of the permanent test alone: the episodes since the schedule (re)started before
+    /// the agent counts as steady (times 2^n after n permanent detections); `None` is
+    /// `steady_episodes`. T is a median, so with it about half the fault-free seeds are
+    /// still learning when the test starts, and a slow one is taken for a permanent fault;
+    /// an upper percentile of the measured T (the shipped campaigns give the 90th) waits
+    /// for them (campaigns/README.md). f(t) keeps `steady_episodes`.
+    pub permanent_steady_episodes: Option<u32>,
 }
 
 impl Default for AdaptiveSettings {
@@ -128,6 +135,7 @@ impl Default for AdaptiveSettings {
             permanent_fraction: 0.5,
             max_reward: 1.0,
             reference_blocks: 0,
+            permanent_steady_episodes: None,
         }
     }
 }
@@ -250,9 +258,10 @@ impl AdaptiveExploration {
             self.rate = self.base.end; // not a hair above it after many subtractions
         }
         // The steady state: the constant rate, and the episodes fault-free training takes to
-        // reach steady exploitation (T, as long again for each slowing) since the schedule
-        // (re)started.
-        let settle = s.steady_episodes as u64 * (1u64 << self.permanent_detections.min(32));
+        // reach steady exploitation (T, or the permanent test's own, as long again for each
+        // slowing) since the schedule (re)started.
+        let steady_episodes = s.permanent_steady_episodes.unwrap_or(s.steady_episodes);
+        let settle = steady_episodes as u64 * (1u64 << self.permanent_detections.min(32));
         let steady =
             self.rate <= self.base.end && episode + 1 >= self.schedule_start.saturating_add(settle);
         match (steady, self.steady_since) {
@@ -463,6 +472,36 @@ mod adaptive_tests {
             e += 1;
         }
         assert_eq!(a.events[0].episode, 199);
+        // The permanent test's own T moves the check and leaves the transient raise's f(t)
+        // (steady_episodes) alone.
+        let settings = AdaptiveSettings {
+            permanent_steady_episodes: Some(137),
+            ..AdaptiveSettings::default()
+        };
+        let mut a = AdaptiveExploration::new(EpsilonSchedule::default(), settings);
+        let mut e = 0;
+        while a.events.is_empty() {
+            a.end_episode(e, 0.0);
+            e += 1;
+        }
+        assert_eq!(a.events[0].episode, 136 + 50);
+        let late = AdaptiveSettings {
+            permanent_steady_episodes: Some(1000),
+            ..AdaptiveSettings::default()
+        };
+        let mut a = AdaptiveExploration::new(EpsilonSchedule::default(), late);
+        for (e, r) in failing(500, 5, 600).enumerate() {
+            a.end_episode(e as u64, r);
+        }
+        let first = a.events[0];
+        assert_eq!(
+            (first.fault, first.episode),
+            (DetectedFault::Transient, 549)
+        );
+        assert!(
+            (first.rate_after - (0.05 + 0.8 * 0.4)).abs() < 1e-9,
+            "{first:?}"
+        );
     }
 
     /// Blocks of 50 episodes with these mean rewards (successes 1, the rest 0).

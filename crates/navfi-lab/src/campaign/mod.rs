@@ -736,6 +736,11 @@ pub struct AdaptiveOverrides {
     /// `None` is a campaign stored before the key existed, which ran with 1.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference_blocks: Option<u32>,
+    /// T of the permanent test alone (the shipped campaigns give the 90th percentile of the
+    /// measured T); left out, `steady_episodes`. See
+    /// `navfi_rl::AdaptiveSettings::permanent_steady_episodes`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub permanent_steady_episodes: Option<u32>,
 }
 
 impl AdaptiveOverrides {
@@ -753,6 +758,9 @@ impl AdaptiveOverrides {
             steady_episodes: self.steady_episodes.unwrap_or(base.steady_episodes),
             permanent_fraction: self.permanent_fraction.unwrap_or(base.permanent_fraction),
             reference_blocks: self.reference_blocks.unwrap_or(1),
+            permanent_steady_episodes: self
+                .permanent_steady_episodes
+                .or(base.permanent_steady_episodes),
             ..base
         }
     }
@@ -773,6 +781,7 @@ impl AdaptiveOverrides {
         for (name, value) in [
             ("window", self.window),
             ("steady_episodes", self.steady_episodes),
+            ("permanent_steady_episodes", self.permanent_steady_episodes),
         ] {
             if value == Some(0) {
                 return Some(format!("{name} must be at least 1"));

@@ -303,6 +303,24 @@ fn adaptive_settings_are_checked_and_applied_over_the_agents_defaults() {
             .reference_blocks,
         1
     );
+    // The permanent test's own T: absent, steady_episodes serves (and the stored campaign
+    // is as before the key); given, it is applied and in the digest.
+    assert_eq!(adaptive.permanent_steady_episodes, None);
+    let json = serde_json::to_string(&campaign.evaluation).unwrap();
+    assert!(!json.contains("permanent_steady_episodes"), "{json}");
+    let later = parse(&with(&format!(
+        "[evaluation]\nmitigation = [\"none\", \"adaptive-exploration\"]\nadaptive = {{ steady_episodes = 104, alpha = 0.5, permanent_steady_episodes = 137 }}\n{sweep}"
+    )))
+    .unwrap();
+    assert_ne!(later.digest(), campaign.digest());
+    let settings = later
+        .evaluation
+        .adaptive
+        .over(navfi_rl::AdaptiveSettings::default());
+    assert_eq!(
+        (settings.steady_episodes, settings.permanent_steady_episodes),
+        (104, Some(137))
+    );
     // Stored without the table when it is empty, as campaigns were before it existed.
     let plain = parse(&with(sweep)).unwrap();
     let json = serde_json::to_string(&plain.evaluation).unwrap();
@@ -323,6 +341,10 @@ fn adaptive_settings_are_checked_and_applied_over_the_agents_defaults() {
         (
             "adaptive = { steady_episodes = 100 }",
             "the mitigation axis does not have it",
+        ),
+        (
+            "mitigation = [\"none\", \"adaptive-exploration\"]\nadaptive = { permanent_steady_episodes = 0 }",
+            "permanent_steady_episodes must be at least 1",
         ),
     ] {
         let (line, message) = error_at(&with(&format!("[evaluation]\n{table}\n{sweep}")));
