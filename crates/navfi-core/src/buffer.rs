@@ -16,7 +16,7 @@
 use crate::error::{Error, Result};
 use crate::fault::{AppliedFault, FaultModel, Persistence};
 use crate::format::Format;
-use rand::Rng;
+use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
 /// Largest number of words a buffer may hold, so that word indices fit a fault record's `u32`.
@@ -219,11 +219,18 @@ impl Buffer {
     /// index order.
     pub fn write_stochastic<R: Rng + ?Sized>(&mut self, start: usize, values: &[f32], rng: &mut R) {
         let end = start + values.len();
-        let words = self.words[start..end].iter_mut().zip(values);
         // One match on the format, not one a word: this loop is every optimizer step.
         match self.format {
-            Format::Fixed(q) => words.for_each(|(word, &x)| *word = q.encode_stochastic(x, rng)),
-            Format::Float(f) => words.for_each(|(word, &x)| *word = f.encode_stochastic(x, rng)),
+            Format::Fixed(q) => {
+                stochastic_chunks(values, &mut self.words[start..end], rng, |x, u| {
+                    q.encode_stochastic_with(x, u)
+                })
+            }
+            Format::Float(f) => {
+                stochastic_chunks(values, &mut self.words[start..end], rng, |x, u| {
+                    f.encode_stochastic_with(x, u)
+                })
+            }
         }
         self.after_bulk_write(start, end);
     }
@@ -246,20 +253,27 @@ impl Buffer {
             }
             return;
         }
-        // No stuck bits and no read faults: encode and decode in one tight loop.
-        match self.format {
-            Format::Fixed(q) => {
-                for (&index, &x) in indices.iter().zip(values) {
-                    let word = q.encode_stochastic(x, rng);
-                    self.words[index as usize] = word;
-                    self.values[index as usize] = q.decode(word);
+        // No stuck bits and no read faults: encode a chunk, then store and decode it.
+        let mut words = [0u32; STOCHASTIC_CHUNK];
+        for (indices, values) in indices
+            .chunks(STOCHASTIC_CHUNK)
+            .zip(values.chunks(STOCHASTIC_CHUNK))
+        {
+            let words = &mut words[..values.len()];
+            match self.format {
+                Format::Fixed(q) => {
+                    stochastic_chunks(values, words, rng, |x, u| q.encode_stochastic_with(x, u));
+                    for (&index, &word) in indices.iter().zip(words.iter()) {
+                        self.words[index as usize] = word;
+                        self.values[index as usize] = q.decode(word);
+                    }
                 }
-            }
-            Format::Float(f) => {
-                for (&index, &x) in indices.iter().zip(values) {
-                    let word = f.encode_stochastic(x, rng);
-                    self.words[index as usize] = word;
-                    self.values[index as usize] = f.decode(word);
+                Format::Float(f) => {
+                    stochastic_chunks(values, words, rng, |x, u| f.encode_stochastic_with(x, u));
+                    for (&index, &word) in indices.iter().zip(words.iter()) {
+                        self.words[index as usize] = word;
+                        self.values[index as usize] = f.decode(word);
+                    }
                 }
             }
         }
@@ -553,6 +567,32 @@ fn upsert_sorted<T>(
         _ => {
             entries.push(fresh());
             entries.len() - 1
+        }
+    }
+}
+
+/// Values a bulk stochastic write encodes at a time: their uniforms drawn first, in order,
+/// then the rounding in a loop free of the generator, which vectorises.
+const STOCHASTIC_CHUNK: usize = 64;
+
+/// `words[k] = encode(values[k], u_k)` with `u_k` the k-th `f64` drawn from `rng`: the
+/// draws and words of one `encode_stochastic` a value in order, a chunk at a time.
+#[inline]
+fn stochastic_chunks<R: Rng + ?Sized>(
+    values: &[f32],
+    words: &mut [u32],
+    rng: &mut R,
+    encode: impl Fn(f32, f64) -> u32,
+) {
+    let mut uniforms = [0f64; STOCHASTIC_CHUNK];
+    for (values, words) in values
+        .chunks(STOCHASTIC_CHUNK)
+        .zip(words.chunks_mut(STOCHASTIC_CHUNK))
+    {
+        let uniforms = &mut uniforms[..values.len()];
+        uniforms.iter_mut().for_each(|u| *u = rng.random::<f64>());
+        for ((word, &x), &u) in words.iter_mut().zip(values).zip(uniforms.iter()) {
+            *word = encode(x, u);
         }
     }
 }

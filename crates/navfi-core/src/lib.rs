@@ -47,6 +47,7 @@ macro_rules! serde_as_text {
 }
 
 pub mod buffer;
+pub mod cpu;
 pub mod error;
 pub mod fault;
 pub mod format;

@@ -106,11 +106,10 @@ pub fn relu(values: &mut [f32]) {
 
 /// ReLU's backward: zeroes `grad` where the forward output was not positive.
 pub fn relu_backward(output: &[f32], grad: &mut [f32]) {
-    grad.iter_mut().zip(output).for_each(|(g, &y)| {
-        if y <= 0.0 {
-            *g = 0.0;
-        }
-    });
+    // A select, not a branch, so the loop vectorises.
+    grad.iter_mut()
+        .zip(output)
+        .for_each(|(g, &y)| *g = if y <= 0.0 { 0.0 } else { *g });
 }
 
 #[cfg(test)]

@@ -83,6 +83,11 @@ pub struct Cache {
     /// The hot input index of each row, after [`Mlp::forward_batch_one_hot`]; empty after
     /// [`Mlp::forward_batch`].
     hot: Vec<u32>,
+    /// A one-hot pass's distinct hot indices in first-seen order, each row's place among
+    /// them, and scratch marking the indices seen (every entry `u32::MAX` between passes).
+    distinct: Vec<u32>,
+    row_of: Vec<u32>,
+    seen: Vec<u32>,
 }
 
 impl Cache {
@@ -103,6 +108,9 @@ pub struct Gradients {
     /// Whether the first layer's weight gradient is known zero outside `touched` (so the
     /// next one-hot pass clears those columns only, not the whole matrix).
     first_layer_sparse: bool,
+    /// The first layer's weight gradient of a one-hot pass, inputs x outputs: each row's
+    /// output gradient adds to one contiguous row here instead of a strided column.
+    transposed: Vec<f32>,
 }
 
 impl Gradients {
@@ -282,23 +290,40 @@ impl Mlp {
 
     /// As [`forward_batch`](Self::forward_batch) on one-hot inputs, row `b` all zeros but a
     /// 1.0 at `hot[b]`, with the same results to the bit: the first layer gathers a weight
-    /// column a row (the input matrix is never built). Panics if an index is not below
-    /// [`inputs`](Self::inputs).
+    /// column a row (the input matrix is never built), and each distinct index is passed
+    /// once, its rows copies. Panics if an index is not below [`inputs`](Self::inputs).
     pub fn forward_batch_one_hot(&self, hot: &[u32], cache: &mut Cache) {
         let batch = hot.len();
+        let first = &self.layers[0];
+        let (inputs, outputs) = (first.inputs(), first.outputs());
+        // Rows of one state are the same numbers: each distinct state is passed once, in
+        // first-seen order, and its rows copied (a batch of 64 on a 5 x 5 map holds at most
+        // 25 states).
+        cache.seen.resize(inputs, u32::MAX);
+        cache.distinct.clear();
+        cache.row_of.clear();
+        for &i in hot {
+            assert!((i as usize) < inputs, "hot index {i} of {inputs} inputs");
+            let seen = &mut cache.seen[i as usize];
+            if *seen == u32::MAX {
+                *seen = cache.distinct.len() as u32;
+                cache.distinct.push(i);
+            }
+            cache.row_of.push(*seen);
+        }
+        for &i in &cache.distinct {
+            cache.seen[i as usize] = u32::MAX;
+        }
         cache.values.resize(self.layers.len() + 1, Vec::new());
-        cache.batch = batch;
+        cache.batch = cache.distinct.len();
         cache.hot.clear();
         cache.hot.extend_from_slice(hot);
         cache.values[0].clear();
-        let first = &self.layers[0];
-        let (inputs, outputs) = (first.inputs(), first.outputs());
         let (weights, bias) = (first.weights.values(), first.bias.values());
         let out = &mut cache.values[1];
-        out.resize(batch * outputs, 0.0);
-        for (y, &i) in out.chunks_exact_mut(outputs).zip(hot) {
+        out.resize(cache.distinct.len() * outputs, 0.0);
+        for (y, &i) in out.chunks_exact_mut(outputs).zip(&cache.distinct) {
             let i = i as usize;
-            assert!(i < inputs, "hot index {i} of {inputs} inputs");
             // `bias + weight * 1.0`, as the sparse path of `affine` computes it.
             for (o, (y, &b)) in y.iter_mut().zip(bias).enumerate() {
                 *y = b + weights[o * inputs + i];
@@ -308,6 +333,19 @@ impl Mlp {
             relu(out);
         }
         self.forward_layers(1, cache);
+        // Every row from its state's: row b's state was first seen at or before b, so
+        // filling from the last row down never overwrites a row still to be read.
+        for values in &mut cache.values[1..] {
+            let width = values.len() / cache.distinct.len().max(1);
+            values.resize(batch * width, 0.0);
+            for (b, &from) in cache.row_of.iter().enumerate().rev() {
+                let from = from as usize;
+                if from != b {
+                    values.copy_within(from * width..(from + 1) * width, b * width);
+                }
+            }
+        }
+        cache.batch = batch;
     }
 
     /// The batch pass from layer `from` on: `cache.values[from]` holds that layer's input.
@@ -356,6 +394,7 @@ impl Mlp {
                     gb,
                     &mut gradients.touched,
                     gradients.first_layer_sparse,
+                    &mut gradients.transposed,
                 );
                 gradients.first_layer_sparse = true;
                 continue;
@@ -428,6 +467,9 @@ impl Mlp {
 /// full input (each row adds its output gradient to its hot column, rows in order), writing
 /// only the columns the batch touches: the columns of the last such pass are cleared first
 /// (`was_sparse`; else the whole matrix). `touched` becomes the new sorted distinct columns.
+/// The sums run in `transposed` (inputs x outputs, contiguous a column), each entry from 0.0
+/// in row order as in place, then are copied into their columns.
+#[allow(clippy::too_many_arguments)]
 fn one_hot_backward(
     hot: &[u32],
     grad_output: &[f32],
@@ -436,6 +478,7 @@ fn one_hot_backward(
     grad_bias: &mut [f32],
     touched: &mut Vec<u32>,
     was_sparse: bool,
+    transposed: &mut Vec<f32>,
 ) {
     let outputs = grad_bias.len();
     if was_sparse {
@@ -446,15 +489,31 @@ fn one_hot_backward(
     } else {
         grad_weights.fill(0.0);
     }
-    grad_bias.fill(0.0);
-    for (&i, g) in hot.iter().zip(grad_output.chunks_exact(outputs)) {
-        grad_bias.iter_mut().zip(g).for_each(|(gb, &go)| *gb += go);
-        for (o, &go) in g.iter().enumerate() {
-            grad_weights[o * inputs + i as usize] += go;
-        }
-    }
     touched.clear();
     touched.extend_from_slice(hot);
     touched.sort_unstable();
     touched.dedup();
+    transposed.resize(inputs * outputs, 0.0);
+    for &i in touched.iter() {
+        let i = i as usize;
+        transposed[i * outputs..(i + 1) * outputs].fill(0.0);
+    }
+    grad_bias.fill(0.0);
+    for (&i, g) in hot.iter().zip(grad_output.chunks_exact(outputs)) {
+        grad_bias.iter_mut().zip(g).for_each(|(gb, &go)| *gb += go);
+        let i = i as usize;
+        transposed[i * outputs..(i + 1) * outputs]
+            .iter_mut()
+            .zip(g)
+            .for_each(|(gw, &go)| *gw += go);
+    }
+    for &i in touched.iter() {
+        let i = i as usize;
+        for (o, &g) in transposed[i * outputs..(i + 1) * outputs]
+            .iter()
+            .enumerate()
+        {
+            grad_weights[o * inputs + i] = g;
+        }
+    }
 }

@@ -33,6 +33,12 @@ fn lab_error(error: navfi_lab::Error) -> PyErr {
 
 #[pymodule]
 fn _navfi(module: &Bound<'_, PyModule>) -> PyResult<()> {
+    let missing = navfi_core::cpu::missing_features();
+    if !missing.is_empty() {
+        return Err(pyo3::exceptions::PyImportError::new_err(
+            navfi_core::cpu::missing_features_message(&missing),
+        ));
+    }
     module.add("__version__", env!("CARGO_PKG_VERSION"))?;
     module.add_class::<format::Format>()?;
     module.add_class::<faults::FaultSpec>()?;

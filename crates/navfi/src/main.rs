@@ -70,6 +70,14 @@ fn die_on_closed_pipes() {
 fn main() -> ExitCode {
     #[cfg(unix)]
     die_on_closed_pipes();
+    let missing = navfi_core::cpu::missing_features();
+    if !missing.is_empty() {
+        eprintln!(
+            "navfi: {}",
+            navfi_core::cpu::missing_features_message(&missing)
+        );
+        return ExitCode::FAILURE;
+    }
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Formats(args) => commands::formats::run(&args),
