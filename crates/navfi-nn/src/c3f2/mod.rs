@@ -22,6 +22,9 @@ pub const INPUTS: usize = 3 * INPUT_SIDE * INPUT_SIDE;
 pub const OUTPUTS: usize = 25;
 /// Features: conv3's outputs after ReLU, fc1's inputs (what fine-tuning caches).
 pub const FEATURES: usize = FCS[0].0;
+/// Where fc1 and fc2 begin in [`C3f2::parameters`] (after each convolution's weights and
+/// bias): the buffers a fine-tuning of the head trains.
+pub const HEAD_PARAMETERS: usize = 2 * CONVS.len();
 
 const CONVS: [ConvShape; 3] = [
     ConvShape {

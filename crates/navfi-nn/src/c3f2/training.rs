@@ -277,7 +277,10 @@ impl C3f2 {
         grads: &C3f2Gradients,
         rng: &mut R,
     ) {
-        let gradients: Vec<&[f32]> = grads.parameters[6..].iter().map(|g| &g[..]).collect();
+        let gradients: Vec<&[f32]> = grads.parameters[HEAD_PARAMETERS..]
+            .iter()
+            .map(|g| &g[..])
+            .collect();
         let mut parameters: Vec<&mut Buffer> = self
             .fcs
             .iter_mut()

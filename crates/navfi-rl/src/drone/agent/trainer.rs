@@ -629,6 +629,23 @@ struct LearnerSites {
     one_read: bool,
 }
 
+impl LearnerSites {
+    /// The learner's sites, in the order of [`fault_sites`]: `epsilon`, then the replay's
+    /// and the moments' where struck.
+    fn sites(&self) -> impl Iterator<Item = &Buffer> {
+        std::iter::once(&self.epsilon)
+            .chain(self.replay.iter().flat_map(|r| r.sites()))
+            .chain(self.moments.iter().flat_map(|m| m.sites()))
+    }
+
+    /// [`sites`](Self::sites), to change.
+    fn sites_mut(&mut self) -> impl Iterator<Item = &mut Buffer> {
+        std::iter::once(&mut self.epsilon)
+            .chain(self.replay.iter_mut().flat_map(|r| r.sites_mut()))
+            .chain(self.moments.iter_mut().flat_map(|m| m.sites_mut()))
+    }
+}
+
 /// The struck moments (faults included) into the optimizer, after an injection.
 fn refresh_moments(learner: &Option<LearnerSites>, optimizer: &mut OptimizerState) {
     if let Some(moments) = learner.as_ref().and_then(|l| l.moments.as_ref()) {
@@ -647,11 +664,7 @@ fn fault_sites<'a>(
 ) -> Vec<&'a mut Buffer> {
     let mut sites = online.sites_mut();
     sites.extend(target.parameters_mut());
-    if let Some(learner) = learner.as_mut() {
-        sites.push(&mut learner.epsilon);
-        sites.extend(learner.replay.iter_mut().flat_map(|r| r.sites_mut()));
-        sites.extend(learner.moments.iter_mut().flat_map(|m| m.sites_mut()));
-    }
+    sites.extend(learner.iter_mut().flat_map(LearnerSites::sites_mut));
     sites
 }
 
@@ -672,7 +685,7 @@ fn replay_formats(settings: &DroneSettings) -> ReplayFormats {
 fn learned_parameters<'a>(network: &'a C3f2, settings: &DroneSettings) -> Vec<(&'a str, usize)> {
     let skip = match settings.trainable {
         Trainable::All => 0,
-        Trainable::Head => 6,
+        Trainable::Head => navfi_nn::c3f2::HEAD_PARAMETERS,
     };
     let parameters = network.parameters();
     parameters[skip..]
@@ -788,11 +801,7 @@ pub fn train_under_faults(
     });
     let mut sites = run.online.sites();
     sites.extend(run.target.parameters());
-    if let Some(learner) = run.learner.as_ref() {
-        sites.push(&learner.epsilon);
-        sites.extend(learner.replay.iter().flat_map(|r| r.sites()));
-        sites.extend(learner.moments.iter().flat_map(|m| m.sites()));
-    }
+    sites.extend(run.learner.iter().flat_map(LearnerSites::sites));
     let mut faults = TrainingFaults::new(&schedule, &sites, seed)?;
     faults.start(&mut fault_sites(
         &mut run.online,
