@@ -121,7 +121,9 @@ pub struct AdaptiveSettings {
     /// `steady_episodes`. T is a median, so with it about half the fault-free seeds are
     /// still learning when the test starts, and a slow one is taken for a permanent fault;
     /// an upper percentile of the measured T (the shipped campaigns give the 90th) waits
-    /// for them (campaigns/README.md). f(t) keeps `steady_episodes`.
+    /// for most of them (measured, DQN on middle: 0.17 fault-free detections a trial from
+    /// the median, 0.15 from the 90th percentile, not resolved; the slow tail stays;
+    /// campaigns/README.md). f(t) keeps `steady_episodes`.
     pub permanent_steady_episodes: Option<u32>,
 }
 
