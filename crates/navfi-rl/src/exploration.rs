@@ -353,6 +353,18 @@ mod adaptive_tests {
         })
     }
 
+    /// Episodes of reward 0 from the start until the first detection; the detector and the
+    /// next episode.
+    fn zero_rewards_until_a_detection(settings: AdaptiveSettings) -> (AdaptiveExploration, u64) {
+        let mut a = AdaptiveExploration::new(EpsilonSchedule::default(), settings);
+        let mut e = 0;
+        while a.events.is_empty() {
+            a.end_episode(e, 0.0);
+            e += 1;
+        }
+        (a, e)
+    }
+
     #[test]
     fn without_detections_it_is_the_base_schedule() {
         let mut a =
@@ -441,13 +453,7 @@ mod adaptive_tests {
 
     #[test]
     fn a_low_reward_at_the_steady_rate_is_a_permanent_fault_and_slows_the_decay() {
-        let mut a =
-            AdaptiveExploration::new(EpsilonSchedule::default(), AdaptiveSettings::default());
-        let mut e = 0;
-        while a.events.is_empty() {
-            a.end_episode(e, 0.0);
-            e += 1;
-        }
+        let (mut a, e) = zero_rewards_until_a_detection(AdaptiveSettings::default());
         let first = a.events[0];
         assert_eq!(first.fault, DetectedFault::Permanent);
         assert_eq!(first.episode, 149); // episodes 100 to 149 at the steady rate: a window of 50
@@ -467,12 +473,7 @@ mod adaptive_tests {
             steady_episodes: 150,
             ..AdaptiveSettings::default()
         };
-        let mut a = AdaptiveExploration::new(EpsilonSchedule::default(), settings);
-        let mut e = 0;
-        while a.events.is_empty() {
-            a.end_episode(e, 0.0);
-            e += 1;
-        }
+        let (a, _) = zero_rewards_until_a_detection(settings);
         assert_eq!(a.events[0].episode, 199);
         // The permanent test's own T moves the check and leaves the transient raise's f(t)
         // (steady_episodes) alone.
@@ -480,12 +481,7 @@ mod adaptive_tests {
             permanent_steady_episodes: Some(137),
             ..AdaptiveSettings::default()
         };
-        let mut a = AdaptiveExploration::new(EpsilonSchedule::default(), settings);
-        let mut e = 0;
-        while a.events.is_empty() {
-            a.end_episode(e, 0.0);
-            e += 1;
-        }
+        let (a, _) = zero_rewards_until_a_detection(settings);
         assert_eq!(a.events[0].episode, 136 + 50);
         let late = AdaptiveSettings {
             permanent_steady_episodes: Some(1000),
