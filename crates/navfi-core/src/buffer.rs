@@ -437,22 +437,67 @@ impl Buffer {
         }
     }
 
-    /// Undoes one memory fault: word `index` gets `before` back if it holds `after`, else
-    /// `Err` with the word found. Stuck bits are forced as in any write. Panics if `index`
-    /// is out of range.
-    #[inline]
-    pub(crate) fn restore_word(
-        &mut self,
-        index: usize,
-        before: u32,
-        after: u32,
-    ) -> std::result::Result<(), u32> {
-        let found = self.words[index];
-        if found != after {
-            return Err(found);
+    /// Undoes the memory (transient-M) faults among `faults`, all of them this buffer's,
+    /// last first: each word gets its recorded `before` back (stuck bits forced as in any
+    /// write), provided it still holds its `after`. Other persistences are skipped. Errors:
+    /// [`Error::WordOutOfRange`], or [`Error::ReplayMismatch`] with the word found; the faults
+    /// after the failing one (in list order) are undone by then, the rest are not.
+    pub(crate) fn undo_memory_faults(&mut self, faults: &[AppliedFault]) -> Result<()> {
+        if self.stuck.is_empty() && self.read_faults.is_empty() {
+            // The common case (a campaign's inject, run, undo on a buffer with nothing
+            // stuck and no read armed) as a tight loop, with the format matched once: what
+            // `set_word` does there, without its checks a word.
+            return match self.format {
+                Format::Fixed(q) => self.undo_plain(faults, |w| q.decode(w)),
+                Format::Float(f) => self.undo_plain(faults, |w| f.decode(w)),
+            };
         }
-        self.set_word(index, before);
+        for fault in faults.iter().rev() {
+            if fault.persistence != Persistence::Memory {
+                continue;
+            }
+            let index = self.checked_word(fault)?;
+            self.set_word(index, fault.before);
+        }
         Ok(())
+    }
+
+    /// [`undo_memory_faults`](Self::undo_memory_faults) where nothing is stuck and no read
+    /// is armed.
+    #[inline]
+    fn undo_plain(&mut self, faults: &[AppliedFault], decode: impl Fn(u32) -> f32) -> Result<()> {
+        let mask = self.format.word_mask();
+        for fault in faults.iter().rev() {
+            if fault.persistence != Persistence::Memory {
+                continue;
+            }
+            let index = self.checked_word(fault)?;
+            let word = fault.before & mask;
+            self.words[index] = word;
+            self.values[index] = decode(word);
+        }
+        Ok(())
+    }
+
+    /// The index of `fault`'s word, if it is in range and holds the fault's `after`.
+    #[inline]
+    fn checked_word(&self, fault: &AppliedFault) -> Result<usize> {
+        let index = fault.index as usize;
+        match self.words.get(index) {
+            None => Err(Error::WordOutOfRange {
+                site: self.name.clone(),
+                index,
+                len: self.words.len(),
+            }),
+            Some(&found) if found != fault.after => Err(Error::ReplayMismatch {
+                site: self.name.clone(),
+                index,
+                bit: fault.bit,
+                expected: fault.after,
+                found,
+            }),
+            Some(_) => Ok(index),
+        }
     }
 
     /// Makes reads of word `index` see `value` (encoded to the format, nearest) until the read

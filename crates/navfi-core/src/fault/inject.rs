@@ -111,24 +111,17 @@ impl FaultList {
     pub fn undo<'a>(&self, sites: impl IntoIterator<Item = &'a mut Buffer>) -> Result<()> {
         let mut buffers: Vec<&mut Buffer> = sites.into_iter().collect();
         let slots = self.slots(&buffers)?;
-        for fault in self
-            .faults
-            .iter()
-            .rev()
-            .filter(|f| f.persistence == Persistence::Memory)
-        {
-            let buffer = &mut *buffers[slots[fault.site as usize]];
-            let index = fault.index as usize;
-            buffer.check_index(index)?;
-            if let Err(found) = buffer.restore_word(index, fault.before, fault.after) {
-                return Err(Error::ReplayMismatch {
-                    site: buffer.name().to_string(),
-                    index,
-                    bit: fault.bit,
-                    expected: fault.after,
-                    found,
-                });
-            }
+        // Last first, a run of one site's faults at a time (an injection's faults come as
+        // one run a site).
+        let mut end = self.faults.len();
+        while end > 0 {
+            let site = self.faults[end - 1].site;
+            let start = self.faults[..end]
+                .iter()
+                .rposition(|f| f.site != site)
+                .map_or(0, |before| before + 1);
+            buffers[slots[site as usize]].undo_memory_faults(&self.faults[start..end])?;
+            end = start;
         }
         Ok(())
     }

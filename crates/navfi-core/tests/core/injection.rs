@@ -360,6 +360,35 @@ fn undo_restores_the_buffer_bit_for_bit() {
     assert!(again.undo([&mut a]).is_err());
 }
 
+/// Undo on a buffer with stuck bits (not the plain path): the flips go, the stuck bits stay.
+#[test]
+fn undo_beside_stuck_bits_keeps_them_stuck() {
+    let mut rng = rng(29);
+    let mut buffer = random_buffer("w", Format::fixed(1, 4, 11), 400, &mut rng);
+    let mut stuck = FaultList::new();
+    "stuck1:count=300"
+        .parse::<FaultSpec>()
+        .unwrap()
+        .inject([&mut buffer], &mut rng, &mut stuck)
+        .unwrap();
+    let with_stuck = buffer.clone();
+    let mut flips = FaultList::new();
+    let applied = "flip:ber=0.05"
+        .parse::<FaultSpec>()
+        .unwrap()
+        .inject([&mut buffer], &mut rng, &mut flips)
+        .unwrap();
+    assert!(applied > 100, "{applied}");
+    // Some flips met a stuck bit and were masked; the rest changed the buffer.
+    assert!(flips.faults.iter().any(|f| f.before == f.after));
+    assert_ne!(buffer, with_stuck);
+    flips.undo([&mut buffer]).unwrap();
+    assert_eq!(buffer, with_stuck);
+    for fault in &stuck.faults {
+        assert_eq!(buffer.word(fault.index as usize) >> fault.bit & 1, 1);
+    }
+}
+
 #[test]
 fn faults_on_bits_of_one_word_chain_their_words_and_undo_in_order() {
     // Every bit of a 2-word buffer flipped: each word is hit 8 times in a row, and each
