@@ -73,27 +73,50 @@ pub fn affine_backward(
             }
             continue;
         }
-        for (o, &go) in g.iter().enumerate() {
-            if go == 0.0 {
-                continue;
-            }
+        for_each_nonzero(g, |o, go| {
             for (w, &xi) in grad_weights[o * inputs..(o + 1) * inputs].iter_mut().zip(x) {
                 *w += go * xi;
             }
-        }
+        });
     }
     if let Some(grad_input) = grad_input {
         grad_input.fill(0.0);
         for b in 0..batch {
             let g = &grad_output[b * outputs..(b + 1) * outputs];
             let gi = &mut grad_input[b * inputs..(b + 1) * inputs];
-            for (o, &go) in g.iter().enumerate() {
-                if go == 0.0 {
-                    continue;
-                }
+            for_each_nonzero(g, |o, go| {
                 for (x, &w) in gi.iter_mut().zip(&weights[o * inputs..(o + 1) * inputs]) {
                     *x += go * w;
                 }
+            });
+        }
+    }
+}
+
+/// Outputs up to which [`for_each_nonzero`] gathers the non-zero ones first.
+const GATHERED_OUTPUTS: usize = 32;
+
+/// Calls `f(o, g[o])` for every `o` with `g[o] != 0.0` (NaN included), in increasing `o`.
+/// A short row's non-zero entries are gathered first without a branch an entry: a DQN's
+/// loss touches one action of each row, at random, and a branch on each output mispredicts
+/// about once a row.
+#[inline]
+fn for_each_nonzero(g: &[f32], mut f: impl FnMut(usize, f32)) {
+    if g.len() <= GATHERED_OUTPUTS {
+        let mut found = [0u8; GATHERED_OUTPUTS];
+        let mut count = 0;
+        for (o, &go) in g.iter().enumerate() {
+            // count <= o < g.len(): always in range.
+            found[count] = o as u8;
+            count += usize::from(go != 0.0);
+        }
+        for &o in &found[..count] {
+            f(usize::from(o), g[usize::from(o)]);
+        }
+    } else {
+        for (o, &go) in g.iter().enumerate() {
+            if go != 0.0 {
+                f(o, go);
             }
         }
     }
@@ -152,6 +175,27 @@ mod tests {
             for i in 0..10 {
                 assert_eq!(gw[o * 10 + i], go[o] * x[i]);
             }
+        }
+    }
+
+    #[test]
+    fn nonzero_outputs_come_in_order_nan_in_and_both_zeros_out() {
+        for len in [0, 1, 4, GATHERED_OUTPUTS, GATHERED_OUTPUTS + 1, 70] {
+            let g: Vec<f32> = (0..len)
+                .map(|o| match o % 5 {
+                    0 => 0.0,
+                    1 => -0.0,
+                    2 => f32::NAN,
+                    _ => o as f32 - 40.0,
+                })
+                .collect();
+            let mut seen = Vec::new();
+            for_each_nonzero(&g, |o, go| seen.push((o, go.to_bits())));
+            let expected: Vec<(usize, u32)> = (0..len)
+                .filter(|o| o % 5 >= 2)
+                .map(|o| (o, g[o].to_bits()))
+                .collect();
+            assert_eq!(seen, expected, "{len}");
         }
     }
 

@@ -107,6 +107,9 @@ fn flush_tiny(value: f32) -> f32 {
 pub struct OptimizerState {
     optimizer: Optimizer,
     step: i32,
+    /// Adam's bias corrections `1 - beta^step` for the current step (0 for SGD), worked out
+    /// once a step rather than once a buffer.
+    corrections: (f32, f32),
     first: Vec<Vec<f32>>,
     second: Vec<Vec<f32>>,
     scratch: Vec<f32>,
@@ -120,6 +123,7 @@ impl OptimizerState {
         Self {
             optimizer,
             step: 0,
+            corrections: corrections(optimizer, 0),
             first: lengths.iter().map(|&n| vec![0.0; n]).collect(),
             second: lengths.iter().map(|&n| vec![0.0; n]).collect(),
             scratch: Vec::new(),
@@ -157,6 +161,7 @@ impl OptimizerState {
             ));
         }
         (self.step, self.first, self.second) = (step, first, second);
+        self.corrections = corrections(self.optimizer, step);
         Ok(())
     }
 
@@ -186,6 +191,7 @@ impl OptimizerState {
     /// Starts a step: what [`update`](Self::update) then does to each buffer is that step's.
     pub fn begin_step(&mut self) {
         self.step += 1;
+        self.corrections = corrections(self.optimizer, self.step);
     }
 
     /// The current step's update of parameter buffer number `index` (in the order of the
@@ -277,8 +283,7 @@ impl OptimizerState {
     }
 
     fn adam_constants(&self, learning_rate: f32, beta1: f32, beta2: f32, epsilon: f32) -> Adam {
-        let correction1 = 1.0 - beta1.powi(self.step);
-        let correction2 = 1.0 - beta2.powi(self.step);
+        let (correction1, correction2) = self.corrections;
         Adam {
             learning_rate,
             beta1,
@@ -288,6 +293,16 @@ impl OptimizerState {
             correction2,
             folded_step: learning_rate * correction2.sqrt() / correction1,
         }
+    }
+}
+
+/// Adam's bias corrections `(1 - beta1^step, 1 - beta2^step)` (0 for SGD).
+fn corrections(optimizer: Optimizer, step: i32) -> (f32, f32) {
+    match optimizer {
+        Optimizer::Adam { beta1, beta2, .. } | Optimizer::LazyAdam { beta1, beta2, .. } => {
+            (1.0 - beta1.powi(step), 1.0 - beta2.powi(step))
+        }
+        Optimizer::Sgd { .. } => (0.0, 0.0),
     }
 }
 
