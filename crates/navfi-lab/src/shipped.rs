@@ -6,7 +6,7 @@ use crate::campaign::{Campaign, GridAgent, Stage, System};
 use crate::error::Result;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-pub const CAMPAIGNS: [(&str, &str); 39] = [
+pub const CAMPAIGNS: [(&str, &str); 40] = [
     ("fig4a", include_str!("../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../campaigns/fig4b.toml")),
     (
@@ -28,6 +28,10 @@ pub const CAMPAIGNS: [(&str, &str); 39] = [
     ("fig7a", include_str!("../../../campaigns/fig7a.toml")),
     ("fig7b", include_str!("../../../campaigns/fig7b.toml")),
     ("fig9a", include_str!("../../../campaigns/fig9a.toml")),
+    (
+        "fig9a-encodings",
+        include_str!("../../../campaigns/fig9a-encodings.toml"),
+    ),
     ("fig9b", include_str!("../../../campaigns/fig9b.toml")),
     (
         "fig9b-vanleer",
@@ -98,7 +102,7 @@ pub const CAMPAIGNS: [(&str, &str); 39] = [
 
 /// The shipped policy files the drone campaigns name (relative to the campaign files), compiled
 /// in too.
-pub const POLICIES: [(&str, &[u8]); 4] = [
+pub const POLICIES: [(&str, &[u8]); 5] = [
     (
         "../models/drone-long.navfi",
         include_bytes!("../../../models/drone-long.navfi"),
@@ -114,6 +118,10 @@ pub const POLICIES: [(&str, &[u8]); 4] = [
     (
         "../models/drone-long-q1.10.5.navfi",
         include_bytes!("../../../models/drone-long-q1.10.5.navfi"),
+    ),
+    (
+        "../models/drone-long-sm1.4.11.navfi",
+        include_bytes!("../../../models/drone-long-sm1.4.11.navfi"),
     ),
 ];
 
