@@ -253,28 +253,46 @@ impl Buffer {
             }
             return;
         }
-        // No stuck bits and no read faults: encode a chunk, then store and decode it.
+        // No stuck bits and no read faults: encode a chunk, then store and decode it, with
+        // the format matched once.
+        match self.format {
+            Format::Fixed(q) => self.write_chunks_at(
+                indices,
+                values,
+                rng,
+                |x, u| q.encode_stochastic_with(x, u),
+                |w| q.decode(w),
+            ),
+            Format::Float(f) => self.write_chunks_at(
+                indices,
+                values,
+                rng,
+                |x, u| f.encode_stochastic_with(x, u),
+                |w| f.decode(w),
+            ),
+        }
+    }
+
+    /// [`write_stochastic_at`](Self::write_stochastic_at) where nothing is stuck and no
+    /// read is armed: a chunk of words encoded ([`stochastic_chunks`]), then stored.
+    #[inline]
+    fn write_chunks_at<R: Rng + ?Sized>(
+        &mut self,
+        indices: &[u32],
+        values: &[f32],
+        rng: &mut R,
+        encode: impl Fn(f32, f64) -> u32,
+        decode: impl Fn(u32) -> f32,
+    ) {
         let mut words = [0u32; STOCHASTIC_CHUNK];
         for (indices, values) in indices
             .chunks(STOCHASTIC_CHUNK)
             .zip(values.chunks(STOCHASTIC_CHUNK))
         {
             let words = &mut words[..values.len()];
-            match self.format {
-                Format::Fixed(q) => {
-                    stochastic_chunks(values, words, rng, |x, u| q.encode_stochastic_with(x, u));
-                    for (&index, &word) in indices.iter().zip(words.iter()) {
-                        self.words[index as usize] = word;
-                        self.values[index as usize] = q.decode(word);
-                    }
-                }
-                Format::Float(f) => {
-                    stochastic_chunks(values, words, rng, |x, u| f.encode_stochastic_with(x, u));
-                    for (&index, &word) in indices.iter().zip(words.iter()) {
-                        self.words[index as usize] = word;
-                        self.values[index as usize] = f.decode(word);
-                    }
-                }
+            stochastic_chunks(values, words, rng, &encode);
+            for (&index, &word) in indices.iter().zip(words.iter()) {
+                self.store_plain(index as usize, word, decode(word));
             }
         }
     }
@@ -430,8 +448,7 @@ impl Buffer {
                 fault.before = last.1;
             }
             let after = fault.model.apply(fault.before, bit);
-            self.words[index] = after;
-            self.values[index] = decode(after);
+            self.store_plain(index, after, decode(after));
             fault.after = after;
             last = (index, after);
         }
@@ -443,40 +460,48 @@ impl Buffer {
     /// [`Error::WordOutOfRange`], or [`Error::ReplayMismatch`] with the word found; the faults
     /// after the failing one (in list order) are undone by then, the rest are not.
     pub(crate) fn undo_memory_faults(&mut self, faults: &[AppliedFault]) -> Result<()> {
-        if self.stuck.is_empty() && self.read_faults.is_empty() {
-            // The common case (a campaign's inject, run, undo on a buffer with nothing
-            // stuck and no read armed) as a tight loop, with the format matched once: what
-            // `set_word` does there, without its checks a word.
-            return match self.format {
-                Format::Fixed(q) => self.undo_plain(faults, |w| q.decode(w)),
-                Format::Float(f) => self.undo_plain(faults, |w| f.decode(w)),
-            };
+        if !self.stuck.is_empty() || !self.read_faults.is_empty() {
+            return self.undo_each(faults, Self::set_word);
         }
+        // The common case (a campaign's inject, run, undo on a buffer with nothing stuck
+        // and no read armed): what `set_word` does there, without its checks a word, and
+        // the format matched once.
+        let mask = self.format.word_mask();
+        match self.format {
+            Format::Fixed(q) => self.undo_each(faults, |buffer, index, word| {
+                let word = word & mask;
+                buffer.store_plain(index, word, q.decode(word))
+            }),
+            Format::Float(f) => self.undo_each(faults, |buffer, index, word| {
+                let word = word & mask;
+                buffer.store_plain(index, word, f.decode(word))
+            }),
+        }
+    }
+
+    /// Calls `store(self, index, before)` for each memory fault of `faults`, last first,
+    /// after checking its word ([`checked_word`](Self::checked_word)).
+    #[inline]
+    fn undo_each(
+        &mut self,
+        faults: &[AppliedFault],
+        mut store: impl FnMut(&mut Self, usize, u32),
+    ) -> Result<()> {
         for fault in faults.iter().rev() {
-            if fault.persistence != Persistence::Memory {
-                continue;
+            if fault.persistence == Persistence::Memory {
+                let index = self.checked_word(fault)?;
+                store(self, index, fault.before);
             }
-            let index = self.checked_word(fault)?;
-            self.set_word(index, fault.before);
         }
         Ok(())
     }
 
-    /// [`undo_memory_faults`](Self::undo_memory_faults) where nothing is stuck and no read
-    /// is armed.
+    /// Stores `word` and its decoded `value` at `index`, nothing else: for a buffer with
+    /// nothing stuck and no read armed.
     #[inline]
-    fn undo_plain(&mut self, faults: &[AppliedFault], decode: impl Fn(u32) -> f32) -> Result<()> {
-        let mask = self.format.word_mask();
-        for fault in faults.iter().rev() {
-            if fault.persistence != Persistence::Memory {
-                continue;
-            }
-            let index = self.checked_word(fault)?;
-            let word = fault.before & mask;
-            self.words[index] = word;
-            self.values[index] = decode(word);
-        }
-        Ok(())
+    fn store_plain(&mut self, index: usize, word: u32, value: f32) {
+        self.words[index] = word;
+        self.values[index] = value;
     }
 
     /// The index of `fault`'s word, if it is in range and holds the fault's `after`.

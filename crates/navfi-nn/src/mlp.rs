@@ -387,7 +387,7 @@ impl Mlp {
             let grad_here = &above[0];
             if k == 0 && !cache.hot.is_empty() {
                 one_hot_backward(
-                    &cache.hot,
+                    cache,
                     grad_here,
                     layer.inputs(),
                     gw,
@@ -466,12 +466,13 @@ impl Mlp {
 /// The first layer's gradients on one-hot inputs, as [`affine_backward`] computes them on the
 /// full input (each row adds its output gradient to its hot column, rows in order), writing
 /// only the columns the batch touches: the columns of the last such pass are cleared first
-/// (`was_sparse`; else the whole matrix). `touched` becomes the new sorted distinct columns.
+/// (`was_sparse`; else the whole matrix). `touched` becomes the pass's distinct columns
+/// (found by the forward pass, `cache.distinct`), sorted.
 /// The sums run in `transposed` (inputs x outputs, contiguous a column), each entry from 0.0
 /// in row order as in place, then are copied into their columns.
 #[allow(clippy::too_many_arguments)]
 fn one_hot_backward(
-    hot: &[u32],
+    cache: &Cache,
     grad_output: &[f32],
     inputs: usize,
     grad_weights: &mut [f32],
@@ -489,17 +490,17 @@ fn one_hot_backward(
     } else {
         grad_weights.fill(0.0);
     }
+    // The pass's distinct states, sorted (the forward pass found them).
     touched.clear();
-    touched.extend_from_slice(hot);
+    touched.extend_from_slice(&cache.distinct);
     touched.sort_unstable();
-    touched.dedup();
     transposed.resize(inputs * outputs, 0.0);
     for &i in touched.iter() {
         let i = i as usize;
         transposed[i * outputs..(i + 1) * outputs].fill(0.0);
     }
     grad_bias.fill(0.0);
-    for (&i, g) in hot.iter().zip(grad_output.chunks_exact(outputs)) {
+    for (&i, g) in cache.hot.iter().zip(grad_output.chunks_exact(outputs)) {
         grad_bias.iter_mut().zip(g).for_each(|(gb, &go)| *gb += go);
         let i = i as usize;
         transposed[i * outputs..(i + 1) * outputs]

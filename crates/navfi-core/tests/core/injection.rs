@@ -18,6 +18,20 @@ fn random_buffer(name: &str, format: Format, len: usize, rng: &mut TrialRng) -> 
     Buffer::from_values(name, format, &values).unwrap()
 }
 
+/// Injects the fault `text` (the grammar of `navfi faults`) into `sites`, appending to
+/// `list`; the faults applied.
+fn inject<'a>(
+    text: &str,
+    sites: impl IntoIterator<Item = &'a mut Buffer>,
+    rng: &mut TrialRng,
+    list: &mut FaultList,
+) -> usize {
+    text.parse::<FaultSpec>()
+        .unwrap()
+        .inject(sites, rng, list)
+        .unwrap()
+}
+
 fn formats() -> impl Strategy<Value = Format> {
     prop_oneof![
         Just(Format::fixed(1, 0, 7)),
@@ -308,11 +322,7 @@ fn replay_refuses_a_buffer_in_another_state() {
     let mut buffer = random_buffer("q", Format::fixed(1, 0, 7), 10, &mut rng);
     let pristine = buffer.clone();
     let mut list = FaultList::new();
-    "flip:count=5"
-        .parse::<FaultSpec>()
-        .unwrap()
-        .inject([&mut buffer], &mut rng, &mut list)
-        .unwrap();
+    inject("flip:count=5", [&mut buffer], &mut rng, &mut list);
     let mut changed = pristine.clone();
     let first = list.faults[0].index as usize;
     changed.set_word(first, !changed.word(first));
@@ -339,10 +349,7 @@ fn undo_restores_the_buffer_bit_for_bit() {
         "flip:count=40",
         "stuck0:count=3:mode=transient-m",
     ] {
-        text.parse::<FaultSpec>()
-            .unwrap()
-            .inject([&mut a, &mut b], &mut rng, &mut list)
-            .unwrap();
+        inject(text, [&mut a, &mut b], &mut rng, &mut list);
     }
     assert_ne!(a, pristine_a);
     list.undo([&mut a, &mut b]).unwrap();
@@ -350,34 +357,23 @@ fn undo_restores_the_buffer_bit_for_bit() {
     assert_eq!(b, pristine_b);
     // A word written since is not the fault's to undo.
     let mut again = FaultList::new();
-    "flip:count=1"
-        .parse::<FaultSpec>()
-        .unwrap()
-        .inject([&mut a], &mut rng, &mut again)
-        .unwrap();
+    inject("flip:count=1", [&mut a], &mut rng, &mut again);
     let index = again.faults[0].index as usize;
     a.set_word(index, !again.faults[0].after);
     assert!(again.undo([&mut a]).is_err());
 }
 
-/// Undo on a buffer with stuck bits (not the plain path): the flips go, the stuck bits stay.
+/// Undo on a buffer with stuck bits or an armed read (not the plain path): the flips go, the
+/// stuck bits stay, the read ends.
 #[test]
-fn undo_beside_stuck_bits_keeps_them_stuck() {
+fn undo_beside_stuck_bits_and_reads_keeps_stuck_bits_and_ends_reads() {
     let mut rng = rng(29);
     let mut buffer = random_buffer("w", Format::fixed(1, 4, 11), 400, &mut rng);
     let mut stuck = FaultList::new();
-    "stuck1:count=300"
-        .parse::<FaultSpec>()
-        .unwrap()
-        .inject([&mut buffer], &mut rng, &mut stuck)
-        .unwrap();
+    inject("stuck1:count=300", [&mut buffer], &mut rng, &mut stuck);
     let with_stuck = buffer.clone();
     let mut flips = FaultList::new();
-    let applied = "flip:ber=0.05"
-        .parse::<FaultSpec>()
-        .unwrap()
-        .inject([&mut buffer], &mut rng, &mut flips)
-        .unwrap();
+    let applied = inject("flip:ber=0.05", [&mut buffer], &mut rng, &mut flips);
     assert!(applied > 100, "{applied}");
     // Some flips met a stuck bit and were masked; the rest changed the buffer.
     assert!(flips.faults.iter().any(|f| f.before == f.after));
@@ -387,6 +383,16 @@ fn undo_beside_stuck_bits_keeps_them_stuck() {
     for fault in &stuck.faults {
         assert_eq!(buffer.word(fault.index as usize) >> fault.bit & 1, 1);
     }
+    // Undo is a write: a one-read fault armed on the word since ends with it.
+    let mut one = random_buffer("one", Format::fixed(1, 0, 7), 1, &mut rng);
+    let pristine = one.clone();
+    let mut flip = FaultList::new();
+    inject("flip:count=1", [&mut one], &mut rng, &mut flip);
+    one.fault_read(0, 3, FaultModel::BitFlip);
+    assert_eq!(one.read_fault_count(), 1);
+    flip.undo([&mut one]).unwrap();
+    assert_eq!(one.read_fault_count(), 0);
+    assert_eq!(one, pristine);
 }
 
 #[test]
@@ -403,14 +409,12 @@ fn faults_on_bits_of_one_word_chain_their_words_and_undo_in_order() {
             Buffer::from_values("w", Format::fixed(1, 0, 7), &values[..words]).unwrap();
         let original = buffer.words().to_vec();
         let mut list = FaultList::new();
-        spec.parse::<FaultSpec>()
-            .unwrap()
-            .inject(
-                [&mut buffer],
-                &mut TrialSeed::from_value(1).stream("faults"),
-                &mut list,
-            )
-            .unwrap();
+        inject(
+            spec,
+            [&mut buffer],
+            &mut TrialSeed::from_value(1).stream("faults"),
+            &mut list,
+        );
         for pair in list.faults.windows(2) {
             if pair[0].index == pair[1].index {
                 assert_eq!(pair[1].before, pair[0].after, "{spec}");
