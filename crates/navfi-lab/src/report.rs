@@ -1129,7 +1129,7 @@ fn settings_rows(
                     format!(
                         "x = {}% (drop of a block's mean reward from {}, of the maximum {}), \
                          y = {} episodes a block, alpha = {}, T = {} episodes; permanent below {}% \
-                         of the maximum over the last y episodes, y episodes into the steady state{}",
+                         of the maximum over the last y {}, y episodes into the steady state{}",
                         a.drop_fraction * 100.0,
                         match a.reference_blocks {
                             0 => "the mean of every block since the last detection".to_string(),
@@ -1143,8 +1143,16 @@ fn settings_rows(
                         a.alpha,
                         a.steady_episodes,
                         a.permanent_fraction * 100.0,
+                        match a.permanent_reward {
+                            navfi_rl::PermanentReward::Training => "training episodes",
+                            navfi_rl::PermanentReward::Greedy => {
+                                "greedy rollouts (one after each training episode)"
+                            }
+                        },
                         match a.permanent_steady_episodes {
-                            Some(t) => format!(" (the constant rate and {t} episodes: T of the permanent test)"),
+                            Some(t) => format!(
+                                " (the constant rate and {t} episodes: T of the permanent test)"
+                            ),
                             None => String::new(),
                         }
                     ),

@@ -104,7 +104,8 @@ pub struct AdaptiveSettings {
     /// A permanent fault is assumed when the agent has been in its steady state for `window`
     /// episodes (the rate at its constant value, and at least `steady_episodes` episodes,
     /// times 2^n after n permanent detections, since the schedule last started) and the mean
-    /// reward of the last `window` episodes is below this fraction of the maximum.
+    /// reward of the last `window` episodes (training or greedy: `permanent_reward`) is
+    /// below this fraction of the maximum.
     pub permanent_fraction: f64,
     /// The maximum reward of an episode (Grid World: 1, the goal).
     pub max_reward: f64,
@@ -121,10 +122,43 @@ pub struct AdaptiveSettings {
     /// `steady_episodes`. T is a median, so with it about half the fault-free seeds are
     /// still learning when the test starts, and a slow one is taken for a permanent fault;
     /// an upper percentile of the measured T (the shipped campaigns give the 90th) waits
-    /// for most of them (measured, DQN on middle: 0.17 fault-free detections a trial from
-    /// the median, 0.15 from the 90th percentile, not resolved; the slow tail stays;
-    /// campaigns/README.md). f(t) keeps `steady_episodes`.
+    /// for most of them (measured, DQN on middle, training reward: 0.17 fault-free
+    /// detections a trial from the median, 0.15 from the 90th percentile; most of those
+    /// were the training episodes' exploration, which [`PermanentReward::Greedy`] leaves
+    /// out: 0.05; campaigns/README.md). f(t) keeps `steady_episodes`.
     pub permanent_steady_episodes: Option<u32>,
+    /// Which episodes' reward the permanent test averages: the training episodes' (the
+    /// default, navfi's reading until December 2026) or the greedy policy's, evaluated from
+    /// the source after each episode. Left out of stored settings when `Training`.
+    #[serde(default, skip_serializing_if = "PermanentReward::is_training")]
+    pub permanent_reward: PermanentReward,
+}
+
+/// The reward the permanent test of adaptive exploration reads (the paper: "after the
+/// exploration rate drops to a constant value and the agent goes into a stable greedy
+/// exploitation state, if the reward is still lower than 50% of maximum value").
+///
+/// At the steady rate a training episode still takes random actions (epsilon, and the
+/// DQN's near-tie picks), so a converged agent's training reward is a noisy estimate of its
+/// policy: measured on middle, fault-free, most false permanent detections came from a
+/// policy whose greedy rollout reached the goal in every one of the last 50 evaluations
+/// while 13 of its 50 training episodes ended in hell (campaigns/README.md). The greedy
+/// reward is the exploitation state's own.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PermanentReward {
+    /// The training episodes' rewards, exploration included.
+    #[default]
+    Training,
+    /// The reward of the greedy policy's rollout from the source after each episode.
+    Greedy,
+}
+
+impl PermanentReward {
+    /// Whether this is the default, `Training` (serde's skip test).
+    pub fn is_training(&self) -> bool {
+        *self == Self::Training
+    }
 }
 
 impl Default for AdaptiveSettings {
@@ -138,6 +172,7 @@ impl Default for AdaptiveSettings {
             max_reward: 1.0,
             reference_blocks: 0,
             permanent_steady_episodes: None,
+            permanent_reward: PermanentReward::Training,
         }
     }
 }
@@ -170,7 +205,8 @@ pub struct ExplorationEvent {
     /// What was assumed.
     pub fault: DetectedFault,
     /// The normalised reward drop f(r) from the previous block (transient) or the mean
-    /// reward of the last `window` episodes (permanent).
+    /// reward of the last `window` episodes the permanent test read (permanent; training or
+    /// greedy: [`AdaptiveSettings::permanent_reward`]).
     pub signal: f64,
     /// The rate before.
     pub rate_before: f64,
@@ -238,11 +274,26 @@ impl AdaptiveExploration {
         self.rate
     }
 
-    /// Takes the reward of `episode`, detects, and sets the rate of the next episode.
-    pub fn end_episode(&mut self, episode: u64, reward: f64) {
+    /// Whether [`end_episode`](Self::end_episode) needs the greedy policy's reward (the
+    /// permanent test reads it: [`PermanentReward::Greedy`]).
+    pub fn wants_greedy_reward(&self) -> bool {
+        self.settings.permanent_reward == PermanentReward::Greedy
+    }
+
+    /// Takes the reward of training episode `episode` and, where
+    /// [`wants_greedy_reward`](Self::wants_greedy_reward), `greedy_reward`, the reward of
+    /// the greedy policy's rollout after it; detects, and sets the rate of the next episode.
+    /// Panics if a greedy reward is wanted and `None`.
+    pub fn end_episode(&mut self, episode: u64, reward: f64, greedy_reward: Option<f64>) {
         let s = self.settings;
         let window = s.window.max(1);
-        self.recent.push_back(reward);
+        let tested = match s.permanent_reward {
+            PermanentReward::Training => reward,
+            PermanentReward::Greedy => {
+                greedy_reward.expect("the permanent test reads the greedy policy's reward")
+            }
+        };
+        self.recent.push_back(tested);
         if self.recent.len() > window as usize {
             self.recent.pop_front();
         }
@@ -337,7 +388,7 @@ mod adaptive_tests {
         let mut a =
             AdaptiveExploration::new(EpsilonSchedule::default(), AdaptiveSettings::default());
         for (e, r) in rewards.enumerate() {
-            a.end_episode(e as u64, r);
+            a.end_episode(e as u64, r, None);
         }
         a
     }
@@ -359,7 +410,7 @@ mod adaptive_tests {
         let mut a = AdaptiveExploration::new(EpsilonSchedule::default(), settings);
         let mut e = 0;
         while a.events.is_empty() {
-            a.end_episode(e, 0.0);
+            a.end_episode(e, 0.0, None);
             e += 1;
         }
         (a, e)
@@ -374,7 +425,7 @@ mod adaptive_tests {
                 (a.rate() - EpsilonSchedule::default().rate(e)).abs() < 1e-9,
                 "episode {e}"
             );
-            a.end_episode(e, 1.0);
+            a.end_episode(e, 1.0, None);
         }
         assert!(a.events.is_empty());
     }
@@ -460,7 +511,7 @@ mod adaptive_tests {
         assert_eq!(a.rate(), 1.0);
         // The decay now takes 2^1 x 100 episodes.
         for k in 0..100 {
-            a.end_episode(e + k, 1.0);
+            a.end_episode(e + k, 1.0, None);
         }
         assert!((a.rate() - (1.0 - 0.95 / 2.0)).abs() < 1e-9, "{}", a.rate());
     }
@@ -489,7 +540,7 @@ mod adaptive_tests {
         };
         let mut a = AdaptiveExploration::new(EpsilonSchedule::default(), late);
         for (e, r) in failing(500, 5, 600).enumerate() {
-            a.end_episode(e as u64, r);
+            a.end_episode(e as u64, r, None);
         }
         let first = a.events[0];
         assert_eq!(
@@ -500,6 +551,62 @@ mod adaptive_tests {
             (first.rate_after - (0.05 + 0.8 * 0.4)).abs() < 1e-9,
             "{first:?}"
         );
+    }
+
+    #[test]
+    fn the_greedy_reading_tests_the_policy_not_the_exploration() {
+        // A converged policy whose training episodes end in hell 13 times in 50 (random
+        // actions at the steady rate): a training mean of 0.48, below half the maximum,
+        // while its greedy rollout reaches the goal after every episode.
+        let noisy = |e: u64| if e % 50 < 13 { -1.0 } else { 1.0 };
+        let detections = |permanent_reward, greedy: &dyn Fn(u64) -> f64| {
+            let settings = AdaptiveSettings {
+                permanent_reward,
+                ..AdaptiveSettings::default()
+            };
+            let mut a = AdaptiveExploration::new(EpsilonSchedule::default(), settings);
+            assert_eq!(
+                a.wants_greedy_reward(),
+                permanent_reward == PermanentReward::Greedy
+            );
+            for e in 0..400 {
+                a.end_episode(e, noisy(e), Some(greedy(e)));
+            }
+            a.events
+                .iter()
+                .filter(|e| e.fault == DetectedFault::Permanent)
+                .map(|e| e.episode)
+                .collect::<Vec<_>>()
+        };
+        // Training rewards: taken for a permanent fault once the window of 50 is steady.
+        assert_eq!(detections(PermanentReward::Training, &|_| 1.0)[0], 149);
+        assert!(detections(PermanentReward::Greedy, &|_| 1.0).is_empty());
+        // A greedy policy that never reaches the goal is one (the same training rewards).
+        assert_eq!(detections(PermanentReward::Greedy, &|_| 0.0)[0], 149);
+        // The greedy reading's window is the greedy rewards': 25 goals and 25 hells of the
+        // last 50 (mean 0) are below half the maximum, 40 goals and 10 caps (0.8) are not.
+        let half = detections(PermanentReward::Greedy, &|e| {
+            if e % 2 == 0 { 1.0 } else { -1.0 }
+        });
+        assert_eq!(half[0], 149);
+        assert!(
+            detections(PermanentReward::Greedy, &|e| if e % 5 == 0 {
+                0.0
+            } else {
+                1.0
+            })
+            .is_empty()
+        );
+    }
+
+    #[test]
+    #[should_panic(expected = "greedy policy's reward")]
+    fn the_greedy_reading_needs_the_greedy_reward() {
+        let settings = AdaptiveSettings {
+            permanent_reward: PermanentReward::Greedy,
+            ..AdaptiveSettings::default()
+        };
+        AdaptiveExploration::new(EpsilonSchedule::default(), settings).end_episode(0, 1.0, None);
     }
 
     /// Blocks of 50 episodes with these mean rewards (successes 1, the rest 0).
@@ -519,7 +626,7 @@ mod adaptive_tests {
         };
         let mut a = AdaptiveExploration::new(EpsilonSchedule::default(), settings);
         for (e, r) in blocks(means).enumerate() {
-            a.end_episode(e as u64, r);
+            a.end_episode(e as u64, r, None);
         }
         a.events
             .iter()

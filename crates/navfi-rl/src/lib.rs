@@ -28,6 +28,7 @@ pub mod metrics;
 pub use error::{Error, Result};
 pub use exploration::{
     AdaptiveExploration, AdaptiveSettings, DetectedFault, EpsilonSchedule, ExplorationEvent,
+    PermanentReward,
 };
 pub use faults::{
     Clock, FaultSchedule, InferenceFaults, InjectionEvent, InjectionLog, PreparedSchedule,

@@ -504,3 +504,55 @@ fn the_guard_profile_is_a_fault_site_only_when_a_pattern_names_it() {
     .unwrap_err();
     assert!(error.to_string().contains("guard.qtable"), "{error}");
 }
+
+/// Adaptive exploration as the shipped tabular campaigns set it (T = 100, the permanent
+/// test from 111), with the permanent test reading `permanent_reward`.
+fn adaptive(permanent_reward: navfi_rl::PermanentReward) -> TabularSettings {
+    TabularSettings {
+        adaptive: Some(navfi_rl::AdaptiveSettings {
+            permanent_steady_episodes: Some(111),
+            permanent_reward,
+            ..navfi_rl::AdaptiveSettings::default()
+        }),
+        ..TabularSettings::default()
+    }
+}
+
+#[test]
+fn the_permanent_test_reads_the_greedy_policy_when_asked() {
+    use navfi_rl::{DetectedFault, PermanentReward};
+    let world = world("middle");
+    let none = FaultSchedule::new(Vec::new());
+    let permanent = |run: &navfi_rl::TrainingRun| -> Vec<u64> {
+        run.exploration_events
+            .iter()
+            .filter(|e| e.fault == DetectedFault::Permanent)
+            .map(|e| e.episode)
+            .collect()
+    };
+    // Seed 1, fault-free: a converged agent whose training episodes ended in hell 13 times
+    // in 50 by exploration alone is taken for a permanent fault on the training reward...
+    let seed = TrialSeed::from_value(1);
+    let training = train(&world, &adaptive(PermanentReward::Training), &none, seed).unwrap();
+    assert_eq!(permanent(&training), [646]);
+    // ...and not on the greedy one, computed even where the run does not track it: no
+    // detection, so the run is the plain schedule's, bit for bit.
+    let greedy = train(&world, &adaptive(PermanentReward::Greedy), &none, seed).unwrap();
+    assert!(
+        greedy.exploration_events.is_empty(),
+        "{:?}",
+        greedy.exploration_events
+    );
+    assert!(greedy.greedy_success.is_empty());
+    let plain = train(&world, &TabularSettings::default(), &none, seed).unwrap();
+    assert_eq!(greedy.episode_rewards, plain.episode_rewards);
+    assert_eq!(greedy.table.buffer().words(), plain.table.buffer().words());
+    // A stuck-at-1 fault that keeps the greedy policy from the goal is detected on the
+    // greedy reward as on the training one, as soon as the steady window is full.
+    let stuck = plan(&["stuck1:ber=0.005"]);
+    let seed = TrialSeed::from_value(2);
+    for reading in [PermanentReward::Training, PermanentReward::Greedy] {
+        let run = train(&world, &adaptive(reading), &stuck, seed).unwrap();
+        assert_eq!(permanent(&run)[0], 160, "{reading:?}");
+    }
+}

@@ -741,6 +741,11 @@ pub struct AdaptiveOverrides {
     /// `navfi_rl::AdaptiveSettings::permanent_steady_episodes`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub permanent_steady_episodes: Option<u32>,
+    /// The reward the permanent test averages, `"training"` (left out: the training
+    /// episodes') or `"greedy"` (the greedy policy's rollout after each episode; the
+    /// shipped campaigns'). See `navfi_rl::PermanentReward`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub permanent_reward: Option<navfi_rl::PermanentReward>,
 }
 
 impl AdaptiveOverrides {
@@ -761,6 +766,7 @@ impl AdaptiveOverrides {
             permanent_steady_episodes: self
                 .permanent_steady_episodes
                 .or(base.permanent_steady_episodes),
+            permanent_reward: self.permanent_reward.unwrap_or(base.permanent_reward),
             ..base
         }
     }

@@ -321,6 +321,26 @@ fn adaptive_settings_are_checked_and_applied_over_the_agents_defaults() {
         (settings.steady_episodes, settings.permanent_steady_episodes),
         (104, Some(137))
     );
+    // The permanent test's reward: absent, the training episodes' (not stored); "greedy"
+    // applied and in the digest; another word refused by name.
+    assert_eq!(
+        adaptive.permanent_reward,
+        navfi_rl::PermanentReward::Training
+    );
+    assert!(!json.contains("permanent_reward"), "{json}");
+    let greedy = parse(&with(&format!(
+        "[evaluation]\nmitigation = [\"none\", \"adaptive-exploration\"]\nadaptive = {{ steady_episodes = 104, alpha = 0.5, permanent_reward = \"greedy\" }}\n{sweep}"
+    )))
+    .unwrap();
+    assert_ne!(greedy.digest(), campaign.digest());
+    assert_eq!(
+        greedy
+            .evaluation
+            .adaptive
+            .over(navfi_rl::AdaptiveSettings::neural())
+            .permanent_reward,
+        navfi_rl::PermanentReward::Greedy
+    );
     // Stored without the table when it is empty, as campaigns were before it existed.
     let plain = parse(&with(sweep)).unwrap();
     let json = serde_json::to_string(&plain.evaluation).unwrap();
@@ -345,6 +365,10 @@ fn adaptive_settings_are_checked_and_applied_over_the_agents_defaults() {
         (
             "mitigation = [\"none\", \"adaptive-exploration\"]\nadaptive = { permanent_steady_episodes = 0 }",
             "permanent_steady_episodes must be at least 1",
+        ),
+        (
+            "mitigation = [\"none\", \"adaptive-exploration\"]\nadaptive = { permanent_reward = \"policy\" }",
+            "policy",
         ),
     ] {
         let (line, message) = error_at(&with(&format!("[evaluation]\n{table}\n{sweep}")));

@@ -793,11 +793,17 @@ pub fn train_dqn(
             }
         }
         episode_rewards.push(reward);
+        // The greedy rollout writes only the inference buffers and draws nothing, so where
+        // adaptive exploration needs it too it is the same rollout.
+        let wants_greedy = adaptive.as_ref().is_some_and(|a| a.wants_greedy_reward());
+        let greedy = (settings.track_greedy || wants_greedy)
+            .then(|| greedy_rollout_dqn(world, &mut policy, eval_cap));
         if let Some(a) = adaptive.as_mut() {
-            a.end_episode(episode, reward as f64);
+            let greedy_reward = greedy.as_ref().map(|r| f64::from(r.outcome.reward()));
+            a.end_episode(episode, reward as f64, greedy_reward);
         }
         if settings.track_greedy {
-            greedy_success.push(greedy_rollout_dqn(world, &mut policy, eval_cap).success);
+            greedy_success.extend(greedy.map(|r| r.success));
         }
     }
     Ok(DqnRun {

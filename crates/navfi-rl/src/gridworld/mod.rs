@@ -113,6 +113,19 @@ pub enum Outcome {
     Hell,
 }
 
+impl Outcome {
+    /// The reward of a move that ends so: +1 goal, -1 hell, 0 otherwise. An episode's reward
+    /// is its last move's, as only the goal and hell pay.
+    #[inline]
+    pub const fn reward(self) -> f32 {
+        match self {
+            Self::Goal => 1.0,
+            Self::Hell => -1.0,
+            Self::Continue => 0.0,
+        }
+    }
+}
+
 /// The result of one move.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Transition {
@@ -146,14 +159,14 @@ impl GridWorld {
                     Action::Right if col + 1 < cols => state + 1,
                     _ => state,
                 };
-                let (reward, outcome) = match map.cell(next) {
-                    Cell::Goal => (1.0, Outcome::Goal),
-                    Cell::Hell => (-1.0, Outcome::Hell),
-                    Cell::Free | Cell::Source => (0.0, Outcome::Continue),
+                let outcome = match map.cell(next) {
+                    Cell::Goal => Outcome::Goal,
+                    Cell::Hell => Outcome::Hell,
+                    Cell::Free | Cell::Source => Outcome::Continue,
                 };
                 transitions.push(Transition {
                     next: next as u32,
-                    reward,
+                    reward: outcome.reward(),
                     outcome,
                 });
             }
