@@ -28,7 +28,7 @@
 //! `final_tie_tolerance` and `replay_reward_format` over their defaults (`navfi_rl::DqnSettings`). With
 //! `mitigation = ["none", "adaptive-exploration"]`, `[evaluation] adaptive = {
 //! steady_episodes = 100 }` (and `drop_fraction`, `window`, `alpha`, `permanent_fraction`,
-//! `reference_blocks`)
+//! `reference_blocks`, `permanent_steady_episodes`, `permanent_reward`)
 //! sets adaptive exploration over the paper's values ([`AdaptiveOverrides`]).
 //!
 //! A Grid World `policy = "model.onnx"` (or a policy file of `navfi import`) is a user's own
