@@ -120,12 +120,12 @@ pub struct AdaptiveSettings {
     /// T of the permanent test alone: the episodes since the schedule (re)started before
     /// the agent counts as steady (times 2^n after n permanent detections); `None` is
     /// `steady_episodes`. T is a median, so with it about half the fault-free seeds are
-    /// still learning when the test starts, and a slow one is taken for a permanent fault;
-    /// an upper percentile of the measured T (the shipped campaigns give the 90th) waits
-    /// for most of them (measured, DQN on middle, training reward: 0.17 fault-free
-    /// detections a trial from the median, 0.15 from the 90th percentile; most of those
-    /// were the training episodes' exploration, which [`PermanentReward::Greedy`] leaves
-    /// out: 0.05; campaigns/README.md). f(t) keeps `steady_episodes`.
+    /// still learning when the test starts, and a slow one is taken for a permanent fault.
+    /// The shipped campaigns give the slowest of the 200 fault-free seeds that measured T
+    /// (measured, DQN on middle, fault-free detections a trial: 0.17 from the median and
+    /// the training reward, 0.15 from the 90th percentile, 0.05 from it with
+    /// [`PermanentReward::Greedy`], none in 100 from the slowest seed's;
+    /// campaigns/README.md). f(t) keeps `steady_episodes`.
     pub permanent_steady_episodes: Option<u32>,
     /// Which episodes' reward the permanent test averages: the training episodes' (the
     /// default, navfi's reading until December 2026) or the greedy policy's, evaluated from

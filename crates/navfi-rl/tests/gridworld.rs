@@ -506,11 +506,11 @@ fn the_guard_profile_is_a_fault_site_only_when_a_pattern_names_it() {
 }
 
 /// Adaptive exploration as the shipped tabular campaigns set it (T = 100, the permanent
-/// test from 111), with the permanent test reading `permanent_reward`.
+/// test from 124), with the permanent test reading `permanent_reward`.
 fn adaptive(permanent_reward: navfi_rl::PermanentReward) -> TabularSettings {
     TabularSettings {
         adaptive: Some(navfi_rl::AdaptiveSettings {
-            permanent_steady_episodes: Some(111),
+            permanent_steady_episodes: Some(124),
             permanent_reward,
             ..navfi_rl::AdaptiveSettings::default()
         }),
@@ -553,6 +553,6 @@ fn the_permanent_test_reads_the_greedy_policy_when_asked() {
     let seed = TrialSeed::from_value(2);
     for reading in [PermanentReward::Training, PermanentReward::Greedy] {
         let run = train(&world, &adaptive(reading), &stuck, seed).unwrap();
-        assert_eq!(permanent(&run)[0], 160, "{reading:?}");
+        assert_eq!(permanent(&run)[0], 124 + 50 - 1, "{reading:?}");
     }
 }

@@ -736,8 +736,8 @@ pub struct AdaptiveOverrides {
     /// `None` is a campaign stored before the key existed, which ran with 1.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference_blocks: Option<u32>,
-    /// T of the permanent test alone (the shipped campaigns give the 90th percentile of the
-    /// measured T); left out, `steady_episodes`. See
+    /// T of the permanent test alone (the shipped campaigns give the slowest of the 200
+    /// fault-free seeds that measured T); left out, `steady_episodes`. See
     /// `navfi_rl::AdaptiveSettings::permanent_steady_episodes`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub permanent_steady_episodes: Option<u32>,
