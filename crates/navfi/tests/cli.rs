@@ -322,6 +322,13 @@ fn run_export_and_report_a_campaign() {
     );
     let out = succeeds(&["plan", file_s]);
     assert!(String::from_utf8_lossy(&out.stdout).contains("trials: 8"));
+    // The estimate for another repetition count, as `run --repetitions` would run it.
+    let out = succeeds(&["plan", file_s, "--repetitions", "5"]);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("trials: 10 (5"));
+    assert_eq!(
+        navfi(&["plan", file_s, "--repetitions", "0"]).status.code(),
+        Some(2)
+    );
     succeeds(&[
         "run",
         file_s,

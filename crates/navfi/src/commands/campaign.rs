@@ -41,6 +41,10 @@ pub struct PlanArgs {
     /// Worker threads the run-time estimate assumes (default: one per core).
     #[arg(long)]
     threads: Option<usize>,
+    /// Repetitions per point instead of the file's, as `navfi run --repetitions` would run
+    /// them (the estimate for the paper's 1000 of a campaign shipped at fewer, say).
+    #[arg(long)]
+    repetitions: Option<u64>,
 }
 
 /// Runs `navfi plan`.
@@ -68,7 +72,10 @@ pub fn plan(args: &PlanArgs) -> anyhow::Result<()> {
     let Some(path) = &args.campaign else {
         return Err(input("give a CAMPAIGN file, or --margin E to size one"));
     };
-    let campaign = load_campaign(path)?;
+    let mut campaign = load_campaign(path)?;
+    if let Some(repetitions) = args.repetitions {
+        campaign = campaign.with_repetitions(repetitions).map_err(lab_error)?;
+    }
     let threads = args.threads.unwrap_or_else(default_threads);
     println!(
         "campaign {} ({}), seed {}, digest {}",
