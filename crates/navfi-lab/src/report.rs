@@ -1383,6 +1383,10 @@ fn page(
             Box::new(|s: &PointSummary| s.episodes_to_steady.map(|i| interval_cell(Some(i), 1))),
         ),
         (
+            "adaptive exploration's detections / trial [95%]",
+            Box::new(|s: &PointSummary| s.detections.map(|i| interval_cell(Some(i), 3))),
+        ),
+        (
             "faults / trial",
             Box::new(|s: &PointSummary| Some(format!("{:.1}", s.faults_applied.estimate))),
         ),

@@ -583,6 +583,28 @@ episode = 300
     assert!(html.contains("paired on seeds"));
     assert!(html.contains("McNemar"));
     assert!(html.contains("stuck1:ber=0.001|adaptive-exploration"));
+    // Detections a trial, with their interval, in the points table: the mitigated rows
+    // have a value, the baseline rows a dash.
+    assert!(html.contains("<th>adaptive exploration's detections / trial [95%]</th>"));
+    let row = |key: &str| {
+        let start = html.find(&format!("<tr><td><code>{key}</code>")).unwrap();
+        html[start..start + html[start..].find("</tr>").unwrap()].to_string()
+    };
+    let mitigated = row("flip:ber=0.3:episode=300|adaptive-exploration");
+    let mean = records
+        .iter()
+        .filter(|r| r.point == "flip:ber=0.3:episode=300|adaptive-exploration")
+        .map(|r| f64::from(r.metrics.detections.unwrap()))
+        .sum::<f64>()
+        / 8.0;
+    assert!(
+        mitigated.contains(&format!("<td>{mean:.3} [")),
+        "{mitigated}"
+    );
+    assert_eq!(
+        row("flip:ber=0.3:episode=300").matches("&ndash;").count(),
+        1
+    );
 }
 
 #[test]
