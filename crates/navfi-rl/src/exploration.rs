@@ -141,7 +141,7 @@ pub struct AdaptiveSettings {
 /// At the steady rate a training episode still takes random actions (epsilon, and the
 /// DQN's near-tie picks), so a converged agent's training reward is a noisy estimate of its
 /// policy: measured on middle, fault-free, most false permanent detections came from a
-/// policy whose greedy rollout reached the goal in every one of the last 50 evaluations
+/// policy whose greedy rollout reached the goal in 49 or 50 of the last 50 evaluations
 /// while 13 of its 50 training episodes ended in hell (campaigns/README.md). The greedy
 /// reward is the exploitation state's own.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
