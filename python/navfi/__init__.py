@@ -204,7 +204,9 @@ def inject(
 
 def plan(path: str, threads: Optional[int] = None, repetitions: Optional[int] = None) -> Dict[str, Any]:
     """The campaign's points, trials and estimated run time on ``threads`` threads (timed on
-    a few of its trials, as ``navfi plan``)."""
+    a few of its trials, as ``navfi plan``): ``estimated_seconds`` is ``setup_seconds`` (what
+    every trial shares, made once: an inference campaign's fault-free policy) plus
+    ``seconds_per_trial`` times the trials over the threads."""
     return json.loads(_navfi.plan(str(path), threads, repetitions))
 
 

@@ -43,6 +43,7 @@ def test_run_from_python_equals_the_command_line(navfi_bin, tmp_path):
     plan = navfi.plan(str(campaign), threads=2)
     assert plan["trials"] == 24 and len(plan["points"]) == 3
     assert plan["estimated_seconds"] > 0
+    assert plan["setup_seconds"] >= 0
     summary = navfi.run(str(campaign), store=str(tmp_path / "py.sqlite"), threads=2, progress=False)
     assert (summary["ran"], summary["skipped"]) == (24, 0)
     again = navfi.run(str(campaign), store=str(tmp_path / "py.sqlite"), progress=False)

@@ -41,6 +41,7 @@ pub fn plan(
         "repetitions": campaign.repetitions.per_point(),
         "trials": trials,
         "seconds_per_trial": timing.seconds_per_trial,
+        "setup_seconds": timing.setup_seconds,
         "timed_trials": timing.timed,
         "threads": threads,
         "estimated_seconds": timing.seconds_for(trials, threads),

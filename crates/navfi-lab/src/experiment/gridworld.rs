@@ -218,6 +218,18 @@ impl<'a> GridWorldExperiment<'a> {
         }
     }
 
+    /// Makes what every trial shares: for inference, each format's fault-free policy
+    /// (trained or loaded). Trials make it on first use anyway; `prepare` lets a caller
+    /// time it apart from them. Errors as the first trial would.
+    pub(super) fn prepare(&self) -> Result<()> {
+        if self.evaluation.stage == Stage::Inference {
+            for slot in &self.slots {
+                self.policy(slot)?;
+            }
+        }
+        Ok(())
+    }
+
     /// The slot of `point`'s policy format (made in `new` from the campaign's points).
     fn slot(&self, point: &Point) -> &PolicySlot {
         self.slots
@@ -661,4 +673,45 @@ pub fn train_and_evaluate(
         first_fault_episode,
         episodes_to_converge_after_fault,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::campaign::{Campaign, System};
+
+    fn campaign(stage: &str) -> Campaign {
+        let text = format!(
+            "[campaign]\nname = \"t\"\nseed = 1\nrepetitions = 1\n[system]\nenv = \"gridworld\"\nmap = \"low\"\nepisodes = 20\n[evaluation]\nstage = \"{stage}\"\n[[sweep]]\nmodel = \"flip\"\nber = 0.01\nformat = [\"q1.0.7\", \"q1.2.5\"]\n"
+        );
+        Campaign::parse(&text, "t.toml", |p| Err(format!("no {p}"))).unwrap()
+    }
+
+    fn experiment_of(campaign: &Campaign) -> GridWorldExperiment<'_> {
+        let System::GridWorld(grid) = &campaign.system else {
+            unreachable!()
+        };
+        let formats: Vec<_> = campaign.points.iter().map(|p| p.format).collect();
+        GridWorldExperiment::new(grid, &campaign.evaluation, campaign.seed, &formats)
+    }
+
+    #[test]
+    fn prepare_trains_every_formats_inference_policy_and_nothing_for_training() {
+        let inference = campaign("inference");
+        let experiment = experiment_of(&inference);
+        assert_eq!(experiment.slots.len(), 2);
+        assert!(experiment.slots.iter().all(|s| s.policy.get().is_none()));
+        experiment.prepare().unwrap();
+        assert!(
+            experiment
+                .slots
+                .iter()
+                .all(|s| matches!(s.policy.get(), Some(Ok(_))))
+        );
+
+        let training = campaign("training");
+        let experiment = experiment_of(&training);
+        experiment.prepare().unwrap();
+        assert!(experiment.slots.iter().all(|s| s.policy.get().is_none()));
+    }
 }

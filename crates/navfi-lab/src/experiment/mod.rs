@@ -76,6 +76,17 @@ impl<'a> Experiment<'a> {
             })
     }
 
+    /// Makes the state every trial of the campaign shares (a Grid World inference
+    /// campaign's fault-free policy, trained once); a trial makes it on first use, so
+    /// calling this only moves the cost to the caller's time (`plan` reports it apart).
+    /// Errors as the first trial would.
+    pub fn prepare(&self) -> Result<()> {
+        match &self.system {
+            SystemExperiment::GridWorld(grid) => grid.prepare(),
+            SystemExperiment::Drone(_) => Ok(()),
+        }
+    }
+
     /// Runs repetition `repetition` of `point`.
     pub fn run(&self, point: &Point, repetition: u64) -> Result<TrialRecord> {
         let start = std::time::Instant::now();

@@ -110,12 +110,22 @@ pub fn plan(args: &PlanArgs) -> anyhow::Result<()> {
     println!("trials: {trials} ({})", campaign.repetitions);
     let timing = navfi_lab::plan::time_trials(&campaign, 4).map_err(|e| input(e.to_string()))?;
     println!(
-        "estimated run time: {:.0} s on {threads} threads ({:.2} ms a trial, timed on {} trials spread over the points)",
+        "estimated run time: {:.0} s on {threads} threads ({:.2} ms a trial, timed on {} trials spread over the points{})",
         timing.seconds_for(trials, threads),
         timing.seconds_per_trial * 1e3,
-        timing.timed
+        timing.timed,
+        setup_words(timing.setup_seconds)
     );
     Ok(())
+}
+
+/// The plan's words for a one-time setup (none where it took under a millisecond).
+pub(crate) fn setup_words(seconds: f64) -> String {
+    if seconds < 1e-3 {
+        String::new()
+    } else {
+        format!(", after {seconds:.2} s of one-time setup: the fault-free policy")
+    }
 }
 
 fn default_threads() -> usize {

@@ -106,9 +106,10 @@ pub fn slurm(args: &SlurmArgs) -> anyhow::Result<()> {
             let largest = manifest.shard_trials.iter().copied().max().unwrap_or(0);
             let seconds = timing.seconds_for(largest, args.cpus_per_task as usize);
             eprintln!(
-                "estimate: {:.2} ms a trial (timed on {} trials), largest shard {largest} trials, {seconds:.0} s on {} CPUs",
+                "estimate: {:.2} ms a trial (timed on {} trials{}), largest shard {largest} trials, {seconds:.0} s on {} CPUs",
                 timing.seconds_per_trial * 1e3,
                 timing.timed,
+                super::campaign::setup_words(timing.setup_seconds),
                 args.cpus_per_task
             );
             time_limit(seconds)
