@@ -183,7 +183,8 @@ pub fn conv_forward(
 /// Gradients of [`conv_forward`] given `columns` from the forward pass: adds
 /// `grad_out * columns^T` to `grad_weights` and the row sums to `grad_bias` (so a batch
 /// accumulates; zero them first), and writes the input's, `col2im(weights^T * grad_out)`,
-/// if asked, with `scratch` of `patch x positions`.
+/// if asked, with `scratch` of `patch x positions`. The two halves are
+/// [`conv_weight_gradients`] and [`conv_input_gradient`]: the same numbers, called apart.
 #[allow(clippy::too_many_arguments)]
 pub fn conv_backward(
     columns: &[f32],
@@ -193,6 +194,21 @@ pub fn conv_backward(
     grad_weights: &mut [f32],
     grad_bias: &mut [f32],
     grad_input: Option<(&mut [f32], &mut [f32])>,
+) {
+    conv_weight_gradients(columns, grad_output, shape, grad_weights, grad_bias);
+    if let Some((grad_input, scratch)) = grad_input {
+        conv_input_gradient(weights, grad_output, shape, grad_input, scratch);
+    }
+}
+
+/// Adds one sample's `grad_out * columns^T` to `grad_weights` and `grad_out`'s row sums to
+/// `grad_bias`: a batch's gradients are these sums over its samples, in the order called.
+pub fn conv_weight_gradients(
+    columns: &[f32],
+    grad_output: &[f32],
+    shape: &ConvShape,
+    grad_weights: &mut [f32],
+    grad_bias: &mut [f32],
 ) {
     let (f, patch, positions) = (shape.filters, shape.patch(), shape.positions());
     gemm(
@@ -207,15 +223,25 @@ pub fn conv_backward(
     {
         *g += row.iter().sum::<f32>();
     }
-    if let Some((grad_input, scratch)) = grad_input {
-        gemm(
-            View::new(weights, f, patch).t(),
-            View::new(grad_output, f, positions),
-            scratch,
-            0.0,
-        );
-        col2im(scratch, shape, grad_input);
-    }
+}
+
+/// Writes the input's gradient of one sample, `col2im(weights^T * grad_out)`, with
+/// `scratch` of `patch x positions`; it reads no other sample's numbers.
+pub fn conv_input_gradient(
+    weights: &[f32],
+    grad_output: &[f32],
+    shape: &ConvShape,
+    grad_input: &mut [f32],
+    scratch: &mut [f32],
+) {
+    let (f, patch, positions) = (shape.filters, shape.patch(), shape.positions());
+    gemm(
+        View::new(weights, f, patch).t(),
+        View::new(grad_output, f, positions),
+        scratch,
+        0.0,
+    );
+    col2im(scratch, shape, grad_input);
 }
 
 /// The geometry of a max-pool: square window `size`, `stride`, no padding.

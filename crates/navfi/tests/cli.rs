@@ -505,6 +505,21 @@ fn what_would_do_nothing_or_too_much_is_refused_before_any_work() {
         (
             vec![
                 "drone",
+                "train",
+                "--map",
+                "long",
+                "--threads",
+                "0",
+                "--checkpoint",
+                "/tmp/navfi-never",
+                "-o",
+                "/tmp/navfi-never.navfi",
+            ],
+            "--threads 0",
+        ),
+        (
+            vec![
+                "drone",
                 "render",
                 "--map",
                 "long",
@@ -656,23 +671,30 @@ fn drone_train_resumes_from_its_checkpoint_and_fly_reads_the_policy() {
         ])
     };
     let train = |policy: &std::path::Path| train_in(&checkpoint, "40", policy);
-    // The starting policy: a short offline run.
-    succeeds(&[
-        "drone",
-        "train",
-        "--map",
-        "vanleer",
-        "--iterations",
-        "12",
-        "--warmup",
-        "8",
-        "--ramp-end",
-        "20",
-        "--checkpoint",
-        dir.join("offline").to_str().unwrap(),
-        "-o",
-        dir.join("start.navfi").to_str().unwrap(),
-    ]);
+    // The starting policy: a short offline run, its learning steps on one thread and on
+    // three (the same bits).
+    let offline = |threads: &str, name: &str| {
+        succeeds(&[
+            "drone",
+            "train",
+            "--map",
+            "vanleer",
+            "--iterations",
+            "12",
+            "--warmup",
+            "8",
+            "--ramp-end",
+            "20",
+            "--threads",
+            threads,
+            "--checkpoint",
+            dir.join(format!("offline-{name}")).to_str().unwrap(),
+            "-o",
+            dir.join(name).to_str().unwrap(),
+        ]);
+        std::fs::read(dir.join(name)).unwrap()
+    };
+    assert_eq!(offline("1", "start.navfi"), offline("3", "threaded.navfi"));
     let first = train(&policy);
     assert!(
         first.status.success(),

@@ -43,6 +43,9 @@ pub struct C3f2Report {
     pub guard_overhead: f64,
     /// Learning steps a second (one thread).
     pub train_steps_per_second: f64,
+    /// Learning steps a second with each step's convolutions on `threads` threads (the
+    /// same numbers as on one: `C3f2Cache::with_threads`).
+    pub threaded_train_steps_per_second: f64,
     /// Images a learning step.
     pub train_step_batch: u64,
 }
@@ -109,7 +112,8 @@ pub fn bench_c3f2(passes: u64, batch: u64, train_steps: u64, threads: usize) -> 
     let (clean_seconds, _) = run(false);
     let (faulty_seconds, _) = run(true);
     let guard_overhead = guard_overhead(&base, &image, passes);
-    let train_seconds = train_step_seconds(&base, &image, batch, train_steps);
+    let train_seconds = train_step_seconds(&base, &image, batch, train_steps, 1);
+    let threaded_train_seconds = train_step_seconds(&base, &image, batch, train_steps, threads);
     let images = (passes * threads as u64) as f64;
     Ok(C3f2Report {
         benchmark: "c3f2",
@@ -126,6 +130,7 @@ pub fn bench_c3f2(passes: u64, batch: u64, train_steps: u64, threads: usize) -> 
         gflops: images * GFLOP_A_PASS / clean_seconds,
         guard_overhead,
         train_steps_per_second: 1.0 / train_seconds,
+        threaded_train_steps_per_second: 1.0 / threaded_train_seconds,
         train_step_batch: batch,
     })
 }
@@ -158,16 +163,16 @@ fn guard_overhead(base: &C3f2, image: &[f32], passes: u64) -> f64 {
     guarded / plain - 1.0
 }
 
-/// Seconds a whole-network learning step at `batch` takes on one thread (the mean of
-/// `steps`, at least 1).
-fn train_step_seconds(base: &C3f2, image: &[f32], batch: u64, steps: u64) -> f64 {
+/// Seconds a whole-network learning step at `batch` takes with its convolutions on
+/// `threads` threads (the mean of `steps`, at least 1).
+fn train_step_seconds(base: &C3f2, image: &[f32], batch: u64, steps: u64, threads: usize) -> f64 {
     let mut net = base.clone();
     let batch = batch.max(1) as usize;
     let inputs: Vec<f32> = (0..batch)
         .flat_map(|b| image.iter().map(move |v| (v + b as f32 * 0.01) % 1.0))
         .collect();
     let targets = vec![0.5f32; batch * OUTPUTS];
-    let (mut cache, mut grads) = (C3f2Cache::default(), C3f2Gradients::default());
+    let (mut cache, mut grads) = (C3f2Cache::with_threads(threads), C3f2Gradients::default());
     let mut state = net.optimizer(Optimizer::adam(1e-4));
     let mut rng = TrialSeed::from_value(2).stream("train");
     let mut grad = vec![0.0f32; batch * OUTPUTS];

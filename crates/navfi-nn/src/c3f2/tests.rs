@@ -174,3 +174,34 @@ fn batch_outputs_match_inference_and_gradients_match_finite_differences() {
         );
     }
 }
+
+#[test]
+fn a_pass_on_several_threads_gives_the_numbers_of_one() {
+    use rand::RngExt;
+    let net = network();
+    let mut rng = TrialSeed::from_value(5).stream("data");
+    for batch in [1, 3, 5] {
+        let inputs: Vec<f32> = (0..batch * INPUTS)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let probe: Vec<f32> = (0..batch * OUTPUTS)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let pass = |threads: usize| {
+            let mut cache = C3f2Cache::with_threads(threads);
+            assert_eq!(cache.threads(), threads.max(1));
+            net.forward_batch(&inputs, batch, &mut cache);
+            let mut grads = C3f2Gradients::default();
+            net.backward(&cache, &probe, &mut grads);
+            let bits = |values: &[f32]| values.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            let gradients: Vec<Vec<u32>> = (0..10).map(|k| bits(grads.parameter(k))).collect();
+            (bits(cache.output()), gradients)
+        };
+        let one = pass(1);
+        // Gradients that are all zero would make the comparison say little.
+        assert!(one.1.iter().all(|g| g.iter().any(|&b| b != 0)));
+        for threads in [0, 2, 3, 4, 8] {
+            assert!(pass(threads) == one, "batch {batch}, {threads} threads");
+        }
+    }
+}

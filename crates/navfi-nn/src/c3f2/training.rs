@@ -4,9 +4,11 @@
 
 use super::*;
 
-/// What a training pass keeps for the backward pass, per sample of the batch.
+/// What a training pass keeps for the backward pass, per sample of the batch, and how many
+/// threads the passes that use it run on.
 #[derive(Debug, Clone, Default)]
 pub struct C3f2Cache {
+    threads: usize,
     batch: usize,
     columns: [Vec<f32>; 3],
     conv: [Vec<f32>; 3],
@@ -17,10 +19,101 @@ pub struct C3f2Cache {
 }
 
 impl C3f2Cache {
+    /// A cache whose passes ([`C3f2::forward_batch`], [`C3f2::backward`]) split the batch's
+    /// convolutions over `threads` threads (0 counts as 1, as [`Default`]'s). Each sample is
+    /// computed as on one thread and every gradient is summed over the samples in their
+    /// order, so the numbers are the same to the bit whatever the count; fc1 and fc2, batched
+    /// products, stay on the calling thread.
+    pub fn with_threads(threads: usize) -> Self {
+        Self {
+            threads,
+            ..Self::default()
+        }
+    }
+
+    /// Sets the threads its passes run on (0 counts as 1): the numbers stay the same.
+    pub fn set_threads(&mut self, threads: usize) {
+        self.threads = threads;
+    }
+
+    /// The threads its passes run on, at least 1.
+    pub fn threads(&self) -> usize {
+        self.threads.max(1)
+    }
+
     /// The outputs of the last training pass (batch x 25).
     pub fn output(&self) -> &[f32] {
         &self.output
     }
+}
+
+/// The forward pass's per-sample arrays of a run of consecutive samples, to fill.
+struct ForwardRun<'c> {
+    columns: [&'c mut [f32]; 3],
+    conv: [&'c mut [f32]; 3],
+    pool: [&'c mut [f32]; 2],
+    argmax: [&'c mut [u32]; 2],
+}
+
+/// Splits the first `len` values off `slot`.
+fn take_front<'c, T>(slot: &mut &'c mut [T], len: usize) -> &'c mut [T] {
+    let (head, tail) = std::mem::take(slot).split_at_mut(len);
+    *slot = tail;
+    head
+}
+
+impl<'c> ForwardRun<'c> {
+    /// Every sample's arrays of `cache` (sized for its batch).
+    fn of(cache: &'c mut C3f2Cache) -> Self {
+        let [c0, c1, c2] = &mut cache.columns;
+        let [v0, v1, v2] = &mut cache.conv;
+        let [p0, p1] = &mut cache.pool;
+        let [a0, a1] = &mut cache.argmax;
+        Self {
+            columns: [c0, c1, c2],
+            conv: [v0, v1, v2],
+            pool: [p0, p1],
+            argmax: [a0, a1],
+        }
+    }
+
+    /// The arrays of the first `samples` samples, split off.
+    fn split_front(&mut self, samples: usize) -> ForwardRun<'c> {
+        ForwardRun {
+            columns: std::array::from_fn(|k| {
+                take_front(
+                    &mut self.columns[k],
+                    samples * CONVS[k].patch() * CONVS[k].positions(),
+                )
+            }),
+            conv: std::array::from_fn(|k| {
+                take_front(
+                    &mut self.conv[k],
+                    samples * CONVS[k].filters * CONVS[k].positions(),
+                )
+            }),
+            pool: std::array::from_fn(|k| {
+                take_front(&mut self.pool[k], samples * POOLS[k].outputs())
+            }),
+            argmax: std::array::from_fn(|k| {
+                take_front(&mut self.argmax[k], samples * POOLS[k].outputs())
+            }),
+        }
+    }
+}
+
+/// `values[b]` of a per-sample array of `len` values, to write.
+fn sample_mut(values: &mut [f32], b: usize, len: usize) -> &mut [f32] {
+    &mut values[b * len..(b + 1) * len]
+}
+
+/// The batch `0..batch` in runs of consecutive samples, one a thread of `threads` (at most
+/// `batch` runs): `(first sample, samples)`, in order.
+fn runs(batch: usize, threads: usize) -> impl Iterator<Item = (usize, usize)> {
+    let per = batch.div_ceil(threads.clamp(1, batch.max(1))).max(1);
+    (0..batch)
+        .step_by(per)
+        .map(move |first| (first, per.min(batch - first)))
 }
 
 /// Gradients of every parameter buffer, in [`C3f2::parameters_mut`] order, and scratch.
@@ -29,7 +122,15 @@ pub struct C3f2Gradients {
     parameters: Vec<Vec<f32>>,
     hidden: Vec<f32>,
     features: Vec<f32>,
-    conv: Vec<f32>,
+    /// The gradients of conv1's and conv2's outputs (after their ReLU), every sample.
+    conv_outputs: [Vec<f32>; 2],
+    /// Scratch of each thread of a backward pass.
+    scratch: Vec<ConvScratch>,
+}
+
+/// A thread's scratch for the convolutions' input gradients.
+#[derive(Debug, Clone, Default)]
+struct ConvScratch {
     pool: Vec<f32>,
     columns: Vec<f32>,
 }
@@ -77,33 +178,86 @@ impl C3f2 {
             cache.pool[k].resize(batch * pool.outputs(), 0.0);
             cache.argmax[k].resize(batch * pool.outputs(), 0);
         }
-        for b in 0..batch {
-            for k in 0..3 {
-                let s = &CONVS[k];
-                let (columns, out) = (s.patch() * s.positions(), s.filters * s.positions());
-                let source = match k {
-                    0 => sample(inputs, b, INPUTS),
-                    _ => sample(&cache.pool[k - 1], b, POOLS[k - 1].outputs()),
-                };
-                let p = &self.convs[k];
-                let (cols, conv) = (
-                    &mut cache.columns[k][b * columns..(b + 1) * columns],
-                    &mut cache.conv[k][b * out..(b + 1) * out],
-                );
-                conv_forward(source, p.weights.values(), p.bias.values(), s, cols, conv);
-                relu(conv);
-                if k < 2 {
-                    let n = POOLS[k].outputs();
-                    max_pool(
-                        &cache.conv[k][b * out..(b + 1) * out],
-                        &POOLS[k],
-                        &mut cache.pool[k][b * n..(b + 1) * n],
-                        &mut cache.argmax[k][b * n..(b + 1) * n],
-                    );
+        // Runs of samples on threads of their own (the last on this one): each sample's
+        // convolutions read only its own arrays.
+        let threads = cache.threads();
+        let mut rest = ForwardRun::of(cache);
+        std::thread::scope(|scope| {
+            for (first, samples) in runs(batch, threads) {
+                let run = rest.split_front(samples);
+                let input = &inputs[first * INPUTS..(first + samples) * INPUTS];
+                if first + samples < batch {
+                    scope.spawn(move || self.forward_run(input, run, samples));
+                } else {
+                    self.forward_run(input, run, samples);
                 }
             }
-        }
+        });
         self.head_pass(cache);
+    }
+
+    /// The convolutions of a run of `samples` samples (`inputs` theirs alone) into `run`.
+    fn forward_run(&self, inputs: &[f32], run: ForwardRun<'_>, samples: usize) {
+        let ForwardRun {
+            columns: [c0, c1, c2],
+            conv: [v0, v1, v2],
+            pool: [p0, p1],
+            argmax: [a0, a1],
+        } = run;
+        let length = |k: usize| {
+            let s = &CONVS[k];
+            (s.patch() * s.positions(), s.filters * s.positions())
+        };
+        let ((c0n, v0n), (c1n, v1n), (c2n, v2n)) = (length(0), length(1), length(2));
+        let (p0n, p1n) = (POOLS[0].outputs(), POOLS[1].outputs());
+        for b in 0..samples {
+            self.conv_sample(
+                0,
+                sample(inputs, b, INPUTS),
+                sample_mut(c0, b, c0n),
+                sample_mut(v0, b, v0n),
+                Some((sample_mut(p0, b, p0n), &mut a0[b * p0n..(b + 1) * p0n])),
+            );
+            self.conv_sample(
+                1,
+                sample(p0, b, p0n),
+                sample_mut(c1, b, c1n),
+                sample_mut(v1, b, v1n),
+                Some((sample_mut(p1, b, p1n), &mut a1[b * p1n..(b + 1) * p1n])),
+            );
+            self.conv_sample(
+                2,
+                sample(p1, b, p1n),
+                sample_mut(c2, b, c2n),
+                sample_mut(v2, b, v2n),
+                None,
+            );
+        }
+    }
+
+    /// Convolution `k` of one sample from `source`, its ReLU, and for conv1 and conv2 the
+    /// max-pool after it.
+    fn conv_sample(
+        &self,
+        k: usize,
+        source: &[f32],
+        columns: &mut [f32],
+        conv: &mut [f32],
+        pooled: Option<(&mut [f32], &mut [u32])>,
+    ) {
+        let p = &self.convs[k];
+        conv_forward(
+            source,
+            p.weights.values(),
+            p.bias.values(),
+            &CONVS[k],
+            columns,
+            conv,
+        );
+        relu(conv);
+        if let Some((pool, argmax)) = pooled {
+            max_pool(conv, &POOLS[k], pool, argmax);
+        }
     }
 
     /// The features (conv3's 1024 outputs after ReLU) of the last [`forward`](Self::forward),
@@ -201,47 +355,131 @@ impl C3f2 {
             return;
         }
         crate::kernels::relu_backward(&cache.conv[2], &mut grads.features);
-        for b in 0..batch {
-            // Gradient of conv3's output for this sample, then down through the pools.
-            grads.conv.clear();
-            grads
-                .conv
-                .extend_from_slice(sample(&grads.features, b, features));
-            for k in (0..3).rev() {
-                let s = &CONVS[k];
-                let cols = sample(&cache.columns[k], b, s.patch() * s.positions());
-                let (front, back) = grads.parameters.split_at_mut(2 * k + 1);
-                let (gw, gb) = (&mut front[2 * k], &mut back[0]);
-                // conv1's input is the image: no gradient to pass further down.
-                let grad_input = (k > 0).then(|| {
-                    grads.pool.resize(POOLS[k - 1].outputs(), 0.0);
-                    grads.columns.resize(s.patch() * s.positions(), 0.0);
-                    (&mut grads.pool[..], &mut grads.columns[..])
-                });
-                crate::conv::conv_backward(
-                    cols,
-                    self.convs[k].weights.values(),
-                    &grads.conv,
+        let threads = cache.threads();
+        // The gradients of conv1's and conv2's outputs, sample by sample (each reads only
+        // its own numbers), on runs of samples a thread.
+        let below = [0, 1].map(|k| CONVS[k].filters * CONVS[k].positions());
+        let C3f2Gradients {
+            parameters,
+            features: grad_features,
+            conv_outputs,
+            scratch,
+            ..
+        } = grads;
+        for (outputs, &n) in conv_outputs.iter_mut().zip(&below) {
+            outputs.resize(batch * n, 0.0);
+        }
+        scratch.resize(threads, ConvScratch::default());
+        let grad_features = &grad_features[..];
+        {
+            let [out0, out1] = conv_outputs;
+            let (mut rest0, mut rest1) = (&mut out0[..], &mut out1[..]);
+            let mut scratches = scratch.iter_mut();
+            std::thread::scope(|scope| {
+                for (first, samples) in runs(batch, threads) {
+                    let g0 = take_front(&mut rest0, samples * below[0]);
+                    let g1 = take_front(&mut rest1, samples * below[1]);
+                    let scratch = scratches.next().expect("a scratch a thread");
+                    let mut work = move || {
+                        self.conv_output_gradients(
+                            cache,
+                            grad_features,
+                            (first, samples),
+                            [g0, g1],
+                            scratch,
+                        )
+                    };
+                    if first + samples < batch {
+                        scope.spawn(work);
+                    } else {
+                        work();
+                    }
+                }
+            });
+        }
+        // The weight gradients: each convolution's summed over the samples in order, the
+        // convolutions on threads of their own.
+        let [w0, b0, w1, b1, w2, b2, ..] = &mut parameters[..] else {
+            unreachable!("ten parameter buffers")
+        };
+        let [out0, out1] = &*conv_outputs;
+        let layers: [(&[f32], &mut [f32], &mut [f32]); 3] = [
+            (&out0[..], &mut w0[..], &mut b0[..]),
+            (&out1[..], &mut w1[..], &mut b1[..]),
+            (grad_features, &mut w2[..], &mut b2[..]),
+        ];
+        let sum = |k: usize, (outputs, gw, gb): (&[f32], &mut [f32], &mut [f32])| {
+            let s = &CONVS[k];
+            let (columns, out) = (s.patch() * s.positions(), s.filters * s.positions());
+            for b in 0..batch {
+                crate::conv::conv_weight_gradients(
+                    sample(&cache.columns[k], b, columns),
+                    sample(outputs, b, out),
                     s,
                     gw,
                     gb,
-                    grad_input,
                 );
-                if k == 0 {
-                    break;
-                }
+            }
+        };
+        let [conv1, conv2, conv3] = layers;
+        match threads {
+            1 => {
+                sum(0, conv1);
+                sum(1, conv2);
+                sum(2, conv3);
+            }
+            // conv1's and conv2's sums cost about the same (8.8 and 9.8 M multiply-adds a
+            // sample), conv3's a fifteenth of either.
+            2 => std::thread::scope(|scope| {
+                scope.spawn(|| sum(0, conv1));
+                sum(1, conv2);
+                sum(2, conv3);
+            }),
+            _ => std::thread::scope(|scope| {
+                scope.spawn(|| sum(0, conv1));
+                scope.spawn(|| sum(2, conv3));
+                sum(1, conv2);
+            }),
+        }
+    }
+
+    /// The gradients of conv1's and conv2's outputs (after their ReLU) for the samples
+    /// `first..first + samples`, from conv3's (`grad_features`, every sample), into
+    /// `outputs` (those samples' alone).
+    fn conv_output_gradients(
+        &self,
+        cache: &C3f2Cache,
+        grad_features: &[f32],
+        (first, samples): (usize, usize),
+        outputs: [&mut [f32]; 2],
+        scratch: &mut ConvScratch,
+    ) {
+        let [out0, out1] = outputs;
+        let below = [0, 1].map(|k| CONVS[k].filters * CONVS[k].positions());
+        for i in 0..samples {
+            let b = first + i;
+            let mut grad_output = sample(grad_features, b, FCS[0].0);
+            for (k, out) in [(2, &mut *out1), (1, &mut *out0)] {
+                let s = &CONVS[k];
                 let pool = &POOLS[k - 1];
-                let below = CONVS[k - 1].filters * CONVS[k - 1].positions();
-                grads.conv.resize(below, 0.0);
+                scratch.pool.resize(pool.outputs(), 0.0);
+                scratch.columns.resize(s.patch() * s.positions(), 0.0);
+                crate::conv::conv_input_gradient(
+                    self.convs[k].weights.values(),
+                    grad_output,
+                    s,
+                    &mut scratch.pool,
+                    &mut scratch.columns,
+                );
+                let n = below[k - 1];
+                let grad = sample_mut(out, i, n);
                 crate::conv::max_pool_backward(
-                    &grads.pool,
+                    &scratch.pool,
                     sample_u32(&cache.argmax[k - 1], b, pool.outputs()),
-                    &mut grads.conv,
+                    grad,
                 );
-                crate::kernels::relu_backward(
-                    sample(&cache.conv[k - 1], b, below),
-                    &mut grads.conv,
-                );
+                crate::kernels::relu_backward(sample(&cache.conv[k - 1], b, n), grad);
+                grad_output = grad;
             }
         }
     }

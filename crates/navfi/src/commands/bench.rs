@@ -136,7 +136,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 return Ok(());
             }
             println!(
-                "c3f2: {:.0} passes/s fault-free, {:.0} with a BER 1e-3 weight fault each pass ({:.0}%), {:.1} GFLOP/s, {} threads; range guard overhead {:+.1}%; {:.2} training steps/s at batch {} (1 thread)",
+                "c3f2: {:.0} passes/s fault-free, {:.0} with a BER 1e-3 weight fault each pass ({:.0}%), {:.1} GFLOP/s, {} threads; range guard overhead {:+.1}%; {:.2} training steps/s at batch {} (1 thread), {:.2} on {} threads",
                 report.fault_free_per_second,
                 report.faulty_per_second,
                 100.0 * report.faulty_ratio,
@@ -144,7 +144,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 report.threads,
                 100.0 * report.guard_overhead,
                 report.train_steps_per_second,
-                report.batch
+                report.batch,
+                report.threaded_train_steps_per_second,
+                report.threads
             );
         }
         Command::Dqn(a) => {

@@ -152,6 +152,10 @@ pub struct TrainArgs {
     /// The policy file to write at the end.
     #[arg(short, long)]
     output: PathBuf,
+    /// Threads of each learning step's convolutions (default: one per core); the run's
+    /// numbers are the same whatever the count.
+    #[arg(long)]
+    threads: Option<usize>,
 }
 
 /// Arguments of `navfi drone finetune`.
@@ -429,6 +433,10 @@ fn train_command(
         ..DroneSettings::default()
     };
     settings.validate().map_err(|e| input(e.to_string()))?;
+    let threads = args
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    navfi_lab::runner::check_threads(threads).map_err(lab_error)?;
     if args.checkpoint_every == 0 {
         return Err(input("--checkpoint-every: must be at least 1"));
     }
@@ -467,6 +475,7 @@ fn train_command(
         DroneTrainer::new(settings.clone(), seed, initial.as_ref().map(|(n, _, _)| n))
             .map_err(|e| input(e.to_string()))?
     };
+    trainer.set_threads(threads);
     let began = Instant::now();
     let first = trainer.iteration();
     while trainer.iteration() < settings.iterations {

@@ -191,6 +191,19 @@ impl DroneTrainer {
         })
     }
 
+    /// Runs each learning step's convolutions on `threads` threads (0 counts as 1; a new or
+    /// restored trainer uses 1). The run's numbers do not change with it: see
+    /// [`C3f2Cache::with_threads`].
+    pub fn set_threads(&mut self, threads: usize) {
+        for cache in [
+            &mut self.cache,
+            &mut self.next_cache,
+            &mut self.target_cache,
+        ] {
+            cache.set_threads(threads);
+        }
+    }
+
     /// The online network (the policy).
     pub fn network(&self) -> &C3f2 {
         &self.online
