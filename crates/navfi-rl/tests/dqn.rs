@@ -39,7 +39,7 @@ fn schedule(specs: &[&str]) -> FaultSchedule {
 }
 
 /// On the 5 x 5 maps the defaults meet the paper's premise: steady exploitation by about
-/// episode 100 (medians over 200 seeds 54, 104 and 141 on low, middle and high;
+/// episode 100 (medians over 200 seeds 54, 104 and 110 on low, middle and high;
 /// campaigns/steady-dqn-*.toml), and every final greedy path of 200 a shortest one but one.
 #[test]
 fn dqn_learns_every_shipped_map_with_the_defaults() {
@@ -448,4 +448,32 @@ fn stuck_bits_in_adams_moments_survive_every_update() {
     };
     assert!(names(&sgd).iter().all(|n| !n.starts_with("adam.")));
     assert!(names(&settings).contains(&"adam.v.fc1.weights".to_string()));
+}
+
+/// The high layout chosen in session 18 (campaigns/README.md): the first four trials of
+/// `campaigns/steady-dqn-high.toml` (their seeds as its store records them), fault-free, reach
+/// steady exploitation where that campaign measured.
+#[test]
+fn the_high_layout_gives_the_steady_campaigns_first_trials() {
+    let world = world("high");
+    let settings = DqnSettings {
+        track_greedy: true,
+        ..DqnSettings::default()
+    };
+    for (seed, steady, steps) in [
+        (4176701253706728826u64, 105, 15795),
+        (8496544083175147774, 75, 15382),
+        (698958976581342223, 103, 16276),
+        (1098653778726846645, 79, 14931),
+    ] {
+        let run = train_dqn(
+            &world,
+            &settings,
+            &FaultSchedule::default(),
+            TrialSeed::from_value(seed),
+        )
+        .unwrap();
+        let measured = navfi_rl::SteadyCriterion::default().steady_from(&run.greedy_success, 0);
+        assert_eq!((measured, run.steps), (Some(steady), steps), "seed {seed}");
+    }
 }

@@ -556,3 +556,31 @@ fn the_permanent_test_reads_the_greedy_policy_when_asked() {
         assert_eq!(permanent(&run)[0], 124 + 50 - 1, "{reading:?}");
     }
 }
+
+/// The high layout chosen in session 18 (campaigns/README.md): the first four trials of
+/// `campaigns/steady-tabular-high.toml` (their seeds as its store records them) reach steady
+/// exploitation where that campaign measured.
+#[test]
+fn the_high_layout_gives_the_steady_campaigns_first_trials() {
+    let world = world("high");
+    let settings = TabularSettings {
+        track_greedy: true,
+        ..TabularSettings::default()
+    };
+    for (seed, steady, steps) in [
+        (4176701253706728826u64, 108, 9701),
+        (8496544083175147774, 100, 9085),
+        (698958976581342223, 111, 9387),
+        (1098653778726846645, 105, 9352),
+    ] {
+        let run = train(
+            &world,
+            &settings,
+            &FaultSchedule::default(),
+            TrialSeed::from_value(seed),
+        )
+        .unwrap();
+        let measured = navfi_rl::SteadyCriterion::default().steady_from(&run.greedy_success, 0);
+        assert_eq!((measured, run.steps), (Some(steady), steps), "seed {seed}");
+    }
+}

@@ -11,8 +11,8 @@
 //! sites, batch 1; learning computes on batches in f32 from the weights' values.
 //!
 //! What makes the defaults meet the paper's premise on the shipped 5 x 5 maps (steady
-//! exploitation by about episode 100: medians of 54, 104 and 141 on low, middle and high
-//! over 200 seeds, so not on high; campaigns/README.md):
+//! exploitation by about episode 100: medians of 54, 104 and 110 on low, middle and high
+//! over 200 seeds; campaigns/README.md):
 //! - near ties: in training, actions within [`DqnSettings::tie_tolerance`] of the best are
 //!   chosen among at random. The tabular agent explores through exact ties between
 //!   unvisited actions (all 0); a network's values are never exactly equal, and without

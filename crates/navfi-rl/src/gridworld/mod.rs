@@ -22,8 +22,7 @@ use serde::{Deserialize, Serialize};
 
 /// The maps shipped in `maps/`, by name: `low`, `middle` (the paper's main layout) and
 /// `high` obstacle density, 5 x 5 with 2, 4 and 6 hell cells (chosen so that both agents
-/// reach steady exploitation by about episode 100, the paper's T; the DQN on `high` only
-/// at about 141, campaigns/README.md), and the larger setting
+/// reach steady exploitation by about episode 100, the paper's T; campaigns/README.md), and the larger setting
 /// `low10`, `middle10`, `high10`, 10 x 10 with 8, 15 and 25. Source and goal lie in
 /// opposite corners.
 pub const SHIPPED_MAPS: [(&str, &str); 6] = [
