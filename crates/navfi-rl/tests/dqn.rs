@@ -477,3 +477,35 @@ fn the_high_layout_gives_the_steady_campaigns_first_trials() {
         assert_eq!((measured, run.steps), (Some(steady), steps), "seed {seed}");
     }
 }
+
+/// A transient fault leaves the run before it alone: with the same seed, a run with flips at
+/// episode 500 equals the fault-free run in every episode before it (rewards, greedy
+/// evaluations, exploration) and departs after; scheduling a fault draws nothing from the
+/// agent's streams ahead of it. It is also what a campaign would need to fork transient
+/// points from one fault-free run, were their seeds shared.
+#[test]
+fn a_transient_fault_leaves_the_episodes_before_it_as_the_fault_free_run() {
+    let world = world("middle");
+    let settings = DqnSettings {
+        track_greedy: true,
+        episodes: 600,
+        ..DqnSettings::default()
+    };
+    let seed = TrialSeed::from_value(7);
+    let clean = train_dqn(&world, &settings, &FaultSchedule::default(), seed).unwrap();
+    let faulty = train_dqn(
+        &world,
+        &settings,
+        &schedule(&["flip:ber=0.2:episode=500:site=fc*.weights|fc*.bias"]),
+        seed,
+    )
+    .unwrap();
+    assert!(faulty.injections.applied > 0);
+    assert_eq!(clean.episode_rewards[..500], faulty.episode_rewards[..500]);
+    assert_eq!(clean.greedy_success[..500], faulty.greedy_success[..500]);
+    assert_eq!(
+        clean.exploration_rates[..500],
+        faulty.exploration_rates[..500]
+    );
+    assert_ne!(clean.episode_rewards[500..], faulty.episode_rewards[500..]);
+}
