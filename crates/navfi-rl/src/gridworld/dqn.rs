@@ -42,7 +42,8 @@ use crate::faults::TrainingFaults;
 use crate::faults::{Clock, FaultSchedule, InjectionLog};
 use crate::greedy::{Decision, decide, greedy_lowest_ties, greedy_near_ties, max_value};
 use crate::gridworld::rollout::{
-    Evaluation, NetworkPolicy, Rollout, evaluate_network, greedy_rollout_network,
+    Evaluation, NetworkPolicy, Rollout, end_training_episode, evaluate_network,
+    greedy_rollout_network,
 };
 use crate::gridworld::{ACTIONS, GridWorld, Outcome, StepCaps};
 use crate::learner::{
@@ -793,18 +794,15 @@ pub fn train_dqn(
             }
         }
         episode_rewards.push(reward);
-        // The greedy rollout writes only the inference buffers and draws nothing, so where
-        // adaptive exploration needs it too it is the same rollout.
-        let wants_greedy = adaptive.as_ref().is_some_and(|a| a.wants_greedy_reward());
-        let greedy = (settings.track_greedy || wants_greedy)
-            .then(|| greedy_rollout_dqn(world, &mut policy, eval_cap));
-        if let Some(a) = adaptive.as_mut() {
-            let greedy_reward = greedy.as_ref().map(|r| f64::from(r.outcome.reward()));
-            a.end_episode(episode, reward as f64, greedy_reward);
-        }
-        if settings.track_greedy {
-            greedy_success.extend(greedy.map(|r| r.success));
-        }
+        // The greedy rollout writes only the inference buffers and draws nothing.
+        end_training_episode(
+            episode,
+            reward,
+            settings.track_greedy,
+            adaptive.as_mut(),
+            &mut greedy_success,
+            || greedy_rollout_dqn(world, &mut policy, eval_cap),
+        );
     }
     Ok(DqnRun {
         policy,

@@ -76,6 +76,29 @@ pub fn evaluate_network<P: NetworkPolicy>(
     })
 }
 
+/// The end of a training episode that earned `reward`: the greedy rollout `greedy` makes,
+/// where the greedy curve is tracked or adaptive exploration reads the greedy reward (once:
+/// a greedy rollout changes no state of the learner and draws nothing), fed to
+/// `adaptive` with the episode's reward, and its success to `greedy_success` when tracked.
+pub(crate) fn end_training_episode(
+    episode: u64,
+    reward: f32,
+    track_greedy: bool,
+    adaptive: Option<&mut crate::exploration::AdaptiveExploration>,
+    greedy_success: &mut Vec<bool>,
+    greedy: impl FnOnce() -> Rollout,
+) {
+    let wants_greedy = adaptive.as_ref().is_some_and(|a| a.wants_greedy_reward());
+    let greedy = (track_greedy || wants_greedy).then(greedy);
+    if let Some(a) = adaptive {
+        let greedy_reward = greedy.as_ref().map(|r| f64::from(r.outcome.reward()));
+        a.end_episode(episode, reward as f64, greedy_reward);
+    }
+    if track_greedy {
+        greedy_success.extend(greedy.map(|r| r.success));
+    }
+}
+
 /// One rollout: where it went and how it ended.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Rollout {

@@ -20,7 +20,7 @@ use crate::faults::Safeguard;
 use crate::faults::TrainingFaults;
 use crate::faults::{Clock, FaultSchedule, InferenceFaults, InjectionLog};
 use crate::greedy::{Decision, decide, greedy_lowest_ties, greedy_random_ties, max_value};
-use crate::gridworld::rollout::{Evaluation, Rollout, rollout};
+use crate::gridworld::rollout::{Evaluation, Rollout, end_training_episode, rollout};
 use crate::gridworld::{ACTIONS, GridWorld, Outcome, StepCaps};
 use navfi_core::{Buffer, Format, TrialSeed};
 use navfi_nn::guard::RangeProfile;
@@ -278,18 +278,15 @@ pub fn train(
             }
         }
         episode_rewards.push(reward);
-        // The greedy rollout reads the table and changes nothing, so where adaptive
-        // exploration needs it too it is the same rollout.
-        let wants_greedy = adaptive.as_ref().is_some_and(|a| a.wants_greedy_reward());
-        let greedy = (settings.track_greedy || wants_greedy)
-            .then(|| greedy_rollout(world, &table, eval_cap));
-        if let Some(a) = adaptive.as_mut() {
-            let greedy_reward = greedy.as_ref().map(|r| f64::from(r.outcome.reward()));
-            a.end_episode(episode, reward as f64, greedy_reward);
-        }
-        if settings.track_greedy {
-            greedy_success.extend(greedy.map(|r| r.success));
-        }
+        // The greedy rollout reads the table and changes nothing.
+        end_training_episode(
+            episode,
+            reward,
+            settings.track_greedy,
+            adaptive.as_mut(),
+            &mut greedy_success,
+            || greedy_rollout(world, &table, eval_cap),
+        );
     }
     Ok(TrainingRun {
         table,
