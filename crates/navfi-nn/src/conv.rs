@@ -63,6 +63,16 @@ impl ConvShape {
     pub fn positions(&self) -> usize {
         self.out_height() * self.out_width()
     }
+
+    /// Values of a sample's lowered input (`im2col`'s columns), `patch x positions`.
+    pub fn columns(&self) -> usize {
+        self.patch() * self.positions()
+    }
+
+    /// Values of a sample's output, `filters x positions`.
+    pub fn outputs(&self) -> usize {
+        self.filters * self.positions()
+    }
 }
 
 /// The output columns `x` whose input column `x * stride + offset - pad` lies inside

@@ -450,34 +450,6 @@ fn stuck_bits_in_adams_moments_survive_every_update() {
     assert!(names(&settings).contains(&"adam.v.fc1.weights".to_string()));
 }
 
-/// The high layout chosen in session 18 (campaigns/README.md): the first four trials of
-/// `campaigns/steady-dqn-high.toml` (their seeds as its store records them), fault-free, reach
-/// steady exploitation where that campaign measured.
-#[test]
-fn the_high_layout_gives_the_steady_campaigns_first_trials() {
-    let world = world("high");
-    let settings = DqnSettings {
-        track_greedy: true,
-        ..DqnSettings::default()
-    };
-    for (seed, steady, steps) in [
-        (4176701253706728826u64, 105, 15795),
-        (8496544083175147774, 75, 15382),
-        (698958976581342223, 103, 16276),
-        (1098653778726846645, 79, 14931),
-    ] {
-        let run = train_dqn(
-            &world,
-            &settings,
-            &FaultSchedule::default(),
-            TrialSeed::from_value(seed),
-        )
-        .unwrap();
-        let measured = navfi_rl::SteadyCriterion::default().steady_from(&run.greedy_success, 0);
-        assert_eq!((measured, run.steps), (Some(steady), steps), "seed {seed}");
-    }
-}
-
 /// A transient fault leaves the run before it alone: with the same seed, a run with flips at
 /// episode 500 equals the fault-free run in every episode before it (rewards, greedy
 /// evaluations, exploration) and departs after; scheduling a fault draws nothing from the

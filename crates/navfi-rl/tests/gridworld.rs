@@ -2,8 +2,8 @@
 
 use navfi_core::{FaultSpec, Persistence, TrialSeed};
 use navfi_rl::{
-    Cell, FaultSchedule, GridMap, GridWorld, Outcome, Safeguard, TabularSettings, converged_from,
-    evaluate, greedy_rollout, train,
+    Cell, DqnSettings, FaultSchedule, GridMap, GridWorld, Outcome, Safeguard, TabularSettings,
+    converged_from, evaluate, greedy_rollout, train, train_dqn,
 };
 
 /// Every shipped map: name, text, side, hell cells. The fault-semantics tests below run on
@@ -558,29 +558,33 @@ fn the_permanent_test_reads_the_greedy_policy_when_asked() {
 }
 
 /// The high layout chosen in session 18 (campaigns/README.md): the first four trials of
-/// `campaigns/steady-tabular-high.toml` (their seeds as its store records them) reach steady
-/// exploitation where that campaign measured.
+/// `campaigns/steady-tabular-high.toml` and `steady-dqn-high.toml` (their seeds as the stores
+/// record them; the campaigns share them) reach steady exploitation where they measured.
 #[test]
 fn the_high_layout_gives_the_steady_campaigns_first_trials() {
     let world = world("high");
-    let settings = TabularSettings {
+    let tabular = TabularSettings {
         track_greedy: true,
         ..TabularSettings::default()
     };
-    for (seed, steady, steps) in [
-        (4176701253706728826u64, 108, 9701),
-        (8496544083175147774, 100, 9085),
-        (698958976581342223, 111, 9387),
-        (1098653778726846645, 105, 9352),
+    let dqn = DqnSettings {
+        track_greedy: true,
+        ..DqnSettings::default()
+    };
+    let steady = |greedy: &[bool]| navfi_rl::SteadyCriterion::default().steady_from(greedy, 0);
+    // Seed, then (episodes to steady, environment steps) of the tabular and the DQN agent.
+    for (seed, table, network) in [
+        (4176701253706728826u64, (108, 9701), (105, 15795)),
+        (8496544083175147774, (100, 9085), (75, 15382)),
+        (698958976581342223, (111, 9387), (103, 16276)),
+        (1098653778726846645, (105, 9352), (79, 14931)),
     ] {
-        let run = train(
-            &world,
-            &settings,
-            &FaultSchedule::default(),
-            TrialSeed::from_value(seed),
-        )
-        .unwrap();
-        let measured = navfi_rl::SteadyCriterion::default().steady_from(&run.greedy_success, 0);
-        assert_eq!((measured, run.steps), (Some(steady), steps), "seed {seed}");
+        let (none, seed_of) = (FaultSchedule::default(), TrialSeed::from_value(seed));
+        let run = train(&world, &tabular, &none, seed_of).unwrap();
+        let measured = (steady(&run.greedy_success), run.steps);
+        assert_eq!(measured, (Some(table.0), table.1), "tabular, seed {seed}");
+        let run = train_dqn(&world, &dqn, &none, seed_of).unwrap();
+        let measured = (steady(&run.greedy_success), run.steps);
+        assert_eq!(measured, (Some(network.0), network.1), "DQN, seed {seed}");
     }
 }

@@ -671,16 +671,17 @@ fn drone_train_resumes_from_its_checkpoint_and_fly_reads_the_policy() {
         ])
     };
     let train = |policy: &std::path::Path| train_in(&checkpoint, "40", policy);
-    // The starting policy: a short offline run, its learning steps on one thread and on
-    // three (the same bits).
-    let offline = |threads: &str, name: &str| {
+    // Offline runs: the starting policy (12 iterations, no learning step: fewer transitions
+    // than a batch of 32), and 40 iterations (9 learning steps) on one thread and on three,
+    // which must write the same bits.
+    let offline = |iterations: &str, threads: &str, name: &str| {
         succeeds(&[
             "drone",
             "train",
             "--map",
             "vanleer",
             "--iterations",
-            "12",
+            iterations,
             "--warmup",
             "8",
             "--ramp-end",
@@ -694,7 +695,11 @@ fn drone_train_resumes_from_its_checkpoint_and_fly_reads_the_policy() {
         ]);
         std::fs::read(dir.join(name)).unwrap()
     };
-    assert_eq!(offline("1", "start.navfi"), offline("3", "threaded.navfi"));
+    offline("12", "1", "start.navfi");
+    assert_eq!(
+        offline("40", "1", "learned.navfi"),
+        offline("40", "3", "threaded.navfi")
+    );
     let first = train(&policy);
     assert!(
         first.status.success(),

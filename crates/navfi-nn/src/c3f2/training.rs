@@ -81,16 +81,10 @@ impl<'c> ForwardRun<'c> {
     fn split_front(&mut self, samples: usize) -> ForwardRun<'c> {
         ForwardRun {
             columns: std::array::from_fn(|k| {
-                take_front(
-                    &mut self.columns[k],
-                    samples * CONVS[k].patch() * CONVS[k].positions(),
-                )
+                take_front(&mut self.columns[k], samples * CONVS[k].columns())
             }),
             conv: std::array::from_fn(|k| {
-                take_front(
-                    &mut self.conv[k],
-                    samples * CONVS[k].filters * CONVS[k].positions(),
-                )
+                take_front(&mut self.conv[k], samples * CONVS[k].outputs())
             }),
             pool: std::array::from_fn(|k| {
                 take_front(&mut self.pool[k], samples * POOLS[k].outputs())
@@ -171,8 +165,8 @@ impl C3f2 {
     pub fn forward_batch(&self, inputs: &[f32], batch: usize, cache: &mut C3f2Cache) {
         cache.batch = batch;
         for (k, s) in CONVS.iter().enumerate() {
-            cache.columns[k].resize(batch * s.patch() * s.positions(), 0.0);
-            cache.conv[k].resize(batch * s.filters * s.positions(), 0.0);
+            cache.columns[k].resize(batch * s.columns(), 0.0);
+            cache.conv[k].resize(batch * s.outputs(), 0.0);
         }
         for (k, pool) in POOLS.iter().enumerate() {
             cache.pool[k].resize(batch * pool.outputs(), 0.0);
@@ -204,11 +198,7 @@ impl C3f2 {
             pool: [p0, p1],
             argmax: [a0, a1],
         } = run;
-        let length = |k: usize| {
-            let s = &CONVS[k];
-            (s.patch() * s.positions(), s.filters * s.positions())
-        };
-        let ((c0n, v0n), (c1n, v1n), (c2n, v2n)) = (length(0), length(1), length(2));
+        let [(c0n, v0n), (c1n, v1n), (c2n, v2n)] = CONVS.map(|s| (s.columns(), s.outputs()));
         let (p0n, p1n) = (POOLS[0].outputs(), POOLS[1].outputs());
         for b in 0..samples {
             self.conv_sample(
@@ -358,7 +348,7 @@ impl C3f2 {
         let threads = cache.threads();
         // The gradients of conv1's and conv2's outputs, sample by sample (each reads only
         // its own numbers), on runs of samples a thread.
-        let below = [0, 1].map(|k| CONVS[k].filters * CONVS[k].positions());
+        let below = [CONVS[0].outputs(), CONVS[1].outputs()];
         let C3f2Gradients {
             parameters,
             features: grad_features,
@@ -410,11 +400,10 @@ impl C3f2 {
         ];
         let sum = |k: usize, (outputs, gw, gb): (&[f32], &mut [f32], &mut [f32])| {
             let s = &CONVS[k];
-            let (columns, out) = (s.patch() * s.positions(), s.filters * s.positions());
             for b in 0..batch {
                 crate::conv::conv_weight_gradients(
-                    sample(&cache.columns[k], b, columns),
-                    sample(outputs, b, out),
+                    sample(&cache.columns[k], b, s.columns()),
+                    sample(outputs, b, s.outputs()),
                     s,
                     gw,
                     gb,
@@ -455,7 +444,6 @@ impl C3f2 {
         scratch: &mut ConvScratch,
     ) {
         let [out0, out1] = outputs;
-        let below = [0, 1].map(|k| CONVS[k].filters * CONVS[k].positions());
         for i in 0..samples {
             let b = first + i;
             let mut grad_output = sample(grad_features, b, FCS[0].0);
@@ -463,7 +451,7 @@ impl C3f2 {
                 let s = &CONVS[k];
                 let pool = &POOLS[k - 1];
                 scratch.pool.resize(pool.outputs(), 0.0);
-                scratch.columns.resize(s.patch() * s.positions(), 0.0);
+                scratch.columns.resize(s.columns(), 0.0);
                 crate::conv::conv_input_gradient(
                     self.convs[k].weights.values(),
                     grad_output,
@@ -471,7 +459,7 @@ impl C3f2 {
                     &mut scratch.pool,
                     &mut scratch.columns,
                 );
-                let n = below[k - 1];
+                let n = CONVS[k - 1].outputs();
                 let grad = sample_mut(out, i, n);
                 crate::conv::max_pool_backward(
                     &scratch.pool,

@@ -348,3 +348,21 @@ fn the_learner_sites_of_fine_tuning_name_the_replay_and_the_head_moments() {
     assert!(offline.iter().all(|(n, _)| !n.starts_with("replay.")));
     assert!(offline.iter().any(|(n, _)| n == "adam.m.conv1.weights"));
 }
+
+#[test]
+fn a_run_on_three_threads_equals_the_run_on_one() {
+    let settings = tiny(Trainable::All);
+    let seed = TrialSeed::from_value(6);
+    let run = |threads: usize| {
+        let mut trainer = DroneTrainer::new(settings.clone(), seed, None).unwrap();
+        trainer.set_threads(threads);
+        trainer.train_until(24).unwrap();
+        trainer
+    };
+    let (one, three) = (run(1), run(3));
+    // Learning steps ran (batch 4 over runs of 2, 1 and 1 samples on three threads).
+    assert!(one.snapshot().learn_steps > 3);
+    assert_eq!(one.snapshot(), three.snapshot());
+    assert_eq!(words(one.network()), words(three.network()));
+    assert_eq!(one.checkpoint_bytes(), three.checkpoint_bytes());
+}
