@@ -21,20 +21,19 @@ pub enum Error {
     },
     /// A store made from another campaign (or another version of it).
     #[error(
-        "store {store} was made from campaign `{stored}` (digest {stored_digest}), not from this \
-         one (`{given}`, digest {given_digest}); use another --store, or --new-store to replace it"
+        "store {store} was made from campaign {stored} and holds {trials} of its trials, not \
+         from this one ({given}); use another --store, or --delete-store to delete that store \
+         and its {trials} trials"
     )]
     StoreMismatch {
         /// The store's path.
         store: String,
-        /// The campaign name in the store.
+        /// Trials it holds (that deleting it would lose).
+        trials: u64,
+        /// The campaign in the store: `` `name` (digest D) ``.
         stored: String,
-        /// Its digest.
-        stored_digest: String,
-        /// The campaign name given.
+        /// The campaign given, written the same way.
         given: String,
-        /// Its digest.
-        given_digest: String,
     },
     /// A request that cannot be carried out as asked (a shard of a target-margin campaign, a
     /// merge of nothing).
@@ -57,6 +56,29 @@ pub enum Error {
         store: String,
         /// What SQLite said.
         reason: String,
+    },
+    /// A store another run is writing now, which was asked to be deleted.
+    #[error(
+        "store {store} is in use by another run (process {pid} on {host}); it is not deleted while that run writes it: wait for it to end, or use another --store"
+    )]
+    StoreInUse {
+        /// The path.
+        store: String,
+        /// The other run's host.
+        host: String,
+        /// Its process id.
+        pid: u32,
+    },
+    /// A store deleted (and made anew for another campaign) by another run while this run
+    /// was writing it.
+    #[error(
+        "store {store} was deleted by another run (navfi run --delete-store) while this run wrote it; {pending} finished trials were not written into the other campaign's store: run again with another --store"
+    )]
+    StoreReplaced {
+        /// The path.
+        store: String,
+        /// Trials this run had finished and did not write.
+        pending: u64,
     },
     /// A store navfi may only read here (the file or its folder is not writable) with
     /// trials still to run.
@@ -120,6 +142,7 @@ impl Error {
                 | Self::StoreMismatch { .. }
                 | Self::NotAStore { .. }
                 | Self::StoreReadOnly { .. }
+                | Self::StoreInUse { .. }
                 | Self::Usage(_)
         )
     }

@@ -18,6 +18,7 @@ pub mod bench;
 pub mod campaign;
 pub mod error;
 pub mod experiment;
+pub mod files;
 pub mod filters;
 pub mod paper;
 pub mod plan;

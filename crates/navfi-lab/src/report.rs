@@ -61,6 +61,9 @@ pub fn write_report_with(
     if let Some(given) = campaign_file {
         flights::check_campaign(given, &store.meta("campaign_digest")?)?;
     }
+    let store_files = crate::files::store_files(Path::new(store.path()));
+    let inputs: Vec<(&str, &Path)> = store_files.iter().map(|p| ("store", p.as_path())).collect();
+    crate::files::check_folder_holds_no_input("the report folder", directory, &inputs)?;
     std::fs::create_dir_all(directory).map_err(|source| Error::Io {
         path: directory.display().to_string(),
         source,
@@ -145,29 +148,29 @@ pub fn write_report_with(
     })
 }
 
-/// Writes through a temporary file and a rename.
+/// Writes through a new temporary file and a rename (see [`crate::files::write_atomically`]).
 pub fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
-    let temporary = path.with_extension(format!(
-        "{}.tmp",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("out")
-    ));
-    std::fs::write(&temporary, bytes)
-        .and_then(|()| std::fs::rename(&temporary, path))
-        .map_err(|source| Error::Io {
-            path: path.display().to_string(),
-            source,
-        })
-}
-
-/// Draws into a temporary SVG and renames it.
-fn draw(directory: &Path, name: &str, render: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    let final_path = directory.join(name);
-    let temporary = directory.join(format!(".{name}.tmp.svg"));
-    render(&temporary)?;
-    std::fs::rename(&temporary, &final_path).map_err(|source| Error::Io {
-        path: final_path.display().to_string(),
+    crate::files::write_atomically(path, bytes).map_err(|source| Error::Io {
+        path: path.display().to_string(),
         source,
     })
+}
+
+/// Draws into a new temporary SVG and renames it.
+fn draw(directory: &Path, name: &str, render: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let final_path = directory.join(name);
+    let io = |source| Error::Io {
+        path: final_path.display().to_string(),
+        source,
+    };
+    let (temporary, file) = crate::files::new_temporary(&final_path).map_err(io)?;
+    drop(file);
+    let drawn =
+        render(&temporary).and_then(|()| std::fs::rename(&temporary, &final_path).map_err(io));
+    if drawn.is_err() {
+        let _ = std::fs::remove_file(&temporary);
+    }
+    drawn
 }
 
 /// A heatmap over BER (rows) and a time axis (columns), with its CSV.

@@ -8,10 +8,9 @@ use crate::error::{Error, Result};
 use crate::experiment::Experiment;
 use crate::record::TrialRecord;
 use crate::stats::wilson;
-use crate::store::Store;
-use rayon::prelude::*;
+use crate::store::{ClaimState, Store};
 use std::collections::HashMap;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
@@ -26,8 +25,8 @@ pub struct RunOptions {
     pub commit_interval: Duration,
     /// Run only this shard of the trials (for job arrays: one store per shard, merged).
     pub shard: Option<Shard>,
-    /// How often the run looks for trials another run on the same store has finished, to
-    /// skip them.
+    /// How often the run asks again for the trials another live run on the same store has
+    /// claimed (stored by then: skipped; that run gone: taken over).
     pub share_check: Duration,
 }
 
@@ -177,6 +176,23 @@ pub fn run(
     }
     campaign.check_size()?;
     let pool = thread_pool(options.threads)?;
+    // Registered before the long setup, so another run sees this one from the start.
+    store.begin_run()?;
+    let result = run_registered(campaign, store, options, progress, &pool);
+    store.end_run();
+    let mut summary = result?;
+    summary.seconds = start.elapsed().as_secs_f64();
+    Ok(summary)
+}
+
+/// [`run`] once this run is registered in the store.
+fn run_registered(
+    campaign: &Campaign,
+    store: &mut Store,
+    options: &RunOptions,
+    progress: &mut dyn Progress,
+    pool: &rayon::ThreadPool,
+) -> Result<RunSummary> {
     let experiment = Experiment::new(campaign);
     let mut summary = RunSummary::default();
     // Fixed repetitions: one round. Target margin: rounds that double the repetitions of the
@@ -231,7 +247,7 @@ pub fn run(
             &experiment,
             &pending,
             store,
-            &pool,
+            pool,
             options,
             budget,
             progress,
@@ -265,7 +281,6 @@ pub fn run(
         }
     }
     progress.finish();
-    summary.seconds = start.elapsed().as_secs_f64();
     Ok(summary)
 }
 
@@ -289,32 +304,123 @@ fn start_offset(len: usize) -> usize {
     (nanos ^ (std::process::id() as usize).wrapping_mul(7919)) % len.max(1)
 }
 
-/// Marks the pending trials the store holds that this run has not started (another run
-/// finished them), when another connection has written the store since `seen` (SQLite's
-/// data version, so a run alone never scans); returns how many.
-fn others_finished(
-    store: &Store,
-    pending: &[(&Point, u64)],
-    skip: &[AtomicBool],
-    seen: &mut i64,
-) -> Result<u64> {
-    let version = store.data_version()?;
-    if version == *seen {
-        return Ok(0);
-    }
-    *seen = version;
-    let finished = store.finished()?;
-    let mut newly = 0;
-    for (index, (point, repetition)) in pending.iter().enumerate() {
-        if finished
-            .get(&point.key)
-            .is_some_and(|done| done.contains(repetition))
-            && !skip[index].swap(true, Ordering::Relaxed)
-        {
-            newly += 1;
+/// The trials a round's workers take, in the order the writer claimed them: one producer
+/// (the writer) publishes indices into preallocated slots, the workers take them by one
+/// atomic step each (no lock, no allocation on the way).
+struct WorkQueue {
+    slots: Vec<AtomicUsize>,
+    published: AtomicUsize,
+    taken: AtomicUsize,
+    /// Nothing more will be published.
+    closed: AtomicBool,
+    /// Stop taking (the writer stopped early).
+    aborted: AtomicBool,
+}
+
+impl WorkQueue {
+    fn new(capacity: usize) -> Self {
+        Self {
+            slots: (0..capacity).map(|_| AtomicUsize::new(0)).collect(),
+            published: AtomicUsize::new(0),
+            taken: AtomicUsize::new(0),
+            closed: AtomicBool::new(false),
+            aborted: AtomicBool::new(false),
         }
     }
-    Ok(newly)
+
+    /// Publishes `index` (the writer only; each pending index at most once).
+    fn publish(&self, index: usize) {
+        let at = self.published.load(Ordering::Relaxed);
+        self.slots[at].store(index, Ordering::Relaxed);
+        self.published.store(at + 1, Ordering::Release);
+    }
+
+    /// Published trials no worker has taken yet.
+    fn waiting(&self) -> usize {
+        self.published.load(Ordering::Acquire) - self.taken.load(Ordering::Acquire)
+    }
+
+    /// The next trial to run, waiting for the writer to publish one; `None` once the queue
+    /// is closed and empty, or aborted.
+    fn next(&self) -> Option<usize> {
+        loop {
+            if self.aborted.load(Ordering::Acquire) {
+                return None;
+            }
+            let taken = self.taken.load(Ordering::Acquire);
+            let closed = self.closed.load(Ordering::Acquire);
+            if taken < self.published.load(Ordering::Acquire) {
+                if self
+                    .taken
+                    .compare_exchange_weak(taken, taken + 1, Ordering::AcqRel, Ordering::Acquire)
+                    .is_ok()
+                {
+                    return Some(self.slots[taken].load(Ordering::Relaxed));
+                }
+                continue;
+            }
+            if closed {
+                return None;
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+}
+
+/// The writer's side of a round's claims: which pending trials it has yet to claim, which
+/// another live run holds, and how far ahead of the workers to claim.
+struct Claimer<'p, 'c> {
+    pending: &'p [(&'c Point, u64)],
+    order: Vec<usize>,
+    /// Position in `order` of the next trial to claim.
+    next: usize,
+    /// Trials another live run held when asked, to ask again.
+    held: Vec<usize>,
+    last_held_check: Instant,
+}
+
+impl Claimer<'_, '_> {
+    /// Claims up to `want` more trials and publishes those this run got; returns how many
+    /// trials turned out stored by another run. Trials held by another run are asked again
+    /// (every `share_check`) once the rest are claimed.
+    fn claim(
+        &mut self,
+        store: &mut Store,
+        queue: &WorkQueue,
+        want: usize,
+        share_check: Duration,
+    ) -> Result<u64> {
+        let mut others_stored = 0;
+        let mut chosen: Vec<usize> = Vec::new();
+        if self.next < self.order.len() {
+            let end = (self.next + want.max(1)).min(self.order.len());
+            chosen.extend_from_slice(&self.order[self.next..end]);
+            self.next = end;
+        } else if !self.held.is_empty() && self.last_held_check.elapsed() >= share_check {
+            chosen = std::mem::take(&mut self.held);
+            self.last_held_check = Instant::now();
+        }
+        if chosen.is_empty() {
+            return Ok(0);
+        }
+        let keys: Vec<(&str, u64)> = chosen
+            .iter()
+            .map(|&i| (self.pending[i].0.key.as_str(), self.pending[i].1))
+            .collect();
+        for (&index, state) in chosen.iter().zip(store.claim(&keys)?) {
+            match state {
+                ClaimState::Claimed => queue.publish(index),
+                ClaimState::Stored => others_stored += 1,
+                ClaimState::Held => self.held.push(index),
+            }
+        }
+        Ok(others_stored)
+    }
+
+    /// Whether every trial is claimed or found stored.
+    fn done(&self) -> bool {
+        self.next >= self.order.len() && self.held.is_empty()
+    }
 }
 
 /// Why the workers stopped early.
@@ -326,6 +432,12 @@ enum Stop {
 }
 
 /// Runs `pending` on the pool, writing from this thread; `(trials written, stopped early)`.
+///
+/// Another run on the same store shares the work: this run claims each trial in the store
+/// before a worker starts it (a little ahead of the workers, about half a second of trials),
+/// skips what another live run has claimed or stored, and waits for that run's claims to be
+/// stored or to go stale (then takes them over), so two runs together compute each trial
+/// once and each ends with the store complete.
 fn run_round(
     experiment: &Experiment,
     pending: &[(&Point, u64)],
@@ -338,45 +450,72 @@ fn run_round(
     if pending.is_empty() || budget == Some(0) {
         return Ok((0, budget == Some(0) && !pending.is_empty()));
     }
-    // Another run on the same store shares the work: each run starts at its own place in
-    // the list, and skips what the store shows the other has finished (checked every
-    // `options.share_check`), so two runs meet instead of each running everything.
-    let skip: Vec<AtomicBool> = pending.iter().map(|_| AtomicBool::new(false)).collect();
+    // Each run starts at its own place in the list, so two runs claim apart.
     let offset = start_offset(pending.len());
-    let order: Vec<usize> = (0..pending.len())
-        .map(|k| (k + offset) % pending.len())
-        .collect();
-    let mut seen = store.data_version()?;
-    let mut last_check = Instant::now();
-    let mut check_every = options.share_check;
+    let mut claimer = Claimer {
+        pending,
+        order: (0..pending.len())
+            .map(|k| (k + offset) % pending.len())
+            .collect(),
+        next: 0,
+        held: Vec::new(),
+        last_held_check: Instant::now(),
+    };
+    let queue = WorkQueue::new(pending.len());
+    let threads = pool.current_num_threads();
+    let started = Instant::now();
+    let poll = options.commit_interval.min(Duration::from_millis(10));
     let (sender, receiver) = mpsc::sync_channel::<TrialRecord>(4096);
     std::thread::scope(|scope| {
-        let (skip, order) = (&skip, &order);
+        let queue = &queue;
         let workers = scope.spawn(move || {
-            pool.install(|| {
-                order
-                    .par_iter()
-                    .try_for_each_with(sender, |sender, &index| {
-                        // Taken: by this run (as it starts a trial) or, seen in the store, by
-                        // another.
-                        if skip[index].swap(true, Ordering::Relaxed) {
-                            return Ok(());
-                        }
-                        let (point, repetition) = pending[index];
-                        let record = experiment.run(point, repetition).map_err(Stop::Failed)?;
-                        sender.send(record).map_err(|_| Stop::Hung)
-                    })
-            })
+            let outcomes = pool.broadcast(|_| {
+                let sender = sender.clone();
+                while let Some(index) = queue.next() {
+                    let (point, repetition) = pending[index];
+                    let record = experiment.run(point, repetition).map_err(|e| {
+                        // The other workers stop too: the run ends with this error.
+                        queue.aborted.store(true, Ordering::Release);
+                        Stop::Failed(e)
+                    })?;
+                    sender.send(record).map_err(|_| Stop::Hung)?;
+                }
+                Ok(())
+            });
+            drop(sender);
+            outcomes
+                .into_iter()
+                .collect::<std::result::Result<(), Stop>>()
         });
+        let mut received = 0u64;
         let mut written = 0u64;
         let mut batch: Vec<TrialRecord> = Vec::with_capacity(1024);
         let mut last_commit = Instant::now();
         let mut stopped = false;
         let mut write_error = None;
         loop {
-            let message = receiver.recv_timeout(options.commit_interval);
+            // Claimed ahead: at least two trials a worker, or half a second of trials.
+            if !claimer.done() {
+                let pace = received as f64 / started.elapsed().as_secs_f64().max(1e-3);
+                let ahead = (2 * threads).max((pace * 0.5) as usize).min(4096);
+                let waiting = queue.waiting();
+                if waiting * 2 <= ahead {
+                    match claimer.claim(store, queue, ahead - waiting, options.share_check) {
+                        Ok(others) => progress.advance(others),
+                        Err(e) => {
+                            write_error = Some(e);
+                            break;
+                        }
+                    }
+                }
+                if claimer.done() {
+                    queue.closed.store(true, Ordering::Release);
+                }
+            }
+            let message = receiver.recv_timeout(poll);
             let closed = matches!(message, Err(mpsc::RecvTimeoutError::Disconnected));
             if let Ok(record) = message {
+                received += 1;
                 batch.push(record);
                 if budget.is_some_and(|b| written + batch.len() as u64 >= b) {
                     stopped = true;
@@ -400,22 +539,8 @@ fn run_round(
             if stopped || closed {
                 break;
             }
-            if last_check.elapsed() >= check_every {
-                let scan = Instant::now();
-                match others_finished(store, pending, skip, &mut seen) {
-                    Ok(newly) => {
-                        progress.advance(newly);
-                        // A big store's scan stays a small part of the run's time.
-                        check_every = options.share_check.max(scan.elapsed() * 20);
-                        last_check = Instant::now();
-                    }
-                    Err(e) => {
-                        write_error = Some(e);
-                        break;
-                    }
-                }
-            }
         }
+        queue.aborted.store(true, Ordering::Release);
         drop(receiver);
         let outcome = workers.join().expect("workers do not panic");
         if let Some(e) = write_error {

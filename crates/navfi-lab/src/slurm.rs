@@ -55,6 +55,80 @@ pub struct JobSettings {
     pub mem: Option<String>,
 }
 
+impl JobSettings {
+    /// Errors unless every value can be written into an `#SBATCH` line as Slurm reads it
+    /// (those lines take no quoting, so a value is checked against Slurm's own syntax, never
+    /// escaped): `--partition` a comma-separated list of names, `--account` a name (names:
+    /// ASCII letters, digits, `_`, `-`, `.`), `--time` as [`check_time`], `--mem` digits
+    /// with an optional `K`, `M`, `G` or `T`, `--cpus-per-task` at least 1. The error names
+    /// the option, the value and what Slurm takes.
+    pub fn check(&self) -> Result<()> {
+        if let Some(partition) = &self.partition
+            && !partition.split(',').all(is_slurm_name)
+        {
+            return Err(refused_value(
+                "--partition",
+                partition,
+                "partition names (ASCII letters, digits, _ - .) separated by commas",
+            ));
+        }
+        if let Some(account) = &self.account
+            && !is_slurm_name(account)
+        {
+            return Err(refused_value(
+                "--account",
+                account,
+                "an account name (ASCII letters, digits, _ - .)",
+            ));
+        }
+        check_time(&self.time)?;
+        if let Some(mem) = &self.mem {
+            let digits = mem.trim_end_matches(['K', 'M', 'G', 'T', 'k', 'm', 'g', 't']);
+            let suffix = mem.len() - digits.len();
+            if digits.is_empty()
+                || digits.len() > 12
+                || suffix > 1
+                || !digits.bytes().all(|b| b.is_ascii_digit())
+            {
+                return Err(refused_value(
+                    "--mem",
+                    mem,
+                    "a size in digits with an optional unit K, M, G or T (e.g. 4G, 500M)",
+                ));
+            }
+        }
+        if self.cpus_per_task == 0 {
+            return Err(Error::Usage("--cpus-per-task 0: must be at least 1".into()));
+        }
+        Ok(())
+    }
+}
+
+/// Whether `text` is a Slurm partition or account name as navfi writes it unquoted.
+fn is_slurm_name(text: &str) -> bool {
+    !text.is_empty()
+        && text.len() <= 64
+        && text
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'))
+}
+
+/// A value refused for a script: the option, the value as Rust writes it (so a newline or
+/// a control character shows) and what is taken instead.
+fn refused_value(option: &str, value: &str, takes: &str) -> Error {
+    Error::Usage(format!(
+        "{option} {value:?}: cannot go into a job script; Slurm takes {takes}"
+    ))
+}
+
+/// `text` for a `#` comment line of a script: every control character (a newline would end
+/// the comment and start a command) written as `?`.
+fn comment_text(text: &str) -> String {
+    text.chars()
+        .map(|c| if c.is_control() { '?' } else { c })
+        .collect()
+}
+
 /// How far a shard's store is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -220,7 +294,17 @@ impl Manifest {
     /// The job-array script: one task a shard of `tasks` (the shards to run), each running
     /// (or resuming: a requeued or resubmitted task picks its store up where it stopped) its
     /// shard into its own store.
-    pub fn array_script(&self, folder: &Path, settings: &JobSettings, tasks: &[u64]) -> String {
+    ///
+    /// Errors: settings [`JobSettings::check`] refuses, a folder [`check_folder`] refuses.
+    /// Every other value (the navfi and campaign paths) is quoted as one shell word.
+    pub fn array_script(
+        &self,
+        folder: &Path,
+        settings: &JobSettings,
+        tasks: &[u64],
+    ) -> Result<String> {
+        settings.check()?;
+        check_folder(folder)?;
         let mut script = self.header(
             &format!(
                 "one array task a shard of {} (`navfi run --shard K/{}` into shard-K.sqlite)",
@@ -254,13 +338,15 @@ impl Manifest {
             shell_quote(&folder.display().to_string()),
         )
         .ok();
-        script
+        Ok(script)
     }
 
     /// The merge job's script: every shard's store into `merged.sqlite`, then its report in
     /// `report/`. Submitted to depend on the array (`afterok`), so it runs once every shard
-    /// is complete.
-    pub fn merge_script(&self, folder: &Path, settings: &JobSettings) -> String {
+    /// is complete. Errors as [`array_script`](Self::array_script).
+    pub fn merge_script(&self, folder: &Path, settings: &JobSettings) -> Result<String> {
+        settings.check()?;
+        check_folder(folder)?;
         let mut script = self.header(
             &format!(
                 "the {} shards of {} into merged.sqlite, then its report",
@@ -289,29 +375,32 @@ impl Manifest {
             shell_quote(&folder.join("report").display().to_string())
         )
         .ok();
-        script
+        Ok(script)
     }
 
     fn header(&self, what: &str, job_name: &str) -> String {
         format!(
-            "#!/bin/bash\n# navfi: {what}.\n# Campaign {} (digest {}), {} repetitions a point. Written by `navfi slurm`;\n# run that again to submit what is not complete, `navfi status` to see where it is.\n#SBATCH --job-name={job_name}\n",
-            self.campaign.display(),
+            "#!/bin/bash\n# navfi: {}.\n# Campaign {} (digest {}), {} repetitions a point. Written by `navfi slurm`;\n# run that again to submit what is not complete, `navfi status` to see where it is.\n#SBATCH --job-name={}\n",
+            comment_text(what),
+            comment_text(&self.campaign.display().to_string()),
             self.campaign_digest,
-            self.repetitions
+            self.repetitions,
+            comment_text(job_name),
         )
     }
 }
 
 /// Errors unless `folder` can be written in `#SBATCH` lines, which take no quoting: no
-/// whitespace, quotes, backslashes or `%` (Slurm's file-name patterns).
+/// whitespace or other control characters, quotes, backslashes or `%` (Slurm's file-name
+/// patterns).
 pub fn check_folder(folder: &Path) -> Result<()> {
     let text = folder.display().to_string();
     match text
         .chars()
-        .find(|c| c.is_whitespace() || matches!(c, '\'' | '"' | '\\' | '%'))
+        .find(|c| c.is_whitespace() || c.is_control() || matches!(c, '\'' | '"' | '\\' | '%'))
     {
         Some(c) => Err(Error::Usage(format!(
-            "--dir {text}: `{c}` cannot be written in an #SBATCH line; choose a folder without whitespace, quotes, backslashes or %"
+            "--dir {text:?}: {c:?} cannot be written in an #SBATCH line; choose a folder without whitespace, control characters, quotes, backslashes or %"
         ))),
         None => Ok(()),
     }
@@ -518,7 +607,7 @@ mod tests {
             cpus_per_task: 2,
             mem: Some("2G".into()),
         };
-        let array = m.array_script(folder, &settings, &[0, 2, 3]);
+        let array = m.array_script(folder, &settings, &[0, 2, 3]).unwrap();
         assert!(array.starts_with("#!/bin/bash\n"));
         for line in [
             "#SBATCH --array=0,2-3\n",
@@ -534,7 +623,7 @@ mod tests {
             assert!(array.contains(line), "{line} in\n{array}");
         }
         assert!(!array.contains("--account"));
-        let merge = m.merge_script(folder, &settings);
+        let merge = m.merge_script(folder, &settings).unwrap();
         assert!(merge.contains(&format!("#SBATCH --job-name={}-merge\n", m.job_name)));
         assert!(merge.contains("'/opt/navfi' merge '/scratch/run/merged.sqlite' '/scratch/run/shard-0.sqlite' '/scratch/run/shard-1.sqlite' '/scratch/run/shard-2.sqlite' '/scratch/run/shard-3.sqlite'\n"), "{merge}");
         assert!(merge.contains(
@@ -544,6 +633,182 @@ mod tests {
         for bad in ["/a b", "/it's", "/100%", "/a\tb"] {
             assert!(check_folder(Path::new(bad)).is_err(), "{bad}");
         }
+    }
+
+    /// Job settings a user may give, all of them plain.
+    fn plain_settings() -> JobSettings {
+        JobSettings {
+            partition: Some("short,long.gpu".into()),
+            account: Some("proj-42_a".into()),
+            time: "1-02:00:00".into(),
+            cpus_per_task: 2,
+            mem: Some("500M".into()),
+        }
+    }
+
+    #[test]
+    fn a_value_slurm_would_not_take_never_reaches_a_script() {
+        let c = campaign();
+        let folder = Path::new("/scratch/run");
+        let m = Manifest::new(&c, Path::new("/c.toml"), 2, Path::new("/n"), folder).unwrap();
+        assert!(m.array_script(folder, &plain_settings(), &[0, 1]).is_ok());
+        let hostile = [
+            "a\necho INJECTED > f",
+            "a;touch f",
+            "$(touch f)",
+            "a b",
+            "`id`",
+            "",
+            "a\rb",
+            "a,,b",
+        ];
+        for value in hostile {
+            let cases = [
+                JobSettings {
+                    partition: Some(value.into()),
+                    ..plain_settings()
+                },
+                JobSettings {
+                    account: Some(value.into()),
+                    ..plain_settings()
+                },
+                JobSettings {
+                    mem: Some(value.into()),
+                    ..plain_settings()
+                },
+                JobSettings {
+                    time: value.into(),
+                    ..plain_settings()
+                },
+            ];
+            for (option, settings) in ["--partition", "--account", "--mem", "--time"]
+                .iter()
+                .zip(cases)
+            {
+                let error = m.array_script(folder, &settings, &[0]).unwrap_err();
+                assert!(
+                    error.to_string().contains(option),
+                    "{option} {value:?}: {error}"
+                );
+                assert!(m.merge_script(folder, &settings).is_err(), "{value:?}");
+            }
+        }
+        for mem in ["4G", "0", "123", "16g", "2T"] {
+            let settings = JobSettings {
+                mem: Some(mem.into()),
+                ..plain_settings()
+            };
+            assert!(settings.check().is_ok(), "{mem}");
+        }
+        for mem in ["4GB", "G", "-1", "4G ", "1.5G"] {
+            let settings = JobSettings {
+                mem: Some(mem.into()),
+                ..plain_settings()
+            };
+            assert!(settings.check().is_err(), "{mem}");
+        }
+        for folder in ["/a\nb", "/a\u{7}b", "/a$(x)\n"] {
+            assert!(
+                m.array_script(Path::new(folder), &plain_settings(), &[0])
+                    .is_err(),
+                "{folder:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn hostile_paths_in_a_script_reach_navfi_as_one_word_each_and_run_nothing_else() {
+        let dir = tempfile::tempdir().unwrap();
+        let folder = dir.path().join("run");
+        std::fs::create_dir_all(&folder).unwrap();
+        // A stub navfi that writes its arguments, each ended by a NUL, and nothing else.
+        let stub_folder = dir
+            .path()
+            .join("bin $(touch STUB_PWNED) '\"q\"'\necho INJECTED");
+        std::fs::create_dir_all(&stub_folder).unwrap();
+        let stub = stub_folder.join("navfi");
+        let argv = dir.path().join("argv");
+        std::fs::write(
+            &stub,
+            format!(
+                "#!/bin/bash\nprintf '%s\\0' \"$@\" >> {}\n",
+                shell_quote(&argv.display().to_string())
+            ),
+        )
+        .unwrap();
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&stub, std::fs::Permissions::from_mode(0o755)).unwrap();
+        let campaign_file = dir
+            .path()
+            .join("it's \"a\"\necho INJECTED > f\n$(touch PWNED) `touch PWNED2`.toml");
+        let text = "[campaign]\nname = \"x\\necho INJECTED > f\"\nseed = 1\nrepetitions = 2\n[system]\nenv = \"gridworld\"\nmap = \"low\"\nepisodes = 5\n[[sweep]]\nmodel = \"none\"\n";
+        let c = Campaign::parse(text, "c.toml", |p| Err(format!("no {p}"))).unwrap();
+        let m = Manifest::new(&c, &campaign_file, 2, &stub, &folder).unwrap();
+        let array = m.array_script(&folder, &plain_settings(), &[0, 1]).unwrap();
+        let merge = m.merge_script(&folder, &plain_settings()).unwrap();
+        for (name, script) in [("array.sh", &array), ("merge.sh", &merge)] {
+            // The paths' own newlines and quotes stay inside their quoted words: bash
+            // reads the script (-n), and running it calls the stub with the words below.
+            let path = dir.path().join(name);
+            std::fs::write(&path, script).unwrap();
+            let syntax = std::process::Command::new("bash")
+                .arg("-n")
+                .arg(&path)
+                .output()
+                .unwrap();
+            assert!(syntax.status.success(), "{name}: {syntax:?}");
+            let ran = std::process::Command::new("bash")
+                .arg(&path)
+                .current_dir(dir.path())
+                .env("SLURM_ARRAY_TASK_ID", "1")
+                .output()
+                .unwrap();
+            assert!(ran.status.success(), "{name}: {ran:?}");
+        }
+        let mut left: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        // Only the scripts, the folders made here and the stub's record: no file a hostile
+        // word would have made.
+        assert_eq!(left.len(), 5, "{left:?}");
+        assert!(!dir.path().join("f").exists() && !dir.path().join("PWNED").exists());
+        let record = std::fs::read_to_string(&argv).unwrap();
+        let words: Vec<&str> = record.split_terminator('\0').collect();
+        let (campaign_word, store) = (
+            campaign_file.display().to_string(),
+            folder.join("shard-1.sqlite").display().to_string(),
+        );
+        let shards: Vec<String> = (0..2)
+            .map(|k| Manifest::shard_store(&folder, k).display().to_string())
+            .collect();
+        let (merged, report) = (
+            Manifest::merged_store(&folder).display().to_string(),
+            folder.join("report").display().to_string(),
+        );
+        let expected = [
+            "run",
+            &campaign_word,
+            "--repetitions",
+            "2",
+            "--shard",
+            "1/2",
+            "--store",
+            &store,
+            "--threads",
+            "1",
+            "--progress",
+            "merge",
+            &merged,
+            &shards[0],
+            &shards[1],
+            "report",
+            &merged,
+            "-o",
+            &report,
+        ];
+        assert_eq!(words, expected);
     }
 
     #[test]

@@ -4,15 +4,33 @@
 //! a trial is written once, so a resumed run skips what is there and a merge of shards is a
 //! union. The campaign (as JSON, with its digest) is kept in the store, so reports and
 //! exports need nothing else, and a store refuses trials of another campaign.
+//!
+//! Runs that write a store at the same time share it through two more tables: `runs` (each
+//! writing run's id, host, process id and a heartbeat) and `claims` (the trials a run has
+//! started). A run claims a trial before it starts it, so two runs together compute each
+//! trial once; a claim whose run is gone (its process ended on this host, or its heartbeat
+//! is older than [`STALE_AFTER`]) is taken over. The same tables say whether a store is in
+//! use, so that deleting it ([`Store::open`] with `delete_existing`) is refused while another
+//! run writes it.
 
 use crate::campaign::{Campaign, StoredCampaign};
 use crate::error::{Error, Result};
 use crate::record::{Metrics, TrialRecord};
-use rusqlite::{Connection, OpenFlags, params};
+use rusqlite::{Connection, OpenFlags, OptionalExtension, params};
 use std::collections::{HashMap, HashSet};
 use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
 
 const FORMAT: &str = "navfi-store-1";
+
+/// How long a run on another host may go without a heartbeat before its claims are taken
+/// over (a run beats every [`HEARTBEAT`]; on its own host a run is gone when its process is).
+pub const STALE_AFTER: Duration = Duration::from_secs(60);
+
+/// How often a writing run records that it is alive.
+const HEARTBEAT: Duration = Duration::from_secs(5);
 
 /// An open store.
 pub struct Store {
@@ -20,50 +38,137 @@ pub struct Store {
     path: String,
     /// Whether trials may be written (false: opened read-only, see [`Store::open`]).
     writable: bool,
+    /// The digest of the campaign this connection writes (a writable store's): every batch
+    /// checks that the store still holds it.
+    digest: Option<String>,
+    /// This process's run on the store while it runs trials ([`Store::begin_run`]).
+    run: Option<ActiveRun>,
+}
+
+/// What a claim found for a trial ([`Store::claim`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ClaimState {
+    /// Claimed by this run: it is this run's to compute.
+    Claimed,
+    /// Already stored (by this run before, or another).
+    Stored,
+    /// Claimed by another run that is alive: wait for it, or for its claim to go stale.
+    Held,
+}
+
+/// Another run writing a store: what [`Error::StoreInUse`] names.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunHolder {
+    /// Its host name.
+    pub host: String,
+    /// Its process id there.
+    pub pid: u32,
+}
+
+/// A run registered in a store: its row in `runs`, kept alive by a heartbeat thread with a
+/// connection of its own, removed (with its claims) when dropped.
+struct ActiveRun {
+    id: String,
+    stop: Arc<AtomicBool>,
+    heart: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Drop for ActiveRun {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(heart) = self.heart.take() {
+            heart.thread().unpark();
+            let _ = heart.join();
+        }
+    }
+}
+
+/// This process's identity in `runs`: host name, process id and the process's start time
+/// (so that a process id the system reuses is not taken for the run).
+fn this_process() -> (String, u32, i64) {
+    let pid = std::process::id();
+    (host_name(), pid, process_start(pid).unwrap_or(0))
+}
+
+fn host_name() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .or_else(|_| std::fs::read_to_string("/etc/hostname"))
+        .map(|h| h.trim().to_string())
+        .ok()
+        .filter(|h| !h.is_empty())
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// The start time of process `pid` (clock ticks since boot, Linux's `/proc/PID/stat`), or
+/// `None` where there is no such process or no `/proc`.
+fn process_start(pid: u32) -> Option<i64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The command name may hold spaces and parentheses: fields count from the last `)`.
+    let rest = &stat[stat.rfind(')')? + 1..];
+    rest.split_whitespace().nth(19)?.parse().ok()
+}
+
+fn now_seconds() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs() as i64)
+}
+
+/// Whether the run of a `runs` row is alive, seen from this process at `now` (seconds).
+fn run_is_alive(host: &str, pid: u32, started: i64, heartbeat: i64, now: i64) -> bool {
+    let (this_host, _, _) = this_process();
+    if host == this_host && std::path::Path::new("/proc/self/stat").exists() {
+        return process_start(pid).is_some_and(|start| start == started);
+    }
+    now - heartbeat < STALE_AFTER.as_secs() as i64
 }
 
 impl Store {
-    /// Opens the store at `path` for `campaign`, creating it if there is none. An existing
-    /// store of another campaign is [`Error::StoreMismatch`] unless `replace`, which deletes it
-    /// first. The same campaign with other repetitions is the same store: running it adds
-    /// only the trials the store lacks.
+    /// Opens the store at `path` for `campaign`, creating it if there is none. The same
+    /// campaign with other repetitions is the same store: running it adds only the trials
+    /// the store lacks. An existing store of another campaign is [`Error::StoreMismatch`],
+    /// naming how many trials it holds.
+    ///
+    /// `delete_existing` deletes a store at `path` first, whatever campaign it holds, with
+    /// all its trials: the caller asks for that by name (`navfi run --delete-store`). It is
+    /// refused with [`Error::StoreInUse`] while another run is writing the store (its
+    /// trials, and that run's, are left whole). The store is emptied in place, in one
+    /// transaction, so a run that had it open finds another campaign there, not a file
+    /// deleted under it.
     ///
     /// A file at `path` that is not a navfi store (a campaign file, a CSV, anything else) is
-    /// [`Error::NotAStore`] and is left as it is, `replace` or not: a store replaces only a
-    /// store.
+    /// [`Error::NotAStore`] and is left as it is, deleting or not: nothing is written to a
+    /// file (not even SQLite's journal mode) before it is known to be a navfi store.
     ///
     /// A store of this campaign that navfi may not write here (a read-only file or folder) is
     /// opened read-only ([`is_writable`](Self::is_writable) false): a run whose trials are
     /// all in needs no writing, and [`run`](crate::run) refuses to start trials on it.
-    pub fn open(path: &Path, campaign: &Campaign, replace: bool) -> Result<Self> {
+    pub fn open(path: &Path, campaign: &Campaign, delete_existing: bool) -> Result<Self> {
         // Another run creating or writing the same store at this moment is waited for.
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+        let mut delete = delete_existing;
         loop {
-            match Self::open_once(path, campaign, replace) {
+            match Self::open_once(path, campaign, delete) {
                 Err(Error::StoreBusy { .. }) if std::time::Instant::now() < deadline => {
                     std::thread::sleep(std::time::Duration::from_millis(20));
                 }
-                other => return other,
+                // Emptied: what follows is an ordinary opening of an empty store.
+                Ok(None) => delete = false,
+                Ok(Some(store)) => return Ok(store),
+                Err(error) => return Err(error),
             }
         }
     }
 
-    fn open_once(path: &Path, campaign: &Campaign, replace: bool) -> Result<Self> {
+    /// One try of [`open`](Self::open); `None` when it emptied the store (open it again).
+    fn open_once(path: &Path, campaign: &Campaign, delete: bool) -> Result<Option<Self>> {
         let shown = path.display().to_string();
-        if path.exists() && !being_created(path) {
+        let existing = path.exists() && !being_created(path);
+        if existing {
             // Checked read-only first, so that nothing is written to (or deleted from) a
             // file that is not ours.
             Self::open_read_only(path)?;
-        }
-        if replace {
-            for suffix in ["", "-wal", "-shm"] {
-                let file = format!("{}{suffix}", path.display());
-                match std::fs::remove_file(&file) {
-                    Ok(()) => {}
-                    Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-                    Err(source) => return Err(Error::Io { path: file, source }),
-                }
-            }
         }
         let opened = (|| {
             let connection = Connection::open(path)?;
@@ -74,10 +179,10 @@ impl Store {
         })();
         let connection = match opened {
             Ok(connection) => connection,
-            Err(error) if !replace && cannot_write(&error) && path.exists() => {
+            Err(error) if !delete && cannot_write(&error) && path.exists() => {
                 let store = Self::open_read_only(path)?;
                 store.check_campaign(campaign)?;
-                return Ok(store);
+                return Ok(Some(store));
             }
             Err(error) => return Err(opening_error(&shown, error)),
         };
@@ -85,7 +190,13 @@ impl Store {
             connection,
             path: shown,
             writable: true,
+            digest: Some(campaign.digest()),
+            run: None,
         };
+        if delete && existing {
+            store.empty()?;
+            return Ok(None);
+        }
         // Created here unless there is a store already, made before or by another process at
         // this moment (the creation holds the write lock, so one of them makes it).
         if !store.create_if_new(campaign)? {
@@ -101,7 +212,201 @@ impl Store {
                 )?;
             }
         }
-        Ok(store)
+        Ok(Some(store))
+    }
+
+    /// Deletes every table of the store in one transaction, unless another run is writing
+    /// it ([`Error::StoreInUse`]).
+    fn empty(&self) -> Result<()> {
+        self.connection.execute_batch("BEGIN IMMEDIATE;")?;
+        let result = (|| {
+            self.create_run_tables()?;
+            if let Some(holder) = self.live_runs(None)?.into_iter().next() {
+                return Err(Error::StoreInUse {
+                    store: self.path.clone(),
+                    host: holder.1.host,
+                    pid: holder.1.pid,
+                });
+            }
+            let tables: Vec<String> = self
+                .connection
+                .prepare("SELECT name FROM sqlite_master WHERE type = 'table'")?
+                .query_map([], |row| row.get(0))?
+                .collect::<rusqlite::Result<_>>()?;
+            for table in tables {
+                self.connection
+                    .execute_batch(&format!("DROP TABLE \"{}\";", table.replace('"', "\"\"")))?;
+            }
+            Ok(())
+        })();
+        match result {
+            Ok(()) => self.connection.execute_batch("COMMIT;")?,
+            Err(_) => self.connection.execute_batch("ROLLBACK;")?,
+        }
+        result
+    }
+
+    /// The `runs` and `claims` tables, where a store made before them lacks them.
+    fn create_run_tables(&self) -> Result<()> {
+        self.connection.execute_batch(
+            "CREATE TABLE IF NOT EXISTS runs (
+                 id TEXT PRIMARY KEY,
+                 host TEXT NOT NULL,
+                 pid INTEGER NOT NULL,
+                 started INTEGER NOT NULL,
+                 heartbeat INTEGER NOT NULL
+             ) WITHOUT ROWID;
+             CREATE TABLE IF NOT EXISTS claims (
+                 point TEXT NOT NULL,
+                 repetition INTEGER NOT NULL,
+                 run TEXT NOT NULL,
+                 PRIMARY KEY (point, repetition)
+             ) WITHOUT ROWID;",
+        )?;
+        Ok(())
+    }
+
+    /// The runs registered in the store that are alive, other than `except`, by id; the
+    /// rows (and claims) of runs that are gone are deleted on the way. Call inside a write
+    /// transaction.
+    fn live_runs(&self, except: Option<&str>) -> Result<Vec<(String, RunHolder)>> {
+        let now = now_seconds();
+        let rows: Vec<(String, String, i64, i64, i64)> = self
+            .connection
+            .prepare("SELECT id, host, pid, started, heartbeat FROM runs")?
+            .query_map([], |row| {
+                Ok((
+                    row.get(0)?,
+                    row.get(1)?,
+                    row.get(2)?,
+                    row.get(3)?,
+                    row.get(4)?,
+                ))
+            })?
+            .collect::<rusqlite::Result<_>>()?;
+        let mut live = Vec::new();
+        for (id, host, pid, started, heartbeat) in rows {
+            if except == Some(id.as_str()) {
+                continue;
+            }
+            if run_is_alive(&host, pid as u32, started, heartbeat, now) {
+                let pid = pid as u32;
+                live.push((id, RunHolder { host, pid }));
+            } else {
+                self.connection
+                    .execute("DELETE FROM claims WHERE run = ?1", [&id])?;
+                self.connection
+                    .execute("DELETE FROM runs WHERE id = ?1", [&id])?;
+            }
+        }
+        Ok(live)
+    }
+
+    /// Registers this process's run in the store (a writable one), so that other runs see
+    /// it: its claims are its own while it lives, and the store is not deleted under it. A
+    /// heartbeat thread keeps the registration fresh; [`end_run`](Self::end_run) (or
+    /// dropping the store) removes it and its claims.
+    pub fn begin_run(&mut self) -> Result<()> {
+        if self.run.is_some() || !self.writable {
+            return Ok(());
+        }
+        self.create_run_tables()?;
+        let (host, pid, started) = this_process();
+        static RUNS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+        let id = format!(
+            "{host}:{pid}:{started}:{}",
+            RUNS.fetch_add(1, Ordering::Relaxed)
+        );
+        self.connection.execute(
+            "INSERT OR REPLACE INTO runs (id, host, pid, started, heartbeat) VALUES (?1, ?2, ?3, ?4, ?5)",
+            params![id, host, pid as i64, started, now_seconds()],
+        )?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let heart = {
+            let (stop, path, id) = (stop.clone(), self.path.clone(), id.clone());
+            std::thread::spawn(move || {
+                let Ok(connection) = Connection::open(&path) else {
+                    return;
+                };
+                let _ = connection.busy_timeout(Duration::from_secs(10));
+                while !stop.load(Ordering::Relaxed) {
+                    std::thread::park_timeout(HEARTBEAT);
+                    let _ = connection.execute(
+                        "UPDATE runs SET heartbeat = ?1 WHERE id = ?2",
+                        params![now_seconds(), id],
+                    );
+                }
+                let _ = connection.execute("DELETE FROM claims WHERE run = ?1", [&id]);
+                let _ = connection.execute("DELETE FROM runs WHERE id = ?1", [&id]);
+            })
+        };
+        self.run = Some(ActiveRun {
+            id,
+            stop,
+            heart: Some(heart),
+        });
+        Ok(())
+    }
+
+    /// Ends this process's run on the store (see [`begin_run`](Self::begin_run)): its
+    /// registration and claims are removed.
+    pub fn end_run(&mut self) {
+        self.run = None;
+    }
+
+    /// Claims `trials` (point key, repetition) for this run, in one transaction: a trial
+    /// stored is [`ClaimState::Stored`], one claimed by another live run
+    /// [`ClaimState::Held`], any other (unclaimed, or claimed by a run that is gone) this
+    /// run's from now ([`ClaimState::Claimed`]). Without [`begin_run`](Self::begin_run)
+    /// every trial not stored is claimed, as a run alone would.
+    pub fn claim(&mut self, trials: &[(&str, u64)]) -> Result<Vec<ClaimState>> {
+        let Some(run) = self.run.as_ref().map(|r| r.id.clone()) else {
+            return Ok(vec![ClaimState::Claimed; trials.len()]);
+        };
+        self.connection.execute_batch("BEGIN IMMEDIATE;")?;
+        let result = self.claim_in_transaction(&run, trials);
+        match result {
+            Ok(_) => self.connection.execute_batch("COMMIT;")?,
+            Err(_) => self.connection.execute_batch("ROLLBACK;")?,
+        }
+        result
+    }
+
+    fn claim_in_transaction(&self, run: &str, trials: &[(&str, u64)]) -> Result<Vec<ClaimState>> {
+        let others: HashSet<String> = self
+            .live_runs(Some(run))?
+            .into_iter()
+            .map(|(id, _)| id)
+            .collect();
+        let mut stored = self
+            .connection
+            .prepare_cached("SELECT 1 FROM trials WHERE point = ?1 AND repetition = ?2")?;
+        let mut holder = self
+            .connection
+            .prepare_cached("SELECT run FROM claims WHERE point = ?1 AND repetition = ?2")?;
+        let mut take = self.connection.prepare_cached(
+            "INSERT OR REPLACE INTO claims (point, repetition, run) VALUES (?1, ?2, ?3)",
+        )?;
+        let mut states = Vec::with_capacity(trials.len());
+        for &(point, repetition) in trials {
+            let repetition = repetition as i64;
+            if stored.exists(params![point, repetition])? {
+                states.push(ClaimState::Stored);
+                continue;
+            }
+            if !others.is_empty() {
+                let held: Option<String> = holder
+                    .query_row(params![point, repetition], |row| row.get(0))
+                    .optional()?;
+                if held.is_some_and(|h| others.contains(&h)) {
+                    states.push(ClaimState::Held);
+                    continue;
+                }
+            }
+            take.execute(params![point, repetition, run])?;
+            states.push(ClaimState::Claimed);
+        }
+        Ok(states)
     }
 
     /// Errors unless the store was made from `campaign` ([`Error::StoreMismatch`]).
@@ -110,10 +415,9 @@ impl Store {
         if digest != campaign.digest() {
             return Err(Error::StoreMismatch {
                 store: self.path.clone(),
-                stored: name,
-                stored_digest: digest,
-                given: campaign.name.clone(),
-                given_digest: campaign.digest(),
+                trials: self.count()?,
+                stored: format!("`{name}` (digest {digest})"),
+                given: format!("`{}` (digest {})", campaign.name, campaign.digest()),
             });
         }
         Ok(())
@@ -142,6 +446,8 @@ impl Store {
             connection,
             path: shown,
             writable: false,
+            digest: None,
+            run: None,
         };
         store.check_format()?;
         Ok(store)
@@ -233,13 +539,25 @@ impl Store {
             }
         }
         drop(sources);
-        let existed = output.exists();
-        let connection = Connection::open(output)?;
-        connection.pragma_update(None, "journal_mode", "WAL")?;
+        let existed = output.exists() && !being_created(output);
+        if existed {
+            // Read first: a file that is not a navfi store is left exactly as it is.
+            Store::open_read_only(output)?;
+        }
+        let shown = output.display().to_string();
+        let connection = (|| {
+            let connection = Connection::open(output)?;
+            connection.busy_timeout(Duration::from_secs(10))?;
+            connection.pragma_update(None, "journal_mode", "WAL")?;
+            Ok(connection)
+        })()
+        .map_err(|e| opening_error(&shown, e))?;
         let store = Self {
             connection,
-            path: output.display().to_string(),
+            path: shown,
             writable: true,
+            digest: None,
+            run: None,
         };
         if existed {
             store.check_format()?;
@@ -351,9 +669,33 @@ impl Store {
         Ok(done)
     }
 
-    /// Writes `records` in one transaction; a trial already stored is left as it is.
+    /// Writes `records` in one transaction; a trial already stored is left as it is. A
+    /// store that no longer holds the campaign it was opened for (another run deleted it
+    /// and made another campaign's there) is [`Error::StoreReplaced`], and nothing is
+    /// written into it.
     pub fn insert(&mut self, records: &[TrialRecord]) -> Result<()> {
-        let transaction = self.connection.transaction()?;
+        let transaction = self
+            .connection
+            .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)?;
+        if let Some(digest) = &self.digest {
+            let now: Option<String> = transaction
+                .query_row(
+                    "SELECT value FROM meta WHERE key = 'campaign_digest'",
+                    [],
+                    |row| row.get(0),
+                )
+                .optional()
+                .or_else(|e| match e.to_string().contains("no such table") {
+                    true => Ok(None),
+                    false => Err(e),
+                })?;
+            if now.as_ref() != Some(digest) {
+                return Err(Error::StoreReplaced {
+                    store: self.path.clone(),
+                    pending: records.len() as u64,
+                });
+            }
+        }
         {
             let mut statement = transaction.prepare_cached(
                 "INSERT OR IGNORE INTO trials

@@ -152,11 +152,13 @@ fn opening_a_store_names_the_real_cause() {
 }
 
 #[test]
-fn a_store_refuses_another_campaign_unless_replaced() {
+fn a_store_refuses_another_campaign_unless_deleted() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("s.sqlite");
     let c = campaign(CAMPAIGN);
-    Store::open(&path, &c, false).unwrap();
+    let mut store = Store::open(&path, &c, false).unwrap();
+    run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    drop(store);
     // A comment or layout change is the same campaign.
     let same = campaign(&CAMPAIGN.replace("[campaign]", "# notes\n[campaign]"));
     assert!(Store::open(&path, &same, false).is_ok());
@@ -164,11 +166,112 @@ fn a_store_refuses_another_campaign_unless_replaced() {
     let other = campaign(&CAMPAIGN.replace("seed = 7", "seed = 8"));
     let error = Store::open(&path, &other, false).err().unwrap();
     assert!(error.is_input_error());
-    assert!(error.to_string().contains("--new-store"), "{error}");
-    // Unless the user asks for a new store.
-    Store::open(&path, &other, true).unwrap();
+    let total = c.max_trials();
+    assert!(
+        error.to_string().contains("--delete-store")
+            && error.to_string().contains(&format!("its {total} trials")),
+        "{error}"
+    );
+    // Fewer repetitions of the same campaign keep every trial (they only run fewer).
+    let few = c.clone().with_repetitions(1).unwrap();
+    let mut store = Store::open(&path, &few, false).unwrap();
+    run(&few, &mut store, &options(1), &mut Silent).unwrap();
+    assert_eq!(store.count().unwrap(), total);
+    drop(store);
+    // Deleting is asked for by name, and then holds.
+    let store = Store::open(&path, &other, true).unwrap();
+    assert_eq!(store.count().unwrap(), 0);
+    drop(store);
     assert!(Store::open(&path, &other, false).is_ok());
     assert!(Store::open(&path, &c, false).is_err());
+}
+
+#[test]
+fn a_store_another_run_is_writing_is_never_deleted() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.sqlite");
+    let c = campaign(CAMPAIGN);
+    let mut writing = Store::open(&path, &c, false).unwrap();
+    run(&c, &mut writing, &options(1), &mut Silent).unwrap();
+    // A run registered in the store, as `run` is while it runs.
+    writing.begin_run().unwrap();
+    let other = campaign(&CAMPAIGN.replace("seed = 7", "seed = 8"));
+    for campaign in [&c, &other] {
+        let error = Store::open(&path, campaign, true).err().unwrap();
+        assert!(
+            matches!(error, navfi_lab::Error::StoreInUse { .. }) && error.is_input_error(),
+            "{error}"
+        );
+        assert!(
+            error.to_string().contains(&std::process::id().to_string()),
+            "{error}"
+        );
+    }
+    assert_eq!(
+        Store::open_read_only(&path).unwrap().count().unwrap(),
+        c.max_trials()
+    );
+    // Once that run ends, the store may be deleted; a run still holding it then finds
+    // another campaign there and writes nothing into it.
+    writing.end_run();
+    let mut replaced = Store::open(&path, &other, true).unwrap();
+    let records = Store::open_read_only(&path).unwrap().records().unwrap();
+    assert!(records.is_empty());
+    let one = {
+        let scratch = dir.path().join("scratch.sqlite");
+        let mut store = Store::open(&scratch, &c, false).unwrap();
+        run(&c, &mut store, &options(1), &mut Silent).unwrap();
+        store.records().unwrap()
+    };
+    let error = writing.insert(&one).unwrap_err();
+    assert!(
+        matches!(error, navfi_lab::Error::StoreReplaced { .. }),
+        "{error}"
+    );
+    assert_eq!(replaced.count().unwrap(), 0);
+    run(&other, &mut replaced, &options(1), &mut Silent).unwrap();
+}
+
+#[test]
+fn a_run_killed_mid_way_leaves_claims_the_next_run_takes_over() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.sqlite");
+    let c = campaign(CAMPAIGN);
+    {
+        let mut store = Store::open(&path, &c, false).unwrap();
+        let stop = RunOptions {
+            stop_after: Some(3),
+            ..options(1)
+        };
+        run(&c, &mut store, &stop, &mut Silent).unwrap();
+    }
+    // A dead run's row and claims, as a kill -9 leaves them: another host's, whose
+    // heartbeat is older than the limit, and this host's, whose process is gone.
+    let raw = rusqlite::Connection::open(&path).unwrap();
+    raw.execute_batch(
+        "CREATE TABLE IF NOT EXISTS runs (id TEXT PRIMARY KEY, host TEXT NOT NULL, pid INTEGER NOT NULL, started INTEGER NOT NULL, heartbeat INTEGER NOT NULL) WITHOUT ROWID;
+         INSERT INTO runs VALUES ('gone', 'another-host', 1, 1, 0);
+         INSERT INTO claims SELECT key, 0, 'gone' FROM points;
+         INSERT INTO claims SELECT key, 1, 'ghost' FROM points;",
+    )
+    .unwrap();
+    raw.execute(
+        "INSERT INTO runs VALUES ('ghost', ?1, 4000000, 1, strftime('%s','now'))",
+        [std::fs::read_to_string("/proc/sys/kernel/hostname")
+            .unwrap()
+            .trim()],
+    )
+    .unwrap();
+    drop(raw);
+    let mut store = Store::open(&path, &c, false).unwrap();
+    let summary = run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    assert_eq!(summary.ran + summary.skipped, c.max_trials());
+    assert_eq!(store.count().unwrap(), c.max_trials());
+    let raw = rusqlite::Connection::open(&path).unwrap();
+    let left: i64 = raw
+        .query_row("SELECT COUNT(*) FROM claims", [], |r| r.get(0))
+        .unwrap();
+    assert_eq!(left, 0, "the dead runs' claims are gone");
 }
 
 #[test]
@@ -636,10 +739,8 @@ fn two_runs_on_one_store_share_the_work_and_store_each_trial_once() {
     let total = c.max_trials();
     let store = Store::open_read_only(&path).unwrap();
     assert_eq!(store.count().unwrap(), total);
-    assert!(
-        ran[0] + ran[1] < 2 * total,
-        "{ran:?} of {total}: no work shared"
-    );
+    // Each trial computed once: by one run or the other.
+    assert_eq!(ran[0] + ran[1], total, "{ran:?} of {total}");
     let alone_path = dir.path().join("alone.sqlite");
     let mut alone = Store::open(&alone_path, &c, false).unwrap();
     run(&c, &mut alone, &options(2), &mut Silent).unwrap();
@@ -683,7 +784,7 @@ fn shards_merge_into_exactly_the_single_run() {
     Store::open(&stranger, &other, false).unwrap();
     let error = Store::merge(&merged_path, &[stranger.as_path()]).unwrap_err();
     assert!(
-        error.is_input_error() && !error.to_string().contains("--new-store"),
+        error.is_input_error() && !error.to_string().contains("--delete-store"),
         "{error}"
     );
     let error = Store::merge(

@@ -5,20 +5,19 @@ use std::io::Write;
 use std::path::Path;
 
 /// Refuses (exit 2) an output path that is one of the command's inputs, or one of a store's
-/// `-wal` / `-shm` companions: a command never overwrites what it reads. `output` names the
-/// option (`-o`, `--store`), each input its option and path.
+/// `-wal` / `-shm` companions, by identity (device and inode: hard links, symbolic links and
+/// `..` included): a command never overwrites what it reads. `output` names the option
+/// (`-o`, `--store`), each input its option and path.
 pub fn refuse_overwriting_inputs(
     option: &str,
     output: &Path,
     inputs: &[(&str, &Path)],
 ) -> anyhow::Result<()> {
     for &(input_option, path) in inputs {
-        let companions = ["", "-wal", "-shm"].map(|suffix| {
-            let mut name = path.as_os_str().to_owned();
-            name.push(suffix);
-            std::path::PathBuf::from(name)
-        });
-        if companions.iter().any(|p| same_file(output, p)) {
+        if navfi_lab::files::store_files(path)
+            .iter()
+            .any(|p| navfi_lab::files::same_file(output, p))
+        {
             return Err(input(format!(
                 "{option} {}: that is the {input_option} file this command reads; write elsewhere",
                 output.display()
@@ -28,35 +27,21 @@ pub fn refuse_overwriting_inputs(
     Ok(())
 }
 
-/// Whether two paths name one existing file (after links and `..` are resolved).
-fn same_file(a: &Path, b: &Path) -> bool {
-    match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
-        (Ok(a), Ok(b)) => a == b,
-        _ => false,
-    }
+/// Refuses (exit 2) an output folder that is, or holds under any name, one of the inputs
+/// (see `navfi_lab::files::check_folder_holds_no_input`).
+pub fn refuse_folder_holding_inputs(
+    option: &str,
+    directory: &Path,
+    inputs: &[(&str, &Path)],
+) -> anyhow::Result<()> {
+    navfi_lab::files::check_folder_holds_no_input(option, directory, inputs)
+        .map_err(|e| input(e.to_string()))
 }
 
-/// Writes `bytes` to a temporary file beside `path`, syncs it, and renames it over `path`.
+/// Writes `bytes` through a new temporary file beside `path`, synced and renamed over it
+/// (see `navfi_lab::files::write_atomically`).
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let directory = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .and_then(|n| n.to_str())
-        .unwrap_or("output");
-    let temporary = directory.join(format!(".{name}.{}.tmp", std::process::id()));
-    let result = (|| {
-        let mut file = std::fs::File::create(&temporary)?;
-        file.write_all(bytes)?;
-        file.sync_all()?;
-        std::fs::rename(&temporary, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&temporary);
-    }
-    result
+    navfi_lab::files::write_atomically(path, bytes)
 }
 
 /// Writes `bytes` to standard output; a reader that went away (`| head`) is not an error.

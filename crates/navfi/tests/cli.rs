@@ -348,13 +348,28 @@ fn run_export_and_report_a_campaign() {
     // Running again resumes: nothing to do, nothing duplicated.
     let out = navfi(&["run", file_s, "--store", store_s]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("0 trials run, 8 already"));
-    // Another campaign into the same store is refused with exit 2, unless --new-store.
+    // Another campaign into the same store is refused with exit 2, naming the trials it
+    // holds and the flag that deletes them; the old --new-store deletes nothing.
     std::fs::write(&file, SMALL_CAMPAIGN.replace("seed = 3", "seed = 4")).unwrap();
     let out = navfi(&["run", file_s, "--store", store_s]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--new-store"));
+    let said = String::from_utf8_lossy(&out.stderr);
     assert!(
-        navfi(&["run", file_s, "--store", store_s, "--new-store"])
+        said.contains("--delete-store") && said.contains("its 8 trials"),
+        "{said}"
+    );
+    let out = navfi(&["run", file_s, "--store", store_s, "--new-store"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--delete-store"));
+    assert_eq!(
+        json(&["export", store_s, "--json"])
+            .as_array()
+            .unwrap()
+            .len(),
+        8
+    );
+    assert!(
+        navfi(&["run", file_s, "--store", store_s, "--delete-store"])
             .status
             .success()
     );
@@ -376,7 +391,7 @@ fn no_command_overwrites_its_input_or_a_file_that_is_not_a_store() {
     );
     // The campaign file as its own store, with or without --new-store, by another spelling.
     let dotted = dir.join(".").join("small.toml");
-    for extra in [&[][..], &["--new-store"][..]] {
+    for extra in [&[][..], &["--delete-store"][..]] {
         let mut run = vec!["run", file_s, "--store", dotted.to_str().unwrap()];
         run.extend_from_slice(extra);
         let out = navfi(&run);
@@ -388,8 +403,8 @@ fn no_command_overwrites_its_input_or_a_file_that_is_not_a_store() {
         );
         assert_eq!(std::fs::read_to_string(&file).unwrap(), SMALL_CAMPAIGN);
     }
-    // --new-store replaces a navfi store only: another file is refused and left whole.
-    let out = navfi(&["run", file_s, "--store", notes_s, "--new-store"]);
+    // --delete-store deletes a navfi store only: another file is refused and left whole.
+    let out = navfi(&["run", file_s, "--store", notes_s, "--delete-store"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("not a navfi store"));
     assert_eq!(std::fs::read_to_string(&notes).unwrap(), "my notes\n");
@@ -404,6 +419,44 @@ fn no_command_overwrites_its_input_or_a_file_that_is_not_a_store() {
     let out = navfi(&["merge", store_s, store_s]);
     assert_eq!(out.status.code(), Some(2));
     assert_eq!(json(&["export", store_s, "--json"]), before);
+    // An output that is an input by another name: a hard link, a symbolic link, `..`.
+    let linked = dir.join("linked.sqlite");
+    std::fs::hard_link(&store, &linked).unwrap();
+    let out = navfi(&["export", store_s, "--json", "-o", linked.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    // A report into the folder that holds the store, as index.html, a figure's name or any
+    // other: refused, and the store is whole.
+    let report = dir.join("report");
+    std::fs::create_dir(&report).unwrap();
+    std::fs::hard_link(&store, report.join("index.html")).unwrap();
+    for (given, folder) in [
+        (report.join("index.html"), report.clone()),
+        (store.clone(), report.clone()),
+        (store.clone(), report.join("..").join("report")),
+        (store.clone(), store.clone()),
+    ] {
+        let out = navfi(&[
+            "report",
+            given.to_str().unwrap(),
+            "-o",
+            folder.to_str().unwrap(),
+        ]);
+        assert_eq!(out.status.code(), Some(2), "{given:?} -o {folder:?}");
+        assert_eq!(json(&["export", store_s, "--json"]), before);
+    }
+    let symlinked = dir.join("symlinked");
+    std::fs::create_dir(&symlinked).unwrap();
+    std::os::unix::fs::symlink(&file, symlinked.join("settings.csv")).unwrap();
+    let out = navfi(&[
+        "report",
+        store_s,
+        "--campaign",
+        file_s,
+        "-o",
+        symlinked.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), SMALL_CAMPAIGN);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -143,8 +143,13 @@ pub struct RunArgs {
     /// Worker threads (default: one per core).
     #[arg(long)]
     threads: Option<usize>,
-    /// Replace a store of another campaign instead of refusing it.
+    /// Delete the store at --store, with all its trials, whatever campaign it holds, and
+    /// start this campaign's anew (refused while another run writes it). Without it a run
+    /// resumes a store of the same campaign and refuses one of another.
     #[arg(long)]
+    delete_store: bool,
+    /// Removed: it deleted finished trials without saying so (see --delete-store).
+    #[arg(long, hide = true)]
     new_store: bool,
     /// Also write the report into this directory when done.
     #[arg(long)]
@@ -185,6 +190,12 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         .store
         .clone()
         .unwrap_or_else(|| default_store(&args.campaign));
+    if args.new_store {
+        return Err(input(format!(
+            "--new-store is gone: it deleted the trials of the store it replaced without saying so; give --delete-store to delete {} and every trial in it, or another --store",
+            store_path.display()
+        )));
+    }
     output::refuse_overwriting_inputs("--store", &store_path, &[("campaign", &args.campaign)])?;
     let options = RunOptions {
         threads: args.threads.unwrap_or_else(default_threads),
@@ -196,26 +207,32 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         &campaign,
         &store_path,
         options,
-        args.new_store,
+        args.delete_store,
         args.progress,
     )?;
     if let Some(directory) = &args.report {
-        write_report(&store_path, directory, Some(&campaign))?;
+        write_report(
+            &store_path,
+            directory,
+            Some(&campaign),
+            Some(&args.campaign),
+        )?;
     }
     Ok(())
 }
 
-/// Runs (or resumes) `campaign` into the store at `store_path`, with progress on stderr.
+/// Runs (or resumes) `campaign` into the store at `store_path`, with progress on stderr;
+/// `delete_store`: delete an existing store there first (see `Store::open`).
 pub fn run_campaign(
     campaign: &Campaign,
     store_path: &Path,
     options: RunOptions,
-    new_store: bool,
+    delete_store: bool,
     progress_lines: bool,
 ) -> anyhow::Result<()> {
     // Before the store exists: a run that cannot start leaves no file behind.
     navfi_lab::runner::check_threads(options.threads).map_err(lab_error)?;
-    let mut store = Store::open(store_path, campaign, new_store).map_err(lab_error)?;
+    let mut store = Store::open(store_path, campaign, delete_store).map_err(lab_error)?;
     let mut progress = Reporter::new(&campaign.name, progress_lines);
     let summary =
         navfi_lab::run(campaign, &mut store, &options, &mut progress).map_err(lab_error)?;
@@ -237,13 +254,22 @@ pub fn run_campaign(
     Ok(())
 }
 
-/// Writes the report of a store and says where; given the store's campaign, a drone
-/// report's pictures too (see `navfi_lab::report::write_report_with`).
+/// Writes the report of a store and says where; given the store's campaign (and its file),
+/// a drone report's pictures too (see `navfi_lab::report::write_report_with`). A folder
+/// that is or holds the store or the campaign file, under any name, is refused (exit 2).
 pub fn write_report(
     store_path: &Path,
     directory: &Path,
     campaign: Option<&Campaign>,
+    campaign_file: Option<&Path>,
 ) -> anyhow::Result<report::ReportFiles> {
+    let mut inputs: Vec<(&str, &Path)> = Vec::new();
+    let store_files = navfi_lab::files::store_files(store_path);
+    inputs.extend(store_files.iter().map(|p| ("store", p.as_path())));
+    if let Some(file) = campaign_file {
+        inputs.push(("campaign file", file));
+    }
+    output::refuse_folder_holding_inputs("-o", directory, &inputs)?;
     let store = Store::open_read_only(store_path).map_err(lab_error)?;
     let files = report::write_report_with(&store, directory, campaign).map_err(lab_error)?;
     eprintln!(
@@ -406,7 +432,12 @@ pub fn report_command(args: &ReportArgs) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| super::named_after(&args.store, "store", "-report"));
     let campaign = args.campaign.as_deref().map(load_campaign).transpose()?;
-    write_report(&args.store, &directory, campaign.as_ref())?;
+    write_report(
+        &args.store,
+        &directory,
+        campaign.as_ref(),
+        args.campaign.as_deref(),
+    )?;
     Ok(())
 }
 

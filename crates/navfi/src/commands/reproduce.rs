@@ -78,7 +78,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         };
         run_campaign(&campaign, &store, options, false, args.progress)?;
         let report_dir = args.output.join(format!("{name}{suffix}"));
-        let files = write_report(&store, &report_dir, Some(&campaign))?;
+        let files = write_report(&store, &report_dir, Some(&campaign), None)?;
         if let Some(claim) = navfi_lab::paper::claim(name) {
             let measured: String = files
                 .findings

@@ -8,7 +8,7 @@ use anyhow::Context;
 use navfi_lab::plan::time_trials;
 use navfi_lab::slurm::{
     JobSettings, MANIFEST, Manifest, QueuedJob, ShardProgress, ShardState, check_folder,
-    check_time, parse_queue, time_limit,
+    parse_queue, time_limit,
 };
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -66,12 +66,16 @@ pub fn slurm(args: &SlurmArgs) -> anyhow::Result<()> {
         campaign = campaign.with_repetitions(repetitions).map_err(lab_error)?;
     }
     campaign.check_size().map_err(lab_error)?;
-    if args.cpus_per_task == 0 {
-        return Err(input("--cpus-per-task: must be at least 1"));
+    // Every value a script will hold, before anything is timed or written.
+    JobSettings {
+        partition: args.partition.clone(),
+        account: args.account.clone(),
+        time: args.time.clone().unwrap_or_else(|| "1".into()),
+        cpus_per_task: args.cpus_per_task,
+        mem: args.mem.clone(),
     }
-    if let Some(time) = &args.time {
-        check_time(time).map_err(lab_error)?;
-    }
+    .check()
+    .map_err(lab_error)?;
     let folder = absolute(
         &args
             .dir
@@ -136,11 +140,18 @@ pub fn slurm(args: &SlurmArgs) -> anyhow::Result<()> {
         .then(|| {
             write(
                 "array.sh",
-                &manifest.array_script(&folder, &settings, &to_run),
+                &manifest
+                    .array_script(&folder, &settings, &to_run)
+                    .map_err(lab_error)?,
             )
         })
         .transpose()?;
-    let merge = write("merge.sh", &manifest.merge_script(&folder, &settings))?;
+    let merge = write(
+        "merge.sh",
+        &manifest
+            .merge_script(&folder, &settings)
+            .map_err(lab_error)?,
+    )?;
     println!(
         "{}: {} trials in {} shards ({} complete, {} to run), {} a shard, scripts in {}",
         campaign.name,
