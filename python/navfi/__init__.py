@@ -23,6 +23,7 @@ Errors raise ``ValueError`` (bad input: a format, a spec, a campaign file) or ``
 from __future__ import annotations
 
 import json
+import warnings
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Union
 
 import numpy as np
@@ -164,11 +165,42 @@ def _sites(target: Arrays) -> Dict[str, np.ndarray]:
     raise ValueError("give a numpy array, a dict of named arrays, a Buffer or a list of Buffers")
 
 
+def _check_representable(sites: Mapping[str, np.ndarray], fmt: Format, unrepresentable: str) -> None:
+    """Says (a warning, or ValueError for ``"raise"``) which values ``fmt`` cannot hold and
+    what their words become: fixed point saturates at its range ends and stores NaN as 0; a
+    float format rounds past its range to infinity (NaN it holds)."""
+    if unrepresentable not in ("warn", "raise", "ignore"):
+        raise ValueError(f"unrepresentable={unrepresentable!r}: give 'warn', 'raise' or 'ignore'")
+    if unrepresentable == "ignore":
+        return
+    fixed = not any(name == "exponent" for name, _, _ in fmt.fields)
+    for name, array in sites.items():
+        values = np.asarray(array, dtype=np.float64)
+        nan = int(np.count_nonzero(np.isnan(values))) if fixed else 0
+        outside = int(np.count_nonzero((values > fmt.max) | (values < fmt.min)))
+        if nan == 0 and outside == 0:
+            continue
+        parts = []
+        if outside:
+            becomes = "saturated to the nearest end" if fixed else "rounded to infinity"
+            parts.append(f"{outside} values outside [{fmt.min}, {fmt.max}] {becomes}")
+        if nan:
+            parts.append(f"{nan} NaN values stored as 0 (fixed point has no NaN)")
+        message = (
+            f"site {name}: {' and '.join(parts)} in the words the faults strike "
+            f"(the array keeps the values faults do not change); pass unrepresentable='ignore' to silence this"
+        )
+        if unrepresentable == "raise":
+            raise ValueError(message)
+        warnings.warn(message, RuntimeWarning, stacklevel=3)
+
+
 def inject(
     target: Union[Arrays, Buffer, Sequence[Buffer]],
     spec: SpecLike,
     format: Optional[FormatLike] = None,
     seed: int = 0,
+    unrepresentable: str = "warn",
 ) -> FaultList:
     """Injects ``spec`` (navfi's fault grammar, e.g. ``"flip:ber=1e-3:bits=sign|integer"``;
     ``navfi faults`` prints it)
@@ -184,7 +216,10 @@ def inject(
       bits kept across ``Buffer.write``.
 
     Positions are drawn from seed ``seed`` (stream "faults"): the same seed, sites and spec
-    give the same faults.
+    give the same faults. A ``site=`` pattern that matches none of the sites is a
+    ValueError listing them. Array values ``format`` cannot hold (NaN in fixed point, values
+    past its range) are said in a RuntimeWarning naming the site, with what their words
+    become; ``unrepresentable="raise"`` makes it a ValueError, ``"ignore"`` silences it.
     """
     spec = _spec(spec)
     if seed < 0:
@@ -195,9 +230,11 @@ def inject(
     if format is None:
         raise ValueError("format: give the format the arrays' values are stored in (e.g. 'q1.4.11')")
     sites = _sites(target)
+    fmt = _format(format)
+    _check_representable(sites, fmt, unrepresentable)
     names = list(sites)
     flats = [_flat32(sites[name]) for name in names]
-    core, writes = _navfi.inject_arrays(names, flats, _format(format), spec, seed)
+    core, writes = _navfi.inject_arrays(names, flats, fmt, spec, seed)
     _apply(writes, sites)
     return FaultList(core)
 

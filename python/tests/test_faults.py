@@ -1,5 +1,8 @@
 """Faults from Python: exact counts and bits, replay and undo, stuck bits kept by buffers."""
 
+import pathlib
+import warnings
+
 import numpy as np
 import pytest
 
@@ -160,3 +163,35 @@ def test_a_policy_file_of_navfi_import_loads_in_its_own_formats(navfi_bin, tmp_p
     assert imported.act(np.eye(25, dtype=np.float32)[0]) in (1, 3)
     imported.inject("stuck1:count=3:bits=15:site=fc2.weight", seed=1)
     assert any(not np.array_equal(imported.q_values(s), model.q_values(s)) for s in np.eye(25, dtype=np.float32))
+
+
+def test_a_site_pattern_that_matches_nothing_is_refused_naming_the_sites():
+    arrays = {"fc1.weight": weights(), "fc2.weight": weights(seed=1)}
+    before = {name: a.copy() for name, a in arrays.items()}
+    with pytest.raises(ValueError, match=r"site `nosuch` matches none of the sites \(fc1.weight, fc2.weight\)"):
+        navfi.inject(arrays, "flip:ber=0.1:site=nosuch", format="q1.4.11", seed=1)
+    for name in arrays:
+        np.testing.assert_array_equal(arrays[name], before[name])
+    buffer = navfi.Buffer("w", navfi.Format("q1.4.11"), weights())
+    with pytest.raises(ValueError, match=r"matches none of the sites \(w\)"):
+        navfi.inject(buffer, "flip:ber=0.1:site=x", seed=1)
+    fixtures = pathlib.Path(__file__).resolve().parents[2] / "crates/navfi-nn/tests/onnx"
+    policy = navfi.Policy.load(str(fixtures / "cnn.onnx"), weight_format="fp32", activation_format="fp32")
+    with pytest.raises(ValueError, match="matches none of the sites"):
+        policy.inject("flip:ber=0.1:site=nosuch", seed=1)
+
+
+def test_values_a_format_cannot_hold_are_said_with_what_their_words_become():
+    values = np.array([0.5, np.nan, 100.0, -100.0, 1.0], dtype=np.float32)
+    with pytest.warns(RuntimeWarning, match=r"site array: 2 values outside .* saturated .* and 1 NaN values stored as 0"):
+        navfi.inject(values.copy(), "flip:count=1", format="q1.4.11", seed=1)
+    with pytest.raises(ValueError, match="1 NaN values stored as 0"):
+        navfi.inject(values.copy(), "flip:count=1", format="q1.4.11", seed=1, unrepresentable="raise")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        navfi.inject(values.copy(), "flip:count=1", format="q1.4.11", seed=1, unrepresentable="ignore")
+        # Values a format holds say nothing; NaN is a float format's own value.
+        navfi.inject(weights(), "flip:count=1", format="q1.4.11", seed=1)
+        navfi.inject(np.array([np.nan, 1.0], dtype=np.float32), "flip:count=1", format="fp16", seed=1)
+    with pytest.warns(RuntimeWarning, match="rounded to infinity"):
+        navfi.inject(np.array([1e6, 1.0], dtype=np.float32), "flip:count=1", format="fp16", seed=1)

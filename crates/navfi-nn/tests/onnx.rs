@@ -256,3 +256,98 @@ fn c3f2_exported_to_onnx_and_imported_back_computes_the_same_words() {
         }
     }
 }
+
+/// The fixture `name` with `change` made to its decoded model, encoded again.
+fn altered(name: &str, change: impl FnOnce(&mut proto::GraphProto)) -> Vec<u8> {
+    let (model, ..) = fixture(name);
+    let mut decoded = proto::ModelProto::decode(&model[..]).unwrap();
+    change(decoded.graph.as_mut().unwrap());
+    decoded.encode_to_vec()
+}
+
+/// Sets the dimensions of the graph's input (the first input that is no initializer).
+fn input_dims(graph: &mut proto::GraphProto, dims: &[i64]) {
+    use proto::tensor_shape_proto::{Dimension, dimension::Value};
+    let initializers: Vec<String> = graph.initializer.iter().map(|t| t.name.clone()).collect();
+    let input = graph
+        .input
+        .iter_mut()
+        .find(|i| !initializers.contains(&i.name))
+        .unwrap();
+    let Some(proto::type_proto::Value::TensorType(tensor)) =
+        input.r#type.as_mut().unwrap().value.as_mut()
+    else {
+        panic!("a tensor input")
+    };
+    tensor.shape.as_mut().unwrap().dim = dims
+        .iter()
+        .map(|&d| Dimension {
+            value: Some(Value::DimValue(d)),
+            ..Default::default()
+        })
+        .collect();
+}
+
+#[test]
+fn sizes_a_small_file_claims_are_checked_before_anything_is_allocated() {
+    let refused = |bytes: Vec<u8>, says: &str| {
+        let error = OnnxNetwork::from_bytes(&bytes, FP32).unwrap_err();
+        assert!(error.to_string().contains(says), "{says}: {error}");
+    };
+    // An input of 4e9 values, and one whose product wraps a 64-bit count to 0.
+    refused(
+        altered("mlp", |g| input_dims(g, &[1, 4_000_000_000])),
+        "MAX_TENSOR_ELEMENTS",
+    );
+    refused(
+        altered("mlp", |g| input_dims(g, &[1 << 32, 1 << 32])),
+        "MAX_TENSOR_ELEMENTS",
+    );
+    // Initializer dims that are negative or claim more values than the file holds.
+    refused(
+        altered("mlp", |g| g.initializer[0].dims = vec![-1, 4]),
+        "negative",
+    );
+    refused(
+        altered("mlp", |g| g.initializer[0].dims = vec![1 << 31, 1 << 31]),
+        "MAX_TENSOR_ELEMENTS",
+    );
+    refused(
+        altered("mlp", |g| g.initializer[0].dims = vec![1000, 1000]),
+        "values for dims",
+    );
+    // A convolution's pads, strides and kernel past any real model's.
+    let attribute = |graph: &mut proto::GraphProto, name: &str, values: Vec<i64>| {
+        let conv = graph.node.iter_mut().find(|n| n.op_type == "Conv").unwrap();
+        conv.attribute.retain(|a| a.name != name);
+        conv.attribute.push(proto::AttributeProto {
+            name: name.into(),
+            ints: values,
+            r#type: 7,
+            ..Default::default()
+        });
+    };
+    refused(
+        altered("cnn", |g| attribute(g, "pads", vec![1 << 62; 4])),
+        "pads",
+    );
+    refused(
+        altered("cnn", |g| attribute(g, "strides", vec![1 << 40, 1])),
+        "strides",
+    );
+    // Many buffers each within the limit, together past the model's.
+    refused(
+        altered("mlp", |g| {
+            let first = g.initializer[0].clone();
+            for k in 0..5 {
+                let mut big = first.clone();
+                big.name = format!("big{k}");
+                big.dims = vec![1 << 24];
+                big.raw_data = vec![0; 4 << 24];
+                big.float_data.clear();
+                g.initializer.push(big);
+            }
+        }),
+        "MAX_MODEL_ELEMENTS",
+    );
+}

@@ -242,6 +242,20 @@ pub(crate) fn fault_stream(seed: u64) -> navfi_core::TrialRng {
     TrialSeed::from_value(seed).stream("faults")
 }
 
+/// Errors (ValueError) unless `spec`'s site pattern matches one of `names`: a pattern that
+/// matches nothing would inject nothing, silently; the command line refuses it the same way
+/// and lists the sites.
+pub(crate) fn check_reached(spec: &navfi_core::FaultSpec, names: &[&str]) -> PyResult<()> {
+    if names.iter().any(|name| spec.sites().matches(name)) {
+        return Ok(());
+    }
+    Err(value_error(format!(
+        "fault `{spec}`: site `{}` matches none of the sites ({}); give one of them, or a pattern such as `*` or `fc*`",
+        spec.sites().as_str(),
+        names.join(", ")
+    )))
+}
+
 /// Errors unless the names are distinct (faults name their site).
 fn check_distinct<'a>(names: impl Iterator<Item = &'a str>) -> PyResult<()> {
     let mut seen = std::collections::BTreeSet::new();
@@ -275,6 +289,10 @@ pub fn inject_arrays<'py>(
         return Err(value_error("one name an array"));
     }
     check_distinct(names.iter().map(String::as_str))?;
+    check_reached(
+        &spec.spec,
+        &names.iter().map(String::as_str).collect::<Vec<_>>(),
+    )?;
     let mut buffers = names
         .iter()
         .zip(&arrays)
@@ -304,6 +322,10 @@ pub fn inject_buffers(
     seed: u64,
 ) -> PyResult<FaultList> {
     check_distinct(buffers.iter().map(|b| b.buffer.name()))?;
+    check_reached(
+        &spec.spec,
+        &buffers.iter().map(|b| b.buffer.name()).collect::<Vec<_>>(),
+    )?;
     let formats = buffers
         .iter()
         .map(|b| (b.buffer.name().to_string(), b.buffer.format()))

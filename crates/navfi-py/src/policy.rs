@@ -1,6 +1,6 @@
 //! `Policy`: a user's own ONNX network as a faulted policy a Python loop drives step by step.
 
-use crate::faults::{FaultList, FaultSpec, fault_stream};
+use crate::faults::{FaultList, FaultSpec, check_reached, fault_stream};
 use crate::format::Format;
 use crate::value_error;
 use navfi_nn::onnx::imported::ImportedModel;
@@ -110,6 +110,16 @@ impl Policy {
     /// Injects `spec` into the sites its pattern matches, from seed `seed`: parameters keep
     /// memory faults until `undo`; stuck bits stay forced on every pass's writes.
     fn inject(&mut self, spec: &FaultSpec, seed: u64) -> PyResult<FaultList> {
+        let names: Vec<String> = self
+            .network
+            .sites()
+            .iter()
+            .map(|b| b.name().to_string())
+            .collect();
+        check_reached(
+            &spec.spec,
+            &names.iter().map(String::as_str).collect::<Vec<_>>(),
+        )?;
         let formats = self
             .network
             .sites()

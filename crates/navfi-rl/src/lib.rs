@@ -13,6 +13,8 @@
 //! - [`learner`]: the learner's own memory as fault sites (target network, exploration
 //!   rate, replay memory, optimizer moments), shared by the DQN and the drone.
 //! - [`metrics`]: convergence after a fault, bit statistics of a stored policy.
+//! - [`limits`]: the sizes refused before any work (episodes, rollouts, map cells, a
+//!   trial's memory).
 //!
 //! Every run is a pure function of its settings, fault plan and [`navfi_core::TrialSeed`].
 
@@ -23,6 +25,7 @@ pub mod faults;
 pub mod greedy;
 pub mod gridworld;
 pub mod learner;
+pub mod limits;
 pub mod metrics;
 
 pub use error::{Error, Result};

@@ -554,6 +554,57 @@ fn what_would_do_nothing_or_too_much_is_refused_before_any_work() {
             vec!["drone", "fly", "--map", "long", "--episodes", "0"],
             "--episodes",
         ),
+        // Counts that would allocate up front, refused before any work.
+        (
+            vec!["gridworld", "train", "--map", "low", "--rollouts", "4294967295"],
+            "MAX_ROLLOUTS",
+        ),
+        (
+            vec!["drone", "fly", "--map", "long", "--episodes", "4294967295"],
+            "MAX_ROLLOUTS",
+        ),
+        (
+            vec!["gridworld", "train", "--map", "low", "--episodes", "0"],
+            "MAX_EPISODES",
+        ),
+        // Faults timed where no run of these settings reaches: refused, not dropped.
+        (
+            vec![
+                "gridworld",
+                "train",
+                "--map",
+                "middle",
+                "--eval-fault",
+                "flip:ber=0.05:step=100000",
+            ],
+            "step 100000 is past the run",
+        ),
+        (
+            vec![
+                "gridworld",
+                "train",
+                "--map",
+                "middle",
+                "--eval-fault",
+                "flip:ber=0.05:episode=3",
+            ],
+            "episode=K times a training fault",
+        ),
+        (
+            vec![
+                "drone",
+                "fly",
+                "--map",
+                "long",
+                "--policy",
+                concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/drone-long.navfi"),
+                "--cap",
+                "5",
+                "--fault",
+                "flip:ber=0.001:step=100",
+            ],
+            "step 100 is past the run",
+        ),
         (vec!["bench", "render", "--threads", "0"], "--threads 0"),
         (
             vec![

@@ -70,6 +70,11 @@ pub use stored::{StoredCampaign, StoredDrone, StoredPoint, StoredSystem};
 /// trial in memory, and a day of the fastest trials on a large machine is far below it.
 pub const MAX_TRIALS: u64 = 20_000_000;
 
+/// The most points a campaign may have (all its sweeps' axes multiplied, under its
+/// policies and mitigations): a sweep that would make more is refused before its points
+/// are made.
+pub const MAX_POINTS: usize = 100_000;
+
 /// A parsed, checked campaign.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Campaign {
@@ -1023,12 +1028,29 @@ impl Campaign {
             .any(|m| matches!(m, Mitigation::RangeGuard | Mitigation::RangeClip));
         let run = run_length(&system, &evaluation);
         let mut points: Vec<Point> = Vec::new();
+        // Keys seen, so that a point two sweeps make is kept once, in linear time.
+        let mut keys: std::collections::HashSet<String> = std::collections::HashSet::new();
+        let copies = evaluation.mitigations.len()
+            * match &system {
+                System::Drone(drone) if !drone.compared.is_empty() => drone.policy_count(),
+                _ => 1,
+            };
         for sweep in &parsed.sweeps {
-            for point in sweep::points(sweep, evaluation.stage, guarded, &system, run, &source)? {
+            let room = (MAX_POINTS - points.len()) / copies.max(1);
+            let made = sweep::points(
+                sweep,
+                evaluation.stage,
+                guarded,
+                &system,
+                run,
+                room,
+                &source,
+            )?;
+            for point in made {
                 for point in under_policies(&point, &system) {
                     for point in under_mitigations(&point, &evaluation.mitigations) {
                         check_coded(&point, sweep, &source)?;
-                        if !points.iter().any(|p| p.key == point.key) {
+                        if keys.insert(point.key.clone()) {
                             points.push(point);
                         }
                     }
@@ -1257,8 +1279,15 @@ fn evaluation(
         },
     };
     let rollouts = match &table.rollouts {
-        Some(r) if *r.get_ref() == 0 => {
-            return Err(source.error(r.span(), "evaluation.rollouts: must be at least 1"));
+        Some(r) if *r.get_ref() == 0 || *r.get_ref() > navfi_rl::limits::MAX_ROLLOUTS => {
+            return Err(source.error(
+                r.span(),
+                format!(
+                    "evaluation.rollouts = {}: give 1 to {} (navfi_rl::limits::MAX_ROLLOUTS)",
+                    r.get_ref(),
+                    navfi_rl::limits::MAX_ROLLOUTS
+                ),
+            ));
         }
         Some(r) => *r.get_ref(),
         None => 1,

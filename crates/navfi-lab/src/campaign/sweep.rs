@@ -19,18 +19,22 @@ use toml::Spanned;
 /// fault timed past it is refused. A `format` axis (Grid World only) repeats the other axes
 /// for the policy in each format, the points keyed `fault@format` and paired across formats
 /// (one seed key).
+///
+/// `room`: how many more points the campaign may take (see [`super::MAX_POINTS`]); a sweep
+/// whose axes multiply past it is refused before its points are made.
 pub(super) fn points(
     sweep: &Spanned<SweepTable>,
     stage: Stage,
     guarded: bool,
     system: &System,
     run: (Option<u64>, Option<u64>),
+    room: usize,
     source: &Source,
 ) -> Result<Vec<Point>> {
     let table = sweep.get_ref();
     refuse_empty_axes(table, source)?;
     let Some(axis) = &table.format else {
-        return points_of(sweep, stage, guarded, system, run, source);
+        return points_of(sweep, stage, guarded, system, run, room, source);
     };
     let System::GridWorld(grid) = system else {
         return Err(source.error(
@@ -47,7 +51,9 @@ pub(super) fn points(
         ));
     }
     let mut points = Vec::new();
-    for word in axis.get_ref().to_vec() {
+    let formats = axis.get_ref().to_vec();
+    let room = room / formats.len().max(1);
+    for word in formats {
         let format: Format = word
             .parse()
             .map_err(|e| source.error(axis.span(), format!("sweep.format: {e}")))?;
@@ -55,7 +61,7 @@ pub(super) fn points(
             agent: grid.agent.with_format(Some(format)),
             ..grid.clone()
         });
-        for mut point in points_of(sweep, stage, guarded, &system, run, source)? {
+        for mut point in points_of(sweep, stage, guarded, &system, run, room, source)? {
             point.key = format!("{}@{format}", point.key);
             point.format = Some(format);
             point.axes.format = Some(format.to_string());
@@ -65,13 +71,15 @@ pub(super) fn points(
     Ok(points)
 }
 
-/// The points of one sweep for `system` as it is (every axis but the format).
+/// The points of one sweep for `system` as it is (every axis but the format), at most
+/// `room` of them.
 fn points_of(
     sweep: &Spanned<SweepTable>,
     stage: Stage,
     guarded: bool,
     system: &System,
     run: (Option<u64>, Option<u64>),
+    room: usize,
     source: &Source,
 ) -> Result<Vec<Point>> {
     let table = sweep.get_ref();
@@ -111,6 +119,26 @@ fn points_of(
         let (amounts, bits_list) = shared.as_ref().expect("read above");
         let persistences = persistences(table, model, span(at(&table.mode)), source)?;
         let times = injection_times(table, model, stage, system, source)?;
+        let fits = [
+            amounts.len(),
+            persistences.len(),
+            bits_list.len(),
+            sites.len(),
+            times.len(),
+        ]
+        .iter()
+        .try_fold(1usize, |n, &k| n.checked_mul(k))
+        .and_then(|made| made.checked_add(points.len()))
+        .is_some_and(|n| n <= room);
+        if !fits {
+            return Err(source.error(
+                sweep.span(),
+                format!(
+                    "sweep: its axes multiply to more points than the campaign may have ({} in all, navfi_lab::campaign::MAX_POINTS, counting each format, policy and mitigation): give shorter axes, or split the campaign",
+                    super::MAX_POINTS
+                ),
+            ));
+        }
         // In axis order: amount, mode, bits, site, time.
         let (persistences, sites, times) = (&persistences, &sites, &times);
         let combinations = amounts.iter().flat_map(|&amount| {

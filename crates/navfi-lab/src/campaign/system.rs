@@ -52,6 +52,7 @@ pub(super) fn system(
     };
     let grid_map = navfi_rl::GridMap::parse(&map_text, map)
         .map_err(|e| source.error(table.map.span(), format!("system.map: {e}")))?;
+    let states = grid_map.rows() * grid_map.cols();
     // A `policy` is a user's own network (agent `onnx`, the default with one).
     let agent = table.agent.as_ref().map_or(
         if table.policy.is_some() {
@@ -72,7 +73,14 @@ pub(super) fn system(
     }
     let agent = match agent {
         "tabular" => GridAgent::Tabular(tabular_settings(table, source)?),
-        "dqn" => GridAgent::Dqn(dqn_settings(table, source)?),
+        "dqn" => {
+            let settings = dqn_settings(table, source)?;
+            // Its memory on this map, before any trial allocates it.
+            settings
+                .check_memory(states)
+                .map_err(|e| setting_error(table, source, e))?;
+            GridAgent::Dqn(settings)
+        }
         "onnx" => GridAgent::Imported(imported_agent(
             table, source, &grid_map, agent_span, &read_file,
         )?),
@@ -552,38 +560,20 @@ impl CommonKeys {
 
 /// A settings error at the key it names.
 fn setting_error(table: &SystemTable, source: &Source, error: navfi_rl::Error) -> Error {
+    // The key the setting came from, where the file gives it; a default's error names the
+    // key without a line.
     let span = match &error {
-        navfi_rl::Error::BadSetting {
-            name: "learning_rate",
-            ..
-        } => at(&table.learning_rate),
-        navfi_rl::Error::BadSetting {
-            name: "discount", ..
-        } => at(&table.discount),
-        navfi_rl::Error::BadSetting { name, .. } if name.starts_with("epsilon") => {
-            at(&table.epsilon)
-        }
-        navfi_rl::Error::BadSetting { name: "hidden", .. } => at(&table.hidden),
-        navfi_rl::Error::BadSetting {
-            name: "final_learning_rate",
-            ..
-        } => at(&table.final_learning_rate),
-        navfi_rl::Error::BadSetting {
-            name: "tie_tolerance",
-            ..
-        } => at(&table.tie_tolerance),
-        navfi_rl::Error::BadSetting {
-            name: "final_tie_tolerance",
-            ..
-        } => at(&table.final_tie_tolerance),
-        navfi_rl::Error::BadSetting { name: "batch", .. } => at(&table.batch),
-        navfi_rl::Error::BadSetting {
-            name: "learn_every",
-            ..
-        } => at(&table.learn_every),
+        navfi_rl::Error::BadSetting { name, .. } => training_keys(table)
+            .into_iter()
+            .find(|(key, _)| name == key || (*key == "epsilon" && name.starts_with("epsilon")))
+            .and_then(|(_, span)| span),
         _ => None,
     };
-    source.error(span.unwrap_or(0..0), format!("system.{error}"))
+    let default = match (&error, &span) {
+        (navfi_rl::Error::BadSetting { .. }, None) => " (the default: set the key to change it)",
+        _ => "",
+    };
+    source.error(span.unwrap_or(0..0), format!("system.{error}{default}"))
 }
 
 /// The keys only the DQN agent takes, with where the file gives them (`activation_format`

@@ -505,3 +505,84 @@ fn golden_runs_stay_out_of_the_digest_when_off() {
     .unwrap();
     assert!(training.evaluation.golden);
 }
+
+#[test]
+fn sizes_a_file_can_name_are_refused_at_their_key_before_any_work() {
+    // Training episodes past the limit (plan would run them), and zero.
+    for episodes in ["4294967295", "0"] {
+        let (line, message) = error_at(&with(&format!(
+            "episodes = {episodes}\n\n[[sweep]]\nmodel = \"none\"\n"
+        )));
+        assert_eq!(line, 9, "{message}");
+        assert!(
+            message.contains("system.") && message.contains("episodes"),
+            "{message}"
+        );
+    }
+    // Rollouts past the limit.
+    let (line, message) = error_at(&with(
+        "\n[evaluation]\nstage = \"inference\"\nrollouts = 4294967295\n\n[[sweep]]\nmodel = \"none\"\n",
+    ));
+    assert!(
+        line == 12 && message.contains("MAX_ROLLOUTS"),
+        "{line} {message}"
+    );
+    // A DQN whose networks on a 100 x 100 map would need gigabytes: the memory, not the
+    // width alone (65,536 is within MAX_HIDDEN).
+    let map: String = std::iter::once(format!("S{}\n", ".".repeat(99)))
+        .chain((1..99).map(|_| format!("{}\n", ".".repeat(100))))
+        .chain(std::iter::once(format!("{}G\n", ".".repeat(99))))
+        .collect();
+    let text = "[campaign]\nname = \"t\"\nseed = 1\nrepetitions = 1\n\n[system]\nenv = \"gridworld\"\nmap = \"big.txt\"\nagent = \"dqn\"\nhidden = 65536\n\n[[sweep]]\nmodel = \"none\"\n";
+    let error = Campaign::parse(text, "c.toml", |_| Ok(map.clone().into_bytes())).unwrap_err();
+    let Error::Campaign { line, message, .. } = error else {
+        panic!("{error:?}")
+    };
+    assert!(
+        line == 10 && message.contains("hidden") && message.contains("MAX_TRIAL_BYTES"),
+        "{line} {message}"
+    );
+    assert!(
+        Campaign::parse(&text.replace("65536", "64"), "c.toml", |_| Ok(map
+            .clone()
+            .into_bytes()))
+        .is_ok()
+    );
+    // A sweep whose axes multiply past the points a campaign may have, refused before its
+    // points are made; and a setting left at its default is named as one.
+    let bers: Vec<String> = (1..=400).map(|k| format!("{}e-6", k)).collect();
+    let episodes: Vec<String> = (0..300).map(|k| k.to_string()).collect();
+    let (line, message) = error_at(&with(&format!(
+        "\n[[sweep]]\nmodel = \"flip\"\nber = [{}]\nepisode = [{}]\n",
+        bers.join(", "),
+        episodes.join(", ")
+    )));
+    assert!(
+        line == 10 && message.contains("MAX_POINTS"),
+        "{line} {message}"
+    );
+    let (line, message) = error_at(&with(
+        "agent = \"dqn\"\ntarget_sync = 0\n\n[[sweep]]\nmodel = \"none\"\n",
+    ));
+    assert!(
+        line == 10 && message.contains("target_sync"),
+        "{line} {message}"
+    );
+}
+
+#[test]
+fn points_two_sweeps_make_are_kept_once_in_the_order_first_made() {
+    // Many points, as a large campaign has: parsed in linear time (each key looked up once).
+    let bers: Vec<String> = (1..=20_000).map(|k| format!("{k}e-7")).collect();
+    let sweep = format!(
+        "\n[[sweep]]\nmodel = \"flip\"\nber = [{}]\n",
+        bers.join(", ")
+    );
+    let campaign = parse(&with(&format!(
+        "{sweep}{sweep}\n[[sweep]]\nmodel = \"none\"\n"
+    )))
+    .unwrap();
+    assert_eq!(campaign.points.len(), 20_001);
+    assert_eq!(campaign.points[0].key, "flip:ber=0.0000001");
+    assert_eq!(campaign.points[20_000].key, "none");
+}

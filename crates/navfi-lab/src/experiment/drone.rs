@@ -140,6 +140,7 @@ impl<'a> DroneExperiment<'a> {
         schedule: &FaultSchedule,
         seed: TrialSeed,
     ) -> navfi_rl::Result<InferenceFaults> {
+        schedule.check_inference(self.system.cap)?;
         let safeguard = safeguard(point.mitigation, || self.profiles[point.policy].clone());
         let network = self.system.network_of(point.policy).as_network();
         InferenceFaults::safeguarded(

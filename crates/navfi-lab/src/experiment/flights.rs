@@ -145,8 +145,12 @@ pub struct FlightReport {
 /// code together, a guard for a file that stores no profile, a fault that does not fit the
 /// network or that the code's model does not cover.
 pub fn fly_flights(request: FlightRequest) -> Result<FlightReport> {
-    if request.episodes == 0 {
-        return Err(Error::Usage("--episodes: must be at least 1".into()));
+    if request.episodes == 0 || request.episodes > navfi_rl::limits::MAX_ROLLOUTS {
+        return Err(Error::Usage(format!(
+            "--episodes {}: give 1 to {} flights (navfi_rl::limits::MAX_ROLLOUTS)",
+            request.episodes,
+            navfi_rl::limits::MAX_ROLLOUTS
+        )));
     }
     if request.cap == 0 {
         return Err(Error::Usage("--cap: must be at least 1".into()));
@@ -198,6 +202,9 @@ pub fn fly_flights(request: FlightRequest) -> Result<FlightReport> {
                 }
             };
             let schedule = FaultSchedule::new(request.faults.clone());
+            schedule
+                .check_inference(request.cap)
+                .map_err(|e| Error::Usage(format!("--fault: {e}")))?;
             let seed = TrialSeed::derive(request.seed, "drone/fly/faults", 0);
             let faults = InferenceFaults::new(
                 &schedule,

@@ -631,13 +631,10 @@ pub fn train_and_evaluate(
     rollouts: u32,
     seed: TrialSeed,
 ) -> navfi_rl::Result<TrainedAgent> {
-    if rollouts == 0 {
-        return Err(navfi_rl::Error::BadSetting {
-            name: "rollouts",
-            value: "0".into(),
-            reason: "must be at least 1",
-        });
-    }
+    // Before training: a run that cannot be evaluated does not start.
+    navfi_rl::limits::check_rollouts("rollouts", rollouts.into())?;
+    let world_caps = agent.caps(world);
+    evaluation.check_inference(world_caps.1)?;
     let trained = train_agent(world, agent, 0, None, training, seed)?;
     let evaluation = evaluate_policy(
         world,

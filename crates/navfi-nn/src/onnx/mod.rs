@@ -67,6 +67,49 @@ fn bad(reason: impl Into<String>) -> Error {
     }
 }
 
+/// The most values one tensor of an imported model may hold (an initializer, the input, a
+/// node's output, a convolution's unfolded input): 2^25, 128 MiB of `f32`. A model asking
+/// for more is refused before anything is allocated.
+pub const MAX_TENSOR_ELEMENTS: usize = 1 << 25;
+
+/// The most values all of a model's buffers together may hold (parameters, input and every
+/// node's output): 2^26, about 512 MiB with each buffer's words and decoded view.
+pub const MAX_MODEL_ELEMENTS: usize = 1 << 26;
+
+/// The largest kernel size, stride or pad a window may have (far above any real model's:
+/// a pad of 2^62 would otherwise make a loop run for as long as one waits).
+pub const MAX_WINDOW: usize = 1 << 16;
+
+/// The most multiply-adds one node may cost a forward pass (2^33, a few seconds).
+pub const MAX_NODE_OPERATIONS: u64 = 1 << 33;
+
+/// The number of values of a tensor of `shape`, by checked arithmetic, refused past
+/// [`MAX_TENSOR_ELEMENTS`] (naming `what` and the limit).
+pub(crate) fn elements(shape: &[usize], what: &str) -> Result<usize> {
+    let count = shape
+        .iter()
+        .try_fold(1usize, |n, &d| n.checked_mul(d))
+        .filter(|&n| n <= MAX_TENSOR_ELEMENTS);
+    count.ok_or_else(|| {
+        bad(format!(
+            "{what}: shape {shape:?} holds more than {MAX_TENSOR_ELEMENTS} values, navfi's limit for one tensor (navfi_nn::onnx::MAX_TENSOR_ELEMENTS)"
+        ))
+    })
+}
+
+/// Dimensions of a tensor in the file: each non-negative, their product within
+/// [`MAX_TENSOR_ELEMENTS`].
+fn dimensions(dims: &[i64], what: &str) -> Result<Vec<usize>> {
+    let shape = dims
+        .iter()
+        .map(|&d| {
+            usize::try_from(d).map_err(|_| bad(format!("{what}: dims {dims:?}: a negative size")))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    elements(&shape, what)?;
+    Ok(shape)
+}
+
 /// The operators navfi runs.
 const SUPPORTED: [&str; 14] = [
     "Gemm",
@@ -92,8 +135,11 @@ enum TensorData {
 }
 
 fn tensor_data(tensor: &proto::TensorProto) -> Result<TensorData> {
-    let count: usize = tensor.dims.iter().map(|&d| d.max(0) as usize).product();
     let name = &tensor.name;
+    let count = elements(
+        &dimensions(&tensor.dims, &format!("initializer `{name}`"))?,
+        &format!("initializer `{name}`"),
+    )?;
     let data = match tensor.data_type {
         1 => TensorData::Float(if !tensor.raw_data.is_empty() {
             tensor
@@ -179,8 +225,23 @@ impl OnnxNetwork {
             std::collections::HashMap::new();
         let (mut parameters, mut parameter_shapes, mut constants) =
             (Vec::new(), Vec::new(), Vec::new());
+        // Every buffer's values, summed as they are made, within MAX_MODEL_ELEMENTS.
+        let mut total = 0usize;
+        let mut add = |count: usize, what: &str| -> Result<()> {
+            total = total
+                .checked_add(count)
+                .filter(|&t| t <= MAX_MODEL_ELEMENTS)
+                .ok_or_else(|| {
+                    bad(format!(
+                        "{what}: the model's buffers would hold more than {MAX_MODEL_ELEMENTS} values, navfi's limit for one model (navfi_nn::onnx::MAX_MODEL_ELEMENTS)"
+                    ))
+                })?;
+            Ok(())
+        };
         for tensor in &graph.initializer {
-            let shape: Vec<usize> = tensor.dims.iter().map(|&d| d.max(0) as usize).collect();
+            let what = format!("initializer `{}`", tensor.name);
+            let shape = dimensions(&tensor.dims, &what)?;
+            add(elements(&shape, &what)?, &what)?;
             let source = match tensor_data(tensor)? {
                 TensorData::Float(values) => {
                     parameters.push(Buffer::from_values(
@@ -210,6 +271,10 @@ impl OnnxNetwork {
             )));
         };
         let input_shape = value_shape(input)?;
+        add(
+            elements(&input_shape, &format!("input `{}`", input.name))?,
+            &format!("input `{}`", input.name),
+        )?;
         names.insert(input.name.clone(), (Source::Input, input_shape.clone()));
         let mut nodes = Vec::new();
         let mut activations = Vec::new();
@@ -241,11 +306,9 @@ impl OnnxNetwork {
             if shape.contains(&0) {
                 return Err(bad(format!("{what}: an empty output of shape {shape:?}")));
             }
-            activations.push(Buffer::new(
-                output.clone(),
-                formats.activations,
-                shape.iter().product(),
-            )?);
+            let count = elements(&shape, &what)?;
+            add(count, &what)?;
+            activations.push(Buffer::new(output.clone(), formats.activations, count)?);
             names.insert(
                 output.clone(),
                 (Source::Activation(activations.len() - 1), shape.clone()),

@@ -1,10 +1,25 @@
 //! The ONNX operators navfi runs: attributes read and checked, output shapes, and the f32
 //! kernels of one sample.
 
-use super::{Source, bad, proto};
+use super::{MAX_NODE_OPERATIONS, MAX_TENSOR_ELEMENTS, MAX_WINDOW, Source, bad, elements, proto};
 use crate::error::Result;
 use crate::gemm::{View, gemm};
 use crate::kernels::affine;
+
+/// Errors unless the product of `sizes` (a node's multiply-adds) is within
+/// [`MAX_NODE_OPERATIONS`].
+fn operations(sizes: &[usize], what: &str) -> Result<()> {
+    let work = sizes
+        .iter()
+        .try_fold(1u64, |n, &d| n.checked_mul(d as u64))
+        .filter(|&n| n <= MAX_NODE_OPERATIONS);
+    match work {
+        Some(_) => Ok(()),
+        None => Err(bad(format!(
+            "{what}: sizes {sizes:?} cost more than {MAX_NODE_OPERATIONS} multiply-adds a pass, navfi's limit for one node (navfi_nn::onnx::MAX_NODE_OPERATIONS)"
+        ))),
+    }
+}
 
 /// A 2-D window: kernel, strides and pads (top, left, bottom, right).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -109,9 +124,13 @@ impl Attributes<'_> {
     fn pair(&self, name: &str, default: usize) -> Result<[usize; 2]> {
         match self.ints(name) {
             None => Ok([default; 2]),
-            Some([a, b]) if *a > 0 && *b > 0 => Ok([*a as usize, *b as usize]),
+            Some([a, b])
+                if (1..=MAX_WINDOW as i64).contains(a) && (1..=MAX_WINDOW as i64).contains(b) =>
+            {
+                Ok([*a as usize, *b as usize])
+            }
             Some(other) => Err(bad(format!(
-                "{}: {name} {other:?}: navfi runs 2-D windows of positive sizes",
+                "{}: {name} {other:?}: navfi runs 2-D windows of sizes 1 to {MAX_WINDOW}",
                 self.what
             ))),
         }
@@ -125,12 +144,12 @@ impl Attributes<'_> {
         };
         let pads = match self.ints("pads") {
             None => [0; 4],
-            Some(p) if p.len() == 4 && p.iter().all(|&v| v >= 0) => {
+            Some(p) if p.len() == 4 && p.iter().all(|&v| (0..=MAX_WINDOW as i64).contains(&v)) => {
                 [p[0] as usize, p[1] as usize, p[2] as usize, p[3] as usize]
             }
             Some(p) => {
                 return Err(bad(format!(
-                    "{}: pads {p:?}: give 4 non-negative values",
+                    "{}: pads {p:?}: give 4 values from 0 to {MAX_WINDOW}",
                     self.what
                 )));
             }
@@ -274,13 +293,17 @@ impl Op {
                 if inputs.len() == 3 {
                     broadcast(shape(2)?, &[*m, n], what)?;
                 }
+                operations(&[*m, *k, n], what)?;
                 Ok(vec![*m, n])
             }
             Op::MatMul => {
                 count(2..=2)?;
                 let (a, b) = (shape(0)?, shape(1)?);
                 match (a, b) {
-                    ([m, k], [bk, n]) if k == bk => Ok(vec![*m, *n]),
+                    ([m, k], [bk, n]) if k == bk => {
+                        operations(&[*m, *k, *n], what)?;
+                        Ok(vec![*m, *n])
+                    }
                     _ => Err(bad(format!(
                         "{what}: {a:?} by {b:?}; navfi multiplies 2-D matrices"
                     ))),
@@ -319,6 +342,9 @@ impl Op {
                     )));
                 }
                 let [oh, ow] = window.output(*h, *wd, what)?;
+                // The unfolded input (im2col) is a tensor too, and the product its work.
+                elements(&[*c, *kh, *kw, oh, ow], &format!("{what}'s unfolded input"))?;
+                operations(&[*f, *c, *kh, *kw, oh, ow], what)?;
                 Ok(vec![1, *f, oh, ow])
             }
             Op::MaxPool(window) | Op::AveragePool { window, .. } => {
@@ -330,6 +356,7 @@ impl Op {
                     )));
                 };
                 let [oh, ow] = window.output(*h, *w, what)?;
+                operations(&[*c, oh, ow, window.kernel[0], window.kernel[1]], what)?;
                 Ok(vec![1, *c, oh, ow])
             }
             Op::Relu | Op::LeakyRelu(_) | Op::Tanh | Op::Sigmoid | Op::Identity => {
@@ -385,18 +412,20 @@ impl Op {
                             infer = Some(k);
                             out.push(1);
                         }
-                        d if d > 0 => out.push(d as usize),
+                        d if d > 0 && d as u64 <= MAX_TENSOR_ELEMENTS as u64 => {
+                            out.push(d as usize)
+                        }
                         _ => return Err(bad(format!("{what}: shape {target:?}"))),
                     }
                 }
-                let known: usize = out.iter().product();
+                let known = elements(&out, what)?;
                 if let Some(k) = infer {
                     if known == 0 || !total.is_multiple_of(known) {
                         return Err(bad(format!("{what}: {x:?} cannot take shape {target:?}")));
                     }
                     out[k] = total / known;
                 }
-                if out.iter().product::<usize>() != total {
+                if elements(&out, what)? != total {
                     return Err(bad(format!("{what}: {x:?} cannot take shape {target:?}")));
                 }
                 Ok(out)

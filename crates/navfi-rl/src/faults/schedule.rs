@@ -148,6 +148,26 @@ impl FaultSchedule {
         Ok(())
     }
 
+    /// Checks the plan for an inference run whose rollouts (or flights) take at most `cap`
+    /// steps each, where a step-timed fault counts the steps of each rollout: `step=K`
+    /// needs K below `cap`, and an `episode=K` fault is refused (no inference run has
+    /// episode moments, so it would inject nothing). [`Error::PastTheRun`] or
+    /// [`Error::BadSetting`] naming the fault: a single run refuses what a campaign would.
+    pub fn check_inference(&self, cap: u32) -> Result<()> {
+        if let Some(spec) = self
+            .plan
+            .iter()
+            .find(|spec| matches!(spec.timing(), Timing::AtEpisode(_)))
+        {
+            return Err(Error::BadSetting {
+                name: "fault",
+                value: spec.to_string(),
+                reason: "an inference fault is static (before each rollout) or timed by the step of each rollout (step=K, step=every); episode=K times a training fault",
+            });
+        }
+        self.check_within(None, Some(cap.into()))
+    }
+
     /// The plan with each random-step fault's step drawn for a run of `steps` steps
     /// (uniform over its range: see [`Timing::drawn`]) from `rng`, in plan order, and the
     /// steps drawn, in that order. A plan without one is returned as it is and draws

@@ -173,9 +173,12 @@ impl DqnSettings {
         }
     }
 
-    /// [`crate::Error::BadSetting`] for a setting out of range (sizes past [`MAX_HIDDEN`],
-    /// [`MAX_BATCH`], [`MAX_REPLAY`] among them, so nothing huge is allocated).
+    /// [`crate::Error::BadSetting`] for a setting out of range (episodes past
+    /// [`crate::limits::MAX_EPISODES`], sizes past [`MAX_HIDDEN`], [`MAX_BATCH`],
+    /// [`MAX_REPLAY`] among them, so nothing huge is allocated). What the sizes need
+    /// together on a map is [`check_memory`](Self::check_memory)'s.
     pub fn validate(&self) -> Result<()> {
+        crate::limits::check_episodes(self.episodes)?;
         if !(0.0..=1.0).contains(&self.discount) {
             return bad_setting("discount", self.discount.to_string(), "must be in [0, 1]");
         }
@@ -216,15 +219,49 @@ impl DqnSettings {
                 "must be at most 100000000 (MAX_REPLAY)",
             );
         }
-        if self.learn_every == 0 || self.target_sync == 0 {
-            return bad_setting(
-                "learn_every",
-                self.learn_every.to_string(),
-                "learn_every and target_sync must be at least 1",
-            );
+        if self.learn_every == 0 {
+            return bad_setting("learn_every", "0".into(), "must be at least 1");
+        }
+        if self.target_sync == 0 {
+            return bad_setting("target_sync", "0".into(), "must be at least 1");
         }
         self.caps.validate()?;
         self.epsilon.validate()
+    }
+
+    /// The bytes one trial of these settings needs on a map of `states` states, counted
+    /// from above: the online and target networks (words and decoded views), the
+    /// optimizer's two moments and the gradients (28 bytes a parameter), the replay memory
+    /// (32 bytes a transition with its buffers' views), and a batch's activations and
+    /// gradients (24 bytes a unit and sample).
+    pub fn trial_bytes(&self, states: usize) -> u64 {
+        let (states, hidden) = (states as u64, self.hidden as u64);
+        let parameters = states
+            .saturating_mul(hidden)
+            .saturating_add(hidden * (1 + ACTIONS as u64) + ACTIONS as u64);
+        let batch = (self.batch as u64).saturating_mul(states.saturating_add(hidden) + 4);
+        parameters
+            .saturating_mul(28)
+            .saturating_add((self.replay_capacity as u64).saturating_mul(32))
+            .saturating_add(batch.saturating_mul(24))
+    }
+
+    /// [`crate::Error::BadSetting`] (naming `hidden`) when a trial on a map of `states`
+    /// states would need more than [`crate::limits::MAX_TRIAL_BYTES`]
+    /// ([`trial_bytes`](Self::trial_bytes)): checked before any network is allocated.
+    pub fn check_memory(&self, states: usize) -> Result<()> {
+        if self.trial_bytes(states) > crate::limits::MAX_TRIAL_BYTES {
+            return bad_setting(
+                "hidden",
+                format!(
+                    "{} on a map of {states} states ({:.1} GiB a trial)",
+                    self.hidden,
+                    self.trial_bytes(states) as f64 / (1u64 << 30) as f64
+                ),
+                "a trial may need at most 4 GiB (navfi_rl::limits::MAX_TRIAL_BYTES): give fewer hidden units, a smaller replay_capacity or batch, or a smaller map",
+            );
+        }
+        Ok(())
     }
 
     /// The step size during `episode`.
@@ -656,6 +693,7 @@ pub fn train_dqn(
 ) -> Result<DqnRun> {
     settings.validate()?;
     let states = world.states();
+    settings.check_memory(states)?;
     let mut policy = DqnPolicy::new(states, settings, seed)?;
     let mut optimizer = policy
         .network

@@ -47,7 +47,9 @@ pub struct GridMap {
 }
 
 impl GridMap {
-    /// Parses a map; `origin` (a file name) is what errors name, with line and column.
+    /// Parses a map; `origin` (a file name) is what errors name, with line and column. A
+    /// map of more than [`crate::limits::MAX_CELLS`] cells is refused at the row that
+    /// passes the limit, before the rest is read.
     pub fn parse(text: &str, origin: &str) -> Result<Self> {
         let bad = |line: usize, column: usize, reason: String| Error::BadMap {
             origin: origin.to_string(),
@@ -67,6 +69,16 @@ impl GridMap {
                 continue;
             }
             let letters: Vec<char> = row_text.chars().collect();
+            if cells.len() + letters.len() > crate::limits::MAX_CELLS {
+                return Err(bad(
+                    line_number,
+                    1,
+                    format!(
+                        "the map passes {} cells here, the most a map may have (navfi_rl::limits::MAX_CELLS, 1024 x 1024)",
+                        crate::limits::MAX_CELLS
+                    ),
+                ));
+            }
             if rows == 0 {
                 cols = letters.len();
             } else if letters.len() != cols {
@@ -277,6 +289,23 @@ mod tests {
         assert_eq!((line, column), (3, 3));
         assert!(reason.contains("cannot be reached"), "{reason}");
         assert!(error("# only a comment\n").2.contains("no rows"));
+    }
+
+    #[test]
+    fn a_map_past_the_cell_limit_is_refused_at_the_row_that_passes_it() {
+        let wide = format!("S{}G\n", ".".repeat(crate::limits::MAX_CELLS));
+        let message = GridMap::parse(&wide, "wide.txt").unwrap_err().to_string();
+        assert!(
+            message.contains("wide.txt:1:1") && message.contains("MAX_CELLS"),
+            "{message}"
+        );
+        let tall = "S\n".to_string() + &".\n".repeat(crate::limits::MAX_CELLS) + "G\n";
+        let message = GridMap::parse(&tall, "tall.txt").unwrap_err().to_string();
+        let passing_row = crate::limits::MAX_CELLS + 1;
+        assert!(
+            message.contains(&format!("tall.txt:{passing_row}:1")) && message.contains("MAX_CELLS"),
+            "{message}"
+        );
     }
 
     #[test]

@@ -46,6 +46,8 @@ pub fn evaluate_network<P: NetworkPolicy>(
     rollouts: u32,
     safeguard: Option<Safeguard>,
 ) -> Result<Evaluation> {
+    crate::limits::check_rollouts("rollouts", rollouts.into())?;
+    schedule.check_inference(cap)?;
     let mut faults = InferenceFaults::safeguarded(
         schedule,
         &policy.sites(),

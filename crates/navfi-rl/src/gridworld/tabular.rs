@@ -95,8 +95,10 @@ impl Default for TabularSettings {
 }
 
 impl TabularSettings {
-    /// [`crate::Error::BadSetting`] for a setting out of range.
+    /// [`crate::Error::BadSetting`] for a setting out of range (episodes 1 to
+    /// [`crate::limits::MAX_EPISODES`] among them).
     pub fn validate(&self) -> Result<()> {
+        crate::limits::check_episodes(self.episodes)?;
         if !(self.learning_rate > 0.0 && self.learning_rate <= 1.0) {
             return bad_setting(
                 "learning_rate",
@@ -338,8 +340,10 @@ pub fn evaluate_guarded(
     rollouts: u32,
     safeguard: Option<Safeguard>,
 ) -> Result<Evaluation> {
-    let mut faults = InferenceFaults::safeguarded(schedule, &[&table.buffer], 1, safeguard, seed)?;
+    crate::limits::check_rollouts("rollouts", rollouts.into())?;
     let cap = settings.eval_cap(world);
+    schedule.check_inference(cap)?;
+    let mut faults = InferenceFaults::safeguarded(schedule, &[&table.buffer], 1, safeguard, seed)?;
     let mut results = Vec::with_capacity(rollouts as usize);
     for episode in 0..rollouts as u64 {
         let mut copy = table.clone();

@@ -150,6 +150,9 @@ fn agent(world: &GridWorld, args: &TrainArgs) -> anyhow::Result<(GridAgent, Stri
         ..defaults
     };
     settings.validate().map_err(|e| input(e.to_string()))?;
+    settings
+        .check_memory(world.states())
+        .map_err(|e| input(format!("--map {}: {e}", args.map)))?;
     let description = format!(
         "DQN: {} one-hot inputs, {} hidden ReLU, 4 outputs; weights {}, activations {}; \
          {} {} -> {}, batch {}, replay {}, target sync every {} updates, gamma {}",
