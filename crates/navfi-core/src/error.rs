@@ -29,6 +29,19 @@ pub enum Error {
         /// The field asked for.
         field: &'static str,
     },
+    /// A fault's bit selector names a field that a site its pattern matches lacks (say
+    /// `exponent` on a fixed-point activation beside fp16 weights).
+    #[error(
+        "site `{site}` is {format}, which has no {field} field: give a site pattern that picks only sites whose format has it"
+    )]
+    FieldNotInSite {
+        /// The site.
+        site: String,
+        /// Its format, as displayed.
+        format: String,
+        /// The field asked for.
+        field: &'static str,
+    },
     /// A listed bit position at or beyond the width of the format.
     #[error("bit {bit} is outside format {format}, which has bits 0 to {max}")]
     BitOutOfRange {

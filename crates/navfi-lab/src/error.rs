@@ -91,9 +91,10 @@ pub enum Error {
         /// Trials the campaign still lacks.
         pending: u64,
     },
-    /// The SQLite store failed.
+    /// The SQLite store failed. SQLite's words are the message; they are not kept as a
+    /// source as well, which would print them twice.
     #[error("store: {0}")]
-    Sqlite(#[from] rusqlite::Error),
+    Sqlite(rusqlite::Error),
     /// A trial failed (settings the system refused, a fault that does not fit it).
     #[error("trial {point} #{repetition}: {source}")]
     Trial {
@@ -145,6 +146,12 @@ impl Error {
                 | Self::StoreInUse { .. }
                 | Self::Usage(_)
         )
+    }
+}
+
+impl From<rusqlite::Error> for Error {
+    fn from(error: rusqlite::Error) -> Self {
+        Self::Sqlite(error)
     }
 }
 

@@ -58,8 +58,8 @@ pub fn store_files(store: &Path) -> [PathBuf; 3] {
 
 /// [`Error::Usage`] if the folder `directory`, which a command is about to write files
 /// into, holds one of `inputs` (a name for the error, a path) under any name, or is one:
-/// whatever the command writes there could replace it. A folder that does not exist yet
-/// holds nothing.
+/// whatever the command writes there could replace it; or if it is a file, not a folder. A
+/// folder that does not exist yet holds nothing.
 pub fn check_folder_holds_no_input(
     option: &str,
     directory: &Path,
@@ -85,6 +85,12 @@ pub fn check_folder_holds_no_input(
         FileId::of(directory).and_then(|id| wanted.iter().find(|(_, _, input)| *input == id))
     {
         return Err(refuse(name, path));
+    }
+    if directory.exists() && !directory.is_dir() {
+        return Err(Error::Usage(format!(
+            "{option} {}: that is a file, not a folder; give a folder to write into (made if missing)",
+            directory.display()
+        )));
     }
     let Ok(entries) = std::fs::read_dir(directory) else {
         return Ok(());

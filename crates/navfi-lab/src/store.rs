@@ -164,6 +164,7 @@ impl Store {
     /// One try of [`open`](Self::open); `None` when it emptied the store (open it again).
     fn open_once(path: &Path, campaign: &Campaign, delete: bool) -> Result<Option<Self>> {
         let shown = path.display().to_string();
+        refuse_folder(path)?;
         let existing = path.exists() && !being_created(path);
         if existing {
             // Checked read-only first, so that nothing is written to (or deleted from) a
@@ -177,6 +178,17 @@ impl Store {
             connection.pragma_update(None, "synchronous", "NORMAL")?;
             Ok(connection)
         })();
+        // SQLite opens a file it may not write read-only without a word: that is a store
+        // navfi may only read here too.
+        let opened = opened.and_then(|connection: Connection| {
+            match connection.is_readonly(rusqlite::MAIN_DB)? {
+                true => Err(rusqlite::Error::SqliteFailure(
+                    rusqlite::ffi::Error::new(rusqlite::ffi::SQLITE_READONLY),
+                    Some("the store file is read-only".into()),
+                )),
+                false => Ok(connection),
+            }
+        });
         let connection = match opened {
             Ok(connection) => connection,
             Err(error) if !delete && cannot_write(&error) && path.exists() => {
@@ -429,6 +441,7 @@ impl Store {
     /// (its trials would be missed; then this is the error of the first attempt).
     pub fn open_read_only(path: &Path) -> Result<Self> {
         let shown = path.display().to_string();
+        refuse_folder(path)?;
         if !path.exists() {
             return Err(Error::NotAStore {
                 store: shown,
@@ -639,13 +652,20 @@ impl Store {
         })
     }
 
-    /// A metadata value (`campaign_name`, `campaign_digest`, `campaign` JSON, `navfi_version`).
+    /// A metadata value (`campaign_name`, `campaign_digest`, `campaign` JSON, `navfi_version`);
+    /// one the store lacks is [`Error::NotAStore`] (a damaged store), naming the key.
     pub fn meta(&self, key: &str) -> Result<String> {
-        Ok(self
-            .connection
+        self.connection
             .query_row("SELECT value FROM meta WHERE key = ?1", [key], |row| {
                 row.get(0)
-            })?)
+            })
+            .optional()?
+            .ok_or_else(|| Error::NotAStore {
+                store: self.path.clone(),
+                reason: format!(
+                    "its metadata has no `{key}` (a damaged store: the trials are still in its `trials` table, `navfi merge` cannot restore them without it)"
+                ),
+            })
     }
 
     /// The path the store was opened at.
@@ -674,6 +694,12 @@ impl Store {
     /// and made another campaign's there) is [`Error::StoreReplaced`], and nothing is
     /// written into it.
     pub fn insert(&mut self, records: &[TrialRecord]) -> Result<()> {
+        let path = self.path.clone();
+        self.insert_batch(records)
+            .map_err(|e| writing_error(&path, records.len(), e))
+    }
+
+    fn insert_batch(&mut self, records: &[TrialRecord]) -> Result<()> {
         let transaction = self
             .connection
             .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)?;
@@ -804,6 +830,38 @@ fn connect_read_only(path: &Path, immutable: bool) -> rusqlite::Result<Connectio
         row.get::<_, i64>(0)
     })?;
     Ok(connection)
+}
+
+/// [`Error::Usage`] for a folder given as a store (SQLite would say only "disk I/O error").
+fn refuse_folder(path: &Path) -> Result<()> {
+    if path.is_dir() {
+        return Err(Error::Usage(format!(
+            "store {}: that is a folder; give a file in it, e.g. {}",
+            path.display(),
+            path.join("campaign.sqlite").display()
+        )));
+    }
+    Ok(())
+}
+
+/// What a failed write of `count` trials to the store at `path` says: the cause named
+/// (read-only, disk full, I/O), and that the trials stored before are kept.
+fn writing_error(path: &str, count: usize, error: Error) -> Error {
+    use rusqlite::ErrorCode;
+    let Error::Sqlite(rusqlite::Error::SqliteFailure(failure, _)) = &error else {
+        return error;
+    };
+    let cause = match failure.code {
+        ErrorCode::ReadOnly | ErrorCode::PermissionDenied => {
+            "navfi may not write it here (a read-only file or folder)"
+        }
+        ErrorCode::DiskFull => "the disk is full",
+        ErrorCode::SystemIoFailure => "the disk failed to write (full, gone or failing?)",
+        _ => return error,
+    };
+    Error::Usage(format!(
+        "store {path}: {cause}; {count} finished trials were not written (the trials stored before are kept): fix that and run again to resume"
+    ))
 }
 
 /// Whether an SQLite error says navfi may not write the file or its folder here.

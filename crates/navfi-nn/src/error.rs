@@ -29,8 +29,19 @@ pub enum Error {
         /// What is wrong.
         reason: String,
     },
+    /// A header whose site lines' word counts (and graph length) do not add up to its
+    /// payload line: the header itself is damaged.
+    #[error(
+        "policy file header: its site lines' word counts (and graph) come to {from_sites} bytes, its payload line says {payload_line}: the header is damaged (edited or corrupted); use the file as navfi wrote it"
+    )]
+    HeaderDisagrees {
+        /// Bytes the site lines and graph length add up to (`None`: more than a machine holds).
+        from_sites: String,
+        /// Bytes the payload line says.
+        payload_line: usize,
+    },
     /// Fewer payload bytes than the header promises (or more).
-    #[error("policy file payload: {found} bytes where the header says {expected} (truncated?)")]
+    #[error("policy file payload: {found} bytes where the header says {expected} ({})", if found < expected { "cut short?" } else { "bytes added after it?" })]
     PayloadLength {
         /// Bytes the header promises.
         expected: usize,

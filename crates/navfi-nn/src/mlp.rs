@@ -24,6 +24,32 @@ pub struct Shape {
     pub outputs: usize,
 }
 
+impl Shape {
+    /// Every site of an [`Mlp`] of this shape with its length in words, as [`Mlp::new`]
+    /// names them (`fcK.weights`, `fcK.bias`, `input`, `fcK.activation`, `output`), without
+    /// building one: what a campaign checks counts against before any trial.
+    pub fn site_words(&self) -> Vec<(String, usize)> {
+        let widths: Vec<usize> = std::iter::once(self.inputs)
+            .chain(self.hidden.iter().copied())
+            .chain(std::iter::once(self.outputs))
+            .collect();
+        let mut sites = Vec::new();
+        for (k, pair) in widths.windows(2).enumerate() {
+            sites.push((
+                format!("fc{}.weights", k + 1),
+                pair[0].saturating_mul(pair[1]),
+            ));
+            sites.push((format!("fc{}.bias", k + 1), pair[1]));
+        }
+        sites.push(("input".into(), self.inputs));
+        for (k, &width) in self.hidden.iter().enumerate() {
+            sites.push((format!("fc{}.activation", k + 1), width));
+        }
+        sites.push(("output".into(), self.outputs));
+        sites
+    }
+}
+
 /// The formats of a network's buffers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Formats {

@@ -218,12 +218,19 @@ impl PolicyFile {
             .try_fold(graph_length.unwrap_or(0), |sum, (_, _, n)| {
                 sum.checked_add(n.checked_mul(4)?)
             });
-        let Some(bytes) = bytes.filter(|&b| b == length && b == payload.len()) else {
+        if bytes != Some(length) {
+            return Err(Error::HeaderDisagrees {
+                from_sites: bytes.map_or("more than a machine holds".into(), |b| b.to_string()),
+                payload_line: length,
+            });
+        }
+        let bytes = length;
+        if bytes != payload.len() {
             return Err(Error::PayloadLength {
-                expected: bytes.unwrap_or(usize::MAX).max(length),
+                expected: bytes,
                 found: payload.len(),
             });
-        };
+        }
         debug_assert_eq!(bytes, payload.len());
         let found = format!("{:016x}", fnv1a_bytes(payload));
         if found != checksum {
@@ -370,10 +377,25 @@ mod tests {
         assert_ne!(crafted, header);
         let mut bytes = crafted.into_bytes();
         bytes.extend_from_slice(&good[end..]);
-        assert!(matches!(
-            PolicyFile::from_bytes(&bytes),
-            Err(Error::PayloadLength { .. })
-        ));
+        let error = PolicyFile::from_bytes(&bytes).unwrap_err();
+        assert!(
+            matches!(&error, Error::HeaderDisagrees { .. })
+                && error.to_string().contains("more than a machine holds"),
+            "{error}"
+        );
+        // One site's word count changed: the header disagrees with itself, and says so
+        // with two different numbers.
+        let edited = header.replacen(") 3\n", ") 4\n", 1);
+        assert_ne!(edited, header);
+        let mut bytes = edited.into_bytes();
+        bytes.extend_from_slice(&good[end..]);
+        let error = PolicyFile::from_bytes(&bytes).unwrap_err().to_string();
+        let payload = good.len() - end - 2;
+        assert!(
+            error.contains(&format!("come to {} bytes", payload + 4))
+                && error.contains(&format!("payload line says {payload}")),
+            "{error}"
+        );
         let text = String::from_utf8_lossy(&good).replace("NAVFI-POLICY 1", "NAVFI-POLICY 4");
         assert!(matches!(
             PolicyFile::from_bytes(text.as_bytes()),

@@ -431,3 +431,34 @@ fn lazy_adam_moves_only_the_columns_of_states_in_the_batch() {
         );
     }
 }
+
+#[test]
+fn a_shapes_site_words_are_the_sites_of_its_network() {
+    let formats = Formats {
+        weights: Format::fixed(1, 4, 11),
+        activations: Format::fixed(1, 7, 8),
+    };
+    for shape in [
+        Shape {
+            inputs: 25,
+            hidden: vec![64],
+            outputs: 4,
+        },
+        Shape {
+            inputs: 3,
+            hidden: vec![5, 7],
+            outputs: 2,
+        },
+    ] {
+        let net = network(&shape, formats, 1);
+        let mut built: Vec<(String, usize)> = net
+            .sites()
+            .iter()
+            .map(|b| (b.name().to_string(), b.len()))
+            .collect();
+        let mut named = shape.site_words();
+        built.sort();
+        named.sort();
+        assert_eq!(named, built);
+    }
+}

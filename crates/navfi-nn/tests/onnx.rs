@@ -351,3 +351,20 @@ fn sizes_a_small_file_claims_are_checked_before_anything_is_allocated() {
         "MAX_MODEL_ELEMENTS",
     );
 }
+
+#[test]
+fn an_empty_or_foreign_file_is_said_to_be_no_model() {
+    let error = OnnxNetwork::from_bytes(b"", FP32).unwrap_err().to_string();
+    assert!(
+        error.contains("empty file") && !error.contains("opset 0"),
+        "{error}"
+    );
+    // Bytes protobuf reads as an empty message (a field it skips).
+    let error = OnnxNetwork::from_bytes(&[0x78, 0x01], FP32)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        error.contains("not an ONNX model") && !error.contains("opset 0"),
+        "{error}"
+    );
+}

@@ -4,15 +4,48 @@ use crate::exit::input;
 use std::io::Write;
 use std::path::Path;
 
-/// Refuses (exit 2) an output path that is one of the command's inputs, or one of a store's
+/// Refuses (exit 2), before any work, an output path that cannot be written (a folder, a
+/// folder that does not exist, one navfi may not write into: found by making and removing
+/// a temporary file there) or that is one of the command's inputs, or one of a store's
 /// `-wal` / `-shm` companions, by identity (device and inode: hard links, symbolic links and
-/// `..` included): a command never overwrites what it reads. `output` names the option
-/// (`-o`, `--store`), each input its option and path.
+/// `..` included): a command never overwrites what it reads, nor finds at its end that it
+/// cannot write. `output` names the option (`-o`, `--store`), each input its option and path.
 pub fn refuse_overwriting_inputs(
     option: &str,
     output: &Path,
     inputs: &[(&str, &Path)],
 ) -> anyhow::Result<()> {
+    if output.is_dir() {
+        return Err(input(format!(
+            "{option} {}: that is a folder; give a file path",
+            output.display()
+        )));
+    }
+    let folder = output
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    if !folder.is_dir() {
+        return Err(input(format!(
+            "{option} {}: the folder {} does not exist; make it first (mkdir -p {})",
+            output.display(),
+            folder.display(),
+            folder.display()
+        )));
+    }
+    match navfi_lab::files::new_temporary(output) {
+        Ok((temporary, file)) => {
+            drop(file);
+            let _ = std::fs::remove_file(temporary);
+        }
+        Err(e) => {
+            return Err(input(format!(
+                "{option} {}: navfi cannot write into {} ({e})",
+                output.display(),
+                folder.display()
+            )));
+        }
+    }
     for &(input_option, path) in inputs {
         if navfi_lab::files::store_files(path)
             .iter()

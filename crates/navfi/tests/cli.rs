@@ -556,7 +556,14 @@ fn what_would_do_nothing_or_too_much_is_refused_before_any_work() {
         ),
         // Counts that would allocate up front, refused before any work.
         (
-            vec!["gridworld", "train", "--map", "low", "--rollouts", "4294967295"],
+            vec![
+                "gridworld",
+                "train",
+                "--map",
+                "low",
+                "--rollouts",
+                "4294967295",
+            ],
             "MAX_ROLLOUTS",
         ),
         (

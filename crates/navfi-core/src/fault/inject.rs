@@ -337,7 +337,14 @@ impl FaultSpec {
         let mut matching = Vec::new();
         for (slot, buffer) in sites.iter().enumerate() {
             if self.sites().reaches(buffer) {
-                let mask = self.bits().mask(buffer.format())?;
+                let mask = self.bits().mask(buffer.format()).map_err(|e| match e {
+                    Error::FieldNotInFormat { format, field } => Error::FieldNotInSite {
+                        site: buffer.name().to_string(),
+                        format,
+                        field,
+                    },
+                    other => other,
+                })?;
                 matching.push((buffer.name().to_string(), Geometry::new(slot, buffer, mask)));
             }
         }

@@ -617,6 +617,55 @@ impl System {
         }
     }
 
+    /// The policy's fault sites (those of [`sites`](Self::sites)) with their formats and
+    /// lengths in words, without training anything: what an exact `count` is checked
+    /// against when the campaign is parsed. One list a policy (a drone's `policies` axis
+    /// has several; every other system one).
+    pub fn site_words(&self) -> Vec<Vec<(String, Format, usize)>> {
+        match self {
+            Self::GridWorld(GridWorldSystem {
+                agent: GridAgent::Tabular(s),
+                map,
+                ..
+            }) => vec![vec![(
+                navfi_rl::QTABLE_SITE.to_string(),
+                s.format,
+                map.len() * navfi_rl::gridworld::ACTIONS,
+            )]],
+            Self::GridWorld(GridWorldSystem {
+                agent: GridAgent::Dqn(s),
+                map,
+                ..
+            }) => {
+                let shape = navfi_nn::Shape {
+                    inputs: map.len(),
+                    hidden: vec![s.hidden],
+                    outputs: navfi_rl::gridworld::ACTIONS,
+                };
+                let words: std::collections::HashMap<String, usize> =
+                    shape.site_words().into_iter().collect();
+                vec![
+                    self.sites()
+                        .into_iter()
+                        .filter_map(|(name, format)| {
+                            words.get(&name).map(|&n| (name.clone(), format, n))
+                        })
+                        .collect(),
+                ]
+            }
+            Self::GridWorld(GridWorldSystem {
+                agent: GridAgent::Imported(s),
+                ..
+            }) => {
+                let network = s.network().expect("the model was checked when parsed");
+                vec![words_of(&network.sites())]
+            }
+            Self::Drone(drone) => (0..drone.policy_count())
+                .map(|k| words_of(&drone.network_of(k).as_network().sites()))
+                .collect(),
+        }
+    }
+
     /// The learner's own memory that `stage`'s faults may strike beside the policy's sites,
     /// reached only by patterns that name it, in training: a DQN's target network
     /// (`target.*`), exploration rate (`epsilon`), replay memory (`replay.*`) and optimizer
@@ -1134,6 +1183,14 @@ fn run_length(system: &System, evaluation: &Evaluation) -> (Option<u64>, Option<
         }
         System::Drone(drone) => (None, drone.fine_tuning.map(|f| f.iterations)),
     }
+}
+
+/// Each buffer's name, format and length in words.
+fn words_of(buffers: &[&navfi_core::Buffer]) -> Vec<(String, Format, usize)> {
+    buffers
+        .iter()
+        .map(|b| (b.name().to_string(), b.format(), b.len()))
+        .collect()
 }
 
 /// A point on each policy of a drone campaign's `policies` axis (the point itself

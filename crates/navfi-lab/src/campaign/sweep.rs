@@ -117,6 +117,7 @@ fn points_of(
             shared = Some((amounts(table, sweep, source)?, bits));
         }
         let (amounts, bits_list) = shared.as_ref().expect("read above");
+        check_counts(table, amounts, bits_list, &sites, stage, system, source)?;
         let persistences = persistences(table, model, span(at(&table.mode)), source)?;
         let times = injection_times(table, model, stage, system, source)?;
         let fits = [
@@ -168,6 +169,60 @@ fn points_of(
         }
     }
     Ok(points)
+}
+
+/// Refuses an exact count larger than the bits a point's sites and bit selector offer (it
+/// would fail every trial), naming the count, the pattern and the bits there are. Patterns
+/// that reach the learner's memory or the guard's profile, whose sizes the trials decide,
+/// are left to the trials' own check.
+fn check_counts(
+    table: &SweepTable,
+    amounts: &[FaultAmount],
+    bits_list: &[BitSelector],
+    patterns: &[String],
+    stage: Stage,
+    system: &System,
+    source: &Source,
+) -> Result<()> {
+    let counts: Vec<u64> = amounts
+        .iter()
+        .filter_map(|a| match a {
+            FaultAmount::Count(n) => Some(*n),
+            _ => None,
+        })
+        .collect();
+    let Some(&largest) = counts.iter().max() else {
+        return Ok(());
+    };
+    let apart = system.learner_sites(stage);
+    let policies = system.site_words();
+    for site in patterns {
+        let pattern = SitePattern::new(site.clone());
+        if asks_for_profile(&pattern) || apart.iter().any(|(name, _)| pattern.names(name)) {
+            continue;
+        }
+        for bits in bits_list {
+            for sites in &policies {
+                let available: u64 = sites
+                    .iter()
+                    .filter(|(name, ..)| pattern.matches(name))
+                    .map(|(_, format, words)| {
+                        let mask = bits.mask(*format).unwrap_or(0);
+                        u64::from(mask.count_ones()) * *words as u64
+                    })
+                    .sum();
+                if largest > available {
+                    return Err(source.error(
+                        at(&table.count).unwrap_or(0..0),
+                        format!(
+                            "sweep.count = {largest}: site `{site}` with bits `{bits}` offers {available} bits, fewer than the count (each fault strikes a distinct bit): give a count of at most {available}, or more sites"
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 /// An axis given as an empty list would make no points (and a campaign of none): refused,
@@ -248,7 +303,7 @@ fn site_formats(
     system: &System,
     span: Range<usize>,
     source: &Source,
-) -> Result<Vec<Format>> {
+) -> Result<Vec<(String, Format)>> {
     let mut sites = system.sites();
     if patterns
         .iter()
@@ -293,7 +348,7 @@ fn site_formats(
                 .iter()
                 .filter(|(name, _)| pattern.matches(name))
                 .chain(apart.iter().filter(|(name, _)| pattern.names(name)))
-                .map(|&(_, format)| format),
+                .cloned(),
         );
         if formats.len() == matched {
             let mut all = sites.clone();
@@ -378,16 +433,22 @@ fn persistences(
 /// A bit selector, checked against the format of every site the sweep's patterns match.
 fn bits(
     word: &str,
-    formats: &[Format],
+    formats: &[(String, Format)],
     span: Range<usize>,
     source: &Source,
 ) -> Result<BitSelector> {
     let bits: BitSelector = word
         .parse()
         .map_err(|e| source.error(span.clone(), format!("sweep.{e}")))?;
-    for &format in formats {
-        bits.mask(format)
-            .map_err(|e| source.error(span.clone(), format!("sweep.bits: {e}")))?;
+    for (name, format) in formats {
+        bits.mask(*format).map_err(|e| {
+            source.error(
+                span.clone(),
+                format!(
+                    "sweep.bits: site `{name}` ({format}): {e}; give a site pattern (sweep.site) that picks only sites whose format has these bits"
+                ),
+            )
+        })?;
     }
     Ok(bits)
 }

@@ -309,15 +309,32 @@ fn drone_system(
         stored_profile,
         compared,
     };
-    for settings in (0..system.policy_count()).filter_map(|k| system.fine_tuning_settings(k)) {
+    for (k, settings) in
+        (0..system.policy_count()).filter_map(|k| system.fine_tuning_settings(k).map(|s| (k, s)))
+    {
         settings.validate().map_err(|e| {
-            let span = table
-                .ramp_end
-                .as_ref()
-                .or(table.warmup.as_ref())
-                .or(table.fine_tune_iterations.as_ref())
-                .map_or(0..0, |k| k.span());
-            source.error(span, format!("system.{e}"))
+            // The fine-tuning's own keys are the campaign's; every other setting is the
+            // one the policy file stores (its training's), and the error says so.
+            let key = match &e {
+                navfi_rl::Error::BadSetting {
+                    name: "ramp_end", ..
+                } => table.ramp_end.as_ref().or(table.warmup.as_ref()),
+                navfi_rl::Error::BadSetting { name: "warmup", .. } => table.warmup.as_ref(),
+                navfi_rl::Error::BadSetting {
+                    name: "iterations", ..
+                } => table.fine_tune_iterations.as_ref(),
+                _ => None,
+            };
+            match key {
+                Some(key) => source.error(key.span(), format!("system.{e}")),
+                None => source.error(
+                    policy.span(),
+                    format!(
+                        "system.policy: {} stores training settings that fine-tuning refuses: {e}",
+                        system.policy_name(k)
+                    ),
+                ),
+            }
         })?;
     }
     Ok(System::Drone(system))

@@ -586,3 +586,38 @@ fn points_two_sweeps_make_are_kept_once_in_the_order_first_made() {
     assert_eq!(campaign.points[0].key, "flip:ber=0.0000001");
     assert_eq!(campaign.points[20_000].key, "none");
 }
+
+#[test]
+fn an_exact_count_past_the_selected_bits_is_refused_when_parsed() {
+    // middle: 25 states x 4 actions, 8-bit words: 800 bits.
+    let tabular = |count: u64| {
+        parse(&with(&format!(
+            "\n[[sweep]]\nmodel = \"flip\"\ncount = {count}\n"
+        )))
+    };
+    assert!(tabular(800).is_ok());
+    let (line, message) = match tabular(801) {
+        Err(Error::Campaign { line, message, .. }) => (line, message),
+        other => panic!("{other:?}"),
+    };
+    assert!(
+        line == 12 && message.contains("offers 800 bits"),
+        "{line} {message}"
+    );
+    // A DQN's output buffer: 4 words, one sign bit each, whatever the map.
+    let dqn = |count: u64| {
+        parse(&with(&format!(
+            "agent = \"dqn\"\nepisodes = 20\n\n[evaluation]\nstage = \"inference\"\n\n[[sweep]]\nmodel = \"flip\"\ncount = {count}\nsite = \"output\"\nbits = \"sign\"\n"
+        )))
+    };
+    assert!(dqn(4).is_ok());
+    let error = dqn(5).unwrap_err().to_string();
+    assert!(error.contains("offers 4 bits"), "{error}");
+    // The learner's memory is sized by the trial: left to its own check.
+    assert!(
+        parse(&with(
+            "agent = \"dqn\"\nepisodes = 20\n\n[[sweep]]\nmodel = \"flip\"\ncount = 100000000\nsite = \"target.*\"\n"
+        ))
+        .is_ok()
+    );
+}

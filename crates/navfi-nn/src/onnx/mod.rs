@@ -183,6 +183,9 @@ impl OnnxNetwork {
     /// is not an ONNX model, an opset before 13, operators navfi lacks (all named), an
     /// attribute or shape it does not support (naming the node).
     pub fn from_bytes(bytes: &[u8], formats: Formats) -> Result<Self> {
+        if bytes.is_empty() {
+            return Err(bad("an empty file, not an ONNX model"));
+        }
         let model = proto::ModelProto::decode(bytes)
             .map_err(|e| bad(format!("not an ONNX model (protobuf: {e})")))?;
         Self::from_model(model, formats)
@@ -190,6 +193,12 @@ impl OnnxNetwork {
 
     /// [`from_bytes`](Self::from_bytes) of a decoded model.
     fn from_model(model: proto::ModelProto, formats: Formats) -> Result<Self> {
+        if model.graph.is_none() && model.opset_import.is_empty() {
+            // Protobuf reads most bytes as some message: one with neither is not a model.
+            return Err(bad(
+                "no graph and no opset: not an ONNX model (protobuf read the bytes as an empty message)",
+            ));
+        }
         let graph_bytes = imported::stripped(&model);
         let opset = model
             .opset_import

@@ -417,9 +417,9 @@ fn train_command(
     start: Option<&Path>,
     trainable: Trainable,
 ) -> anyhow::Result<()> {
-    if let Some(start) = start {
-        output::refuse_overwriting_inputs("-o", &args.output, &[("--policy", start)])?;
-    }
+    // Before the training: its end must be able to write the policy.
+    let inputs: Vec<(&str, &Path)> = start.map(|s| ("--policy", s)).into_iter().collect();
+    output::refuse_overwriting_inputs("-o", &args.output, &inputs)?;
     let map = load(&args.map)?;
     let settings = DroneSettings {
         map: map.name.to_string(),

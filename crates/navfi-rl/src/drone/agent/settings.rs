@@ -96,12 +96,14 @@ impl DroneSettings {
                 "must be at least 1 and at most replay_capacity",
             );
         }
-        if self.learn_every == 0 || self.target_sync == 0 || self.episode_cap == 0 {
-            return bad_setting(
-                "learn_every",
-                self.learn_every.to_string(),
-                "learn_every, target_sync and episode_cap must be at least 1",
-            );
+        for (name, value) in [
+            ("learn_every", self.learn_every),
+            ("target_sync", self.target_sync),
+            ("episode_cap", u64::from(self.episode_cap)),
+        ] {
+            if value == 0 {
+                return bad_setting(name, "0".into(), "must be at least 1");
+            }
         }
         if self.ramp_end <= self.warmup {
             return bad_setting(
@@ -110,12 +112,15 @@ impl DroneSettings {
                 "must be after warmup",
             );
         }
-        if !(0.0..=1.0).contains(&self.greedy_cap) || !(0.0..=1.0).contains(&self.discount) {
+        if !(0.0..=1.0).contains(&self.greedy_cap) {
             return bad_setting(
                 "greedy_cap",
                 self.greedy_cap.to_string(),
-                "greedy_cap and discount must be in [0, 1]",
+                "must be in [0, 1]",
             );
+        }
+        if !(0.0..=1.0).contains(&self.discount) {
+            return bad_setting("discount", self.discount.to_string(), "must be in [0, 1]");
         }
         if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
             return bad_setting(
