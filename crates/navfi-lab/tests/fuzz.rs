@@ -1,12 +1,16 @@
 //! A stable-Rust fuzzer of every parser and file reader: the valid inputs navfi ships (fault
-//! specs, format names, maps, campaign files, policy files, stores), mutated byte by byte,
-//! must give a value or an error, never a panic or a hang.
+//! specs, format names, maps, campaign files, policy files, stores, ONNX models, Slurm job
+//! settings), mutated byte by byte (ONNX models also field by field: sizes, pads and strides
+//! set to hostile numbers), must give a value or an error, never a panic or a hang; what
+//! is accepted must keep its promise (a spec prints back to itself, an accepted Slurm value
+//! goes into its `#SBATCH` line as one word, an imported model runs a pass).
 //!
 //! `cargo test -p navfi-lab --test fuzz` runs a short pass (`NAVFI_FUZZ_CASES` inputs a
 //! parser, default 2,000); `NAVFI_FUZZ_CASES=10000000 cargo test --release -p navfi-lab
 //! --test fuzz -- --nocapture` is a long run, printing each parser's count and slowest input
 //! (with `TMPDIR=/dev/shm` the store fuzzer's file per input is 1.7x faster; 10 million each
-//! took 1 h 27 min at nice 19 on 2 shared cores).
+//! took 1 h 27 min at nice 19 on 2 shared cores; the figures of the last long run are in
+//! tests/README.md).
 //! Every input derives from `NAVFI_FUZZ_SEED` (default 1), so a failure reproduces.
 
 use navfi_core::{FaultSpec, Format, TrialRng, TrialSeed};
@@ -235,6 +239,213 @@ fn stores() {
             let _ = store.records();
             let _ = store.campaign();
             let _ = store.count();
+        }
+    });
+}
+
+/// The ONNX fixtures navfi's import tests use.
+fn onnx_fixtures() -> Vec<Vec<u8>> {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../navfi-nn/tests/onnx/");
+    ["mlp", "cnn", "matmul", "grid", "grid_coordinates", "drone"]
+        .iter()
+        .map(|name| std::fs::read(format!("{dir}{name}.onnx")).unwrap())
+        .collect()
+}
+
+/// A number a crafted model might hold where a size goes.
+fn hostile_number(rng: &mut TrialRng) -> i64 {
+    const NUMBERS: [i64; 12] = [
+        0,
+        1,
+        -1,
+        2,
+        3,
+        7,
+        1 << 16,
+        1 << 31,
+        4_000_000_000,
+        1 << 32,
+        1 << 62,
+        i64::MAX,
+    ];
+    match rng.random_range(0..3u32) {
+        0 => rng.random_range(-4..64),
+        1 => -NUMBERS[rng.random_range(0..NUMBERS.len())],
+        _ => NUMBERS[rng.random_range(0..NUMBERS.len())],
+    }
+}
+
+/// `model` with one of its sizes set to a hostile number: an initializer's or the input's
+/// dimension, or an integer attribute of a node (pads, strides, kernel_shape, axis).
+fn with_hostile_size(model: &[u8], rng: &mut TrialRng) -> Vec<u8> {
+    use navfi_nn::onnx::proto;
+    use prost::Message;
+    let mut decoded = proto::ModelProto::decode(model).expect("fixtures decode");
+    let graph = decoded.graph.as_mut().expect("fixtures have a graph");
+    let value = hostile_number(rng);
+    match rng.random_range(0..3u32) {
+        0 if !graph.initializer.is_empty() => {
+            let k = rng.random_range(0..graph.initializer.len());
+            let dims = &mut graph.initializer[k].dims;
+            if dims.is_empty() {
+                dims.push(value);
+            } else {
+                let d = rng.random_range(0..dims.len());
+                dims[d] = value;
+            }
+        }
+        1 => {
+            let input = &mut graph.input[0];
+            if let Some(proto::type_proto::Value::TensorType(tensor)) =
+                input.r#type.as_mut().and_then(|t| t.value.as_mut())
+                && let Some(shape) = tensor.shape.as_mut()
+                && !shape.dim.is_empty()
+            {
+                let d = rng.random_range(0..shape.dim.len());
+                shape.dim[d].value =
+                    Some(proto::tensor_shape_proto::dimension::Value::DimValue(value));
+            }
+        }
+        _ if !graph.node.is_empty() => {
+            let k = rng.random_range(0..graph.node.len());
+            let node = &mut graph.node[k];
+            let names = ["pads", "strides", "kernel_shape", "axis", "transB"];
+            let name = names[rng.random_range(0..names.len())];
+            node.attribute.retain(|a| a.name != name);
+            let width = if name == "pads" { 4 } else { 2 };
+            node.attribute.push(proto::AttributeProto {
+                name: name.into(),
+                i: value,
+                ints: (0..width).map(|_| hostile_number(rng)).collect(),
+                r#type: if matches!(name, "axis" | "transB") {
+                    2
+                } else {
+                    7
+                },
+                ..Default::default()
+            });
+        }
+        _ => {}
+    }
+    decoded.encode_to_vec()
+}
+
+#[test]
+fn onnx_models() {
+    let seeds = onnx_fixtures();
+    let formats = navfi_nn::Formats::uniform(Format::fixed(1, 7, 8));
+    let mut rng = stream("onnx structure");
+    fuzz("onnx model", &seeds, |bytes| {
+        // Half the inputs byte-mutated (the protobuf reader), half a fixture with one size
+        // made hostile (the checks on shapes, pads, strides and sizes).
+        let input = if rng.random_range(0..2u32) == 0 {
+            bytes.to_vec()
+        } else {
+            let seed = &seeds[rng.random_range(0..seeds.len())];
+            with_hostile_size(seed, &mut rng)
+        };
+        if let Ok(mut network) = navfi_nn::OnnxNetwork::from_bytes(&input, formats) {
+            // What imports runs: a pass of zeros gives one value an output.
+            let zeros = vec![0.0; network.inputs()];
+            let outputs = network.outputs();
+            assert_eq!(network.forward(&zeros, &mut |_| {}).len(), outputs);
+        }
+    });
+}
+
+#[test]
+fn slurm_job_settings() {
+    use navfi_lab::slurm::{JobSettings, Manifest};
+    let campaign = Campaign::parse(
+        "[campaign]\nname = \"fuzz\"\nseed = 1\nrepetitions = 4\n[system]\nenv = \"gridworld\"\nmap = \"low\"\nepisodes = 20\n[[sweep]]\nmodel = \"none\"\n",
+        "fuzz.toml",
+        |path| Err(format!("no file {path}")),
+    )
+    .unwrap();
+    let folder = std::path::Path::new("/scratch/run");
+    let manifest = Manifest::new(
+        &campaign,
+        std::path::Path::new("/home/me/c.toml"),
+        2,
+        std::path::Path::new("/opt/navfi"),
+        folder,
+    )
+    .unwrap();
+    let seeds: Vec<Vec<u8>> = [
+        "short",
+        "gpu,long.q",
+        "proj-42_a",
+        "4G",
+        "500M",
+        "1-02:00:00",
+        "30",
+        "10:00",
+    ]
+    .iter()
+    .map(|s| s.as_bytes().to_vec())
+    .collect();
+    let mut rng = stream("slurm option");
+    fuzz("slurm option", &seeds, |bytes| {
+        let value = text(bytes);
+        let plain = JobSettings {
+            partition: Some("short".into()),
+            account: Some("me".into()),
+            time: "01:00:00".into(),
+            cpus_per_task: 1,
+            mem: Some("1G".into()),
+        };
+        let (option, settings) = match rng.random_range(0..4u32) {
+            0 => (
+                "partition",
+                JobSettings {
+                    partition: Some(value.clone()),
+                    ..plain
+                },
+            ),
+            1 => (
+                "account",
+                JobSettings {
+                    account: Some(value.clone()),
+                    ..plain
+                },
+            ),
+            2 => (
+                "mem",
+                JobSettings {
+                    mem: Some(value.clone()),
+                    ..plain
+                },
+            ),
+            _ => (
+                "time",
+                JobSettings {
+                    time: value.clone(),
+                    ..plain
+                },
+            ),
+        };
+        let Ok(script) = manifest.array_script(folder, &settings, &[0, 1]) else {
+            return;
+        };
+        // Accepted: the value is one word of the script's own line, and every other line
+        // is a comment, an #SBATCH line or a command navfi writes.
+        let line = format!("#SBATCH --{option}={value}\n");
+        assert!(script.contains(&line), "{value:?}");
+        assert!(
+            !value.is_empty()
+                && value
+                    .bytes()
+                    .all(|b| b.is_ascii_alphanumeric() || b"_-.,:".contains(&b)),
+            "{option} {value:?} accepted"
+        );
+        for line in script.lines() {
+            assert!(
+                line.starts_with('#')
+                    || line.starts_with("set -euo pipefail")
+                    || line.starts_with("shard=")
+                    || line.starts_with("exec '"),
+                "{line:?}"
+            );
         }
     });
 }
