@@ -615,6 +615,32 @@ fn what_would_do_nothing_or_too_much_is_refused_before_any_work() {
         (vec!["bench", "render", "--threads", "0"], "--threads 0"),
         (
             vec![
+                "plan",
+                concat!(
+                    env!("CARGO_MANIFEST_DIR"),
+                    "/../../campaigns/quickstart.toml"
+                ),
+                "--threads",
+                "100000",
+            ],
+            "--threads 100000",
+        ),
+        // An output that cannot be written is found before the training, not after it.
+        (
+            vec![
+                "drone",
+                "train",
+                "--map",
+                "long",
+                "--checkpoint",
+                "/tmp/navfi-never-made",
+                "-o",
+                "/nonexistent-folder/p.navfi",
+            ],
+            "does not exist",
+        ),
+        (
+            vec![
                 "drone",
                 "train",
                 "--map",
@@ -647,6 +673,10 @@ fn what_would_do_nothing_or_too_much_is_refused_before_any_work() {
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert!(stderr.contains(why), "{args:?}: {stderr}");
         assert!(!store.exists(), "{args:?} left a store");
+        assert!(
+            !std::path::Path::new("/tmp/navfi-never-made").exists(),
+            "{args:?} made its checkpoint folder"
+        );
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }

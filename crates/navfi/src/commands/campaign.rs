@@ -77,6 +77,7 @@ pub fn plan(args: &PlanArgs) -> anyhow::Result<()> {
         campaign = campaign.with_repetitions(repetitions).map_err(lab_error)?;
     }
     let threads = args.threads.unwrap_or_else(default_threads);
+    navfi_lab::runner::check_threads(threads).map_err(lab_error)?;
     println!(
         "campaign {} ({}), seed {}, digest {}",
         campaign.name,

@@ -443,6 +443,24 @@ fn train_command(
     std::fs::create_dir_all(&args.checkpoint)
         .with_context(|| format!("creating {}", args.checkpoint.display()))?;
     let checkpoint = args.checkpoint.join("checkpoint.navfi");
+    // The checkpoint folder's files are this run's: neither the policy it starts from nor
+    // the policy it writes may be one of them.
+    let log_file = args.checkpoint.join("episodes.csv");
+    output::refuse_overwriting_inputs("--checkpoint", &log_file, &inputs)?;
+    if start.is_some_and(|s| navfi_lab::files::same_file(s, &checkpoint)) {
+        return Err(input(format!(
+            "--policy {}: that is the checkpoint this run writes; start from a copy",
+            checkpoint.display()
+        )));
+    }
+    output::refuse_overwriting_inputs(
+        "-o",
+        &args.output,
+        &[
+            ("checkpoint", checkpoint.as_path()),
+            ("episode log", log_file.as_path()),
+        ],
+    )?;
     let seed = TrialSeed::from_value(args.seed);
     let mut trainer = if checkpoint.exists() {
         let bytes = std::fs::read(&checkpoint)
@@ -490,7 +508,7 @@ fn train_command(
                 e.iteration, e.distance, e.steps, e.reward
             ));
         }
-        output::write_atomically(&args.checkpoint.join("episodes.csv"), log.as_bytes())?;
+        output::write_atomically(&log_file, log.as_bytes())?;
         let recent = &trainer.episodes()[trainer.episodes().len().saturating_sub(20)..];
         let mean = recent.iter().map(|e| e.distance).sum::<f32>() / recent.len().max(1) as f32;
         let seconds = began.elapsed().as_secs_f64();

@@ -128,6 +128,14 @@ pub fn slurm(args: &SlurmArgs) -> anyhow::Result<()> {
     };
     std::fs::create_dir_all(folder.join("logs"))
         .with_context(|| format!("creating {}", folder.join("logs").display()))?;
+    // The folder's own files never replace the campaign file, whatever links lead there.
+    for name in [MANIFEST, "array.sh", "merge.sh"] {
+        output::refuse_overwriting_inputs(
+            "--dir",
+            &folder.join(name),
+            &[("campaign", args.campaign.as_path())],
+        )?;
+    }
     let write = |name: &str, text: &str| -> anyhow::Result<PathBuf> {
         let path = folder.join(name);
         output::write_atomically(&path, text.as_bytes())
