@@ -75,8 +75,7 @@ pub(super) struct EpsilonTable {
 #[serde(deny_unknown_fields)]
 pub(super) struct EvaluationTable {
     pub(super) stage: Option<Spanned<String>>,
-    #[serde(default)]
-    pub(super) extra_episodes: u32,
+    pub(super) extra_episodes: Option<Spanned<u32>>,
     pub(super) rollouts: Option<Spanned<u32>>,
     #[serde(default)]
     pub(super) reward_curve: bool,

@@ -1068,6 +1068,24 @@ impl Campaign {
                 &source,
             )?;
         }
+        if let System::GridWorld(grid) = &system
+            && grid.agent.learns()
+            && grid.agent.episodes() as u64 + evaluation.extra_episodes as u64
+                > navfi_rl::limits::MAX_EPISODES as u64
+        {
+            let span = evaluation_table
+                .and_then(|e| e.extra_episodes.as_ref())
+                .map_or(0..0, |e| e.span());
+            return Err(source.error(
+                span,
+                format!(
+                    "evaluation.extra_episodes = {}: with system.episodes = {} a trial would train more than {} episodes (navfi_rl::limits::MAX_EPISODES)",
+                    evaluation.extra_episodes,
+                    grid.agent.episodes(),
+                    navfi_rl::limits::MAX_EPISODES
+                ),
+            ));
+        }
         if parsed.sweeps.is_empty() {
             return Err(source.error(0..0, "no [[sweep]]: a campaign needs at least one point (model = \"none\" for a fault-free baseline)"));
         }
@@ -1404,7 +1422,7 @@ fn evaluation(
     let golden = table.golden.as_ref().is_some_and(|g| *g.get_ref());
     Ok(Evaluation {
         stage,
-        extra_episodes: table.extra_episodes,
+        extra_episodes: table.extra_episodes.as_ref().map_or(0, |e| *e.get_ref()),
         rollouts,
         reward_curve: table.reward_curve,
         bit_statistics: table.bit_statistics,

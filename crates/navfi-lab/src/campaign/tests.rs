@@ -519,6 +519,14 @@ fn sizes_a_file_can_name_are_refused_at_their_key_before_any_work() {
             "{message}"
         );
     }
+    // Extra episodes that take a trial's training past the limit.
+    let (line, message) = error_at(&with(
+        "\n[evaluation]\nextra_episodes = 4294967295\n\n[[sweep]]\nmodel = \"none\"\n",
+    ));
+    assert!(
+        line == 11 && message.contains("MAX_EPISODES"),
+        "{line} {message}"
+    );
     // Rollouts past the limit.
     let (line, message) = error_at(&with(
         "\n[evaluation]\nstage = \"inference\"\nrollouts = 4294967295\n\n[[sweep]]\nmodel = \"none\"\n",
