@@ -10,7 +10,7 @@ use crate::record::TrialRecord;
 use crate::stats::wilson;
 use crate::store::{ClaimState, Store};
 use std::collections::HashMap;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicUsize, Ordering};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
@@ -308,7 +308,8 @@ fn start_offset(len: usize) -> usize {
 /// (the writer) publishes indices into preallocated slots, the workers take them by one
 /// atomic step each (no lock, no allocation on the way).
 struct WorkQueue {
-    slots: Vec<AtomicUsize>,
+    /// Indices into the round's pending trials (at most `MAX_TRIALS`, so 32 bits hold one).
+    slots: Vec<AtomicU32>,
     published: AtomicUsize,
     taken: AtomicUsize,
     /// Nothing more will be published.
@@ -320,7 +321,7 @@ struct WorkQueue {
 impl WorkQueue {
     fn new(capacity: usize) -> Self {
         Self {
-            slots: (0..capacity).map(|_| AtomicUsize::new(0)).collect(),
+            slots: (0..capacity).map(|_| AtomicU32::new(0)).collect(),
             published: AtomicUsize::new(0),
             taken: AtomicUsize::new(0),
             closed: AtomicBool::new(false),
@@ -331,7 +332,7 @@ impl WorkQueue {
     /// Publishes `index` (the writer only; each pending index at most once).
     fn publish(&self, index: usize) {
         let at = self.published.load(Ordering::Relaxed);
-        self.slots[at].store(index, Ordering::Relaxed);
+        self.slots[at].store(index as u32, Ordering::Relaxed);
         self.published.store(at + 1, Ordering::Release);
     }
 
@@ -355,7 +356,7 @@ impl WorkQueue {
                     .compare_exchange_weak(taken, taken + 1, Ordering::AcqRel, Ordering::Acquire)
                     .is_ok()
                 {
-                    return Some(self.slots[taken].load(Ordering::Relaxed));
+                    return Some(self.slots[taken].load(Ordering::Relaxed) as usize);
                 }
                 continue;
             }
@@ -371,7 +372,8 @@ impl WorkQueue {
 /// another live run holds, and how far ahead of the workers to claim.
 struct Claimer<'p, 'c> {
     pending: &'p [(&'c Point, u64)],
-    order: Vec<usize>,
+    /// The pending trials' indices in the order this run claims them.
+    order: Vec<u32>,
     /// Position in `order` of the next trial to claim.
     next: usize,
     /// Trials another live run held when asked, to ask again.
@@ -394,7 +396,7 @@ impl Claimer<'_, '_> {
         let mut chosen: Vec<usize> = Vec::new();
         if self.next < self.order.len() {
             let end = (self.next + want.max(1)).min(self.order.len());
-            chosen.extend_from_slice(&self.order[self.next..end]);
+            chosen.extend(self.order[self.next..end].iter().map(|&i| i as usize));
             self.next = end;
         } else if !self.held.is_empty() && self.last_held_check.elapsed() >= share_check {
             chosen = std::mem::take(&mut self.held);
@@ -455,7 +457,7 @@ fn run_round(
     let mut claimer = Claimer {
         pending,
         order: (0..pending.len())
-            .map(|k| (k + offset) % pending.len())
+            .map(|k| ((k + offset) % pending.len()) as u32)
             .collect(),
         next: 0,
         held: Vec::new(),
