@@ -79,25 +79,37 @@ fn mutate(seed: &[u8], other: &[u8], rng: &mut TrialRng) -> Vec<u8> {
     bytes
 }
 
-/// Runs `parse` on `cases()` mutations of `seeds`; returns the slowest input's time.
+/// Runs `parse` on `cases()` mutations of `seeds`; returns the slowest input's time. The
+/// slowest input is kept, and written beside the test binary when it fails the time limit,
+/// so that it can be read and run again.
 fn fuzz(name: &str, seeds: &[Vec<u8>], mut parse: impl FnMut(&[u8])) -> Duration {
     let mut rng = stream(name);
-    let mut slowest = Duration::ZERO;
+    let (mut slowest, mut slowest_input, mut slowest_case) = (Duration::ZERO, Vec::new(), 0);
     let count = cases();
-    for _ in 0..count {
+    for case in 0..count {
         let seed = &seeds[rng.random_range(0..seeds.len())];
         let other = &seeds[rng.random_range(0..seeds.len())];
         let input = mutate(seed, other, &mut rng);
         let start = Instant::now();
         parse(&input);
-        slowest = slowest.max(start.elapsed());
+        let took = start.elapsed();
+        if took > slowest {
+            (slowest, slowest_case) = (took, case);
+            slowest_input.clone_from(&input);
+        }
     }
-    eprintln!("fuzz {name}: {count} inputs, no panic, slowest {slowest:?}");
+    eprintln!("fuzz {name}: {count} inputs, no panic, slowest {slowest:?} (input {slowest_case})");
     // A hang shows as an input far slower than any parse: a second is thousands of them.
-    assert!(
-        slowest < Duration::from_secs(2),
-        "{name}: an input took {slowest:?}"
-    );
+    if slowest >= Duration::from_secs(2) {
+        let path = std::env::current_exe()
+            .unwrap()
+            .with_file_name(format!("fuzz-slowest-{}.bin", name.replace(' ', "-")));
+        std::fs::write(&path, &slowest_input).unwrap();
+        panic!(
+            "{name}: input {slowest_case} took {slowest:?}; it is in {}",
+            path.display()
+        );
+    }
     slowest
 }
 

@@ -80,8 +80,12 @@ pub const MAX_MODEL_ELEMENTS: usize = 1 << 26;
 /// a pad of 2^62 would otherwise make a loop run for as long as one waits).
 pub const MAX_WINDOW: usize = 1 << 16;
 
-/// The most multiply-adds one node may cost a forward pass (2^33, a few seconds).
-pub const MAX_NODE_OPERATIONS: u64 = 1 << 33;
+/// The most multiply-adds one node may cost a forward pass (2^30, under a second; the C3F2
+/// network's largest node is about 30 times less).
+pub const MAX_NODE_OPERATIONS: u64 = 1 << 30;
+
+/// The most multiply-adds all of a model's nodes together may cost a pass (2^30 too).
+pub const MAX_MODEL_OPERATIONS: u64 = 1 << 30;
 
 /// The number of values of a tensor of `shape`, by checked arithmetic, refused past
 /// [`MAX_TENSOR_ELEMENTS`] (naming `what` and the limit).
@@ -287,6 +291,8 @@ impl OnnxNetwork {
         names.insert(input.name.clone(), (Source::Input, input_shape.clone()));
         let mut nodes = Vec::new();
         let mut activations = Vec::new();
+        // The pass's multiply-adds, summed node by node, within MAX_MODEL_OPERATIONS.
+        let mut work = 0u64;
         for node in &graph.node {
             let what = if node.name.is_empty() {
                 format!("{} node", node.op_type)
@@ -317,6 +323,14 @@ impl OnnxNetwork {
             }
             let count = elements(&shape, &what)?;
             add(count, &what)?;
+            work = work
+                .checked_add(op.cost(&node_inputs, &shape))
+                .filter(|&w| w <= MAX_MODEL_OPERATIONS)
+                .ok_or_else(|| {
+                    bad(format!(
+                        "{what}: the model's nodes would cost more than {MAX_MODEL_OPERATIONS} multiply-adds a pass, navfi's limit for one model (navfi_nn::onnx::MAX_MODEL_OPERATIONS)"
+                    ))
+                })?;
             activations.push(Buffer::new(output.clone(), formats.activations, count)?);
             names.insert(
                 output.clone(),

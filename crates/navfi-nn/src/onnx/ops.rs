@@ -257,6 +257,38 @@ impl Op {
         })
     }
 
+    /// The multiply-adds (or, for element-wise operators, the values written) of one pass
+    /// of this node, whose inputs and output have the shapes given (as
+    /// [`output_shape`](Self::output_shape) checked them: no product overflows).
+    pub(super) fn cost(&self, inputs: &[(Source, Vec<usize>)], output: &[usize]) -> u64 {
+        let product = |sizes: &[usize]| sizes.iter().map(|&d| d as u64).product::<u64>();
+        let written = product(output);
+        match self {
+            // m x n outputs, k multiply-adds each.
+            Op::Gemm { .. } | Op::MatMul => {
+                let k = inputs
+                    .first()
+                    .and_then(|(_, a)| a.get(1))
+                    .copied()
+                    .unwrap_or(1);
+                written * k as u64
+            }
+            // Each output a patch of the input's channels (Conv) or one channel's window.
+            Op::Conv(window) => {
+                let channels = inputs
+                    .first()
+                    .and_then(|(_, x)| x.get(1))
+                    .copied()
+                    .unwrap_or(1);
+                written * (channels * window.kernel[0] * window.kernel[1]) as u64
+            }
+            Op::MaxPool(window) | Op::AveragePool { window, .. } => {
+                written * (window.kernel[0] * window.kernel[1]) as u64
+            }
+            _ => written,
+        }
+    }
+
     /// The output shape, from the inputs' (checked: counts, ranks, matching sizes).
     pub(super) fn output_shape(
         &mut self,
