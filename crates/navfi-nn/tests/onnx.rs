@@ -368,3 +368,39 @@ fn an_empty_or_foreign_file_is_said_to_be_no_model() {
         "{error}"
     );
 }
+
+#[test]
+fn an_mlp_exported_to_onnx_and_imported_back_computes_the_same_words() {
+    let formats = Formats {
+        weights: Format::fixed(1, 4, 11),
+        activations: Format::fixed(1, 3, 12),
+    };
+    let shape = Shape {
+        inputs: 25,
+        hidden: vec![64],
+        outputs: 4,
+    };
+    let mut own = Mlp::new(
+        &shape,
+        formats,
+        &mut TrialSeed::from_value(3).stream("init"),
+    )
+    .unwrap();
+    let mut imported = OnnxNetwork::from_bytes(&own.to_onnx(), formats).unwrap();
+    // The parameters are the same words, under the same names.
+    for (a, b) in own.parameters().iter().zip(imported.parameters()) {
+        assert_eq!((a.name(), a.words()), (b.name(), b.words()));
+    }
+    assert_eq!(imported.input_shape(), [1, 25]);
+    for state in 0..25 {
+        let mut x = vec![0.0; 25];
+        x[state] = 1.0;
+        let a = own.forward(&x, &mut |_| {}).to_vec();
+        let b = imported.forward(&x, &mut |_| {}).to_vec();
+        assert_eq!(
+            a.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            b.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            "state {state}"
+        );
+    }
+}

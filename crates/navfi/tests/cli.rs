@@ -1499,3 +1499,57 @@ fn flights_are_drawn_from_above_by_drone_map_and_in_a_drone_report() {
     assert!(String::from_utf8_lossy(&refused.stderr).contains("is not the store's"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_trained_dqn_written_as_onnx_walks_the_same_path_when_imported() {
+    let dir = scratch("dqn-onnx");
+    let model = dir.join("low-dqn.onnx");
+    let trained = json(&[
+        "gridworld",
+        "train",
+        "--map",
+        "low",
+        "--agent",
+        "dqn",
+        "--onnx",
+        model.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(trained["success"], true, "{trained}");
+    let (weights, activations) = (
+        trained["settings"]["weight_format"].as_str().unwrap(),
+        trained["settings"]["activation_format"].as_str().unwrap(),
+    );
+    // The same network, read back by navfi's ONNX import in the DQN's own formats and
+    // evaluated as a user's policy: the same greedy rollout, fault-free.
+    let campaign = dir.join("imported.toml");
+    std::fs::write(
+        &campaign,
+        format!(
+            "[campaign]\nname = \"imported\"\nseed = 1\nrepetitions = 1\n[system]\nenv = \"gridworld\"\nmap = \"low\"\nagent = \"onnx\"\npolicy = \"low-dqn.onnx\"\nformat = \"{weights}\"\nactivation_format = \"{activations}\"\n[evaluation]\nstage = \"inference\"\n[[sweep]]\nmodel = \"none\"\n"
+        ),
+    )
+    .unwrap();
+    let store = dir.join("imported.sqlite");
+    succeeds(&[
+        "run",
+        campaign.to_str().unwrap(),
+        "--store",
+        store.to_str().unwrap(),
+    ]);
+    let records = json(&["export", store.to_str().unwrap(), "--json"]);
+    let metrics = &records[0]["metrics"];
+    assert_eq!(metrics["success"], true, "{records}");
+    assert_eq!(metrics["steps"], trained["steps_to_goal"], "{records}");
+    // A tabular agent has no network to write: refused before training.
+    let out = navfi(&[
+        "gridworld",
+        "train",
+        "--map",
+        "low",
+        "--onnx",
+        model.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -618,6 +618,8 @@ pub struct TrainedAgent {
     pub episodes_to_converge_after_fault: Option<usize>,
     /// Fraction of the last 100 training episodes that reached the goal.
     pub goal_rate_last_100_episodes: f64,
+    /// The policy as trained (training faults in its words), before evaluation's faults.
+    pub policy: Policy,
 }
 
 /// Trains `agent` on `world` with `training` faults from `seed`, then evaluates its greedy
@@ -669,6 +671,7 @@ pub fn train_and_evaluate(
         steady_at,
         first_fault_episode,
         episodes_to_converge_after_fault,
+        policy: trained.policy,
     })
 }
 

@@ -5,82 +5,7 @@
 
 use super::{C3f2, CONVS, FCS, INPUT_SIDE, OUTPUTS, POOLS};
 use crate::conv::Padding;
-use crate::onnx::proto;
-use navfi_core::Buffer;
-use prost::Message;
-
-fn initializer(buffer: &Buffer, dims: &[usize]) -> proto::TensorProto {
-    proto::TensorProto {
-        name: buffer.name().to_string(),
-        dims: dims.iter().map(|&d| d as i64).collect(),
-        data_type: 1,
-        raw_data: buffer
-            .values()
-            .iter()
-            .flat_map(|v| v.to_le_bytes())
-            .collect(),
-        ..Default::default()
-    }
-}
-
-fn ints(name: &str, values: &[usize]) -> proto::AttributeProto {
-    proto::AttributeProto {
-        name: name.into(),
-        r#type: 7,
-        ints: values.iter().map(|&v| v as i64).collect(),
-        ..Default::default()
-    }
-}
-
-fn int(name: &str, value: i64) -> proto::AttributeProto {
-    proto::AttributeProto {
-        name: name.into(),
-        r#type: 2,
-        i: value,
-        ..Default::default()
-    }
-}
-
-fn node(
-    op: &str,
-    inputs: &[&str],
-    output: &str,
-    attribute: Vec<proto::AttributeProto>,
-) -> proto::NodeProto {
-    proto::NodeProto {
-        op_type: op.into(),
-        name: output.into(),
-        input: inputs.iter().map(|s| s.to_string()).collect(),
-        output: vec![output.into()],
-        attribute,
-        ..Default::default()
-    }
-}
-
-fn tensor_value(name: &str, dims: &[usize]) -> proto::ValueInfoProto {
-    use proto::tensor_shape_proto::{Dimension, dimension};
-    proto::ValueInfoProto {
-        name: name.into(),
-        r#type: Some(proto::TypeProto {
-            value: Some(proto::type_proto::Value::TensorType(
-                proto::type_proto::Tensor {
-                    elem_type: 1,
-                    shape: Some(proto::TensorShapeProto {
-                        dim: dims
-                            .iter()
-                            .map(|&d| Dimension {
-                                value: Some(dimension::Value::DimValue(d as i64)),
-                                ..Default::default()
-                            })
-                            .collect(),
-                    }),
-                },
-            )),
-            ..Default::default()
-        }),
-        ..Default::default()
-    }
-}
+use crate::onnx::export::{initializer, int, ints, model, node};
 
 impl C3f2 {
     /// The network as an ONNX model (opset 13, IR 8), its weights as they decode now.
@@ -149,24 +74,12 @@ impl C3f2 {
                 source = activation;
             }
         }
-        let model = proto::ModelProto {
-            ir_version: 8,
-            producer_name: "navfi".into(),
-            producer_version: env!("CARGO_PKG_VERSION").into(),
-            opset_import: vec![proto::OperatorSetIdProto {
-                domain: String::new(),
-                version: 13,
-            }],
-            graph: Some(proto::GraphProto {
-                name: "c3f2".into(),
-                node: nodes,
-                initializer: initializers,
-                input: vec![tensor_value("input", &[1, 3, INPUT_SIDE, INPUT_SIDE])],
-                output: vec![tensor_value("output", &[1, OUTPUTS])],
-                ..Default::default()
-            }),
-            ..Default::default()
-        };
-        model.encode_to_vec()
+        model(
+            "c3f2",
+            nodes,
+            initializers,
+            &[1, 3, INPUT_SIDE, INPUT_SIDE],
+            &[1, OUTPUTS],
+        )
     }
 }

@@ -12,6 +12,7 @@
 //! name (`batch`) is 1. Computation is in f32 from the buffers' decoded values, each layer's
 //! result rounded into its buffer's format.
 
+pub(crate) mod export;
 pub mod imported;
 mod ops;
 pub mod proto;

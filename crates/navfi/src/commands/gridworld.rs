@@ -74,6 +74,11 @@ pub struct TrainArgs {
     /// Write the training curve (episode, cumulative reward, greedy success) as CSV here.
     #[arg(long)]
     curve: Option<PathBuf>,
+    /// Write the trained DQN's network here as an ONNX model (opset 13: the state one-hot,
+    /// 1 x states, to 4 Q-values; its weights as trained, training faults included), for
+    /// onnxruntime, navfi's own import, or campaigns on other environments.
+    #[arg(long)]
+    onnx: Option<PathBuf>,
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
@@ -175,6 +180,14 @@ fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
     if let Some(curve) = &args.curve {
         output::refuse_overwriting_inputs("--curve", curve, &[("--map", Path::new(&args.map))])?;
     }
+    if let Some(onnx) = &args.onnx {
+        if args.agent != "dqn" {
+            return Err(input(
+                "--onnx: a tabular agent has no network to write; give --agent dqn",
+            ));
+        }
+        output::refuse_overwriting_inputs("--onnx", onnx, &[("--map", Path::new(&args.map))])?;
+    }
     let world = GridWorld::new(load_map(&args.map)?);
     let seed = TrialSeed::from_value(args.seed);
     let (agent, description) = agent(&world, args)?;
@@ -202,6 +215,12 @@ fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
         }
         output::write_atomically(path, csv.as_bytes())
             .with_context(|| format!("writing --curve {}", path.display()))?;
+    }
+    if let (Some(path), navfi_lab::experiment::Policy::Network(policy)) =
+        (&args.onnx, &outcome.policy)
+    {
+        output::write_atomically(path, &policy.network().to_onnx())
+            .with_context(|| format!("writing --onnx {}", path.display()))?;
     }
     let map = world.map();
     let training_faults = outcome.injections.applied;
