@@ -11,7 +11,9 @@
 //! (with `TMPDIR=/dev/shm` the store fuzzer's file per input is 1.7x faster; 10 million each
 //! took 1 h 27 min at nice 19 on 2 shared cores; the figures of the last long run are in
 //! tests/README.md).
-//! Every input derives from `NAVFI_FUZZ_SEED` (default 1), so a failure reproduces.
+//! Every input derives from `NAVFI_FUZZ_SEED` (default 1), so a failure reproduces; a parser
+//! slower than 2 s on one input (or any, with `NAVFI_FUZZ_KEEP=1`) writes its slowest input
+//! beside the test binary.
 
 use navfi_core::{FaultSpec, Format, TrialRng, TrialSeed};
 use navfi_lab::shipped::{CAMPAIGNS, POLICIES};
@@ -100,16 +102,19 @@ fn fuzz(name: &str, seeds: &[Vec<u8>], mut parse: impl FnMut(&[u8])) -> Duration
     }
     eprintln!("fuzz {name}: {count} inputs, no panic, slowest {slowest:?} (input {slowest_case})");
     // A hang shows as an input far slower than any parse: a second is thousands of them.
-    if slowest >= Duration::from_secs(2) {
-        let path = std::env::current_exe()
-            .unwrap()
-            .with_file_name(format!("fuzz-slowest-{}.bin", name.replace(' ', "-")));
-        std::fs::write(&path, &slowest_input).unwrap();
-        panic!(
-            "{name}: input {slowest_case} took {slowest:?}; it is in {}",
-            path.display()
-        );
+    let too_slow = slowest >= Duration::from_secs(2);
+    let kept = std::env::current_exe()
+        .unwrap()
+        .with_file_name(format!("fuzz-slowest-{}.bin", name.replace(' ', "-")));
+    if too_slow || std::env::var_os("NAVFI_FUZZ_KEEP").is_some() {
+        std::fs::write(&kept, &slowest_input).unwrap();
+        eprintln!("fuzz {name}: the slowest input is in {}", kept.display());
     }
+    assert!(
+        !too_slow,
+        "{name}: input {slowest_case} took {slowest:?}; it is in {}",
+        kept.display()
+    );
     slowest
 }
 
