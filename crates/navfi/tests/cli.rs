@@ -1541,6 +1541,26 @@ fn a_trained_dqn_written_as_onnx_walks_the_same_path_when_imported() {
     let metrics = &records[0]["metrics"];
     assert_eq!(metrics["success"], true, "{records}");
     assert_eq!(metrics["steps"], trained["steps_to_goal"], "{records}");
+    // A report into a folder that holds the policy the campaign reads (here by a hard
+    // link, under another name): refused, naming it.
+    let folder = dir.join("report");
+    std::fs::create_dir(&folder).unwrap();
+    std::fs::hard_link(&model, folder.join("index.html")).unwrap();
+    let out = navfi(&[
+        "report",
+        store.to_str().unwrap(),
+        "--campaign",
+        campaign.to_str().unwrap(),
+        "-o",
+        folder.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        said.contains("file the campaign reads") && said.contains("low-dqn.onnx"),
+        "{said}"
+    );
+    succeeds(&["sites", model.to_str().unwrap()]);
     // A tabular agent has no network to write: refused before training.
     let out = navfi(&[
         "gridworld",

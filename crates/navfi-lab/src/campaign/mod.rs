@@ -1005,13 +1005,33 @@ impl Campaign {
     /// and policies (as [`load`](Self::load) does).
     pub fn parse_at(text: &str, name: &str, base: Option<&std::path::Path>) -> crate::Result<Self> {
         Self::parse(text, name, |file| {
-            let candidate = std::path::Path::new(file);
-            let path = match base {
-                Some(dir) if candidate.is_relative() && !candidate.exists() => dir.join(candidate),
-                _ => candidate.to_path_buf(),
-            };
+            let path = resolve(file, base);
             std::fs::read(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))
         })
+    }
+
+    /// The files the campaign read besides its own (a map file, policy files), resolved as
+    /// [`parse_at`](Self::parse_at) with `base` read them: the inputs no output may replace.
+    pub fn input_files(&self, base: Option<&std::path::Path>) -> Vec<std::path::PathBuf> {
+        let mut named: Vec<&str> = Vec::new();
+        match &self.system {
+            System::GridWorld(grid) => {
+                let shipped = navfi_rl::gridworld::SHIPPED_MAPS
+                    .iter()
+                    .any(|(name, _)| *name == grid.map_name);
+                if !shipped {
+                    named.push(&grid.map_name);
+                }
+                if let GridAgent::Imported(imported) = &grid.agent {
+                    named.push(&imported.policy);
+                }
+            }
+            System::Drone(drone) => {
+                named.push(&drone.policy);
+                named.extend(drone.compared.iter().map(|c| c.policy.as_str()));
+            }
+        }
+        named.into_iter().map(|file| resolve(file, base)).collect()
     }
 
     /// Parses and checks a campaign; `file` is what errors name. `read_file` reads a map or
@@ -1200,6 +1220,16 @@ fn run_length(system: &System, evaluation: &Evaluation) -> (Option<u64>, Option<
             (Some(episodes), Some(episodes * cap as u64))
         }
         System::Drone(drone) => (None, drone.fine_tuning.map(|f| f.iterations)),
+    }
+}
+
+/// Where a file a campaign names is read from: as given when it is absolute or exists from
+/// here, else beside the campaign file (`base`).
+fn resolve(file: &str, base: Option<&std::path::Path>) -> std::path::PathBuf {
+    let candidate = std::path::Path::new(file);
+    match base {
+        Some(dir) if candidate.is_relative() && !candidate.exists() => dir.join(candidate),
+        _ => candidate.to_path_buf(),
     }
 }
 

@@ -197,7 +197,13 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
             store_path.display()
         )));
     }
-    output::refuse_overwriting_inputs("--store", &store_path, &[("campaign", &args.campaign)])?;
+    let read = campaign.input_files(args.campaign.parent());
+    let mut inputs: Vec<(&str, &Path)> = vec![("campaign", &args.campaign)];
+    inputs.extend(
+        read.iter()
+            .map(|p| ("file the campaign reads", p.as_path())),
+    );
+    output::refuse_overwriting_inputs("--store", &store_path, &inputs)?;
     let options = RunOptions {
         threads: args.threads.unwrap_or_else(default_threads),
         stop_after: args.stop_after,
@@ -267,9 +273,17 @@ pub fn write_report(
     let mut inputs: Vec<(&str, &Path)> = Vec::new();
     let store_files = navfi_lab::files::store_files(store_path);
     inputs.extend(store_files.iter().map(|p| ("store", p.as_path())));
+    let read: Vec<PathBuf> = match (campaign, campaign_file) {
+        (Some(campaign), Some(file)) => campaign.input_files(file.parent()),
+        _ => Vec::new(),
+    };
     if let Some(file) = campaign_file {
         inputs.push(("campaign file", file));
     }
+    inputs.extend(
+        read.iter()
+            .map(|p| ("file the campaign reads", p.as_path())),
+    );
     output::refuse_folder_holding_inputs("-o", directory, &inputs)?;
     let store = Store::open_read_only(store_path).map_err(lab_error)?;
     let files = report::write_report_with(&store, directory, campaign).map_err(lab_error)?;
