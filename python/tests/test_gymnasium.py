@@ -1,0 +1,49 @@
+"""navfi's policies in an environment navfi did not write: a Grid World DQN trained by navfi,
+written as ONNX, walking Gymnasium's own FrozenLake on the same map."""
+
+import json
+import pathlib
+import subprocess
+
+import gymnasium as gym
+import numpy as np
+
+import navfi
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+
+# navfi's actions are Up, Down, Left, Right (its Q-values in that order); FrozenLake numbers
+# them 0 left, 1 down, 2 right, 3 up.
+TO_FROZEN_LAKE = [3, 1, 0, 2]
+
+
+def test_a_navfi_dqn_walks_frozenlake_on_the_path_it_walks_in_navfis_grid_world(navfi_bin, tmp_path):
+    model = tmp_path / "low-dqn.onnx"
+    run = subprocess.run(
+        [navfi_bin, "gridworld", "train", "--map", "low", "--agent", "dqn", "--onnx", str(model), "--json"],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    trained = json.loads(run.stdout)
+    assert trained["success"]
+    settings = trained["settings"]
+    # The policy in the formats it was trained in: the words navfi's greedy rollout read.
+    policy = navfi.Policy.load(
+        str(model), weight_format=settings["weight_format"], activation_format=settings["activation_format"]
+    )
+    rows = [line for line in (ROOT / "maps/low.txt").read_text().splitlines() if line and not line.startswith("#")]
+    env = gym.make("FrozenLake-v1", desc=[row.replace(".", "F") for row in rows], is_slippery=False)
+    cols = len(rows[0])
+    state, _ = env.reset(seed=0)
+    path = [[int(state) // cols, int(state) % cols]]
+    reward, done = 0.0, False
+    while not done and len(path) <= settings["eval_step_cap"]:
+        one_hot = np.zeros(env.observation_space.n, dtype=np.float32)
+        one_hot[state] = 1.0
+        state, reward, terminated, truncated, _ = env.step(TO_FROZEN_LAKE[policy.act(one_hot)])
+        path.append([int(state) // cols, int(state) % cols])
+        done = terminated or truncated
+    assert reward == 1.0
+    assert path == trained["path"]
+    assert len(path) - 1 == trained["steps_to_goal"]
