@@ -787,13 +787,6 @@ impl Store {
         Ok(records)
     }
 
-    /// SQLite's data version: it changes when another connection commits to the store.
-    pub fn data_version(&self) -> Result<i64> {
-        Ok(self
-            .connection
-            .query_row("PRAGMA data_version", [], |row| row.get(0))?)
-    }
-
     /// Number of stored trials.
     pub fn count(&self) -> Result<u64> {
         Ok(self
