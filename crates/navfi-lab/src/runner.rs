@@ -1,7 +1,9 @@
-//! The runner: trials in parallel (rayon), one writer (this thread) batching them into the
-//! store. Finished trials are skipped, so running again resumes; since a trial is a pure
-//! function of (point, repetition), the final table does not depend on threads, order or
-//! interruptions.
+//! The runner: trials in parallel (a rayon pool's threads taking them from a queue), one
+//! writer (this thread) claiming them in the store before they start and batching their
+//! records into it. Finished trials are skipped, so running again resumes; claimed ones are
+//! another live run's, so runs sharing a store compute each trial once; since a trial is a
+//! pure function of (point, repetition), the final table does not depend on threads, order,
+//! runs or interruptions.
 
 use crate::campaign::{Campaign, Point, Repetitions};
 use crate::error::{Error, Result};
