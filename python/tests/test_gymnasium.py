@@ -47,3 +47,54 @@ def test_a_navfi_dqn_walks_frozenlake_on_the_path_it_walks_in_navfis_grid_world(
     assert reward == 1.0
     assert path == trained["path"]
     assert len(path) - 1 == trained["steps_to_goal"]
+
+
+def test_faults_from_a_campaigns_trial_seeds_give_its_records_on_frozenlake(navfi_bin, tmp_path):
+    """The cross-check under faults: navfi's native Grid World campaign of the exported policy
+    (weight bit flips and stuck-at bits at two rates, 10 repetitions a point) against the
+    same faults, drawn from each stored trial's seed, in navfi.Policy walking FrozenLake: the
+    same faults applied, the same outcome, the same steps, trial by trial."""
+    model = tmp_path / "low-dqn.onnx"
+    run = subprocess.run(
+        [navfi_bin, "gridworld", "train", "--map", "low", "--agent", "dqn", "--onnx", str(model), "--json"],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    settings = json.loads(run.stdout)["settings"]
+    weights, activations, cap = settings["weight_format"], settings["activation_format"], settings["eval_step_cap"]
+    campaign = tmp_path / "cross.toml"
+    campaign.write_text(
+        "[campaign]\nname = \"cross\"\nseed = 5\nrepetitions = 10\n"
+        "[system]\nenv = \"gridworld\"\nmap = \"low\"\nagent = \"onnx\"\npolicy = \"low-dqn.onnx\"\n"
+        f"format = \"{weights}\"\nactivation_format = \"{activations}\"\n"
+        "[evaluation]\nstage = \"inference\"\n"
+        "[[sweep]]\nmodel = [\"flip\", \"stuck0\", \"stuck1\"]\nber = [0.01, 0.05]\nsite = \"*.weights\"\n"
+    )
+    store = tmp_path / "cross.sqlite"
+    subprocess.run([navfi_bin, "run", str(campaign), "--store", str(store)], check=True, capture_output=True)
+    exported = subprocess.run([navfi_bin, "export", str(store), "--json"], check=True, capture_output=True, text=True)
+    records = json.loads(exported.stdout)
+    assert len(records) == 60
+    rows = [line for line in (ROOT / "maps/low.txt").read_text().splitlines() if line and not line.startswith("#")]
+    desc = [row.replace(".", "F") for row in rows]
+    outcomes = set()
+    for record in records:
+        policy = navfi.Policy.load(str(model), weight_format=weights, activation_format=activations)
+        faults = policy.inject(record["point"], seed=record["seed"])
+        env = gym.make("FrozenLake-v1", desc=desc, is_slippery=False, max_episode_steps=cap)
+        state, _ = env.reset(seed=0)
+        steps, reward, done = 0, 0.0, False
+        while not done:
+            one_hot = np.zeros(env.observation_space.n, dtype=np.float32)
+            one_hot[state] = 1.0
+            state, reward, terminated, truncated, _ = env.step(TO_FROZEN_LAKE[policy.act(one_hot)])
+            steps += 1
+            done = terminated or truncated
+        trial = f"{record['point']} #{record['repetition']}"
+        assert len(faults) == record["faults_applied"], trial
+        assert (reward == 1.0) == record["metrics"]["success"], trial
+        assert steps == record["metrics"]["steps"], trial
+        outcomes.add(record["metrics"]["success"])
+    # Faults that change outcomes and faults that do not: the check compares both.
+    assert outcomes == {True, False}
