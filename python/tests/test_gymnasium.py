@@ -17,24 +17,35 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 TO_FROZEN_LAKE = [3, 1, 0, 2]
 
 
-def test_a_navfi_dqn_walks_frozenlake_on_the_path_it_walks_in_navfis_grid_world(navfi_bin, tmp_path):
-    model = tmp_path / "low-dqn.onnx"
+def trained_dqn(navfi_bin, model):
+    """`navfi gridworld train` of a DQN on the low map, written as ONNX to ``model``: its JSON."""
     run = subprocess.run(
         [navfi_bin, "gridworld", "train", "--map", "low", "--agent", "dqn", "--onnx", str(model), "--json"],
         check=True,
         capture_output=True,
         text=True,
     )
-    trained = json.loads(run.stdout)
+    return json.loads(run.stdout)
+
+
+def low_map():
+    """The low map's rows, as FrozenLake writes them (F for a free cell)."""
+    rows = [line for line in (ROOT / "maps/low.txt").read_text().splitlines() if line and not line.startswith("#")]
+    return [row.replace(".", "F") for row in rows]
+
+
+def test_a_navfi_dqn_walks_frozenlake_on_the_path_it_walks_in_navfis_grid_world(navfi_bin, tmp_path):
+    model = tmp_path / "low-dqn.onnx"
+    trained = trained_dqn(navfi_bin, model)
     assert trained["success"]
     settings = trained["settings"]
     # The policy in the formats it was trained in: the words navfi's greedy rollout read.
     policy = navfi.Policy.load(
         str(model), weight_format=settings["weight_format"], activation_format=settings["activation_format"]
     )
-    rows = [line for line in (ROOT / "maps/low.txt").read_text().splitlines() if line and not line.startswith("#")]
-    env = gym.make("FrozenLake-v1", desc=[row.replace(".", "F") for row in rows], is_slippery=False)
-    cols = len(rows[0])
+    desc = low_map()
+    env = gym.make("FrozenLake-v1", desc=desc, is_slippery=False)
+    cols = len(desc[0])
     state, _ = env.reset(seed=0)
     path = [[int(state) // cols, int(state) % cols]]
     reward, done = 0.0, False
@@ -55,13 +66,7 @@ def test_faults_from_a_campaigns_trial_seeds_give_its_records_on_frozenlake(navf
     same faults, drawn from each stored trial's seed, in navfi.Policy walking FrozenLake: the
     same faults applied, the same outcome, the same steps, trial by trial."""
     model = tmp_path / "low-dqn.onnx"
-    run = subprocess.run(
-        [navfi_bin, "gridworld", "train", "--map", "low", "--agent", "dqn", "--onnx", str(model), "--json"],
-        check=True,
-        capture_output=True,
-        text=True,
-    )
-    settings = json.loads(run.stdout)["settings"]
+    settings = trained_dqn(navfi_bin, model)["settings"]
     weights, activations, cap = settings["weight_format"], settings["activation_format"], settings["eval_step_cap"]
     campaign = tmp_path / "cross.toml"
     campaign.write_text(
@@ -76,8 +81,7 @@ def test_faults_from_a_campaigns_trial_seeds_give_its_records_on_frozenlake(navf
     exported = subprocess.run([navfi_bin, "export", str(store), "--json"], check=True, capture_output=True, text=True)
     records = json.loads(exported.stdout)
     assert len(records) == 60
-    rows = [line for line in (ROOT / "maps/low.txt").read_text().splitlines() if line and not line.startswith("#")]
-    desc = [row.replace(".", "F") for row in rows]
+    desc = low_map()
     outcomes = set()
     for record in records:
         policy = navfi.Policy.load(str(model), weight_format=weights, activation_format=activations)

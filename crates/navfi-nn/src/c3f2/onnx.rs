@@ -5,7 +5,7 @@
 
 use super::{C3f2, CONVS, FCS, INPUT_SIDE, OUTPUTS, POOLS};
 use crate::conv::Padding;
-use crate::onnx::export::{initializer, int, ints, model, node};
+use crate::onnx::export::{dense_layers, initializer, int, ints, model, node};
 
 impl C3f2 {
     /// The network as an ONNX model (opset 13, IR 8), its weights as they decode now.
@@ -52,28 +52,12 @@ impl C3f2 {
             }
         }
         nodes.push(node("Flatten", &[&source], "flatten", vec![int("axis", 1)]));
-        source = "flatten".into();
-        for (k, (&(inputs, outputs), params)) in FCS.iter().zip(&self.fcs).enumerate() {
-            initializers.push(initializer(&params.weights, &[outputs, inputs]));
-            initializers.push(initializer(&params.bias, &[outputs]));
-            let gemm = if k + 1 == FCS.len() {
-                "output".to_string()
-            } else {
-                format!("fc{}", k + 1)
-            };
-            nodes.push(node(
-                "Gemm",
-                &[&source, params.weights.name(), params.bias.name()],
-                &gemm,
-                vec![int("transB", 1)],
-            ));
-            source = gemm;
-            if k + 1 < FCS.len() {
-                let activation = format!("fc{}.activation", k + 1);
-                nodes.push(node("Relu", &[&source], &activation, vec![]));
-                source = activation;
-            }
-        }
+        let layers: Vec<_> = FCS
+            .iter()
+            .zip(&self.fcs)
+            .map(|(&(inputs, outputs), params)| (&params.weights, &params.bias, outputs, inputs))
+            .collect();
+        dense_layers(&layers, "flatten".into(), &mut nodes, &mut initializers);
         model(
             "c3f2",
             nodes,

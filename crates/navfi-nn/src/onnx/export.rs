@@ -112,45 +112,64 @@ pub(crate) fn model(
     model.encode_to_vec()
 }
 
+/// Dense layers (weights, bias, outputs, inputs: weights outputs x inputs, row major) as
+/// Gemm nodes (`transB`) from the value `source`: each named `fcK`, a Relu
+/// `fcK.activation` after each but the last, the last named `output`.
+pub(crate) fn dense_layers(
+    layers: &[(&Buffer, &Buffer, usize, usize)],
+    mut source: String,
+    nodes: &mut Vec<proto::NodeProto>,
+    initializers: &mut Vec<proto::TensorProto>,
+) {
+    for (k, &(weights, bias, outputs, inputs)) in layers.iter().enumerate() {
+        initializers.push(initializer(weights, &[outputs, inputs]));
+        initializers.push(initializer(bias, &[outputs]));
+        let last = k + 1 == layers.len();
+        let gemm = if last {
+            "output".to_string()
+        } else {
+            format!("fc{}", k + 1)
+        };
+        nodes.push(node(
+            "Gemm",
+            &[&source, weights.name(), bias.name()],
+            &gemm,
+            vec![int("transB", 1)],
+        ));
+        source = gemm;
+        if !last {
+            let activation = format!("fc{}.activation", k + 1);
+            nodes.push(node("Relu", &[&source], &activation, vec![]));
+            source = activation;
+        }
+    }
+}
+
 impl Mlp {
     /// The network as an ONNX model, its weights as they decode now: input `input` of
     /// `1 x inputs`, each layer a Gemm (`transB`, weights outputs x inputs as stored) named
     /// `fcK`, a Relu `fcK.activation` after each hidden one, the last Gemm `output`.
     pub fn to_onnx(&self) -> Vec<u8> {
-        let mut initializers = Vec::new();
-        let mut nodes = Vec::new();
-        let mut source = "input".to_string();
-        let layers = self.layers();
-        for (k, layer) in layers.iter().enumerate() {
-            let outputs = layer.bias.len();
-            let inputs = layer.weights.len() / outputs;
-            initializers.push(initializer(&layer.weights, &[outputs, inputs]));
-            initializers.push(initializer(&layer.bias, &[outputs]));
-            let last = k + 1 == layers.len();
-            let gemm = if last {
-                "output".to_string()
-            } else {
-                format!("fc{}", k + 1)
-            };
-            nodes.push(node(
-                "Gemm",
-                &[&source, layer.weights.name(), layer.bias.name()],
-                &gemm,
-                vec![int("transB", 1)],
-            ));
-            source = gemm;
-            if !last {
-                let activation = format!("fc{}.activation", k + 1);
-                nodes.push(node("Relu", &[&source], &activation, vec![]));
-                source = activation;
-            }
-        }
-        let inputs = layers[0].weights.len() / layers[0].bias.len();
+        let layers: Vec<(&Buffer, &Buffer, usize, usize)> = self
+            .layers()
+            .iter()
+            .map(|layer| {
+                let outputs = layer.bias.len();
+                (
+                    &layer.weights,
+                    &layer.bias,
+                    outputs,
+                    layer.weights.len() / outputs,
+                )
+            })
+            .collect();
+        let (mut nodes, mut initializers) = (Vec::new(), Vec::new());
+        dense_layers(&layers, "input".into(), &mut nodes, &mut initializers);
         model(
             "mlp",
             nodes,
             initializers,
-            &[1, inputs],
+            &[1, layers[0].3],
             &[1, self.outputs()],
         )
     }
