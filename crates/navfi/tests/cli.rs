@@ -1573,3 +1573,68 @@ fn a_trained_dqn_written_as_onnx_walks_the_same_path_when_imported() {
     assert_eq!(out.status.code(), Some(2));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_store_another_process_is_running_into_is_not_deleted() {
+    let dir = scratch("in-use");
+    // A DQN campaign of 30 trials on one thread: long enough to be caught running.
+    let running = dir.join("dqn.toml");
+    std::fs::write(
+        &running,
+        "[campaign]\nname = \"dqn-running\"\nseed = 1\nrepetitions = 30\n[system]\nenv = \"gridworld\"\nmap = \"low\"\nagent = \"dqn\"\nepisodes = 300\n[[sweep]]\nmodel = \"none\"\n",
+    )
+    .unwrap();
+    let other = dir.join("small.toml");
+    std::fs::write(&other, SMALL_CAMPAIGN).unwrap();
+    let store = dir.join("s.sqlite");
+    let (running_s, other_s, store_s) = (
+        running.to_str().unwrap(),
+        other.to_str().unwrap(),
+        store.to_str().unwrap(),
+    );
+    let first = Command::new(env!("CARGO_BIN_EXE_navfi"))
+        .args(["run", running_s, "--store", store_s, "--threads", "1"])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Once it has stored a trial it is registered: deleting its store is refused.
+    let mut refused = false;
+    for _ in 0..400 {
+        std::thread::sleep(std::time::Duration::from_millis(25));
+        let started = navfi(&["export", store_s, "--json"]);
+        let stored = serde_json::from_slice::<Value>(&started.stdout)
+            .ok()
+            .and_then(|v| v.as_array().map(Vec::len))
+            .unwrap_or(0);
+        if stored == 0 {
+            continue;
+        }
+        let out = navfi(&["run", other_s, "--store", store_s, "--delete-store"]);
+        if stored < 30 {
+            assert_eq!(out.status.code(), Some(2));
+            let said = String::from_utf8_lossy(&out.stderr);
+            assert!(said.contains("in use by another run"), "{said}");
+            assert!(said.contains(&first.id().to_string()), "{said}");
+            refused = true;
+        }
+        break;
+    }
+    let finished = first.wait_with_output().unwrap();
+    assert!(finished.status.success(), "{finished:?}");
+    assert!(
+        refused,
+        "the first run ended before it could be caught running"
+    );
+    let trials = json(&["export", store_s, "--json"]);
+    assert_eq!(trials.as_array().unwrap().len(), 30);
+    // It has ended: now the store may be deleted, by name.
+    succeeds(&["run", other_s, "--store", store_s, "--delete-store"]);
+    assert_eq!(
+        json(&["export", store_s, "--json"])
+            .as_array()
+            .unwrap()
+            .len(),
+        8
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
