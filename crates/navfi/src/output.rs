@@ -4,13 +4,11 @@ use crate::exit::input;
 use std::io::Write;
 use std::path::Path;
 
-/// Refuses (exit 2), before any work, an output path that cannot be written (a folder, a
-/// folder that does not exist, one navfi may not write into: found by making and removing
-/// a temporary file there) or that is one of the command's inputs, or one of a store's
-/// `-wal` / `-shm` companions, by identity (device and inode: hard links, symbolic links and
-/// `..` included): a command never overwrites what it reads, nor finds at its end that it
-/// cannot write. `output` names the option (`-o`, `--store`), each input its option and path.
-pub fn refuse_overwriting_inputs(
+/// Refuses (exit 2), before any work, an output file that cannot be written (a folder, a
+/// folder that does not exist, one navfi may not write into: found by making and removing a
+/// temporary file there), then as [`refuse_overwriting_inputs`]: a command never finds at its
+/// end that it cannot write.
+pub fn check_output_file(
     option: &str,
     output: &Path,
     inputs: &[(&str, &Path)],
@@ -46,6 +44,19 @@ pub fn refuse_overwriting_inputs(
             )));
         }
     }
+    refuse_overwriting_inputs(option, output, inputs)
+}
+
+/// Refuses (exit 2) an output path that is one of the command's inputs, or one of a store's
+/// `-wal` / `-shm` companions, by identity (device and inode: hard links, symbolic links and
+/// `..` included): a command never overwrites what it reads. `output` names the option
+/// (`-o`, `--store`), each input its option and path. A store, which a finished run may only
+/// read, is checked with this alone; a file a command writes with [`check_output_file`].
+pub fn refuse_overwriting_inputs(
+    option: &str,
+    output: &Path,
+    inputs: &[(&str, &Path)],
+) -> anyhow::Result<()> {
     for &(input_option, path) in inputs {
         if navfi_lab::files::store_files(path)
             .iter()

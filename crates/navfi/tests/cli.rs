@@ -1638,3 +1638,40 @@ fn a_store_another_process_is_running_into_is_not_deleted() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_finished_store_in_a_read_only_folder_runs_again_from_the_command_line() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = scratch("read-only-cli");
+    let folder = dir.join("read-only");
+    std::fs::create_dir(&folder).unwrap();
+    let file = dir.join("small.toml");
+    std::fs::write(&file, SMALL_CAMPAIGN).unwrap();
+    let store = folder.join("s.sqlite");
+    let (file_s, store_s) = (file.to_str().unwrap(), store.to_str().unwrap());
+    succeeds(&["run", file_s, "--store", store_s]);
+    let mode = |m| std::fs::set_permissions(&folder, std::fs::Permissions::from_mode(m));
+    mode(0o555).unwrap();
+    if std::fs::write(folder.join("probe"), b"").is_ok() {
+        // Root writes through permissions (CI runs this once more as an unprivileged user).
+        eprintln!("skipped: this user may write a read-only folder");
+        mode(0o755).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        return;
+    }
+    // Its store is only read: the run finds every trial there and succeeds.
+    let out = succeeds(&["run", file_s, "--store", store_s]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("0 trials run, 8 already"));
+    // A file the command would write there is refused before any work.
+    let out = navfi(&[
+        "export",
+        store_s,
+        "--csv",
+        "-o",
+        folder.join("t.csv").to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot write into"));
+    mode(0o755).unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -404,7 +404,7 @@ pub fn export(args: &ExportArgs) -> anyhow::Result<()> {
         return Err(input("give --csv or --json"));
     }
     if let Some(path) = &args.output {
-        output::refuse_overwriting_inputs("-o", path, &[("store", &args.store)])?;
+        output::check_output_file("-o", path, &[("store", &args.store)])?;
     }
     let store = Store::open_read_only(&args.store).map_err(lab_error)?;
     let records = store.records().map_err(lab_error)?;
@@ -470,7 +470,7 @@ pub struct MergeArgs {
 pub fn merge(args: &MergeArgs) -> anyhow::Result<()> {
     let inputs: Vec<&Path> = args.inputs.iter().map(PathBuf::as_path).collect();
     let named: Vec<(&str, &Path)> = inputs.iter().map(|&path| ("input store", path)).collect();
-    output::refuse_overwriting_inputs("output store", &args.output, &named)?;
+    output::check_output_file("output store", &args.output, &named)?;
     let total = Store::merge(&args.output, &inputs).map_err(lab_error)?;
     eprintln!(
         "{}: {total} trials from {} stores",

@@ -274,7 +274,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 fn filters_command(args: &FiltersArgs) -> anyhow::Result<()> {
     for (flag, path) in [("-o", &args.output), ("--change", &args.change)] {
         if let Some(path) = path {
-            output::refuse_overwriting_inputs(flag, path, &[("--policy", &args.policy)])?;
+            output::check_output_file(flag, path, &[("--policy", &args.policy)])?;
         }
     }
     let (network, config, _) = read_policy(&args.policy)?;
@@ -363,7 +363,7 @@ fn read_policy(path: &Path) -> anyhow::Result<(C3f2, PolicyConfig, Option<RangeP
 }
 
 fn export_onnx_command(args: &ExportOnnxArgs) -> anyhow::Result<()> {
-    output::refuse_overwriting_inputs("-o", &args.output, &[("--policy", &args.policy)])?;
+    output::check_output_file("-o", &args.output, &[("--policy", &args.policy)])?;
     let (network, ..) = read_policy(&args.policy)?;
     let bytes = network.to_onnx();
     output::write_atomically(&args.output, &bytes)
@@ -378,7 +378,7 @@ fn export_onnx_command(args: &ExportOnnxArgs) -> anyhow::Result<()> {
 }
 
 fn convert_command(args: &ConvertArgs) -> anyhow::Result<()> {
-    output::refuse_overwriting_inputs("-o", &args.output, &[("--policy", &args.policy)])?;
+    output::check_output_file("-o", &args.output, &[("--policy", &args.policy)])?;
     let (network, mut config, _) = read_policy(&args.policy)?;
     let map = load(&config.settings.map)?;
     config.settings.weight_format = args.weight_format.unwrap_or(config.settings.weight_format);
@@ -419,7 +419,7 @@ fn train_command(
 ) -> anyhow::Result<()> {
     // Before the training: its end must be able to write the policy.
     let inputs: Vec<(&str, &Path)> = start.map(|s| ("--policy", s)).into_iter().collect();
-    output::refuse_overwriting_inputs("-o", &args.output, &inputs)?;
+    output::check_output_file("-o", &args.output, &inputs)?;
     let map = load(&args.map)?;
     let settings = DroneSettings {
         map: map.name.to_string(),
@@ -446,14 +446,14 @@ fn train_command(
     // The checkpoint folder's files are this run's: neither the policy it starts from nor
     // the policy it writes may be one of them.
     let log_file = args.checkpoint.join("episodes.csv");
-    output::refuse_overwriting_inputs("--checkpoint", &log_file, &inputs)?;
+    output::check_output_file("--checkpoint", &log_file, &inputs)?;
     if start.is_some_and(|s| navfi_lab::files::same_file(s, &checkpoint)) {
         return Err(input(format!(
             "--policy {}: that is the checkpoint this run writes; start from a copy",
             checkpoint.display()
         )));
     }
-    output::refuse_overwriting_inputs(
+    output::check_output_file(
         "-o",
         &args.output,
         &[
@@ -638,7 +638,7 @@ fn map_command(args: &MapArgs) -> anyhow::Result<()> {
     let map = load(&args.flight.map)?;
     let mut view = TopView::of(&map, args.height);
     if let Some(policy) = &args.flight.policy {
-        output::refuse_overwriting_inputs("-o", &args.output, &[("--policy", Path::new(policy))])?;
+        output::check_output_file("-o", &args.output, &[("--policy", Path::new(policy))])?;
         let episodes = args.flight.episodes.unwrap_or(6);
         let faulty = flight_request(&args.flight, policy, episodes, true)?;
         let clean = FlightRequest {

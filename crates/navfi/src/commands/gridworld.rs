@@ -178,7 +178,7 @@ fn agent(world: &GridWorld, args: &TrainArgs) -> anyhow::Result<(GridAgent, Stri
 
 fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
     if let Some(curve) = &args.curve {
-        output::refuse_overwriting_inputs("--curve", curve, &[("--map", Path::new(&args.map))])?;
+        output::check_output_file("--curve", curve, &[("--map", Path::new(&args.map))])?;
     }
     if let Some(onnx) = &args.onnx {
         if args.agent != "dqn" {
@@ -186,7 +186,7 @@ fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
                 "--onnx: a tabular agent has no network to write; give --agent dqn",
             ));
         }
-        output::refuse_overwriting_inputs("--onnx", onnx, &[("--map", Path::new(&args.map))])?;
+        output::check_output_file("--onnx", onnx, &[("--map", Path::new(&args.map))])?;
     }
     let world = GridWorld::new(load_map(&args.map)?);
     let seed = TrialSeed::from_value(args.seed);

@@ -38,7 +38,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if let Some(path) = &args.guard_profile {
         inputs.push(("--guard-profile", path));
     }
-    output::refuse_overwriting_inputs("-o", &args.output, &inputs)?;
+    output::check_output_file("-o", &args.output, &inputs)?;
     let shown = args.model.display();
     let bytes =
         std::fs::read(&args.model).map_err(|e| input(format!("{shown}: cannot read it: {e}")))?;

@@ -130,7 +130,7 @@ pub fn slurm(args: &SlurmArgs) -> anyhow::Result<()> {
         .with_context(|| format!("creating {}", folder.join("logs").display()))?;
     // The folder's own files never replace the campaign file, whatever links lead there.
     for name in [MANIFEST, "array.sh", "merge.sh"] {
-        output::refuse_overwriting_inputs(
+        output::check_output_file(
             "--dir",
             &folder.join(name),
             &[("campaign", args.campaign.as_path())],
