@@ -174,10 +174,10 @@ def _check_representable(sites: Mapping[str, np.ndarray], fmt: Format, unreprese
     if unrepresentable == "ignore":
         return
     fixed = not any(name == "exponent" for name, _, _ in fmt.fields)
-    for name, array in sites.items():
-        values = np.asarray(array, dtype=np.float64)
+    for name, values in sites.items():
+        # On the array as it is (no copy): NaN compares false, so it is never "outside".
         nan = int(np.count_nonzero(np.isnan(values))) if fixed else 0
-        outside = int(np.count_nonzero((values > fmt.max) | (values < fmt.min)))
+        outside = int(np.count_nonzero(values > fmt.max)) + int(np.count_nonzero(values < fmt.min))
         if nan == 0 and outside == 0:
             continue
         parts = []

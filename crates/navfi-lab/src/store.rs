@@ -84,10 +84,13 @@ impl Drop for ActiveRun {
 }
 
 /// This process's identity in `runs`: host name, process id and the process's start time
-/// (so that a process id the system reuses is not taken for the run).
-fn this_process() -> (String, u32, i64) {
-    let pid = std::process::id();
-    (host_name(), pid, process_start(pid).unwrap_or(0))
+/// (so that a process id the system reuses is not taken for the run); read once.
+fn this_process() -> &'static (String, u32, i64) {
+    static THIS: std::sync::OnceLock<(String, u32, i64)> = std::sync::OnceLock::new();
+    THIS.get_or_init(|| {
+        let pid = std::process::id();
+        (host_name(), pid, process_start(pid).unwrap_or(0))
+    })
 }
 
 fn host_name() -> String {
@@ -117,8 +120,9 @@ fn now_seconds() -> i64 {
 
 /// Whether the run of a `runs` row is alive, seen from this process at `now` (seconds).
 fn run_is_alive(host: &str, pid: u32, started: i64, heartbeat: i64, now: i64) -> bool {
-    let (this_host, _, _) = this_process();
-    if host == this_host && std::path::Path::new("/proc/self/stat").exists() {
+    let (this_host, _, this_start) = this_process();
+    // Where this process's own start time could be read, so can the other's.
+    if host == this_host && *this_start != 0 {
         return process_start(pid).is_some_and(|start| start == started);
     }
     now - heartbeat < STALE_AFTER.as_secs() as i64
@@ -323,7 +327,7 @@ impl Store {
             return Ok(());
         }
         self.create_run_tables()?;
-        let (host, pid, started) = this_process();
+        let (host, pid, started) = this_process().clone();
         static RUNS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
         let id = format!(
             "{host}:{pid}:{started}:{}",

@@ -110,14 +110,16 @@ fn points_of(
             )
         })?;
         if shared.is_none() {
-            let bits = bits_words
+            let bits: Vec<BitSelector> = bits_words
                 .iter()
                 .map(|word| bits(word, &formats, span(at(&table.bits)), source))
                 .collect::<Result<_>>()?;
-            shared = Some((amounts(table, sweep, source)?, bits));
+            let amounts = amounts(table, sweep, source)?;
+            // Once a sweep: the counts against its sites' bits.
+            check_counts(table, &amounts, &bits, &sites, stage, system, source)?;
+            shared = Some((amounts, bits));
         }
         let (amounts, bits_list) = shared.as_ref().expect("read above");
-        check_counts(table, amounts, bits_list, &sites, stage, system, source)?;
         let persistences = persistences(table, model, span(at(&table.mode)), source)?;
         let times = injection_times(table, model, stage, system, source)?;
         let fits = [
