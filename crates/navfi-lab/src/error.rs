@@ -105,6 +105,27 @@ pub enum Error {
         /// What the system said (boxed: it is large, and rare).
         source: Box<navfi_rl::Error>,
     },
+    /// A Gymnasium trial the environment's side could not finish (an exception in the
+    /// Python driver or the environment, a trial left incomplete).
+    #[error("trial {point} #{repetition}: {message}")]
+    Environment {
+        /// The point key.
+        point: String,
+        /// The repetition.
+        repetition: u64,
+        /// What went wrong, as the driver said it.
+        message: String,
+    },
+    /// A Gymnasium campaign asked of the binary: its environment is stepped from Python.
+    #[error(
+        "{file} steps the Gymnasium environment `{id}` from Python: run it with `python -m navfi run {file}` (the same flags; pip install ./python), not navfi run"
+    )]
+    NeedsPython {
+        /// The campaign file.
+        file: String,
+        /// The environment id.
+        id: String,
+    },
     /// Writing a report or export failed.
     #[error("{path}: {source}")]
     Io {
@@ -144,6 +165,7 @@ impl Error {
                 | Self::NotAStore { .. }
                 | Self::StoreReadOnly { .. }
                 | Self::StoreInUse { .. }
+                | Self::NeedsPython { .. }
                 | Self::Usage(_)
         )
     }

@@ -37,5 +37,5 @@ pub use campaign::{Campaign, Point, Repetitions, Stage};
 pub use error::{Error, Result};
 pub use experiment::Experiment;
 pub use record::{Metrics, TrialRecord};
-pub use runner::{Pace, Progress, RunOptions, RunSummary, Shard, Silent, run};
+pub use runner::{Pace, Progress, RunOptions, RunSummary, Shard, Silent, run, run_stepped};
 pub use store::Store;

@@ -74,6 +74,15 @@ pub struct Metrics {
     /// it, and left out of the stored JSON then.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub golden: Option<GoldenComparison>,
+    /// Gymnasium: the mean return (sum of rewards) of the trial's episodes; `None` for the
+    /// other systems, and left out of the stored JSON then.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean_return: Option<f64>,
+    /// Gymnasium: the campaign's `metrics` (`info` keys), each the mean over the trial's
+    /// episodes of its value at the episode's last step (episodes whose info lacked it left
+    /// out). Empty otherwise, and left out of the stored JSON then.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub info: BTreeMap<String, f64>,
 }
 
 fn is_zero(n: &u64) -> bool {

@@ -1165,6 +1165,46 @@ fn settings_rows(
                 rows.push(("rollouts a trial", evaluation.rollouts.to_string()));
             }
         }
+        StoredSystem::Gymnasium(gym) => {
+            rows.extend([
+                (
+                    "environment",
+                    format!(
+                        "Gymnasium {}{}{}",
+                        gym.id,
+                        gym.module
+                            .as_ref()
+                            .map_or(String::new(), |m| format!(" (module {m})")),
+                        if gym.wrappers.is_empty() {
+                            String::new()
+                        } else {
+                            format!(", wrapped in {}", gym.wrappers.join(", "))
+                        }
+                    ),
+                ),
+                ("agent", "an ONNX model (evaluated, not trained)".to_string()),
+                ("stage", stage.to_string()),
+                ("policy storage", campaign.system.storage()),
+                (
+                    "episodes a trial",
+                    format!(
+                        "{}, each reset with its own seed (the same episodes for every point of a repetition), at most {} steps",
+                        gym.episodes, gym.step_cap
+                    ),
+                ),
+                ("success", gym.success.to_string()),
+            ]);
+            if !gym.metrics.is_empty() {
+                rows.push((
+                    "info metrics",
+                    gym.metrics
+                        .iter()
+                        .map(|k| format!("info:{k}"))
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                ));
+            }
+        }
         StoredSystem::Drone(drone) => {
             rows.extend([
                 ("environment", format!("drone, map {}", drone.map)),

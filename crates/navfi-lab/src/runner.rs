@@ -163,12 +163,25 @@ pub fn thread_pool(threads: usize) -> Result<rayon::ThreadPool> {
         .map_err(|e| Error::Usage(format!("--threads {threads}: {e}")))
 }
 
-/// Runs every trial of `campaign` not yet in `store`.
+/// Runs every trial of `campaign` not yet in `store`. A Gymnasium campaign needs
+/// [`run_stepped`]: here its first trial is [`Error::NeedsPython`].
 pub fn run(
     campaign: &Campaign,
     store: &mut Store,
     options: &RunOptions,
     progress: &mut dyn Progress,
+) -> Result<RunSummary> {
+    run_stepped(campaign, store, options, progress, None)
+}
+
+/// [`run`], a Gymnasium campaign's episodes stepped by `stepper` (the Python driver: one
+/// process a worker, each a run of its own sharing the store's claims).
+pub fn run_stepped(
+    campaign: &Campaign,
+    store: &mut Store,
+    options: &RunOptions,
+    progress: &mut dyn Progress,
+    stepper: Option<std::sync::Arc<dyn crate::experiment::EpisodeStepper>>,
 ) -> Result<RunSummary> {
     let start = Instant::now();
     if options.shard.is_some() && matches!(campaign.repetitions, Repetitions::TargetMargin { .. }) {
@@ -180,7 +193,8 @@ pub fn run(
     let pool = thread_pool(options.threads)?;
     // Registered before the long setup, so another run sees this one from the start.
     store.begin_run()?;
-    let result = run_registered(campaign, store, options, progress, &pool);
+    let experiment = Experiment::with_stepper(campaign, stepper);
+    let result = run_registered(&experiment, campaign, store, options, progress, &pool);
     store.end_run();
     let mut summary = result?;
     summary.seconds = start.elapsed().as_secs_f64();
@@ -189,13 +203,13 @@ pub fn run(
 
 /// [`run`] once this run is registered in the store.
 fn run_registered(
+    experiment: &Experiment,
     campaign: &Campaign,
     store: &mut Store,
     options: &RunOptions,
     progress: &mut dyn Progress,
     pool: &rayon::ThreadPool,
 ) -> Result<RunSummary> {
-    let experiment = Experiment::new(campaign);
     let mut summary = RunSummary::default();
     // Fixed repetitions: one round. Target margin: rounds that double the repetitions of the
     // points whose interval is still too wide.
@@ -245,15 +259,8 @@ fn run_registered(
         let budget = options
             .stop_after
             .map(|limit| limit.saturating_sub(summary.ran));
-        let (ran, stopped) = run_round(
-            &experiment,
-            &pending,
-            store,
-            pool,
-            options,
-            budget,
-            progress,
-        )?;
+        let (ran, stopped) =
+            run_round(experiment, &pending, store, pool, options, budget, progress)?;
         summary.ran += ran;
         if stopped {
             summary.stopped = true;

@@ -162,7 +162,7 @@ pub fn quick_repetitions(campaign: &Campaign) -> u64 {
         System::GridWorld(grid) if training && matches!(grid.agent, GridAgent::Dqn(_)) => {
             QUICK_DQN_TRAINING_REPETITIONS
         }
-        System::GridWorld(_) => QUICK_REPETITIONS,
+        System::GridWorld(_) | System::Gymnasium(_) => QUICK_REPETITIONS,
     }
 }
 

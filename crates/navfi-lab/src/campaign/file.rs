@@ -35,11 +35,13 @@ pub(super) struct CampaignTable {
 #[serde(deny_unknown_fields)]
 pub(super) struct SystemTable {
     pub(super) env: Spanned<String>,
-    pub(super) map: Spanned<String>,
+    /// Grid World's and the drone's map (a Gymnasium campaign has none).
+    pub(super) map: Option<Spanned<String>>,
     pub(super) agent: Option<Spanned<String>>,
     pub(super) episodes: Option<Spanned<u32>>,
     pub(super) learning_rate: Option<Spanned<f32>>,
     pub(super) discount: Option<Spanned<f32>>,
+    #[serde(alias = "weight_format")]
     pub(super) format: Option<Spanned<String>>,
     pub(super) activation_format: Option<Spanned<String>>,
     pub(super) policy: Option<Spanned<String>>,
@@ -61,6 +63,29 @@ pub(super) struct SystemTable {
     pub(super) fine_tune_iterations: Option<Spanned<u64>>,
     pub(super) warmup: Option<Spanned<u64>>,
     pub(super) ramp_end: Option<Spanned<u64>>,
+    // A Gymnasium campaign's environment and episode rules (see `campaign::gymnasium`).
+    pub(super) id: Option<Spanned<String>>,
+    pub(super) module: Option<Spanned<String>>,
+    pub(super) kwargs: Option<Spanned<toml::Table>>,
+    pub(super) wrappers: Option<Spanned<Vec<String>>>,
+    pub(super) observation: Option<Spanned<ObservationTable>>,
+    pub(super) action: Option<Spanned<String>>,
+    pub(super) step_cap: Option<Spanned<u32>>,
+    pub(super) success: Option<Spanned<String>>,
+    pub(super) metrics: Option<Spanned<Vec<String>>>,
+}
+
+/// A Gymnasium campaign's declared observation preprocessing.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ObservationTable {
+    pub(super) key: Option<String>,
+    #[serde(default)]
+    pub(super) one_hot: bool,
+    pub(super) transpose: Option<String>,
+    pub(super) scale: Option<f64>,
+    pub(super) mean: Option<OneOrMany<f64>>,
+    pub(super) std: Option<OneOrMany<f64>>,
 }
 
 #[derive(Deserialize)]

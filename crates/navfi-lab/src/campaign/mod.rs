@@ -45,6 +45,7 @@
 //! [`crate::Error::Campaign`]s naming the file, line, column and key.
 
 mod file;
+pub mod gymnasium;
 mod stored;
 mod sweep;
 mod system;
@@ -152,6 +153,9 @@ pub enum System {
     /// The drone in a 3D map, flying (and in training campaigns fine-tuning) a trained C3F2
     /// policy file.
     Drone(DroneSystem),
+    /// A Gymnasium environment with a user's ONNX policy, evaluated in inference; its
+    /// trials are stepped from Python (`python -m navfi run`).
+    Gymnasium(gymnasium::GymnasiumSystem),
 }
 
 /// A Grid World campaign's map and agent.
@@ -562,6 +566,7 @@ impl System {
         match self {
             Self::GridWorld(_) => "gridworld",
             Self::Drone(_) => "drone",
+            Self::Gymnasium(_) => "gymnasium",
         }
     }
 
@@ -570,6 +575,7 @@ impl System {
         match self {
             Self::GridWorld(grid) => grid.agent.name(),
             Self::Drone(_) => "c3f2",
+            Self::Gymnasium(_) => "onnx",
         }
     }
 
@@ -579,6 +585,7 @@ impl System {
         match self {
             Self::GridWorld(grid) => &grid.map_name,
             Self::Drone(drone) => drone.map.name,
+            Self::Gymnasium(gym) => &gym.settings.id,
         }
     }
 
@@ -614,6 +621,7 @@ impl System {
                 }
                 sites
             }
+            Self::Gymnasium(gym) => gym.network.site_formats(),
         }
     }
 
@@ -663,6 +671,7 @@ impl System {
             Self::Drone(drone) => (0..drone.policy_count())
                 .map(|k| words_of(&drone.network_of(k).as_network().sites()))
                 .collect(),
+            Self::Gymnasium(gym) => vec![words_of(&gym.network.sites())],
         }
     }
 
@@ -705,6 +714,7 @@ impl System {
         match self {
             Self::GridWorld(grid) => grid.agent.storage(),
             Self::Drone(drone) => drone.stored().storage(),
+            Self::Gymnasium(gym) => gym.settings.storage(),
         }
     }
 }
@@ -724,6 +734,11 @@ impl Serialize for System {
                 out.serialize_field("map_text", "")?;
                 out.serialize_field("agent", "c3f2")?;
                 out.serialize_field("settings", drone)?;
+            }
+            Self::Gymnasium(gym) => {
+                out.serialize_field("map_text", "")?;
+                out.serialize_field("agent", "onnx")?;
+                out.serialize_field("settings", &gym.settings)?;
             }
         }
         out.end()
@@ -1030,6 +1045,7 @@ impl Campaign {
                 named.push(&drone.policy);
                 named.extend(drone.compared.iter().map(|c| c.policy.as_str()));
             }
+            System::Gymnasium(gym) => named.push(&gym.settings.policy),
         }
         named.into_iter().map(|file| resolve(file, base)).collect()
     }
@@ -1062,9 +1078,13 @@ impl Campaign {
         let evaluation_table = parsed.evaluation.as_ref().map(|e| e.get_ref());
         let default_stage = match &system {
             System::GridWorld(grid) if !grid.agent.learns() => Stage::Inference,
+            System::Gymnasium(_) => Stage::Inference,
             _ => Stage::Training,
         };
         let evaluation = evaluation(evaluation_table, default_stage, &source)?;
+        if let System::Gymnasium(_) = &system {
+            gymnasium::check_evaluation(&evaluation, evaluation_table, &source)?;
+        }
         if let System::GridWorld(GridWorldSystem {
             agent: GridAgent::Imported(_),
             ..
@@ -1220,6 +1240,7 @@ fn run_length(system: &System, evaluation: &Evaluation) -> (Option<u64>, Option<
             (Some(episodes), Some(episodes * cap as u64))
         }
         System::Drone(drone) => (None, drone.fine_tuning.map(|f| f.iterations)),
+        System::Gymnasium(_) => (None, None),
     }
 }
 

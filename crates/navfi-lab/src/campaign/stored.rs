@@ -62,6 +62,8 @@ pub enum StoredSystem {
     },
     /// The drone.
     Drone(StoredDrone),
+    /// A Gymnasium environment with a user's ONNX policy.
+    Gymnasium(super::gymnasium::GymnasiumSettings),
 }
 
 /// What a store keeps of a drone campaign's policy.
@@ -151,6 +153,10 @@ impl TryFrom<RawSystem> for StoredSystem {
                 drone.map = raw.map;
                 Ok(Self::Drone(drone))
             }
+            ("gymnasium", "onnx") => Ok(Self::Gymnasium(
+                serde_json::from_value(raw.settings)
+                    .map_err(|e| format!("{}: {e}", settings("Gymnasium system")))?,
+            )),
             (env, agent) => Err(format!(
                 "system: env `{env}` with agent `{agent}` is no system this navfi knows"
             )),
@@ -164,6 +170,7 @@ impl StoredSystem {
         match self {
             Self::GridWorld { agent, .. } => agent.storage(),
             Self::Drone(drone) => drone.storage(),
+            Self::Gymnasium(gym) => gym.storage(),
         }
     }
 
@@ -187,6 +194,7 @@ impl StoredSystem {
                 drone.training.weight_format,
                 drone.training.activation_format,
             ),
+            Self::Gymnasium(gym) => (gym.weight_format, gym.activation_format),
         };
         let mut formats = vec![weights];
         if activations != weights {

@@ -20,17 +20,35 @@ pub(super) fn system(
     source: &Source,
     read_file: impl Fn(&str) -> std::result::Result<Vec<u8>, String>,
 ) -> Result<System> {
-    let map = table.map.get_ref();
-    match table.env.get_ref().as_str() {
-        "gridworld" => {}
-        "drone" => return drone_system(table, source, read_file),
+    let env = table.env.get_ref().as_str();
+    match env {
+        "gridworld" | "drone" => {}
+        "gymnasium" => {
+            return super::gymnasium::system(table, source, &read_file).map(System::Gymnasium);
+        }
         other => {
             return Err(source.error(
                 table.env.span(),
-                format!("system.env: `{other}` is not an environment navfi has (gridworld, drone)"),
+                format!(
+                    "system.env: `{other}` is not an environment navfi has (gridworld, drone, gymnasium)"
+                ),
             ));
         }
     }
+    source.refuse_keys(
+        &super::gymnasium::own_keys(table),
+        "a Gymnasium setting; give env = \"gymnasium\" to step a Gymnasium environment",
+    )?;
+    let Some(map_key) = &table.map else {
+        return Err(source.error(
+            table.env.span(),
+            format!("system.map: a {env} campaign needs a map (map = \"NAME\" or a path)"),
+        ));
+    };
+    if env == "drone" {
+        return drone_system(table, map_key, source, read_file);
+    }
+    let map = map_key.get_ref();
     source.refuse_keys(
         &[
             ("policies", at(&table.policies)),
@@ -48,10 +66,10 @@ pub(super) fn system(
         Some((_, text)) => text.to_string(),
         None => read_file(map)
             .and_then(|bytes| String::from_utf8(bytes).map_err(|_| "not UTF-8 text".into()))
-            .map_err(|e| source.error(table.map.span(), format!("system.map: {e}")))?,
+            .map_err(|e| source.error(map_key.span(), format!("system.map: {e}")))?,
     };
     let grid_map = navfi_rl::GridMap::parse(&map_text, map)
-        .map_err(|e| source.error(table.map.span(), format!("system.map: {e}")))?;
+        .map_err(|e| source.error(map_key.span(), format!("system.map: {e}")))?;
     let states = grid_map.rows() * grid_map.cols();
     // A `policy` is a user's own network (agent `onnx`, the default with one).
     let agent = table.agent.as_ref().map_or(
@@ -169,13 +187,14 @@ fn imported_agent(
 /// A drone campaign's system: a map and a trained C3F2 policy file, flown in inference.
 fn drone_system(
     table: &SystemTable,
+    map_key: &Spanned<String>,
     source: &Source,
     read_file: impl Fn(&str) -> std::result::Result<Vec<u8>, String>,
 ) -> Result<System> {
-    let map = table.map.get_ref();
+    let map = map_key.get_ref();
     let Some(drone_map) = DroneMap::named(map) else {
         return Err(source.error(
-            table.map.span(),
+            map_key.span(),
             format!("system.map: `{map}` is not a drone map (long, vanleer)"),
         ));
     };
@@ -513,7 +532,7 @@ fn onnx_policy(
     ))
 }
 
-fn parse_format_key(
+pub(super) fn parse_format_key(
     key: &Option<Spanned<String>>,
     name: &str,
     source: &Source,
@@ -596,7 +615,7 @@ fn setting_error(table: &SystemTable, source: &Source, error: navfi_rl::Error) -
 /// The keys only the DQN agent takes, with where the file gives them (`activation_format`
 /// aside: an ONNX drone policy takes it too).
 /// The keys of a Grid World agent's training, in the order errors look for them.
-fn training_keys(table: &SystemTable) -> Vec<(&'static str, Option<Range<usize>>)> {
+pub(super) fn training_keys(table: &SystemTable) -> Vec<(&'static str, Option<Range<usize>>)> {
     let mut keys = vec![
         ("episodes", at(&table.episodes)),
         ("learning_rate", at(&table.learning_rate)),

@@ -376,5 +376,7 @@ fn flight_metrics(flights: &[Flight]) -> Metrics {
         injection_step: None,
         replay_rejected: 0,
         golden: None,
+        mean_return: None,
+        info: Default::default(),
     }
 }

@@ -338,6 +338,8 @@ impl<'a> GridWorldExperiment<'a> {
             injection_step: None,
             replay_rejected: run.replay_rejected,
             golden,
+            mean_return: None,
+            info: Default::default(),
         };
         Ok((metrics, run.injections))
     }
@@ -386,6 +388,8 @@ impl<'a> GridWorldExperiment<'a> {
             injection_step: None,
             replay_rejected: 0,
             golden,
+            mean_return: None,
+            info: Default::default(),
         };
         Ok((metrics, result.injections))
     }

@@ -6,9 +6,11 @@
 mod drone;
 pub mod flights;
 pub mod gridworld;
+pub mod gymnasium;
 
 pub use flights::{FlightReport, FlightRequest, FlyPolicy, fly_flights};
 pub use gridworld::{Policy, TrainedAgent, train_and_evaluate};
+pub use gymnasium::{EpisodeStepper, GymnasiumTrial};
 
 use crate::campaign::{Campaign, Mitigation, Point, System};
 use crate::error::{Error, Result};
@@ -33,11 +35,23 @@ pub struct Experiment<'a> {
 enum SystemExperiment<'a> {
     GridWorld(Box<GridWorldExperiment<'a>>),
     Drone(DroneExperiment<'a>),
+    Gymnasium(gymnasium::GymnasiumExperiment<'a>),
 }
 
 impl<'a> Experiment<'a> {
-    /// The experiment of `campaign`.
+    /// The experiment of `campaign`. A Gymnasium campaign's trials need a stepper
+    /// ([`with_stepper`](Self::with_stepper)): without one each is
+    /// [`Error::NeedsPython`].
     pub fn new(campaign: &'a Campaign) -> Self {
+        Self::with_stepper(campaign, None)
+    }
+
+    /// The experiment of `campaign`, a Gymnasium campaign's episodes stepped by `stepper`
+    /// (the other systems do not use it).
+    pub fn with_stepper(
+        campaign: &'a Campaign,
+        stepper: Option<std::sync::Arc<dyn EpisodeStepper>>,
+    ) -> Self {
         let (evaluation, seed) = (&campaign.evaluation, campaign.seed);
         let system = match &campaign.system {
             System::GridWorld(grid) => {
@@ -49,6 +63,9 @@ impl<'a> Experiment<'a> {
             System::Drone(drone) => {
                 SystemExperiment::Drone(DroneExperiment::new(drone, evaluation, seed))
             }
+            System::Gymnasium(gym) => SystemExperiment::Gymnasium(
+                gymnasium::GymnasiumExperiment::new(gym, seed, evaluation.golden, stepper),
+            ),
         };
         Self { campaign, system }
     }
@@ -83,7 +100,7 @@ impl<'a> Experiment<'a> {
     pub fn prepare(&self) -> Result<()> {
         match &self.system {
             SystemExperiment::GridWorld(grid) => grid.prepare(),
-            SystemExperiment::Drone(_) => Ok(()),
+            SystemExperiment::Drone(_) | SystemExperiment::Gymnasium(_) => Ok(()),
         }
     }
 
@@ -101,6 +118,7 @@ impl<'a> Experiment<'a> {
                     repetition,
                     source: Box::new(source),
                 })?,
+            SystemExperiment::Gymnasium(gym) => gym.trial(point, repetition, &schedule, seed)?,
         };
         metrics.non_finite.clone_from(&log.non_finite);
         Ok(TrialRecord {
