@@ -38,6 +38,11 @@ pub struct Manifest {
     pub job_name: String,
     /// The navfi executable the jobs run, absolute.
     pub navfi: PathBuf,
+    /// The campaign steps a Gymnasium environment: its shards run `python -m navfi run`
+    /// (the Python of `$NAVFI_PYTHON`, default `python3`, with navfi installed). Left out
+    /// of the manifest when false, so older manifests read as before.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub python: bool,
 }
 
 /// What the jobs ask of the scheduler.
@@ -191,6 +196,7 @@ impl Manifest {
             shard_trials,
             job_name: job_name(&campaign.name, folder),
             navfi: navfi.to_path_buf(),
+            python: matches!(campaign.system, crate::campaign::System::Gymnasium(_)),
         })
     }
 
@@ -328,10 +334,15 @@ impl Manifest {
         script.push_str(
             "shard=\"${SLURM_ARRAY_TASK_ID:?submit this script with sbatch, as a job array}\"\n",
         );
+        // A Gymnasium campaign's workers are processes of Python's driver.
+        let runner = if self.python {
+            "\"${NAVFI_PYTHON:-python3}\" -m navfi".to_string()
+        } else {
+            shell_quote(&self.navfi.display().to_string())
+        };
         writeln!(
             script,
-            "exec {} run {} --repetitions {} --shard \"$shard/{}\" --store {}\"/shard-$shard.sqlite\" --threads \"${{SLURM_CPUS_PER_TASK:-1}}\" --progress",
-            shell_quote(&self.navfi.display().to_string()),
+            "exec {runner} run {} --repetitions {} --shard \"$shard/{}\" --store {}\"/shard-$shard.sqlite\" --threads \"${{SLURM_CPUS_PER_TASK:-1}}\" --progress",
             shell_quote(&self.campaign.display().to_string()),
             self.repetitions,
             self.shards,

@@ -50,11 +50,23 @@ pub fn plan(
 }
 
 /// Progress lines on stderr, at most one every 2 s.
-struct Lines {
+pub(crate) struct Lines {
     name: String,
     total: u64,
     done: u64,
     last: Instant,
+}
+
+impl Lines {
+    /// Lines for the campaign `name`.
+    pub(crate) fn new(name: &str) -> Self {
+        Self {
+            name: name.to_string(),
+            total: 0,
+            done: 0,
+            last: Instant::now(),
+        }
+    }
 }
 
 impl Progress for Lines {
@@ -108,12 +120,7 @@ pub fn run(
     let summary = py
         .detach(|| {
             let mut opened = navfi_lab::Store::open(&store_path, &campaign, false)?;
-            let mut lines = Lines {
-                name: campaign.name.clone(),
-                total: 0,
-                done: 0,
-                last: Instant::now(),
-            };
+            let mut lines = Lines::new(&campaign.name);
             let mut silent = navfi_lab::Silent;
             let progress: &mut dyn Progress = if progress { &mut lines } else { &mut silent };
             navfi_lab::run(&campaign, &mut opened, &options, progress)

@@ -11,6 +11,7 @@ mod campaign;
 mod envs;
 mod faults;
 mod format;
+mod gymnasium;
 mod policy;
 
 use pyo3::exceptions::{PyOSError, PyValueError};
@@ -50,6 +51,9 @@ fn _navfi(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_function(wrap_pyfunction!(campaign::run, module)?)?;
     module.add_function(wrap_pyfunction!(campaign::report, module)?)?;
     module.add_class::<campaign::Store>()?;
+    module.add_function(wrap_pyfunction!(gymnasium::gymnasium_campaign, module)?)?;
+    module.add_function(wrap_pyfunction!(gymnasium::run_gymnasium, module)?)?;
+    module.add_class::<gymnasium::GymTrial>()?;
     module.add_class::<policy::Policy>()?;
     module.add_class::<envs::GridWorldCore>()?;
     module.add_class::<envs::DroneCore>()?;

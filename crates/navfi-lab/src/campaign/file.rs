@@ -70,6 +70,7 @@ pub(super) struct SystemTable {
     pub(super) wrappers: Option<Spanned<Vec<String>>>,
     pub(super) observation: Option<Spanned<ObservationTable>>,
     pub(super) action: Option<Spanned<String>>,
+    pub(super) action_map: Option<Spanned<Vec<u64>>>,
     pub(super) step_cap: Option<Spanned<u32>>,
     pub(super) success: Option<Spanned<String>>,
     pub(super) metrics: Option<Spanned<Vec<String>>>,

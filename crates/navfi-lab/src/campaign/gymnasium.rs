@@ -17,6 +17,7 @@
 //! activation_format = "q1.7.8"
 //! observation = { one_hot = true }            # or key, transpose = "hwc-chw", scale, mean, std
 //! action = "argmax"                           # or "clip" (a Box action: the outputs, clipped)
+//! action_map = [3, 1, 0, 2]                   # optional (argmax): output k is action map[k]
 //! episodes = 10                               # a trial's episodes
 //! step_cap = 100                              # steps of an episode at most
 //! success = "reward>0"                        # or terminated, truncated, info:KEY, not info:KEY
@@ -72,6 +73,10 @@ pub struct GymnasiumSettings {
     pub observation: Observation,
     /// How the model's outputs become an action.
     pub action: ActionRule,
+    /// Under `argmax`: the environment's action of each output (output k is action
+    /// `action_map[k]`); empty: output k is action k (from the space's `start`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub action_map: Vec<u64>,
     /// Episodes of a trial, each reset with its own seed.
     pub episodes: u32,
     /// Steps of an episode at most (an episode the environment has not ended by then ends
@@ -353,9 +358,13 @@ impl GymnasiumSettings {
             } else {
                 steps.join(", ")
             },
-            match self.action {
-                ActionRule::Argmax => "argmax of the outputs",
-                ActionRule::Clip => "the outputs clipped to the action space",
+            match (self.action, self.action_map.is_empty()) {
+                (ActionRule::Argmax, true) => "argmax of the outputs".to_string(),
+                (ActionRule::Argmax, false) => format!(
+                    "argmax of the outputs, output k the action {:?}[k]",
+                    self.action_map
+                ),
+                (ActionRule::Clip, _) => "the outputs clipped to the action space".to_string(),
             },
             self.episodes,
             self.step_cap,
@@ -390,6 +399,7 @@ pub(super) fn own_keys(table: &SystemTable) -> Vec<(&'static str, Option<Range<u
         ("wrappers", at(&table.wrappers)),
         ("observation", at(&table.observation)),
         ("action", at(&table.action)),
+        ("action_map", at(&table.action_map)),
         ("step_cap", at(&table.step_cap)),
         ("success", at(&table.success)),
         ("metrics", at(&table.metrics)),
@@ -519,6 +529,29 @@ pub(super) fn system(
             ),
         ));
     }
+    let action_map = match &table.action_map {
+        None => Vec::new(),
+        Some(map) => {
+            let values = map.get_ref();
+            let distinct: std::collections::HashSet<_> = values.iter().collect();
+            if action != ActionRule::Argmax {
+                return Err(source.error(
+                    map.span(),
+                    "system.action_map: maps the outputs of argmax to actions; a clip action is the outputs themselves",
+                ));
+            }
+            if values.len() != network.outputs() || distinct.len() != values.len() {
+                return Err(source.error(
+                    map.span(),
+                    format!(
+                        "system.action_map: give one distinct action a model output ({} outputs), not {values:?}",
+                        network.outputs()
+                    ),
+                ));
+            }
+            values.clone()
+        }
+    };
     let observation = observation(table.observation.as_ref(), source)?;
     let episodes = table.episodes.as_ref().map_or(Ok(10), |e| {
         let n = *e.get_ref();
@@ -593,6 +626,7 @@ pub(super) fn system(
             activation_format: network_formats.activations,
             observation,
             action,
+            action_map,
             episodes,
             step_cap: *step_cap.get_ref(),
             success,

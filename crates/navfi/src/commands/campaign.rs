@@ -89,8 +89,7 @@ pub fn plan(args: &PlanArgs) -> anyhow::Result<()> {
         navfi_lab::campaign::System::GridWorld(grid) if grid.agent.learns() => {
             format!("{} training episodes, ", grid.agent.episodes())
         }
-        navfi_lab::campaign::System::GridWorld(_) => String::new(),
-        navfi_lab::campaign::System::Drone(_) => String::new(),
+        _ => String::new(),
     };
     println!(
         "system: {} map {}, {} agent, {episodes}{}; faults in {}",
@@ -109,6 +108,16 @@ pub fn plan(args: &PlanArgs) -> anyhow::Result<()> {
     }
     let trials = campaign.max_trials();
     println!("trials: {trials} ({})", campaign.repetitions);
+    if let navfi_lab::campaign::System::Gymnasium(gym) = &campaign.system {
+        // Its trials step the environment from Python: this binary cannot time them.
+        println!(
+            "run time: not estimated here (each trial runs {} episodes of at most {} steps in Python's environment); run it with `python -m navfi run {}`",
+            gym.settings.episodes,
+            gym.settings.step_cap,
+            path.display()
+        );
+        return Ok(());
+    }
     let timing = navfi_lab::plan::time_trials(&campaign, 4).map_err(|e| input(e.to_string()))?;
     println!(
         "estimated run time: {:.0} s on {threads} threads ({:.2} ms a trial, timed on {} trials spread over the points{})",
@@ -184,6 +193,12 @@ pub fn default_store(campaign: &Path) -> PathBuf {
 /// Runs `navfi run`.
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     let mut campaign = load_campaign(&args.campaign)?;
+    if let navfi_lab::campaign::System::Gymnasium(gym) = &campaign.system {
+        return Err(lab_error(navfi_lab::Error::NeedsPython {
+            file: args.campaign.display().to_string(),
+            id: gym.settings.id.clone(),
+        }));
+    }
     if let Some(repetitions) = args.repetitions {
         campaign = campaign.with_repetitions(repetitions).map_err(lab_error)?;
     }
