@@ -1388,7 +1388,14 @@ fn page(
     flights::section(pictures, &mut html);
     // Only the columns that apply: a column some point has a value in.
     type Cell<'a> = (&'a str, Box<dyn Fn(&PointSummary) -> Option<String>>);
-    let columns: Vec<Cell> = vec![
+    let mut info_keys: Vec<&String> = summaries.iter().flat_map(|s| s.info.keys()).collect();
+    info_keys.sort();
+    info_keys.dedup();
+    let info_titles: Vec<String> = info_keys
+        .iter()
+        .map(|key| format!("info:{key} / episode [95%]"))
+        .collect();
+    let mut columns: Vec<Cell> = vec![
         (
             "trials",
             Box::new(|s: &PointSummary| Some(s.trials.to_string())),
@@ -1404,6 +1411,10 @@ fn page(
         (
             "Mean Safe Flight, m [95%]",
             Box::new(|s: &PointSummary| s.mean_distance.map(|i| interval_cell(Some(i), 2))),
+        ),
+        (
+            "mean return / episode [95%, bootstrap]",
+            Box::new(|s: &PointSummary| s.mean_return.map(|i| interval_cell(Some(i), 3))),
         ),
         (
             "mean reward / episode [95%]",
@@ -1453,6 +1464,13 @@ fn page(
             }),
         ),
     ];
+    for (key, title) in info_keys.into_iter().zip(&info_titles) {
+        let key = key.clone();
+        columns.push((
+            title.as_str(),
+            Box::new(move |s: &PointSummary| s.info.get(&key).map(|i| interval_cell(Some(*i), 3))),
+        ));
+    }
     let shown: Vec<&Cell> = columns
         .iter()
         .filter(|(_, cell)| summaries.iter().any(|s| cell(s).is_some()))

@@ -53,6 +53,14 @@ pub struct PointSummary {
     pub detections: Option<Interval>,
     /// Drone: Mean Safe Flight (metres), the t interval over trials.
     pub mean_distance: Option<Interval>,
+    /// Gymnasium: the mean return of an episode (each trial's mean over its episodes), the
+    /// bootstrap interval over trials (returns are often skewed); `None` otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mean_return: Option<Interval>,
+    /// Gymnasium: each `info` metric (each trial's mean over its episodes), the t interval
+    /// over the trials that recorded it; empty otherwise.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub info: BTreeMap<String, Interval>,
     /// Faults that left a word NaN or infinite (float formats), when any trial had one.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub non_finite: Option<NonFiniteSummary>,
@@ -276,6 +284,21 @@ fn summarize_point(
             .metrics
             .distance
             .map(|_| bootstrap_mean_interval(&values(&|r| r.metrics.distance), CONFIDENCE)),
+        mean_return: trials[0]
+            .metrics
+            .mean_return
+            .map(|_| bootstrap_mean_interval(&values(&|r| r.metrics.mean_return), CONFIDENCE)),
+        info: {
+            let mut keys: Vec<&String> = trials.iter().flat_map(|r| r.metrics.info.keys()).collect();
+            keys.sort();
+            keys.dedup();
+            keys.into_iter()
+                .map(|key| {
+                    let at = values(&|r| r.metrics.info.get(key).copied());
+                    (key.clone(), mean_interval(&at, CONFIDENCE))
+                })
+                .collect()
+        },
         non_finite: non_finite_summary(trials),
         detections: trials[0].metrics.detections.map(|_| {
             mean_interval(
