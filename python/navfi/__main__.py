@@ -30,6 +30,12 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--progress", action="store_true", help="progress lines on stderr (on by default; kept for navfi run's flags)")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
     worker.add_argument("--quiet", action="store_true")
+    bench = commands.add_parser("bench", help="benchmarks: `bench gym`, steps a second of a Gymnasium campaign against an onnxruntime loop")
+    bench.add_argument("what", choices=["gym"])
+    bench.add_argument("--campaign", default=None, help="the Gymnasium campaign (default: campaigns/gym-minigrid-doorkey.toml)")
+    bench.add_argument("--workers", type=int, default=2)
+    bench.add_argument("--rounds", type=int, default=3)
+    bench.add_argument("--repetitions", type=int, default=200, help="trials a loop")
     return parser
 
 
@@ -38,6 +44,11 @@ def main(argv: "list[str] | None" = None) -> int:
     from . import gym_campaign
 
     try:
+        if args.command == "bench":
+            from . import gym_bench
+
+            args.campaign = args.campaign or gym_bench.DEFAULT_CAMPAIGN
+            return gym_bench.main(args)
         if args.command == "_worker":
             ran, skipped, seconds, stopped = gym_campaign.run_worker(
                 args.campaign, args.store, args.repetitions, args.shard, args.stop_after, not args.quiet

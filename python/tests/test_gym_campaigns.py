@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from test_gymnasium import low_map, trained_dqn
+from test_gymnasium import ROOT, low_map, trained_dqn
 
 SWEEPS = """
 [[sweep]]
@@ -187,3 +187,18 @@ def test_an_id_or_an_observation_or_actions_the_model_cannot_take_are_refused(na
     assert result.returncode == 2 and f"python -m navfi run {path}" in result.stderr, result.stderr
     planned = subprocess.run([navfi_bin, "plan", str(path)], capture_output=True, text=True, check=True)
     assert "9 points" in planned.stdout and "python -m navfi run" in planned.stdout
+
+
+def test_the_shipped_minigrid_campaign_runs_and_its_policy_solves_doorkey(navfi_bin, tmp_path):
+    """campaigns/gym-minigrid-doorkey.toml at 2 repetitions: the committed DQN opens the door
+    and reaches the goal in every fault-free episode, and the strongest faults break it."""
+    campaign = ROOT / "campaigns/gym-minigrid-doorkey.toml"
+    store = tmp_path / "doorkey.sqlite"
+    python_navfi("run", campaign, "--store", store, "--repetitions", 2, "--workers", 2, "--quiet")
+    stored = records(navfi_bin, store)
+    assert len(stored) == 58 * 2
+    fault_free = [r for r in stored if r["point"] == "none"]
+    assert all(r["metrics"]["success_rate"] == 1.0 and r["metrics"]["golden"]["class"] == "masked" for r in fault_free)
+    assert all(0 < r["metrics"]["mean_return"] < 1 for r in fault_free), "MiniGrid pays less than 1 for a goal reached late"
+    strongest = [r for r in stored if "ber=0.05" in r["point"] and "stuck1" in r["point"]]
+    assert any(r["metrics"]["success_rate"] < 1.0 for r in strongest), "stuck-at-1 at BER 5% breaks the policy"

@@ -289,7 +289,8 @@ fn summarize_point(
             .mean_return
             .map(|_| bootstrap_mean_interval(&values(&|r| r.metrics.mean_return), CONFIDENCE)),
         info: {
-            let mut keys: Vec<&String> = trials.iter().flat_map(|r| r.metrics.info.keys()).collect();
+            let mut keys: Vec<&String> =
+                trials.iter().flat_map(|r| r.metrics.info.keys()).collect();
             keys.sort();
             keys.dedup();
             keys.into_iter()

@@ -232,7 +232,10 @@ fn a_gymnasium_store_is_the_same_on_any_worker_count_and_golden_twins_classify()
     let summaries = one.summaries().unwrap();
     let none = summaries.iter().find(|s| s.key == "none").unwrap();
     let mean_return = none.mean_return.unwrap();
-    assert_eq!((mean_return.estimate, mean_return.low, mean_return.high), (1.0, 1.0, 1.0));
+    assert_eq!(
+        (mean_return.estimate, mean_return.low, mean_return.high),
+        (1.0, 1.0, 1.0)
+    );
     assert_eq!(none.info["hell"].estimate, 0.0);
     navfi_lab::report::write_report(&one, &dir.path().join("report")).unwrap();
     let html = std::fs::read_to_string(dir.path().join("report/index.html")).unwrap();

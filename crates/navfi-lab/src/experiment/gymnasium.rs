@@ -20,6 +20,10 @@ use rand::Rng;
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
+/// Episodes of the fault-free run the range guard's profile is taken over (at least): a
+/// trial's few episodes would leave states unseen, and the guard would flag their values.
+pub const PROFILE_EPISODES: u32 = 20;
+
 /// What steps a Gymnasium trial's episodes: the Python driver (navfi-py), or a test's own
 /// environment.
 pub trait EpisodeStepper: Send + Sync {
@@ -279,11 +283,12 @@ impl<'a> GymnasiumExperiment<'a> {
         }
     }
 
-    /// The reset seeds of repetition `repetition`'s episodes (the same for every point).
-    fn reset_seeds(&self, purpose: &str, repetition: u64) -> Vec<u64> {
+    /// The reset seeds of `episodes` episodes of repetition `repetition` for `purpose`
+    /// (`"environment"`: a trial's, the same for every point).
+    fn reset_seeds(&self, purpose: &str, repetition: u64, episodes: u32) -> Vec<u64> {
         let mut stream =
             TrialSeed::derive(self.campaign_seed, purpose, repetition).stream("resets");
-        (0..self.settings.episodes)
+        (0..episodes)
             .map(|_| u64::from(stream.next_u32()))
             .collect()
     }
@@ -307,9 +312,9 @@ impl<'a> GymnasiumExperiment<'a> {
         Ok(trial)
     }
 
-    /// The range guard's profile: the parameters as stored (or the model file's own
-    /// profile), widened by every pass of a fault-free run of one trial's episodes from the
-    /// campaign seed's `"profile"` seeds; made once.
+    /// The range guard's profile: the parameters as stored, widened by every pass of a
+    /// fault-free run of [`PROFILE_EPISODES`] episodes (a trial's episodes where more) from
+    /// the campaign seed's `"profile"` seeds; made once (each worker process makes the same).
     pub(super) fn profile(&self) -> Result<RangeProfile> {
         self.profile
             .get_or_init(|| {
@@ -317,7 +322,7 @@ impl<'a> GymnasiumExperiment<'a> {
                     self.system,
                     self.settings.clone(),
                     None,
-                    self.reset_seeds("profile", 0),
+                    self.reset_seeds("profile", 0, PROFILE_EPISODES.max(self.settings.episodes)),
                 );
                 trial.profile = Some(RangeProfile::default());
                 self.step(trial, "profile", 0)
@@ -364,7 +369,7 @@ impl<'a> GymnasiumExperiment<'a> {
         let parameters = navfi_nn::Network::parameters(network.as_ref()).len();
         let faults = InferenceFaults::safeguarded(schedule, &sites, parameters, safeguard, seed)
             .map_err(trial_error)?;
-        let seeds = self.reset_seeds("environment", repetition);
+        let seeds = self.reset_seeds("environment", repetition, self.settings.episodes);
         let trial = GymnasiumTrial::new(
             self.system,
             self.settings.clone(),

@@ -91,11 +91,18 @@ pub fn plan(args: &PlanArgs) -> anyhow::Result<()> {
         }
         _ => String::new(),
     };
+    let system = match &campaign.system {
+        // Its storage line names the environment and the policy.
+        navfi_lab::campaign::System::Gymnasium(_) => String::new(),
+        system => format!(
+            "{} map {}, {} agent, ",
+            system.env_name(),
+            system.map_name(),
+            system.agent_name()
+        ),
+    };
     println!(
-        "system: {} map {}, {} agent, {episodes}{}; faults in {}",
-        campaign.system.env_name(),
-        campaign.system.map_name(),
-        campaign.system.agent_name(),
+        "system: {system}{episodes}{}; faults in {}",
         campaign.system.storage(),
         match campaign.evaluation.stage {
             navfi_lab::Stage::Training => "training",
