@@ -183,7 +183,13 @@ mod tests {
                 continue; // campaigns/README.md
             }
             let stem = path.file_stem().unwrap().to_str().unwrap().to_string();
-            if stem != "quickstart" {
+            if stem.starts_with("gym-") {
+                // Stepped from Python (python -m navfi run), so not in reproduce; the Rust
+                // half still parses and checks it.
+                let campaign = Campaign::load(&path).unwrap();
+                assert!(matches!(campaign.system, System::Gymnasium(_)), "{stem}");
+                assert_eq!(campaign.name, stem);
+            } else if stem != "quickstart" {
                 assert!(
                     CAMPAIGNS.iter().any(|(name, _)| *name == stem),
                     "{stem} is not in reproduce"

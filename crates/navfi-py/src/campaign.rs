@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 /// Loads the campaign at `path`, with `repetitions` instead of the file's when given.
-fn load(path: &str, repetitions: Option<u64>) -> PyResult<Campaign> {
+pub(crate) fn load(path: &str, repetitions: Option<u64>) -> PyResult<Campaign> {
     let campaign = Campaign::load(std::path::Path::new(path)).map_err(lab_error)?;
     match repetitions {
         Some(repetitions) => campaign.with_repetitions(repetitions).map_err(lab_error),

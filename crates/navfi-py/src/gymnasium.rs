@@ -15,17 +15,14 @@ use std::sync::Arc;
 /// Loads the Gymnasium campaign at `path`, with `repetitions` instead of the file's when
 /// given; another system is a ValueError saying to use `navfi run`.
 fn load(path: &str, repetitions: Option<u64>) -> PyResult<Campaign> {
-    let campaign = Campaign::load(std::path::Path::new(path)).map_err(lab_error)?;
+    let campaign = crate::campaign::load(path, repetitions)?;
     if !matches!(campaign.system, navfi_lab::campaign::System::Gymnasium(_)) {
         return Err(value_error(format!(
             "{path} is a {} campaign, not a Gymnasium one: run it with `navfi run {path}`",
             campaign.system.env_name()
         )));
     }
-    match repetitions {
-        Some(repetitions) => campaign.with_repetitions(repetitions).map_err(lab_error),
-        None => Ok(campaign),
-    }
+    Ok(campaign)
 }
 
 /// The Gymnasium campaign at `path` as JSON for the driver: its name, digest, points,

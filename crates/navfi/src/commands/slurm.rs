@@ -105,6 +105,13 @@ pub fn slurm(args: &SlurmArgs) -> anyhow::Result<()> {
         .collect();
     let time = match &args.time {
         Some(time) => time.clone(),
+        // Its trials step Python's environment: this binary cannot time them.
+        None if manifest.python => {
+            return Err(input(format!(
+                "{} steps a Gymnasium environment from Python, whose trials navfi slurm cannot time: give --time (a shard's limit, [D-]HH:MM:SS; `python -m navfi run FILE --repetitions 1` times a few)",
+                args.campaign.display()
+            )));
+        }
         None => {
             let timing = time_trials(&campaign, 4).map_err(|e| input(e.to_string()))?;
             let largest = manifest.shard_trials.iter().copied().max().unwrap_or(0);
