@@ -243,7 +243,9 @@ def plan(path: str, threads: Optional[int] = None, repetitions: Optional[int] = 
     """The campaign's points, trials and estimated run time on ``threads`` threads (timed on
     a few of its trials, as ``navfi plan``): ``estimated_seconds`` is ``setup_seconds`` (what
     every trial shares, made once: an inference campaign's fault-free policy) plus
-    ``seconds_per_trial`` times the trials over the threads."""
+    ``seconds_per_trial`` times the trials over the threads. A Gymnasium campaign's trials
+    step Python's environment and are not timed: ``estimated_seconds`` is None and
+    ``run_with`` says what to type."""
     return json.loads(_navfi.plan(str(path), threads, repetitions))
 
 
@@ -257,7 +259,8 @@ def run(
     """Runs (or resumes) the campaign file at ``path`` into ``store`` (default: the file's
     name with .sqlite, in the current folder), exactly as ``navfi run``: the same store and
     records. Releases the GIL while it runs. Returns trials run and already there, seconds,
-    and whether it stopped early."""
+    and whether it stopped early. A Gymnasium campaign is a ValueError pointing to
+    ``python -m navfi run`` (``navfi.gym_campaign.run``), whose workers step it."""
     import os
 
     if store is None:
@@ -284,6 +287,11 @@ class Store:
     def __len__(self) -> int:
         return len(self._core)
 
+    def __repr__(self) -> str:
+        campaign = self.campaign()
+        trials = len(self)
+        return f"<navfi.Store {self.path!r}: campaign {campaign.get('name')!r}, {trials} trial{'' if trials == 1 else 's'}>"
+
     def campaign(self) -> Dict[str, Any]:
         """The campaign the store was made from."""
         return json.loads(self._core.campaign_json())
@@ -304,11 +312,14 @@ class Store:
 
     def points(self, frame: Optional[bool] = None) -> Any:
         """One row a point: its key, trials, and each estimate with its interval (columns
-        ``NAME``, ``NAME_low``, ``NAME_high``)."""
+        ``NAME``, ``NAME_low``, ``NAME_high``; a Gymnasium campaign's declared info metrics
+        as ``info:KEY``)."""
         rows = []
         for summary in json.loads(self._core.points_json()):
             row: Dict[str, Any] = {"point": summary["key"], "trials": summary["trials"]}
-            for name, value in summary.items():
+            # A Gymnasium campaign's info metrics are columns `info:KEY` (as the report's).
+            named = list(summary.items()) + [(f"info:{k}", v) for k, v in summary.get("info", {}).items()]
+            for name, value in named:
                 if isinstance(value, dict) and {"estimate", "low", "high"} <= set(value):
                     row[name] = value["estimate"]
                     row[name + "_low"] = value["low"]
@@ -377,15 +388,27 @@ class Policy:
         action = policy.act(observation)
     """
 
-    def __init__(self, core: "_navfi.Policy"):
+    def __init__(self, core: "_navfi.Policy", path: str = "?"):
         self._core = core
+        self.path = path
+
+    def __repr__(self) -> str:
+        sites = self.sites()
+        parameters = [s for s in sites if s["kind"] == "parameter"]
+        formats = sorted({s["format"] for s in parameters}) or ["-"]
+        buffers = sorted({s["format"] for s in sites if s["kind"] != "parameter"}) or ["-"]
+        return (
+            f"<navfi.Policy {self.path!r}: input {self.input_shape}, {len(parameters)} parameter sites"
+            f" ({sum(s['words'] for s in parameters)} words, {'/'.join(formats)}),"
+            f" {len(sites) - len(parameters)} inference sites ({'/'.join(buffers)})>"
+        )
 
     @classmethod
     def load(cls, path: str, weight_format: FormatLike = "q1.4.11", activation_format: FormatLike = "q1.7.8") -> "Policy":
         """Imports the ONNX model at ``path`` in the given formats, or reads a policy file of
         an imported model (``navfi import``: its own formats, the arguments unused);
         ValueError naming what navfi cannot run."""
-        return cls(_navfi.Policy.load(str(path), _format(weight_format), _format(activation_format)))
+        return cls(_navfi.Policy.load(str(path), _format(weight_format), _format(activation_format)), str(path))
 
     @property
     def input_shape(self) -> List[int]:
@@ -416,3 +439,8 @@ class Policy:
 
 
 __all__.append("Policy")
+
+
+def __dir__() -> List[str]:
+    """The API only (``__all__``), not the helpers and imports the module holds."""
+    return sorted(__all__)

@@ -53,6 +53,7 @@ def test_run_from_python_equals_the_command_line(navfi_bin, tmp_path):
 
     store = navfi.Store(str(tmp_path / "py.sqlite"))
     assert len(store) == 24 and store.campaign()["name"] == "python"
+    assert repr(store) == f"<navfi.Store {str(tmp_path / 'py.sqlite')!r}: campaign 'python', 24 trials>"
     trials = store.trials(frame=False)
     assert isinstance(trials, np.ndarray) and len(trials) == 24
     assert set(trials["point"]) == {"flip:ber=0.01:episode=150", "flip:ber=0.05:episode=150", "none"}

@@ -121,6 +121,8 @@ def test_an_onnx_policy_is_driven_and_faulted_from_python():
     assert policy.input_shape == [1, 3, 20, 20]
     names = [site["name"] for site in policy.sites()]
     assert names[:2] == ["conv1.weight", "conv1.bias"] and names[-1] == "actions"
+    described = repr(policy)
+    assert described.startswith(f"<navfi.Policy {str(fixtures / 'cnn.onnx')!r}: input [1, 3, 20, 20], ") and "(fp32)>" in described, described
     observation = np.array(expected["inputs"][0], dtype=np.float32).reshape(1, 3, 20, 20)
     clean = policy.q_values(observation)
     np.testing.assert_allclose(clean, expected["outputs"][0], rtol=1e-5, atol=1e-7)
@@ -195,3 +197,10 @@ def test_values_a_format_cannot_hold_are_said_with_what_their_words_become():
         navfi.inject(np.array([np.nan, 1.0], dtype=np.float32), "flip:count=1", format="fp16", seed=1)
     with pytest.warns(RuntimeWarning, match="rounded to infinity"):
         navfi.inject(np.array([1e6, 1.0], dtype=np.float32), "flip:count=1", format="fp16", seed=1)
+
+
+def test_dir_shows_the_api_only():
+    shown = dir(navfi)
+    assert shown == sorted(navfi.__all__)
+    assert {"Policy", "Store", "inject", "Format"} <= set(shown)
+    assert not {"np", "json", "warnings", "Any", "_navfi"} & set(shown)

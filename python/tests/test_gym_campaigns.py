@@ -187,6 +187,15 @@ def test_an_id_or_an_observation_or_actions_the_model_cannot_take_are_refused(na
     assert result.returncode == 2 and f"python -m navfi run {path}" in result.stderr, result.stderr
     planned = subprocess.run([navfi_bin, "plan", str(path)], capture_output=True, text=True, check=True)
     assert "9 points" in planned.stdout and "python -m navfi run" in planned.stdout
+    # Slurm: the binary cannot time Python's trials, so --time is asked for; given, each
+    # array task runs the Python driver on its shard.
+    jobs = folder / "binary-slurm"
+    untimed = subprocess.run([navfi_bin, "slurm", str(path), "--shards", "2", "--dir", str(jobs)], capture_output=True, text=True)
+    assert untimed.returncode == 2 and "give --time" in untimed.stderr, untimed.stderr
+    timed = subprocess.run([navfi_bin, "slurm", str(path), "--shards", "2", "--dir", str(jobs), "--time", "00:30:00"], capture_output=True, text=True)
+    assert timed.returncode == 0, timed.stderr
+    script = (jobs / "array.sh").read_text()
+    assert '-m navfi run' in script and "--shard" in script and "00:30:00" in script, script
 
 
 def test_the_shipped_minigrid_campaign_runs_and_its_policy_solves_doorkey(navfi_bin, tmp_path):
@@ -202,3 +211,23 @@ def test_the_shipped_minigrid_campaign_runs_and_its_policy_solves_doorkey(navfi_
     assert all(0 < r["metrics"]["mean_return"] < 1 for r in fault_free), "MiniGrid pays less than 1 for a goal reached late"
     strongest = [r for r in stored if "ber=0.05" in r["point"] and "stuck1" in r["point"]]
     assert any(r["metrics"]["success_rate"] < 1.0 for r in strongest), "stuck-at-1 at BER 5% breaks the policy"
+
+
+def test_declared_info_metrics_are_summarised_as_point_columns(exported):
+    """FrozenLake's info["prob"] (the transition's probability: 1 when not slippery) is
+    recorded every episode and read back by navfi.Store.points() as `info:prob`."""
+    import navfi
+
+    folder, settings = exported
+    campaign = gym_campaign(folder, settings, name="info", repetitions=2, system='metrics = ["info:prob"]')
+    python_navfi("run", campaign, "--store", folder / "info.sqlite", "--quiet")
+    # navfi.plan and navfi.run (native campaigns) say where such a campaign runs.
+    planned = navfi.plan(str(campaign))
+    assert planned["trials"] == 18 and planned["estimated_seconds"] is None
+    assert planned["run_with"] == f"python -m navfi run {campaign}"
+    with pytest.raises(ValueError, match="python -m navfi run"):
+        navfi.run(str(campaign), store=str(folder / "refused-native.sqlite"))
+    assert not (folder / "refused-native.sqlite").exists()
+    points = navfi.Store(str(folder / "info.sqlite")).points(frame=False)
+    assert len(points) == 9
+    assert (points["info:prob"] == 1.0).all() and (points["info:prob_low"] <= 1.0).all()

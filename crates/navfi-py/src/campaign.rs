@@ -29,10 +29,25 @@ pub fn plan(
     let campaign = load(path, repetitions)?;
     let threads = threads.unwrap_or_else(|| RunOptions::default().threads);
     navfi_lab::runner::check_threads(threads).map_err(lab_error)?;
+    let trials = campaign.max_trials();
+    if is_gymnasium(&campaign) {
+        // Its trials step Python's environment: this module does not time them.
+        return Ok(serde_json::json!({
+            "name": campaign.name,
+            "digest": campaign.digest(),
+            "seed": campaign.seed,
+            "points": campaign.points.iter().map(|p| p.key.clone()).collect::<Vec<_>>(),
+            "repetitions": campaign.repetitions.per_point(),
+            "trials": trials,
+            "threads": threads,
+            "estimated_seconds": null,
+            "run_with": format!("python -m navfi run {path}"),
+        })
+        .to_string());
+    }
     let timing = py
         .detach(|| navfi_lab::plan::time_trials(&campaign, 4))
         .map_err(lab_error)?;
-    let trials = campaign.max_trials();
     let plan = serde_json::json!({
         "name": campaign.name,
         "digest": campaign.digest(),
@@ -47,6 +62,11 @@ pub fn plan(
         "estimated_seconds": timing.seconds_for(trials, threads),
     });
     Ok(plan.to_string())
+}
+
+/// Whether `campaign` steps a Gymnasium environment (from Python's driver, not from here).
+fn is_gymnasium(campaign: &Campaign) -> bool {
+    matches!(campaign.system, navfi_lab::campaign::System::Gymnasium(_))
 }
 
 /// Progress lines on stderr, at most one every 2 s.
@@ -104,6 +124,11 @@ pub fn run(
     repetitions: Option<u64>,
 ) -> PyResult<(u64, u64, f64, bool)> {
     let campaign = load(path, repetitions)?;
+    if is_gymnasium(&campaign) {
+        return Err(value_error(format!(
+            "{path} steps a Gymnasium environment from Python: run it with `python -m navfi run {path}` (or navfi.gym_campaign.run)"
+        )));
+    }
     let options = RunOptions {
         threads: threads.unwrap_or_else(|| RunOptions::default().threads),
         ..RunOptions::default()

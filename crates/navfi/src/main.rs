@@ -28,18 +28,35 @@ enum Command {
     Sites(commands::sites::Args),
     /// Import an ONNX model as a navfi policy file, in chosen formats, with the range
     /// guard's profile taken over given inputs.
+    #[command(after_help = "Examples:
+  navfi sites my-policy.onnx                   # what it holds: its sites, shapes, formats
+  navfi import my-policy.onnx -o my-policy.navfi --weight-format q1.4.11 --activation-format q1.7.8
+  navfi import my-policy.onnx -o my-policy.navfi --guard-profile inputs.npy   # the range guard's bounds")]
     Import(commands::import::Args),
     /// Grid World: train and evaluate an agent under faults.
     Gridworld(commands::gridworld::Args),
     /// Benchmarks of whole trials.
     Bench(commands::bench::Args),
     /// Show a campaign's points, trial count and estimated run time; or size a campaign.
+    #[command(after_help = "Examples:
+  navfi plan campaigns/fig4a.toml                      # points, trials, estimated run time
+  navfi plan campaigns/fig4c.toml --repetitions 1000   # the estimate at the paper's repetitions
+  navfi plan --margin 0.01                             # trials for a +-1% interval at 95%")]
     Plan(commands::campaign::PlanArgs),
     /// Run (or resume) a campaign into a store.
+    #[command(after_help = "Examples:
+  navfi run campaigns/quickstart.toml --report quickstart-report   # run, then write the report
+  navfi run campaigns/fig4c.toml --repetitions 10       # a cheap look; the same store grows later
+  navfi run campaigns/fig4a.toml --shard 0/4 --store shard-0.sqlite   # one shard of four
+Running again on the same store resumes it: finished trials are kept, the rest run.
+Gymnasium campaigns (env = \"gymnasium\") run with: python -m navfi run FILE")]
     Run(commands::campaign::RunArgs),
     /// Write a store's raw trials as CSV or JSON.
     Export(commands::campaign::ExportArgs),
     /// Write a store's report: HTML, SVG figures, CSV.
+    #[command(after_help = "Examples:
+  navfi report quickstart.sqlite                   # writes quickstart-report/index.html
+  navfi report fig12b.sqlite -o fig12b-report --campaign campaigns/fig12b.toml   # with flights")]
     Report(commands::campaign::ReportArgs),
     /// Run every shipped campaign (the paper's figures) and write one page with them all.
     Reproduce(commands::reproduce::Args),
@@ -47,6 +64,10 @@ enum Command {
     Merge(commands::campaign::MergeArgs),
     /// Run a campaign on a Slurm cluster: write (and with --submit, submit) a job array of
     /// shards and a merge job after it; again after a failure, only what is not complete.
+    #[command(after_help = "Examples:
+  navfi slurm campaigns/fig4c.toml --shards 64 --partition short --dir fig4c-slurm   # print the sbatch lines
+  navfi slurm campaigns/fig4c.toml --shards 64 --partition short --dir fig4c-slurm --submit
+  navfi status fig4c-slurm                         # shards complete, partial, missing, queued")]
     Slurm(commands::slurm::SlurmArgs),
     /// Where a `navfi slurm` folder stands: shards complete, partial, missing, queued.
     Status(commands::slurm::StatusArgs),
@@ -98,4 +119,40 @@ fn main() -> ExitCode {
         Command::Drone(args) => commands::drone::run(&args),
     };
     exit::report(result)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    /// The `navfi ...` lines of every command's Examples section, comments cut off.
+    fn examples(command: &clap::Command, found: &mut Vec<String>) {
+        if let Some(help) = command.get_after_help() {
+            for line in help.to_string().lines() {
+                let line = line.trim_start();
+                if let Some(example) = line.strip_prefix("navfi ") {
+                    let example = example.split(" #").next().unwrap_or(example).trim();
+                    found.push(example.to_string());
+                }
+            }
+        }
+        for sub in command.get_subcommands() {
+            examples(sub, found);
+        }
+    }
+
+    #[test]
+    fn every_example_in_the_help_parses() {
+        let mut found = Vec::new();
+        examples(&Cli::command(), &mut found);
+        // run, plan, report, import, slurm, gridworld train, drone fly.
+        assert!(found.len() >= 7 * 2, "{found:?}");
+        for example in found {
+            let words = std::iter::once("navfi").chain(example.split_whitespace());
+            if let Err(e) = Cli::try_parse_from(words) {
+                panic!("navfi {example}: {e}");
+            }
+        }
+    }
 }

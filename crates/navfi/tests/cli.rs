@@ -344,6 +344,8 @@ fn run_export_and_report_a_campaign() {
     assert_eq!(trials[0]["point"], "flip:ber=0.02:episode=100");
     let csv = navfi(&["export", store_s, "--csv"]);
     assert_eq!(String::from_utf8_lossy(&csv.stdout).lines().count(), 9);
+    // CSV is the default.
+    assert_eq!(navfi(&["export", store_s]).stdout, csv.stdout);
     assert!(report.join("index.html").exists());
     // Running again resumes: nothing to do, nothing duplicated.
     let out = navfi(&["run", file_s, "--store", store_s]);

@@ -342,7 +342,7 @@ impl GymnasiumSettings {
             steps.push(format!("/ std {:?}", observation.std));
         }
         format!(
-            "Gymnasium {}{} with the ONNX policy {} (fnv1a64 {}); weights {}, activations {}; observation {}; action {}; {} episodes a trial of at most {} steps; success {}",
+            "Gymnasium {}{} with the ONNX policy {} (fnv1a64 {}); weights {}, activations {}; observation {}; action {}; {} a trial of at most {} steps; success {}",
             self.id,
             if self.kwargs.is_empty() {
                 String::new()
@@ -366,7 +366,11 @@ impl GymnasiumSettings {
                 ),
                 (ActionRule::Clip, _) => "the outputs clipped to the action space".to_string(),
             },
-            self.episodes,
+            if self.episodes == 1 {
+                "1 episode".to_string()
+            } else {
+                format!("{} episodes", self.episodes)
+            },
             self.step_cap,
             self.success
         )

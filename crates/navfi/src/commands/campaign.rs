@@ -118,8 +118,8 @@ pub fn plan(args: &PlanArgs) -> anyhow::Result<()> {
     if let navfi_lab::campaign::System::Gymnasium(gym) = &campaign.system {
         // Its trials step the environment from Python: this binary cannot time them.
         println!(
-            "run time: not estimated here (each trial runs {} episodes of at most {} steps in Python's environment); run it with `python -m navfi run {}`",
-            gym.settings.episodes,
+            "run time: not estimated here (each trial runs {} of at most {} steps in Python's environment); run it with `python -m navfi run {}`",
+            super::counted(gym.settings.episodes as usize, "episode"),
             gym.settings.step_cap,
             path.display()
         );
@@ -127,10 +127,11 @@ pub fn plan(args: &PlanArgs) -> anyhow::Result<()> {
     }
     let timing = navfi_lab::plan::time_trials(&campaign, 4).map_err(|e| input(e.to_string()))?;
     println!(
-        "estimated run time: {:.0} s on {threads} threads ({:.2} ms a trial, timed on {} trials spread over the points{})",
-        timing.seconds_for(trials, threads),
+        "estimated run time: {} on {} ({:.2} ms a trial, timed on {} spread over the points{})",
+        super::duration_words(timing.seconds_for(trials, threads)),
+        super::counted(threads, "thread"),
         timing.seconds_per_trial * 1e3,
-        timing.timed,
+        super::counted(timing.timed, "trial"),
         setup_words(timing.setup_seconds)
     );
     Ok(())
@@ -310,12 +311,12 @@ pub fn write_report(
     let store = Store::open_read_only(store_path).map_err(lab_error)?;
     let files = report::write_report_with(&store, directory, campaign).map_err(lab_error)?;
     eprintln!(
-        "report: {} ({} figures{})",
+        "report: {} ({}{})",
         files.index.display(),
-        files.figures.len(),
+        super::counted(files.figures.len(), "figure"),
         match files.pictures.len() {
             0 => String::new(),
-            n => format!(", {n} pictures of flights"),
+            n => format!(", {} of flights", super::counted(n, "picture")),
         }
     );
     Ok(files)
@@ -409,7 +410,7 @@ impl Progress for Reporter {
 pub struct ExportArgs {
     /// The store.
     store: PathBuf,
-    /// Write CSV (one row per trial).
+    /// Write CSV, one row per trial (the default).
     #[arg(long, conflicts_with = "json")]
     csv: bool,
     /// Write JSON (an array of trial records).
@@ -422,9 +423,6 @@ pub struct ExportArgs {
 
 /// Runs `navfi export`.
 pub fn export(args: &ExportArgs) -> anyhow::Result<()> {
-    if !args.csv && !args.json {
-        return Err(input("give --csv or --json"));
-    }
     if let Some(path) = &args.output {
         output::check_output_file("-o", path, &[("store", &args.store)])?;
     }

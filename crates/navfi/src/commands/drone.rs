@@ -40,6 +40,10 @@ enum Command {
     Map(MapArgs),
     /// Fly episodes with a trained policy file, or a simple policy (straight ahead, or
     /// uniformly random actions), and report Mean Safe Flight with its interval.
+    #[command(after_help = "Examples:
+  navfi drone fly --map long --policy models/drone-long.navfi --episodes 20
+  navfi drone fly --map long --policy models/drone-long.navfi --fault flip:ber=1e-4:site=*.weights --guard zero
+  navfi drone fly --map vanleer --policy random --episodes 10   # a baseline without a policy")]
     Fly(FlyArgs),
     /// Train the C3F2 Double DQN policy offline, every layer, checkpointing as it goes and
     /// resuming from the checkpoint after an interruption.

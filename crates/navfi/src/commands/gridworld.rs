@@ -22,6 +22,11 @@ pub struct Args {
 #[derive(clap::Subcommand)]
 enum Command {
     /// Train one agent on a map (with faults, if given), then evaluate its greedy policy.
+    #[command(after_help = "Examples:
+  navfi gridworld train --map low                      # tabular Q-learning, 1000 episodes
+  navfi gridworld train --map middle --agent dqn --seed 3 --onnx middle-dqn.onnx
+  navfi gridworld train --map low --fault flip:ber=0.01:episode=900   # a fault in training
+  navfi gridworld train --map low --eval-fault stuck1:ber=0.002 --rollouts 100")]
     Train(TrainArgs),
 }
 
@@ -29,7 +34,7 @@ enum Command {
 #[derive(clap::Args)]
 pub struct TrainArgs {
     /// A map file (S source, G goal, H hell, F or . free), or a shipped map: low, middle,
-    /// high.
+    /// high (5 x 5), low10, middle10, high10 (10 x 10).
     #[arg(long)]
     map: String,
     /// The agent: tabular Q-learning, or DQN (one-hot state, one hidden layer of 64, 8-bit

@@ -22,6 +22,29 @@ pub fn named_after(path: &std::path::Path, fallback: &str, suffix: &str) -> std:
     std::path::PathBuf::from(format!("{stem}{suffix}"))
 }
 
+/// `n` and `noun`, plural where `n` is not 1 (`1 figure`, `3 figures`).
+pub fn counted(n: usize, noun: &str) -> String {
+    if n == 1 {
+        format!("1 {noun}")
+    } else {
+        format!("{n} {noun}s")
+    }
+}
+
+/// A duration for people: "under 1 s", whole seconds below two minutes, minutes below two
+/// hours, hours with one decimal above.
+pub fn duration_words(seconds: f64) -> String {
+    if seconds < 1.0 {
+        "under 1 s".into()
+    } else if seconds < 120.0 {
+        format!("{seconds:.0} s")
+    } else if seconds < 7200.0 {
+        format!("{:.0} min", seconds / 60.0)
+    } else {
+        format!("{:.1} h", seconds / 3600.0)
+    }
+}
+
 /// clap's parser of a number format argument.
 pub fn parse_format(text: &str) -> Result<navfi_core::Format, String> {
     text.parse().map_err(|e: navfi_core::Error| e.to_string())
@@ -31,4 +54,21 @@ pub fn parse_format(text: &str) -> Result<navfi_core::Format, String> {
 pub fn parse_fault(text: &str) -> Result<navfi_core::FaultSpec, String> {
     text.parse()
         .map_err(|e: navfi_core::Error| format!("{e} (the grammar: navfi faults)"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn counts_and_durations_read_as_words() {
+        assert_eq!(counted(1, "figure"), "1 figure");
+        assert_eq!(counted(0, "figure"), "0 figures");
+        assert_eq!(counted(12, "figure"), "12 figures");
+        assert_eq!(duration_words(0.0), "under 1 s");
+        assert_eq!(duration_words(0.4), "under 1 s");
+        assert_eq!(duration_words(42.4), "42 s");
+        assert_eq!(duration_words(600.0), "10 min");
+        assert_eq!(duration_words(9000.0), "2.5 h");
+    }
 }
