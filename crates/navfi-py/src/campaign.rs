@@ -30,37 +30,35 @@ pub fn plan(
     let threads = threads.unwrap_or_else(|| RunOptions::default().threads);
     navfi_lab::runner::check_threads(threads).map_err(lab_error)?;
     let trials = campaign.max_trials();
-    if is_gymnasium(&campaign) {
-        // Its trials step Python's environment: this module does not time them.
-        return Ok(serde_json::json!({
-            "name": campaign.name,
-            "digest": campaign.digest(),
-            "seed": campaign.seed,
-            "points": campaign.points.iter().map(|p| p.key.clone()).collect::<Vec<_>>(),
-            "repetitions": campaign.repetitions.per_point(),
-            "trials": trials,
-            "threads": threads,
-            "estimated_seconds": null,
-            "run_with": format!("python -m navfi run {path}"),
-        })
-        .to_string());
-    }
-    let timing = py
-        .detach(|| navfi_lab::plan::time_trials(&campaign, 4))
-        .map_err(lab_error)?;
-    let plan = serde_json::json!({
+    let mut plan = serde_json::json!({
         "name": campaign.name,
         "digest": campaign.digest(),
         "seed": campaign.seed,
         "points": campaign.points.iter().map(|p| p.key.clone()).collect::<Vec<_>>(),
         "repetitions": campaign.repetitions.per_point(),
         "trials": trials,
-        "seconds_per_trial": timing.seconds_per_trial,
-        "setup_seconds": timing.setup_seconds,
-        "timed_trials": timing.timed,
         "threads": threads,
-        "estimated_seconds": timing.seconds_for(trials, threads),
     });
+    let fields = plan.as_object_mut().expect("an object");
+    if is_gymnasium(&campaign) {
+        // Its trials step Python's environment: this module does not time them.
+        fields.insert("estimated_seconds".into(), serde_json::Value::Null);
+        fields.insert(
+            "run_with".into(),
+            format!("python -m navfi run {path}").into(),
+        );
+    } else {
+        let timing = py
+            .detach(|| navfi_lab::plan::time_trials(&campaign, 4))
+            .map_err(lab_error)?;
+        fields.insert("seconds_per_trial".into(), timing.seconds_per_trial.into());
+        fields.insert("setup_seconds".into(), timing.setup_seconds.into());
+        fields.insert("timed_trials".into(), timing.timed.into());
+        fields.insert(
+            "estimated_seconds".into(),
+            timing.seconds_for(trials, threads).into(),
+        );
+    }
     Ok(plan.to_string())
 }
 
