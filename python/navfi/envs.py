@@ -20,6 +20,8 @@ class GridWorldEnv(gym.Env):
     3 right. ``map``: a shipped map (low, middle, high: 5 x 5; low10, middle10, high10: 10 x 10), a map's text or a file. An episode
     is truncated after ``max_steps`` steps (default: the Rust agents' evaluation cap, twice
     the cells). ``info``: ``outcome`` (goal, hell, continue) and ``position`` (row, col).
+    ``render_mode="ansi"``: ``render()`` returns the map, the agent's cell as ``A``, and a
+    line with the state and the steps taken.
     """
 
     metadata = {"render_modes": ["ansi"], "render_fps": 4}
@@ -58,7 +60,13 @@ class GridWorldEnv(gym.Env):
         if self.render_mode != "ansi":
             return None
         row, col = divmod(self.state, self.cols)
-        return f"state {self.state} (row {row}, col {col}) after {self.steps} steps"
+        # The map as the shipped map files write it (free cells "."), the agent's cell as A.
+        lines = [
+            "".join("A" if (r, c) == (row, col) else letter.replace("F", ".") for c, letter in enumerate(line))
+            for r, line in enumerate(self.core.rows)
+        ]
+        lines.append(f"state {self.state} (row {row}, col {col}) after {self.steps} step{'' if self.steps == 1 else 's'}")
+        return "\n".join(lines) + "\n"
 
 
 class DroneEnv(gym.Env):

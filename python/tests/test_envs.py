@@ -25,6 +25,14 @@ def test_grid_world_passes_check_env_and_follows_the_map():
     assert (reward, terminated, info["outcome"]) == (1.0, True, "goal")
 
 
+def test_grid_world_ansi_render_draws_the_map_with_the_agent():
+    env = gym.make("navfi/GridWorld-v0", map="middle", render_mode="ansi").unwrapped
+    env.reset(seed=0)
+    assert env.render() == "A..H.\n.H...\n...H.\n.....\n..H.G\nstate 0 (row 0, col 0) after 0 steps\n"
+    env.step(1)  # down
+    assert env.render() == "S..H.\nAH...\n...H.\n.....\n..H.G\nstate 5 (row 1, col 0) after 1 step\n"
+
+
 def test_grid_world_random_rollout_truncates_at_its_cap():
     env = gym.make("navfi/GridWorld-v0", map="S...\n....\n...G\n", max_steps=5)
     env.reset(seed=1)

@@ -48,6 +48,19 @@ impl GridWorldCore {
         (self.world.map().rows(), self.world.map().cols())
     }
 
+    /// The map's rows, one letter a cell (S source, G goal, H hell, F free).
+    #[getter]
+    fn rows(&self) -> Vec<String> {
+        let map = self.world.map();
+        (0..map.rows())
+            .map(|r| {
+                (0..map.cols())
+                    .map(|c| map.cell(r * map.cols() + c).letter())
+                    .collect()
+            })
+            .collect()
+    }
+
     /// The state every episode starts in.
     #[getter]
     fn start(&self) -> usize {
