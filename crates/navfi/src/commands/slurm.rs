@@ -32,7 +32,8 @@ pub struct SlurmArgs {
     #[arg(long)]
     account: Option<String>,
     /// Time limit of each shard, [D-]HH:MM:SS (default: twice `navfi plan`'s estimate for the
-    /// largest shard, plus 10 minutes).
+    /// largest shard, plus 10 minutes; required for a Gymnasium campaign, whose trials this
+    /// binary cannot time).
     #[arg(long)]
     time: Option<String>,
     /// CPUs of each shard (its worker threads).
