@@ -25,7 +25,7 @@
 //! ```
 
 use super::file::{ObservationTable, OneOrMany, Source, SystemTable, at};
-use super::system::{parse_format_key, training_keys};
+use super::system::{read_onnx_model, training_keys};
 use crate::error::Result;
 use navfi_core::Format;
 use navfi_nn::OnnxNetwork;
@@ -495,17 +495,7 @@ pub(super) fn system(
             "system.policy: a Gymnasium campaign evaluates a user's ONNX model: give policy = \"model.onnx\"",
         ));
     };
-    let defaults = navfi_rl::DqnSettings::default();
-    let formats = navfi_nn::Formats {
-        weights: parse_format_key(&table.format, "weight_format", source)?
-            .unwrap_or(defaults.weight_format),
-        activations: parse_format_key(&table.activation_format, "activation_format", source)?
-            .unwrap_or(defaults.activation_format),
-    };
-    let bytes = read_file(policy.get_ref())
-        .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
-    let model = navfi_nn::onnx::imported::ImportedModel::read(&bytes, formats)
-        .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
+    let (model, bytes) = read_onnx_model(table, source, policy, "weight_format", read_file)?;
     let network = model.network;
     let action = match table
         .action

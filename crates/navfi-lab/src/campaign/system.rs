@@ -150,17 +150,7 @@ fn imported_agent(
             "a policy file keeps its own formats (navfi import chose them); give the .onnx model to choose here",
         )?;
     }
-    let defaults = DqnSettings::default();
-    let formats = navfi_nn::Formats {
-        weights: parse_format_key(&table.format, "format", source)?
-            .unwrap_or(defaults.weight_format),
-        activations: parse_format_key(&table.activation_format, "activation_format", source)?
-            .unwrap_or(defaults.activation_format),
-    };
-    let bytes = read_file(policy.get_ref())
-        .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
-    let model = navfi_nn::onnx::imported::ImportedModel::read(&bytes, formats)
-        .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
+    let (model, bytes) = read_onnx_model(table, source, policy, "format", read_file)?;
     let formats = model.network.formats();
     let world = navfi_rl::GridWorld::new(map.clone());
     let checked = navfi_rl::ImportedGridPolicy::new(model.network, &world)
@@ -530,6 +520,31 @@ fn onnx_policy(
         0,
         model.profile,
     ))
+}
+
+/// Reads the ONNX model (or imported policy file) `policy` names, in `[system]`'s formats
+/// (`weight_key`: the weights' key as this kind of file spells it), the Grid World DQN's
+/// formats where a key is left out; a read or model error names `system.policy`. Returns
+/// the model and the file's bytes (for its checksum).
+pub(super) fn read_onnx_model(
+    table: &SystemTable,
+    source: &Source,
+    policy: &Spanned<String>,
+    weight_key: &str,
+    read_file: &impl Fn(&str) -> std::result::Result<Vec<u8>, String>,
+) -> Result<(navfi_nn::onnx::imported::ImportedModel, Vec<u8>)> {
+    let defaults = DqnSettings::default();
+    let formats = navfi_nn::Formats {
+        weights: parse_format_key(&table.format, weight_key, source)?
+            .unwrap_or(defaults.weight_format),
+        activations: parse_format_key(&table.activation_format, "activation_format", source)?
+            .unwrap_or(defaults.activation_format),
+    };
+    let bytes = read_file(policy.get_ref())
+        .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
+    let model = navfi_nn::onnx::imported::ImportedModel::read(&bytes, formats)
+        .map_err(|e| source.error(policy.span(), format!("system.policy: {e}")))?;
+    Ok((model, bytes))
 }
 
 pub(super) fn parse_format_key(
