@@ -68,7 +68,7 @@ fn is_gymnasium(campaign: &Campaign) -> bool {
 }
 
 /// Progress lines on stderr, at most one every 2 s.
-pub(crate) struct Lines {
+struct Lines {
     name: String,
     total: u64,
     done: u64,
@@ -77,7 +77,7 @@ pub(crate) struct Lines {
 
 impl Lines {
     /// Lines for the campaign `name`.
-    pub(crate) fn new(name: &str) -> Self {
+    fn new(name: &str) -> Self {
         Self {
             name: name.to_string(),
             total: 0,
@@ -140,13 +140,27 @@ pub fn run(
             "store {store} is the campaign file: give another store"
         )));
     }
+    run_into_store(py, &campaign, &store_path, &options, progress, None)
+}
+
+/// Runs `campaign` into the store at `store_path` with the GIL released (episodes stepped by
+/// `stepper` for a Gymnasium campaign), progress lines on stderr when asked; returns (trials
+/// run, trials already there, seconds, stopped early).
+pub(crate) fn run_into_store(
+    py: Python<'_>,
+    campaign: &Campaign,
+    store_path: &std::path::Path,
+    options: &RunOptions,
+    progress: bool,
+    stepper: Option<std::sync::Arc<dyn navfi_lab::experiment::EpisodeStepper>>,
+) -> PyResult<(u64, u64, f64, bool)> {
     let summary = py
         .detach(|| {
-            let mut opened = navfi_lab::Store::open(&store_path, &campaign, false)?;
+            let mut opened = navfi_lab::Store::open(store_path, campaign, false)?;
             let mut lines = Lines::new(&campaign.name);
             let mut silent = navfi_lab::Silent;
             let progress: &mut dyn Progress = if progress { &mut lines } else { &mut silent };
-            navfi_lab::run(&campaign, &mut opened, &options, progress)
+            navfi_lab::run_stepped(campaign, &mut opened, options, progress, stepper)
         })
         .map_err(lab_error)?;
     Ok((

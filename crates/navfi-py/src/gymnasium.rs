@@ -3,7 +3,7 @@
 //! trial calls the driver's `step_trial(trial)` (navfi_lab's runner, one thread: a worker is
 //! a process, each a run of its own sharing the store's claims).
 
-use crate::{lab_error, value_error};
+use crate::value_error;
 use navfi_lab::experiment::{EpisodeStepper, GymnasiumTrial};
 use navfi_lab::{Campaign, RunOptions, Shard};
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
@@ -182,20 +182,12 @@ pub fn run_gymnasium(
     };
     let store_path = PathBuf::from(store);
     let stepper: Arc<dyn EpisodeStepper> = Arc::new(PythonStepper { step_trial });
-    let summary = py
-        .detach(|| {
-            let mut opened = navfi_lab::Store::open(&store_path, &campaign, false)?;
-            let mut lines = crate::campaign::Lines::new(&campaign.name);
-            let mut silent = navfi_lab::Silent;
-            let progress: &mut dyn navfi_lab::Progress =
-                if progress { &mut lines } else { &mut silent };
-            navfi_lab::run_stepped(&campaign, &mut opened, &options, progress, Some(stepper))
-        })
-        .map_err(lab_error)?;
-    Ok((
-        summary.ran,
-        summary.skipped,
-        summary.seconds,
-        summary.stopped,
-    ))
+    crate::campaign::run_into_store(
+        py,
+        &campaign,
+        &store_path,
+        &options,
+        progress,
+        Some(stepper),
+    )
 }
