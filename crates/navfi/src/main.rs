@@ -1,6 +1,8 @@
 //! The `navfi` command line: argument parsing and glue only; the work is in the libraries.
 
 mod commands;
+#[cfg(test)]
+mod docs;
 mod exit;
 mod npy;
 mod output;

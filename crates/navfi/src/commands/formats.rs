@@ -37,23 +37,29 @@ impl FormatInfo {
 
 /// Prints every built-in format.
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let infos: Vec<FormatInfo> = BUILTIN.iter().map(FormatInfo::of).collect();
     if args.json {
+        let infos: Vec<FormatInfo> = BUILTIN.iter().map(FormatInfo::of).collect();
         println!("{}", serde_json::to_string_pretty(&infos)?);
         return Ok(());
     }
-    println!(
-        "{:<13} {:>4}  {:<34} {:>14} {:>14} {:>14}",
+    print!("{}", table());
+    Ok(())
+}
+
+/// The table `navfi formats` prints (the user guide's formats page is generated from it).
+pub fn table() -> String {
+    let mut out = format!(
+        "{:<13} {:>4}  {:<34} {:>14} {:>14} {:>14}\n",
         "format", "bits", "fields (high to low)", "min", "max", "resolution"
     );
-    for info in &infos {
+    for info in BUILTIN.iter().map(FormatInfo::of) {
         let fields: Vec<String> = info
             .fields
             .iter()
             .map(|f| format!("{} {}", f.kind.name(), f.width))
             .collect();
-        println!(
-            "{:<13} {:>4}  {:<34} {:>14} {:>14} {:>14}",
+        out += &format!(
+            "{:<13} {:>4}  {:<34} {:>14} {:>14} {:>14}\n",
             info.format,
             info.bits,
             fields.join(", "),
@@ -62,12 +68,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             number(info.resolution),
         );
     }
-    println!(
-        "Any Q(s,i,f) with s in 0..=1 and 2 to 32 bits parses too (e.g. q1.2.13), and any \
-         sign-magnitude Q(1,i,f,sm) (e.g. sm1.2.13): sign bit, then the magnitude; writes \
-         store +0 for zero, -0 reads as 0."
-    );
-    Ok(())
+    out += "Any Q(s,i,f) with s in 0..=1 and 2 to 32 bits parses too (e.g. q1.2.13), and any \
+            sign-magnitude Q(1,i,f,sm) (e.g. sm1.2.13): sign bit, then the magnitude; writes \
+            store +0 for zero, -0 reads as 0.\n";
+    out
 }
 
 /// Plain decimals where they are short, scientific notation where they are not.
