@@ -373,19 +373,22 @@ except ImportError:  # pragma: no cover - gymnasium is optional
 
 
 class Policy:
-    """Your own network (an ONNX model, opset 13+, feed-forward: Gemm, MatMul, Add, Conv,
-    Relu, LeakyRelu, Tanh, Sigmoid, MaxPool, AveragePool, Flatten, Reshape, Identity,
-    Softmax) as a policy whose weights (named as the model's initializers) and inference
-    buffers (named as the node outputs) are fault sites, in the formats given.
+    """A network navfi can run as a policy whose weights and inference buffers are fault
+    sites: your own ONNX model (opset 13+, feed-forward: Gemm, MatMul, Add, Conv, Relu,
+    LeakyRelu, Tanh, Sigmoid, MaxPool, AveragePool, Flatten, Reshape, Identity, Softmax; sites
+    named as its initializers and node outputs, in the formats given), a policy file of
+    ``navfi import``, or navfi's own C3F2 drone policy file (``models/drone-long.navfi``;
+    sites named as in drone campaigns, in the file's formats).
 
-    ``q_values(obs)`` runs one pass (any array of the input's size), ``act(obs)`` is the
+    ``preprocess(obs)`` turns an environment's observation into the policy's input (Drone-v0's
+    uint8 frames, Grid World's state index), ``q_values(x)`` runs one pass, ``act(x)`` is the
     greedy action, ``inject(spec, seed)`` faults the sites the spec's ``site=`` pattern
     matches (stuck bits stay forced pass after pass), ``undo()`` ends every fault. A user's
     own Gymnasium loop can drive it step by step::
 
-        policy = navfi.Policy.load("policy.onnx", weight_format="q1.4.11")
-        policy.inject("flip:ber=1e-4:site=*.weight", seed=1)
-        action = policy.act(observation)
+        policy = navfi.Policy.load("models/drone-long.navfi")
+        policy.inject("flip:ber=1e-4:site=*.weights", seed=1)
+        action = policy.act(policy.preprocess(frame))
     """
 
     def __init__(self, core: "_navfi.Policy", path: str = "?"):
@@ -405,10 +408,62 @@ class Policy:
 
     @classmethod
     def load(cls, path: str, weight_format: FormatLike = "q1.4.11", activation_format: FormatLike = "q1.7.8") -> "Policy":
-        """Imports the ONNX model at ``path`` in the given formats, or reads a policy file of
-        an imported model (``navfi import``: its own formats, the arguments unused);
-        ValueError naming what navfi cannot run."""
+        """Imports the ONNX model at ``path`` in the given formats (Q(1,7,8) activations can be
+        too coarse for a policy whose Q-values differ by less than 1/256: try Q(1,4,11)), or
+        reads a policy file navfi wrote (``navfi import``'s or a C3F2 drone policy's: its own
+        formats, the arguments unused); ValueError naming what navfi cannot run."""
         return cls(_navfi.Policy.load(str(path), _format(weight_format), _format(activation_format)), str(path))
+
+    def preprocess(self, observation: Any, columns: Optional[int] = None) -> np.ndarray:
+        """The policy's input (float32, of ``input_shape``) for an environment's observation:
+
+        - a Drone-v0 frame (103 x 103 x 3 uint8, height x width x channel): channel major,
+          standardised per image, as navfi's flights feed C3F2 (the same values to the bit);
+        - a Grid World state index (GridWorld-v0's, or FrozenLake's): one-hot, one input a
+          cell, when the policy takes one input a cell; ``(row, col)`` when it takes 2 (give
+          ``columns``, the map's width);
+        - values already of the input's shape or size, as float32.
+
+        Anything else is a ValueError saying what the policy takes."""
+        shape = tuple(self.input_shape)
+        size = int(np.prod(shape))
+        array = np.asarray(observation)
+        if array.dtype == np.uint8 and array.ndim == 3 and array.shape[-1] == 3:
+            return _navfi.drone_observation(np.ascontiguousarray(array)).reshape(shape)
+        if array.ndim == 0 and np.issubdtype(array.dtype, np.integer):
+            state = int(array)
+            if size == 2:
+                if columns is None or columns < 1:
+                    raise ValueError(f"state {state}: the policy takes (row, col); give columns=, the map's width")
+                return np.array(divmod(state, int(columns)), dtype=np.float32).reshape(shape)
+            if not 0 <= state < size:
+                raise ValueError(f"state {state}: the policy's one-hot input has {size} cells")
+            one_hot = np.zeros(size, dtype=np.float32)
+            one_hot[state] = 1.0
+            return one_hot.reshape(shape)
+        if array.dtype != np.uint8 and array.size == size:
+            return np.asarray(array, dtype=np.float32).reshape(shape)
+        raise ValueError(
+            f"an observation of shape {array.shape} ({array.dtype}): the policy takes {list(shape)} float32 "
+            "(Drone-v0 frames and Grid World state indices are converted; other observations are yours to convert)"
+        )
+
+    def _input(self, observation: Any) -> np.ndarray:
+        """``observation`` as the flat input, refusing what would run silently wrong: 8-bit
+        pixels, or a shape that is not the input's (leading 1s aside)."""
+        array = np.asarray(observation)
+        if array.dtype == np.uint8:
+            raise ValueError(
+                f"an observation of uint8 values, shape {array.shape}: the policy takes {self.input_shape} float32; "
+                "policy.preprocess(observation) converts Drone-v0's frames"
+            )
+        squeeze = lambda dims: [d for d in dims if d != 1]  # noqa: E731
+        if array.ndim > 1 and squeeze(array.shape) != squeeze(self.input_shape):
+            raise ValueError(
+                f"an observation of shape {array.shape}: the policy takes {self.input_shape} "
+                "(a flat array of its size works too); policy.preprocess(observation) converts navfi's environments' observations"
+            )
+        return _flat32(array)
 
     @property
     def input_shape(self) -> List[int]:
@@ -420,12 +475,14 @@ class Policy:
         return [dict(zip(("name", "kind", "shape", "format", "words"), site)) for site in self._core.sites()]
 
     def q_values(self, observation: Any) -> np.ndarray:
-        """The outputs of one pass of ``observation`` through the (faulted) sites."""
-        return self._core.q_values(_flat32(observation))
+        """The outputs of one pass of ``observation`` (the policy's input: of ``input_shape``
+        or flat, float; see ``preprocess``) through the (faulted) sites."""
+        return self._core.q_values(self._input(observation))
 
     def act(self, observation: Any) -> int:
-        """The greedy action: the largest output, ties to the lowest index, NaN never."""
-        return self._core.act(_flat32(observation))
+        """The greedy action of ``observation`` (as ``q_values`` takes it): the largest
+        output, ties to the lowest index, NaN never."""
+        return self._core.act(self._input(observation))
 
     def inject(self, spec: SpecLike, seed: int = 0) -> FaultList:
         """Injects ``spec`` into the matching sites now; returns what was applied."""

@@ -72,7 +72,10 @@ class GridWorldEnv(gym.Env):
 class DroneEnv(gym.Env):
     """The drone in a 3D indoor map (``long`` or ``vanleer``), as navfi's flights see it.
 
-    Observation: the camera's 103 x 103 RGB frame (uint8, height x width x channel).
+    Observation: the camera's 103 x 103 RGB frame (uint8, height x width x channel); with
+    ``observation="policy"``, the drone policy's input instead (3 x 103 x 103 float32,
+    channel major, standardised per image: what navfi's flights feed C3F2, and what
+    ``navfi.Policy.preprocess`` makes of a frame). ``render()`` gives the frame either way.
     Actions: 25, a 5 x 5 grid of yaw change and climb over the reduced field of view, with
     the simulator's action noise. Reward: the depth-window obstacle measure, in (0, 1], or
     -1 on a collision or when the measure falls below 0.07. The episode terminates on a
@@ -86,14 +89,29 @@ class DroneEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(self, map: str = "long", max_steps: int = 500, stop_on_crash: bool = False, render_mode: Optional[str] = None):
+    def __init__(
+        self,
+        map: str = "long",
+        max_steps: int = 500,
+        stop_on_crash: bool = False,
+        render_mode: Optional[str] = None,
+        observation: str = "frame",
+    ):
         self.core = _navfi.DroneCore(map)
         if max_steps < 1:
             raise ValueError(f"max_steps {max_steps}: must be at least 1")
+        if observation not in ("frame", "policy"):
+            raise ValueError(f"observation {observation!r}: give 'frame' (uint8 pixels) or 'policy' (the policy's input)")
+        self.observation = observation
         self.max_steps = int(max_steps)
         self.stop_on_crash = bool(stop_on_crash)
         self.render_mode = render_mode
-        self.observation_space = spaces.Box(0, 255, shape=(103, 103, 3), dtype=np.uint8)
+        if observation == "policy":
+            # Standardised over n values, no value lies further than sqrt(n - 1) from 0.
+            bound = float(np.sqrt(3 * 103 * 103))
+            self.observation_space = spaces.Box(-bound, bound, shape=(3, 103, 103), dtype=np.float32)
+        else:
+            self.observation_space = spaces.Box(0, 255, shape=(103, 103, 3), dtype=np.uint8)
         self.action_space = spaces.Discrete(25)
         self.frame = np.zeros((103, 103, 3), dtype=np.uint8)
         self.steps = 0
@@ -128,7 +146,12 @@ class DroneEnv(gym.Env):
         self.frame = self.core.reset(noise_seed, self.spawn)
         self.steps = 0
         self.distance = 0.0
-        return self.frame, self._info()
+        return self._observe(), self._info()
+
+    def _observe(self) -> np.ndarray:
+        if self.observation == "policy":
+            return _navfi.drone_observation(self.frame).reshape(3, 103, 103)
+        return self.frame
 
     def step(self, action: int) -> Tuple[np.ndarray, float, bool, bool, Dict[str, Any]]:
         if not self.action_space.contains(action):
@@ -144,7 +167,7 @@ class DroneEnv(gym.Env):
             self.finished.append(self.distance)
             self.steps = 0
             info["mean_safe_flight"] = float(np.mean(self.finished))
-        return frame, float(reward), terminated, truncated, info
+        return self._observe(), float(reward), terminated, truncated, info
 
     def render(self) -> Optional[np.ndarray]:
         return self.frame if self.render_mode == "rgb_array" else None

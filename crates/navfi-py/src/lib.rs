@@ -55,6 +55,7 @@ fn _navfi(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_function(wrap_pyfunction!(gymnasium::run_gymnasium, module)?)?;
     module.add_class::<gymnasium::GymTrial>()?;
     module.add_class::<policy::Policy>()?;
+    module.add_function(wrap_pyfunction!(policy::drone_observation, module)?)?;
     module.add_class::<envs::GridWorldCore>()?;
     module.add_class::<envs::DroneCore>()?;
     Ok(())

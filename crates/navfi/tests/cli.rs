@@ -1144,6 +1144,23 @@ fn slurm_writes_the_jobs_of_a_sharded_campaign_and_status_reads_them() {
 }
 
 #[test]
+fn sites_lists_a_drone_policys_parameters_inference_buffers_and_guard() {
+    let policy = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/drone-long.navfi");
+    let sites = json(&["sites", policy, "--json"]);
+    let sites = sites.as_array().unwrap();
+    let kind = |k: &str| sites.iter().filter(|s| s["kind"] == k).count();
+    // conv1..3 and fc1..2, weights and bias; input, three activations, two pools, fc1, output.
+    assert_eq!((kind("parameter"), kind("inference")), (10, 8));
+    assert_eq!(kind("guard"), 18, "a profile buffer a site");
+    assert_eq!(sites[0]["name"], "conv1.weights");
+    assert_eq!(sites[0]["shape"], serde_json::json!([96, 3, 7, 7]));
+    let pool = sites.iter().find(|s| s["name"] == "pool1.output").unwrap();
+    assert_eq!(pool["shape"], serde_json::json!([96, 12, 12]));
+    assert_eq!(pool["words"], 96 * 12 * 12);
+    assert_eq!(pool["format"], "Q(1,7,8)");
+}
+
+#[test]
 fn sites_lists_an_onnx_models_tensors_and_refuses_unknown_operators() {
     let fixtures = concat!(env!("CARGO_MANIFEST_DIR"), "/../navfi-nn/tests/onnx/");
     let sites = json(&["sites", &format!("{fixtures}mlp.onnx"), "--json"]);

@@ -187,6 +187,35 @@ impl C3f2 {
         sites
     }
 
+    /// Every fault site with its shape, in the order of [`sites`](Self::sites): weights
+    /// filters x channels x kernel x kernel (convolutions) or outputs x inputs (fc), biases
+    /// and fc1's activation one axis, the input and the conv and pool outputs channels x
+    /// height x width (row major, as ONNX lays them out without the batch axis).
+    pub fn site_shapes(&self) -> Vec<(&Buffer, Vec<usize>)> {
+        let mut shapes: Vec<Vec<usize>> = Vec::new();
+        for s in &CONVS {
+            shapes.push(vec![s.filters, s.channels, s.kernel, s.kernel]);
+            shapes.push(vec![s.filters]);
+        }
+        for &(inputs, outputs) in &FCS {
+            shapes.push(vec![outputs, inputs]);
+            shapes.push(vec![outputs]);
+        }
+        shapes.push(vec![3, INPUT_SIDE, INPUT_SIDE]);
+        let conv = |s: &ConvShape| vec![s.filters, s.out_height(), s.out_width()];
+        let pool = |p: &PoolShape| vec![p.channels, p.out_height(), p.out_width()];
+        shapes.extend([
+            conv(&CONVS[0]),
+            pool(&POOLS[0]),
+            conv(&CONVS[1]),
+            pool(&POOLS[1]),
+            conv(&CONVS[2]),
+        ]);
+        shapes.push(vec![FCS[0].1]);
+        shapes.push(vec![OUTPUTS]);
+        self.sites().into_iter().zip(shapes).collect()
+    }
+
     /// Every fault site, to read, in the order of [`sites_mut`](Self::sites_mut).
     pub fn sites(&self) -> Vec<&Buffer> {
         let mut sites: Vec<&Buffer> = Vec::new();

@@ -53,6 +53,35 @@ fn it_has_the_specs_size_and_names() {
 }
 
 #[test]
+fn every_site_has_a_shape_that_holds_its_words() {
+    let net = network();
+    let shapes = net.site_shapes();
+    assert_eq!(shapes.len(), net.sites().len());
+    for (buffer, shape) in &shapes {
+        assert_eq!(
+            shape.iter().product::<usize>(),
+            buffer.len(),
+            "{}",
+            buffer.name()
+        );
+    }
+    let of = |name: &str| {
+        shapes
+            .iter()
+            .find(|(b, _)| b.name() == name)
+            .unwrap()
+            .1
+            .clone()
+    };
+    assert_eq!(of("conv1.weights"), [96, 3, 7, 7]);
+    assert_eq!(of("fc1.weights"), [1024, 1024]);
+    assert_eq!(of("input"), [3, 103, 103]);
+    assert_eq!(of("pool1.output"), [96, 12, 12]);
+    assert_eq!(of("conv3.activation"), [64, 4, 4]);
+    assert_eq!(of("output"), [25]);
+}
+
+#[test]
 fn a_pass_gives_25_finite_values_and_is_deterministic() {
     let mut net = network();
     let image: Vec<f32> = (0..INPUTS)

@@ -3,7 +3,7 @@
 use super::parse_format;
 use crate::exit::input;
 use navfi_core::Format;
-use navfi_nn::guard::PROFILE_PREFIX;
+use navfi_nn::guard::RangeProfile;
 use navfi_nn::onnx::imported::{self, ImportedModel};
 use navfi_nn::{Formats, PolicyFile};
 use serde::Serialize;
@@ -34,6 +34,40 @@ struct Site {
     words: usize,
 }
 
+/// A network's sites (parameters first, then inference buffers) with their shapes, then
+/// the guard profile's buffers.
+fn listed(
+    shapes: Vec<(&navfi_core::Buffer, Vec<usize>)>,
+    parameters: usize,
+    profile: Option<&RangeProfile>,
+) -> Vec<Site> {
+    let mut sites: Vec<Site> = shapes
+        .into_iter()
+        .enumerate()
+        .map(|(k, (buffer, shape))| Site {
+            name: buffer.name().to_string(),
+            kind: if k < parameters {
+                "parameter"
+            } else {
+                "inference"
+            },
+            shape: Some(shape),
+            format: buffer.format().to_string(),
+            words: buffer.len(),
+        })
+        .collect();
+    for bounds in profile.iter().flat_map(|p| p.buffers()) {
+        sites.push(Site {
+            name: bounds.name().to_string(),
+            kind: "guard",
+            shape: None,
+            format: bounds.format().to_string(),
+            words: bounds.len(),
+        });
+    }
+    sites
+}
+
 /// Runs `navfi sites`.
 pub fn run(args: &Args) -> anyhow::Result<()> {
     let bytes = std::fs::read(&args.file)
@@ -49,54 +83,26 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .transpose()
         .map_err(|e| input(format!("{shown}: {e}")))?;
     let sites: Vec<Site> = match file {
-        Some(file) if file.network != imported::NETWORK => file
-            .sites
-            .iter()
-            .map(|(name, format, words)| Site {
-                name: name.clone(),
-                kind: if name.starts_with(PROFILE_PREFIX) {
-                    "guard"
-                } else {
-                    "parameter"
-                },
-                shape: None,
-                format: format.to_string(),
-                words: words.len(),
-            })
-            .collect(),
+        // navfi's C3F2 drone policy: its sites as drone campaigns name them.
+        Some(file) if file.network != imported::NETWORK => {
+            let (network, _, profile) = navfi_rl::drone::agent::load_policy_and_profile(&bytes)
+                .map_err(|e| input(format!("{shown}: {e}")))?;
+            listed(
+                network.site_shapes(),
+                network.parameters().len(),
+                profile.as_ref(),
+            )
+        }
+        // An ONNX model, or a policy file imported from one; an imported file's stored
+        // profile follows.
         _ => {
-            // An ONNX model, or a policy file imported from one: the network knows shapes
-            // and inference buffers; an imported file's stored profile follows.
             let model =
                 ImportedModel::read(&bytes, formats).map_err(|e| input(format!("{shown}: {e}")))?;
-            let parameters = model.network.parameters().len();
-            let mut sites: Vec<Site> = model
-                .network
-                .site_shapes()
-                .into_iter()
-                .enumerate()
-                .map(|(k, (buffer, shape))| Site {
-                    name: buffer.name().to_string(),
-                    kind: if k < parameters {
-                        "parameter"
-                    } else {
-                        "inference"
-                    },
-                    shape: Some(shape),
-                    format: buffer.format().to_string(),
-                    words: buffer.len(),
-                })
-                .collect();
-            for bounds in model.profile.iter().flat_map(|p| p.buffers()) {
-                sites.push(Site {
-                    name: bounds.name().to_string(),
-                    kind: "guard",
-                    shape: None,
-                    format: bounds.format().to_string(),
-                    words: bounds.len(),
-                });
-            }
-            sites
+            listed(
+                model.network.site_shapes(),
+                model.network.parameters().len(),
+                model.profile.as_ref(),
+            )
         }
     };
     if args.json {

@@ -58,6 +58,29 @@ pub fn observe(frame: &Frame, out: &mut [f32]) {
     standardise(out);
 }
 
+/// The network input of a camera image given as 8-bit pixels, height x width x channel
+/// (what the Gymnasium drone environment returns): channel major in [0, 1], standardised per
+/// image; the same values, to the bit, as [`observe`] of the frame the pixels came from.
+/// `out` takes `pixels.len()` values; a length that is not 3 x 103 x 103 is
+/// [`crate::Error::BadSetting`].
+pub fn observe_image(pixels: &[u8], out: &mut [f32]) -> crate::Result<()> {
+    let side = crate::drone::camera::SIDE;
+    if pixels.len() != 3 * side * side || out.len() != pixels.len() {
+        return Err(crate::Error::BadSetting {
+            name: "observation",
+            value: format!("{} pixels", pixels.len()),
+            reason: "the drone's camera gives 103 x 103 x 3 (height x width x channel)",
+        });
+    }
+    for channel in 0..3 {
+        for pixel in 0..side * side {
+            out[channel * side * side + pixel] = f32::from(pixels[pixel * 3 + channel]) / 255.0;
+        }
+    }
+    standardise(out);
+    Ok(())
+}
+
 /// Standardises `values` in place: mean 0, standard deviation 1 (over the slice).
 fn standardise(values: &mut [f32]) {
     let n = values.len() as f64;

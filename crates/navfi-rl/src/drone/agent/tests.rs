@@ -59,6 +59,32 @@ fn observations_are_standardised() {
 }
 
 #[test]
+fn an_image_of_8_bit_pixels_gives_the_frames_input_to_the_bit() {
+    let map = DroneMap::named("vanleer").unwrap();
+    let frame = camera::render(&map.world(), &map.spawns[1]);
+    let side = camera::SIDE;
+    // Height x width x channel, as the Gymnasium environment hands frames out.
+    let mut pixels = vec![0u8; INPUTS];
+    for channel in 0..3 {
+        for pixel in 0..side * side {
+            let v = frame.rgb[channel * side * side + pixel];
+            pixels[pixel * 3 + channel] = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+        }
+    }
+    let (mut from_frame, mut from_pixels) = (vec![0.0; INPUTS], vec![0.0; INPUTS]);
+    observe(&frame, &mut from_frame);
+    observe_image(&pixels, &mut from_pixels).unwrap();
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&from_frame), bits(&from_pixels));
+    // The channel order matters: a transposed image is another input.
+    let mut swapped = pixels.clone();
+    swapped.reverse();
+    observe_image(&swapped, &mut from_pixels).unwrap();
+    assert_ne!(bits(&from_frame), bits(&from_pixels));
+    assert!(observe_image(&pixels[1..], &mut from_pixels[1..]).is_err());
+}
+
+#[test]
 fn a_run_resumed_from_its_snapshot_equals_the_uninterrupted_run() {
     for trainable in [Trainable::Head, Trainable::All] {
         let settings = tiny(trainable);
