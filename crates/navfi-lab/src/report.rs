@@ -32,8 +32,11 @@ pub struct ReportFiles {
     /// What the store measured, a sentence each with intervals: the largest effects, the
     /// fault-free points (with their steady exploitation and detections, where measured)
     /// and the largest paired differences a mitigation made. The right column of the
-    /// "paper vs navfi" page.
+    /// "paper vs navfi" page. Never empty for a store with trials: a campaign without a
+    /// fault-free point or mitigations says so, with its extremes.
     pub findings: Vec<String>,
+    /// Every point's summary, which the page's verdicts ([`crate::paper::verdict`]) read.
+    pub summaries: Vec<crate::summary::PointSummary>,
 }
 
 struct Figure {
@@ -128,9 +131,13 @@ pub fn write_report_with(
     let mut findings = largest_effects(&summaries, drone);
     findings.extend(fault_free_findings(&summaries, drone));
     findings.extend(mitigation_findings(&comparisons, drone));
+    if findings.is_empty() {
+        findings = extremes(&summaries, drone);
+    }
     Ok(ReportFiles {
         index,
         findings,
+        summaries,
         pictures: pictures
             .iter()
             .map(|p| (p.title.clone(), directory.join(&p.png)))
@@ -421,6 +428,43 @@ fn largest_effects(summaries: &[PointSummary], drone: bool) -> Vec<String> {
             )
         })
         .collect()
+}
+
+/// For a campaign with no fault-free point and no mitigation to compare against: that it
+/// has none, and its points of lowest and highest success (or Mean Safe Flight).
+fn extremes(summaries: &[PointSummary], drone: bool) -> Vec<String> {
+    let measure = |s: &PointSummary| match (drone, s.mean_distance) {
+        (true, Some(msf)) => msf,
+        _ => s.success,
+    };
+    let (what, unit, digits) = if drone {
+        ("Mean Safe Flight", " m", 2)
+    } else {
+        ("success", "", 2)
+    };
+    let mut measured: Vec<(&PointSummary, Interval)> = summaries
+        .iter()
+        .filter(|s| s.trials > 0)
+        .map(|s| (s, measure(s)))
+        .collect();
+    measured.sort_by(|a, b| a.1.estimate.total_cmp(&b.1.estimate));
+    let (Some(lowest), Some(highest)) = (measured.first(), measured.last()) else {
+        return Vec::new();
+    };
+    let sentence = |label: &str, (s, m): &(&PointSummary, Interval)| {
+        format!(
+            "{label} {what}: {} at {:.digits$}{unit} [{:.digits$}, {:.digits$}] ({} trials)",
+            s.key, m.estimate, m.low, m.high, s.trials
+        )
+    };
+    vec![
+        format!(
+            "no fault-free point in this campaign: its {} points compare with each other",
+            measured.len()
+        ),
+        sentence("lowest", lowest),
+        sentence("highest", highest),
+    ]
 }
 
 /// A sentence on each fault-free point: its success (or Mean Safe Flight), and in training

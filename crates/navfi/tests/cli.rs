@@ -1694,3 +1694,35 @@ fn a_finished_store_in_a_read_only_folder_runs_again_from_the_command_line() {
     mode(0o755).unwrap();
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn reproduce_judges_each_claim_by_its_rules_and_states_the_files_repetitions() {
+    let dir = scratch("reproduce");
+    let out = dir.to_str().unwrap();
+    succeeds(&["reproduce", "--quick", "--only", "fig4b,fig7a", "-o", out]);
+    let page = std::fs::read_to_string(dir.join("index.html")).unwrap();
+    assert!(page.contains("<th>verdict, by rule</th>"), "{page}");
+    // The banner says what the files ask for, not a number typed in.
+    assert!(
+        page.contains("(the campaign files ask for 1000 a point for fig4b, fig7a)"),
+        "{page}"
+    );
+    let rows: Vec<&str> = page.split("<tr><td>").skip(1).collect();
+    assert_eq!(rows.len(), 2);
+    for row in &rows {
+        assert!(!row.contains("<ul></ul>"), "an empty cell: {row}");
+        let verdict = ["holds", "partly", "differs", "not measured"]
+            .iter()
+            .any(|v| row.contains(&format!("<b>{v}</b>")));
+        assert!(verdict, "{row}");
+    }
+    // fig4b's table stores more 0 bits than 1 bits, at any repetitions.
+    assert!(rows[0].contains("the trained table stores more 0 bits than 1 bits: holds"));
+    // fig7a has no fault-free point: its cell says what its points compare with.
+    assert!(
+        rows[1].contains("no fault-free point in this campaign"),
+        "{}",
+        rows[1]
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
