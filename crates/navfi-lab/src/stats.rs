@@ -16,6 +16,28 @@ pub struct Interval {
     pub n: u64,
 }
 
+/// A p-value as a reader expects it: two decimals from 0.1 (`1.0`, `0.35`), one
+/// significant digit down to 0.001 (`0.003`), then scientific with two (`2.7e-146`).
+pub fn p_value_text(p: f64) -> String {
+    if !p.is_finite() {
+        return format!("{p}");
+    }
+    if p >= 0.1 {
+        let text = format!("{p:.2}");
+        let text = text.trim_end_matches('0');
+        if text.ends_with('.') {
+            format!("{text}0")
+        } else {
+            text.to_string()
+        }
+    } else if p >= 0.001 {
+        let decimals = (-p.log10().floor()) as usize;
+        format!("{p:.decimals$}")
+    } else {
+        format!("{p:.1e}")
+    }
+}
+
 impl Interval {
     /// Half the width.
     pub fn half_width(&self) -> f64 {
@@ -213,6 +235,19 @@ pub fn normal_cdf(x: f64) -> f64 {
     }
 }
 
+impl Interval {
+    /// The interval with its ends inside the metric's domain `[low, high]` (a t interval of
+    /// a non-negative count can reach below 0, one of a fraction above 1; the estimate, a
+    /// mean of values in the domain, is already inside).
+    pub fn within(self, low: f64, high: f64) -> Self {
+        Self {
+            low: self.low.clamp(low, high),
+            high: self.high.clamp(low, high),
+            ..self
+        }
+    }
+}
+
 /// The mean of `values` with a Student-t interval at `confidence` (the t quantile by the
 /// Cornish-Fisher expansion in 1/df, good to about 1e-3 from df = 3). NaN values are left
 /// out; with fewer than 2 values the interval is the estimate itself.
@@ -297,6 +332,16 @@ pub fn leveugle_sample_size(margin: f64, confidence: f64, population: Option<u64
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn p_values_read_as_written_in_papers() {
+        assert_eq!(p_value_text(1.0), "1.0");
+        assert_eq!(p_value_text(0.35), "0.35");
+        assert_eq!(p_value_text(0.5), "0.5");
+        assert_eq!(p_value_text(0.003), "0.003");
+        assert_eq!(p_value_text(0.0123), "0.01");
+        assert_eq!(p_value_text(2.7e-146), "2.7e-146");
+    }
 
     #[test]
     fn normal_quantiles_are_right() {

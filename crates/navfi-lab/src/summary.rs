@@ -246,7 +246,8 @@ fn summarize_point(
                             .map(|&v| v as f64)
                     })
                     .collect();
-                mean_interval(&at, CONFIDENCE)
+                // A training episode's reward is -1, 0 or 1.
+                mean_interval(&at, CONFIDENCE).within(-1.0, 1.0)
             })
             .collect()
     });
@@ -262,24 +263,29 @@ fn summarize_point(
                 CONFIDENCE,
             )
         }),
-        mean_reward: training
-            .then(|| mean_interval(&values(&|r| r.metrics.mean_reward), CONFIDENCE)),
+        mean_reward: training.then(|| {
+            mean_interval(&values(&|r| r.metrics.mean_reward), CONFIDENCE).within(-1.0, 1.0)
+        }),
         converged: training.then(|| wilson(converge_times.len() as u64, n, CONFIDENCE)),
         episodes_to_converge: (training && !converge_times.is_empty())
-            .then(|| mean_interval(&converge_times, CONFIDENCE)),
+            .then(|| mean_interval(&converge_times, CONFIDENCE).within(0.0, f64::INFINITY)),
         steady: steady_measured.then(|| wilson(steady_times.len() as u64, n, CONFIDENCE)),
         episodes_to_steady: (steady_measured && !steady_times.is_empty())
-            .then(|| mean_interval(&steady_times, CONFIDENCE)),
-        faults_applied: mean_interval(&values(&|r| Some(r.faults_applied as f64)), CONFIDENCE),
-        success_rate_mean: mean_interval(&values(&|r| Some(r.metrics.success_rate)), CONFIDENCE),
+            .then(|| mean_interval(&steady_times, CONFIDENCE).within(0.0, f64::INFINITY)),
+        faults_applied: mean_interval(&values(&|r| Some(r.faults_applied as f64)), CONFIDENCE)
+            .within(0.0, f64::INFINITY),
+        success_rate_mean: mean_interval(&values(&|r| Some(r.metrics.success_rate)), CONFIDENCE)
+            .within(0.0, 1.0),
         zero_to_one_ratio: (!ratios.is_empty())
             .then(|| ratios.iter().sum::<f64>() / ratios.len() as f64),
         histogram,
         reward_curve,
-        mean_exploration: training
-            .then(|| mean_interval(&values(&|r| r.metrics.mean_exploration), CONFIDENCE)),
-        max_late_exploration: training
-            .then(|| mean_interval(&values(&|r| r.metrics.max_late_exploration), CONFIDENCE)),
+        mean_exploration: training.then(|| {
+            mean_interval(&values(&|r| r.metrics.mean_exploration), CONFIDENCE).within(0.0, 1.0)
+        }),
+        max_late_exploration: training.then(|| {
+            mean_interval(&values(&|r| r.metrics.max_late_exploration), CONFIDENCE).within(0.0, 1.0)
+        }),
         mean_distance: trials[0]
             .metrics
             .distance
@@ -306,6 +312,7 @@ fn summarize_point(
                 &values(&|r| r.metrics.detections.map(f64::from)),
                 CONFIDENCE,
             )
+            .within(0.0, f64::INFINITY)
         }),
     }
 }

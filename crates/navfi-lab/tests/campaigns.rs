@@ -540,14 +540,38 @@ fn the_report_has_every_figure_with_its_csv() {
         );
     }
     assert!(texts.iter().all(|t| t.0 >= 12.0), "small text: {texts:?}");
-    // Heatmaps carry their colour bar, its scale the data's range.
+    // Heatmaps carry their colour bar, a rate's over its whole domain, 0 to 1.
     let heatmap = files
         .figures
         .iter()
         .find(|f| f.0.contains("flip transient-m"))
         .unwrap();
     let svg = std::fs::read_to_string(&heatmap.1).unwrap();
-    assert!(svg.contains("colours span") && svg.contains("the data&apos;s range"));
+    assert!(svg.contains("a rate&apos;s") && svg.contains("range, 0 to 1"));
+    assert!(svg.contains("\n0.00\n") && svg.contains("\n1.00\n"));
+    // Every figure also as a PNG at print resolution, its pixels those of the SVG.
+    for (title, svg, _) in &files.figures {
+        let png = svg.with_extension("png");
+        let decoder =
+            png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&png).unwrap()));
+        let info = decoder.read_info().unwrap();
+        let width: u32 = std::fs::read_to_string(svg)
+            .unwrap()
+            .split("width=\"")
+            .nth(1)
+            .unwrap()
+            .split('"')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        let expected = (width as f32 * navfi_lab::plot::PNG_SCALE).round() as u32;
+        assert!(
+            info.info().width.abs_diff(expected) <= 1,
+            "{title}: {} px",
+            info.info().width
+        );
+    }
     // Every cell has its interval as a tooltip.
     let cells = std::fs::read_to_string(&heatmap.2).unwrap().lines().count() - 1;
     assert_eq!(svg.matches("<title>").count(), cells);
