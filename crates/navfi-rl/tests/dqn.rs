@@ -199,7 +199,7 @@ fn parameter_digest(policy: &DqnPolicy) -> u64 {
 
 #[test]
 fn each_optimizer_gives_its_pinned_run() {
-    // Pinned: Adam's run is navfi 0.1's, LazyAdam's that of the falling step size (the
+    // Pinned: Adam's run is navfi's before LazyAdam became the default, LazyAdam's that of the falling step size (the
     // defaults on the 10 x 10 maps), and the last the present defaults'. A change of any
     // number is a change of results, to be said and re-run, not re-pinned quietly.
     let world =

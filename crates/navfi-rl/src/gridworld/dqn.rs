@@ -3,8 +3,8 @@
 //!
 //! The online network's buffers are the fault sites (`fc1.weights`, `fc1.bias`,
 //! `fc2.weights`, `fc2.bias`, `input`, `fc1.activation`, `output`; see `navfi_nn::mlp`).
-//! Weights default to 8 bits (Q(1,0,7)) and are updated by LazyAdam (or Adam, as navfi 0.1
-//! did: [`DqnSettings::optimizer`]) with stochastic rounding
+//! Weights default to 8 bits (Q(1,0,7)) and are updated by LazyAdam (or Adam, as navfi did
+//! before LazyAdam became the default: [`DqnSettings::optimizer`]) with stochastic rounding
 //! (most updates are far below half a step); inference buffers default to Q(1,3,12), fine
 //! enough that Q-values a few hundredths apart stay apart. The target network is a separate
 //! memory and has no faults. Acting (in training and evaluation) goes through the fault
@@ -77,7 +77,7 @@ pub struct DqnSettings {
     /// The optimizer that updates the online network. The default, LazyAdam, moves only
     /// the first layer's columns of the states in a batch (a trial on `middle` about 1.4x
     /// faster than with Adam; see benches/README.md). It does not reproduce the results of
-    /// navfi 0.1, which used Adam: `optimizer = "adam"` in a campaign does.
+    /// navfi before this default, which used Adam: `optimizer = "adam"` in a campaign does.
     pub optimizer: OptimizerKind,
     /// The optimizer's step size.
     pub learning_rate: f32,

@@ -58,7 +58,7 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 0.9)]
     discount: f32,
     /// The DQN's optimizer: lazy-adam (default: only the first layer's columns of the states
-    /// in a batch move), adam (every weight every step, as navfi before 0.2) or sgd.
+    /// in a batch move), adam (every weight every step, as navfi before LazyAdam became the default) or sgd.
     #[arg(long, value_parser = ["lazy-adam", "adam", "sgd"])]
     optimizer: Option<String>,
     /// How table writes round (tabular only; DQN weights always round stochastically).
