@@ -156,8 +156,11 @@ pub fn paired(
             only_baseline,
             only_mitigated,
             mcnemar_p: mcnemar(only_baseline, only_mitigated),
-            success_difference: mean_interval(&differences, CONFIDENCE),
-            reward_difference: (!rewards.is_empty()).then(|| mean_interval(&rewards, CONFIDENCE)),
+            // A difference of successes (0 or 1 each) lies in [-1, 1], of mean rewards in
+            // [-2, 2].
+            success_difference: mean_interval(&differences, CONFIDENCE).within(-1.0, 1.0),
+            reward_difference: (!rewards.is_empty())
+                .then(|| mean_interval(&rewards, CONFIDENCE).within(-2.0, 2.0)),
             distance_difference: (!distances.is_empty())
                 .then(|| mean_interval(&distances, CONFIDENCE)),
         });
