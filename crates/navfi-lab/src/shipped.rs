@@ -6,7 +6,7 @@ use crate::campaign::{Campaign, GridAgent, Stage, System};
 use crate::error::Result;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-pub const CAMPAIGNS: [(&str, &str); 40] = [
+pub const CAMPAIGNS: [(&str, &str); 42] = [
     ("fig4a", include_str!("../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../campaigns/fig4b.toml")),
     (
@@ -73,6 +73,14 @@ pub const CAMPAIGNS: [(&str, &str); 40] = [
     (
         "guard-profile",
         include_str!("../../../campaigns/guard-profile.toml"),
+    ),
+    (
+        "robust-gridworld",
+        include_str!("../../../campaigns/robust-gridworld.toml"),
+    ),
+    (
+        "robust-gridworld-standard",
+        include_str!("../../../campaigns/robust-gridworld-standard.toml"),
     ),
     (
         "steady-tabular-low",

@@ -481,3 +481,46 @@ fn a_transient_fault_leaves_the_episodes_before_it_as_the_fault_free_run() {
     );
     assert_ne!(clean.episode_rewards[500..], faulty.episode_rewards[500..]);
 }
+
+/// Random bit error training: the same seed gives the same policy, another from plain
+/// training's (its learning passes saw flips), every weight inside the clip bound, and the
+/// policy still solves the map fault-free.
+#[test]
+fn robust_training_learns_through_fresh_flips_within_its_clip_bound() {
+    use navfi_rl::gridworld::dqn::RobustTraining;
+    let world = world("low");
+    let plain = trained(&world, &DqnSettings::default()).0.policy;
+    let settings = DqnSettings {
+        robust: Some(RobustTraining {
+            ber: 0.01,
+            clip: Some(0.5),
+        }),
+        ..DqnSettings::default()
+    };
+    let (run, rollout) = trained(&world, &settings);
+    assert!(rollout.success, "{rollout:?}");
+    let again = trained(&world, &settings).0.policy;
+    assert_eq!(parameter_digest(&run.policy), parameter_digest(&again));
+    assert_ne!(parameter_digest(&run.policy), parameter_digest(&plain));
+    for buffer in run.policy.network().parameters() {
+        assert!(
+            buffer.values().iter().all(|v| v.abs() <= 0.5),
+            "{} leaves the clip bound",
+            buffer.name()
+        );
+    }
+    // Out of range: refused, naming the key and the range.
+    for (ber, clip) in [
+        (0.0, None),
+        (0.6, None),
+        (0.01, Some(0.0)),
+        (0.01, Some(2.0)),
+    ] {
+        let bad = DqnSettings {
+            robust: Some(RobustTraining { ber, clip }),
+            ..DqnSettings::default()
+        };
+        let error = bad.validate().unwrap_err().to_string();
+        assert!(error.contains("robust."), "{error}");
+    }
+}

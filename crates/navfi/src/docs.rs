@@ -109,10 +109,13 @@ fn accepted_keys(text: &str) -> Vec<String> {
     let error = navfi_lab::campaign::Campaign::parse(text, "keys.toml", |_| Err("none".into()))
         .expect_err("an unknown key is refused")
         .to_string();
+    // serde writes "expected one of `a`, `b`", "expected `a` or `b`" or "expected `a`".
     let (_, list) = error
         .split_once("expected one of ")
+        .or_else(|| error.split_once("expected "))
         .unwrap_or_else(|| panic!("no key list in {error}"));
     list.split(", ")
+        .flat_map(|part| part.split(" or "))
         .map(|key| key.trim().trim_matches('`').to_string())
         .collect()
 }
@@ -134,6 +137,10 @@ fn every_campaign_key_is_in_the_reference() {
         (
             "system.observation",
             format!("{head}observation = {{ unknown_key = 1 }}\n"),
+        ),
+        (
+            "system.robust",
+            format!("{head}agent = \"dqn\"\nrobust = {{ ber = 0.01, unknown_key = 1 }}\n"),
         ),
         (
             "evaluation",

@@ -1,5 +1,6 @@
 //! Seconds a DQN Grid World training trial takes on one thread, as a campaign runs it, with
-//! each optimizer (LazyAdam, the default, beside Adam, the path before it).
+//! each optimizer (LazyAdam, the default, beside Adam, the path before it), and with robust
+//! learning (LazyAdam, fresh flips at BER 1e-2 in every learning pass) beside it.
 
 use super::{failed, median};
 use crate::error::Result;
@@ -16,6 +17,9 @@ use std::time::Instant;
 pub struct DqnTiming {
     /// `lazy-adam` or `adam`.
     pub optimizer: &'static str,
+    /// The training BER of robust learning; `None`: plain training.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub robust_ber: Option<f64>,
     /// Median seconds a trial (1000 episodes and the greedy evaluation), one thread.
     pub dqn_trial_seconds: f64,
     /// Every round's seconds.
@@ -40,21 +44,35 @@ pub struct DqnReport {
     pub episodes: u32,
     /// The trial's seed value.
     pub seed: u64,
-    /// LazyAdam, then Adam.
+    /// LazyAdam, then Adam, then LazyAdam with robust learning.
     pub timings: Vec<DqnTiming>,
     /// Adam's median over LazyAdam's: how much faster the default is.
     pub speedup: f64,
+    /// Robust learning's median over plain LazyAdam's: what the fresh flips cost a trial.
+    pub robust_overhead: f64,
 }
+
+/// The training BER robust learning is timed at (issue 39's goal: within 1.3x of plain).
+pub const ROBUST_BENCH_BER: f64 = 0.01;
 
 /// Times `rounds` (at least 1) fault-free default DQN trials on the middle map (seed 1) with
 /// each optimizer, alternating which goes first by round, after one untimed warm-up each.
 pub fn bench_dqn(rounds: u32) -> Result<DqnReport> {
     let world = GridWorld::new(shipped_map("middle").expect("shipped"));
     let seed = TrialSeed::from_value(1);
-    let optimizers = [OptimizerKind::LazyAdam, OptimizerKind::Adam];
-    let trial = |optimizer: OptimizerKind| -> Result<(f64, u64, bool)> {
+    let robust = Some(navfi_rl::gridworld::dqn::RobustTraining {
+        ber: ROBUST_BENCH_BER,
+        clip: None,
+    });
+    let optimizers = [
+        (OptimizerKind::LazyAdam, None),
+        (OptimizerKind::Adam, None),
+        (OptimizerKind::LazyAdam, robust),
+    ];
+    let trial = |(optimizer, robust)| -> Result<(f64, u64, bool)> {
         let settings = DqnSettings {
             optimizer,
+            robust,
             ..DqnSettings::default()
         };
         let start = Instant::now();
@@ -77,7 +95,7 @@ pub fn bench_dqn(rounds: u32) -> Result<DqnReport> {
         }
     }
     let settings = DqnSettings::default();
-    for (k, &optimizer) in optimizers.iter().enumerate() {
+    for (k, &(optimizer, robust)) in optimizers.iter().enumerate() {
         let dqn_trial_seconds = median(&seconds[k]);
         let (environment_steps, success) = outcome[k];
         // Training learns at every `learn_every`-th environment step once the replay holds
@@ -87,6 +105,7 @@ pub fn bench_dqn(rounds: u32) -> Result<DqnReport> {
         let learning_steps = (environment_steps / every).saturating_sub((first - 1) / every);
         timings.push(DqnTiming {
             optimizer: optimizer.name(),
+            robust_ber: robust.map(|r| r.ber),
             dqn_trial_seconds,
             rounds: seconds[k].clone(),
             learning_steps_per_second: learning_steps as f64 / dqn_trial_seconds,
@@ -100,6 +119,7 @@ pub fn bench_dqn(rounds: u32) -> Result<DqnReport> {
         episodes: settings.episodes,
         seed: seed.value(),
         speedup: timings[1].dqn_trial_seconds / timings[0].dqn_trial_seconds,
+        robust_overhead: timings[2].dqn_trial_seconds / timings[0].dqn_trial_seconds,
         timings,
     })
 }

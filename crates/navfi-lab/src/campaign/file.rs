@@ -63,6 +63,8 @@ pub(super) struct SystemTable {
     pub(super) fine_tune_iterations: Option<Spanned<u64>>,
     pub(super) warmup: Option<Spanned<u64>>,
     pub(super) ramp_end: Option<Spanned<u64>>,
+    /// DQN: bit-error-robust learning (`robust = { ber = 0.01, clip = 0.5 }`).
+    pub(super) robust: Option<Spanned<RobustTable>>,
     // A Gymnasium campaign's environment and episode rules (see `campaign::gymnasium`).
     pub(super) id: Option<Spanned<String>>,
     pub(super) module: Option<Spanned<String>>,
@@ -74,6 +76,14 @@ pub(super) struct SystemTable {
     pub(super) step_cap: Option<Spanned<u32>>,
     pub(super) success: Option<Spanned<String>>,
     pub(super) metrics: Option<Spanned<Vec<String>>>,
+}
+
+/// A DQN's random bit error training: the training BER and the optional clip bound.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RobustTable {
+    pub(super) ber: f64,
+    pub(super) clip: Option<f32>,
 }
 
 /// A Gymnasium campaign's declared observation preprocessing.

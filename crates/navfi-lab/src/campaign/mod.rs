@@ -527,7 +527,7 @@ impl GridAgent {
                  activations {}; {} step size {} ({} at the last episode, falling after \
                  exploration settles); batch {}, replay {}, a learning step every {} steps, \
                  target sync every {}; ties within {} (at the start rate) to {} (at the steady \
-                 rate) explored at random",
+                 rate) explored at random{}",
                 s.hidden,
                 s.weight_format,
                 s.activation_format,
@@ -542,7 +542,17 @@ impl GridAgent {
                 s.learn_every,
                 s.target_sync,
                 s.tie_tolerance,
-                s.final_tie_tolerance
+                s.final_tie_tolerance,
+                match s.robust {
+                    Some(r) => format!(
+                        "; robust learning: every learning pass on the weights with fresh flips \
+                         at BER {}{}",
+                        r.ber,
+                        r.clip
+                            .map_or_else(String::new, |c| format!(", weights clipped to +-{c}"))
+                    ),
+                    None => String::new(),
+                }
             ),
             Self::Imported(s) => format!(
                 "a user's network {} (fnv1a64 {}), the state fed {}, 4 outputs as the Q-values \

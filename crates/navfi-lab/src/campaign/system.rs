@@ -645,7 +645,7 @@ pub(super) fn training_keys(table: &SystemTable) -> Vec<(&'static str, Option<Ra
     keys
 }
 
-fn dqn_keys(table: &SystemTable) -> [(&'static str, Option<Range<usize>>); 9] {
+fn dqn_keys(table: &SystemTable) -> [(&'static str, Option<Range<usize>>); 10] {
     [
         ("hidden", at(&table.hidden)),
         ("optimizer", at(&table.optimizer)),
@@ -656,6 +656,7 @@ fn dqn_keys(table: &SystemTable) -> [(&'static str, Option<Range<usize>>); 9] {
         ("learn_every", at(&table.learn_every)),
         ("target_sync", at(&table.target_sync)),
         ("replay_reward_format", at(&table.replay_reward_format)),
+        ("robust", at(&table.robust)),
     ]
 }
 
@@ -739,6 +740,35 @@ fn dqn_settings(table: &SystemTable, source: &Source) -> Result<DqnSettings> {
     set(&table.target_sync, &mut settings.target_sync);
     settings.replay_reward_format =
         parse_format_key(&table.replay_reward_format, "replay_reward_format", source)?;
+    if let Some(robust) = &table.robust {
+        let given = robust.get_ref();
+        let training = navfi_rl::gridworld::dqn::RobustTraining {
+            ber: given.ber,
+            clip: given.clip,
+        };
+        // Checked here, where the error can name the key, its line and the range.
+        training
+            .validate(settings.weight_format)
+            .map_err(|e| match e {
+                navfi_rl::Error::BadSetting {
+                    name,
+                    value,
+                    reason,
+                } => source.error(
+                    robust.span(),
+                    format!(
+                        "system.{name} = {value}: {reason}{}",
+                        if name == "robust.clip" {
+                            format!(" ({})", settings.weight_format)
+                        } else {
+                            String::new()
+                        }
+                    ),
+                ),
+                other => setting_error(table, source, other),
+            })?;
+        settings.robust = Some(training);
+    }
     settings
         .validate()
         .map_err(|e| setting_error(table, source, e))?;

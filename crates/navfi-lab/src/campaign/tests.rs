@@ -629,3 +629,58 @@ fn an_exact_count_past_the_selected_bits_is_refused_when_parsed() {
         .is_ok()
     );
 }
+
+#[test]
+fn a_dqn_learns_robustly_when_asked_and_out_of_range_settings_are_refused() {
+    let dqn = "agent = \"dqn\"\n";
+    let sweep = "\n[[sweep]]\nmodel = \"none\"\n";
+    let plain = parse(&with(&format!("{dqn}{sweep}"))).unwrap();
+    let robust = parse(&with(&format!(
+        "{dqn}robust = {{ ber = 0.01, clip = 0.5 }}\n{sweep}"
+    )))
+    .unwrap();
+    let settings = |c: &Campaign| match &c.system {
+        System::GridWorld(GridWorldSystem {
+            agent: GridAgent::Dqn(settings),
+            ..
+        }) => settings.clone(),
+        _ => panic!("a DQN campaign"),
+    };
+    assert_eq!(settings(&plain).robust, None);
+    assert_eq!(
+        settings(&robust).robust,
+        Some(navfi_rl::gridworld::dqn::RobustTraining {
+            ber: 0.01,
+            clip: Some(0.5)
+        })
+    );
+    // Another learning, another digest; without the key the stored settings are as before.
+    assert_ne!(plain.digest(), robust.digest());
+    assert!(!serde_json::to_string(&plain).unwrap().contains("robust"));
+    for (given, said) in [
+        (
+            "{ ber = 0.7 }",
+            "system.robust.ber = 0.7: must be in (0, 0.5]",
+        ),
+        (
+            "{ ber = 0.0 }",
+            "system.robust.ber = 0: must be in (0, 0.5]",
+        ),
+        (
+            "{ ber = 0.01, clip = 0.0 }",
+            "system.robust.clip = 0: must be positive",
+        ),
+        ("{ ber = 0.01, clip = 2.0 }", "largest magnitude (Q(1,0,7))"),
+    ] {
+        let (line, message) = error_at(&with(&format!("{dqn}robust = {given}\n{sweep}")));
+        assert_eq!(line, 10, "{message}");
+        assert!(message.contains(said), "{message}");
+    }
+    let (_, message) = error_at(&with(&format!(
+        "agent = \"tabular\"\nrobust = {{ ber = 0.01 }}\n{sweep}"
+    )));
+    assert!(
+        message.contains("system.robust: a DQN setting"),
+        "{message}"
+    );
+}

@@ -117,6 +117,49 @@ pub struct DqnSettings {
     /// Adaptive exploration-rate adjustment around `epsilon` (the paper's training
     /// mitigation; its NN settings are [`AdaptiveSettings::neural`]); `None`: the schedule.
     pub adaptive: Option<AdaptiveSettings>,
+    /// Bit-error-robust learning (random bit error training, Stutz et al., MLSys 2021):
+    /// `None`, plain training. Left out of the stored settings when `None`, so every other
+    /// campaign's digest and records stand.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub robust: Option<RobustTraining>,
+}
+
+/// Random bit error training (RandBET): every learning step computes its forward and
+/// backward pass on a copy of the online network's quantized parameters with fresh bit
+/// flips at `ber` (each bit of every weight and bias flipped with that probability, drawn
+/// from the trial's own `"robust"` stream), and the optimizer updates the clean
+/// parameters with those gradients. With `clip`, every parameter is kept in `[-clip,
+/// clip]` after each update (weight clipping), so a flip of a high bit moves a weight less
+/// relative to the others. The acting passes (the behaviour policy) stay clean.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobustTraining {
+    /// The training bit error rate, in (0, 0.5].
+    pub ber: f64,
+    /// The clip bound, positive and within the weight format's range; `None`: no clipping.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clip: Option<f32>,
+}
+
+impl RobustTraining {
+    /// [`crate::Error::BadSetting`] for a BER outside (0, 0.5] or a clip bound that is not
+    /// positive or is larger than `weights`' range.
+    pub fn validate(&self, weights: Format) -> Result<()> {
+        if !(self.ber > 0.0 && self.ber <= 0.5) {
+            return bad_setting("robust.ber", self.ber.to_string(), "must be in (0, 0.5]");
+        }
+        if let Some(clip) = self.clip {
+            let range = weights.max_value().min(-weights.min_value()) as f32;
+            if !(clip.is_finite() && clip > 0.0 && clip <= range) {
+                return bad_setting(
+                    "robust.clip",
+                    clip.to_string(),
+                    "must be positive and at most the weight format's largest magnitude",
+                );
+            }
+        }
+        Ok(())
+    }
 }
 
 impl Default for DqnSettings {
@@ -142,6 +185,7 @@ impl Default for DqnSettings {
             tie_tolerance: 0.5,
             final_tie_tolerance: 0.1,
             adaptive: None,
+            robust: None,
         }
     }
 }
@@ -224,6 +268,9 @@ impl DqnSettings {
         }
         if self.target_sync == 0 {
             return bad_setting("target_sync", "0".into(), "must be at least 1");
+        }
+        if let Some(robust) = &self.robust {
+            robust.validate(self.weight_format)?;
         }
         self.caps.validate()?;
         self.epsilon.validate()
@@ -571,6 +618,19 @@ impl TargetNetwork {
     }
 }
 
+/// Writes every parameter of `network` outside `[-bound, bound]` as the bound, through its
+/// buffer (so stuck bits stay stuck).
+fn clip_parameters(network: &mut Mlp, bound: f32) {
+    for buffer in network.parameters_mut() {
+        for index in 0..buffer.len() {
+            let value = buffer.values()[index];
+            if value.abs() > bound {
+                buffer.write(index, &[value.clamp(-bound, bound)]);
+            }
+        }
+    }
+}
+
 /// The DQN learner's own memory beside the online network, as apart fault sites (see
 /// [`crate::learner`]): the target network, the exploration rate, the replay memory and
 /// the optimizer's moments, with which of them a run's faults reach: only those are
@@ -732,6 +792,35 @@ pub fn train_dqn(
         .map(|a| AdaptiveExploration::new(settings.epsilon, a));
     let mut exploration_rates = Vec::with_capacity(settings.episodes as usize);
     let is_state = |s: &[f32]| s[0] >= 0.0 && s[0] < states as f32;
+    // Robust learning: the noisy copy every learning step computes on, and its stream.
+    let mut robust = match settings.robust {
+        Some(r) => {
+            let noisy = policy.network.clone();
+            let flips: navfi_core::FaultSpec =
+                format!("flip:ber={}", r.ber)
+                    .parse()
+                    .map_err(|_: navfi_core::Error| crate::Error::BadSetting {
+                        name: "robust.ber",
+                        value: r.ber.to_string(),
+                        reason: "must be in (0, 0.5]",
+                    })?;
+            let prepared =
+                flips
+                    .prepare(&noisy.parameters())
+                    .map_err(|source| crate::Error::Fault {
+                        spec: flips.to_string(),
+                        source,
+                    })?;
+            Some((
+                r,
+                noisy,
+                seed.stream("robust"),
+                prepared,
+                navfi_core::FaultList::new(),
+            ))
+        }
+        None => None,
+    };
     for episode in 0..settings.episodes as u64 {
         clock.episode = episode;
         let rate = adaptive
@@ -797,7 +886,20 @@ pub fn train_dqn(
                 }
                 hot.clear();
                 hot.extend(picked.iter().map(|t| t.map_or(0, |t| t.state)));
-                policy.network.forward_batch_one_hot(&hot, &mut cache);
+                // The network this step's passes run on: the online one, or (robust
+                // learning) a copy of it with fresh flips in its parameters.
+                let learner = match &mut robust {
+                    Some((_, noisy, stream, flips, applied)) => {
+                        noisy.copy_parameters_from(&policy.network);
+                        applied.clear();
+                        flips
+                            .inject(&mut noisy.parameters_mut(), stream, applied)
+                            .expect("prepared for these parameters");
+                        noisy
+                    }
+                    None => &mut policy.network,
+                };
+                learner.forward_batch_one_hot(&hot, &mut cache);
                 targets.copy_from_slice(cache.output());
                 for (b, t) in picked.iter().enumerate() {
                     let Some(t) = t else { continue };
@@ -809,10 +911,19 @@ pub fn train_dqn(
                     targets[b * ACTIONS + t.action as usize] = t.reward + future;
                 }
                 loss::huber(cache.output(), &targets, 1.0, &mut grad);
-                policy.network.backward(&cache, &grad, &mut gradients);
+                learner.backward(&cache, &grad, &mut gradients);
                 policy
                     .network
                     .apply(&mut optimizer, &gradients, &mut agent_rng);
+                if let Some((
+                    RobustTraining {
+                        clip: Some(bound), ..
+                    },
+                    ..,
+                )) = &robust
+                {
+                    clip_parameters(&mut policy.network, *bound);
+                }
                 if memory.moments_struck {
                     memory.moments.store_from(&mut optimizer);
                 }

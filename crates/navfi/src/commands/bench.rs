@@ -160,8 +160,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                     .rounds
                     .iter()
                     .fold((f64::MAX, 0.0f64), |(l, h), &s| (l.min(s), h.max(s)));
+                let robust = t
+                    .robust_ber
+                    .map_or_else(String::new, |b| format!(", robust BER {b}"));
                 println!(
-                    "dqn ({}): {:.3} s a trial [{low:.3}, {high:.3}] over {} rounds, {:.0} learning steps/s, {} environment steps, goal reached: {}",
+                    "dqn ({}{robust}): {:.3} s a trial [{low:.3}, {high:.3}] over {} rounds, {:.0} learning steps/s, {} environment steps, goal reached: {}",
                     t.optimizer,
                     t.dqn_trial_seconds,
                     t.rounds.len(),
@@ -170,7 +173,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                     t.success
                 );
             }
-            println!("lazy-adam is {:.2}x adam", report.speedup);
+            println!(
+                "lazy-adam is {:.2}x adam; robust learning costs {:.2}x a plain trial",
+                report.speedup, report.robust_overhead
+            );
         }
         Command::Render(a) => {
             let threads = a.threads.unwrap_or_else(default_threads);
