@@ -1726,3 +1726,49 @@ fn reproduce_judges_each_claim_by_its_rules_and_states_the_files_repetitions() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn gridworld_train_learns_robustly_and_refuses_a_training_ber_out_of_range() {
+    let trained = json(&[
+        "gridworld",
+        "train",
+        "--map",
+        "low",
+        "--agent",
+        "dqn",
+        "--robust-ber",
+        "0.01",
+        "--robust-clip",
+        "0.5",
+        "--json",
+    ]);
+    assert_eq!(trained["success"], true, "{trained}");
+    assert_eq!(trained["settings"]["robust"]["ber"], 0.01);
+    assert_eq!(trained["settings"]["robust"]["clip"], 0.5);
+    let plain = json(&[
+        "gridworld",
+        "train",
+        "--map",
+        "low",
+        "--agent",
+        "dqn",
+        "--json",
+    ]);
+    assert!(plain["settings"].get("robust").is_none(), "{plain}");
+    let out = navfi(&[
+        "gridworld",
+        "train",
+        "--map",
+        "low",
+        "--agent",
+        "dqn",
+        "--robust-ber",
+        "0.7",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        said.contains("--robust-ber") && said.contains("(0, 0.5]"),
+        "{said}"
+    );
+}

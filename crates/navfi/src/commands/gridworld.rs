@@ -61,6 +61,14 @@ pub struct TrainArgs {
     /// in a batch move), adam (every weight every step, as navfi before LazyAdam became the default) or sgd.
     #[arg(long, value_parser = ["lazy-adam", "adam", "sgd"])]
     optimizer: Option<String>,
+    /// DQN: train robustly, every learning pass on the weights with fresh bit flips at
+    /// this BER, in (0, 0.5] (random bit error training; the update on the clean weights).
+    #[arg(long)]
+    robust_ber: Option<f64>,
+    /// DQN, with --robust-ber: keep every weight in [-C, C] after each update (positive, at
+    /// most the weight format's largest magnitude).
+    #[arg(long, requires = "robust_ber")]
+    robust_clip: Option<f32>,
     /// How table writes round (tabular only; DQN weights always round stochastically).
     #[arg(long, value_parser = ["stochastic", "nearest"])]
     rounding: Option<String>,
@@ -117,6 +125,11 @@ fn agent(world: &GridWorld, args: &TrainArgs) -> anyhow::Result<(GridAgent, Stri
                 "--optimizer is a DQN setting: the tabular agent updates its table directly",
             ));
         }
+        if args.robust_ber.is_some() {
+            return Err(input(
+                "--robust-ber is a DQN setting: robust learning perturbs a network's weights",
+            ));
+        }
         let settings = TabularSettings {
             episodes: args.episodes,
             learning_rate: args.learning_rate.unwrap_or(0.3),
@@ -157,15 +170,27 @@ fn agent(world: &GridWorld, args: &TrainArgs) -> anyhow::Result<(GridAgent, Stri
             Some(word) => word.parse().map_err(input)?,
             None => defaults.optimizer,
         },
+        robust: args
+            .robust_ber
+            .map(|ber| navfi_rl::gridworld::dqn::RobustTraining {
+                ber,
+                clip: args.robust_clip,
+            }),
         ..defaults
     };
-    settings.validate().map_err(|e| input(e.to_string()))?;
+    settings.validate().map_err(|e| {
+        input(
+            e.to_string()
+                .replace("robust.ber", "--robust-ber")
+                .replace("robust.clip", "--robust-clip"),
+        )
+    })?;
     settings
         .check_memory(world.states())
         .map_err(|e| input(format!("--map {}: {e}", args.map)))?;
     let description = format!(
         "DQN: {} one-hot inputs, {} hidden ReLU, 4 outputs; weights {}, activations {}; \
-         {} {} -> {}, batch {}, replay {}, target sync every {} updates, gamma {}",
+         {} {} -> {}, batch {}, replay {}, target sync every {} updates, gamma {}{}",
         world.states(),
         settings.hidden,
         settings.weight_format,
@@ -176,7 +201,16 @@ fn agent(world: &GridWorld, args: &TrainArgs) -> anyhow::Result<(GridAgent, Stri
         settings.batch,
         settings.replay_capacity,
         settings.target_sync,
-        settings.discount
+        settings.discount,
+        match settings.robust {
+            Some(r) => format!(
+                "; robust learning at BER {}{}",
+                r.ber,
+                r.clip
+                    .map_or_else(String::new, |c| format!(", weights clipped to +-{c}"))
+            ),
+            None => String::new(),
+        }
     );
     Ok((GridAgent::Dqn(settings), description))
 }
