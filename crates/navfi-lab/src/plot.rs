@@ -219,7 +219,7 @@ pub(crate) fn line_chart_svg(
             };
             let mut builder = ChartBuilder::on(&plot_area);
             builder
-                .caption(caption, ("sans-serif", 20))
+                .caption(&caption, ("sans-serif", title_font(&caption, SIZE.0)))
                 .margin(12)
                 .x_label_area_size(45)
                 .y_label_area_size(60);
@@ -339,6 +339,28 @@ fn draw_legend(
     Ok(())
 }
 
+/// The title's font size: 20, or smaller (down to 12) so a long title fits `width` pixels
+/// (a character of sans-serif text is about half its size wide; plotters writes 0.8 of it).
+fn title_font(title: &str, width: u32) -> u32 {
+    let room = width.saturating_sub(30) as f64;
+    let per_point = 0.8 * 0.55 * title.chars().count() as f64;
+    ((room / per_point.max(1.0)).floor() as u32).clamp(12, 20)
+}
+
+/// The smallest of 1, 2, 4, 5 and 10 times a power of ten at or above `value`: a colour
+/// bar's top whose quarters are short numbers.
+fn nice_ceiling(value: f64) -> f64 {
+    if !(value > 0.0 && value.is_finite()) {
+        return 1.0;
+    }
+    let power = 10f64.powi(value.log10().floor() as i32);
+    [1.0, 2.0, 4.0, 5.0, 10.0]
+        .into_iter()
+        .map(|m| m * power)
+        .find(|&top| top >= value * (1.0 - 1e-12))
+        .unwrap_or(10.0 * power)
+}
+
 /// Whether `value` is written in scientific notation (outside 1e-4 ..< 1e6).
 fn needs_scientific(value: f64) -> bool {
     value != 0.0 && value.is_finite() && !(-4..6).contains(&(value.abs().log10().floor() as i32))
@@ -397,7 +419,7 @@ pub fn compact(value: f64) -> String {
 pub enum ColourDomain {
     /// A rate's whole domain, 0 to 1, whatever the data.
     Rate,
-    /// From 0 to the largest value (a distance, a count).
+    /// From 0 to a round number at or just past the largest value (a distance, a count).
     FromZero,
 }
 
@@ -430,7 +452,7 @@ pub fn heatmap(
         .fold(0.0f64, f64::max);
     let (low, high) = match domain {
         ColourDomain::Rate => (0.0, 1.0),
-        ColourDomain::FromZero => (0.0, if largest > 0.0 { largest } else { 1.0 }),
+        ColourDomain::FromZero => (0.0, nice_ceiling(largest)),
     };
     let scaled = |v: f64| (v - low) / (high - low);
     let (plot_area, bar_area) = root.split_horizontally(SIZE.0 - 110);
@@ -438,7 +460,7 @@ pub fn heatmap(
     let root = plot_area;
     let (width, height) = (columns.len() as i32, rows.len() as i32);
     let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 20))
+        .caption(title, ("sans-serif", title_font(title, SIZE.0 - 110)))
         .margin(12)
         .x_label_area_size(45)
         .y_label_area_size(80)
@@ -577,7 +599,7 @@ fn colour_bar(
         .pos(Pos::new(HPos::Left, VPos::Top));
     let lines = match domain {
         ColourDomain::Rate => ["a rate's", "range, 0 to 1"],
-        ColourDomain::FromZero => ["from 0 to the", "largest value"],
+        ColourDomain::FromZero => ["from 0 to just", "past the largest"],
     };
     for (line, text) in lines.iter().enumerate() {
         area.draw(&Text::new(
@@ -650,7 +672,7 @@ pub fn histogram(
     root.fill(&WHITE).map_err(|e| plot_error(path, e))?;
     let (plot_area, legend_area) = root.split_horizontally(SIZE.0);
     let mut chart = ChartBuilder::on(&plot_area)
-        .caption(title, ("sans-serif", 20))
+        .caption(title, ("sans-serif", title_font(title, SIZE.0)))
         .margin(12)
         .x_label_area_size(45)
         .y_label_area_size(60)
@@ -860,6 +882,12 @@ mod tests {
         assert_eq!(decimals_for_step(0.25), 2);
         assert_eq!(decimals_for_step(0.5), 1);
         assert_eq!(decimals_for_step(50.0), 0);
+        assert_eq!(nice_ceiling(44.32), 50.0);
+        assert_eq!(nice_ceiling(0.9), 1.0);
+        assert_eq!(nice_ceiling(3.1), 4.0);
+        assert_eq!(nice_ceiling(200.0), 200.0);
+        assert_eq!(title_font("short", 760), 20);
+        assert!(title_font(&"x".repeat(90), 650) < 20);
         assert_eq!(compact(0.0), "0");
     }
 }
