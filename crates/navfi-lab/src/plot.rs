@@ -170,10 +170,15 @@ pub(crate) fn line_chart_svg(
     if !x_min.is_finite() {
         return Ok(String::new());
     }
+    // One x value (a single BER) sits in the middle of its axis.
     if x_max <= x_min {
-        x_max = if log_x { x_min * 10.0 } else { x_min + 1.0 };
-    }
-    if log_x {
+        let x = x_min;
+        (x_min, x_max) = if log_x {
+            (x / 3.0, x * 3.0)
+        } else {
+            (x - 0.5, x + 0.5)
+        };
+    } else if log_x {
         x_min /= 1.5;
         x_max *= 1.5;
     }
