@@ -618,6 +618,59 @@ impl TargetNetwork {
     }
 }
 
+/// Robust learning's copy of the online network: each learning step's passes run on it,
+/// its parameters the online ones with fresh flips at the training BER.
+struct NoisyTwin {
+    network: Mlp,
+    /// The trial's own `"robust"` stream, so the flips are the same run after run.
+    stream: navfi_core::TrialRng,
+    flips: navfi_core::PreparedFault,
+    applied: navfi_core::FaultList,
+    /// The bound parameters are clipped to after each update.
+    clip: Option<f32>,
+}
+
+impl NoisyTwin {
+    fn new(robust: RobustTraining, online: &Mlp, seed: TrialSeed) -> Result<Self> {
+        let network = online.clone();
+        let spec: navfi_core::FaultSpec =
+            format!("flip:ber={}", robust.ber)
+                .parse()
+                .map_err(|_: navfi_core::Error| crate::Error::BadSetting {
+                    name: "robust.ber",
+                    value: robust.ber.to_string(),
+                    reason: "must be in (0, 0.5]",
+                })?;
+        let flips = spec
+            .prepare(&network.parameters())
+            .map_err(|source| crate::Error::Fault {
+                spec: spec.to_string(),
+                source,
+            })?;
+        Ok(Self {
+            network,
+            stream: seed.stream("robust"),
+            flips,
+            applied: navfi_core::FaultList::new(),
+            clip: robust.clip,
+        })
+    }
+
+    /// The twin with `online`'s parameters and this step's fresh flips.
+    fn perturbed(&mut self, online: &Mlp) -> &mut Mlp {
+        self.network.copy_parameters_from(online);
+        self.applied.clear();
+        self.flips
+            .inject(
+                &mut self.network.parameters_mut(),
+                &mut self.stream,
+                &mut self.applied,
+            )
+            .expect("prepared for these parameters");
+        &mut self.network
+    }
+}
+
 /// Writes every parameter of `network` outside `[-bound, bound]` as the bound, through its
 /// buffer (so stuck bits stay stuck).
 fn clip_parameters(network: &mut Mlp, bound: f32) {
@@ -793,34 +846,10 @@ pub fn train_dqn(
     let mut exploration_rates = Vec::with_capacity(settings.episodes as usize);
     let is_state = |s: &[f32]| s[0] >= 0.0 && s[0] < states as f32;
     // Robust learning: the noisy copy every learning step computes on, and its stream.
-    let mut robust = match settings.robust {
-        Some(r) => {
-            let noisy = policy.network.clone();
-            let flips: navfi_core::FaultSpec =
-                format!("flip:ber={}", r.ber)
-                    .parse()
-                    .map_err(|_: navfi_core::Error| crate::Error::BadSetting {
-                        name: "robust.ber",
-                        value: r.ber.to_string(),
-                        reason: "must be in (0, 0.5]",
-                    })?;
-            let prepared =
-                flips
-                    .prepare(&noisy.parameters())
-                    .map_err(|source| crate::Error::Fault {
-                        spec: flips.to_string(),
-                        source,
-                    })?;
-            Some((
-                r,
-                noisy,
-                seed.stream("robust"),
-                prepared,
-                navfi_core::FaultList::new(),
-            ))
-        }
-        None => None,
-    };
+    let mut robust = settings
+        .robust
+        .map(|r| NoisyTwin::new(r, &policy.network, seed))
+        .transpose()?;
     for episode in 0..settings.episodes as u64 {
         clock.episode = episode;
         let rate = adaptive
@@ -889,14 +918,7 @@ pub fn train_dqn(
                 // The network this step's passes run on: the online one, or (robust
                 // learning) a copy of it with fresh flips in its parameters.
                 let learner = match &mut robust {
-                    Some((_, noisy, stream, flips, applied)) => {
-                        noisy.copy_parameters_from(&policy.network);
-                        applied.clear();
-                        flips
-                            .inject(&mut noisy.parameters_mut(), stream, applied)
-                            .expect("prepared for these parameters");
-                        noisy
-                    }
+                    Some(twin) => twin.perturbed(&policy.network),
                     None => &mut policy.network,
                 };
                 learner.forward_batch_one_hot(&hot, &mut cache);
@@ -915,14 +937,8 @@ pub fn train_dqn(
                 policy
                     .network
                     .apply(&mut optimizer, &gradients, &mut agent_rng);
-                if let Some((
-                    RobustTraining {
-                        clip: Some(bound), ..
-                    },
-                    ..,
-                )) = &robust
-                {
-                    clip_parameters(&mut policy.network, *bound);
+                if let Some(bound) = robust.as_ref().and_then(|twin| twin.clip) {
+                    clip_parameters(&mut policy.network, bound);
                 }
                 if memory.moments_struck {
                     memory.moments.store_from(&mut optimizer);
