@@ -38,7 +38,8 @@ pub use faults::{
     Safeguard,
 };
 pub use gridworld::dqn::{
-    DqnPolicy, DqnRun, DqnSettings, OptimizerKind, evaluate_dqn, greedy_rollout_dqn, train_dqn,
+    DqnPolicy, DqnRun, DqnSettings, DqnTraining, OptimizerKind, evaluate_dqn, greedy_rollout_dqn,
+    train_dqn,
 };
 pub use gridworld::imported::{GridInput, ImportedGridPolicy};
 pub use gridworld::rollout::{

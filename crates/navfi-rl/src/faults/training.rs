@@ -16,7 +16,7 @@ use navfi_core::{Buffer, Moment, TrialRng, TrialSeed};
 
 /// A training run's faults: the prepared plan, its random stream and the log of what it
 /// injected.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct TrainingFaults {
     schedule: PreparedSchedule,
     rng: TrialRng,

@@ -52,7 +52,7 @@ use crate::learner::{
     ReplayMemory, SECOND_MOMENT_PREFIX, TARGET_PREFIX, epsilon_site,
 };
 use crate::metrics::BitStatistics;
-use navfi_core::{Buffer, Format, TrialSeed};
+use navfi_core::{Buffer, Format, TrialRng, TrialSeed};
 use navfi_nn::guard::RangeProfile;
 use navfi_nn::{Cache, Formats, Gradients, Mlp, Network, Optimizer, OptimizerState, Shape, loss};
 use rand::RngExt;
@@ -532,6 +532,7 @@ pub struct DqnRun {
 /// row on its own), with the default 100 learning steps a sync and batch 32 a thirty-second
 /// of the rows on `middle` (100 states a sync instead of 3,200 next states); a trial 1.11x
 /// faster (benches/README.md).
+#[derive(Debug, Clone)]
 struct TargetNetwork {
     network: Mlp,
     cache: Cache,
@@ -587,6 +588,7 @@ impl TargetNetwork {
 /// [`crate::learner`]): the target network, the exploration rate, the replay memory and
 /// the optimizer's moments, with which of them a run's faults reach: only those are
 /// brought back into the learner after an injection.
+#[derive(Debug, Clone)]
 struct LearnerMemory {
     target: TargetNetwork,
     epsilon: Buffer,
@@ -703,62 +705,240 @@ pub fn train_dqn(
     schedule: &FaultSchedule,
     seed: TrialSeed,
 ) -> Result<DqnRun> {
-    settings.validate()?;
-    let states = world.states();
-    settings.check_memory(states)?;
-    let mut policy = DqnPolicy::new(states, settings, seed)?;
-    let mut optimizer = policy
-        .network
-        .optimizer(settings.optimizer.with_rate(settings.learning_rate));
-    let mut agent_rng = seed.stream("exploration");
-    let mut clock = Clock::default();
-    let episodes = settings.episodes as u64;
-    schedule.check_within(
-        Some(episodes),
-        Some(episodes * settings.train_cap(world) as u64),
-    )?;
-    // The learner's own memory beside the online network (apart sites: only patterns that
-    // name them reach them, so every other fault draws as before they existed).
-    let mut memory = LearnerMemory::new(&policy, states, settings, schedule);
-    // Only a one-read fault's end changes these sites after a step.
-    let one_read = schedule.has_one_read_faults();
-    let mut faults = TrainingFaults::new(schedule, &memory.sites(&policy), seed)?;
-    let applied = faults.log().applied;
-    faults.start(&mut memory.sites_mut(&mut policy))?;
-    if faults.log().applied != applied {
-        memory.refresh(&mut optimizer);
+    DqnTraining::new(world, settings, schedule, seed)?.finish()
+}
+
+/// A DQN training run in progress (what [`train_dqn`] runs from start to end): it can stop
+/// at the start of an episode ([`run_until`](Self::run_until)), be copied there, and a
+/// fault-free run's copy can take a fault that is due no earlier
+/// ([`fork`](Self::fork)). A run stopped, copied or forked on the way ends with the
+/// records of the run made in one go with the same arguments, to the bit: every random
+/// number comes from the seed's streams, and a fault's stream draws nothing before the
+/// fault is due.
+#[derive(Debug, Clone)]
+pub struct DqnTraining {
+    world: GridWorld,
+    settings: DqnSettings,
+    seed: TrialSeed,
+    policy: DqnPolicy,
+    optimizer: OptimizerState,
+    agent_rng: TrialRng,
+    clock: Clock,
+    memory: LearnerMemory,
+    /// Whether the schedule has one-read faults (only their end changes the learner's
+    /// sites after a step).
+    one_read: bool,
+    faults: TrainingFaults,
+    /// Whether the schedule has no faults at all (the run [`fork`](Self::fork) copies).
+    fault_free: bool,
+    /// The next episode to run.
+    episode: u64,
+    episode_rewards: Vec<f32>,
+    greedy_success: Vec<bool>,
+    adaptive: Option<AdaptiveExploration>,
+    exploration_rates: Vec<f32>,
+    learn_steps: u32,
+    /// Robust learning: the noisy copy every learning step computes on, and its stream.
+    robust: Option<(NoisyTwin<Mlp>, TrialRng)>,
+    scratch: LearningScratch,
+}
+
+/// A learning step's working memory, kept between steps so the loop allocates nothing.
+#[derive(Debug, Clone, Default)]
+struct LearningScratch {
+    hot: Vec<u32>,
+    cache: Cache,
+    gradients: Gradients,
+    grad: Vec<f32>,
+    targets: Vec<f32>,
+    picked: Vec<Option<Sampled>>,
+}
+
+impl DqnTraining {
+    /// A run of `settings` on `world` under `schedule`'s faults from `seed`, before its
+    /// first episode (static faults already in). Errors as [`train_dqn`]'s: bad settings,
+    /// a memory too large, a fault outside the run or matching no site.
+    pub fn new(
+        world: &GridWorld,
+        settings: &DqnSettings,
+        schedule: &FaultSchedule,
+        seed: TrialSeed,
+    ) -> Result<Self> {
+        settings.validate()?;
+        let states = world.states();
+        settings.check_memory(states)?;
+        let mut policy = DqnPolicy::new(states, settings, seed)?;
+        let mut optimizer = policy
+            .network
+            .optimizer(settings.optimizer.with_rate(settings.learning_rate));
+        let agent_rng = seed.stream("exploration");
+        Self::check_schedule(world, settings, schedule)?;
+        // The learner's own memory beside the online network (apart sites: only patterns
+        // that name them reach them, so every other fault draws as before they existed).
+        let mut memory = LearnerMemory::new(&policy, states, settings, schedule);
+        let mut faults = TrainingFaults::new(schedule, &memory.sites(&policy), seed)?;
+        let applied = faults.log().applied;
+        faults.start(&mut memory.sites_mut(&mut policy))?;
+        if faults.log().applied != applied {
+            memory.refresh(&mut optimizer);
+        }
+        let robust = settings
+            .robust
+            .map(|r| {
+                NoisyTwin::new(r, &policy.network, "*").map(|twin| (twin, seed.stream("robust")))
+            })
+            .transpose()?;
+        let batch = settings.batch;
+        Ok(Self {
+            world: world.clone(),
+            settings: settings.clone(),
+            seed,
+            policy,
+            optimizer,
+            agent_rng,
+            clock: Clock::default(),
+            memory,
+            one_read: schedule.has_one_read_faults(),
+            faults,
+            fault_free: schedule.plan().is_empty(),
+            episode: 0,
+            episode_rewards: Vec::with_capacity(settings.episodes as usize),
+            greedy_success: Vec::new(),
+            adaptive: settings
+                .adaptive
+                .map(|a| AdaptiveExploration::new(settings.epsilon, a)),
+            exploration_rates: Vec::with_capacity(settings.episodes as usize),
+            learn_steps: 0,
+            robust,
+            scratch: LearningScratch {
+                hot: Vec::with_capacity(batch),
+                grad: vec![0.0; batch * ACTIONS],
+                targets: vec![0.0; batch * ACTIONS],
+                picked: Vec::with_capacity(batch),
+                ..LearningScratch::default()
+            },
+        })
     }
-    let (batch, gamma) = (settings.batch, settings.discount);
-    let mut hot = Vec::with_capacity(batch);
-    let (mut cache, mut gradients) = (Cache::default(), Gradients::default());
-    let mut grad = vec![0.0f32; batch * ACTIONS];
-    let mut targets = vec![0.0f32; batch * ACTIONS];
-    let mut learn_steps = 0u32;
-    let mut picked: Vec<Option<Sampled>> = Vec::with_capacity(batch);
-    let cap = settings.train_cap(world);
-    let eval_cap = settings.eval_cap(world);
-    let mut episode_rewards = Vec::with_capacity(settings.episodes as usize);
-    let mut greedy_success = Vec::new();
-    let mut adaptive = settings
-        .adaptive
-        .map(|a| AdaptiveExploration::new(settings.epsilon, a));
-    let mut exploration_rates = Vec::with_capacity(settings.episodes as usize);
-    let is_state = |s: &[f32]| s[0] >= 0.0 && s[0] < states as f32;
-    // Robust learning: the noisy copy every learning step computes on, and its stream.
-    let mut robust = settings
-        .robust
-        .map(|r| NoisyTwin::new(r, &policy.network, "*").map(|twin| (twin, seed.stream("robust"))))
-        .transpose()?;
-    for episode in 0..settings.episodes as u64 {
+
+    /// [`Error`] for a fault timed past the run's episodes or steps.
+    fn check_schedule(
+        world: &GridWorld,
+        settings: &DqnSettings,
+        schedule: &FaultSchedule,
+    ) -> Result<()> {
+        let episodes = settings.episodes as u64;
+        schedule.check_within(
+            Some(episodes),
+            Some(episodes * settings.train_cap(world) as u64),
+        )?;
+        Ok(())
+    }
+
+    /// The next episode to run (the episodes run so far); the settings' `episodes` at the
+    /// end.
+    pub fn episode(&self) -> u64 {
+        self.episode
+    }
+
+    /// A copy of this fault-free run from here on under `schedule`'s faults, the seed the
+    /// same: the run [`DqnTraining::new`] with `schedule` would be at this episode, to the
+    /// bit, so finishing it gives that run's records. `Ok(None)` where that does not hold:
+    /// this run has faults, or `schedule` has a fault not timed to an episode from here on,
+    /// a one-read fault, or a fault in the learner's own memory (target network,
+    /// exploration rate, replay, moments), whose upkeep a fault-free run skips. Errors as
+    /// [`DqnTraining::new`]'s for a fault outside the run or matching no site.
+    pub fn fork(&self, schedule: &FaultSchedule) -> Result<Option<Self>> {
+        Self::check_schedule(&self.world, &self.settings, schedule)?;
+        let later = |spec: &navfi_core::FaultSpec| matches!(spec.timing(), navfi_core::Timing::AtEpisode(k) if k >= self.episode);
+        let states = self.world.states();
+        let memory = LearnerMemory::new(&self.policy, states, &self.settings, schedule);
+        if !self.fault_free
+            || !schedule.plan().iter().all(later)
+            || schedule.has_one_read_faults()
+            || memory.target_struck
+            || memory.epsilon_struck
+            || memory.moments_struck
+        {
+            return Ok(None);
+        }
+        let mut fork = self.clone();
+        fork.faults = TrainingFaults::new(schedule, &fork.memory.sites(&fork.policy), self.seed)?;
+        // Static faults: none here (every fault is timed to an episode), as the whole run
+        // would have found at its start.
+        fork.faults
+            .start(&mut fork.memory.sites_mut(&mut fork.policy))?;
+        fork.fault_free = schedule.plan().is_empty();
+        Ok(Some(fork))
+    }
+
+    /// Runs the episodes before `episode` (none if the run is there or past it; at most
+    /// to the settings' `episodes`).
+    pub fn run_until(&mut self, episode: u64) -> Result<()> {
+        let end = episode.min(self.settings.episodes as u64);
+        while self.episode < end {
+            self.run_episode()?;
+        }
+        Ok(())
+    }
+
+    /// Runs the remaining episodes; the run's policy and records.
+    pub fn finish(mut self) -> Result<DqnRun> {
+        self.run_until(self.settings.episodes as u64)?;
+        Ok(DqnRun {
+            policy: self.policy,
+            episode_rewards: self.episode_rewards,
+            greedy_success: self.greedy_success,
+            steps: self.clock.step,
+            injections: self.faults.finish(),
+            exploration_rates: self.exploration_rates,
+            exploration_events: self.adaptive.map(|a| a.events).unwrap_or_default(),
+            replay_rejected: self.memory.replay.rejected(),
+        })
+    }
+
+    fn run_episode(&mut self) -> Result<()> {
+        let Self {
+            world,
+            settings,
+            policy,
+            optimizer,
+            agent_rng,
+            clock,
+            memory,
+            one_read,
+            faults,
+            episode_rewards,
+            greedy_success,
+            adaptive,
+            exploration_rates,
+            learn_steps,
+            robust,
+            scratch,
+            ..
+        } = self;
+        let LearningScratch {
+            hot,
+            cache,
+            gradients,
+            grad,
+            targets,
+            picked,
+        } = scratch;
+        let (episode, one_read) = (self.episode, *one_read);
+        let states = world.states();
+        let (batch, gamma) = (settings.batch, settings.discount);
+        let cap = settings.train_cap(world);
+        let eval_cap = settings.eval_cap(world);
+        let is_state = |s: &[f32]| s[0] >= 0.0 && s[0] < states as f32;
         clock.episode = episode;
         let rate = adaptive
             .as_ref()
             .map_or_else(|| settings.epsilon.rate(episode), |a| a.rate());
         memory.epsilon.write(0, &[rate as f32]);
         let applied = faults.log().applied;
-        faults.episode_start(clock, &mut memory.sites_mut(&mut policy))?;
+        faults.episode_start(*clock, &mut memory.sites_mut(policy))?;
         if faults.log().applied != applied {
-            memory.refresh(&mut optimizer);
+            memory.refresh(optimizer);
         }
         let mut epsilon = memory.epsilon(rate);
         exploration_rates.push(epsilon as f32);
@@ -768,9 +948,9 @@ pub fn train_dqn(
         let mut reward = 0.0;
         for _ in 0..cap {
             let applied = faults.log().applied;
-            faults.before_step(clock, || memory.sites_mut(&mut policy))?;
+            faults.before_step(*clock, || memory.sites_mut(policy))?;
             if faults.log().applied != applied {
-                memory.refresh(&mut optimizer);
+                memory.refresh(optimizer);
                 epsilon = memory.epsilon(rate);
                 tie_tolerance = settings.tie_tolerance_at(epsilon);
             }
@@ -778,7 +958,7 @@ pub fn train_dqn(
                 agent_rng.random_range(0..ACTIONS)
             } else {
                 let q = policy.q_values(state, &mut |_| {});
-                greedy_near_ties(&q, tie_tolerance, &mut agent_rng)
+                greedy_near_ties(&q, tie_tolerance, agent_rng)
             };
             let step = world.step(state, action);
             memory.replay.push(
@@ -816,14 +996,14 @@ pub fn train_dqn(
                 hot.extend(picked.iter().map(|t| t.map_or(0, |t| t.state)));
                 // The network this step's passes run on: the online one, or (robust
                 // learning) a copy of it with fresh flips in its parameters.
-                let learner = match &mut robust {
+                let learner = match robust {
                     Some((twin, stream)) => {
                         twin.network_mut().copy_parameters_from(&policy.network);
                         twin.perturb(stream)
                     }
                     None => &mut policy.network,
                 };
-                learner.forward_batch_one_hot(&hot, &mut cache);
+                learner.forward_batch_one_hot(hot, cache);
                 targets.copy_from_slice(cache.output());
                 for (b, t) in picked.iter().enumerate() {
                     let Some(t) = t else { continue };
@@ -834,25 +1014,23 @@ pub fn train_dqn(
                     };
                     targets[b * ACTIONS + t.action as usize] = t.reward + future;
                 }
-                loss::huber(cache.output(), &targets, 1.0, &mut grad);
-                learner.backward(&cache, &grad, &mut gradients);
-                policy
-                    .network
-                    .apply(&mut optimizer, &gradients, &mut agent_rng);
+                loss::huber(cache.output(), targets, 1.0, grad);
+                learner.backward(cache, grad, gradients);
+                policy.network.apply(optimizer, gradients, agent_rng);
                 if let Some(bound) = robust.as_ref().and_then(|(twin, _)| twin.clip) {
                     clip_parameters(policy.network.parameters_mut(), bound);
                 }
                 if memory.moments_struck {
-                    memory.moments.store_from(&mut optimizer);
+                    memory.moments.store_from(optimizer);
                 }
-                learn_steps += 1;
+                *learn_steps += 1;
                 if learn_steps.is_multiple_of(settings.target_sync) {
                     memory.target.sync(&policy.network);
                 }
             }
-            faults.after_step(|| memory.sites_mut(&mut policy));
+            faults.after_step(|| memory.sites_mut(policy));
             if one_read {
-                memory.refresh(&mut optimizer);
+                memory.refresh(optimizer);
                 epsilon = memory.epsilon(rate);
                 tie_tolerance = settings.tie_tolerance_at(epsilon);
             }
@@ -867,20 +1045,12 @@ pub fn train_dqn(
             reward,
             settings.track_greedy,
             adaptive.as_mut(),
-            &mut greedy_success,
-            || greedy_rollout_dqn(world, &mut policy, eval_cap),
+            greedy_success,
+            || greedy_rollout_dqn(world, policy, eval_cap),
         );
+        self.episode += 1;
+        Ok(())
     }
-    Ok(DqnRun {
-        policy,
-        episode_rewards,
-        greedy_success,
-        steps: clock.step,
-        injections: faults.finish(),
-        exploration_rates,
-        exploration_events: adaptive.map(|a| a.events).unwrap_or_default(),
-        replay_rejected: memory.replay.rejected(),
-    })
 }
 
 /// The greedy rollout of `policy` from the source, at most `cap` steps, no faults injected.

@@ -15,7 +15,7 @@
 
 use crate::error::Result;
 use navfi_core::{Buffer, FixedPoint, FloatFormat, Format};
-use std::cell::Cell;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 /// The replay memory's site names, in site order.
 pub const REPLAY_SITES: [&str; 5] = [
@@ -87,6 +87,17 @@ pub struct ReplaySample<'a> {
     pub terminal: bool,
 }
 
+/// The count of rejected reads: counted by reads through `&self`, and atomic so that a
+/// memory can be shared between threads (a forked training's prefix is).
+#[derive(Debug, Default)]
+struct RejectedReads(AtomicU64);
+
+impl Clone for RejectedReads {
+    fn clone(&self) -> Self {
+        Self(AtomicU64::new(self.0.load(Ordering::Relaxed)))
+    }
+}
+
 /// A ring of `capacity` transitions in five buffers; see the [module docs](self).
 #[derive(Debug, Clone)]
 pub struct ReplayMemory {
@@ -94,7 +105,7 @@ pub struct ReplayMemory {
     width: usize,
     len: usize,
     next: usize,
-    rejected: Cell<u64>,
+    rejected: RejectedReads,
 }
 
 impl ReplayMemory {
@@ -132,7 +143,7 @@ impl ReplayMemory {
             width,
             len: 0,
             next: 0,
-            rejected: Cell::new(0),
+            rejected: RejectedReads::default(),
         })
     }
 
@@ -190,14 +201,14 @@ impl ReplayMemory {
             && valid_state(sample.state)
             && valid_state(sample.next);
         if !valid {
-            self.rejected.set(self.rejected.get() + 1);
+            self.rejected.0.fetch_add(1, Ordering::Relaxed);
         }
         valid.then_some(sample)
     }
 
     /// Reads rejected so far.
     pub fn rejected(&self) -> u64 {
-        self.rejected.get()
+        self.rejected.0.load(Ordering::Relaxed)
     }
 
     /// The five buffers, in site order.
