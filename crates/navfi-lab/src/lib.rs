@@ -33,7 +33,7 @@ pub mod store;
 pub mod summary;
 pub mod top_view;
 
-pub use campaign::{Campaign, Point, Repetitions, Stage};
+pub use campaign::{Campaign, Point, Repetitions, Seeding, Stage};
 pub use error::{Error, Result};
 pub use experiment::Experiment;
 pub use record::{Metrics, TrialRecord};

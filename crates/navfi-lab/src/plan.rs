@@ -1,6 +1,6 @@
 //! Planning a campaign before running it: what a trial costs, timed on a few of its trials.
 
-use crate::campaign::Campaign;
+use crate::campaign::{Campaign, Seeding};
 use crate::error::Result;
 use crate::experiment::Experiment;
 use std::time::Instant;
@@ -15,6 +15,9 @@ pub struct TrialTiming {
     pub setup_seconds: f64,
     /// Trials timed.
     pub timed: usize,
+    /// How many of them went on from their repetition's fault-free run (a paired Grid
+    /// World DQN training campaign's forked trials, see `Experiment::forked_runs`).
+    pub forked: u64,
 }
 
 impl TrialTiming {
@@ -37,13 +40,19 @@ const TIMING_BUDGET_SECONDS: f64 = 0.5;
 /// taken under half a second, the other points and further repetitions in order, up to
 /// every trial of the campaign. Timing the setup apart keeps an inference campaign's policy
 /// training out of its per-trial cost: inside the first timed trial it made a Grid World
-/// DQN inference trial look 40 times dearer than it is. Errors as a trial does (a setting
+/// DQN inference trial look 40 times dearer than it is. A paired campaign's first samples
+/// are a whole repetition: its trials share that repetition's fault-free run (forking),
+/// whose cost a few samples would put on one of them. Errors as a trial does (a setting
 /// the system refuses).
 pub fn time_trials(campaign: &Campaign, samples: usize) -> Result<TrialTiming> {
     let experiment = Experiment::new(campaign);
     let setup = Instant::now();
     experiment.prepare()?;
     let setup_seconds = setup.elapsed().as_secs_f64();
+    let samples = match campaign.seeding {
+        Seeding::PerPoint => samples,
+        Seeding::Paired => campaign.points.len(),
+    };
     let first = sampled_points(campaign.points.len(), samples);
     let points = campaign.points.len();
     let first_ref = &first;
@@ -65,6 +74,7 @@ pub fn time_trials(campaign: &Campaign, samples: usize) -> Result<TrialTiming> {
         seconds_per_trial: start.elapsed().as_secs_f64() / timed.max(1) as f64,
         setup_seconds,
         timed,
+        forked: experiment.forked_runs(),
     })
 }
 
@@ -91,6 +101,7 @@ mod tests {
             seconds_per_trial: 0.5,
             setup_seconds: 0.0,
             timed: 4,
+            forked: 0,
         };
         assert_eq!(timing.seconds_for(100, 1), 50.0);
         assert_eq!(timing.seconds_for(100, 4), 12.5);

@@ -5,7 +5,7 @@
 //! pure function of (point, repetition), the final table does not depend on threads, order,
 //! runs or interruptions.
 
-use crate::campaign::{Campaign, Point, Repetitions};
+use crate::campaign::{Campaign, Point, Repetitions, Seeding};
 use crate::error::{Error, Result};
 use crate::experiment::Experiment;
 use crate::record::TrialRecord;
@@ -32,9 +32,12 @@ pub struct RunOptions {
     pub share_check: Duration,
 }
 
-/// Shard `index` of `count`: the trials whose key hashes to `index` modulo `count`. Shards
-/// partition a campaign's trials whatever runs where, and each shard's store merges with
-/// the others' (`Store::merge`) into exactly the store of a single run.
+/// Shard `index` of `count`: the trials whose key hashes to `index` modulo `count` (a
+/// trial's key: its point's and its repetition; a paired campaign's, its repetition alone,
+/// so that each repetition's points run in one shard and share its fault-free run: see
+/// [`Shard::trial_key`]). Shards partition a campaign's trials whatever runs where, and
+/// each shard's store merges with the others' (`Store::merge`) into exactly the store of a
+/// single run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Shard {
     /// Which shard, from 0.
@@ -61,7 +64,19 @@ impl Shard {
     pub fn of(key: &str, repetition: u64, count: u64) -> u64 {
         navfi_core::seed::mix(navfi_core::seed::fnv1a(key) ^ repetition) % count
     }
+
+    /// The key `point`'s trials are sharded by in a campaign seeded `seeding`: the point's
+    /// own key per point, one key for every point when paired.
+    pub fn trial_key(seeding: Seeding, point: &Point) -> &str {
+        match seeding {
+            Seeding::PerPoint => &point.key,
+            Seeding::Paired => PAIRED_SHARD_KEY,
+        }
+    }
 }
+
+/// The shard key of every point of a paired campaign.
+const PAIRED_SHARD_KEY: &str = "paired";
 
 impl Default for RunOptions {
     fn default() -> Self {
@@ -233,10 +248,8 @@ fn run_registered(
         for point in &campaign.points {
             let have = finished.get(&point.key);
             for repetition in 0..wanted[point.key.as_str()] {
-                if options
-                    .shard
-                    .is_some_and(|s| !s.contains(&point.key, repetition))
-                {
+                let key = Shard::trial_key(campaign.seeding, point);
+                if options.shard.is_some_and(|s| !s.contains(key, repetition)) {
                     continue;
                 }
                 if have.is_some_and(|h| h.contains(&repetition)) {
@@ -245,6 +258,12 @@ fn run_registered(
                     pending.push((point, repetition));
                 }
             }
+        }
+        if campaign.seeding == Seeding::Paired {
+            // Repetition by repetition: a paired campaign's points of one repetition share
+            // its fault-free prefix (forking), kept while that repetition runs. The order
+            // changes no record.
+            pending.sort_by_key(|&(_, repetition)| repetition);
         }
         if summary.ran == 0 {
             summary.skipped = done;

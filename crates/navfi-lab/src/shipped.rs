@@ -235,8 +235,8 @@ mod tests {
             let stored: StoredCampaign = serde_json::from_str(&json).unwrap();
             assert_eq!(stored.name, campaign.name);
             assert_eq!(
-                (stored.seed, stored.repetitions),
-                (campaign.seed, campaign.repetitions)
+                (stored.seed, stored.repetitions, stored.seeding),
+                (campaign.seed, campaign.repetitions, campaign.seeding)
             );
             assert_eq!(stored.evaluation, campaign.evaluation, "{name}");
             let keys: Vec<(&str, &str)> = stored

@@ -184,7 +184,8 @@ impl Manifest {
         let mut shard_trials = vec![0u64; shards as usize];
         for point in &campaign.points {
             for repetition in 0..repetitions {
-                shard_trials[Shard::of(&point.key, repetition, shards) as usize] += 1;
+                let key = Shard::trial_key(campaign.seeding, point);
+                shard_trials[Shard::of(key, repetition, shards) as usize] += 1;
             }
         }
         Ok(Self {

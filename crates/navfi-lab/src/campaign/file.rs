@@ -29,6 +29,7 @@ pub(super) struct CampaignTable {
     pub(super) confidence: Option<Spanned<f64>>,
     pub(super) min_repetitions: Option<Spanned<u64>>,
     pub(super) max_repetitions: Option<Spanned<u64>>,
+    pub(super) seeding: Option<Spanned<String>>,
 }
 
 #[derive(Deserialize)]

@@ -5,6 +5,7 @@
 //! name = "fig4a-transient"          # names the store's campaign and the report
 //! seed = 2026                       # every trial's seed derives from it
 //! repetitions = 1000                # per point; or target_margin (+ confidence, caps)
+//! seeding = "paired"                # optional: every point's repetition r on one seed
 //!
 //! [system]
 //! env = "gridworld"                 # or "drone" (below)
@@ -87,12 +88,42 @@ pub struct Campaign {
     pub seed: u64,
     /// How many repetitions each point gets.
     pub repetitions: Repetitions,
+    /// How trial seeds derive from the campaign seed (left out of the stored campaign, and
+    /// so of its digest, when per point: stores made before the key read the same).
+    #[serde(skip_serializing_if = "Seeding::is_per_point")]
+    pub seeding: Seeding,
     /// The system under test.
     pub system: System,
     /// What a trial does and records.
     pub evaluation: Evaluation,
     /// The points, in file order, without repeats.
     pub points: Vec<Point>,
+}
+
+/// How a campaign's trial seeds derive from its seed (`[campaign] seeding`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Seeding {
+    /// Each point its own seeds (from its seed key, the fault's text; mitigations of one
+    /// fault share them): the seeding of every campaign made before the key.
+    #[default]
+    PerPoint,
+    /// Repetition r of every point on one seed, the fault-free point's (common random
+    /// numbers): the points become paired, every difference between them tighter, and a
+    /// Grid World DQN training point whose fault comes at episode E shares its first E
+    /// episodes with the fault-free run, which a campaign then runs once a repetition and
+    /// forks (same records as running each trial whole).
+    Paired,
+}
+
+impl Seeding {
+    /// The key's values, as the file writes them.
+    pub const NAMES: [&'static str; 2] = ["per-point", "paired"];
+
+    /// Whether this is the default, [`Seeding::PerPoint`].
+    pub fn is_per_point(&self) -> bool {
+        *self == Self::PerPoint
+    }
 }
 
 /// Repetitions per point.
@@ -1193,6 +1224,7 @@ impl Campaign {
             description: campaign.description.clone(),
             seed: campaign.seed,
             repetitions,
+            seeding: seeding(campaign, &source)?,
             system,
             evaluation,
             points,
@@ -1344,6 +1376,23 @@ fn check_coded(point: &Point, sweep: &Spanned<SweepTable>, source: &Source) -> R
             ),
         )),
         None => Ok(()),
+    }
+}
+
+fn seeding(campaign: &CampaignTable, source: &Source) -> Result<Seeding> {
+    let Some(given) = &campaign.seeding else {
+        return Ok(Seeding::PerPoint);
+    };
+    match given.get_ref().as_str() {
+        "per-point" => Ok(Seeding::PerPoint),
+        "paired" => Ok(Seeding::Paired),
+        other => Err(source.error(
+            given.span(),
+            format!(
+                "campaign.seeding: `{other}` is not one of {}",
+                Seeding::NAMES.join(", ")
+            ),
+        )),
     }
 }
 

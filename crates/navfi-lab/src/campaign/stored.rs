@@ -2,7 +2,7 @@
 //! [`Campaign`](super::Campaign) has but the drone policy's network, whose checksum stands
 //! for it.
 
-use super::{Axes, Evaluation, FineTuning, GridAgent, Repetitions};
+use super::{Axes, Evaluation, FineTuning, GridAgent, Repetitions, Seeding};
 use navfi_core::Format;
 use navfi_rl::drone::agent::{DroneSettings, Trainable};
 use serde::Deserialize;
@@ -20,6 +20,10 @@ pub struct StoredCampaign {
     pub seed: u64,
     /// The repetitions last asked for (the store may hold more or fewer trials).
     pub repetitions: Repetitions,
+    /// How trial seeds derive from the campaign seed (per point in stores made before the
+    /// key).
+    #[serde(default)]
+    pub seeding: Seeding,
     /// The system under test.
     pub system: StoredSystem,
     /// What a trial does.

@@ -1,19 +1,20 @@
 //! Grid World trials: a tabular or DQN agent trained under the point's faults (training), or
 //! the one fault-free policy of the campaign evaluated under them (inference).
 
+use super::forking::{ForkPlan, Prefixes, fork_episode, group_of};
 use super::{safeguard, struck_fields};
 use crate::campaign::{
-    AdaptiveOverrides, Evaluation, GridAgent, GridWorldSystem, Mitigation, Point, Stage,
+    AdaptiveOverrides, Evaluation, GridAgent, GridWorldSystem, Mitigation, Point, Seeding, Stage,
 };
 use crate::error::{Error, Result};
 use crate::record::{GoldenComparison, Metrics, OutcomeClass};
 use navfi_core::{Format, TrialSeed};
 use navfi_nn::guard::RangeProfile;
 use navfi_rl::{
-    BitStatistics, DqnPolicy, DqnSettings, Evaluation as Rollouts, FaultSchedule, GridWorld,
-    ImportedGridPolicy, InjectionLog, QTable, Rollout, Safeguard, SteadyCriterion, TabularSettings,
-    converged_from, evaluate_dqn, evaluate_guarded, evaluate_network, greedy_rollout,
-    greedy_rollout_dqn, greedy_rollout_network, train, train_dqn,
+    BitStatistics, DqnPolicy, DqnRun, DqnSettings, DqnTraining, Evaluation as Rollouts,
+    FaultSchedule, GridWorld, ImportedGridPolicy, InjectionLog, QTable, Rollout, Safeguard,
+    SteadyCriterion, TabularSettings, converged_from, evaluate_dqn, evaluate_guarded,
+    evaluate_network, greedy_rollout, greedy_rollout_dqn, greedy_rollout_network, train, train_dqn,
 };
 use std::sync::OnceLock;
 
@@ -99,6 +100,8 @@ pub(super) struct GridWorldExperiment<'a> {
     campaign_seed: u64,
     world: GridWorld,
     slots: Vec<PolicySlot>,
+    /// A paired DQN training campaign's fault-free prefixes (see [`super::forking`]).
+    prefixes: Option<Prefixes>,
 }
 
 /// The agent of one policy format and its fault-free policy.
@@ -190,16 +193,17 @@ impl Golden {
 }
 
 impl<'a> GridWorldExperiment<'a> {
-    /// The experiment of a Grid World campaign with this system, evaluation and seed, whose
-    /// points use these policy formats (`None`: the system's).
+    /// The experiment of a Grid World campaign with this system, evaluation, seed, seeding
+    /// and points (a point's `format`, `None`: the system's).
     pub(super) fn new(
         system: &'a GridWorldSystem,
         evaluation: &'a Evaluation,
         seed: u64,
-        formats: &[Option<Format>],
+        seeding: Seeding,
+        points: &[Point],
     ) -> Self {
         let mut slots: Vec<PolicySlot> = Vec::new();
-        for &format in formats {
+        for format in points.iter().map(|p| p.format) {
             if !slots.iter().any(|slot| slot.format == format) {
                 slots.push(PolicySlot {
                     format,
@@ -210,11 +214,20 @@ impl<'a> GridWorldExperiment<'a> {
                 });
             }
         }
+        let forks = seeding == Seeding::Paired
+            && evaluation.stage == Stage::Training
+            && matches!(system.agent, GridAgent::Dqn(_));
+        let prefixes = forks.then(|| {
+            let end = u64::from(system.agent.episodes() + evaluation.extra_episodes);
+            let slot_of = |p: &Point| slot_index(&slots, p);
+            Prefixes::new(ForkPlan::new(points, slot_of, end))
+        });
         Self {
             evaluation,
             campaign_seed: seed,
             world: GridWorld::new(system.map.clone()),
             slots,
+            prefixes,
         }
     }
 
@@ -230,12 +243,46 @@ impl<'a> GridWorldExperiment<'a> {
         Ok(())
     }
 
+    /// How many training runs went on from their repetition's fault-free prefix so far.
+    pub(super) fn forks(&self) -> u64 {
+        self.prefixes.as_ref().map_or(0, Prefixes::forks)
+    }
+
     /// The slot of `point`'s policy format (made in `new` from the campaign's points).
     fn slot(&self, point: &Point) -> &PolicySlot {
-        self.slots
-            .iter()
-            .find(|slot| slot.format == point.format)
-            .expect("a slot for every point's format")
+        &self.slots[slot_index(&self.slots, point)]
+    }
+
+    /// Trains `point`'s DQN `agent` (`extra` episodes after its own, adaptive exploration
+    /// if asked) under `schedule` from `seed`, forked from the repetition's fault-free
+    /// prefix where the campaign forks (the records the same as training whole).
+    #[allow(clippy::too_many_arguments)]
+    fn train(
+        &self,
+        point: &Point,
+        agent: &GridAgent,
+        extra: u32,
+        adaptive: Option<&AdaptiveOverrides>,
+        schedule: &FaultSchedule,
+        seed: TrialSeed,
+        at: Option<u64>,
+    ) -> navfi_rl::Result<Trained> {
+        if let (Some(prefixes), GridAgent::Dqn(base), Some(at)) = (&self.prefixes, agent, at) {
+            let settings = dqn_settings(agent, base, extra, adaptive);
+            let group = group_of(slot_index(&self.slots, point), point);
+            let none = FaultSchedule::default();
+            let forked = prefixes.forked(
+                group,
+                at,
+                seed.value(),
+                || DqnTraining::new(&self.world, &settings, &none, seed),
+                |run| run.fork(schedule),
+            )?;
+            if let Some(run) = forked {
+                return Ok(trained_dqn(&self.world, &settings, run.finish()?));
+            }
+        }
+        train_agent(&self.world, agent, extra, adaptive, schedule, seed)
     }
 
     /// One trial: training under the point's faults, or inference of the fault-free policy
@@ -273,12 +320,17 @@ impl<'a> GridWorldExperiment<'a> {
         let adaptive =
             (point.mitigation == Mitigation::AdaptiveExploration).then_some(&evaluation.adaptive);
         let extra = evaluation.extra_episodes;
-        let run = train_agent(&self.world, agent, extra, adaptive, schedule, seed).map_err(fail)?;
+        let end = u64::from(episodes + extra);
+        let at = fork_episode(point, end);
+        let run = self
+            .train(point, agent, extra, adaptive, schedule, seed, at)
+            .map_err(fail)?;
         // The golden run: the same training (seed, settings, mitigation) without faults.
         let golden = if evaluation.golden {
             let none = FaultSchedule::default();
-            let twin =
-                train_agent(&self.world, agent, extra, adaptive, &none, seed).map_err(fail)?;
+            let twin = self
+                .train(point, agent, extra, adaptive, &none, seed, Some(end))
+                .map_err(fail)?;
             let mut comparison = compare_training(&self.world, &run, &twin);
             let learner = match agent {
                 GridAgent::Dqn(settings) => {
@@ -489,24 +541,12 @@ fn train_agent(
             }
         }
         GridAgent::Dqn(base) => {
-            let settings = DqnSettings {
-                episodes: base.episodes + extra,
-                track_greedy: true,
-                adaptive: adaptive.map(|a| agent.adaptive_settings(a)),
-                ..base.clone()
-            };
-            let mut run = train_dqn(world, &settings, schedule, seed)?;
-            Trained {
-                rollout: greedy_rollout_dqn(world, &mut run.policy, settings.eval_cap(world)),
-                detections: adaptive.map(|_| run.exploration_events.len() as u32),
-                episode_rewards: run.episode_rewards,
-                greedy_success: run.greedy_success,
-                steps: run.steps,
-                injections: run.injections,
-                exploration_rates: run.exploration_rates,
-                policy: Policy::Network(Box::new(run.policy)),
-                replay_rejected: run.replay_rejected,
-            }
+            let settings = dqn_settings(agent, base, extra, adaptive);
+            trained_dqn(
+                world,
+                &settings,
+                train_dqn(world, &settings, schedule, seed)?,
+            )
         }
         GridAgent::Imported(_) => {
             return Err(navfi_rl::Error::BadSetting {
@@ -516,6 +556,47 @@ fn train_agent(
             });
         }
     })
+}
+
+/// The settings a DQN training trial runs: `base` with `extra` more episodes, the greedy
+/// policy tracked, adaptive exploration if asked (`agent`'s settings over the overrides).
+fn dqn_settings(
+    agent: &GridAgent,
+    base: &DqnSettings,
+    extra: u32,
+    adaptive: Option<&AdaptiveOverrides>,
+) -> DqnSettings {
+    DqnSettings {
+        episodes: base.episodes + extra,
+        track_greedy: true,
+        adaptive: adaptive.map(|a| agent.adaptive_settings(a)),
+        ..base.clone()
+    }
+}
+
+/// A DQN training run of `settings` as a trial reads it, with its final greedy rollout.
+fn trained_dqn(world: &GridWorld, settings: &DqnSettings, mut run: DqnRun) -> Trained {
+    Trained {
+        rollout: greedy_rollout_dqn(world, &mut run.policy, settings.eval_cap(world)),
+        detections: settings
+            .adaptive
+            .map(|_| run.exploration_events.len() as u32),
+        episode_rewards: run.episode_rewards,
+        greedy_success: run.greedy_success,
+        steps: run.steps,
+        injections: run.injections,
+        exploration_rates: run.exploration_rates,
+        policy: Policy::Network(Box::new(run.policy)),
+        replay_rejected: run.replay_rejected,
+    }
+}
+
+/// The index of `point`'s slot among `slots` (one for each policy format of the points).
+fn slot_index(slots: &[PolicySlot], point: &Point) -> usize {
+    slots
+        .iter()
+        .position(|slot| slot.format == point.format)
+        .expect("a slot for every point's format")
 }
 
 /// A training trial's run against its golden twin (the same training without faults): the
@@ -695,8 +776,13 @@ mod tests {
         let System::GridWorld(grid) = &campaign.system else {
             unreachable!()
         };
-        let formats: Vec<_> = campaign.points.iter().map(|p| p.format).collect();
-        GridWorldExperiment::new(grid, &campaign.evaluation, campaign.seed, &formats)
+        GridWorldExperiment::new(
+            grid,
+            &campaign.evaluation,
+            campaign.seed,
+            campaign.seeding,
+            &campaign.points,
+        )
     }
 
     #[test]

@@ -5,6 +5,7 @@
 
 mod drone;
 pub mod flights;
+mod forking;
 pub mod gridworld;
 pub mod gymnasium;
 
@@ -12,7 +13,7 @@ pub use flights::{FlightReport, FlightRequest, FlyPolicy, fly_flights};
 pub use gridworld::{Policy, TrainedAgent, train_and_evaluate};
 pub use gymnasium::{EpisodeStepper, GymnasiumTrial};
 
-use crate::campaign::{Campaign, Mitigation, Point, System};
+use crate::campaign::{Campaign, Mitigation, Point, Seeding, System};
 use crate::error::{Error, Result};
 use crate::record::{TrialRecord, fault_digest};
 use drone::DroneExperiment;
@@ -23,6 +24,9 @@ use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
 use navfi_rl::drone::{Flight, Pose};
 use navfi_rl::{FaultSchedule, InjectionLog, Safeguard};
 use std::collections::BTreeMap;
+
+/// The seed key of the fault-free point, which a paired campaign's every point takes.
+const FAULT_FREE_SEED_KEY: &str = "none";
 
 /// Runs trials of one campaign; holds what trials share (the world, and for Grid World
 /// inference the one fault-free policy, trained on first use).
@@ -55,9 +59,12 @@ impl<'a> Experiment<'a> {
         let (evaluation, seed) = (&campaign.evaluation, campaign.seed);
         let system = match &campaign.system {
             System::GridWorld(grid) => {
-                let formats: Vec<_> = campaign.points.iter().map(|p| p.format).collect();
                 SystemExperiment::GridWorld(Box::new(GridWorldExperiment::new(
-                    grid, evaluation, seed, &formats,
+                    grid,
+                    evaluation,
+                    seed,
+                    campaign.seeding,
+                    &campaign.points,
                 )))
             }
             System::Drone(drone) => {
@@ -70,9 +77,14 @@ impl<'a> Experiment<'a> {
         Self { campaign, system }
     }
 
-    /// The seed of a trial: see `navfi_core::seed`.
+    /// The seed of a trial: see `navfi_core::seed`. Per point, from the point's seed key;
+    /// paired, every point's repetition `repetition` on the fault-free point's seed.
     pub fn seed(&self, point: &Point, repetition: u64) -> TrialSeed {
-        TrialSeed::derive(self.campaign.seed, &point.seed_key, repetition)
+        let key = match self.campaign.seeding {
+            Seeding::PerPoint => point.seed_key.as_str(),
+            Seeding::Paired => FAULT_FREE_SEED_KEY,
+        };
+        TrialSeed::derive(self.campaign.seed, key, repetition)
     }
 
     /// Repetition `repetition` of `point` flown again with every flight's poses, beside its
@@ -101,6 +113,17 @@ impl<'a> Experiment<'a> {
         match &self.system {
             SystemExperiment::GridWorld(grid) => grid.prepare(),
             SystemExperiment::Drone(_) | SystemExperiment::Gymnasium(_) => Ok(()),
+        }
+    }
+
+    /// How many trials (or golden twins) so far went on from their repetition's fault-free
+    /// run instead of running whole: a paired Grid World DQN training campaign's points
+    /// whose fault comes at an episode, and its fault-free point (see `forking`). Their
+    /// records are those of running whole.
+    pub fn forked_runs(&self) -> u64 {
+        match &self.system {
+            SystemExperiment::GridWorld(grid) => grid.forks(),
+            SystemExperiment::Drone(_) | SystemExperiment::Gymnasium(_) => 0,
         }
     }
 

@@ -1,6 +1,7 @@
 //! The report's HTML page and its settings table.
 
 use super::*;
+use crate::campaign::Seeding;
 
 /// The settings table: each system's own settings, with units, as plain text (the page
 /// escapes them; `settings.csv` has them as they are).
@@ -236,6 +237,13 @@ pub(super) fn settings_rows(
     }
     rows.extend([
         ("seed", campaign.seed.to_string()),
+        (
+            "seeding",
+            match campaign.seeding {
+                Seeding::PerPoint => "per point: each point's trials on their own seeds (mitigations of one fault share them)".to_string(),
+                Seeding::Paired => "paired: repetition r of every point on one seed, the fault-free point's (common random numbers)".to_string(),
+            },
+        ),
         ("repetitions per point", repetitions),
         ("trials in store", trials.to_string()),
         (

@@ -127,14 +127,24 @@ pub fn plan(args: &PlanArgs) -> anyhow::Result<()> {
     }
     let timing = navfi_lab::plan::time_trials(&campaign, 4).map_err(|e| input(e.to_string()))?;
     println!(
-        "estimated run time: {} on {} ({:.2} ms a trial, timed on {} spread over the points{})",
+        "estimated run time: {} on {} ({:.2} ms a trial, timed on {} spread over the points{}{})",
         super::duration_words(timing.seconds_for(trials, threads)),
         super::counted(threads, "thread"),
         timing.seconds_per_trial * 1e3,
         super::counted(timing.timed, "trial"),
+        forked_words(timing.forked),
         setup_words(timing.setup_seconds)
     );
     Ok(())
+}
+
+/// The plan's words for the timed trials that forked (none: nothing).
+fn forked_words(forked: u64) -> String {
+    if forked == 0 {
+        String::new()
+    } else {
+        format!(", {forked} of them forked from their repetition's fault-free run")
+    }
 }
 
 /// The plan's words for a one-time setup (none where it took under a millisecond).
