@@ -260,10 +260,7 @@ fn run_registered(
             }
         }
         if campaign.seeding == Seeding::Paired {
-            // Repetition by repetition: a paired campaign's points of one repetition share
-            // its fault-free prefix (forking), kept while that repetition runs. The order
-            // changes no record.
-            pending.sort_by_key(|&(_, repetition)| repetition);
+            paired_order(&mut pending, pool.current_num_threads());
         }
         if summary.ran == 0 {
             summary.skipped = done;
@@ -310,6 +307,28 @@ fn run_registered(
     }
     progress.finish();
     Ok(summary)
+}
+
+/// Orders a paired campaign's `pending` trials (point by point, as listed) so that one
+/// repetition's points run together and share its fault-free prefix (forking), kept while
+/// that repetition runs: blocks of `threads` repetitions, each point's repetitions of a
+/// block side by side, so each worker starts on a repetition of its own and makes its
+/// prefix while the others make theirs, instead of waiting for one. The order changes no
+/// record.
+fn paired_order(pending: &mut [(&Point, u64)], threads: usize) {
+    let block = threads.max(1) as u64;
+    // The listed order is the points' (each point's repetitions together, ascending), so
+    // the position breaks ties by point and then by repetition.
+    let mut keyed: Vec<(u64, usize)> = pending
+        .iter()
+        .enumerate()
+        .map(|(position, &(_, repetition))| (repetition / block, position))
+        .collect();
+    keyed.sort_unstable();
+    let listed = pending.to_vec();
+    for (slot, (_, position)) in pending.iter_mut().zip(keyed) {
+        *slot = listed[position];
+    }
 }
 
 /// Successes and trials per point, from the store.
@@ -603,5 +622,39 @@ mod pace_tests {
         assert_eq!(pace(4, 103.2, 36), "25.8 s/trial, 15m 29s left");
         assert_eq!(pace(1, 1.0, 7200), "1.0 trials/s, 2h 00m left");
         assert_eq!(pace(5, 1.0, 0), "5.0 trials/s, done");
+    }
+}
+
+#[cfg(test)]
+mod order_tests {
+    use super::*;
+
+    #[test]
+    fn a_paired_campaigns_trials_run_in_blocks_of_a_repetition_a_thread() {
+        let text = "[campaign]\nname = \"t\"\nseed = 1\nrepetitions = 5\nseeding = \"paired\"\n[system]\nenv = \"gridworld\"\nmap = \"low\"\nepisodes = 20\n[[sweep]]\nmodel = \"flip\"\nber = [0.01, 0.02]\n";
+        let campaign = Campaign::parse(text, "t.toml", |p| Err(format!("no {p}"))).unwrap();
+        let (a, b) = (&campaign.points[0], &campaign.points[1]);
+        let mut pending: Vec<(&Point, u64)> = [a, b]
+            .into_iter()
+            .flat_map(|p| (0..5).map(move |r| (p, r)))
+            .collect();
+        paired_order(&mut pending, 2);
+        let order: Vec<(&str, u64)> = pending.iter().map(|(p, r)| (p.key.as_str(), *r)).collect();
+        let (a, b) = (a.key.as_str(), b.key.as_str());
+        assert_eq!(
+            order,
+            [
+                (a, 0),
+                (a, 1),
+                (b, 0),
+                (b, 1),
+                (a, 2),
+                (a, 3),
+                (b, 2),
+                (b, 3),
+                (a, 4),
+                (b, 4)
+            ]
+        );
     }
 }

@@ -128,12 +128,23 @@ fn forked_trials_equal_the_trials_run_whole_and_paired_points_share_seeds() {
         assert_eq!(seeds.len(), 1);
     }
     let per_point = campaign(&PAIRED.replace("seeding = \"paired\"\n", ""));
+    let unpaired = Experiment::new(&per_point);
     let seeds: std::collections::BTreeSet<u64> = per_point
         .points
         .iter()
-        .map(|p| Experiment::new(&per_point).seed(p, 0).value())
+        .map(|p| unpaired.seed(p, 0).value())
         .collect();
     assert!(seeds.len() > 5, "{seeds:?}");
+    // The paired seed is the fault-free point's per-point seed: its trials stay the same.
+    let fault_free = per_point.points.iter().find(|p| p.key == "none").unwrap();
+    for (point, repetition, record) in &records {
+        assert_eq!(
+            record.seed,
+            unpaired.seed(fault_free, *repetition).value(),
+            "{}",
+            point.key
+        );
+    }
 }
 
 #[test]
