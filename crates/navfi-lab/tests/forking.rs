@@ -67,6 +67,18 @@ fn comparable(mut record: TrialRecord) -> String {
     serde_json::to_string(&record).unwrap()
 }
 
+/// A store's records without wall times, sorted.
+fn sorted_records(store: &Store) -> Vec<String> {
+    let mut records: Vec<String> = store
+        .records()
+        .unwrap()
+        .into_iter()
+        .map(comparable)
+        .collect();
+    records.sort();
+    records
+}
+
 #[test]
 fn forked_trials_equal_the_trials_run_whole_and_paired_points_share_seeds() {
     let paired = campaign(PAIRED);
@@ -118,6 +130,31 @@ fn forked_trials_equal_the_trials_run_whole_and_paired_points_share_seeds() {
         }
         assert_eq!(whole.forked_runs(), 0);
     }
+    // Without a fault-free point, the golden twins still fork from the run's end: two flip
+    // points, three repetitions, each trial and its twin forked, the records the same.
+    let two =
+        alone("model = \"flip\"\nber = [0.02, 0.2]\nepisode = 40\nsite = \"fc*.weights|fc*.bias\"");
+    let pair = Experiment::new(&two);
+    for point in two
+        .points
+        .iter()
+        .filter(|p| p.mitigation == navfi_lab::campaign::Mitigation::None)
+    {
+        for repetition in 0..3 {
+            let trial = pair.run(point, repetition).unwrap();
+            let (_, _, forked) = records
+                .iter()
+                .find(|(p, r, _)| p.key == point.key && *r == repetition)
+                .unwrap();
+            assert_eq!(
+                comparable(trial),
+                comparable(forked.clone()),
+                "{}",
+                point.key
+            );
+        }
+    }
+    assert_eq!(pair.forked_runs(), 2 * 3 * 2);
     // Paired: repetition r of every point has one seed; per point (the default) they differ.
     for repetition in 0..3 {
         let seeds: std::collections::BTreeSet<u64> = records
@@ -170,13 +207,7 @@ fn a_paired_campaign_runs_to_the_same_records_on_any_thread_count_and_resumed() 
             };
             run(&paired, &mut store, &options, &mut Silent).unwrap();
         }
-        let mut records: Vec<String> = store
-            .records()
-            .unwrap()
-            .into_iter()
-            .map(comparable)
-            .collect();
-        records.sort();
+        let records = sorted_records(&store);
         assert_eq!(records.len(), paired.points.len() * 3);
         stores.push(records);
     }
@@ -209,14 +240,7 @@ fn a_paired_campaign_runs_to_the_same_records_on_any_thread_count_and_resumed() 
     let inputs: Vec<&std::path::Path> = shards.iter().map(|p| p.as_path()).collect();
     Store::merge(&merged, &inputs).unwrap();
     let merged = Store::open(&merged, &paired, false).unwrap();
-    let mut records: Vec<String> = merged
-        .records()
-        .unwrap()
-        .into_iter()
-        .map(comparable)
-        .collect();
-    records.sort();
-    assert_eq!(records, stores[0]);
+    assert_eq!(sorted_records(&merged), stores[0]);
 }
 
 #[test]

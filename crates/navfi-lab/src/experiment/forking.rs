@@ -34,8 +34,14 @@ impl ForkPlan {
     /// The plan of a paired training campaign whose points map to slots by `slot_of`,
     /// each training `end` episodes in all (the settings' own and the extra ones): a group
     /// forks when at least two of its points could share its prefix (a point with its
-    /// faults at one episode E, or the fault-free point, which forks at `end`).
-    pub(super) fn new(points: &[Point], slot_of: impl Fn(&Point) -> usize, end: u64) -> Self {
+    /// fault at one episode E, or the fault-free point, which forks at `end`); with
+    /// `golden` twins, every group also keeps its run's end, which each twin is.
+    pub(super) fn new(
+        points: &[Point],
+        slot_of: impl Fn(&Point) -> usize,
+        end: u64,
+        golden: bool,
+    ) -> Self {
         let mut groups: Vec<((usize, bool), Vec<u64>, usize)> = Vec::new();
         for point in points {
             let Some(episode) = fork_episode(point, end) else {
@@ -54,6 +60,9 @@ impl ForkPlan {
             .into_iter()
             .filter(|(_, _, members)| *members >= 2)
             .map(|(key, mut episodes, _)| {
+                if golden {
+                    episodes.push(end);
+                }
                 episodes.sort_unstable();
                 episodes.dedup();
                 (key, episodes)

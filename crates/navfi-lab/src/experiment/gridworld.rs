@@ -220,7 +220,7 @@ impl<'a> GridWorldExperiment<'a> {
         let prefixes = forks.then(|| {
             let end = u64::from(system.agent.episodes() + evaluation.extra_episodes);
             let slot_of = |p: &Point| slot_index(&slots, p);
-            Prefixes::new(ForkPlan::new(points, slot_of, end))
+            Prefixes::new(ForkPlan::new(points, slot_of, end, evaluation.golden))
         });
         Self {
             evaluation,
