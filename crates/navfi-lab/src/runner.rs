@@ -120,6 +120,9 @@ pub struct RunSummary {
     pub stopped: bool,
     /// Wall time.
     pub seconds: f64,
+    /// Runs that went on from their repetition's fault-free run instead of running whole
+    /// (a paired Grid World DQN training campaign's; a golden twin counts as one).
+    pub forked: u64,
 }
 
 /// How fast a run goes and when it will end, for progress lines: `12.5 trials/s, 3m 20s
@@ -213,6 +216,7 @@ pub fn run_stepped(
     store.end_run();
     let mut summary = result?;
     summary.seconds = start.elapsed().as_secs_f64();
+    summary.forked = experiment.forked_runs();
     Ok(summary)
 }
 

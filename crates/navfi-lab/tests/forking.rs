@@ -199,7 +199,12 @@ fn a_paired_campaign_runs_to_the_same_records_on_any_thread_count_and_resumed() 
             stop_after,
             ..RunOptions::default()
         };
-        run(&paired, &mut store, &options, &mut Silent).unwrap();
+        let summary = run(&paired, &mut store, &options, &mut Silent).unwrap();
+        if stop_after.is_none() {
+            // Each repetition: six weight flips, the replay flip and the fault-free point
+            // under each of the two mitigations (no golden twins here).
+            assert_eq!(summary.forked, 3 * 2 * 8, "{name}");
+        }
         if stop_after.is_some() {
             let options = RunOptions {
                 threads,

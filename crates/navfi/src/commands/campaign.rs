@@ -277,7 +277,7 @@ pub fn run_campaign(
     let summary =
         navfi_lab::run(campaign, &mut store, &options, &mut progress).map_err(lab_error)?;
     eprintln!(
-        "{}: {} trials run, {} already in {} ({:.1} s, {:.0} trials/s on {} threads){}",
+        "{}: {} trials run, {} already in {} ({:.1} s, {:.0} trials/s on {} threads){}{}",
         campaign.name,
         summary.ran,
         summary.skipped,
@@ -285,6 +285,14 @@ pub fn run_campaign(
         summary.seconds,
         summary.ran as f64 / summary.seconds.max(1e-9),
         options.threads,
+        if summary.forked > 0 {
+            format!(
+                "; {} runs forked from their repetition's fault-free run",
+                summary.forked
+            )
+        } else {
+            String::new()
+        },
         if summary.stopped {
             "; stopped early, run again to resume"
         } else {
