@@ -1133,4 +1133,65 @@ mod tests {
             assert_eq!(words[fault.index as usize] >> fault.bit & 1, 1);
         }
     }
+
+    #[test]
+    fn a_fault_free_run_forked_at_an_episode_ends_as_the_faulty_run_made_whole() {
+        let world = GridWorld::new(GridMap::parse("S.H\n...\nH.G\n", "small").unwrap());
+        let settings = DqnSettings {
+            episodes: 40,
+            hidden: 8,
+            warmup: 32,
+            track_greedy: true,
+            ..DqnSettings::default()
+        };
+        let seed = TrialSeed::from_value(5);
+        let none = FaultSchedule::default();
+        let whole =
+            |schedule: &FaultSchedule| train_dqn(&world, &settings, schedule, seed).unwrap();
+        let same = |a: &DqnRun, b: &DqnRun| {
+            assert_eq!(a.policy, b.policy);
+            assert_eq!(a.episode_rewards, b.episode_rewards);
+            assert_eq!(a.greedy_success, b.greedy_success);
+            assert_eq!(a.exploration_rates, b.exploration_rates);
+            assert_eq!((a.steps, a.replay_rejected), (b.steps, b.replay_rejected));
+            assert_eq!(a.injections.faults.faults, b.injections.faults.faults);
+        };
+        let mut prefix = DqnTraining::new(&world, &settings, &none, seed).unwrap();
+        prefix.run_until(25).unwrap();
+        assert_eq!(prefix.episode(), 25);
+        for text in [
+            "flip:ber=0.05:episode=25:site=fc*",
+            "flip:ber=0.2:episode=30:site=fc1.weights",
+            "flip:count=3:episode=25:site=replay.*",
+        ] {
+            let schedule = FaultSchedule::new(vec![text.parse().unwrap()]);
+            let forked = prefix
+                .fork(&schedule)
+                .unwrap()
+                .expect(text)
+                .finish()
+                .unwrap();
+            assert!(forked.injections.applied > 0, "{text}");
+            same(&forked, &whole(&schedule));
+        }
+        // The fault-free run itself, stopped and copied on the way.
+        same(&prefix.clone().finish().unwrap(), &whole(&none));
+        // Refused: a fault due before the copy's episode, from the start, or in a site a
+        // fault-free run does not keep up (the stored exploration rate); a faulty copy.
+        for text in [
+            "flip:ber=0.05:episode=10:site=fc*",
+            "stuck1:ber=0.01:site=fc*",
+            "flip:count=1:episode=30:site=epsilon",
+        ] {
+            let schedule = FaultSchedule::new(vec![text.parse().unwrap()]);
+            assert!(prefix.fork(&schedule).unwrap().is_none(), "{text}");
+        }
+        let late = FaultSchedule::new(vec!["flip:ber=0.05:episode=30:site=fc*".parse().unwrap()]);
+        let faulty = prefix.fork(&late).unwrap().unwrap();
+        assert!(faulty.fork(&late).unwrap().is_none());
+        // A fault past the run is the error the whole run gives.
+        let past = FaultSchedule::new(vec!["flip:ber=0.05:episode=40:site=fc*".parse().unwrap()]);
+        assert!(prefix.fork(&past).is_err());
+        assert!(train_dqn(&world, &settings, &past, seed).is_err());
+    }
 }
