@@ -67,6 +67,28 @@ fn comparable(mut record: TrialRecord) -> String {
     serde_json::to_string(&record).unwrap()
 }
 
+/// Asserts that `experiment`'s trials of `point`, repetitions 0 to 2, are the records of
+/// the same point among `records` (those of another campaign's experiment).
+fn assert_same_records(
+    experiment: &Experiment,
+    point: &navfi_lab::Point,
+    records: &[(&navfi_lab::Point, u64, TrialRecord)],
+) {
+    for repetition in 0..3 {
+        let trial = experiment.run(point, repetition).unwrap();
+        let (_, _, other) = records
+            .iter()
+            .find(|(p, r, _)| p.key == point.key && *r == repetition)
+            .unwrap();
+        assert_eq!(
+            comparable(trial),
+            comparable(other.clone()),
+            "{}",
+            point.key
+        );
+    }
+}
+
 /// A store's records without wall times, sorted.
 fn sorted_records(store: &Store) -> Vec<String> {
     let mut records: Vec<String> = store
@@ -114,19 +136,7 @@ fn forked_trials_equal_the_trials_run_whole_and_paired_points_share_seeds() {
         let single = alone(sweep);
         let whole = Experiment::new(&single);
         for point in &single.points {
-            for repetition in 0..3 {
-                let trial = whole.run(point, repetition).unwrap();
-                let (_, _, forked) = records
-                    .iter()
-                    .find(|(p, r, _)| p.key == point.key && *r == repetition)
-                    .unwrap();
-                assert_eq!(
-                    comparable(trial),
-                    comparable(forked.clone()),
-                    "{}",
-                    point.key
-                );
-            }
+            assert_same_records(&whole, point, &records);
         }
         assert_eq!(whole.forked_runs(), 0);
     }
@@ -140,19 +150,7 @@ fn forked_trials_equal_the_trials_run_whole_and_paired_points_share_seeds() {
         .iter()
         .filter(|p| p.mitigation == navfi_lab::campaign::Mitigation::None)
     {
-        for repetition in 0..3 {
-            let trial = pair.run(point, repetition).unwrap();
-            let (_, _, forked) = records
-                .iter()
-                .find(|(p, r, _)| p.key == point.key && *r == repetition)
-                .unwrap();
-            assert_eq!(
-                comparable(trial),
-                comparable(forked.clone()),
-                "{}",
-                point.key
-            );
-        }
+        assert_same_records(&pair, point, &records);
     }
     assert_eq!(pair.forked_runs(), 2 * 3 * 2);
     // Paired: repetition r of every point has one seed; per point (the default) they differ.
