@@ -8,7 +8,7 @@ import pytest
 
 import navfi
 
-FORMATS = ["q1.0.7", "q1.4.11", "Q(1,7,8)", "q1.10.5", "sm1.0.7", "Q(1,4,11,sm)", "fp16", "bf16", "fp32"]
+FORMATS = ["q1.0.7", "q1.-2.9", "q1.4.11", "Q(1,7,8)", "q1.10.5", "sm1.0.7", "Q(1,4,11,sm)", "fp16", "bf16", "fp32"]
 
 
 @pytest.mark.parametrize("name", FORMATS)
@@ -47,6 +47,11 @@ def test_shapes_fields_and_ranges():
     assert navfi.round(grid, fmt).dtype == np.float32
     assert navfi.encode([1000.0], fmt)[0] == 0x7FFF  # saturates
     assert navfi.encode([np.nan], fmt)[0] == 0  # fixed point has no NaN
+    # Negative integer bits: a range narrowed to a weight bound, 8 bits over [-0.25, 0.25).
+    narrow = navfi.Format("q1.-2.9")
+    assert str(narrow) == "Q(1,-2,9)"
+    assert (narrow.bits, narrow.min, narrow.max, narrow.resolution) == (8, -0.25, 0.25 - 1 / 512, 1 / 512)
+    assert narrow.fields == [("sign", 7, 1), ("fraction", 0, 7)]
 
 
 def test_bad_formats_raise_value_error_naming_them():

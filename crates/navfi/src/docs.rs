@@ -57,7 +57,13 @@ fn formats_page() -> String {
          (ties to even), or stochastically where a learner asks for it (`rounding = \
          \"stochastic\"`, the tabular agent's default); a value past the range saturates. In \
          the float formats, a fault that makes a word NaN or infinite is counted by site \
-         (`non_finite_faults`).\n",
+         (`non_finite_faults`).\n\nA format with negative integer bits holds only fraction \
+         bits below its range: Q(1,-2,9) has a sign bit and 7 fraction bits, the top one worth \
+         2^-3, so a flip moves a value by at most 0.25 (a quarter of Q(1,0,7)'s worst). \
+         Weights trained to stay within such a bound (the format saturates, so it clips them) \
+         meet the same bit errors with smaller errors in value, Stutz et al.'s weight clipping \
+         (MLSys 2021): see [Mitigations](mitigations.md) and campaigns/README.md, \
+         \"Beyond the paper: robust learning and low voltage\".\n",
         crate::commands::formats::table()
     )
 }

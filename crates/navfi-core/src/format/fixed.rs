@@ -21,13 +21,18 @@ pub enum Encoding {
 /// bits, in two's complement (the default) or, for signed formats, as sign and magnitude
 /// (see [`Encoding`]), and means `k * 2^-f`.
 ///
+/// `i` may be negative (down to [`MIN_INTEGER_BITS`], so `f` is at most 64): the word then holds only fraction
+/// bits below `2^i`, so Q(1,-2,9) is 8 bits over `[-0.25, 0.25)` in steps of `2^-9`, the
+/// quantization range chosen from a weight bound (weight clipping, Stutz et al., MLSys
+/// 2021), where a flipped top bit moves a value by `2^i`, not 1.
+///
 /// Signed range: `[-2^i, 2^i - 2^-f]` (sign-magnitude: `[-(2^i - 2^-f), 2^i - 2^-f]`);
 /// unsigned: `[0, 2^i - 2^-f]`; resolution `2^-f`. Both encoders saturate at the range ends
 /// (`+inf` to the largest value, `-inf` to the smallest) and encode NaN as 0, since fixed
 /// point has no NaN.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct FixedPoint {
-    integer_bits: u8,
+    integer_bits: i8,
     fraction_bits: u8,
     encoding: Encoding,
     // Functions of Q(s,i,f) and the encoding, computed once for the hot paths (so equality
@@ -46,9 +51,13 @@ pub struct FixedPoint {
 /// Smallest and largest total widths of a fixed point format.
 pub const FIXED_BITS: std::ops::RangeInclusive<u32> = 2..=32;
 
+/// The fewest integer bits a fixed point format may have (a range of `2^-32`).
+pub const MIN_INTEGER_BITS: i8 = -32;
+
 impl FixedPoint {
-    /// Q(s,i,f), or `None` when `s > 1` or the width `s + i + f` is outside 2..=32.
-    pub const fn new(sign_bits: u8, integer_bits: u8, fraction_bits: u8) -> Option<Self> {
+    /// Q(s,i,f), or `None` when `s > 1`, the width `s + i + f` is outside 2..=32 or `i` is
+    /// below [`MIN_INTEGER_BITS`].
+    pub const fn new(sign_bits: u8, integer_bits: i8, fraction_bits: u8) -> Option<Self> {
         Self::with_encoding(
             sign_bits,
             integer_bits,
@@ -57,23 +66,29 @@ impl FixedPoint {
         )
     }
 
-    /// Q(1,i,f) in sign-magnitude, or `None` when the width `1 + i + f` is outside 2..=32.
-    pub const fn sign_magnitude(integer_bits: u8, fraction_bits: u8) -> Option<Self> {
+    /// Q(1,i,f) in sign-magnitude, or `None` when the width `1 + i + f` is outside 2..=32
+    /// or `i` is below [`MIN_INTEGER_BITS`].
+    pub const fn sign_magnitude(integer_bits: i8, fraction_bits: u8) -> Option<Self> {
         Self::with_encoding(1, integer_bits, fraction_bits, Encoding::SignMagnitude)
     }
 
-    /// Q(s,i,f) in `encoding`, or `None` when `s > 1`, the width is outside 2..=32, or the
-    /// encoding is sign-magnitude without a sign bit.
+    /// Q(s,i,f) in `encoding`, or `None` when `s > 1`, the width is outside 2..=32, `i` is
+    /// below [`MIN_INTEGER_BITS`], or the encoding is sign-magnitude without a sign bit.
     pub const fn with_encoding(
         sign_bits: u8,
-        integer_bits: u8,
+        integer_bits: i8,
         fraction_bits: u8,
         encoding: Encoding,
     ) -> Option<Self> {
-        let total = sign_bits as u32 + integer_bits as u32 + fraction_bits as u32;
-        if sign_bits > 1 || total < *FIXED_BITS.start() || total > *FIXED_BITS.end() {
+        let total = sign_bits as i32 + integer_bits as i32 + fraction_bits as i32;
+        if sign_bits > 1
+            || integer_bits < MIN_INTEGER_BITS
+            || total < *FIXED_BITS.start() as i32
+            || total > *FIXED_BITS.end() as i32
+        {
             return None;
         }
+        let total = total as u32;
         let signed = sign_bits == 1;
         if !signed && matches!(encoding, Encoding::SignMagnitude) {
             return None;
@@ -122,8 +137,8 @@ impl FixedPoint {
         self.signed() as u8
     }
 
-    /// Number of integer bits `i`.
-    pub const fn integer_bits(&self) -> u8 {
+    /// Number of integer bits `i`; negative for a range narrower than `[-1, 1)`.
+    pub const fn integer_bits(&self) -> i8 {
         self.integer_bits
     }
 
@@ -347,6 +362,27 @@ mod tests {
             0,
             "bits above the word are ignored"
         );
+    }
+
+    #[test]
+    fn negative_integer_bits_narrow_the_range_and_keep_the_width() {
+        let q = FixedPoint::new(1, -2, 9).unwrap();
+        assert_eq!(q.bits(), 8);
+        assert_eq!(q.resolution(), 1.0 / 512.0);
+        assert_eq!(q.min_value(), -0.25);
+        assert_eq!(q.max_value(), 0.25 - 1.0 / 512.0);
+        assert_eq!(q.encode(0.125), 0x40);
+        assert_eq!(q.encode(-0.25), 0x80);
+        assert_eq!(q.encode(0.9), 0x7F, "saturates at the narrow range");
+        assert_eq!(q.decode(0x7F), 127.0 / 512.0);
+        // The top bit below the sign is worth 2^-3, an eighth of Q(1,0,7)'s.
+        assert_eq!(q.decode(0x40) - q.decode(0x00), 0.125);
+        let sm = FixedPoint::sign_magnitude(-3, 10).unwrap();
+        assert_eq!(sm.encode(-0.0625), 0xC0);
+        assert_eq!(sm.max_value(), -sm.min_value());
+        assert!(FixedPoint::new(1, MIN_INTEGER_BITS, 40).is_some());
+        assert!(FixedPoint::new(1, MIN_INTEGER_BITS - 1, 40).is_none());
+        assert!(FixedPoint::new(1, -2, 2).is_none(), "1 bit in all");
     }
 
     #[test]

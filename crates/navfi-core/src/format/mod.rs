@@ -12,7 +12,7 @@
 mod fixed;
 mod float;
 
-pub use fixed::{Encoding, FIXED_BITS, FixedPoint};
+pub use fixed::{Encoding, FIXED_BITS, FixedPoint, MIN_INTEGER_BITS};
 pub use float::FloatFormat;
 
 use crate::error::{Error, Result};
@@ -105,7 +105,7 @@ pub const BUILTIN: &[Format] = &[
 impl Format {
     /// Q(s,i,f) for constants; panics (at compile time in a const) on an invalid width. Use
     /// [`FixedPoint::new`] or parsing for input.
-    pub const fn fixed(sign_bits: u8, integer_bits: u8, fraction_bits: u8) -> Self {
+    pub const fn fixed(sign_bits: u8, integer_bits: i8, fraction_bits: u8) -> Self {
         match FixedPoint::new(sign_bits, integer_bits, fraction_bits) {
             Some(q) => Self::Fixed(q),
             None => panic!("invalid fixed point format"),
@@ -114,7 +114,7 @@ impl Format {
 
     /// Sign-magnitude Q(1,i,f) for constants; panics (at compile time in a const) on an
     /// invalid width.
-    pub const fn sign_magnitude(integer_bits: u8, fraction_bits: u8) -> Self {
+    pub const fn sign_magnitude(integer_bits: i8, fraction_bits: u8) -> Self {
         match FixedPoint::sign_magnitude(integer_bits, fraction_bits) {
             Some(q) => Self::Fixed(q),
             None => panic!("invalid fixed point format"),
@@ -269,10 +269,13 @@ impl Format {
         };
         match self {
             Self::Fixed(q) => {
-                let (i, f) = (q.integer_bits() as u32, q.fraction_bits() as u32);
-                push(FieldKind::Sign, i + f, q.sign_bits() as u32);
-                push(FieldKind::Integer, f, i);
-                push(FieldKind::Fraction, 0, f);
+                // A negative `i` leaves no integer field, and only the fraction bits that
+                // fit below the sign: Q(1,-2,9)'s word is a sign and 7 fraction bits.
+                let magnitude = q.bits() - q.sign_bits() as u32;
+                let integer = q.integer_bits().max(0) as u32;
+                push(FieldKind::Sign, magnitude, q.sign_bits() as u32);
+                push(FieldKind::Integer, magnitude - integer, integer);
+                push(FieldKind::Fraction, 0, magnitude - integer);
             }
             Self::Float(x) => {
                 let (e, m) = (x.exponent_bits(), x.mantissa_bits());
@@ -364,16 +367,29 @@ impl FromStr for Format {
                 "a fixed point format has three numbers: sign, integer, fraction",
             ));
         }
-        let mut numbers = [0u8; 3];
-        for (slot, part) in numbers.iter_mut().zip(&parts) {
+        // The integer part alone may be negative (a range narrower than [-1, 1)).
+        let mut numbers = [0i64; 3];
+        for (k, (slot, part)) in numbers.iter_mut().zip(&parts).enumerate() {
+            let part = part.trim();
             *slot = part
-                .trim()
-                .parse()
-                .map_err(|_| bad(&format!("`{}` is not a bit count", part.trim())))?;
+                .parse::<i64>()
+                .ok()
+                .filter(|&n| (n >= 0 || k == 1) && n.abs() <= 255)
+                .ok_or_else(|| bad(&format!("`{part}` is not a bit count")))?;
         }
         let [s, i, f] = numbers;
         if s > 1 {
             return Err(bad("the sign part must be 0 or 1"));
+        }
+        if !(2..=32).contains(&(s + i + f)) {
+            return Err(bad(&format!("{} bits in all", s + i + f)));
+        }
+        if i < i64::from(fixed::MIN_INTEGER_BITS) {
+            return Err(bad(&format!(
+                "at least {} integer bits (a range of 2^{})",
+                fixed::MIN_INTEGER_BITS,
+                fixed::MIN_INTEGER_BITS
+            )));
         }
         let encoding = encoding.unwrap_or_default();
         if s == 0 && encoding == Encoding::SignMagnitude {
@@ -381,9 +397,10 @@ impl FromStr for Format {
                 "sign-magnitude needs the sign bit: the sign part must be 1",
             ));
         }
-        FixedPoint::with_encoding(s, i, f, encoding)
+        // In range now: 2 to 32 bits in all and at least MIN_INTEGER_BITS integer bits.
+        FixedPoint::with_encoding(s as u8, i as i8, f as u8, encoding)
             .map(Self::Fixed)
-            .ok_or_else(|| bad(&format!("{} bits in all", s as u32 + i as u32 + f as u32)))
+            .ok_or_else(|| bad(&format!("{} bits in all", s + i + f)))
     }
 }
 
@@ -428,6 +445,15 @@ mod tests {
             assert_eq!(text.parse::<Format>().unwrap(), sm, "{text}");
         }
         assert_eq!("Q(1,4,11,tc)".parse::<Format>().unwrap(), q);
+        let narrow = Format::fixed(1, -2, 9);
+        for text in ["q1.-2.9", "Q(1,-2,9)", "Q( 1, -2, 9 )"] {
+            assert_eq!(text.parse::<Format>().unwrap(), narrow, "{text}");
+        }
+        assert_eq!(narrow.to_string(), "Q(1,-2,9)");
+        assert_eq!(
+            "sm1.-3.10".parse::<Format>().unwrap().to_string(),
+            "Q(1,-3,10,sm)"
+        );
         assert_eq!(sm.to_string(), "Q(1,4,11,sm)");
     }
 
@@ -444,6 +470,10 @@ mod tests {
             ("q1.20.20", "41 bits"),
             ("q1.0.0", "1 bits"),
             ("q1.x.3", "`x` is not a bit count"),
+            ("q-1.2.3", "`-1` is not a bit count"),
+            ("q1.2.-3", "`-3` is not a bit count"),
+            ("q1.-40.50", "at least -32 integer bits"),
+            ("q1.-9.9", "1 bits in all"),
         ] {
             let message = text.parse::<Format>().unwrap_err().to_string();
             assert!(message.contains(needle), "{text}: {message}");
@@ -460,7 +490,8 @@ mod tests {
 
     #[test]
     fn fields_tile_the_word() {
-        for format in BUILTIN {
+        let narrow = [Format::fixed(1, -2, 9), Format::sign_magnitude(-1, 16)];
+        for format in BUILTIN.iter().chain(&narrow) {
             let union = format.fields().iter().fold(0u32, |acc, f| {
                 assert_eq!(acc & f.mask(), 0, "{format}: overlapping fields");
                 acc | f.mask()
@@ -473,6 +504,9 @@ mod tests {
         assert_eq!(bf16.field(FieldKind::Mantissa).unwrap().mask(), 0x007F);
         let q = Format::fixed(1, 0, 7);
         assert_eq!(q.field(FieldKind::Sign).unwrap().mask(), 0x80);
+        assert_eq!(narrow[0].field(FieldKind::Sign).unwrap().mask(), 0x80);
+        assert_eq!(narrow[0].field(FieldKind::Fraction).unwrap().mask(), 0x7F);
+        assert!(narrow[0].field(FieldKind::Integer).is_err());
         assert!(matches!(
             q.field(FieldKind::Integer),
             Err(Error::FieldNotInFormat {

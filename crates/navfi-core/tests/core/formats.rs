@@ -6,7 +6,7 @@ use proptest::prelude::*;
 
 /// A fixed point format of any valid shape and encoding.
 fn any_fixed() -> impl Strategy<Value = FixedPoint> {
-    (0u8..=1, 0u8..=31, 0u8..=31, any::<bool>()).prop_filter_map(
+    (0u8..=1, -8i8..=31, 0u8..=39, any::<bool>()).prop_filter_map(
         "width 2..=32, a sign bit for sign-magnitude",
         |(s, i, f, sign_magnitude)| {
             let encoding = if sign_magnitude {
@@ -21,7 +21,7 @@ fn any_fixed() -> impl Strategy<Value = FixedPoint> {
 
 /// A sign-magnitude format and its two's complement twin of the same shape.
 fn sign_magnitude_and_twin() -> impl Strategy<Value = (FixedPoint, FixedPoint)> {
-    (0u8..=31, 0u8..=31).prop_filter_map("width 2..=32", |(i, f)| {
+    (-8i8..=31, 0u8..=39).prop_filter_map("width 2..=32", |(i, f)| {
         Some((FixedPoint::sign_magnitude(i, f)?, FixedPoint::new(1, i, f)?))
     })
 }

@@ -70,7 +70,9 @@ pub fn table() -> String {
     }
     out += "Any Q(s,i,f) with s in 0..=1 and 2 to 32 bits parses too (e.g. q1.2.13), and any \
             sign-magnitude Q(1,i,f,sm) (e.g. sm1.2.13): sign bit, then the magnitude; writes \
-            store +0 for zero, -0 reads as 0.\n";
+            store +0 for zero, -0 reads as 0. The integer bits may be negative (down to -32) \
+            for a range narrower than [-1, 1): Q(1,-2,9) (q1.-2.9) is 8 bits over [-0.25, \
+            0.25) in steps of 2^-9, the quantization range chosen from a weight bound.\n";
     out
 }
 
