@@ -6,7 +6,7 @@ use crate::campaign::{Campaign, GridAgent, Stage, System};
 use crate::error::Result;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-pub const CAMPAIGNS: [(&str, &str); 45] = [
+pub const CAMPAIGNS: [(&str, &str); 50] = [
     ("fig4a", include_str!("../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../campaigns/fig4b.toml")),
     (
@@ -83,12 +83,32 @@ pub const CAMPAIGNS: [(&str, &str); 45] = [
         include_str!("../../../campaigns/robust-gridworld-standard.toml"),
     ),
     (
+        "range-gridworld",
+        include_str!("../../../campaigns/range-gridworld.toml"),
+    ),
+    (
+        "robust-gridworld-narrow",
+        include_str!("../../../campaigns/robust-gridworld-narrow.toml"),
+    ),
+    (
+        "robust-gridworld-narrow-standard",
+        include_str!("../../../campaigns/robust-gridworld-narrow-standard.toml"),
+    ),
+    (
         "voltage-gridworld",
         include_str!("../../../campaigns/voltage-gridworld.toml"),
     ),
     (
         "voltage-gridworld-standard",
         include_str!("../../../campaigns/voltage-gridworld-standard.toml"),
+    ),
+    (
+        "voltage-gridworld-narrow",
+        include_str!("../../../campaigns/voltage-gridworld-narrow.toml"),
+    ),
+    (
+        "voltage-gridworld-narrow-standard",
+        include_str!("../../../campaigns/voltage-gridworld-narrow-standard.toml"),
     ),
     (
         "voltage-drone",

@@ -482,6 +482,37 @@ fn a_transient_fault_leaves_the_episodes_before_it_as_the_fault_free_run() {
     assert_ne!(clean.episode_rewards[500..], faulty.episode_rewards[500..]);
 }
 
+/// A weight format narrowed to a bound (negative integer bits: Stutz et al.'s quantization
+/// range chosen from the weights' bound): the DQN still learns the shortest path, every
+/// weight on Q(1,-2,9)'s grid and within [-0.25, 0.25) (the format saturates, so it clips),
+/// and a flip of a weight's sign bit moves it by exactly 0.25, a quarter of Q(1,0,7)'s.
+#[test]
+fn a_dqn_learns_in_a_narrowed_weight_format_whose_flips_move_weights_less() {
+    use navfi_core::Format;
+    let narrow = Format::fixed(1, -2, 9);
+    let world = world("low");
+    let settings = DqnSettings {
+        weight_format: narrow,
+        ..DqnSettings::default()
+    };
+    let (run, rollout) = trained(&world, &settings);
+    assert!(rollout.success, "{rollout:?}");
+    assert_eq!(
+        rollout.steps as usize,
+        world.map().shortest_path_length().unwrap()
+    );
+    for buffer in run.policy.network().parameters() {
+        assert_eq!(buffer.format(), narrow, "{}", buffer.name());
+        for (&word, &value) in buffer.words().iter().zip(buffer.values()) {
+            assert_eq!(narrow.decode(word), value, "{}", buffer.name());
+            assert!((-0.25..0.25).contains(&value), "{}: {value}", buffer.name());
+            assert_eq!((narrow.decode(word ^ 0x80) - value).abs(), 0.25);
+        }
+    }
+    let wide = Format::DEFAULT_8_BIT;
+    assert_eq!((wide.decode(0x80) - wide.decode(0)).abs(), 1.0);
+}
+
 /// Random bit error training: the same seed gives the same policy, another from plain
 /// training's (its learning passes saw flips), every weight inside the clip bound, and the
 /// policy still solves the map fault-free.

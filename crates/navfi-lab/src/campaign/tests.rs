@@ -676,6 +676,22 @@ fn a_dqn_learns_robustly_when_asked_and_out_of_range_settings_are_refused() {
         assert_eq!(line, 10, "{message}");
         assert!(message.contains(said), "{message}");
     }
+    // A narrowed format's range bounds the clip: Q(1,-2,9) holds at most 0.248 in magnitude.
+    let narrow = "agent = \"dqn\"\nformat = \"q1.-2.9\"\n";
+    assert!(
+        parse(&with(&format!(
+            "{narrow}robust = {{ ber = 0.01, clip = 0.2 }}\n{sweep}"
+        )))
+        .is_ok()
+    );
+    let (line, message) = error_at(&with(&format!(
+        "{narrow}robust = {{ ber = 0.01, clip = 0.25 }}\n{sweep}"
+    )));
+    assert_eq!(line, 11, "{message}");
+    assert!(
+        message.contains("largest magnitude (Q(1,-2,9))"),
+        "{message}"
+    );
     let (_, message) = error_at(&with(&format!(
         "agent = \"tabular\"\nrobust = {{ ber = 0.01 }}\n{sweep}"
     )));
