@@ -6,7 +6,7 @@ use crate::campaign::{Campaign, GridAgent, Stage, System};
 use crate::error::Result;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-pub const CAMPAIGNS: [(&str, &str); 50] = [
+pub const CAMPAIGNS: [(&str, &str); 51] = [
     ("fig4a", include_str!("../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../campaigns/fig4b.toml")),
     (
@@ -109,6 +109,10 @@ pub const CAMPAIGNS: [(&str, &str); 50] = [
     (
         "voltage-gridworld-narrow-standard",
         include_str!("../../../campaigns/voltage-gridworld-narrow-standard.toml"),
+    ),
+    (
+        "robust-drone",
+        include_str!("../../../campaigns/robust-drone.toml"),
     ),
     (
         "voltage-drone",

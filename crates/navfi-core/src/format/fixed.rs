@@ -21,10 +21,10 @@ pub enum Encoding {
 /// bits, in two's complement (the default) or, for signed formats, as sign and magnitude
 /// (see [`Encoding`]), and means `k * 2^-f`.
 ///
-/// `i` may be negative (down to [`MIN_INTEGER_BITS`], so `f` is at most 64): the word then holds only fraction
-/// bits below `2^i`, so Q(1,-2,9) is 8 bits over `[-0.25, 0.25)` in steps of `2^-9`, the
-/// quantization range chosen from a weight bound (weight clipping, Stutz et al., MLSys
-/// 2021), where a flipped top bit moves a value by `2^i`, not 1.
+/// `i` may be negative (down to [`MIN_INTEGER_BITS`], so `f` is at most 64): the word then
+/// holds only fraction bits below `2^i`, so Q(1,-2,9) is 8 bits over `[-0.25, 0.25)` in
+/// steps of `2^-9`, the quantization range chosen from a weight bound (weight clipping,
+/// Stutz et al., MLSys 2021), where a flipped sign bit moves a value by `2^i`, not 1.
 ///
 /// Signed range: `[-2^i, 2^i - 2^-f]` (sign-magnitude: `[-(2^i - 2^-f), 2^i - 2^-f]`);
 /// unsigned: `[0, 2^i - 2^-f]`; resolution `2^-f`. Both encoders saturate at the range ends
@@ -375,7 +375,7 @@ mod tests {
         assert_eq!(q.encode(-0.25), 0x80);
         assert_eq!(q.encode(0.9), 0x7F, "saturates at the narrow range");
         assert_eq!(q.decode(0x7F), 127.0 / 512.0);
-        // The top bit below the sign is worth 2^-3, an eighth of Q(1,0,7)'s.
+        // The top bit below the sign is worth 2^-3, a quarter of Q(1,0,7)'s 2^-1.
         assert_eq!(q.decode(0x40) - q.decode(0x00), 0.125);
         let sm = FixedPoint::sign_magnitude(-3, 10).unwrap();
         assert_eq!(sm.encode(-0.0625), 0xC0);
