@@ -928,6 +928,81 @@ fn a_dqn_inference_campaign_pairs_the_guard_and_counts_alarms() {
     assert_eq!(seeds(&guarded), seeds(&plain));
 }
 
+/// `trained_policies = N`: repetition r evaluates the fault-free policy number r mod N, so
+/// repetitions 0 and 3 of N = 3 meet the same policy (the same stored bits) and 0 and 1
+/// different ones; the records do not depend on the thread count; N = 1 is the campaign
+/// without the key, digest and records; out of range or outside Grid World inference:
+/// refused, naming the key.
+#[test]
+fn an_inference_campaign_evaluates_several_trained_policies_repetition_by_repetition() {
+    let dir = tempfile::tempdir().unwrap();
+    let sweep =
+        "model = \"flip\"\ncount = 2\nsite = \"fc1.weights\"\n\n[[sweep]]\nmodel = \"none\"";
+    let with = |key: &str| {
+        dqn_campaign("inference", &format!("bit_statistics = true\n{key}"), sweep)
+            .unwrap()
+            .with_repetitions(6)
+            .unwrap()
+    };
+    let three = with("trained_policies = 3");
+    let mut one = Store::open(&dir.path().join("one.sqlite"), &three, false).unwrap();
+    run(&three, &mut one, &options(1), &mut Silent).unwrap();
+    let mut two = Store::open(&dir.path().join("two.sqlite"), &three, false).unwrap();
+    run(&three, &mut two, &options(2), &mut Silent).unwrap();
+    assert_eq!(results(&one), results(&two));
+    let records = one.records().unwrap();
+    let stored = |repetition: u64| {
+        let r = records
+            .iter()
+            .find(|r| r.point == "none" && r.repetition == repetition)
+            .unwrap();
+        (r.metrics.bits, r.metrics.histogram.clone())
+    };
+    assert!(stored(0).0.is_some());
+    assert_eq!(stored(0), stored(3));
+    assert_eq!(stored(2), stored(5));
+    assert_ne!(stored(0), stored(1));
+    assert_ne!(stored(1), stored(2));
+    let report_dir = dir.path().join("report");
+    report::write_report(&one, &report_dir).unwrap();
+    let html = std::fs::read_to_string(report_dir.join("index.html")).unwrap();
+    assert!(html.contains("trained policies"), "the settings say so");
+    // One policy, named or not: the same campaign, records and digest as before the key.
+    let plain = with("");
+    let named = with("trained_policies = 1");
+    assert_eq!(plain.digest(), named.digest());
+    assert_ne!(plain.digest(), three.digest());
+    let mut a = Store::open(&dir.path().join("a.sqlite"), &plain, false).unwrap();
+    run(&plain, &mut a, &options(2), &mut Silent).unwrap();
+    // Repetitions 0 and 3 of N = 3 evaluate policy 0, the one policy of N = 1.
+    let bits_of = |store: &Store, repetition: u64| {
+        store
+            .records()
+            .unwrap()
+            .into_iter()
+            .find(|r| r.point == "none" && r.repetition == repetition)
+            .map(|r| (r.metrics.bits, r.metrics.histogram))
+            .unwrap()
+    };
+    assert_eq!(bits_of(&a, 0), stored(0));
+    assert_eq!(bits_of(&a, 1), stored(0), "one policy for every repetition");
+    for (key, said) in [
+        (
+            "trained_policies = 0",
+            "evaluation.trained_policies = 0: must be 1 to 1000",
+        ),
+        ("trained_policies = 1001", "must be 1 to 1000"),
+    ] {
+        let error = dqn_campaign("inference", key, sweep).unwrap_err();
+        assert!(error.contains(said), "{error}");
+    }
+    let error = dqn_campaign("training", "trained_policies = 2", sweep).unwrap_err();
+    assert!(
+        error.contains("evaluation.trained_policies: only a Grid World inference campaign"),
+        "{error}"
+    );
+}
+
 #[test]
 fn a_dqn_campaign_checks_sites_bits_and_settings() {
     for (mitigation, sweep, needle) in [

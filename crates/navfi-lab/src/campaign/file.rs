@@ -121,6 +121,7 @@ pub(super) struct EvaluationTable {
     pub(super) mitigation: Option<Spanned<OneOrMany<String>>>,
     pub(super) adaptive: Option<Spanned<super::AdaptiveOverrides>>,
     pub(super) golden: Option<Spanned<bool>>,
+    pub(super) trained_policies: Option<Spanned<u32>>,
 }
 
 #[derive(Deserialize)]

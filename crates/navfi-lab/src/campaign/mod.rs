@@ -821,6 +821,25 @@ pub struct Evaluation {
     /// Left out of the stored campaign when off, so older stores' digests stand.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub golden: bool,
+    /// Grid World inference (a tabular or DQN agent): how many fault-free policies the
+    /// repetitions evaluate, 1 to [`MAX_TRAINED_POLICIES`]: repetition r evaluates the one
+    /// trained from the campaign seed's `"policy"` point number `r mod N`, so a point's
+    /// interval covers training seeds as well as faults. 1 (the default, and every store
+    /// made before the key): the one policy of number 0, as before; left out of the stored
+    /// campaign then, so older digests stand.
+    #[serde(default = "one_policy", skip_serializing_if = "is_one_policy")]
+    pub trained_policies: u32,
+}
+
+/// The most policies `[evaluation] trained_policies` may train (each is a whole training).
+pub const MAX_TRAINED_POLICIES: u32 = 1000;
+
+fn one_policy() -> u32 {
+    1
+}
+
+fn is_one_policy(n: &u32) -> bool {
+    *n == 1
 }
 
 /// Settings of adaptive exploration a campaign gives, each over the agent's default (the
@@ -1153,6 +1172,18 @@ impl Campaign {
                 span,
                 "evaluation.stage: a user's network (agent onnx) is evaluated, not trained: give stage = \"inference\"",
             ));
+        }
+        if evaluation.trained_policies > 1 {
+            let trains = matches!(&system, System::GridWorld(grid) if grid.agent.learns());
+            if !trains || evaluation.stage != Stage::Inference {
+                let span = evaluation_table
+                    .and_then(|e| e.trained_policies.as_ref())
+                    .map_or(0..0, |n| n.span());
+                return Err(source.error(
+                    span,
+                    "evaluation.trained_policies: only a Grid World inference campaign of a tabular or DQN agent trains its policies (a training campaign trains one a trial; a policy file or ONNX model is one policy)",
+                ));
+            }
         }
         if let System::Drone(drone) = &system {
             system::check_drone_evaluation(
@@ -1544,6 +1575,19 @@ fn evaluation(
         adaptive
     };
     let golden = table.golden.as_ref().is_some_and(|g| *g.get_ref());
+    let trained_policies = match &table.trained_policies {
+        None => 1,
+        Some(n) if (1..=MAX_TRAINED_POLICIES).contains(n.get_ref()) => *n.get_ref(),
+        Some(n) => {
+            return Err(source.error(
+                n.span(),
+                format!(
+                    "evaluation.trained_policies = {}: must be 1 to {MAX_TRAINED_POLICIES}",
+                    n.get_ref()
+                ),
+            ));
+        }
+    };
     Ok(Evaluation {
         stage,
         extra_episodes: table.extra_episodes.as_ref().map_or(0, |e| *e.get_ref()),
@@ -1553,5 +1597,6 @@ fn evaluation(
         mitigations,
         adaptive,
         golden,
+        trained_policies,
     })
 }

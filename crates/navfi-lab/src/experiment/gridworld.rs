@@ -108,11 +108,26 @@ pub(super) struct GridWorldExperiment<'a> {
 struct PolicySlot {
     format: Option<Format>,
     agent: GridAgent,
+    /// The fault-free policies inference evaluates (`[evaluation] trained_policies`, one
+    /// unless asked): repetition r evaluates number `r mod len`.
+    trained: Vec<TrainedPolicy>,
+}
+
+/// One fault-free policy of a slot, made on first use, with what is taken from it once.
+#[derive(Default)]
+struct TrainedPolicy {
     policy: OnceLock<std::result::Result<Policy, String>>,
     /// The trained policy's range-guard profile, taken once after training and kept with it.
     profile: OnceLock<RangeProfile>,
     /// The golden run, made on first use.
     golden: OnceLock<Golden>,
+}
+
+impl PolicySlot {
+    /// The policy repetition `repetition` evaluates (number `repetition mod N`).
+    fn trained_for(&self, repetition: u64) -> &TrainedPolicy {
+        &self.trained[(repetition % self.trained.len() as u64) as usize]
+    }
 }
 
 /// A fault-free policy's golden run: its greedy rollout (the same for every repetition:
@@ -208,9 +223,9 @@ impl<'a> GridWorldExperiment<'a> {
                 slots.push(PolicySlot {
                     format,
                     agent: system.agent.with_format(format),
-                    policy: OnceLock::new(),
-                    profile: OnceLock::new(),
-                    golden: OnceLock::new(),
+                    trained: (0..evaluation.trained_policies)
+                        .map(|_| TrainedPolicy::default())
+                        .collect(),
                 });
             }
         }
@@ -237,7 +252,9 @@ impl<'a> GridWorldExperiment<'a> {
     pub(super) fn prepare(&self) -> Result<()> {
         if self.evaluation.stage == Stage::Inference {
             for slot in &self.slots {
-                self.policy(slot)?;
+                for number in 0..slot.trained.len() as u64 {
+                    self.policy(slot, number)?;
+                }
             }
         }
         Ok(())
@@ -410,6 +427,7 @@ impl<'a> GridWorldExperiment<'a> {
         let golden = evaluation.golden.then(|| {
             let slot = self.slot(point);
             let golden = slot
+                .trained_for(repetition)
                 .golden
                 .get_or_init(|| Golden::of(&self.world, &slot.agent, policy));
             let mut comparison = golden.compare(&self.world, &result);
@@ -446,11 +464,14 @@ impl<'a> GridWorldExperiment<'a> {
         Ok((metrics, result.injections))
     }
 
-    /// The fault-free policy inference trials of `slot`'s format evaluate: trained once,
-    /// from the campaign seed's `"policy"` point (the same seed in every format).
-    fn policy<'s>(&self, slot: &'s PolicySlot) -> Result<&'s Policy> {
-        let result = slot.policy.get_or_init(|| {
-            let seed = TrialSeed::derive(self.campaign_seed, "policy", 0);
+    /// The fault-free policy that inference trials of `slot`'s format evaluate in
+    /// repetition `repetition`: number `repetition mod trained_policies`, trained once, from
+    /// the campaign seed's `"policy"` point, repetition of that number (the same seed in
+    /// every format; number 0 alone without the key).
+    fn policy<'s>(&self, slot: &'s PolicySlot, repetition: u64) -> Result<&'s Policy> {
+        let number = repetition % slot.trained.len() as u64;
+        let result = slot.trained_for(number).policy.get_or_init(|| {
+            let seed = TrialSeed::derive(self.campaign_seed, "policy", number);
             let none = FaultSchedule::default();
             match &slot.agent {
                 GridAgent::Tabular(settings) => {
@@ -466,7 +487,7 @@ impl<'a> GridWorldExperiment<'a> {
         });
         result.as_ref().map_err(|message| Error::Trial {
             point: "policy".into(),
-            repetition: 0,
+            repetition: number,
             source: Box::new(navfi_rl::Error::BadSetting {
                 name: "policy",
                 value: message.clone(),
@@ -484,9 +505,12 @@ impl<'a> GridWorldExperiment<'a> {
         seed: TrialSeed,
     ) -> Result<(Rollouts, &Policy)> {
         let slot = self.slot(point);
-        let policy = self.policy(slot)?;
+        let policy = self.policy(slot, repetition)?;
         let safeguard = safeguard(point.mitigation, || {
-            slot.profile.get_or_init(|| policy.profile()).clone()
+            slot.trained_for(repetition)
+                .profile
+                .get_or_init(|| policy.profile())
+                .clone()
         });
         let rollouts = self.evaluation.rollouts;
         let result = evaluate_policy(
@@ -790,18 +814,28 @@ mod tests {
         let inference = campaign("inference");
         let experiment = experiment_of(&inference);
         assert_eq!(experiment.slots.len(), 2);
-        assert!(experiment.slots.iter().all(|s| s.policy.get().is_none()));
+        assert!(
+            experiment
+                .slots
+                .iter()
+                .all(|s| s.trained[0].policy.get().is_none())
+        );
         experiment.prepare().unwrap();
         assert!(
             experiment
                 .slots
                 .iter()
-                .all(|s| matches!(s.policy.get(), Some(Ok(_))))
+                .all(|s| matches!(s.trained[0].policy.get(), Some(Ok(_))))
         );
 
         let training = campaign("training");
         let experiment = experiment_of(&training);
         experiment.prepare().unwrap();
-        assert!(experiment.slots.iter().all(|s| s.policy.get().is_none()));
+        assert!(
+            experiment
+                .slots
+                .iter()
+                .all(|s| s.trained[0].policy.get().is_none())
+        );
     }
 }

@@ -245,6 +245,18 @@ pub(super) fn settings_rows(
             },
         ),
         ("repetitions per point", repetitions),
+    ]);
+    if campaign.evaluation.trained_policies > 1 {
+        let n = campaign.evaluation.trained_policies;
+        rows.push((
+            "trained policies",
+            format!(
+                "{n}: repetition r evaluates the fault-free policy trained from seed {} at point \"policy\", repetition r mod {n} (intervals cover training seeds and faults)",
+                campaign.seed
+            ),
+        ));
+    }
+    rows.extend([
         ("trials in store", trials.to_string()),
         (
             "confidence",
