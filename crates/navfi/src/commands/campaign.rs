@@ -152,7 +152,7 @@ pub(crate) fn setup_words(seconds: f64) -> String {
     if seconds < 1e-3 {
         String::new()
     } else {
-        format!(", after {seconds:.2} s of one-time setup: the fault-free policy")
+        format!(", after {seconds:.2} s of one-time setup: the fault-free policy or policies")
     }
 }
 
