@@ -397,10 +397,12 @@ impl FromStr for Format {
                 "sign-magnitude needs the sign bit: the sign part must be 1",
             ));
         }
-        // In range now: 2 to 32 bits in all and at least MIN_INTEGER_BITS integer bits.
-        FixedPoint::with_encoding(s as u8, i as i8, f as u8, encoding)
-            .map(Self::Fixed)
-            .ok_or_else(|| bad(&format!("{} bits in all", s + i + f)))
+        // Every refusal of `with_encoding` was checked above (sign part, width, integer
+        // bits, sign-magnitude's sign), and each part fits its type.
+        Ok(Self::Fixed(
+            FixedPoint::with_encoding(s as u8, i as i8, f as u8, encoding)
+                .expect("the parts were checked"),
+        ))
     }
 }
 

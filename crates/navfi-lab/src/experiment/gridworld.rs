@@ -252,8 +252,9 @@ impl<'a> GridWorldExperiment<'a> {
     pub(super) fn prepare(&self) -> Result<()> {
         if self.evaluation.stage == Stage::Inference {
             for slot in &self.slots {
-                for number in 0..slot.trained.len() as u64 {
-                    self.policy(slot, number)?;
+                // Repetitions 0..N meet policies 0..N.
+                for repetition in 0..slot.trained.len() as u64 {
+                    self.policy(slot, repetition)?;
                 }
             }
         }
@@ -470,7 +471,7 @@ impl<'a> GridWorldExperiment<'a> {
     /// every format; number 0 alone without the key).
     fn policy<'s>(&self, slot: &'s PolicySlot, repetition: u64) -> Result<&'s Policy> {
         let number = repetition % slot.trained.len() as u64;
-        let result = slot.trained_for(number).policy.get_or_init(|| {
+        let result = slot.trained[number as usize].policy.get_or_init(|| {
             let seed = TrialSeed::derive(self.campaign_seed, "policy", number);
             let none = FaultSchedule::default();
             match &slot.agent {
