@@ -6,7 +6,7 @@ use crate::campaign::{Campaign, GridAgent, Stage, System};
 use crate::error::Result;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-pub const CAMPAIGNS: [(&str, &str); 51] = [
+pub const CAMPAIGNS: [(&str, &str); 53] = [
     ("fig4a", include_str!("../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../campaigns/fig4b.toml")),
     (
@@ -81,6 +81,14 @@ pub const CAMPAIGNS: [(&str, &str); 51] = [
     (
         "robust-gridworld-standard",
         include_str!("../../../campaigns/robust-gridworld-standard.toml"),
+    ),
+    (
+        "robust-gridworld-fc2-code",
+        include_str!("../../../campaigns/robust-gridworld-fc2-code.toml"),
+    ),
+    (
+        "robust-gridworld-fc2-code-standard",
+        include_str!("../../../campaigns/robust-gridworld-fc2-code-standard.toml"),
     ),
     (
         "range-gridworld",

@@ -928,6 +928,115 @@ fn a_dqn_inference_campaign_pairs_the_guard_and_counts_alarms() {
     assert_eq!(seeds(&guarded), seeds(&plain));
 }
 
+/// `code_sites`: a code over the sites a pattern names leaves the others plain memory. A
+/// pattern over every struck site is the whole code (the same records); over a site the
+/// faults do not strike, the plain arm (the same strikes and outcome, alarms counted as
+/// none); over one of two struck layers, in between. Refused: the key without a code in
+/// the mitigation axis, a pattern matching no site, an empty one.
+#[test]
+fn a_code_over_some_sites_leaves_the_others_plain_memory() {
+    let dir = tempfile::tempdir().unwrap();
+    let records = |evaluation: &str, site: &str, name: &str| {
+        let c = dqn_campaign(
+            "inference",
+            evaluation,
+            &format!("model = \"flip\"\nber = 0.01\nsite = \"{site}\""),
+        )
+        .unwrap();
+        let mut store = Store::open(&dir.path().join(name), &c, false).unwrap();
+        run(&c, &mut store, &options(2), &mut Silent).unwrap();
+        let mut records = store.records().unwrap();
+        for r in &mut records {
+            r.duration_us = 0;
+        }
+        records
+    };
+    let arm = |records: &[navfi_lab::TrialRecord], coded: bool| -> Vec<navfi_lab::TrialRecord> {
+        records
+            .iter()
+            .filter(|r| r.point.ends_with("|secded") == coded)
+            .cloned()
+            .collect()
+    };
+    let json = |rs: &[navfi_lab::TrialRecord]| {
+        rs.iter()
+            .map(|r| serde_json::to_string(r).unwrap())
+            .collect::<Vec<_>>()
+    };
+    let both = "mitigation = [\"none\", \"secded\"]";
+    let whole = records(both, "fc*.weights", "whole.sqlite");
+    let every_struck = records(
+        &format!("{both}\ncode_sites = \"fc1.weights|fc2.weights\""),
+        "fc*.weights",
+        "every.sqlite",
+    );
+    assert_eq!(json(&whole), json(&every_struck));
+
+    // The code on fc2 alone, the faults in fc1 alone: the coded arm is the plain arm.
+    let elsewhere = records(
+        &format!("{both}\ncode_sites = \"fc2.weights\""),
+        "fc1.weights",
+        "elsewhere.sqlite",
+    );
+    let (plain, coded) = (arm(&elsewhere, false), arm(&elsewhere, true));
+    assert_eq!(coded.len(), 3);
+    for (p, c) in plain.iter().zip(&coded) {
+        assert_eq!(c.metrics.alarms, Some(0));
+        let mut c = c.clone();
+        c.point = p.point.clone();
+        c.metrics.alarms = None;
+        assert_eq!(
+            serde_json::to_string(p).unwrap(),
+            serde_json::to_string(&c).unwrap()
+        );
+    }
+
+    // The code on fc2 alone, the faults in both layers: fewer bits wrong than plain, more
+    // than under the whole code.
+    let part = records(
+        &format!("{both}\ncode_sites = \"fc2.weights\""),
+        "fc*.weights",
+        "part.sqlite",
+    );
+    let visible = |rs: &[navfi_lab::TrialRecord]| rs.iter().map(|r| r.faults_applied).sum::<u64>();
+    let (none, partial, full) = (
+        visible(&arm(&part, false)),
+        visible(&arm(&part, true)),
+        visible(&arm(&whole, true)),
+    );
+    assert_eq!(json(&arm(&part, false)), json(&arm(&whole, false)));
+    assert!(
+        full < partial && partial < none,
+        "{full} < {partial} < {none}"
+    );
+
+    for (evaluation, message) in [
+        (
+            "code_sites = \"fc2.weights\"",
+            "the mitigation axis has no code",
+        ),
+        (
+            "mitigation = [\"none\", \"range-guard\"]\ncode_sites = \"fc2.weights\"",
+            "the mitigation axis has no code",
+        ),
+        (
+            "mitigation = [\"secded\"]\ncode_sites = \"fc9.*\"",
+            "`fc9.*` matches no site of this policy (fc1.weights",
+        ),
+        (
+            "mitigation = [\"secded\"]\ncode_sites = \"\"",
+            "an empty pattern",
+        ),
+    ] {
+        let error =
+            dqn_campaign("inference", evaluation, "model = \"flip\"\nber = 0.01").unwrap_err();
+        assert!(
+            error.contains("evaluation.code_sites") && error.contains(message),
+            "{error}"
+        );
+    }
+}
+
 /// `trained_policies = N`: repetition r evaluates the fault-free policy number r mod N, so
 /// repetitions 0 and 3 of N = 3 meet the same policy (the same stored bits) and 0 and 1
 /// different ones; the records do not depend on the thread count; N = 1 is the campaign

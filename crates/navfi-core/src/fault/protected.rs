@@ -17,6 +17,11 @@
 //! of their own. Only when the selector is every bit: a selector of fields names bits of the
 //! data words, which the code's bits are not.
 //!
+//! Coverage. A memory may code only some sites ([`ProtectedMemory::covering`], e.g. the one
+//! layer a policy is weakest in): the others are plain memory, struck exactly as
+//! [`PreparedFault::inject`] strikes them (the same draws, in the same order), with no code
+//! bits and no alarms.
+//!
 //! Covered: bit flips at a bit error rate, transient-M (raw errors accumulate in a unit until
 //! its site is written: call [`ProtectedMemory::written`]) and transient-1 (decoded on top of
 //! what the unit stores, then gone). Refused with [`Error::Unprotectable`]: stuck-at faults
@@ -27,7 +32,7 @@
 use super::inject::Geometry;
 use super::sample;
 use super::{AppliedFault, BitSelector, FaultAmount, FaultList, FaultModel, FaultSpec};
-use super::{Persistence, PreparedFault};
+use super::{Persistence, PreparedFault, SitePattern};
 use crate::buffer::Buffer;
 use crate::error::{Error, Result};
 use crate::protection::{Protection, secded, tmr};
@@ -67,6 +72,8 @@ struct Read {
 #[derive(Debug, Clone)]
 pub struct ProtectedMemory {
     code: Protection,
+    /// The sites the code covers; the others are plain memory.
+    coverage: SitePattern,
     /// By site, each struck unit's raw errors and its fault-free data.
     units: HashMap<String, HashMap<u64, (Raw, u64)>>,
     strikes: Vec<(u64, Raw)>,
@@ -76,10 +83,17 @@ pub struct ProtectedMemory {
 }
 
 impl ProtectedMemory {
-    /// A memory under `code` with nothing struck.
+    /// A memory under `code`, every site coded, with nothing struck.
     pub fn new(code: Protection) -> Self {
+        Self::covering(code, SitePattern::any())
+    }
+
+    /// A memory under `code` for the sites `coverage` matches (by name), the others plain
+    /// memory (struck as an uncoded memory is), with nothing struck.
+    pub fn covering(code: Protection, coverage: SitePattern) -> Self {
         Self {
             code,
+            coverage,
             units: HashMap::new(),
             strikes: Vec::new(),
             detected: 0,
@@ -91,6 +105,16 @@ impl ProtectedMemory {
     /// The code.
     pub fn code(&self) -> Protection {
         self.code
+    }
+
+    /// Whether the code covers the site named `site`.
+    pub fn covers(&self, site: &str) -> bool {
+        self.coverage.matches(site)
+    }
+
+    /// The sites the code covers.
+    pub fn coverage(&self) -> &SitePattern {
+        &self.coverage
     }
 
     /// Reads whose errors the code detected and could not correct (SEC-DED double errors,
@@ -291,8 +315,10 @@ impl PreparedFault {
         out: &mut FaultList,
     ) -> Result<usize> {
         self.check_sites(sites)?;
-        for (_, geometry) in &self.sites {
-            memory.check(&self.spec, sites[geometry.slot])?;
+        for (name, geometry) in &self.sites {
+            if memory.covers(name) {
+                memory.check(&self.spec, sites[geometry.slot])?;
+            }
         }
         let FaultAmount::Ber(rate) = self.spec.amount() else {
             unreachable!("checked: a bit error rate")
@@ -305,6 +331,24 @@ impl PreparedFault {
         for (name, geometry) in &self.sites {
             let site = out.site_id(name);
             let buffer = &mut *sites[geometry.slot];
+            if !memory.covers(name) {
+                // Plain memory: the strikes `inject` draws, applied as they fall.
+                let start = out.faults.len();
+                if p > 0.0 {
+                    sample::bernoulli(geometry.positions, p, rng, |local| {
+                        out.faults.push(geometry.fault_at(
+                            site,
+                            local,
+                            FaultModel::BitFlip,
+                            persistence,
+                        ));
+                    });
+                }
+                memory.data_strikes += (out.faults.len() - start) as u64;
+                buffer.apply_faults(&mut out.faults[start..])?;
+                applied += out.faults.len() - start;
+                continue;
+            }
             let width = buffer.format().bits();
             let (unit_words, code_bits) = memory.unit_shape(width);
             strikes.clear();

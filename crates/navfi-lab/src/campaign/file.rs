@@ -122,6 +122,7 @@ pub(super) struct EvaluationTable {
     pub(super) adaptive: Option<Spanned<super::AdaptiveOverrides>>,
     pub(super) golden: Option<Spanned<bool>>,
     pub(super) trained_policies: Option<Spanned<u32>>,
+    pub(super) code_sites: Option<Spanned<String>>,
 }
 
 #[derive(Deserialize)]

@@ -55,7 +55,7 @@ mod tests;
 
 use crate::error::Result;
 use file::{CampaignTable, EvaluationTable, File, Source, SweepTable};
-use navfi_core::{FaultSpec, Format, ProtectedMemory, Protection};
+use navfi_core::{FaultSpec, Format, ProtectedMemory, Protection, SitePattern};
 use navfi_nn::Network;
 use navfi_nn::c3f2::C3f2;
 use navfi_nn::guard::RangeProfile;
@@ -829,6 +829,12 @@ pub struct Evaluation {
     /// campaign then, so older digests stand.
     #[serde(default = "one_policy", skip_serializing_if = "is_one_policy")]
     pub trained_policies: u32,
+    /// The sites a redundancy-code mitigation (secded, parity, tmr) covers, as a site
+    /// pattern (`fc2.weights`): the policy's other sites are plain memory, struck as the
+    /// `none` arm's are. `None` (the default, and every store made before the key): the code
+    /// covers every site; left out of the stored campaign then, so older digests stand.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub code_sites: Option<String>,
 }
 
 /// The most policies `[evaluation] trained_policies` may train (each is a whole training).
@@ -1182,6 +1188,23 @@ impl Campaign {
                 return Err(source.error(
                     span,
                     "evaluation.trained_policies: only a Grid World inference campaign of a tabular or DQN agent trains its policies (a training campaign trains one a trial; a policy file or ONNX model is one policy)",
+                ));
+            }
+        }
+        if let Some(pattern) = &evaluation.code_sites {
+            let sites = system.sites();
+            let covered = SitePattern::new(pattern.clone());
+            if !sites.iter().any(|(name, _)| covered.matches(name)) {
+                let span = evaluation_table
+                    .and_then(|e| e.code_sites.as_ref())
+                    .map_or(0..0, |p| p.span());
+                let names: Vec<&str> = sites.iter().map(|(name, _)| name.as_str()).collect();
+                return Err(source.error(
+                    span,
+                    format!(
+                        "evaluation.code_sites: `{pattern}` matches no site of this policy ({})",
+                        names.join(", ")
+                    ),
                 ));
             }
         }
@@ -1588,6 +1611,24 @@ fn evaluation(
             ));
         }
     };
+    let code_sites = match &table.code_sites {
+        None => None,
+        Some(pattern) => {
+            if !mitigations.iter().any(|m| m.code().is_some()) {
+                return Err(source.error(
+                    pattern.span(),
+                    "evaluation.code_sites: the sites a code covers, but the mitigation axis has no code (secded, parity or tmr)",
+                ));
+            }
+            if pattern.get_ref().trim().is_empty() {
+                return Err(source.error(
+                    pattern.span(),
+                    "evaluation.code_sites: an empty pattern covers nothing; give site names (`fc2.weights|fc2.bias`) or leave the key out for every site",
+                ));
+            }
+            Some(pattern.get_ref().clone())
+        }
+    };
     Ok(Evaluation {
         stage,
         extra_episodes: table.extra_episodes.as_ref().map_or(0, |e| *e.get_ref()),
@@ -1598,5 +1639,6 @@ fn evaluation(
         adaptive,
         golden,
         trained_policies,
+        code_sites,
     })
 }

@@ -215,7 +215,9 @@ pub fn fly_flights(request: FlightRequest) -> Result<FlightReport> {
             )
             .map_err(|e| Error::Usage(format!("--fault: {e}")))?;
             Some(match request.code {
-                Some(code) => faults.with_code(code, seed.stream("faults/code")),
+                Some(code) => {
+                    faults.with_code(ProtectedMemory::new(code), seed.stream("faults/code"))
+                }
                 None => faults,
             })
         }

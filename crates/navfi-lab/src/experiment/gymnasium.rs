@@ -10,6 +10,7 @@
 //! points differ by their faults alone (paired, as mitigations already are) and a trial's
 //! fault-free twin is the same for every point.
 
+use crate::campaign::Evaluation;
 use crate::campaign::gymnasium::{ActionRule, EpisodeEnd, GymnasiumSettings, GymnasiumSystem};
 use crate::error::{Error, Result};
 use navfi_core::{Buffer, TrialSeed};
@@ -261,7 +262,7 @@ pub(super) struct GymnasiumExperiment<'a> {
     system: &'a GymnasiumSystem,
     settings: Arc<GymnasiumSettings>,
     campaign_seed: u64,
-    golden: bool,
+    evaluation: &'a Evaluation,
     stepper: Option<Arc<dyn EpisodeStepper>>,
     profile: std::sync::OnceLock<std::result::Result<RangeProfile, String>>,
 }
@@ -270,14 +271,14 @@ impl<'a> GymnasiumExperiment<'a> {
     pub(super) fn new(
         system: &'a GymnasiumSystem,
         campaign_seed: u64,
-        golden: bool,
+        evaluation: &'a Evaluation,
         stepper: Option<Arc<dyn EpisodeStepper>>,
     ) -> Self {
         Self {
             system,
             settings: Arc::new(system.settings.clone()),
             campaign_seed,
-            golden,
+            evaluation,
             stepper,
             profile: std::sync::OnceLock::new(),
         }
@@ -355,7 +356,8 @@ impl<'a> GymnasiumExperiment<'a> {
             .map_err(trial_error)?;
         let network = &self.system.network;
         let mut profile_error = None;
-        let safeguard = super::safeguard(point.mitigation, || match self.profile() {
+        let code_sites = self.evaluation.code_sites.as_deref();
+        let safeguard = super::safeguard(point.mitigation, code_sites, || match self.profile() {
             Ok(profile) => profile,
             Err(e) => {
                 profile_error = Some(e);
@@ -382,7 +384,7 @@ impl<'a> GymnasiumExperiment<'a> {
             .take()
             .expect("a faulty trial keeps its faults")
             .finish();
-        let golden = if self.golden {
+        let golden = if self.evaluation.golden {
             let twin = GymnasiumTrial::new(self.system, self.settings.clone(), None, seeds);
             let twin = self.step(twin, &point.key, repetition)?;
             let mut comparison = compare(&trial, &twin, alarms > 0);

@@ -19,7 +19,7 @@ use crate::record::{TrialRecord, fault_digest};
 use drone::DroneExperiment;
 use gridworld::GridWorldExperiment;
 use navfi_core::TrialSeed;
-use navfi_core::{Buffer, Format};
+use navfi_core::{Buffer, Format, SitePattern};
 use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
 use navfi_rl::drone::{Flight, Pose};
 use navfi_rl::{FaultSchedule, InjectionLog, Safeguard};
@@ -71,7 +71,7 @@ impl<'a> Experiment<'a> {
                 SystemExperiment::Drone(DroneExperiment::new(drone, evaluation, seed))
             }
             System::Gymnasium(gym) => SystemExperiment::Gymnasium(
-                gymnasium::GymnasiumExperiment::new(gym, seed, evaluation.golden, stepper),
+                gymnasium::GymnasiumExperiment::new(gym, seed, evaluation, stepper),
             ),
         };
         Self { campaign, system }
@@ -231,10 +231,18 @@ fn struck_fields(
 }
 
 /// What stands between the policy's memory and a point's inference faults under
-/// `mitigation`: the guard over `profile` (asked for only then), a code, or nothing.
-fn safeguard(mitigation: Mitigation, profile: impl FnOnce() -> RangeProfile) -> Option<Safeguard> {
+/// `mitigation`: the guard over `profile` (asked for only then), a code over the sites
+/// `code_sites` matches (every site when `None`), or nothing.
+fn safeguard(
+    mitigation: Mitigation,
+    code_sites: Option<&str>,
+    profile: impl FnOnce() -> RangeProfile,
+) -> Option<Safeguard> {
     if let Some(mode) = guard_mode(mitigation) {
         return Some(Safeguard::Guard(RangeGuard::new(profile(), mode)));
     }
-    mitigation.code().map(Safeguard::Code)
+    mitigation.code().map(|code| Safeguard::Code {
+        code,
+        sites: code_sites.map_or_else(SitePattern::any, SitePattern::new),
+    })
 }

@@ -215,6 +215,14 @@ pub(super) fn settings_rows(
             "redundancy codes (cost)",
             code_costs(&codes, &campaign.system),
         ));
+        if let Some(pattern) = &campaign.evaluation.code_sites {
+            rows.push((
+                "code coverage",
+                format!(
+                    "the sites `{pattern}` matches; the policy's other sites are plain memory, struck as the none arm's (the cost above is on the covered words alone)"
+                ),
+            ));
+        }
     }
     if campaign.points.iter().any(|p| p.axes.voltage.is_some()) {
         let model = navfi_core::SRAM_65NM;

@@ -20,7 +20,7 @@
 //! Without a guard they have nothing to strike.
 //!
 //! A redundancy code (optional, instead of the guard; see [`InferenceFaults::with_code`])
-//! puts every site in a coded memory: each injection goes through
+//! puts every site (or the sites a pattern names, the others plain memory) in a coded memory: each injection goes through
 //! [`navfi_core::PreparedFault::inject_protected`], a fresh copy's memory starts clean, and a
 //! written inference buffer is re-encoded (its raw errors gone). Its alarms are the reads
 //! the code detected and could not correct.
@@ -28,7 +28,7 @@
 use crate::error::{Error, Result};
 use crate::faults::FAULT_LIST_CAP;
 use crate::faults::{Clock, FaultSchedule, InjectionLog, PreparedSchedule};
-use navfi_core::{Buffer, Moment, ProtectedMemory, Protection, TrialRng, TrialSeed};
+use navfi_core::{Buffer, Moment, ProtectedMemory, Protection, SitePattern, TrialRng, TrialSeed};
 use navfi_nn::guard::{RangeGuard, RangeProfile};
 
 /// What stands between a policy's memory and its inference faults.
@@ -36,8 +36,14 @@ use navfi_nn::guard::{RangeGuard, RangeProfile};
 pub enum Safeguard {
     /// The range guard (or clip) on every site.
     Guard(RangeGuard),
-    /// Every site in a memory under a redundancy code.
-    Code(Protection),
+    /// The sites `sites` matches in a memory under a redundancy code (every site:
+    /// [`SitePattern::any`]), the others plain memory.
+    Code {
+        /// The code.
+        code: Protection,
+        /// The sites it covers.
+        sites: SitePattern,
+    },
 }
 
 /// A fault plan prepared for one network's inference, with its guard and fault stream.
@@ -125,7 +131,9 @@ impl InferenceFaults {
         let (guard, code) = match safeguard {
             None => (None, None),
             Some(Safeguard::Guard(guard)) => (Some(guard), None),
-            Some(Safeguard::Code(code)) => (None, Some(code)),
+            Some(Safeguard::Code { code, sites }) => {
+                (None, Some(ProtectedMemory::covering(code, sites)))
+            }
         };
         let faults = Self::new(
             schedule,
@@ -135,15 +143,17 @@ impl InferenceFaults {
             seed.stream("faults"),
         )?;
         Ok(match code {
-            Some(code) => faults.with_code(code, seed.stream("faults/code")),
+            Some(memory) => faults.with_code(memory, seed.stream("faults/code")),
             None => faults,
         })
     }
 
-    /// Every site in a memory under `code`, its own bits struck from `code_rng` (a stream
-    /// apart from the faults', so that the data bits take the strikes an uncoded run takes).
-    pub fn with_code(mut self, code: Protection, code_rng: TrialRng) -> Self {
-        self.coded = Some((ProtectedMemory::new(code), code_rng));
+    /// The sites `memory` covers under its code (the others plain memory), the code's own
+    /// bits struck from `code_rng` (a stream apart from the faults', so that the data bits
+    /// take the strikes an uncoded run takes). `memory` should be fresh: its counts are the
+    /// trial's.
+    pub fn with_code(mut self, memory: ProtectedMemory, code_rng: TrialRng) -> Self {
+        self.coded = Some((memory, code_rng));
         self
     }
 

@@ -285,3 +285,66 @@ fn faults_outside_the_model_are_refused_and_change_nothing() {
     assert!(message.contains("8, 16 or 32 bits"), "{message}");
     assert_eq!(words(&buffer), clean);
 }
+
+#[test]
+fn a_memory_covering_some_sites_strikes_the_others_as_plain_memory() {
+    let values: Vec<f32> = (0..4096).map(|i| (i % 97) as f32 * 0.125 - 6.0).collect();
+    // Site `a` is plain memory in 12-bit words (which SEC-DED could not group), `b` coded.
+    let plain_format = Format::fixed(1, 3, 8);
+    let a = Buffer::from_values("fc1.weights", plain_format, &values).unwrap();
+    let b = Buffer::from_values("fc2.weights", Q178, &values).unwrap();
+    let spec = flips(0.01);
+    let seed = TrialSeed::from_value(9);
+
+    let (mut plain_a, mut plain_b) = (a.clone(), b.clone());
+    let mut unprotected = FaultList::new();
+    let count = spec
+        .inject(
+            [&mut plain_a, &mut plain_b],
+            &mut seed.stream("faults"),
+            &mut unprotected,
+        )
+        .unwrap() as u64;
+
+    let (mut coded_a, mut coded_b) = (a.clone(), b.clone());
+    let prepared = spec.prepare(&[&coded_a, &coded_b]).unwrap();
+    let mut memory = ProtectedMemory::covering(Protection::Secded, SitePattern::new("fc2.*"));
+    assert!(memory.covers("fc2.weights") && !memory.covers("fc1.weights"));
+    let mut list = FaultList::new();
+    let applied = prepared
+        .inject_protected(
+            &mut [&mut coded_a, &mut coded_b],
+            &mut memory,
+            &mut seed.stream("faults"),
+            &mut seed.stream("code"),
+            &mut list,
+        )
+        .unwrap();
+    assert_eq!(list.len(), applied);
+    // The plain site takes exactly the unprotected strikes; the data strikes over both
+    // sites are the unprotected ones.
+    assert_eq!(coded_a.words(), plain_a.words());
+    assert_eq!(memory.strikes().0, count);
+    assert!(
+        memory.strikes().1 > 0,
+        "the coded site's check bits are struck"
+    );
+    // The coded site reads fewer wrong bits than it took.
+    let wrong = |x: &Buffer| -> u32 {
+        x.words()
+            .iter()
+            .zip(b.words())
+            .map(|(s, t)| (s ^ t).count_ones())
+            .sum()
+    };
+    assert!(
+        wrong(&coded_b) < wrong(&plain_b) * 2 / 3,
+        "{} of {}",
+        wrong(&coded_b),
+        wrong(&plain_b)
+    );
+    // Undoing what got through restores both sites.
+    list.undo([&mut coded_a, &mut coded_b]).unwrap();
+    assert_eq!(coded_a.words(), a.words());
+    assert_eq!(coded_b.words(), b.words());
+}
