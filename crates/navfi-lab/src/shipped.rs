@@ -6,7 +6,7 @@ use crate::campaign::{Campaign, GridAgent, Stage, System};
 use crate::error::Result;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-pub const CAMPAIGNS: [(&str, &str); 53] = [
+pub const CAMPAIGNS: [(&str, &str); 58] = [
     ("fig4a", include_str!("../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../campaigns/fig4b.toml")),
     (
@@ -91,6 +91,14 @@ pub const CAMPAIGNS: [(&str, &str); 53] = [
         include_str!("../../../campaigns/robust-gridworld-fc2-code-standard.toml"),
     ),
     (
+        "robust-gridworld-value-guard",
+        include_str!("../../../campaigns/robust-gridworld-value-guard.toml"),
+    ),
+    (
+        "robust-gridworld-value-guard-standard",
+        include_str!("../../../campaigns/robust-gridworld-value-guard-standard.toml"),
+    ),
+    (
         "range-gridworld",
         include_str!("../../../campaigns/range-gridworld.toml"),
     ),
@@ -111,6 +119,14 @@ pub const CAMPAIGNS: [(&str, &str); 53] = [
         include_str!("../../../campaigns/voltage-gridworld-standard.toml"),
     ),
     (
+        "voltage-gridworld-value-guard",
+        include_str!("../../../campaigns/voltage-gridworld-value-guard.toml"),
+    ),
+    (
+        "voltage-gridworld-value-guard-standard",
+        include_str!("../../../campaigns/voltage-gridworld-value-guard-standard.toml"),
+    ),
+    (
         "voltage-gridworld-narrow",
         include_str!("../../../campaigns/voltage-gridworld-narrow.toml"),
     ),
@@ -121,6 +137,10 @@ pub const CAMPAIGNS: [(&str, &str); 53] = [
     (
         "robust-drone",
         include_str!("../../../campaigns/robust-drone.toml"),
+    ),
+    (
+        "robust-drone-value-guard",
+        include_str!("../../../campaigns/robust-drone-value-guard.toml"),
     ),
     (
         "voltage-drone",

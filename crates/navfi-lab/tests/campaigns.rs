@@ -1037,6 +1037,75 @@ fn a_code_over_some_sites_leaves_the_others_plain_memory() {
     }
 }
 
+/// `guard_compares = "whole-value"`: the guard compares every bit of a fixed-point value, so
+/// in Q(1,0,7) (no integer bit above the sign) it flags flips the paper's guard cannot see;
+/// the unguarded arm is unchanged; `"integer-bits"` is the campaign without the key, digest
+/// included; a wrong name or no guard in the axis is refused.
+#[test]
+fn a_whole_value_guard_flags_what_the_integer_bits_miss() {
+    let dir = tempfile::tempdir().unwrap();
+    let sweep = "model = \"flip\"\nber = 0.01\nsite = \"fc*.weights\"";
+    let guarded = "mitigation = [\"none\", \"range-guard\"]";
+    let run_records = |evaluation: &str, name: &str| {
+        let c = dqn_campaign("inference", evaluation, sweep).unwrap();
+        let mut store = Store::open(&dir.path().join(name), &c, false).unwrap();
+        run(&c, &mut store, &options(2), &mut Silent).unwrap();
+        let mut records = store.records().unwrap();
+        for r in &mut records {
+            r.duration_us = 0;
+        }
+        (c, records)
+    };
+    let (plain, integer) = run_records(guarded, "integer.sqlite");
+    let (whole_campaign, whole) = run_records(
+        &format!("{guarded}\nguard_compares = \"whole-value\""),
+        "whole.sqlite",
+    );
+    let named = dqn_campaign(
+        "inference",
+        &format!("{guarded}\nguard_compares = \"integer-bits\""),
+        sweep,
+    )
+    .unwrap();
+    assert_eq!(named.digest(), plain.digest());
+    assert_ne!(whole_campaign.digest(), plain.digest());
+    let arm = |records: &[navfi_lab::TrialRecord], guard: bool| -> Vec<String> {
+        records
+            .iter()
+            .filter(|r| r.point.ends_with("|range-guard") == guard)
+            .map(|r| serde_json::to_string(r).unwrap())
+            .collect()
+    };
+    assert_eq!(arm(&integer, false), arm(&whole, false));
+    let alarms = |records: &[navfi_lab::TrialRecord]| -> u64 {
+        records.iter().filter_map(|r| r.metrics.alarms).sum()
+    };
+    // Flips below the binary point of 8-bit weights in [-1, 1): the integer-bits guard has
+    // almost nothing to compare, the whole value a bound to leave.
+    assert!(
+        alarms(&whole) > alarms(&integer) + 10,
+        "{} vs {}",
+        alarms(&whole),
+        alarms(&integer)
+    );
+    for (evaluation, message) in [
+        (
+            format!("{guarded}\nguard_compares = \"every-bit\""),
+            "`every-bit` is not integer-bits",
+        ),
+        (
+            "mitigation = [\"none\", \"secded\"]\nguard_compares = \"whole-value\"".to_string(),
+            "no range-guard or range-clip",
+        ),
+    ] {
+        let error = dqn_campaign("inference", &evaluation, sweep).unwrap_err();
+        assert!(
+            error.contains("evaluation.guard_compares") && error.contains(message),
+            "{error}"
+        );
+    }
+}
+
 /// `trained_policies = N`: repetition r evaluates the fault-free policy number r mod N, so
 /// repetitions 0 and 3 of N = 3 meet the same policy (the same stored bits) and 0 and 1
 /// different ones; the records do not depend on the thread count; N = 1 is the campaign

@@ -6,7 +6,9 @@
 //! after a buffer is written and before it is read) flags every value outside
 //! `(margin * low, margin * high)` (the bounds widened by `margin`, 1.1 by default, away from
 //! zero); with fixed point it compares only the sign and integer bits, as the paper's
-//! hardware would (`floor` of the value against `floor` of the bounds). A flagged value is
+//! hardware would (`floor` of the value against `floor` of the bounds), unless asked to
+//! compare whole values ([`GuardComparison::WholeValue`]: every bit, as a float guard
+//! does; what a format without integer bits, like Q(1,0,7), needs). A flagged value is
 //! read as zero ([`GuardMode::Zero`]: the operations on it are skipped) or as the nearest
 //! bound ([`GuardMode::Clip`]). Only the view that reads see changes, as a one-read
 //! overlay: stored words stay as they are. Every flag counts as an alarm.
@@ -41,6 +43,35 @@ pub fn profile_part(pattern: &SitePattern) -> Option<SitePattern> {
         .filter(|alternative| alternative.starts_with(PROFILE_PREFIX))
         .collect();
     (!part.is_empty()).then(|| SitePattern::new(part.join("|")))
+}
+
+/// Which bits of a fixed-point value the guard compares with the bounds (a float value is
+/// compared whole either way).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GuardComparison {
+    /// The sign and integer bits (`floor` of the value against `floor` of the bounds): the
+    /// paper's hardware. Blind to every flip below the binary point, so in a format of
+    /// range [-1, 1) or narrower it flags only values that leave the range's integer part.
+    #[default]
+    IntegerBits,
+    /// Every bit: the value itself against the bounds.
+    WholeValue,
+}
+
+impl GuardComparison {
+    /// The name in campaign files: `integer-bits` or `whole-value`.
+    pub const fn name(&self) -> &'static str {
+        match self {
+            Self::IntegerBits => "integer-bits",
+            Self::WholeValue => "whole-value",
+        }
+    }
+
+    /// Whether it is the paper's comparison (what campaign files without the key mean).
+    pub fn is_integer_bits(&self) -> bool {
+        *self == Self::IntegerBits
+    }
 }
 
 /// What a flagged value is read as.
@@ -158,6 +189,7 @@ pub struct RangeGuard {
     profile: RangeProfile,
     margin: f32,
     mode: GuardMode,
+    comparison: GuardComparison,
     /// Values flagged so far.
     pub alarms: u64,
     /// Scratch: the indices one check flagged (kept to reuse its allocation).
@@ -171,9 +203,22 @@ impl RangeGuard {
             profile,
             margin: 1.1,
             mode,
+            comparison: GuardComparison::IntegerBits,
             alarms: 0,
             flagged: Vec::new(),
         }
+    }
+
+    /// The guard comparing `comparison`'s bits of a fixed-point value (the paper's guard:
+    /// [`GuardComparison::IntegerBits`], what [`new`](Self::new) makes).
+    pub fn comparing(mut self, comparison: GuardComparison) -> Self {
+        self.comparison = comparison;
+        self
+    }
+
+    /// Which bits of a fixed-point value it compares.
+    pub fn comparison(&self) -> GuardComparison {
+        self.comparison
     }
 
     /// The profile it checks against (as faults left it).
@@ -198,9 +243,11 @@ impl RangeGuard {
         // With fixed point, floor(v) < floor(low) exactly when v < floor(low), and
         // floor(v) > floor(high) exactly when v >= floor(high) + 1: integer thresholds, no
         // floor per value, and a loop the compiler vectorises.
-        let (below, at_or_above) = match buffer.format() {
-            Format::Fixed(_) => (low.floor(), high.floor() + 1.0),
-            Format::Float(_) => (low, high.next_up()),
+        let (below, at_or_above) = match (buffer.format(), self.comparison) {
+            (Format::Fixed(_), GuardComparison::IntegerBits) => (low.floor(), high.floor() + 1.0),
+            (Format::Fixed(_), GuardComparison::WholeValue) | (Format::Float(_), _) => {
+                (low, high.next_up())
+            }
         };
         // NaN fails both comparisons, so it is flagged.
         let inside = |v: f32| v >= below && v < at_or_above;
@@ -283,6 +330,36 @@ mod tests {
         b.write(0, &[1.0, 1.0]);
         b.fault_memory(0, 13, FaultModel::BitFlip); // +32
         assert_eq!(guard.check(&mut b), 1);
+    }
+
+    #[test]
+    fn a_whole_value_guard_catches_flips_below_the_binary_point() {
+        // Q(1,0,7) weights within [-0.1, 0.1]: no integer bit above the sign to compare.
+        let q = Format::fixed(1, 0, 7);
+        let (mut b, mut integer_bits, _) = profiled(&[-0.1, 0.05, 0.1], q);
+        let mut whole = integer_bits.clone().comparing(GuardComparison::WholeValue);
+        assert_eq!(whole.comparison(), GuardComparison::WholeValue);
+        assert_eq!(integer_bits.comparison(), GuardComparison::IntegerBits);
+        // The top fraction bit (worth 0.5) flipped in the middle word: 0.05 -> 0.55.
+        b.fault_memory(1, 6, FaultModel::BitFlip);
+        let struck = b.get(1);
+        assert!(struck > 0.5, "{struck}");
+        assert_eq!(
+            integer_bits.check(&mut b),
+            0,
+            "floor 0 is inside floor [-1, 1)"
+        );
+        assert_eq!(b.get(1), struck);
+        assert_eq!(whole.check(&mut b), 1);
+        assert_eq!(b.get(1), 0.0);
+        // Inside the widened bound (0.11) passes whole too.
+        b.write(0, &[-0.1, 0.0625, 0.1]);
+        assert_eq!(whole.check(&mut b), 0);
+        // A float buffer is compared whole either way.
+        let fp32 = Format::Float(FloatFormat::Fp32);
+        let (mut f, mut guard, _) = profiled(&[0.0, 0.1], fp32);
+        f.write(0, &[0.0, 0.5]);
+        assert_eq!(guard.check(&mut f), 1);
     }
 
     #[test]

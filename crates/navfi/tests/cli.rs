@@ -1012,6 +1012,25 @@ fn drone_train_resumes_from_its_checkpoint_and_fly_reads_the_policy() {
         "zero",
     ]);
     assert!(guarded["alarms"].as_u64().unwrap() > 0, "{guarded}");
+    assert_eq!(guarded["guard_compares"], "integer-bits");
+    // Flips below the binary point leave every integer part as it was: the whole-value
+    // guard sees them, the paper's only through what they do downstream.
+    let below = |compares: &str| {
+        fly(&[
+            "--fault",
+            "flip:count=50:bits=fraction:site=fc2.weights",
+            "--guard",
+            "zero",
+            "--guard-compares",
+            compares,
+        ])
+    };
+    let (integer_bits, whole) = (below("integer-bits"), below("whole-value"));
+    assert_eq!(whole["guard_compares"], "whole-value");
+    assert!(
+        whole["alarms"].as_u64().unwrap() > integer_bits["alarms"].as_u64().unwrap(),
+        "{whole} {integer_bits}"
+    );
     for (fault, policy, why) in [
         (
             "flip:count=1:site=fc3.*",

@@ -123,6 +123,7 @@ pub(super) struct EvaluationTable {
     pub(super) golden: Option<Spanned<bool>>,
     pub(super) trained_policies: Option<Spanned<u32>>,
     pub(super) code_sites: Option<Spanned<String>>,
+    pub(super) guard_compares: Option<Spanned<String>>,
 }
 
 #[derive(Deserialize)]

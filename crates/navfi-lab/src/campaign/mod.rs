@@ -58,7 +58,7 @@ use file::{CampaignTable, EvaluationTable, File, Source, SweepTable};
 use navfi_core::{FaultSpec, Format, ProtectedMemory, Protection, SitePattern};
 use navfi_nn::Network;
 use navfi_nn::c3f2::C3f2;
-use navfi_nn::guard::RangeProfile;
+use navfi_nn::guard::{GuardComparison, RangeProfile};
 use navfi_rl::drone::maps::DroneMap;
 use navfi_rl::{DqnPolicy, DqnSettings, EpsilonSchedule, GridMap, TabularSettings};
 use serde::ser::SerializeStruct;
@@ -835,6 +835,12 @@ pub struct Evaluation {
     /// covers every site; left out of the stored campaign then, so older digests stand.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub code_sites: Option<String>,
+    /// Which bits of a fixed-point value the range guard and clip compare with their bounds
+    /// (`[evaluation] guard_compares`): the sign and integer bits (the paper's, the default,
+    /// and every store made before the key; left out of the stored campaign then) or the
+    /// whole value.
+    #[serde(default, skip_serializing_if = "GuardComparison::is_integer_bits")]
+    pub guard_compares: GuardComparison,
 }
 
 /// The most policies `[evaluation] trained_policies` may train (each is a whole training).
@@ -984,6 +990,12 @@ impl Mitigation {
             Self::Tmr => Some(Protection::Tmr),
             Self::None | Self::AdaptiveExploration | Self::RangeGuard | Self::RangeClip => None,
         }
+    }
+
+    /// Whether it is the range guard or its clip (what `[evaluation] guard_compares` and a
+    /// fault on the guard's profile need).
+    pub const fn is_range_guard(&self) -> bool {
+        matches!(self, Self::RangeGuard | Self::RangeClip)
     }
 
     /// Whether the mitigation raises alarms in inference (the guard's flagged values, the
@@ -1241,7 +1253,7 @@ impl Campaign {
         let guarded = evaluation
             .mitigations
             .iter()
-            .any(|m| matches!(m, Mitigation::RangeGuard | Mitigation::RangeClip));
+            .any(Mitigation::is_range_guard);
         let run = run_length(&system, &evaluation);
         let mut points: Vec<Point> = Vec::new();
         // Keys seen, so that a point two sweeps make is kept once, in linear time.
@@ -1629,6 +1641,28 @@ fn evaluation(
             Some(pattern.get_ref().clone())
         }
     };
+    let guard_compares = match &table.guard_compares {
+        None => GuardComparison::IntegerBits,
+        Some(name) => {
+            let comparison = match name.get_ref().as_str() {
+                "integer-bits" => GuardComparison::IntegerBits,
+                "whole-value" => GuardComparison::WholeValue,
+                other => {
+                    return Err(source.error(
+                        name.span(),
+                        format!("evaluation.guard_compares: `{other}` is not integer-bits (the paper's guard: sign and integer bits) or whole-value (every bit)"),
+                    ));
+                }
+            };
+            if !mitigations.iter().any(Mitigation::is_range_guard) {
+                return Err(source.error(
+                    name.span(),
+                    "evaluation.guard_compares: what the range guard compares, but the mitigation axis has no range-guard or range-clip",
+                ));
+            }
+            comparison
+        }
+    };
     Ok(Evaluation {
         stage,
         extra_episodes: table.extra_episodes.as_ref().map_or(0, |e| *e.get_ref()),
@@ -1640,5 +1674,6 @@ fn evaluation(
         golden,
         trained_policies,
         code_sites,
+        guard_compares,
     })
 }

@@ -141,11 +141,9 @@ impl<'a> DroneExperiment<'a> {
         seed: TrialSeed,
     ) -> navfi_rl::Result<InferenceFaults> {
         schedule.check_inference(self.system.cap)?;
-        let safeguard = safeguard(
-            point.mitigation,
-            self.evaluation.code_sites.as_deref(),
-            || self.profiles[point.policy].clone(),
-        );
+        let safeguard = safeguard(point.mitigation, self.evaluation, || {
+            self.profiles[point.policy].clone()
+        });
         let network = self.system.network_of(point.policy).as_network();
         InferenceFaults::safeguarded(
             schedule,

@@ -7,7 +7,7 @@ use crate::stats::{Interval, bootstrap_mean_interval};
 use navfi_core::TrialRng;
 use navfi_core::{FaultSpec, ProtectedMemory, Protection, TrialSeed};
 use navfi_nn::c3f2::C3f2;
-use navfi_nn::guard::{GuardMode, RangeGuard, RangeProfile};
+use navfi_nn::guard::{GuardComparison, GuardMode, RangeGuard, RangeProfile};
 use navfi_nn::{Network, OnnxNetwork};
 use navfi_rl::FaultSchedule;
 use navfi_rl::drone::Pose;
@@ -115,6 +115,9 @@ pub struct FlightRequest {
     pub faults: Vec<FaultSpec>,
     /// The range guard on the network, with the profile its file stores.
     pub guard: Option<GuardMode>,
+    /// What the guard compares of a fixed-point value (the paper's sign and integer bits,
+    /// or the whole value).
+    pub guard_compares: GuardComparison,
     /// The network's memory under a redundancy code instead (bit flips at a BER only).
     pub code: Option<Protection>,
     /// Keep every flight's poses ([`FlightReport::paths`]).
@@ -194,7 +197,9 @@ pub fn fly_flights(request: FlightRequest) -> Result<FlightReport> {
         Some((network, profile)) => {
             let guard = match (request.guard, profile.or(computed_profile.as_ref())) {
                 (None, _) => None,
-                (Some(mode), Some(profile)) => Some(RangeGuard::new(profile.clone(), mode)),
+                (Some(mode), Some(profile)) => {
+                    Some(RangeGuard::new(profile.clone(), mode).comparing(request.guard_compares))
+                }
                 (Some(_), None) => {
                     return Err(Error::Usage(
                         "--guard: the policy file stores no guard profile (a version 1 file); add one with navfi drone convert".into(),
@@ -315,6 +320,7 @@ mod tests {
             seed: 5,
             faults: Vec::new(),
             guard: None,
+            guard_compares: GuardComparison::IntegerBits,
             code: None,
             trace: false,
         }

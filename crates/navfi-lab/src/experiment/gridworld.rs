@@ -507,16 +507,12 @@ impl<'a> GridWorldExperiment<'a> {
     ) -> Result<(Rollouts, &Policy)> {
         let slot = self.slot(point);
         let policy = self.policy(slot, repetition)?;
-        let safeguard = safeguard(
-            point.mitigation,
-            self.evaluation.code_sites.as_deref(),
-            || {
-                slot.trained_for(repetition)
-                    .profile
-                    .get_or_init(|| policy.profile())
-                    .clone()
-            },
-        );
+        let safeguard = safeguard(point.mitigation, self.evaluation, || {
+            slot.trained_for(repetition)
+                .profile
+                .get_or_init(|| policy.profile())
+                .clone()
+        });
         let rollouts = self.evaluation.rollouts;
         let result = evaluate_policy(
             &self.world,

@@ -356,14 +356,14 @@ impl<'a> GymnasiumExperiment<'a> {
             .map_err(trial_error)?;
         let network = &self.system.network;
         let mut profile_error = None;
-        let code_sites = self.evaluation.code_sites.as_deref();
-        let safeguard = super::safeguard(point.mitigation, code_sites, || match self.profile() {
-            Ok(profile) => profile,
-            Err(e) => {
-                profile_error = Some(e);
-                RangeProfile::default()
-            }
-        });
+        let safeguard =
+            super::safeguard(point.mitigation, self.evaluation, || match self.profile() {
+                Ok(profile) => profile,
+                Err(e) => {
+                    profile_error = Some(e);
+                    RangeProfile::default()
+                }
+            });
         if let Some(e) = profile_error {
             return Err(e);
         }

@@ -13,7 +13,7 @@ pub use flights::{FlightReport, FlightRequest, FlyPolicy, fly_flights};
 pub use gridworld::{Policy, TrainedAgent, train_and_evaluate};
 pub use gymnasium::{EpisodeStepper, GymnasiumTrial};
 
-use crate::campaign::{Campaign, Mitigation, Point, Seeding, System};
+use crate::campaign::{Campaign, Evaluation, Mitigation, Point, Seeding, System};
 use crate::error::{Error, Result};
 use crate::record::{TrialRecord, fault_digest};
 use drone::DroneExperiment;
@@ -231,18 +231,23 @@ fn struck_fields(
 }
 
 /// What stands between the policy's memory and a point's inference faults under
-/// `mitigation`: the guard over `profile` (asked for only then), a code over the sites
-/// `code_sites` matches (every site when `None`), or nothing.
+/// `mitigation`: the guard over `profile` (asked for only then) comparing what
+/// `evaluation.guard_compares` says, a code over the sites `evaluation.code_sites` matches
+/// (every site when `None`), or nothing.
 fn safeguard(
     mitigation: Mitigation,
-    code_sites: Option<&str>,
+    evaluation: &Evaluation,
     profile: impl FnOnce() -> RangeProfile,
 ) -> Option<Safeguard> {
     if let Some(mode) = guard_mode(mitigation) {
-        return Some(Safeguard::Guard(RangeGuard::new(profile(), mode)));
+        let guard = RangeGuard::new(profile(), mode).comparing(evaluation.guard_compares);
+        return Some(Safeguard::Guard(guard));
     }
     mitigation.code().map(|code| Safeguard::Code {
         code,
-        sites: code_sites.map_or_else(SitePattern::any, SitePattern::new),
+        sites: evaluation
+            .code_sites
+            .as_deref()
+            .map_or_else(SitePattern::any, SitePattern::new),
     })
 }

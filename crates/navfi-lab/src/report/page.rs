@@ -2,6 +2,7 @@
 
 use super::*;
 use crate::campaign::Seeding;
+use navfi_nn::guard::GuardComparison;
 
 /// The settings table: each system's own settings, with units, as plain text (the page
 /// escapes them; `settings.csv` has them as they are).
@@ -204,6 +205,20 @@ pub(super) fn settings_rows(
             }
             rows.push(("policy storage", campaign.system.storage()));
         }
+    }
+    if evaluation
+        .mitigations
+        .iter()
+        .any(crate::campaign::Mitigation::is_range_guard)
+    {
+        rows.push((
+            "range guard compares",
+            match evaluation.guard_compares {
+                GuardComparison::IntegerBits => "the sign and integer bits of a fixed-point value (the paper's), the whole value of a float, against the fault-free profile widened by 1.1",
+                GuardComparison::WholeValue => "the whole value (every bit; the paper's guard compares a fixed-point value's sign and integer bits only), against the fault-free profile widened by 1.1",
+            }
+            .to_string(),
+        ));
     }
     let codes: Vec<_> = evaluation
         .mitigations

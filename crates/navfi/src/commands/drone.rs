@@ -12,7 +12,7 @@ use navfi_lab::experiment::{FlightRequest, FlyPolicy, fly_flights};
 use navfi_lab::filters::{conv1_filters_picture, conv1_weights};
 use navfi_lab::top_view::{self, TopView};
 use navfi_nn::c3f2::C3f2;
-use navfi_nn::guard::{GuardMode, RangeProfile};
+use navfi_nn::guard::{GuardComparison, GuardMode, RangeProfile};
 use navfi_nn::onnx::imported::{self, ImportedModel};
 use navfi_rl::drone::Pose;
 use navfi_rl::drone::agent::{
@@ -217,6 +217,11 @@ pub struct FlightArgs {
     /// flagged values read as zero (`zero`, the paper's) or as the bound (`clip`, Ranger's).
     #[arg(long, value_parser = ["zero", "clip"])]
     guard: Option<String>,
+    /// What the guard compares of a fixed-point value: its sign and integer bits (the
+    /// paper's) or the whole value (what a format without integer bits, like Q(1,0,15),
+    /// needs to see a flip below the binary point).
+    #[arg(long, value_parser = ["integer-bits", "whole-value"], default_value = "integer-bits", requires = "guard")]
+    guard_compares: String,
     /// Put a policy file's network in a memory under a redundancy code instead (see the
     /// campaigns' `secded`, `parity`, `tmr` mitigations): the code's own bits take strikes
     /// at the faults' BER too, and alarms count the reads it detected. Bit flips at a BER
@@ -755,6 +760,10 @@ fn flight_request(
             "zero" => GuardMode::Zero,
             _ => GuardMode::Clip,
         }),
+        guard_compares: match args.guard_compares.as_str() {
+            "whole-value" => GuardComparison::WholeValue,
+            _ => GuardComparison::IntegerBits,
+        },
         code: args.code.as_deref().map(|code| match code {
             "secded" => Protection::Secded,
             "parity" => Protection::Parity,
@@ -781,6 +790,7 @@ fn fly_command(args: &FlyArgs) -> anyhow::Result<()> {
         "faults": flight.faults.iter().map(|f| f.to_string()).collect::<Vec<_>>(),
         "faults_applied": applied,
         "guard": flight.guard,
+        "guard_compares": flight.guard.as_ref().map(|_| flight.guard_compares.as_str()),
         "code": flight.code,
         "alarms": alarms,
         "mean_safe_flight": navfi_rl::drone::mean_safe_flight(flights),
