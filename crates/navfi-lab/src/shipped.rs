@@ -6,7 +6,7 @@ use crate::campaign::{Campaign, GridAgent, Stage, System};
 use crate::error::Result;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-pub const CAMPAIGNS: [(&str, &str); 58] = [
+pub const CAMPAIGNS: [(&str, &str); 59] = [
     ("fig4a", include_str!("../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../campaigns/fig4b.toml")),
     (
@@ -141,6 +141,10 @@ pub const CAMPAIGNS: [(&str, &str); 58] = [
     (
         "robust-drone-value-guard",
         include_str!("../../../campaigns/robust-drone-value-guard.toml"),
+    ),
+    (
+        "voltage-drone-value-guard",
+        include_str!("../../../campaigns/voltage-drone-value-guard.toml"),
     ),
     (
         "voltage-drone",

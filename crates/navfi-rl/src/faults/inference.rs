@@ -20,10 +20,10 @@
 //! Without a guard they have nothing to strike.
 //!
 //! A redundancy code (optional, instead of the guard; see [`InferenceFaults::with_code`])
-//! puts every site (or the sites a pattern names, the others plain memory) in a coded memory: each injection goes through
-//! [`navfi_core::PreparedFault::inject_protected`], a fresh copy's memory starts clean, and a
-//! written inference buffer is re-encoded (its raw errors gone). Its alarms are the reads
-//! the code detected and could not correct.
+//! puts every site (or the sites a pattern names, the others plain memory) in a coded
+//! memory: each injection goes through [`navfi_core::PreparedFault::inject_protected`], a
+//! fresh copy's memory starts clean, and a written inference buffer is re-encoded (its raw
+//! errors gone). Its alarms are the reads the code detected and could not correct.
 
 use crate::error::{Error, Result};
 use crate::faults::FAULT_LIST_CAP;
