@@ -6,7 +6,7 @@ use crate::campaign::{Campaign, GridAgent, Stage, System};
 use crate::error::Result;
 
 /// The shipped campaign files, in figure order (compiled in, so this works from anywhere).
-pub const CAMPAIGNS: [(&str, &str); 59] = [
+pub const CAMPAIGNS: [(&str, &str); 61] = [
     ("fig4a", include_str!("../../../campaigns/fig4a.toml")),
     ("fig4b", include_str!("../../../campaigns/fig4b.toml")),
     (
@@ -97,6 +97,14 @@ pub const CAMPAIGNS: [(&str, &str); 59] = [
     (
         "robust-gridworld-value-guard-standard",
         include_str!("../../../campaigns/robust-gridworld-value-guard-standard.toml"),
+    ),
+    (
+        "robust-gridworld-guarded-code",
+        include_str!("../../../campaigns/robust-gridworld-guarded-code.toml"),
+    ),
+    (
+        "robust-gridworld-guarded-code-standard",
+        include_str!("../../../campaigns/robust-gridworld-guarded-code-standard.toml"),
     ),
     (
         "range-gridworld",

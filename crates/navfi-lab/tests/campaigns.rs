@@ -1106,6 +1106,64 @@ fn a_whole_value_guard_flags_what_the_integer_bits_miss() {
     }
 }
 
+/// `range-guard+secded`: the guard over a coded memory. The code's strikes are those of the
+/// `secded` arm (the same faults applied, the same digests: the guard only overlays reads),
+/// its alarms are the code's and the guard's together, and like any code it refuses faults
+/// outside its model and the training stage.
+#[test]
+fn the_guard_over_a_code_takes_the_codes_strikes_and_adds_its_alarms() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = dqn_campaign(
+        "inference",
+        "mitigation = [\"none\", \"secded\", \"range-guard+secded\"]\nguard_compares = \"whole-value\"",
+        "model = \"flip\"\nber = 0.01\nsite = \"fc*.weights\"",
+    )
+    .unwrap();
+    let mut store = Store::open(&dir.path().join("guarded.sqlite"), &c, false).unwrap();
+    run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    let records = store.records().unwrap();
+    let arm = |suffix: &str| -> Vec<&navfi_lab::TrialRecord> {
+        records
+            .iter()
+            .filter(|r| r.point.starts_with("flip") && r.point.ends_with(suffix))
+            .collect()
+    };
+    let (coded, guarded) = (arm("|secded"), arm("|range-guard+secded"));
+    assert_eq!(coded.len(), 3);
+    assert_eq!(guarded.len(), 3);
+    for (c, g) in coded.iter().zip(&guarded) {
+        assert_eq!(
+            (c.seed, c.faults_applied, &c.faults_digest),
+            (g.seed, g.faults_applied, &g.faults_digest)
+        );
+        assert!(g.metrics.alarms.unwrap() >= c.metrics.alarms.unwrap());
+    }
+    let alarms = |rs: &[&navfi_lab::TrialRecord]| -> u64 {
+        rs.iter().filter_map(|r| r.metrics.alarms).sum()
+    };
+    assert!(alarms(&guarded) > alarms(&coded), "the guard flags too");
+    for (stage, sweep, message) in [
+        (
+            "inference",
+            "model = \"stuck1\"\nber = 0.01",
+            "under evaluation.mitigation range-guard+secded",
+        ),
+        (
+            "training",
+            "model = \"flip\"\nber = 0.01",
+            "acts in inference",
+        ),
+    ] {
+        let error = dqn_campaign(
+            stage,
+            "mitigation = [\"none\", \"range-guard+secded\"]",
+            sweep,
+        )
+        .unwrap_err();
+        assert!(error.contains(message), "{error}");
+    }
+}
+
 /// `trained_policies = N`: repetition r evaluates the fault-free policy number r mod N, so
 /// repetitions 0 and 3 of N = 3 meet the same policy (the same stored bits) and 0 and 1
 /// different ones; the records do not depend on the thread count; N = 1 is the campaign

@@ -966,6 +966,16 @@ pub enum Mitigation {
     Parity,
     /// Every word in three copies, voted bit by bit.
     Tmr,
+    /// The range guard (flagged values read as zero) over a memory under SEC-DED: the code
+    /// corrects single errors of a group, the guard catches what gets past it.
+    #[serde(rename = "range-guard+secded")]
+    RangeGuardSecded,
+    /// The range guard over a memory under even parity.
+    #[serde(rename = "range-guard+parity")]
+    RangeGuardParity,
+    /// The range guard over a memory in three copies.
+    #[serde(rename = "range-guard+tmr")]
+    RangeGuardTmr,
 }
 
 impl Mitigation {
@@ -979,15 +989,18 @@ impl Mitigation {
             Self::Secded => "secded",
             Self::Parity => "parity",
             Self::Tmr => "tmr",
+            Self::RangeGuardSecded => "range-guard+secded",
+            Self::RangeGuardParity => "range-guard+parity",
+            Self::RangeGuardTmr => "range-guard+tmr",
         }
     }
 
     /// The redundancy code this mitigation puts the policy's memory under, if it is one.
     pub const fn code(&self) -> Option<Protection> {
         match self {
-            Self::Secded => Some(Protection::Secded),
-            Self::Parity => Some(Protection::Parity),
-            Self::Tmr => Some(Protection::Tmr),
+            Self::Secded | Self::RangeGuardSecded => Some(Protection::Secded),
+            Self::Parity | Self::RangeGuardParity => Some(Protection::Parity),
+            Self::Tmr | Self::RangeGuardTmr => Some(Protection::Tmr),
             Self::None | Self::AdaptiveExploration | Self::RangeGuard | Self::RangeClip => None,
         }
     }
@@ -995,7 +1008,14 @@ impl Mitigation {
     /// Whether it is the range guard or its clip (what `[evaluation] guard_compares` and a
     /// fault on the guard's profile need).
     pub const fn is_range_guard(&self) -> bool {
-        matches!(self, Self::RangeGuard | Self::RangeClip)
+        matches!(
+            self,
+            Self::RangeGuard
+                | Self::RangeClip
+                | Self::RangeGuardSecded
+                | Self::RangeGuardParity
+                | Self::RangeGuardTmr
+        )
     }
 
     /// Whether the mitigation raises alarms in inference (the guard's flagged values, the
@@ -1426,9 +1446,9 @@ fn under_mitigations(point: &Point, mitigations: &[Mitigation]) -> Vec<Point> {
 /// Refuses a point whose fault a redundancy code's model does not cover (stuck-at, exact
 /// counts), naming its sweep: a code's trials would otherwise fail at their first injection.
 fn check_coded(point: &Point, sweep: &Spanned<SweepTable>, source: &Source) -> Result<()> {
-    let Some(code) = point.mitigation.code() else {
+    if point.mitigation.code().is_none() {
         return Ok(());
-    };
+    }
     match point
         .fault
         .as_ref()
@@ -1438,7 +1458,7 @@ fn check_coded(point: &Point, sweep: &Spanned<SweepTable>, source: &Source) -> R
             sweep.span(),
             format!(
                 "sweep: `{fault}` under evaluation.mitigation {}: {reason}",
-                code.name()
+                point.mitigation.name()
             ),
         )),
         None => Ok(()),
@@ -1571,8 +1591,11 @@ fn evaluation(
                     "secded" if stage == Stage::Inference => Mitigation::Secded,
                     "parity" if stage == Stage::Inference => Mitigation::Parity,
                     "tmr" if stage == Stage::Inference => Mitigation::Tmr,
-                    "range-guard" | "range-clip" | "secded" | "parity" | "tmr" => return Err(source.error(list.span(), format!("evaluation.mitigation: {name} acts in inference; this campaign's stage is training"))),
-                    other => return Err(source.error(list.span(), format!("evaluation.mitigation: `{other}` is not none, adaptive-exploration, range-guard, range-clip, secded, parity or tmr"))),
+                    "range-guard+secded" if stage == Stage::Inference => Mitigation::RangeGuardSecded,
+                    "range-guard+parity" if stage == Stage::Inference => Mitigation::RangeGuardParity,
+                    "range-guard+tmr" if stage == Stage::Inference => Mitigation::RangeGuardTmr,
+                    "range-guard" | "range-clip" | "secded" | "parity" | "tmr" | "range-guard+secded" | "range-guard+parity" | "range-guard+tmr" => return Err(source.error(list.span(), format!("evaluation.mitigation: {name} acts in inference; this campaign's stage is training"))),
+                    other => return Err(source.error(list.span(), format!("evaluation.mitigation: `{other}` is not none, adaptive-exploration, range-guard, range-clip, secded, parity, tmr, or the guard over a code (range-guard+secded, range-guard+parity, range-guard+tmr)"))),
                 };
                 if !out.contains(&mitigation) {
                     out.push(mitigation);

@@ -189,7 +189,10 @@ fn schedule_of(point: &Point, repetition: u64) -> FaultSchedule {
 /// The guard a mitigation switches on, if any.
 fn guard_mode(mitigation: Mitigation) -> Option<GuardMode> {
     match mitigation {
-        Mitigation::RangeGuard => Some(GuardMode::Zero),
+        Mitigation::RangeGuard
+        | Mitigation::RangeGuardSecded
+        | Mitigation::RangeGuardParity
+        | Mitigation::RangeGuardTmr => Some(GuardMode::Zero),
         Mitigation::RangeClip => Some(GuardMode::Clip),
         Mitigation::None
         | Mitigation::AdaptiveExploration
@@ -239,15 +242,28 @@ fn safeguard(
     evaluation: &Evaluation,
     profile: impl FnOnce() -> RangeProfile,
 ) -> Option<Safeguard> {
-    if let Some(mode) = guard_mode(mitigation) {
-        let guard = RangeGuard::new(profile(), mode).comparing(evaluation.guard_compares);
-        return Some(Safeguard::Guard(guard));
-    }
-    mitigation.code().map(|code| Safeguard::Code {
-        code,
-        sites: evaluation
+    let sites = || {
+        evaluation
             .code_sites
             .as_deref()
-            .map_or_else(SitePattern::any, SitePattern::new),
-    })
+            .map_or_else(SitePattern::any, SitePattern::new)
+    };
+    match (guard_mode(mitigation), mitigation.code()) {
+        (Some(mode), code) => {
+            let guard = RangeGuard::new(profile(), mode).comparing(evaluation.guard_compares);
+            Some(match code {
+                None => Safeguard::Guard(guard),
+                Some(code) => Safeguard::GuardedCode {
+                    guard,
+                    code,
+                    sites: sites(),
+                },
+            })
+        }
+        (None, Some(code)) => Some(Safeguard::Code {
+            code,
+            sites: sites(),
+        }),
+        (None, None) => None,
+    }
 }

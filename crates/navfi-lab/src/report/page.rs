@@ -220,11 +220,13 @@ pub(super) fn settings_rows(
             .to_string(),
         ));
     }
-    let codes: Vec<_> = evaluation
-        .mitigations
-        .iter()
-        .filter_map(|m| m.code())
-        .collect();
+    // A code alone and under the guard cost the same bits: listed once.
+    let mut codes = Vec::new();
+    for code in evaluation.mitigations.iter().filter_map(|m| m.code()) {
+        if !codes.contains(&code) {
+            codes.push(code);
+        }
+    }
     if !codes.is_empty() {
         rows.push((
             "redundancy codes (cost)",

@@ -19,11 +19,12 @@
 //! fresh copy of its bounds each episode (static ones) or before a step (step-timed ones).
 //! Without a guard they have nothing to strike.
 //!
-//! A redundancy code (optional, instead of the guard; see [`InferenceFaults::with_code`])
-//! puts every site (or the sites a pattern names, the others plain memory) in a coded
-//! memory: each injection goes through [`navfi_core::PreparedFault::inject_protected`], a
-//! fresh copy's memory starts clean, and a written inference buffer is re-encoded (its raw
-//! errors gone). Its alarms are the reads the code detected and could not correct.
+//! A redundancy code (optional, instead of the guard or under it; see
+//! [`InferenceFaults::with_code`]) puts every site (or the sites a pattern names, the others
+//! plain memory) in a coded memory: each injection goes through
+//! [`navfi_core::PreparedFault::inject_protected`], a fresh copy's memory starts clean, and a
+//! written inference buffer is re-encoded (its raw errors gone). Its alarms are the reads
+//! the code detected and could not correct; with the guard over it, the guard's are added.
 
 use crate::error::{Error, Result};
 use crate::faults::FAULT_LIST_CAP;
@@ -39,6 +40,16 @@ pub enum Safeguard {
     /// The sites `sites` matches in a memory under a redundancy code (every site:
     /// [`SitePattern::any`]), the others plain memory.
     Code {
+        /// The code.
+        code: Protection,
+        /// The sites it covers.
+        sites: SitePattern,
+    },
+    /// Both: the guard on every site, over a memory under a code for the sites `sites`
+    /// matches (what a read decodes is what the guard checks; alarms are both's).
+    GuardedCode {
+        /// The guard.
+        guard: RangeGuard,
         /// The code.
         code: Protection,
         /// The sites it covers.
@@ -133,6 +144,9 @@ impl InferenceFaults {
             Some(Safeguard::Guard(guard)) => (Some(guard), None),
             Some(Safeguard::Code { code, sites }) => {
                 (None, Some(ProtectedMemory::covering(code, sites)))
+            }
+            Some(Safeguard::GuardedCode { guard, code, sites }) => {
+                (Some(guard), Some(ProtectedMemory::covering(code, sites)))
             }
         };
         let faults = Self::new(
