@@ -871,6 +871,33 @@ fn dqn_campaign(stage: &str, mitigation: &str, sweep: &str) -> Result<Campaign, 
     .map_err(|e| e.to_string())
 }
 
+/// A DQN inference campaign of `evaluation` and `sweep` run on 2 threads into a store `name`
+/// in `dir`: the campaign and its records, durations zeroed (they differ run to run).
+fn run_dqn_inference(
+    dir: &Path,
+    evaluation: &str,
+    sweep: &str,
+    name: &str,
+) -> (Campaign, Vec<navfi_lab::TrialRecord>) {
+    let c = dqn_campaign("inference", evaluation, sweep).unwrap();
+    let mut store = Store::open(&dir.join(name), &c, false).unwrap();
+    run(&c, &mut store, &options(2), &mut Silent).unwrap();
+    let mut records = store.records().unwrap();
+    for r in &mut records {
+        r.duration_us = 0;
+    }
+    (c, records)
+}
+
+/// Checks that each (evaluation, sweep) is refused with an error naming `key` and its
+/// message.
+fn assert_dqn_refused(stage: &str, key: &str, cases: &[(&str, &str, &str)]) {
+    for (evaluation, sweep, message) in cases {
+        let error = dqn_campaign(stage, evaluation, sweep).unwrap_err();
+        assert!(error.contains(key) && error.contains(message), "{error}");
+    }
+}
+
 #[test]
 fn a_dqn_training_campaign_is_reproducible_and_learns_without_faults() {
     let dir = tempfile::tempdir().unwrap();
@@ -937,19 +964,8 @@ fn a_dqn_inference_campaign_pairs_the_guard_and_counts_alarms() {
 fn a_code_over_some_sites_leaves_the_others_plain_memory() {
     let dir = tempfile::tempdir().unwrap();
     let records = |evaluation: &str, site: &str, name: &str| {
-        let c = dqn_campaign(
-            "inference",
-            evaluation,
-            &format!("model = \"flip\"\nber = 0.01\nsite = \"{site}\""),
-        )
-        .unwrap();
-        let mut store = Store::open(&dir.path().join(name), &c, false).unwrap();
-        run(&c, &mut store, &options(2), &mut Silent).unwrap();
-        let mut records = store.records().unwrap();
-        for r in &mut records {
-            r.duration_us = 0;
-        }
-        records
+        let sweep = format!("model = \"flip\"\nber = 0.01\nsite = \"{site}\"");
+        run_dqn_inference(dir.path(), evaluation, &sweep, name).1
     };
     let arm = |records: &[navfi_lab::TrialRecord], coded: bool| -> Vec<navfi_lab::TrialRecord> {
         records
@@ -1010,31 +1026,33 @@ fn a_code_over_some_sites_leaves_the_others_plain_memory() {
         "{full} < {partial} < {none}"
     );
 
-    for (evaluation, message) in [
-        (
-            "code_sites = \"fc2.weights\"",
-            "the mitigation axis has no code",
-        ),
-        (
-            "mitigation = [\"none\", \"range-guard\"]\ncode_sites = \"fc2.weights\"",
-            "the mitigation axis has no code",
-        ),
-        (
-            "mitigation = [\"secded\"]\ncode_sites = \"fc9.*\"",
-            "`fc9.*` matches no site of this policy (fc1.weights",
-        ),
-        (
-            "mitigation = [\"secded\"]\ncode_sites = \"\"",
-            "an empty pattern",
-        ),
-    ] {
-        let error =
-            dqn_campaign("inference", evaluation, "model = \"flip\"\nber = 0.01").unwrap_err();
-        assert!(
-            error.contains("evaluation.code_sites") && error.contains(message),
-            "{error}"
-        );
-    }
+    let flips = "model = \"flip\"\nber = 0.01";
+    assert_dqn_refused(
+        "inference",
+        "evaluation.code_sites",
+        &[
+            (
+                "code_sites = \"fc2.weights\"",
+                flips,
+                "the mitigation axis has no code",
+            ),
+            (
+                "mitigation = [\"none\", \"range-guard\"]\ncode_sites = \"fc2.weights\"",
+                flips,
+                "the mitigation axis has no code",
+            ),
+            (
+                "mitigation = [\"secded\"]\ncode_sites = \"fc9.*\"",
+                flips,
+                "`fc9.*` matches no site of this policy (fc1.weights",
+            ),
+            (
+                "mitigation = [\"secded\"]\ncode_sites = \"\"",
+                flips,
+                "an empty pattern",
+            ),
+        ],
+    );
 }
 
 /// `guard_compares = "whole-value"`: the guard compares every bit of a fixed-point value, so
@@ -1046,16 +1064,8 @@ fn a_whole_value_guard_flags_what_the_integer_bits_miss() {
     let dir = tempfile::tempdir().unwrap();
     let sweep = "model = \"flip\"\nber = 0.01\nsite = \"fc*.weights\"";
     let guarded = "mitigation = [\"none\", \"range-guard\"]";
-    let run_records = |evaluation: &str, name: &str| {
-        let c = dqn_campaign("inference", evaluation, sweep).unwrap();
-        let mut store = Store::open(&dir.path().join(name), &c, false).unwrap();
-        run(&c, &mut store, &options(2), &mut Silent).unwrap();
-        let mut records = store.records().unwrap();
-        for r in &mut records {
-            r.duration_us = 0;
-        }
-        (c, records)
-    };
+    let run_records =
+        |evaluation: &str, name: &str| run_dqn_inference(dir.path(), evaluation, sweep, name);
     let (plain, integer) = run_records(guarded, "integer.sqlite");
     let (whole_campaign, whole) = run_records(
         &format!("{guarded}\nguard_compares = \"whole-value\""),
@@ -1088,22 +1098,19 @@ fn a_whole_value_guard_flags_what_the_integer_bits_miss() {
         alarms(&whole),
         alarms(&integer)
     );
-    for (evaluation, message) in [
-        (
-            format!("{guarded}\nguard_compares = \"every-bit\""),
-            "`every-bit` is not integer-bits",
-        ),
-        (
-            "mitigation = [\"none\", \"secded\"]\nguard_compares = \"whole-value\"".to_string(),
-            "no range-guard or range-clip",
-        ),
-    ] {
-        let error = dqn_campaign("inference", &evaluation, sweep).unwrap_err();
-        assert!(
-            error.contains("evaluation.guard_compares") && error.contains(message),
-            "{error}"
-        );
-    }
+    let unknown = format!("{guarded}\nguard_compares = \"every-bit\"");
+    assert_dqn_refused(
+        "inference",
+        "evaluation.guard_compares",
+        &[
+            (&unknown, sweep, "`every-bit` is not integer-bits"),
+            (
+                "mitigation = [\"none\", \"secded\"]\nguard_compares = \"whole-value\"",
+                sweep,
+                "no range-guard or range-clip",
+            ),
+        ],
+    );
 }
 
 /// `range-guard+secded`: the guard over a coded memory. The code's strikes are those of the
@@ -1113,15 +1120,12 @@ fn a_whole_value_guard_flags_what_the_integer_bits_miss() {
 #[test]
 fn the_guard_over_a_code_takes_the_codes_strikes_and_adds_its_alarms() {
     let dir = tempfile::tempdir().unwrap();
-    let c = dqn_campaign(
-        "inference",
+    let (_, records) = run_dqn_inference(
+        dir.path(),
         "mitigation = [\"none\", \"secded\", \"range-guard+secded\"]\nguard_compares = \"whole-value\"",
         "model = \"flip\"\nber = 0.01\nsite = \"fc*.weights\"",
-    )
-    .unwrap();
-    let mut store = Store::open(&dir.path().join("guarded.sqlite"), &c, false).unwrap();
-    run(&c, &mut store, &options(2), &mut Silent).unwrap();
-    let records = store.records().unwrap();
+        "guarded.sqlite",
+    );
     let arm = |suffix: &str| -> Vec<&navfi_lab::TrialRecord> {
         records
             .iter()
@@ -1142,26 +1146,17 @@ fn the_guard_over_a_code_takes_the_codes_strikes_and_adds_its_alarms() {
         rs.iter().filter_map(|r| r.metrics.alarms).sum()
     };
     assert!(alarms(&guarded) > alarms(&coded), "the guard flags too");
-    for (stage, sweep, message) in [
-        (
-            "inference",
-            "model = \"stuck1\"\nber = 0.01",
-            "under evaluation.mitigation range-guard+secded",
-        ),
-        (
-            "training",
-            "model = \"flip\"\nber = 0.01",
-            "acts in inference",
-        ),
-    ] {
-        let error = dqn_campaign(
-            stage,
-            "mitigation = [\"none\", \"range-guard+secded\"]",
-            sweep,
-        )
-        .unwrap_err();
-        assert!(error.contains(message), "{error}");
-    }
+    let both = "mitigation = [\"none\", \"range-guard+secded\"]";
+    assert_dqn_refused(
+        "inference",
+        "under evaluation.mitigation range-guard+secded",
+        &[(both, "model = \"stuck1\"\nber = 0.01", "not modelled")],
+    );
+    assert_dqn_refused(
+        "training",
+        "evaluation.mitigation",
+        &[(both, "model = \"flip\"\nber = 0.01", "acts in inference")],
+    );
 }
 
 /// `trained_policies = N`: repetition r evaluates the fault-free policy number r mod N, so
