@@ -112,11 +112,6 @@ impl ProtectedMemory {
         self.coverage.matches(site)
     }
 
-    /// The sites the code covers.
-    pub fn coverage(&self) -> &SitePattern {
-        &self.coverage
-    }
-
     /// Reads whose errors the code detected and could not correct (SEC-DED double errors,
     /// parity errors), counted once a unit when a transient-M strike makes it so and once a
     /// read for transient-1 strikes.

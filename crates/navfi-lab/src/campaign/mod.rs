@@ -1230,12 +1230,11 @@ impl Campaign {
                 let span = evaluation_table
                     .and_then(|e| e.code_sites.as_ref())
                     .map_or(0..0, |p| p.span());
-                let names: Vec<&str> = sites.iter().map(|(name, _)| name.as_str()).collect();
                 return Err(source.error(
                     span,
                     format!(
                         "evaluation.code_sites: `{pattern}` matches no site of this policy ({})",
-                        names.join(", ")
+                        sweep::names(&sites)
                     ),
                 ));
             }
@@ -1667,15 +1666,14 @@ fn evaluation(
     let guard_compares = match &table.guard_compares {
         None => GuardComparison::IntegerBits,
         Some(name) => {
-            let comparison = match name.get_ref().as_str() {
-                "integer-bits" => GuardComparison::IntegerBits,
-                "whole-value" => GuardComparison::WholeValue,
-                other => {
-                    return Err(source.error(
-                        name.span(),
-                        format!("evaluation.guard_compares: `{other}` is not integer-bits (the paper's guard: sign and integer bits) or whole-value (every bit)"),
-                    ));
-                }
+            let Some(comparison) = [GuardComparison::IntegerBits, GuardComparison::WholeValue]
+                .into_iter()
+                .find(|c| c.name() == name.get_ref())
+            else {
+                return Err(source.error(
+                    name.span(),
+                    format!("evaluation.guard_compares: `{}` is not integer-bits (the paper's guard: sign and integer bits) or whole-value (every bit)", name.get_ref()),
+                ));
             };
             if !mitigations.iter().any(Mitigation::is_range_guard) {
                 return Err(source.error(

@@ -387,7 +387,7 @@ fn site_formats(
 }
 
 /// The site names of a list, comma-separated, for errors.
-fn names(sites: &[(String, Format)]) -> String {
+pub(super) fn names(sites: &[(String, Format)]) -> String {
     let names: Vec<&str> = sites.iter().map(|(name, _)| name.as_str()).collect();
     names.join(", ")
 }
